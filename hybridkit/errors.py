@@ -1,0 +1,132 @@
+"""The hybridkit exception hierarchy.
+
+Every exception raised on purpose by hybridkit derives from :class:`HybridkitError`
+and, where one fits, from the matching builtin, so ``except ValueError`` keeps working
+for callers who do not know hybridkit. Each message names the offending value and
+what was expected.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hybridkit.guards import GuardViolation
+    from hybridkit.modes import Mode
+
+
+class HybridkitError(Exception):
+    """Root of every error hybridkit raises on purpose."""
+
+
+class DimensionError(HybridkitError, ValueError):
+    """An array has the wrong shape.
+
+    Args:
+        name: What the array is (``"q"``, ``"K"`` ...).
+        expected: The expected shape, written out (``"(8,)"``).
+        got: The shape that was given.
+    """
+
+    def __init__(self, name: str, expected: str, got: tuple[int, ...]) -> None:
+        self.name = name
+        self.expected = expected
+        self.got = got
+        super().__init__(f"{name} has shape {got}, expected {expected}")
+
+
+class NonFiniteValueError(HybridkitError, ValueError):
+    """An input contains NaN or infinity."""
+
+    def __init__(self, name: str, value: object) -> None:
+        self.name = name
+        self.value = value
+        super().__init__(f"{name} must be finite, got {value!r}")
+
+
+class ParameterError(HybridkitError, ValueError):
+    """A parameter is outside its allowed range (a negative gain, a zero period ...)."""
+
+
+class ModelDefinitionError(HybridkitError, ValueError):
+    """A symbolic model declaration is incomplete or inconsistent.
+
+    ``problems`` lists every problem found, so one validation reports them all.
+    """
+
+    def __init__(self, problems: Sequence[str]) -> None:
+        self.problems = tuple(problems)
+        lines = "\n".join(f"  - {problem}" for problem in self.problems)
+        super().__init__(f"the model has {len(self.problems)} problem(s):\n{lines}")
+
+
+class UnknownModeError(HybridkitError, KeyError):
+    """A mode number or active set is not part of the mode space or mode graph."""
+
+    def __init__(self, given: object, expected: str) -> None:
+        self.given = given
+        self.expected = expected
+        super().__init__(f"unknown mode {given!r}: expected {expected}")
+
+    def __str__(self) -> str:  # KeyError would otherwise quote the whole message
+        return str(self.args[0])
+
+
+class SingularConfigurationError(HybridkitError, ArithmeticError):
+    """The controlled coordinates are not determined by the active constraints.
+
+    Raised by the plain pseudo-inverse controller when ``A~`` loses full column rank,
+    i.e. ``det(A~^T A~)`` is (numerically) zero (the singular configuration of the
+    paper's section 3).
+    """
+
+    def __init__(self, mode: Mode, determinant: float, sigma_min: float) -> None:
+        self.mode = mode
+        self.determinant = determinant
+        self.sigma_min = sigma_min
+        super().__init__(
+            f"singular configuration in mode {mode.number} ({mode.label}): "
+            f"det(A~^T A~) = {determinant:.3e}, smallest singular value of A~ = "
+            f"{sigma_min:.3e}; expected A~ of full column rank"
+        )
+
+
+class NoFeasibleModeError(HybridkitError, RuntimeError):
+    """No candidate mode satisfies its guards, and the current mode cannot be kept."""
+
+    def __init__(
+        self, time: float, current: Mode, violations: Mapping[Mode, GuardViolation]
+    ) -> None:
+        self.time = time
+        self.current = current
+        self.violations = dict(violations)
+        lines = "\n".join(
+            f"  - mode {mode.number} ({mode.label}): {violation}"
+            for mode, violation in self.violations.items()
+        )
+        super().__init__(
+            f"no feasible mode at t = {time:.6g} s (current mode {current.number} violates "
+            f"its own guards too); violated guard of each candidate:\n{lines}"
+        )
+
+
+class NonFiniteStateError(HybridkitError, FloatingPointError):
+    """A simulation produced NaN or infinity in the state or the input."""
+
+    def __init__(self, quantity: str, step: int, time: float, value: object) -> None:
+        self.quantity = quantity
+        self.step = step
+        self.time = time
+        self.value = value
+        super().__init__(
+            f"non-finite {quantity} at step {step} (t = {time:.6g} s): {value!r}"
+        )
+
+
+class ResultFormatError(HybridkitError, ValueError):
+    """A saved simulation result cannot be read back."""
+
+
+class IntegrationError(HybridkitError, RuntimeError):
+    """The ODE integrator gave up on an interval (step size underflow and the like)."""

@@ -1,0 +1,61 @@
+"""Eq. (2): the constraint matrices of one mode, evaluated at one configuration.
+
+:func:`evaluate_mode` selects the active rows of ``A(q)``, ``B(q)`` (and, when a cost
+needs it, of ``dA/dq``) and computes the singularity measures every consumer reads:
+``det(A~^T A~)`` (eq. (12)) and the smallest singular value of ``A~``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridkit.modes import Mode
+from hybridkit.symbolic.compiled_model import CompiledModel
+from hybridkit.validation import FloatArray
+
+
+@dataclass(frozen=True)
+class ModeKinematics:
+    """``A~``, ``B~`` of eq. (2) for one mode at one configuration.
+
+    Attributes:
+        q: The configuration ``(w, phi)``.
+        mode: The mode whose active rows were kept.
+        A_tilde: Shape ``(m_active, n_w)``.
+        B_tilde: Shape ``(m_active, n_phi)``.
+        dA_tilde_dq: Shape ``(m_active, n_w, n_q)``, or None when not requested.
+        det: ``det(A~^T A~)``.
+        sigma_min: Smallest singular value of ``A~`` (0 when ``A~`` has fewer rows than
+            columns).
+    """
+
+    q: FloatArray
+    mode: Mode
+    A_tilde: FloatArray
+    B_tilde: FloatArray
+    dA_tilde_dq: FloatArray | None
+    det: float
+    sigma_min: float
+
+
+def evaluate_mode(
+    model: CompiledModel, q: FloatArray, mode: Mode, with_derivative: bool = False
+) -> ModeKinematics:
+    """Evaluate eq. (2) for ``mode`` at ``q`` (a float array of length ``model.n_q``)."""
+    rows = list(mode.rows)
+    dA_tilde: FloatArray | None
+    if with_derivative:
+        A, B, dA = model.constraint_matrices_with_derivative(q)
+        dA_tilde = dA[rows]
+    else:
+        A, B = model.constraint_matrices(q)
+        dA_tilde = None
+    A_tilde, B_tilde = A[rows], B[rows]
+    gram = A_tilde.T @ A_tilde
+    det = float(np.linalg.det(gram))
+    smallest = float(np.linalg.eigvalsh(gram)[0]) if len(rows) >= A.shape[1] else 0.0
+    return ModeKinematics(
+        q, mode, A_tilde, B_tilde, dA_tilde, det, float(np.sqrt(max(smallest, 0.0)))
+    )

@@ -1,0 +1,269 @@
+"""The record of a simulation run, saved to and loaded from CSV or NPZ without loss.
+
+A :class:`SimulationResult` holds the sampled trajectory (times, ``q``, ``u``, mode
+numbers, ``det(A~^T A~)``, the smallest singular value of ``A~``, the cost ``V``, each
+flow guard's margin and any extra channels) and one :class:`DecisionRecord` per
+switching instant. ``save_csv`` writes the samples to the given file and the decisions
+to ``<stem>.decisions.csv`` beside it; ``save_npz`` writes one archive.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hybridkit.errors import ResultFormatError
+from hybridkit.scheduling.decision import Decision
+from hybridkit.tables import read_table, write_table
+from hybridkit.validation import FloatArray
+
+FORMAT = "hybridkit-result 1"
+
+
+@dataclass(frozen=True)
+class DecisionRecord:
+    """The saved summary of one :class:`~hybridkit.scheduling.decision.Decision`.
+
+    Attributes:
+        time: Switching instant [s].
+        from_mode, to_mode: Mode numbers before and after.
+        candidates: Number of candidates considered.
+        feasible: Number of feasible candidates.
+        cost: Objective of the chosen mode (NaN if none was minimised).
+        elapsed_s: Wall time of the decision [s].
+        fallback: Whether the current mode was kept for want of a feasible one.
+        rejected_by: Candidates rejected, per guard name.
+    """
+
+    time: float
+    from_mode: int
+    to_mode: int
+    candidates: int
+    feasible: int
+    cost: float
+    elapsed_s: float
+    fallback: bool
+    rejected_by: dict[str, int] = field(default_factory=dict)
+
+    @classmethod
+    def from_decision(cls, decision: Decision) -> DecisionRecord:
+        """Summarise a decision."""
+        return cls(
+            decision.time,
+            decision.current.number,
+            decision.chosen.number,
+            len(decision.candidates),
+            len(decision.costs),
+            float(decision.chosen_cost),
+            decision.elapsed_s,
+            decision.fallback,
+            decision.rejected_by,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """A sampled hybrid trajectory (see the module docstring).
+
+    Attributes:
+        w_names, phi_names: Coordinate names.
+        times: Shape ``(N,)`` [s].
+        q: Shape ``(N, n_q)``.
+        u: Shape ``(N, n_phi)``, the input of eq. (5) at each sample.
+        modes: Shape ``(N,)``, the mode number in force.
+        det: ``det(A~^T A~)`` in the mode in force.
+        sigma_min: Smallest singular value of ``A~``.
+        cost: ``V`` at each sample.
+        guard_margins: Flow guard name -> margin at each sample.
+        channels: Extra per-sample quantities by name.
+        decisions: One record per switching instant.
+        seed: The seed of the run.
+    """
+
+    w_names: tuple[str, ...]
+    phi_names: tuple[str, ...]
+    times: FloatArray
+    q: FloatArray
+    u: FloatArray
+    modes: np.ndarray
+    det: FloatArray
+    sigma_min: FloatArray
+    cost: FloatArray
+    guard_margins: dict[str, FloatArray]
+    channels: dict[str, FloatArray]
+    decisions: tuple[DecisionRecord, ...]
+    seed: int
+
+    @property
+    def w(self) -> FloatArray:
+        """The controlled coordinates, ``(N, n_w)``."""
+        return self.q[:, : len(self.w_names)]
+
+    @property
+    def phi(self) -> FloatArray:
+        """The actuated coordinates, ``(N, n_phi)``."""
+        return self.q[:, len(self.w_names) :]
+
+    def equals(self, other: SimulationResult) -> bool:
+        """Exact equality of every field, NaNs compared equal."""
+
+        def same(a: np.ndarray, b: np.ndarray) -> bool:
+            return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=True))
+
+        return (
+            self.w_names == other.w_names
+            and self.phi_names == other.phi_names
+            and all(
+                same(getattr(self, n), getattr(other, n))
+                for n in ("times", "q", "u", "modes", "det", "sigma_min", "cost")
+            )
+            and self.guard_margins.keys() == other.guard_margins.keys()
+            and all(same(v, other.guard_margins[k]) for k, v in self.guard_margins.items())
+            and self.channels.keys() == other.channels.keys()
+            and all(same(v, other.channels[k]) for k, v in self.channels.items())
+            and _decisions_json(self.decisions) == _decisions_json(other.decisions)
+            and self.seed == other.seed
+        )
+
+    def sample_columns(self) -> dict[str, FloatArray | np.ndarray]:
+        """The per-sample table: t, coordinates, u_1.., mode, det, sigma_min, V, margins, channels."""
+        columns: dict[str, FloatArray | np.ndarray] = {"t": self.times}
+        for i, name in enumerate(self.w_names + self.phi_names):
+            columns[name] = self.q[:, i]
+        for i in range(len(self.phi_names)):
+            columns[f"u_{i + 1}"] = self.u[:, i]
+        columns.update(mode=self.modes, det=self.det, sigma_min=self.sigma_min, V=self.cost)
+        for name, values in self.guard_margins.items():
+            columns[f"margin:{name}"] = values
+        for name, values in self.channels.items():
+            columns[f"channel:{name}"] = values
+        return columns
+
+    def save_csv(self, path: Path | str) -> None:
+        """Write samples to ``path`` and decisions to ``<stem>.decisions.csv``."""
+        path = Path(path)
+        comment = f"{FORMAT} n_w={len(self.w_names)} seed={self.seed}"
+        write_table(path, self.sample_columns(), comment)
+        records = [asdict(d) for d in self.decisions]
+        names = [f for f in DecisionRecord.__dataclass_fields__]
+        columns: dict[str, list[object]] = {n: [r[n] for r in records] for n in names}
+        columns["rejected_by"] = [json.dumps(r["rejected_by"], sort_keys=True) for r in records]
+        write_table(decisions_path(path), columns, FORMAT)
+
+    @classmethod
+    def load_csv(cls, path: Path | str) -> SimulationResult:
+        """Read what :meth:`save_csv` wrote."""
+        path = Path(path)
+        comment, table = read_table(path)
+        settings = _parse_comment(comment, path)
+        try:
+            n_w, seed = int(settings["n_w"]), int(settings["seed"])
+            names = list(table)
+            u_start = names.index("u_1") if "u_1" in names else names.index("mode")
+            coordinate_names = names[1:u_start]
+            n_phi = len(coordinate_names) - n_w
+
+            def column(name: str) -> FloatArray:
+                return np.array([float(v) for v in table[name]])
+
+            _, decision_table = read_table(decisions_path(path))
+            decisions = tuple(
+                DecisionRecord(
+                    float(decision_table["time"][i]),
+                    int(decision_table["from_mode"][i]),
+                    int(decision_table["to_mode"][i]),
+                    int(decision_table["candidates"][i]),
+                    int(decision_table["feasible"][i]),
+                    float(decision_table["cost"][i]),
+                    float(decision_table["elapsed_s"][i]),
+                    decision_table["fallback"][i] == "1",
+                    json.loads(decision_table["rejected_by"][i]),
+                )
+                for i in range(len(decision_table["time"]))
+            )
+            return cls(
+                tuple(coordinate_names[:n_w]),
+                tuple(coordinate_names[n_w:]),
+                column("t"),
+                np.column_stack([column(n) for n in coordinate_names]),
+                np.column_stack([column(f"u_{i + 1}") for i in range(n_phi)]),
+                np.array([int(v) for v in table["mode"]], dtype=int),
+                column("det"),
+                column("sigma_min"),
+                column("V"),
+                {n[len("margin:"):]: column(n) for n in names if n.startswith("margin:")},
+                {n[len("channel:"):]: column(n) for n in names if n.startswith("channel:")},
+                decisions,
+                seed,
+            )
+        except (KeyError, ValueError, IndexError) as error:
+            raise ResultFormatError(f"{path} is not a hybridkit result table: {error!r}") from error
+
+    def save_npz(self, path: Path | str) -> None:
+        """Write every field to one ``.npz`` archive (no pickles)."""
+        header = {
+            "format": FORMAT,
+            "w_names": list(self.w_names),
+            "phi_names": list(self.phi_names),
+            "guards": list(self.guard_margins),
+            "channels": list(self.channels),
+            "seed": self.seed,
+            "decisions": _decisions_json(self.decisions),
+        }
+        arrays = {
+            "times": self.times,
+            "q": self.q,
+            "u": self.u,
+            "modes": self.modes,
+            "det": self.det,
+            "sigma_min": self.sigma_min,
+            "cost": self.cost,
+        }
+        arrays.update({f"margin_{i}": v for i, v in enumerate(self.guard_margins.values())})
+        arrays.update({f"channel_{i}": v for i, v in enumerate(self.channels.values())})
+        np.savez(Path(path), header=np.array(json.dumps(header)), **arrays)
+
+    @classmethod
+    def load_npz(cls, path: Path | str) -> SimulationResult:
+        """Read what :meth:`save_npz` wrote."""
+        try:
+            with np.load(Path(path), allow_pickle=False) as archive:
+                header = json.loads(str(archive["header"]))
+                if header.get("format") != FORMAT:
+                    raise ResultFormatError(f"{path}: format {header.get('format')!r}, expected {FORMAT!r}")
+                return cls(
+                    tuple(header["w_names"]),
+                    tuple(header["phi_names"]),
+                    archive["times"],
+                    archive["q"],
+                    archive["u"],
+                    archive["modes"],
+                    archive["det"],
+                    archive["sigma_min"],
+                    archive["cost"],
+                    {n: archive[f"margin_{i}"] for i, n in enumerate(header["guards"])},
+                    {n: archive[f"channel_{i}"] for i, n in enumerate(header["channels"])},
+                    tuple(DecisionRecord(**d) for d in json.loads(header["decisions"])),
+                    int(header["seed"]),
+                )
+        except (OSError, KeyError, ValueError) as error:
+            raise ResultFormatError(f"cannot read result archive {path}: {error!r}") from error
+
+
+def decisions_path(path: Path) -> Path:
+    """Where :meth:`SimulationResult.save_csv` puts the decisions of ``path``."""
+    return path.with_name(path.stem + ".decisions.csv")
+
+
+def _decisions_json(decisions: tuple[DecisionRecord, ...]) -> str:
+    # json writes NaN as NaN and reads it back; repr-exact floats survive the round trip
+    return json.dumps([asdict(d) for d in decisions], sort_keys=True)
+
+
+def _parse_comment(comment: str, path: Path) -> dict[str, str]:
+    if not comment.startswith(FORMAT):
+        raise ResultFormatError(f"{path}: first line {comment!r} does not start with {FORMAT!r}")
+    return dict(part.split("=", 1) for part in comment[len(FORMAT):].split() if "=" in part)

@@ -1,0 +1,22 @@
+"""Mode scheduling: choosing :math:`\\sigma_k` at each switching instant (eqs. (3), (13)).
+
+- :mod:`~hybridkit.scheduling.decision`: the :class:`ModeScheduler` protocol and the
+  :class:`Decision` record;
+- :mod:`~hybridkit.scheduling.fixed`: one mode throughout;
+- :mod:`~hybridkit.scheduling.random_switching`: seeded random allowed switches;
+- :mod:`~hybridkit.scheduling.exhaustive`: the full search of eq. (13).
+"""
+
+from hybridkit.scheduling.decision import Decision, DecisionContext, ModeScheduler
+from hybridkit.scheduling.exhaustive import ExhaustiveScheduler
+from hybridkit.scheduling.fixed import FixedScheduler
+from hybridkit.scheduling.random_switching import RandomScheduler
+
+__all__ = [
+    "Decision",
+    "DecisionContext",
+    "ExhaustiveScheduler",
+    "FixedScheduler",
+    "ModeScheduler",
+    "RandomScheduler",
+]

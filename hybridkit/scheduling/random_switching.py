@@ -1,0 +1,56 @@
+"""Random switching (the paper's fig. 10 run): a seeded uniform draw among successors.
+
+Candidates are the successors of the current mode in the mode graph whose switch
+guards (eq. (10)) hold at :math:`t_k`, so the robot stays statically supported at the
+switch; flow guards (eqs. (11), (12)) are not predicted. If no switch is allowed the
+current mode is kept (a fallback).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridkit.guards import GuardViolation
+from hybridkit.mode_graph import ModeGraph
+from hybridkit.modes import Mode
+from hybridkit.scheduling.decision import (
+    Decision,
+    DecisionContext,
+    first_switch_violation,
+    switch_margins,
+)
+
+
+@dataclass(frozen=True)
+class RandomScheduler:
+    """Uniform choice among the allowed successors, drawn from the run's generator."""
+
+    graph: ModeGraph
+
+    def decide(self, context: DecisionContext, rng: np.random.Generator) -> Decision:
+        """A seeded random allowed successor of ``context.current``."""
+        started = time.perf_counter()
+        candidates = self.graph.successors(context.current)
+        rejections: dict[Mode, GuardViolation] = {}
+        allowed: list[Mode] = []
+        for candidate in candidates:
+            violation = first_switch_violation(self.graph, context, candidate)
+            if violation is None:
+                allowed.append(candidate)
+            else:
+                rejections[candidate] = violation
+        fallback = not allowed
+        chosen = context.current if fallback else allowed[int(rng.integers(len(allowed)))]
+        return Decision(
+            context.t,
+            context.current,
+            chosen,
+            candidates,
+            rejections=rejections,
+            elapsed_s=time.perf_counter() - started,
+            fallback=fallback,
+            switch_margins=switch_margins(self.graph, context, chosen),
+        )

@@ -1,0 +1,23 @@
+"""Symbolic model generation: declare constraints, derive eq. (1), compile to numpy.
+
+- :mod:`~hybridkit.symbolic.model`: the :class:`KinematicModel` builder;
+- :mod:`~hybridkit.symbolic.codegen`: sympy expressions to Python source with CSE;
+- :mod:`~hybridkit.symbolic.cache`: memory and disk cache of generated code;
+- :mod:`~hybridkit.symbolic.compiled_model`: the numeric :class:`CompiledModel`;
+- :mod:`~hybridkit.symbolic.compiled_function`: compiled scalar functions and gradients.
+"""
+
+from hybridkit.symbolic.cache import CompilationCache
+from hybridkit.symbolic.compiled_function import CompiledScalarFunction, compile_scalar_function
+from hybridkit.symbolic.compiled_model import CompiledModel, compile_model
+from hybridkit.symbolic.model import KinematicModel, SymbolicConstraints
+
+__all__ = [
+    "CompilationCache",
+    "CompiledModel",
+    "CompiledScalarFunction",
+    "KinematicModel",
+    "SymbolicConstraints",
+    "compile_model",
+    "compile_scalar_function",
+]

@@ -1,0 +1,111 @@
+r"""Compiled scalar functions of ``q`` and their exact gradients.
+
+User cost terms (for instance the obstacle term of eq. (9)) are written as one sympy
+expression :math:`f(q, p)` of the coordinates and of run-time parameters :math:`p` (an
+obstacle's position). :func:`compile_scalar_function` differentiates it symbolically and
+compiles value and gradient together with the same code generator and cache as the
+model, so the gradient :math:`\eta` of eq. (5) is analytic, never a finite difference.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import sympy as sp
+
+from hybridkit.errors import ModelDefinitionError
+from hybridkit.symbolic.cache import CompilationCache, cache_key, load_namespace
+from hybridkit.symbolic.codegen import MODULE_HEADER, Output, generate_function
+from hybridkit.validation import FloatArray
+
+
+def compile_scalar_function(
+    name: str,
+    expression: sp.Expr,
+    q: Sequence[sp.Symbol],
+    parameters: Sequence[sp.Symbol] = (),
+    cache: CompilationCache | None = None,
+) -> CompiledScalarFunction:
+    """Compile ``expression`` and its gradient with respect to ``q``.
+
+    Args:
+        name: A name for messages.
+        expression: A sympy expression in ``q`` and ``parameters`` only.
+        q: The coordinates, in the order of the gradient.
+        parameters: Run-time parameters, passed as a vector at each call.
+        cache: Compilation cache; the default one if omitted.
+
+    Raises:
+        ModelDefinitionError: if the expression uses other symbols.
+    """
+    expression = sp.sympify(expression)
+    q, parameters = tuple(q), tuple(parameters)
+    stray = expression.free_symbols - set(q) - set(parameters)
+    if stray:
+        raise ModelDefinitionError(
+            [f"function {name!r} uses {sorted(map(str, stray))}, which are neither "
+             f"coordinates {[str(s) for s in q]} nor parameters {[str(s) for s in parameters]}"]
+        )
+    store = cache if cache is not None else CompilationCache.default()
+    declaration = f"function {name}: {sp.srepr(expression)} q={sp.srepr(q)} p={sp.srepr(parameters)}"
+    key = cache_key(declaration)
+    source = store.get(key)
+    if source is None:
+        gradient = [sp.diff(expression, s) for s in q]
+        arguments = [("q", q), ("p", parameters)]
+        outputs = [Output.scalar(expression), Output.from_array(gradient)]
+        source = MODULE_HEADER + "".join(
+            generate_function(f"value_and_gradient{suffix}", arguments, outputs, flavour)
+            + "\n"
+            + generate_function(f"value{suffix}", arguments, outputs[:1], flavour)
+            + "\n"
+            for suffix, flavour in (("", "scalar"), ("_batch", "batch"))
+        )
+        store.put(key, source)
+    return CompiledScalarFunction(name, source, key, len(q), len(parameters))
+
+
+class CompiledScalarFunction:
+    """A compiled :math:`f(q, p)` with its gradient :math:`\\partial f/\\partial q`.
+
+    Calls take ``q`` (float array ``(n_q,)``) and ``p`` (float array ``(n_p,)``); the
+    batch forms take ``(n_q, N)`` and ``(n_p, N)`` and return arrays over ``N``.
+    """
+
+    def __init__(self, name: str, source: str, key: str, n_q: int, n_parameters: int) -> None:
+        self.name = name
+        self.source = source
+        self.key = key
+        self.n_q = n_q
+        self.n_parameters = n_parameters
+        namespace = load_namespace(source, f"<hybridkit function {name} {key}>")
+        self._value: Any = namespace["value"]
+        self._value_and_gradient: Any = namespace["value_and_gradient"]
+        self._value_batch: Any = namespace["value_batch"]
+        self._value_and_gradient_batch: Any = namespace["value_and_gradient_batch"]
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (
+            CompiledScalarFunction,
+            (self.name, self.source, self.key, self.n_q, self.n_parameters),
+        )
+
+    def value(self, q: FloatArray, p: FloatArray) -> float:
+        """``f(q, p)``."""
+        return float(self._value(q, p))
+
+    def value_and_gradient(self, q: FloatArray, p: FloatArray) -> tuple[float, FloatArray]:
+        """``(f(q, p), df/dq)``."""
+        value, gradient = self._value_and_gradient(q, p)
+        return float(value), gradient
+
+    def value_batch(self, q: FloatArray, p: FloatArray) -> FloatArray:
+        """``f`` for ``N`` columns of ``q`` and ``p``."""
+        result: FloatArray = self._value_batch(q, p)
+        return result
+
+    def value_and_gradient_batch(self, q: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``(f, df/dq)`` for ``N`` columns: shapes ``(N,)`` and ``(N, n_q)``."""
+        value, gradient = self._value_and_gradient_batch(q, p)
+        return value, gradient

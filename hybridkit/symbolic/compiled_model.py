@@ -1,0 +1,191 @@
+"""The compiled, numeric form of a :class:`~hybridkit.symbolic.model.KinematicModel`.
+
+:func:`compile_model` derives eq. (1), generates one Python module (scalar and batch
+functions, see :mod:`hybridkit.symbolic.codegen`) plus the model's metadata, and keeps it
+in a :class:`~hybridkit.symbolic.cache.CompilationCache`. A :class:`CompiledModel` is
+rebuilt from that source alone, which is also how it pickles (for process pools and
+Dask workers).
+"""
+
+from __future__ import annotations
+
+import ast
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import sympy as sp
+
+from hybridkit.errors import ModelDefinitionError
+from hybridkit.symbolic.cache import CompilationCache, cache_key, load_namespace
+from hybridkit.symbolic.codegen import MODULE_HEADER, Output, generate_function
+from hybridkit.validation import FloatArray, as_vector
+
+if TYPE_CHECKING:
+    from hybridkit.symbolic.model import KinematicModel
+
+
+def generate_model_source(model: KinematicModel) -> str:
+    """Derive ``model`` and return the source of its compiled module."""
+    derived = model.derive()
+    q = [("q", model.q)]
+    support = [p for c in model.constraints for p in c.support_points]
+    support_rows = [i for i, c in enumerate(model.constraints) for _ in c.support_points]
+    dimension = _dimension(model)
+    metadata = {
+        "name": model.name,
+        "w_names": [str(s) for s in model.w],
+        "phi_names": [str(s) for s in model.phi],
+        "constraint_names": [c.name for c in model.constraints],
+        "point_names": list(model.points),
+        "support_point_rows": support_rows,
+        "dimension": dimension,
+        "has_bodies": bool(model.bodies),
+    }
+    parts = [MODULE_HEADER, f"METADATA = {metadata!r}\n\n"]
+    A, B = Output.from_array(derived.A), Output.from_array(derived.B)
+    dA = Output.from_array(derived.dA_dq)
+    support_out = Output.from_array(sp.Matrix(support) if support else sp.zeros(0, dimension))
+    points_out = Output.from_array(
+        sp.Matrix([list(p) for p in model.points.values()])
+        if model.points
+        else sp.zeros(0, dimension)
+    )
+    cog = model.center_of_gravity() if model.bodies else (sp.Integer(0),) * dimension
+    cog_out = Output.from_array(list(cog))
+    functions = {
+        "matrices": [A, B],
+        "matrices_with_derivative": [A, B, dA],
+        "support_points": [support_out],
+        "center_of_gravity": [cog_out],
+        "points": [points_out],
+    }
+    for flavour in ("scalar", "batch"):
+        suffix = "" if flavour == "scalar" else "_batch"
+        for name, outputs in functions.items():
+            parts.append(generate_function(name + suffix, q, outputs, flavour))
+            parts.append("\n")
+    return "".join(parts)
+
+
+def _dimension(model: KinematicModel) -> int:
+    for constraint in model.constraints:
+        for point in constraint.support_points:
+            return len(point)
+    for body in model.bodies:
+        return len(body.center_of_gravity)
+    for point in model.points.values():
+        return len(point)
+    return 2
+
+
+def compile_model(model: KinematicModel, cache: CompilationCache | None = None) -> CompiledModel:
+    """Return the compiled model, generating its code only if ``cache`` lacks it."""
+    store = cache if cache is not None else CompilationCache.default()
+    key = cache_key(model.declaration_text())
+    source = store.get(key)
+    if source is None:
+        source = generate_model_source(model)
+        store.put(key, source)
+    return CompiledModel(source, key)
+
+
+class CompiledModel:
+    """Fast numeric evaluation of a kinematic model's eq. (1) and geometry.
+
+    Args:
+        source: The generated module source (from :func:`generate_model_source`).
+        key: Its cache key, kept for messages and reproducibility.
+
+    Attributes:
+        name: The model's name.
+        w_names, phi_names: Coordinate names, in order.
+        constraint_names: One per row of ``A`` and ``B``.
+        point_names: The named points, in order.
+        support_point_rows: For each support point, the constraint row it belongs to.
+    """
+
+    def __init__(self, source: str, key: str) -> None:
+        self.source = source
+        self.key = key
+        namespace = load_namespace(source, f"<hybridkit model {key}>")
+        metadata: dict[str, Any] = ast.literal_eval(repr(namespace["METADATA"]))
+        self.name: str = metadata["name"]
+        self.w_names: tuple[str, ...] = tuple(metadata["w_names"])
+        self.phi_names: tuple[str, ...] = tuple(metadata["phi_names"])
+        self.constraint_names: tuple[str, ...] = tuple(metadata["constraint_names"])
+        self.point_names: tuple[str, ...] = tuple(metadata["point_names"])
+        self.support_point_rows = np.asarray(metadata["support_point_rows"], dtype=int)
+        self.dimension: int = metadata["dimension"]
+        self._has_bodies: bool = metadata["has_bodies"]
+        self._functions: dict[str, Any] = {
+            name: value for name, value in namespace.items() if callable(value)
+        }
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (CompiledModel, (self.source, self.key))
+
+    def __repr__(self) -> str:
+        return (
+            f"CompiledModel({self.name!r}, w={len(self.w_names)}, phi={len(self.phi_names)}, "
+            f"constraints={len(self.constraint_names)})"
+        )
+
+    @property
+    def n_w(self) -> int:
+        """Number of controlled coordinates."""
+        return len(self.w_names)
+
+    @property
+    def n_phi(self) -> int:
+        """Number of actuated coordinates."""
+        return len(self.phi_names)
+
+    @property
+    def n_q(self) -> int:
+        """Number of generalised coordinates."""
+        return self.n_w + self.n_phi
+
+    @property
+    def n_constraints(self) -> int:
+        """Number of constraint rows (rows of ``A`` and ``B``)."""
+        return len(self.constraint_names)
+
+    def check_q(self, q: Any) -> FloatArray:
+        """``q`` as a finite float vector of length ``n_q``, or a clear error."""
+        return as_vector("q", q, self.n_q)
+
+    def constraint_matrices(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``(A(q), B(q))`` of eq. (1), all rows. ``q`` must be a float array of ``n_q``."""
+        result: tuple[FloatArray, FloatArray] = self._functions["matrices"](q)
+        return result
+
+    def constraint_matrices_with_derivative(
+        self, q: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(A, B, dA/dq)``; ``dA/dq`` has shape ``(m, n_w, n_q)``."""
+        result: tuple[FloatArray, FloatArray, FloatArray] = self._functions[
+            "matrices_with_derivative"
+        ](q)
+        return result
+
+    def constraint_matrices_batch(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``(A, B)`` for many configurations: ``q`` is ``(n_q, N)``, results ``(N, m, .)``."""
+        result: tuple[FloatArray, FloatArray] = self._functions["matrices_batch"](q)
+        return result
+
+    def support_points(self, q: FloatArray) -> FloatArray:
+        """All support points [m], shape ``(P, dimension)``; see ``support_point_rows``."""
+        result: FloatArray = self._functions["support_points"](q)
+        return result
+
+    def center_of_gravity(self, q: FloatArray) -> FloatArray:
+        """The mass-weighted centre of gravity of all bodies [m]."""
+        if not self._has_bodies:
+            raise ModelDefinitionError([f"model {self.name!r} declares no bodies"])
+        result: FloatArray = self._functions["center_of_gravity"](q)
+        return result
+
+    def points(self, q: FloatArray) -> FloatArray:
+        """The named points [m], shape ``(len(point_names), dimension)``."""
+        result: FloatArray = self._functions["points"](q)
+        return result

@@ -1,0 +1,258 @@
+r"""Declaring a switched kinematic model and deriving eq. (1) from it.
+
+A :class:`KinematicModel` holds the generalised coordinates split into the controlled
+``w`` and the actuated ``phi`` (sympy symbols), and a list of velocity constraints. Each
+constraint is one row of the Pfaffian form
+
+.. math::  c_w(q)\,\dot w + c_\phi(q)\,\dot\phi = 0,
+
+given either directly (:meth:`KinematicModel.add_pfaffian_constraint`) or as "point
+:math:`p(q)` moves without sliding along direction :math:`n(q)`"
+(:meth:`KinematicModel.add_no_slip_constraint`, :math:`n \cdot \dot p = 0`, the
+passive-wheel constraint). Stacking the rows gives eq. (1) of Tanaka & Matsuno,
+
+.. math::  A(q)\,\dot w = B(q)\,\dot\phi, \qquad A = c_w, \quad B = -c_\phi .
+
+A constraint may carry support points (the wheel contacts of a wheel pair): the
+support polygon of a mode is the convex hull of the support points of its active rows
+(eqs. (10), (11)). Bodies with masses give the centre of gravity; named points are
+available to cost functions and plots.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import sympy as sp
+
+from hybridkit.errors import ModelDefinitionError
+
+if TYPE_CHECKING:
+    from hybridkit.symbolic.cache import CompilationCache
+    from hybridkit.symbolic.compiled_model import CompiledModel
+
+SymbolicPoint = tuple[sp.Expr, ...]
+
+
+@dataclass(frozen=True)
+class ConstraintDeclaration:
+    """One velocity constraint row, as declared.
+
+    Attributes:
+        name: Unique name of the row (``"wheel_2"``).
+        coefficients: The Pfaffian coefficients over ``(w, phi)``.
+        support_points: Points that touch the ground while the row is active.
+    """
+
+    name: str
+    coefficients: tuple[sp.Expr, ...]
+    support_points: tuple[SymbolicPoint, ...]
+
+
+@dataclass(frozen=True)
+class BodyDeclaration:
+    """A rigid body's centre of gravity [m] and mass [kg]."""
+
+    name: str
+    center_of_gravity: SymbolicPoint
+    mass: float
+
+
+@dataclass(frozen=True)
+class SymbolicConstraints:
+    """The symbolic matrices of eq. (1): ``A(q) w' = B(q) phi'``.
+
+    Attributes:
+        A: ``m x len(w)`` matrix.
+        B: ``m x len(phi)`` matrix.
+        dA_dq: ``m x len(w) x len(q)`` array, ``dA_dq[i, j, k] = d A[i, j] / d q[k]``.
+    """
+
+    A: sp.Matrix
+    B: sp.Matrix
+    dA_dq: sp.Array
+
+
+class KinematicModel:
+    """Builder for a switched kinematic constraint system.
+
+    Args:
+        name: A short name, used in messages and cache file names.
+        w: Symbols of the controlled coordinates (the paper's ``w``).
+        phi: Symbols of the actuated coordinates (the paper's ``phi``).
+
+    Example:
+        >>> import sympy as sp
+        >>> x, y, th, a = sp.symbols("x y theta a")
+        >>> model = KinematicModel("demo", w=[x, y, th], phi=[a])
+    """
+
+    def __init__(self, name: str, w: Sequence[sp.Symbol], phi: Sequence[sp.Symbol]) -> None:
+        self.name = name
+        self.w: tuple[sp.Symbol, ...] = tuple(w)
+        self.phi: tuple[sp.Symbol, ...] = tuple(phi)
+        self.constraints: list[ConstraintDeclaration] = []
+        self.bodies: list[BodyDeclaration] = []
+        self.points: dict[str, SymbolicPoint] = {}
+        self._late_problems: list[str] = []
+
+    @property
+    def q(self) -> tuple[sp.Symbol, ...]:
+        """All generalised coordinates, ``q = (w, phi)``."""
+        return self.w + self.phi
+
+    def add_pfaffian_constraint(
+        self,
+        name: str,
+        coefficients: Sequence[sp.Expr],
+        support_points: Sequence[Sequence[sp.Expr]] = (),
+    ) -> None:
+        """Add the row ``coefficients . q' = 0`` (one coefficient per entry of ``q``)."""
+        if len(coefficients) != len(self.q):
+            self._late_problems.append(
+                f"constraint {name!r} has {len(coefficients)} coefficients, "
+                f"expected {len(self.q)} (one per coordinate of q)"
+            )
+        self.constraints.append(
+            ConstraintDeclaration(
+                name,
+                tuple(sp.sympify(c) for c in coefficients),
+                tuple(tuple(sp.sympify(x) for x in p) for p in support_points),
+            )
+        )
+
+    def add_no_slip_constraint(
+        self,
+        name: str,
+        point: Sequence[sp.Expr],
+        direction: Sequence[sp.Expr],
+        support_points: Sequence[Sequence[sp.Expr]] = (),
+    ) -> None:
+        """Add "``point`` has no velocity along ``direction``": ``n(q) . dp/dt = 0``.
+
+        The row's coefficients are ``n^T dp/dq``; ``direction`` need not be a unit vector.
+        """
+        if len(point) != len(direction):
+            self._late_problems.append(
+                f"constraint {name!r}: point has {len(point)} components but direction "
+                f"has {len(direction)}"
+            )
+            coefficients: list[sp.Expr] = [sp.Integer(0)] * len(self.q)
+        else:
+            p = sp.Matrix([sp.sympify(x) for x in point])
+            n = sp.Matrix([sp.sympify(x) for x in direction])
+            row = n.T * p.jacobian(sp.Matrix(self.q))
+            coefficients = list(row)
+        self.add_pfaffian_constraint(name, coefficients, support_points)
+
+    def add_body(self, name: str, center_of_gravity: Sequence[sp.Expr], mass: float = 1.0) -> None:
+        """Add a rigid body with its centre of gravity [m] and mass [kg]."""
+        self.bodies.append(
+            BodyDeclaration(name, tuple(sp.sympify(x) for x in center_of_gravity), float(mass))
+        )
+
+    def add_point(self, name: str, point: Sequence[sp.Expr]) -> None:
+        """Name a point of the robot (a link centre, a joint) for costs and plots."""
+        if name in self.points:
+            self._late_problems.append(f"point {name!r} is declared twice")
+        self.points[name] = tuple(sp.sympify(x) for x in point)
+
+    def validate(self) -> None:
+        """Check the whole declaration and report every problem at once.
+
+        Raises:
+            ModelDefinitionError: listing each problem.
+        """
+        problems = list(self._late_problems)
+        symbols = set(self.q)
+        if not self.w:
+            problems.append("w is empty: at least one controlled coordinate is needed")
+        if not self.phi:
+            problems.append("phi is empty: at least one actuated coordinate is needed")
+        for symbol in self.q:
+            if not isinstance(symbol, sp.Symbol):
+                problems.append(f"coordinate {symbol!r} is not a sympy Symbol")
+        if len(symbols) != len(self.q):
+            problems.append(f"q = {self.q} repeats a symbol")
+        if not self.constraints:
+            problems.append("no constraints declared")
+        names = [c.name for c in self.constraints]
+        for duplicate in sorted({n for n in names if names.count(n) > 1}):
+            problems.append(f"constraint name {duplicate!r} is used more than once")
+        dimensions = set()
+        for constraint in self.constraints:
+            free = set().union(*(c.free_symbols for c in constraint.coefficients)) - symbols
+            if free:
+                problems.append(
+                    f"constraint {constraint.name!r} uses {sorted(map(str, free))}, "
+                    f"which are not coordinates of q"
+                )
+            if all(sp.simplify(c) == 0 for c in constraint.coefficients):
+                problems.append(f"constraint {constraint.name!r} has all coefficients zero")
+            dimensions.update(len(p) for p in constraint.support_points)
+        for body in self.bodies:
+            dimensions.add(len(body.center_of_gravity))
+            if not body.mass > 0:
+                problems.append(f"body {body.name!r} has mass {body.mass}, expected > 0")
+        dimensions.update(len(p) for p in self.points.values())
+        if len(dimensions) > 1:
+            problems.append(
+                f"support points, bodies and points mix dimensions {sorted(dimensions)}"
+            )
+        for label, point in [(f"body {b.name!r}", b.center_of_gravity) for b in self.bodies] + [
+            (f"point {n!r}", p) for n, p in self.points.items()
+        ]:
+            free = set().union(*(x.free_symbols for x in point)) - symbols
+            if free:
+                problems.append(f"{label} uses {sorted(map(str, free))}, not coordinates of q")
+        if problems:
+            raise ModelDefinitionError(problems)
+
+    def derive(self) -> SymbolicConstraints:
+        """Return the symbolic ``A``, ``B`` of eq. (1) and ``dA/dq``."""
+        self.validate()
+        n_w = len(self.w)
+        rows = [c.coefficients for c in self.constraints]
+        A = sp.Matrix([list(row[:n_w]) for row in rows])
+        B = -sp.Matrix([list(row[n_w:]) for row in rows])
+        dA_dq = sp.derive_by_array(A, self.q)  # shape (n_q, m, n_w)
+        dA_dq = sp.permutedims(dA_dq, (1, 2, 0))
+        return SymbolicConstraints(A=A, B=B, dA_dq=dA_dq)
+
+    def center_of_gravity(self) -> SymbolicPoint:
+        """The mass-weighted mean of the bodies' centres of gravity."""
+        total = sum(b.mass for b in self.bodies)
+        dimension = len(self.bodies[0].center_of_gravity)
+        return tuple(
+            sum(sp.Float(b.mass / total) * b.center_of_gravity[k] for b in self.bodies)
+            for k in range(dimension)
+        )
+
+    def declaration_text(self) -> str:
+        """A canonical text of the whole declaration: the compilation cache key's input."""
+        parts = [
+            f"name={self.name}",
+            f"w={sp.srepr(self.w)}",
+            f"phi={sp.srepr(self.phi)}",
+        ]
+        for c in self.constraints:
+            parts.append(f"constraint {c.name}: {sp.srepr(c.coefficients)} {sp.srepr(c.support_points)}")
+        for b in self.bodies:
+            parts.append(f"body {b.name}: {sp.srepr(b.center_of_gravity)} {b.mass!r}")
+        for name, p in self.points.items():
+            parts.append(f"point {name}: {sp.srepr(p)}")
+        return "\n".join(parts)
+
+    def compile(self, cache: CompilationCache | None = None) -> CompiledModel:
+        """Derive and compile the model to numpy functions (see :mod:`hybridkit.symbolic`).
+
+        Args:
+            cache: Where compiled code is kept; the default cache (memory plus the
+                directory of ``HYBRIDKIT_CACHE_DIR`` or ``~/.cache/hybridkit``) if omitted.
+        """
+        from hybridkit.symbolic.compiled_model import compile_model
+
+        return compile_model(self, cache)
+

@@ -1,0 +1,70 @@
+"""Input checks shared by every module: shapes, finiteness, positivity.
+
+They turn bad input into :mod:`hybridkit.errors` exceptions that name the value,
+instead of a traceback from deep inside numpy.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hybridkit.errors import DimensionError, NonFiniteValueError, ParameterError
+
+FloatArray = NDArray[np.float64]
+
+
+def as_vector(name: str, value: ArrayLike, size: int | None = None) -> FloatArray:
+    """Return ``value`` as a finite 1-D float array, of length ``size`` if given."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise NonFiniteValueError(name, value) from error
+    if array.ndim != 1 or (size is not None and array.shape[0] != size):
+        expected = f"({size},)" if size is not None else "a 1-D array"
+        raise DimensionError(name, expected, array.shape)
+    if not np.all(np.isfinite(array)):
+        raise NonFiniteValueError(name, value)
+    return array
+
+
+def as_matrix(name: str, value: ArrayLike, shape: tuple[int, int]) -> FloatArray:
+    """Return ``value`` as a finite float matrix of exactly ``shape``."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise NonFiniteValueError(name, value) from error
+    if array.shape != shape:
+        raise DimensionError(name, str(shape), array.shape)
+    if not np.all(np.isfinite(array)):
+        raise NonFiniteValueError(name, value)
+    return array
+
+
+def finite_float(name: str, value: float) -> float:
+    """Return ``value`` as a finite float."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as error:
+        raise NonFiniteValueError(name, value) from error
+    if not math.isfinite(number):
+        raise NonFiniteValueError(name, value)
+    return number
+
+
+def positive_float(name: str, value: float) -> float:
+    """Return ``value`` as a finite float > 0."""
+    number = finite_float(name, value)
+    if number <= 0.0:
+        raise ParameterError(f"{name} must be > 0, got {value!r}")
+    return number
+
+
+def non_negative_float(name: str, value: float) -> float:
+    """Return ``value`` as a finite float >= 0."""
+    number = finite_float(name, value)
+    if number < 0.0:
+        raise ParameterError(f"{name} must be >= 0, got {value!r}")
+    return number
