@@ -105,12 +105,16 @@ class ExpressionCost:
     Args:
         function: From :func:`hybridkit.symbolic.compile_scalar_function`.
         parameters: Supplies ``p(t)``; must give ``function.n_parameters`` values.
+        weight: A factor on value and gradient (so one compiled expression serves
+            every weight).
     """
 
     function: CompiledScalarFunction
     parameters: ParameterSource
+    weight: float = 1.0
 
     def __post_init__(self) -> None:
+        finite_float("weight", self.weight)
         size = np.asarray(self.parameters.at(0.0)).shape
         if size != (self.function.n_parameters,):
             raise DimensionError(
@@ -123,16 +127,19 @@ class ExpressionCost:
         return False
 
     def value(self, kinematics: ModeKinematics, t: float) -> float:
-        """``f(q, p(t))``."""
-        return self.function.value(kinematics.q, self.parameters.at(t))
+        """``weight * f(q, p(t))``."""
+        return self.weight * self.function.value(kinematics.q, self.parameters.at(t))
 
     def value_and_gradient(self, kinematics: ModeKinematics, t: float) -> tuple[float, FloatArray]:
-        """``(f, df/dq)`` at ``(q, p(t))``."""
-        return self.function.value_and_gradient(kinematics.q, self.parameters.at(t))
+        """``weight * (f, df/dq)`` at ``(q, p(t))``."""
+        value, gradient = self.function.value_and_gradient(kinematics.q, self.parameters.at(t))
+        return self.weight * value, self.weight * gradient
 
     def predicted(self, t_now: float, policy: PredictionPolicy) -> ExpressionCost:
         """The same expression with its parameters predicted from ``t_now``."""
-        return ExpressionCost(self.function, predicted_source(self.parameters, t_now, policy))
+        return ExpressionCost(
+            self.function, predicted_source(self.parameters, t_now, policy), self.weight
+        )
 
 
 @dataclass(frozen=True)

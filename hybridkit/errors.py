@@ -130,3 +130,16 @@ class ResultFormatError(HybridkitError, ValueError):
 
 class IntegrationError(HybridkitError, RuntimeError):
     """The ODE integrator gave up on an interval (step size underflow and the like)."""
+
+
+class ConfigurationError(HybridkitError, ValueError):
+    """A configuration file (a scenario) has a missing, unknown or invalid key.
+
+    Attributes:
+        key: The dotted key (``"controller.K"``), or the table name.
+    """
+
+    def __init__(self, key: str, problem: str) -> None:
+        self.key = key
+        self.problem = problem
+        super().__init__(f"{key}: {problem}")

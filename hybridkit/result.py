@@ -81,6 +81,8 @@ class SimulationResult:
         channels: Extra per-sample quantities by name.
         decisions: One record per switching instant.
         seed: The seed of the run.
+        stopped_by: Empty for a complete run; else the error that ended it early
+            (``simulate(..., on_error="stop")``).
     """
 
     w_names: tuple[str, ...]
@@ -96,6 +98,7 @@ class SimulationResult:
     channels: dict[str, FloatArray]
     decisions: tuple[DecisionRecord, ...]
     seed: int
+    stopped_by: str = ""
 
     @property
     def w(self) -> FloatArray:
@@ -107,8 +110,12 @@ class SimulationResult:
         """The actuated coordinates, ``(N, n_phi)``."""
         return self.q[:, len(self.w_names) :]
 
-    def equals(self, other: SimulationResult) -> bool:
-        """Exact equality of every field, NaNs compared equal."""
+    def equals(self, other: SimulationResult, include_timing: bool = True) -> bool:
+        """Exact equality of every field, NaNs compared equal.
+
+        With ``include_timing=False`` the measured decision times are left out: what is
+        left is the deterministic part of a run (equal for equal scenario and seed).
+        """
 
         def same(a: np.ndarray, b: np.ndarray) -> bool:
             return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=True))
@@ -124,8 +131,10 @@ class SimulationResult:
             and all(same(v, other.guard_margins[k]) for k, v in self.guard_margins.items())
             and self.channels.keys() == other.channels.keys()
             and all(same(v, other.channels[k]) for k, v in self.channels.items())
-            and _decisions_json(self.decisions) == _decisions_json(other.decisions)
+            and _decisions_json(self.decisions, include_timing)
+            == _decisions_json(other.decisions, include_timing)
             and self.seed == other.seed
+            and self.stopped_by == other.stopped_by
         )
 
     def sample_columns(self) -> dict[str, FloatArray | np.ndarray]:
@@ -145,7 +154,7 @@ class SimulationResult:
     def save_csv(self, path: Path | str) -> None:
         """Write samples to ``path`` and decisions to ``<stem>.decisions.csv``."""
         path = Path(path)
-        comment = f"{FORMAT} n_w={len(self.w_names)} seed={self.seed}"
+        comment = f"{FORMAT} n_w={len(self.w_names)} seed={self.seed} stopped_by={json.dumps(self.stopped_by)}"
         write_table(path, self.sample_columns(), comment)
         records = [asdict(d) for d in self.decisions]
         names = [f for f in DecisionRecord.__dataclass_fields__]
@@ -198,6 +207,7 @@ class SimulationResult:
                 {n[len("channel:"):]: column(n) for n in names if n.startswith("channel:")},
                 decisions,
                 seed,
+                json.loads(settings.get("stopped_by", '""')),
             )
         except (KeyError, ValueError, IndexError) as error:
             raise ResultFormatError(f"{path} is not a hybridkit result table: {error!r}") from error
@@ -211,6 +221,7 @@ class SimulationResult:
             "guards": list(self.guard_margins),
             "channels": list(self.channels),
             "seed": self.seed,
+            "stopped_by": self.stopped_by,
             "decisions": _decisions_json(self.decisions),
         }
         arrays = {
@@ -248,6 +259,7 @@ class SimulationResult:
                     {n: archive[f"channel_{i}"] for i, n in enumerate(header["channels"])},
                     tuple(DecisionRecord(**d) for d in json.loads(header["decisions"])),
                     int(header["seed"]),
+                    header.get("stopped_by", ""),
                 )
         except (OSError, KeyError, ValueError) as error:
             raise ResultFormatError(f"cannot read result archive {path}: {error!r}") from error
@@ -258,12 +270,22 @@ def decisions_path(path: Path) -> Path:
     return path.with_name(path.stem + ".decisions.csv")
 
 
-def _decisions_json(decisions: tuple[DecisionRecord, ...]) -> str:
+def _decisions_json(decisions: tuple[DecisionRecord, ...], include_timing: bool = True) -> str:
     # json writes NaN as NaN and reads it back; repr-exact floats survive the round trip
-    return json.dumps([asdict(d) for d in decisions], sort_keys=True)
+    records = [asdict(d) for d in decisions]
+    if not include_timing:
+        for record in records:
+            record.pop("elapsed_s")
+    return json.dumps(records, sort_keys=True)
 
 
 def _parse_comment(comment: str, path: Path) -> dict[str, str]:
     if not comment.startswith(FORMAT):
         raise ResultFormatError(f"{path}: first line {comment!r} does not start with {FORMAT!r}")
-    return dict(part.split("=", 1) for part in comment[len(FORMAT):].split() if "=" in part)
+    rest = comment[len(FORMAT):]
+    settings: dict[str, str] = {}
+    if " stopped_by=" in rest:
+        rest, stopped = rest.split(" stopped_by=", 1)
+        settings["stopped_by"] = stopped
+    settings.update(part.split("=", 1) for part in rest.split() if "=" in part)
+    return settings

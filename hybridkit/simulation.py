@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 
 from hybridkit.closed_loop import ClosedLoop
-from hybridkit.errors import IntegrationError, NonFiniteStateError, ParameterError
+from hybridkit.errors import HybridkitError, IntegrationError, NonFiniteStateError, ParameterError
 from hybridkit.guards import FlowGuard
 from hybridkit.modes import Mode
 from hybridkit.result import DecisionRecord, SimulationResult
@@ -91,6 +91,8 @@ def simulate(
     channels: Mapping[str, Channel] | None = None,
     seed: int = 0,
     progress: Callable[[float, float], None] | None = None,
+    on_error: Literal["raise", "stop"] = "raise",
+    stop_guards: Sequence[FlowGuard] = (),
 ) -> SimulationResult:
     """Simulate the switched closed loop from ``q0`` in ``initial_mode``.
 
@@ -104,6 +106,14 @@ def simulate(
         channels: Extra quantities to record, by name.
         seed: Seeds the generator handed to the scheduler.
         progress: Called with ``(t, duration)`` after each switching interval.
+        on_error: ``"raise"`` lets the errors below propagate; ``"stop"`` ends the run
+            at the start of the interval that failed and returns what was recorded,
+            with the error's message in ``SimulationResult.stopped_by`` (a failed run
+            is a data point in a batch of scenarios).
+        stop_guards: Conditions that end the run (a collision, a near-singular
+            configuration): the run stops where a margin crosses zero, located by
+            ``solve_ivp``'s event detection; that instant is the last sample and
+            ``stopped_by`` names the guard.
 
     Raises:
         NonFiniteStateError: when the state or the input stops being finite.
@@ -116,6 +126,7 @@ def simulate(
     rng = np.random.default_rng(seed)
     samples = settings.sample_times
     n = samples.size
+    times = np.empty(n)
     recorded_q = np.empty((n, model.n_q))
     recorded_u = np.empty((n, model.n_phi))
     modes = np.empty(n, dtype=int)
@@ -124,18 +135,42 @@ def simulate(
     extra = {name: np.empty(n) for name in channels}
     decisions: list[DecisionRecord] = []
     current = previous = initial_mode
+    if on_error not in ("raise", "stop"):
+        raise ParameterError(f"on_error must be 'raise' or 'stop', got {on_error!r}")
     switching = settings.switching_times
     filled = 0
+    stopped_by = ""
+    event: tuple[str, float] | None = None
     for k, t_k in enumerate(switching):
-        decision = scheduler.decide(DecisionContext(q, float(t_k), current, previous, k), rng)
-        decisions.append(DecisionRecord.from_decision(decision))
-        previous, current = current, decision.chosen
         t_end = min(float(t_k) + settings.switch_period, settings.duration)
         last = k == len(switching) - 1
         inside = samples[(samples >= t_k - 1e-12) & ((samples < t_end - 1e-12) | last)]
-        states, q = _integrate(loop, q, float(t_k), t_end, current, inside, settings, k)
-        for t_j, q_j in zip(inside, states, strict=True):
-            evaluation = loop.evaluate(q_j, float(t_j), current)
+        try:
+            context = DecisionContext(q, float(t_k), current, previous, k)
+            decision = scheduler.decide(context, rng)
+            event = _violated_at_start(loop, q, float(t_k), decision.chosen, stop_guards)
+            if event is not None:
+                states, q_next = q[None, :], q
+            else:
+                states, q_next, event = _integrate(
+                    loop, q, float(t_k), t_end, decision.chosen, inside, settings, k, stop_guards
+                )
+            if event is not None:
+                inside = np.append(inside[inside < event[1]], event[1])
+                states = np.vstack([states[: inside.size - 1], q_next])
+            evaluations = [
+                loop.evaluate(q_j, float(t_j), decision.chosen)
+                for t_j, q_j in zip(inside, states, strict=True)
+            ]
+        except HybridkitError as error:
+            if on_error == "raise":
+                raise
+            stopped_by = f"{type(error).__name__}: {error}"
+            break
+        decisions.append(DecisionRecord.from_decision(decision))
+        previous, current, q = current, decision.chosen, q_next
+        for t_j, q_j, evaluation in zip(inside, states, evaluations, strict=True):
+            times[filled] = t_j
             recorded_q[filled] = q_j
             recorded_u[filled] = evaluation.control.u
             modes[filled] = current.number
@@ -148,11 +183,14 @@ def simulate(
                 extra[name][filled] = channel(q_j, float(t_j))
             filled += 1
         if progress is not None:
-            progress(t_end, settings.duration)
+            progress(t_end if event is None else event[1], settings.duration)
+        if event is not None:
+            stopped_by = f"stop guard {event[0]!r} reached zero at t = {event[1]:.6g} s"
+            break
     return SimulationResult(
         model.w_names,
         model.phi_names,
-        samples[:filled],
+        times[:filled],
         recorded_q[:filled],
         recorded_u[:filled],
         modes[:filled],
@@ -163,7 +201,31 @@ def simulate(
         {name: values[:filled] for name, values in extra.items()},
         tuple(decisions),
         seed,
+        stopped_by,
     )
+
+
+def _violated_at_start(
+    loop: ClosedLoop, q: FloatArray, t: float, mode: Mode, stop_guards: Sequence[FlowGuard]
+) -> tuple[str, float] | None:
+    """The first stop guard already violated at ``(q, t)`` in ``mode``, as an event."""
+    for guard in stop_guards:
+        if not guard.margin(loop.kinematics(q, mode), t) >= 0.0:
+            return guard.name, t
+    return None
+
+
+class _StopEvent:
+    """A stop guard as a terminal ``solve_ivp`` event (margin falling through zero)."""
+
+    terminal = True
+    direction = -1.0
+
+    def __init__(self, loop: ClosedLoop, mode: Mode, guard: FlowGuard) -> None:
+        self.loop, self.mode, self.guard = loop, mode, guard
+
+    def __call__(self, t: float, state: FloatArray) -> float:
+        return self.guard.margin(self.loop.kinematics(state, self.mode), t)
 
 
 def _integrate(
@@ -175,8 +237,13 @@ def _integrate(
     sample_times: FloatArray,
     settings: SimulationSettings,
     step: int,
-) -> tuple[FloatArray, FloatArray]:
-    """States at ``sample_times`` and at ``t_end``, flowing in ``mode`` from ``(q, t_start)``."""
+    stop_guards: Sequence[FlowGuard] = (),
+) -> tuple[FloatArray, FloatArray, tuple[str, float] | None]:
+    """Flow in ``mode`` from ``(q, t_start)`` to ``t_end`` or the first stop event.
+
+    Returns the states at the sample times reached, the final state, and the stop
+    event (guard name, time) if one ended the interval.
+    """
 
     def rate(t: float, state: FloatArray) -> FloatArray:
         if not np.all(np.isfinite(state)):
@@ -186,8 +253,9 @@ def _integrate(
             raise NonFiniteStateError("input u / rate w'", step, t, q_rate)
         return q_rate
 
-    evaluate_at = np.append(sample_times, t_end)
-    evaluate_at = np.clip(evaluate_at, t_start, t_end)
+    ends_on_sample = sample_times.size > 0 and abs(sample_times[-1] - t_end) <= 1e-12
+    evaluate_at = np.clip(sample_times if ends_on_sample else np.append(sample_times, t_end), t_start, t_end)
+    events = [_StopEvent(loop, mode, guard) for guard in stop_guards]
     solution = solve_ivp(
         rate,
         (t_start, t_end),
@@ -196,6 +264,7 @@ def _integrate(
         t_eval=evaluate_at,
         rtol=settings.rtol,
         atol=settings.atol,
+        events=events or None,
     )
     if solution.status < 0:
         raise IntegrationError(
@@ -204,5 +273,11 @@ def _integrate(
         )
     states = solution.y.T
     if not np.all(np.isfinite(states)):
-        raise NonFiniteStateError("state q", step, t_end, states[-1])
-    return states[:-1], as_vector("q", states[-1])
+        raise NonFiniteStateError("state q", step, t_end, states[-1] if states.size else q)
+    if solution.status == 1:
+        fired = next(i for i, times in enumerate(solution.t_events) if times.size)
+        t_event = float(solution.t_events[fired][0])
+        final = as_vector("q", solution.y_events[fired][0])
+        return states, final, (stop_guards[fired].name, t_event)
+    samples = states if ends_on_sample else states[:-1]
+    return samples, as_vector("q", states[-1]), None

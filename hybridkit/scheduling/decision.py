@@ -9,16 +9,19 @@ cost it minimised and how long it took.
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
-from hybridkit.guards import GuardViolation
+from hybridkit.guards import FlowGuard, GuardViolation
 from hybridkit.mode_graph import ModeGraph, Transition
 from hybridkit.modes import Mode
 from hybridkit.validation import FloatArray
+
+if TYPE_CHECKING:
+    from hybridkit.closed_loop import ClosedLoop
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,20 @@ def first_switch_violation(
             return GuardViolation(
                 guard.name, margin, context.t, f"switch {context.current.number} -> {target.number}"
             )
+    return None
+
+
+def first_flow_violation(
+    loop: ClosedLoop, flow_guards: Sequence[FlowGuard], context: DecisionContext, mode: Mode
+) -> GuardViolation | None:
+    """The first flow guard of ``mode`` that fails at the decision instant itself, or None."""
+    if not flow_guards:
+        return None
+    kinematics = loop.kinematics(context.q, mode)
+    for guard in flow_guards:
+        margin = guard.margin(kinematics, context.t)
+        if not margin >= 0.0:
+            return GuardViolation(guard.name, margin, context.t, f"{mode} at t = {context.t:.6g} s")
     return None
 
 

@@ -34,6 +34,7 @@ from hybridkit.prediction import PredictionSettings, predict
 from hybridkit.scheduling.decision import (
     Decision,
     DecisionContext,
+    first_flow_violation,
     first_switch_violation,
     switch_margins,
 )
@@ -100,14 +101,9 @@ def fallback_decision(
 ) -> Decision:
     """Keep the current mode if its own guards hold now, else raise NoFeasibleModeError."""
     current = context.current
-    own = first_switch_violation(graph, context, current)
-    if own is None:
-        kinematics = loop.kinematics(context.q, current)
-        for guard in flow_guards:
-            margin = guard.margin(kinematics, context.t)
-            if not margin >= 0.0:
-                own = GuardViolation(guard.name, margin, context.t, f"{current} at t_k")
-                break
+    own = first_switch_violation(graph, context, current) or first_flow_violation(
+        loop, flow_guards, context, current
+    )
     if own is not None:
         raise NoFeasibleModeError(context.t, current, rejections)
     return Decision(

@@ -78,42 +78,68 @@ def generate_function(
     function_name: str,
     arguments: Sequence[tuple[str, Sequence[sp.Symbol]]],
     outputs: Sequence[Output],
-    flavour: Flavour,
-) -> str:
+    flavours: Sequence[Flavour] = ("scalar", "batch"),
+) -> dict[Flavour, str]:
     """Return the source of ``def function_name(arg, ...)`` computing ``outputs``.
 
+    One common-subexpression elimination serves every flavour; the batch function is
+    named ``function_name + "_batch"``.
+
     Args:
-        function_name: Name of the generated function.
+        function_name: Name of the generated (scalar) function.
         arguments: For each positional argument, its name and the symbols it unpacks to
             (one entry of the argument vector each).
         outputs: What the function returns: one array, or a tuple when several.
-        flavour: ``"scalar"`` or ``"batch"`` (see the module docstring).
+        flavours: Which of ``"scalar"`` and ``"batch"`` to generate.
     """
-    printer = _ScalarPrinter({"fully_qualified_modules": True}) if flavour == "scalar" else (
-        _BatchPrinter()
-    )
     renaming: dict[sp.Symbol, sp.Symbol] = {}
-    lines = [f"def {function_name}({', '.join(name for name, _ in arguments)}):"]
     for name, symbols in arguments:
-        safe = [sp.Symbol(f"{name}_{i}") for i in range(len(symbols))]
-        renaming.update(zip(symbols, safe, strict=True))
-        if symbols:
-            unpack = f"{name}.tolist()" if flavour == "scalar" else name
-            targets = ", ".join(str(s) for s in safe)
-            lines.append(f"    {targets}, = {unpack}" if len(safe) == 1 else f"    {targets} = {unpack}")
+        renaming.update(zip(symbols, [sp.Symbol(f"{name}_{i}") for i in range(len(symbols))], strict=True))
     keys = [(k, index) for k, out in enumerate(outputs) for index in out.entries]
     expressions = [outputs[k].entries[index].xreplace(renaming) for k, index in keys]
     replacements, reduced = sp.cse(expressions, symbols=sp.numbered_symbols("_c"))
+    return {
+        flavour: _print_function(
+            function_name if flavour == "scalar" else f"{function_name}_batch",
+            arguments,
+            outputs,
+            keys,
+            replacements,
+            reduced,
+            flavour,
+        )
+        for flavour in flavours
+    }
+
+
+def _print_function(
+    function_name: str,
+    arguments: Sequence[tuple[str, Sequence[sp.Symbol]]],
+    outputs: Sequence[Output],
+    keys: list[tuple[int, tuple[int, ...]]],
+    replacements: list[tuple[sp.Symbol, sp.Expr]],
+    reduced: list[sp.Expr],
+    flavour: Flavour,
+) -> str:
+    printer = (
+        _ScalarPrinter({"fully_qualified_modules": True}) if flavour == "scalar" else _BatchPrinter()
+    )
+    lines = [f"def {function_name}({', '.join(name for name, _ in arguments)}):"]
+    for name, symbols in arguments:
+        if symbols:
+            unpack = f"{name}.tolist()" if flavour == "scalar" else name
+            targets = ", ".join(f"{name}_{i}" for i in range(len(symbols)))
+            comma = "," if len(symbols) == 1 else ""
+            lines.append(f"    {targets}{comma} = {unpack}")
     for symbol, expr in replacements:
         lines.append(f"    {symbol} = {printer.doprint(expr)}")
     if flavour == "batch":
-        first = arguments[0][0]
-        lines.append(f"    _n = numpy.shape({first})[-1]")
+        lines.append(f"    _n = numpy.shape({arguments[0][0]})[-1]")
+    by_key = dict(zip(keys, reduced, strict=True))
     returned = []
     for k, out in enumerate(outputs):
         if out.shape == ():
-            value = dict(zip(keys, reduced, strict=True)).get((k, ()), sp.Integer(0))
-            text = printer.doprint(value)
+            text = printer.doprint(by_key.get((k, ()), sp.Integer(0)))
             if flavour == "batch":
                 text = f"numpy.broadcast_to({text}, (_n,)).astype(float)"
             else:
@@ -121,15 +147,14 @@ def generate_function(
             lines.append(f"    _out{k} = {text}")
         else:
             shape = out.shape if flavour == "scalar" else ("_n", *out.shape)
-            shape_text = "(" + ", ".join(str(s) for s in shape) + ",)"
-            lines.append(f"    _out{k} = numpy.zeros({shape_text})")
+            lines.append(f"    _out{k} = numpy.zeros(({', '.join(str(s) for s in shape)},))")
             prefix = "" if flavour == "scalar" else ":, "
-            for (kk, index), value in zip(keys, reduced, strict=True):
+            for (kk, index), value in by_key.items():
                 if kk == k:
                     subscript = prefix + ", ".join(str(i) for i in index)
                     lines.append(f"    _out{k}[{subscript}] = {printer.doprint(value)}")
         returned.append(f"_out{k}")
-    lines.append(f"    return {', '.join(returned)}" if len(returned) > 1 else f"    return {returned[0]}")
+    lines.append(f"    return {', '.join(returned)}")
     return "\n".join(lines) + "\n"
 
 

@@ -55,12 +55,12 @@ def compile_scalar_function(
         gradient = [sp.diff(expression, s) for s in q]
         arguments = [("q", q), ("p", parameters)]
         outputs = [Output.scalar(expression), Output.from_array(gradient)]
+        functions = [
+            generate_function("value_and_gradient", arguments, outputs),
+            generate_function("value", arguments, outputs[:1]),
+        ]
         source = MODULE_HEADER + "".join(
-            generate_function(f"value_and_gradient{suffix}", arguments, outputs, flavour)
-            + "\n"
-            + generate_function(f"value{suffix}", arguments, outputs[:1], flavour)
-            + "\n"
-            for suffix, flavour in (("", "scalar"), ("_batch", "batch"))
+            text + "\n" for generated in functions for text in generated.values()
         )
         store.put(key, source)
     return CompiledScalarFunction(name, source, key, len(q), len(parameters))

@@ -59,11 +59,8 @@ def generate_model_source(model: KinematicModel) -> str:
         "center_of_gravity": [cog_out],
         "points": [points_out],
     }
-    for flavour in ("scalar", "batch"):
-        suffix = "" if flavour == "scalar" else "_batch"
-        for name, outputs in functions.items():
-            parts.append(generate_function(name + suffix, q, outputs, flavour))
-            parts.append("\n")
+    for name, outputs in functions.items():
+        parts.extend(source + "\n" for source in generate_function(name, q, outputs).values())
     return "".join(parts)
 
 

@@ -189,7 +189,7 @@ class KinematicModel:
                     f"constraint {constraint.name!r} uses {sorted(map(str, free))}, "
                     f"which are not coordinates of q"
                 )
-            if all(sp.simplify(c) == 0 for c in constraint.coefficients):
+            if all(c == 0 for c in constraint.coefficients):
                 problems.append(f"constraint {constraint.name!r} has all coefficients zero")
             dimensions.update(len(p) for p in constraint.support_points)
         for body in self.bodies:

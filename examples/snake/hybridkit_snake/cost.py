@@ -1,0 +1,58 @@
+r"""The cost of eq. (9): obstacle proximity and singularity.
+
+.. math::  V(q) = a \sum_{i=1}^{n} \frac{1}{d_i} + \frac{b}{\det(\tilde A_\sigma^T \tilde A_\sigma)}
+
+with :math:`d_i` the distance from link :math:`i`'s centre to the obstacle centre
+:math:`(x_{ob}, y_{ob})`. The first term is a sympy expression compiled with its exact
+gradient (:func:`hybridkit.compile_scalar_function`), the obstacle centre a run-time
+parameter; the second is :class:`hybridkit.InverseDeterminantCost` (Jacobi's formula).
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from hybridkit import (
+    CompilationCache,
+    CompiledScalarFunction,
+    ExpressionCost,
+    InverseDeterminantCost,
+    ParameterSource,
+    SumCost,
+    compile_scalar_function,
+)
+from hybridkit.validation import positive_float
+from hybridkit_snake.robot import SnakeRobot, build_model
+
+
+def inverse_distance_function(
+    robot: SnakeRobot, cache: CompilationCache | None = None
+) -> CompiledScalarFunction:
+    r""":math:`\sum_i 1/d_i` as a compiled function of ``q`` and ``(x_ob, y_ob)``."""
+    declaration = build_model(robot.n_links, robot.geometry)
+    x_ob, y_ob = sp.symbols("x_ob y_ob")
+    total = sp.Integer(0)
+    for i in range(1, robot.n_links + 1):
+        cx, cy = declaration.points[f"center_{i}"]
+        total += 1 / sp.sqrt((cx - x_ob) ** 2 + (cy - y_ob) ** 2)
+    return compile_scalar_function(
+        f"snake-{robot.n_links}-inverse-distance", total, declaration.q, (x_ob, y_ob), cache
+    )
+
+
+def paper_cost(
+    robot: SnakeRobot,
+    obstacle: ParameterSource,
+    a: float,
+    b: float,
+    cache: CompilationCache | None = None,
+) -> SumCost:
+    """Eq. (9) with weights ``a`` [m] and ``b`` and the obstacle centre from ``obstacle``."""
+    positive_float("a", a)
+    positive_float("b", b)
+    return SumCost(
+        [
+            ExpressionCost(inverse_distance_function(robot, cache), obstacle, a),
+            InverseDeterminantCost(b),
+        ]
+    )

@@ -1,0 +1,199 @@
+"""From a scenario to a run: the robot, eq. (9), the guards (10)-(12) and the schedulers.
+
+:func:`build_experiment` assembles everything a scenario describes from hybridkit's
+public parts; :func:`run_scenario` checks the start and simulates it. Both are pure
+functions of the scenario (and its seed), so runs can be farmed out.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridkit import (
+    ClosedLoop,
+    CommonSupportGuard,
+    CompilationCache,
+    DeterminantGuard,
+    ExhaustiveScheduler,
+    FixedScheduler,
+    FlowGuard,
+    LinearReference,
+    Mode,
+    ModeGraph,
+    ModeScheduler,
+    PredictionSettings,
+    PseudoInverseController,
+    RandomScheduler,
+    SimulationResult,
+    SimulationSettings,
+    SupportPolygonGuard,
+    simulate,
+)
+from hybridkit.errors import ConfigurationError
+from hybridkit.validation import FloatArray
+from hybridkit_snake.cost import paper_cost
+from hybridkit_snake.obstacle import Clearance, CollisionGuard, MovingObstacle
+from hybridkit_snake.robot import SnakeRobot
+from hybridkit_snake.scenario import Scenario, Strategy
+
+
+@dataclass(frozen=True)
+class ObstacleCoordinate:
+    """Channel: one coordinate of the obstacle centre [m]."""
+
+    obstacle: MovingObstacle
+    axis: int
+
+    def __call__(self, q: FloatArray, t: float) -> float:
+        return float(self.obstacle.center(t)[self.axis])
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Everything a scenario builds.
+
+    Attributes:
+        scenario: The validated scenario.
+        robot: The snake model.
+        obstacle: The moving obstacle.
+        loop: Eq. (5) control with the eq. (9) cost and the linear reference.
+        graph: The complete mode graph with the eq. (10) switch guard.
+        flow_guards: Eqs. (11) and (12).
+        q0: The initial configuration.
+        initial_mode: The mode in force at the start.
+    """
+
+    scenario: Scenario
+    robot: SnakeRobot
+    obstacle: MovingObstacle
+    loop: ClosedLoop
+    graph: ModeGraph
+    flow_guards: tuple[FlowGuard, ...]
+    q0: FloatArray
+    initial_mode: Mode
+
+    @property
+    def clearance(self) -> Clearance:
+        """Distance measures between this robot and this obstacle."""
+        return Clearance(self.robot, self.obstacle)
+
+    def scheduler(self, strategy: Strategy | None = None) -> ModeScheduler:
+        """The scheduler of ``strategy`` (the scenario's if None)."""
+        chosen = strategy or self.scenario.simulation.strategy
+        if chosen == "fixed":
+            return FixedScheduler(self.robot.modes.mode(self.scenario.simulation.fixed_mode))
+        if chosen == "random":
+            return RandomScheduler(self.graph, self.loop, self.flow_guards)
+        controller = self.scenario.controller
+        settings = PredictionSettings(
+            controller.switch_period, controller.prediction_step, controller.prediction
+        )
+        return ExhaustiveScheduler(self.loop, self.graph, settings, self.flow_guards)
+
+    def determinants(self) -> dict[int, float]:
+        """``det(A~^T A~)`` of every mode at the start."""
+        return {mode.number: self.robot.determinant(self.q0, mode) for mode in self.robot.modes}
+
+    def check_start(self, strategy: Strategy | None = None) -> None:
+        """Refuse a start that is singular in the mode(s) the run starts in.
+
+        Singular means ``det(A~^T A~) <= simulation.singular_det``: the initial mode, and
+        for the fixed strategy the fixed mode.
+
+        Raises:
+            ConfigurationError: naming ``initial.joints``, with every mode's determinant.
+        """
+        threshold = self.scenario.simulation.singular_det
+        chosen = strategy or self.scenario.simulation.strategy
+        first = [self.initial_mode.number]
+        if chosen == "fixed":
+            first.append(self.scenario.simulation.fixed_mode)
+        determinants = self.determinants()
+        bad = [m for m in first if not determinants[m] > threshold]
+        if bad:
+            listing = ", ".join(f"{m}: {d:.3g}" for m, d in determinants.items())
+            raise ConfigurationError(
+                "initial.joints",
+                f"the start is singular: det(A~^T A~) = {determinants[bad[0]]:.3g} <= "
+                f"simulation.singular_det = {threshold:g} in mode {bad[0]}, which the run starts "
+                f"in; det(A~^T A~) by mode: {listing}",
+            )
+
+
+def build_experiment(scenario: Scenario, cache: CompilationCache | None = None) -> Experiment:
+    """Assemble the robot, cost, guards, controller and mode graph of ``scenario``."""
+    r, c = scenario.robot, scenario.controller
+    robot = SnakeRobot(r.links, r.l_f, r.l_b, r.l_g, r.l_w, cache=cache)
+    obstacle = MovingObstacle(scenario.obstacle.start, scenario.obstacle.velocity, scenario.obstacle.radius)
+    loop = ClosedLoop(
+        robot.model,
+        PseudoInverseController(c.K, c.k_n),
+        paper_cost(robot, obstacle.motion, c.a, c.b, cache),
+        LinearReference(scenario.desired.start, scenario.desired.rate),
+    )
+    graph = ModeGraph.complete(robot.modes, [CommonSupportGuard(robot.model)], name=f"snake-{r.links}")
+    flow_guards: tuple[FlowGuard, ...] = (SupportPolygonGuard(robot.model), DeterminantGuard(c.c_s))
+    q0 = robot.configuration(scenario.initial.head, scenario.initial.joints)
+    return Experiment(scenario, robot, obstacle, loop, graph, flow_guards, q0, robot.modes.mode(scenario.initial.mode))
+
+
+@dataclass(frozen=True)
+class SnakeRun:
+    """A finished run: the experiment, its result and the wall time it took [s]."""
+
+    experiment: Experiment
+    strategy: Strategy
+    result: SimulationResult
+    wall_time_s: float
+
+
+def run_experiment(
+    experiment: Experiment,
+    strategy: Strategy | None = None,
+    progress: Callable[[float, float], None] | None = None,
+) -> SnakeRun:
+    """Check the start and simulate ``experiment`` with ``strategy``.
+
+    A run ends at the first collision or when ``det(A~^T A~)`` falls to
+    ``simulation.singular_det`` (near-singular); one that meets a singular configuration or finds
+    no feasible mode stops there too. The result says why in ``stopped_by``.
+    """
+    chosen: Strategy = strategy or experiment.scenario.simulation.strategy
+    experiment.check_start(chosen)
+    simulation, controller = experiment.scenario.simulation, experiment.scenario.controller
+    clearance = experiment.clearance
+    started = time.perf_counter()
+    result = simulate(
+        experiment.loop,
+        experiment.scheduler(chosen),
+        experiment.q0,
+        experiment.initial_mode,
+        SimulationSettings(simulation.duration, simulation.dt, controller.switch_period),
+        flow_guards=experiment.flow_guards,
+        channels={
+            "d_min": clearance.center_distance,
+            "clearance": clearance.clearance,
+            "x_ob": ObstacleCoordinate(experiment.obstacle, 0),
+            "y_ob": ObstacleCoordinate(experiment.obstacle, 1),
+        },
+        seed=simulation.seed,
+        progress=progress,
+        on_error="stop",
+        stop_guards=(
+            CollisionGuard(clearance),
+            DeterminantGuard(simulation.singular_det, name="near-singular det(A~^T A~)"),
+        ),
+    )
+    return SnakeRun(experiment, chosen, result, time.perf_counter() - started)
+
+
+def tracking_errors(run: SnakeRun) -> FloatArray:
+    """``|w - w_d|`` at each sample (Euclidean, mixing metres and radians as the paper's fig. 12 does)."""
+    reference = run.experiment.loop.reference
+    desired = np.array([reference.value(t) for t in run.result.times])
+    result: FloatArray = np.linalg.norm(run.result.w - desired, axis=1)
+    return result

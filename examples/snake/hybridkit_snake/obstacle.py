@@ -1,0 +1,76 @@
+"""The moving obstacle of section 4 and the robot's clearance from it.
+
+The obstacle is a disc moving at constant velocity. It collides with the robot when it
+touches a link's body: the segment between the link's joints, widened by ``l_w`` on
+each side. ``clearance`` is that distance (negative in contact); the paper's
+:math:`d_{min} = \\min_i d_i` is measured from the link centres instead.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridkit import LinearMotion, ModeKinematics
+from hybridkit.validation import FloatArray, as_vector, positive_float
+from hybridkit_snake.robot import SnakeRobot
+
+
+@dataclass(frozen=True, init=False)
+class MovingObstacle:
+    """A disc of ``radius`` [m] centred at ``start + velocity * t`` [m]."""
+
+    motion: LinearMotion
+    radius: float
+
+    def __init__(self, start: FloatArray | list[float], velocity: FloatArray | list[float], radius: float) -> None:
+        object.__setattr__(self, "motion", LinearMotion(as_vector("obstacle start", start, 2), as_vector("obstacle velocity", velocity, 2)))
+        object.__setattr__(self, "radius", positive_float("obstacle radius", radius))
+
+    def center(self, t: float) -> FloatArray:
+        """The centre at time ``t``."""
+        return self.motion.at(t)
+
+
+def segment_distances(points: FloatArray, starts: FloatArray, ends: FloatArray) -> FloatArray:
+    """Distance from ``points`` (shape ``(2,)``) to each segment ``starts[i] -> ends[i]``."""
+    edges = ends - starts
+    lengths = np.einsum("ij,ij->i", edges, edges)
+    s = np.clip(np.einsum("ij,ij->i", points - starts, edges) / np.where(lengths > 0, lengths, 1.0), 0.0, 1.0)
+    nearest = starts + s[:, None] * edges
+    result: FloatArray = np.linalg.norm(points - nearest, axis=1)
+    return result
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """Distances between the robot and the obstacle at one instant [m]."""
+
+    robot: SnakeRobot
+    obstacle: MovingObstacle
+
+    def clearance(self, q: FloatArray, t: float) -> float:
+        """Gap between the obstacle disc and the nearest widened link (negative in contact)."""
+        joints = self.robot.joint_positions(q)
+        distances = segment_distances(self.obstacle.center(t), joints[:-1], joints[1:])
+        return float(distances.min() - self.robot.l_w - self.obstacle.radius)
+
+    def center_distance(self, q: FloatArray, t: float) -> float:
+        """The paper's ``d_min``: least distance from a link centre to the obstacle centre."""
+        return float(np.linalg.norm(self.robot.link_centers(q) - self.obstacle.center(t), axis=1).min())
+
+
+@dataclass(frozen=True)
+class CollisionGuard:
+    """A flow guard whose margin is the clearance [m]: negative once the obstacle touches a link.
+
+    Used as a stop guard, it ends a run at the instant of the first collision.
+    """
+
+    clearance: Clearance
+    name: str = "collision (obstacle touches a link)"
+
+    def margin(self, kinematics: ModeKinematics, t: float) -> float:
+        """The clearance at ``kinematics.q`` and ``t``."""
+        return self.clearance.clearance(kinematics.q, t)

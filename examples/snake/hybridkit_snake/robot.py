@@ -1,0 +1,181 @@
+r"""The n-link wheeled snake robot of section 2, built on :mod:`hybridkit`.
+
+Conventions (also in ``docs/snake.md``):
+
+- :math:`w = (x_h, y_h, \theta_h)`: the anterior end of link 1 and link 1's absolute
+  angle; :math:`\theta_1 = \theta_h`, :math:`\theta_{i+1} = \theta_i + \phi_i`;
+- the body extends from the head along :math:`e_i = (\cos\theta_i, \sin\theta_i)`: link
+  :math:`i` runs from joint :math:`P_i` to :math:`P_{i+1} = P_i + (l_f + l_b) e_i`, with
+  :math:`P_1 = (x_h, y_h)`;
+- link :math:`i`'s wheel axle is at :math:`P_i + l_f e_i`, its centre of gravity at
+  :math:`P_i + l_g e_i`, its two wheels at :math:`\pm l_w` along the axle normal
+  :math:`n_i = (-\sin\theta_i, \cos\theta_i)`; link 1 has no wheel;
+- the wheels of links 2..n do not slide sideways: :math:`n_i \cdot \dot a_i = 0` for the
+  axle centre :math:`a_i`, one row of eq. (1) per wheeled link; ``A`` is
+  :math:`(n-1)\times 3`, ``B`` is :math:`(n-1)\times(n-1)`;
+- modes (eq. (4)): the sets of grounded links among 2..n with at least three grounded,
+  numbered by :class:`hybridkit.ModeSpace` (more grounded first, then lexicographic), so
+  mode 1 has links 2..n grounded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import sympy as sp
+
+from hybridkit import (
+    CompilationCache,
+    CompiledModel,
+    KinematicModel,
+    Mode,
+    ModeSpace,
+    evaluate_mode,
+)
+from hybridkit.errors import ParameterError
+from hybridkit.validation import FloatArray, positive_float
+
+MIN_GROUNDED = 3
+
+
+@dataclass(frozen=True)
+class SnakeGeometry:
+    """Link dimensions [m] (defaults: the paper's robot, section 5)."""
+
+    l_f: float = 0.088
+    l_b: float = 0.088
+    l_g: float = 0.088
+    l_w: float = 0.043
+
+    def __post_init__(self) -> None:
+        for name in ("l_f", "l_b", "l_g", "l_w"):
+            positive_float(name, getattr(self, name))
+
+    @property
+    def link_length(self) -> float:
+        """``l_f + l_b`` [m]."""
+        return self.l_f + self.l_b
+
+
+def snake_symbols(n_links: int) -> tuple[tuple[sp.Symbol, ...], tuple[sp.Symbol, ...]]:
+    """The symbols ``w = (x_h, y_h, theta_h)`` and ``phi = (phi_1, ..., phi_{n-1})``."""
+    w = sp.symbols("x_h y_h theta_h")
+    phi = sp.symbols(f"phi_1:{n_links}")
+    return tuple(w), tuple(phi)
+
+
+def build_model(n_links: int, geometry: SnakeGeometry) -> KinematicModel:
+    """The symbolic declaration of the snake (see the module docstring)."""
+    (x_h, y_h, theta_h), phi = snake_symbols(n_links)
+    model = KinematicModel(f"snake-{n_links}", w=(x_h, y_h, theta_h), phi=phi)
+    theta = theta_h
+    joint = sp.Matrix([x_h, y_h])
+    half = sp.Float(geometry.link_length / 2)
+    for i in range(1, n_links + 1):
+        if i > 1:
+            theta = theta + phi[i - 2]
+        e = sp.Matrix([sp.cos(theta), sp.sin(theta)])
+        normal = sp.Matrix([-sp.sin(theta), sp.cos(theta)])
+        axle = joint + sp.Float(geometry.l_f) * e
+        if i > 1:
+            wheels = [axle + sp.Float(geometry.l_w) * normal, axle - sp.Float(geometry.l_w) * normal]
+            model.add_no_slip_constraint(f"wheel_{i}", list(axle), list(normal), [list(p) for p in wheels])
+        model.add_body(f"link_{i}", list(joint + sp.Float(geometry.l_g) * e))
+        model.add_point(f"center_{i}", list(joint + half * e))
+        model.add_point(f"joint_{i}", list(joint))
+        joint = joint + sp.Float(geometry.link_length) * e
+    model.add_point(f"joint_{n_links + 1}", list(joint))
+    return model
+
+
+@dataclass(frozen=True)
+class SnakeRobot:
+    """An n-link wheeled snake robot (section 2).
+
+    Args:
+        n_links: Number of links, >= 4.
+        l_f, l_b, l_g, l_w: Link dimensions [m]; the paper's by default.
+        cache: Compilation cache for the generated code (the default one if None).
+    """
+
+    n_links: int
+    l_f: float = 0.088
+    l_b: float = 0.088
+    l_g: float = 0.088
+    l_w: float = 0.043
+    cache: CompilationCache | None = field(default=None, compare=False, repr=False)
+    geometry: SnakeGeometry = field(init=False, repr=False)
+    model: CompiledModel = field(init=False, repr=False, compare=False)
+    modes: ModeSpace = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_links, bool) or not isinstance(self.n_links, int) or self.n_links < 4:
+            raise ParameterError(f"n_links must be an integer >= 4, got {self.n_links!r}")
+        geometry = SnakeGeometry(self.l_f, self.l_b, self.l_g, self.l_w)
+        object.__setattr__(self, "geometry", geometry)
+        object.__setattr__(self, "model", build_model(self.n_links, geometry).compile(self.cache))
+        space = ModeSpace(
+            self.n_links - 1,
+            min_active=MIN_GROUNDED,
+            row_labels=tuple(str(link) for link in range(2, self.n_links + 1)),
+            label_prefix="grounded ",
+        )
+        object.__setattr__(self, "modes", space)
+
+    def __getstate__(self) -> dict[str, object]:
+        state = dict(self.__dict__)
+        state["cache"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+
+    @property
+    def n_q(self) -> int:
+        """``3 + (n - 1)`` generalised coordinates."""
+        return self.n_links + 2
+
+    def configuration(self, head: FloatArray | list[float], joints: FloatArray | list[float]) -> FloatArray:
+        """``q = (w, phi)`` from the head pose and the joint angles."""
+        return self.model.check_q(np.concatenate([np.asarray(head, float), np.asarray(joints, float)]))
+
+    def grounded_links(self, mode: Mode) -> tuple[int, ...]:
+        """The link numbers (2..n) grounded in ``mode``."""
+        return tuple(row + 2 for row in mode.rows)
+
+    def mode_of(self, grounded_links: list[int] | tuple[int, ...]) -> Mode:
+        """The mode in which exactly ``grounded_links`` (numbers in 2..n) are grounded."""
+        return self.modes.from_active(link - 2 for link in grounded_links)
+
+    def constraint_matrices(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``A(q)`` (``(n-1) x 3``) and ``B(q)`` (``(n-1) x (n-1)``) of eq. (1)."""
+        return self.model.constraint_matrices(self.model.check_q(q))
+
+    def mode_matrices(self, q: FloatArray, mode: Mode) -> tuple[FloatArray, FloatArray]:
+        """``A~``, ``B~`` of eq. (2): the rows of the grounded links."""
+        kinematics = evaluate_mode(self.model, self.model.check_q(q), mode)
+        return kinematics.A_tilde, kinematics.B_tilde
+
+    def determinant(self, q: FloatArray, mode: Mode) -> float:
+        """``det(A~^T A~)`` of ``mode`` at ``q`` (eq. (12))."""
+        return evaluate_mode(self.model, self.model.check_q(q), mode).det
+
+    def link_centers(self, q: FloatArray) -> FloatArray:
+        """Centre of each link 1..n [m], shape ``(n, 2)`` (the ``d_i`` of eq. (9))."""
+        points = self.model.points(self.model.check_q(q))
+        return points[0 : 2 * self.n_links : 2]
+
+    def joint_positions(self, q: FloatArray) -> FloatArray:
+        """Link end points ``P_1..P_{n+1}`` [m], shape ``(n + 1, 2)``."""
+        points = self.model.points(self.model.check_q(q))
+        return np.vstack([points[1 : 2 * self.n_links : 2], points[-1:]])
+
+    def wheel_contacts(self, q: FloatArray, mode: Mode) -> FloatArray:
+        """Wheel contact points of the grounded links [m], shape ``(2 k, 2)``."""
+        points = self.model.support_points(self.model.check_q(q))
+        return points[np.isin(self.model.support_point_rows, mode.rows)]
+
+    def center_of_gravity(self, q: FloatArray) -> FloatArray:
+        """Whole-body centre of gravity [m] (equal link masses)."""
+        return self.model.center_of_gravity(self.model.check_q(q))

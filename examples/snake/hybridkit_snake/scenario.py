@@ -1,0 +1,282 @@
+"""Scenario files: the robot, its start, the reference, the obstacle and the controller.
+
+A scenario is a TOML file with the tables below (the schema is documented in
+``docs/snake.md``); unknown keys, wrong lengths, non-positive lengths or periods and
+modes out of range are refused with a :class:`hybridkit.errors.ConfigurationError`
+naming the key.
+
+.. code-block:: toml
+
+    [robot]       # links, l_f, l_b, l_g, l_w
+    [initial]     # head (3 values), joints (links - 1 values), mode (default 1)
+    [desired]     # start (3), rate (3): w_d = start + rate t
+    [obstacle]    # start (2), velocity (2), radius
+    [controller]  # K, k_n, a, b, c_s, switch_period, prediction_step, prediction
+    [simulation]  # duration, dt, strategy, fixed_mode, seed, singular_det
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Literal
+
+from hybridkit.errors import ConfigurationError
+from hybridkit.parameter_sources import PREDICTION_POLICIES, PredictionPolicy
+
+Strategy = Literal["fixed", "random", "optimal"]
+STRATEGIES: tuple[Strategy, ...] = ("fixed", "random", "optimal")
+
+
+@dataclass(frozen=True)
+class RobotSection:
+    """``[robot]``: number of links and dimensions [m]."""
+
+    links: int
+    l_f: float = 0.088
+    l_b: float = 0.088
+    l_g: float = 0.088
+    l_w: float = 0.043
+
+
+@dataclass(frozen=True)
+class InitialSection:
+    """``[initial]``: head pose ``w(0)``, joint angles ``phi(0)`` [rad], initial mode."""
+
+    head: tuple[float, float, float]
+    joints: tuple[float, ...]
+    mode: int = 1
+
+
+@dataclass(frozen=True)
+class DesiredSection:
+    """``[desired]``: ``w_d(t) = start + rate t``."""
+
+    start: tuple[float, float, float]
+    rate: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class ObstacleSection:
+    """``[obstacle]``: centre ``start + velocity t`` [m], radius [m]."""
+
+    start: tuple[float, float]
+    velocity: tuple[float, float]
+    radius: float
+
+
+@dataclass(frozen=True)
+class ControllerSection:
+    """``[controller]``: gains of eq. (5), weights of eq. (9), ``c_s`` of eq. (12), ``Delta T``."""
+
+    K: float
+    k_n: float
+    a: float
+    b: float
+    c_s: float
+    switch_period: float
+    prediction_step: float = 0.1
+    prediction: PredictionPolicy = "frozen"
+
+
+@dataclass(frozen=True)
+class SimulationSection:
+    """``[simulation]``: duration and sampling [s], strategy, fixed mode, seed.
+
+    ``singular_det``: the run ends as near-singular once ``det(A~^T A~)`` in the mode in
+    force falls to this value (the eq. (9) gradient grows as ``1/det^2`` and the closed
+    loop turns stiff).
+    """
+
+    duration: float
+    dt: float
+    strategy: Strategy = "optimal"
+    fixed_mode: int = 1
+    seed: int = 0
+    singular_det: float = 1e-3
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole scenario file, validated."""
+
+    robot: RobotSection
+    initial: InitialSection
+    desired: DesiredSection
+    obstacle: ObstacleSection
+    controller: ControllerSection
+    simulation: SimulationSection
+    name: str = "scenario"
+
+    def with_overrides(
+        self,
+        strategy: str | None = None,
+        fixed_mode: int | None = None,
+        seed: int | None = None,
+        duration: float | None = None,
+    ) -> Scenario:
+        """A copy with command-line overrides applied (and validated)."""
+        values = {
+            "strategy": strategy,
+            "fixed_mode": fixed_mode,
+            "seed": seed,
+            "duration": duration,
+        }
+        table = {k: v for k, v in vars(self.simulation).items()}
+        table.update({k: v for k, v in values.items() if v is not None})
+        simulation = _simulation(table)
+        _check_modes(self.robot.links, self.initial.mode, simulation)
+        return replace(self, simulation=simulation)
+
+
+def n_modes(links: int) -> int:
+    """Eq. (4): the number of modes of an ``links``-link snake."""
+    return sum(math.comb(links - 1, j) for j in range(3, links))
+
+
+def load_scenario(path: Path | str) -> Scenario:
+    """Read and validate a scenario file."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as error:
+        raise ConfigurationError(str(path), f"cannot be read: {error.strerror}") from error
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigurationError(str(path), f"is not valid TOML: {error}") from error
+    return parse_scenario(data, path.stem)
+
+
+_TABLES = ("robot", "initial", "desired", "obstacle", "controller", "simulation")
+
+
+def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
+    """Validate a scenario already read into nested mappings."""
+    unknown = sorted(set(data) - set(_TABLES))
+    if unknown:
+        raise ConfigurationError(unknown[0], f"unknown table; expected one of {list(_TABLES)}")
+    for table in _TABLES:
+        if table not in data:
+            raise ConfigurationError(table, "table is missing")
+        if not isinstance(data[table], Mapping):
+            raise ConfigurationError(table, "must be a table")
+    robot_table = _Table("robot", data["robot"], {"links", "l_f", "l_b", "l_g", "l_w"})
+    links = robot_table.integer("links", minimum=4)
+    robot = RobotSection(
+        links,
+        *(robot_table.positive(key, default) for key, default in (("l_f", 0.088), ("l_b", 0.088), ("l_g", 0.088), ("l_w", 0.043))),
+    )
+    initial_table = _Table("initial", data["initial"], {"head", "joints", "mode"})
+    initial = InitialSection(
+        _triple(initial_table.vector("head", 3)),
+        tuple(initial_table.vector("joints", links - 1)),
+        initial_table.integer("mode", default=1),
+    )
+    desired_table = _Table("desired", data["desired"], {"start", "rate"})
+    desired = DesiredSection(_triple(desired_table.vector("start", 3)), _triple(desired_table.vector("rate", 3)))
+    obstacle_table = _Table("obstacle", data["obstacle"], {"start", "velocity", "radius"})
+    start, velocity = obstacle_table.vector("start", 2), obstacle_table.vector("velocity", 2)
+    obstacle = ObstacleSection((start[0], start[1]), (velocity[0], velocity[1]), obstacle_table.positive("radius"))
+    controller_table = _Table(
+        "controller",
+        data["controller"],
+        {"K", "k_n", "a", "b", "c_s", "switch_period", "prediction_step", "prediction"},
+    )
+    controller = ControllerSection(
+        K=controller_table.positive("K"),
+        k_n=controller_table.number("k_n"),
+        a=controller_table.positive("a"),
+        b=controller_table.positive("b"),
+        c_s=controller_table.positive("c_s"),
+        switch_period=controller_table.positive("switch_period"),
+        prediction_step=controller_table.positive("prediction_step", 0.1),
+        prediction=controller_table.choice("prediction", PREDICTION_POLICIES, "frozen"),
+    )
+    simulation = _simulation(data["simulation"])
+    _check_modes(links, initial.mode, simulation)
+    return Scenario(robot, initial, desired, obstacle, controller, simulation, name)
+
+
+def _simulation(raw: Mapping[str, Any]) -> SimulationSection:
+    table = _Table(
+        "simulation", raw, {"duration", "dt", "strategy", "fixed_mode", "seed", "singular_det"}
+    )
+    duration, dt = table.positive("duration"), table.positive("dt")
+    if dt > duration:
+        raise ConfigurationError("simulation.dt", f"{dt} s is longer than simulation.duration = {duration} s")
+    section = SimulationSection(
+        duration,
+        dt,
+        table.choice("strategy", STRATEGIES, "optimal"),
+        table.integer("fixed_mode", default=1),
+        table.integer("seed", default=0, minimum=0),
+        table.positive("singular_det", 1e-3),
+    )
+    return section
+
+
+def _check_modes(links: int, initial_mode: int, simulation: SimulationSection) -> None:
+    count = n_modes(links)
+    for key, value in (("initial.mode", initial_mode), ("simulation.fixed_mode", simulation.fixed_mode)):
+        if not 1 <= value <= count:
+            raise ConfigurationError(key, f"mode {value} is out of range; a {links}-link snake has modes 1..{count}")
+
+
+def _triple(values: list[float]) -> tuple[float, float, float]:
+    return (values[0], values[1], values[2])
+
+
+class _Table:
+    """Typed access to one table, remembering which keys were read."""
+
+    def __init__(self, name: str, raw: Mapping[str, Any], allowed: set[str]) -> None:
+        self.name = name
+        self.raw = raw
+        unknown = sorted(set(raw) - allowed)
+        if unknown:
+            raise ConfigurationError(f"{name}.{unknown[0]}", f"unknown key; expected one of {sorted(allowed)}")
+
+    def _get(self, key: str, default: Any) -> Any:
+        if key in self.raw:
+            return self.raw[key]
+        if default is None:
+            raise ConfigurationError(f"{self.name}.{key}", "is missing")
+        return default
+
+    def number(self, key: str, default: float | None = None) -> float:
+        value = self._get(key, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ConfigurationError(f"{self.name}.{key}", f"must be a finite number, got {value!r}")
+        return float(value)
+
+    def positive(self, key: str, default: float | None = None) -> float:
+        value = self.number(key, default)
+        if value <= 0:
+            raise ConfigurationError(f"{self.name}.{key}", f"must be > 0, got {value!r}")
+        return value
+
+    def integer(self, key: str, default: int | None = None, minimum: int | None = None) -> int:
+        value = self._get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigurationError(f"{self.name}.{key}", f"must be an integer, got {value!r}")
+        if minimum is not None and value < minimum:
+            raise ConfigurationError(f"{self.name}.{key}", f"must be >= {minimum}, got {value}")
+        return value
+
+    def vector(self, key: str, length: int) -> list[float]:
+        value = self._get(key, None)
+        if not isinstance(value, list) or len(value) != length:
+            got = f"{len(value)} values" if isinstance(value, list) else repr(value)
+            raise ConfigurationError(f"{self.name}.{key}", f"must be a list of {length} numbers, got {got}")
+        for item in value:
+            if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
+                raise ConfigurationError(f"{self.name}.{key}", f"must hold finite numbers, got {item!r}")
+        return [float(v) for v in value]
+
+    def choice(self, key: str, choices: tuple[Any, ...], default: str) -> Any:
+        value = self._get(key, default)
+        if value not in choices:
+            raise ConfigurationError(f"{self.name}.{key}", f"must be one of {list(choices)}, got {value!r}")
+        return value

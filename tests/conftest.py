@@ -1,0 +1,17 @@
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from models import memory_cache, trailer_train  # noqa: E402
+
+from hybridkit import CompiledModel  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def train_model() -> CompiledModel:
+    return trailer_train().compile(memory_cache())

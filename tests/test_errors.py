@@ -1,0 +1,38 @@
+"""Every error class is raised somewhere in the tests with its message checked; this
+module checks the hierarchy itself and that no class is left untested."""
+
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+
+import pytest
+
+from hybridkit import errors
+
+
+def error_classes():
+    return [c for _, c in inspect.getmembers(errors, inspect.isclass) if issubclass(c, errors.HybridkitError)]
+
+
+@pytest.mark.parametrize("error", error_classes(), ids=lambda c: c.__name__)
+def test_every_error_derives_from_the_root_and_a_builtin(error):
+    assert issubclass(error, errors.HybridkitError)
+    if error is not errors.HybridkitError:
+        builtin = [b for b in error.__mro__ if b.__module__ == "builtins" and b not in (Exception, BaseException, object)]
+        assert builtin, f"{error.__name__} derives from no specific builtin"
+
+
+def test_every_error_is_raised_by_some_test():
+    tests = Path(__file__).parent.parent
+    text = "\n".join(p.read_text() for p in tests.rglob("test_*.py") if p.name != "test_errors.py")
+    for error in error_classes():
+        if error is errors.HybridkitError:
+            continue
+        assert f"pytest.raises({error.__name__}" in text, f"no test raises {error.__name__}"
+
+
+def test_unknown_mode_error_reads_well():
+    error = errors.UnknownModeError(5, "a mode number in 1..4")
+    assert str(error) == "unknown mode 5: expected a mode number in 1..4"
+    assert isinstance(error, KeyError)

@@ -1,0 +1,66 @@
+"""The mode graph interface and its exports."""
+
+from __future__ import annotations
+
+import pytest
+
+from hybridkit import ModeGraph, ModeSpace, Transition
+from hybridkit.errors import UnknownModeError
+
+
+class Margin:
+    name = "always"
+
+    def margin(self, q, t, source, target):
+        return 1.0
+
+
+def test_complete_graph_successors_include_self():
+    space = ModeSpace(5, min_active=3)
+    graph = ModeGraph.complete(space)
+    mode = space.mode(4)
+    assert [m.number for m in graph.successors(mode)] == list(range(1, 17))
+    assert len(graph.transitions()) == 16 * 16
+
+
+def test_within_changes_graph():
+    space = ModeSpace(5, min_active=3)
+    graph = ModeGraph.within_changes(space, 1)
+    assert [m.number for m in graph.successors(space.mode(1))] == [1, 2, 3, 4, 5, 6]
+    # mode 7 (rows 0,1,2) can only ground one of rows 3, 4
+    assert [m.number for m in graph.successors(space.mode(7))] == [2, 3, 7]
+
+
+def test_guards_hang_on_transitions():
+    space = ModeSpace(4, min_active=3)
+    guard = Margin()
+    graph = ModeGraph.complete(space, [guard])
+    a, b = space.mode(1), space.mode(2)
+    assert graph.guard(Transition(a, b)) == (guard,)
+    assert graph.out_transitions(a)[0] == Transition(a, a)
+
+
+def test_unknown_modes_and_switches():
+    space = ModeSpace(5, min_active=3)
+    graph = ModeGraph.within_changes(space, 1)
+    with pytest.raises(UnknownModeError, match=r"unknown mode 99: expected one of the graph's modes 1\.\.16 \(16 modes\)"):
+        graph.mode(99)
+    with pytest.raises(UnknownModeError, match=r"unknown mode '1 -> 16': expected a switch to one of \[1, 2, 3, 4, 5, 6\]"):
+        graph.guard(Transition(space.mode(1), space.mode(16)))
+    foreign = ModeSpace(6, min_active=3).mode(40)
+    with pytest.raises(UnknownModeError):
+        graph.successors(foreign)
+
+
+def test_dot_and_mermaid_exports():
+    space = ModeSpace(3, min_active=2, label_prefix="on ")
+    graph = ModeGraph.complete(space, name="tiny")
+    dot = graph.to_dot()
+    assert dot.startswith('digraph "tiny" {')
+    assert '  1 [label="1: on 0,1,2"];' in dot
+    assert dot.count("->") == 4 * 3
+    mermaid = graph.to_mermaid()
+    assert mermaid.splitlines()[0] == "flowchart LR"
+    assert '  m2["2: on 0,1"]' in mermaid
+    assert mermaid.count("-->") == 12
+    assert graph.to_mermaid(include_self_loops=True).count("-->") == 16

@@ -1,0 +1,40 @@
+"""Signed margins of the support polygon (eqs. (10), (11)) on hand-made shapes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hybridkit import support_margin
+
+SQUARE = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [1.0, 1.0]])
+
+
+@pytest.mark.parametrize(
+    ("point", "expected"),
+    [
+        ((1.0, 1.0), 1.0),  # centre: 1 m from every edge
+        ((0.5, 1.0), 0.5),
+        ((1.9, 0.2), 0.1),
+        ((3.0, 1.0), -1.0),  # outside, nearest to the right edge
+        ((3.0, 3.0), -np.sqrt(2.0)),  # outside, nearest to a corner
+        ((2.0, 1.0), 0.0),  # on the boundary
+    ],
+)
+def test_square(point, expected):
+    assert support_margin(np.array(point), SQUARE) == pytest.approx(expected, abs=1e-12)
+
+
+def test_triangle_inradius():
+    triangle = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 4.0]])
+    incentre = np.array([1.0, 1.0])  # inradius of the 3-4-5 triangle is 1
+    assert support_margin(incentre, triangle) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_degenerate_polygons_have_no_interior():
+    segment = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    assert support_margin(np.array([1.0, 0.0]), segment) == pytest.approx(0.0, abs=1e-12)
+    assert support_margin(np.array([1.0, 0.5]), segment) == pytest.approx(-0.5, abs=1e-12)
+    assert support_margin(np.array([3.0, 0.0]), segment) == pytest.approx(-1.0, abs=1e-12)
+    assert support_margin(np.array([0.0, 1.0]), np.array([[0.0, 0.0]])) == pytest.approx(-1.0)
+    assert support_margin(np.array([0.0, 0.0]), np.empty((0, 2))) == -np.inf
