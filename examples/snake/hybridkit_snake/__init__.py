@@ -1,0 +1,25 @@
+"""The wheeled snake robot of Tanaka & Matsuno on hybridkit.
+
+- :mod:`~hybridkit_snake.robot`: the n-link model (section 2) and its modes (eq. (4));
+- :mod:`~hybridkit_snake.cost`: the cost of eq. (9);
+- :mod:`~hybridkit_snake.obstacle`: the moving obstacle, clearance and collision;
+- :mod:`~hybridkit_snake.scenario`: scenario files (section 4's values ship as ``paper``);
+- :mod:`~hybridkit_snake.experiment`: guards (10)-(12), schedulers, runs;
+- :mod:`~hybridkit_snake.summary`, :mod:`~hybridkit_snake.plots`,
+  :mod:`~hybridkit_snake.cli`: outputs and the ``hybridkit-snake`` command.
+"""
+
+from hybridkit_snake.experiment import Experiment, SnakeRun, build_experiment, run_experiment
+from hybridkit_snake.robot import SnakeRobot
+from hybridkit_snake.scenario import Scenario, load_scenario, parse_scenario
+
+__all__ = [
+    "Experiment",
+    "Scenario",
+    "SnakeRobot",
+    "SnakeRun",
+    "build_experiment",
+    "load_scenario",
+    "parse_scenario",
+    "run_experiment",
+]

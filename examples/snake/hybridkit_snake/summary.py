@@ -1,0 +1,89 @@
+"""``summary.json`` and ``trajectory.csv`` of a snake run (their keys and columns are fixed)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hybridkit.tables import write_table
+from hybridkit_snake.experiment import SnakeRun, tracking_errors
+
+SUMMARY_KEYS = (
+    "strategy",
+    "links",
+    "duration",
+    "collided",
+    "first_collision_time",
+    "min_clearance",
+    "min_center_distance",
+    "min_det",
+    "max_tracking_error_after_10s",
+    "final_tracking_error",
+    "switches",
+    "modes_used",
+    "decision_time_ms_median",
+    "wall_time_s",
+)
+
+
+def summarize(run: SnakeRun) -> dict[str, Any]:
+    """The summary of a run.
+
+    ``duration`` is the simulated time reached (shorter than the scenario's when a
+    collision or a near-singular configuration ended the run); ``collided`` is geometric
+    (the obstacle disc touches a link's widened body), ``min_clearance`` the least such
+    gap, ``min_center_distance`` the paper's ``d_min``; tracking errors are ``|w - w_d|``.
+    """
+    result = run.result
+    clearance = result.channels["clearance"]
+    touching = np.nonzero(clearance <= 0.0)[0]
+    errors = tracking_errors(run)
+    after = errors[result.times >= 10.0]
+    decisions = result.decisions
+    switches = sum(1 for d in decisions if d.to_mode != d.from_mode)
+    summary = {
+        "strategy": run.strategy,
+        "links": run.experiment.robot.n_links,
+        "duration": float(result.times[-1]) if result.times.size else 0.0,
+        "collided": bool(touching.size),
+        "first_collision_time": float(result.times[touching[0]]) if touching.size else None,
+        "min_clearance": float(clearance.min()),
+        "min_center_distance": float(result.channels["d_min"].min()),
+        "min_det": float(result.det.min()),
+        "max_tracking_error_after_10s": float(after.max()) if after.size else None,
+        "final_tracking_error": float(errors[-1]),
+        "switches": switches,
+        "modes_used": sorted({int(m) for m in result.modes}),
+        "decision_time_ms_median": float(np.median([d.elapsed_s for d in decisions]) * 1e3),
+        "wall_time_s": run.wall_time_s,
+    }
+    return {key: summary[key] for key in SUMMARY_KEYS}
+
+
+def write_summary(run: SnakeRun, path: Path) -> dict[str, Any]:
+    """Write ``summary.json``; return the summary."""
+    summary = summarize(run)
+    path.write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def write_trajectory(run: SnakeRun, path: Path) -> None:
+    """Write ``trajectory.csv``: t, x_h, y_h, theta_h, phi_*, u_*, mode, det, d_min, V, x_ob, y_ob."""
+    result = run.result
+    columns: dict[str, Any] = {"t": result.times}
+    for i, name in enumerate(result.w_names + result.phi_names):
+        columns[name] = result.q[:, i]
+    for i in range(len(result.phi_names)):
+        columns[f"u_{i + 1}"] = result.u[:, i]
+    columns.update(
+        mode=result.modes,
+        det=result.det,
+        d_min=result.channels["d_min"],
+        V=result.cost,
+        x_ob=result.channels["x_ob"],
+        y_ob=result.channels["y_ob"],
+    )
+    write_table(path, columns)

@@ -1,0 +1,11 @@
+from __future__ import annotations
+
+import pytest
+
+from hybridkit import CompilationCache
+from hybridkit_snake import SnakeRobot
+
+
+@pytest.fixture(scope="session")
+def snake6() -> SnakeRobot:
+    return SnakeRobot(6, cache=CompilationCache(None))

@@ -1,0 +1,111 @@
+"""The snake model of section 2 against an independent numeric model."""
+
+from __future__ import annotations
+
+from math import comb
+
+import numpy as np
+import pytest
+from reference import constraint_matrices, forward_kinematics
+
+from hybridkit import CommonSupportGuard, SupportPolygonGuard, evaluate_mode
+from hybridkit.errors import ParameterError
+from hybridkit_snake import SnakeRobot
+
+
+@pytest.mark.parametrize("n", range(4, 13))
+def test_mode_count_is_eq_4(n):
+    from hybridkit import ModeSpace
+
+    # the robot's space, without compiling a model for each n
+    space = ModeSpace(n - 1, min_active=3)
+    assert space.count == sum(comb(n - 1, j) for j in range(3, n))
+
+
+def test_paper_mode_counts_and_numbering(snake6):
+    assert snake6.modes.count == 16
+    assert snake6.grounded_links(snake6.modes.mode(1)) == (2, 3, 4, 5, 6)
+    assert snake6.grounded_links(snake6.modes.mode(16)) == (4, 5, 6)
+    assert snake6.mode_of([2, 4, 5, 6]).number == 5
+
+
+@pytest.mark.parametrize("n", [4, 6, 9, 12])
+def test_constraint_matrices_match_finite_differences(n):
+    robot = SnakeRobot(n)
+    rng = np.random.default_rng(n)
+    for _ in range(5):
+        q = np.concatenate([rng.uniform(-1, 1, 2), rng.uniform(-np.pi, np.pi, 1), rng.uniform(-1.2, 1.2, n - 1)])
+        A, B = robot.constraint_matrices(q)
+        assert A.shape == (n - 1, 3) and B.shape == (n - 1, n - 1)
+        A_ref, B_ref = constraint_matrices(q, n)
+        np.testing.assert_allclose(A, A_ref, atol=1e-8)
+        np.testing.assert_allclose(B, B_ref, atol=1e-8)
+
+
+def test_twenty_links():
+    robot = SnakeRobot(20)
+    assert robot.modes.count == sum(comb(19, j) for j in range(3, 20))
+    q = np.concatenate([[0.1, -0.2, 0.3], 0.2 * np.sin(np.arange(19))])
+    A_ref, B_ref = constraint_matrices(q, 20)
+    A, B = robot.constraint_matrices(q)
+    np.testing.assert_allclose(A, A_ref, atol=1e-8)
+    np.testing.assert_allclose(B, B_ref, atol=1e-8)
+
+
+def test_geometry_matches_forward_kinematics(snake6):
+    q = np.array([0.2, -0.1, 3.0, 0.4, -0.3, 0.2, 0.5, -0.6])
+    joints, axles, cogs, thetas = forward_kinematics(q, 6)
+    np.testing.assert_allclose(snake6.joint_positions(q), joints, atol=1e-14)
+    np.testing.assert_allclose(snake6.link_centers(q), (joints[:-1] + joints[1:]) / 2, atol=1e-14)
+    np.testing.assert_allclose(snake6.center_of_gravity(q), cogs.mean(axis=0), atol=1e-14)
+    mode = snake6.mode_of([2, 4, 6])
+    contacts = snake6.wheel_contacts(q, mode)
+    expected = []
+    for link in (2, 4, 6):
+        normal = np.array([-np.sin(thetas[link - 1]), np.cos(thetas[link - 1])])
+        expected += [axles[link - 1] + 0.043 * normal, axles[link - 1] - 0.043 * normal]
+    np.testing.assert_allclose(contacts, np.array(expected), atol=1e-14)
+
+
+def test_mode_matrices_keep_the_grounded_rows(snake6):
+    q = np.array([0.0, 0.0, 3.0, 0.4, -0.3, 0.2, 0.5, -0.6])
+    A, B = snake6.constraint_matrices(q)
+    A_t, B_t = snake6.mode_matrices(q, snake6.mode_of([3, 5, 6]))
+    np.testing.assert_array_equal(A_t, A[[1, 3, 4]])
+    np.testing.assert_array_equal(B_t, B[[1, 3, 4]])
+
+
+def test_support_polygon_guards_on_a_straight_snake(snake6):
+    """Straight along -x: wheels on y = +-l_w, axles at x = -(i - 1) 0.176 - 0.088."""
+    q = np.array([0.0, 0.0, np.pi, 0, 0, 0, 0, 0])
+    cog = snake6.center_of_gravity(q)
+    # link i's CoG is at x = -((i - 1) 0.176 + 0.088): their mean is -(0.088 + 2.5 * 0.176)
+    assert cog == pytest.approx([-0.528, 0.0], abs=1e-12)
+    axle_x = {link: -(link - 1) * 0.176 - 0.088 for link in range(2, 7)}
+    flow = SupportPolygonGuard(snake6.model)
+    # all wheels: rectangle from axle 2 to axle 6, CoG 0.043 from the long edges
+    all_down = evaluate_mode(snake6.model, q, snake6.modes.mode(1))
+    assert flow.margin(all_down, 0.0) == pytest.approx(0.043, abs=1e-12)
+    # links 4, 5, 6: rectangle from x = -0.616 to -0.968; CoG at -0.528 is outside by 0.088
+    rear = evaluate_mode(snake6.model, q, snake6.mode_of([4, 5, 6]))
+    assert flow.margin(rear, 0.0) == pytest.approx(-(cog[0] - axle_x[4]), abs=1e-12)
+    # eq. (10): {2,3,4} -> {4,5,6} keeps only link 4 grounded: a segment, CoG 0.088 away
+    switch = CommonSupportGuard(snake6.model)
+    margin = switch.margin(q, 0.0, snake6.mode_of([2, 3, 4]), snake6.mode_of([4, 5, 6]))
+    assert margin == pytest.approx(-abs(cog[0] - axle_x[4]), abs=1e-12)
+    # {2,3,4,5} -> {3,4,5,6}: common {3,4,5}, rectangle from -0.44 to -0.792: CoG inside,
+    # nearest to the long edges at y = +-0.043
+    assert switch.margin(q, 0.0, snake6.mode_of([2, 3, 4, 5]), snake6.mode_of([3, 4, 5, 6])) == pytest.approx(0.043, abs=1e-12)
+
+
+def test_printed_initial_condition_is_singular_in_every_mode(snake6):
+    q = snake6.configuration([-0.01, -0.01, 3.24], [-np.pi / 6] + [np.pi / 6] * 4)
+    determinants = [snake6.determinant(q, m) for m in snake6.modes]
+    assert max(abs(d) for d in determinants) < 1e-14
+
+
+def test_bad_robots_are_refused():
+    with pytest.raises(ParameterError, match="n_links must be an integer >= 4, got 3"):
+        SnakeRobot(3)
+    with pytest.raises(ParameterError, match="l_w must be > 0, got -0.01"):
+        SnakeRobot(6, l_w=-0.01)

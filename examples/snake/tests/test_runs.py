@@ -1,0 +1,95 @@
+"""Short end-to-end runs of each strategy, the start check and the outputs."""
+
+from __future__ import annotations
+
+import csv
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+from hybridkit import CompilationCache
+from hybridkit.errors import ConfigurationError
+from hybridkit_snake import build_experiment, load_scenario, run_experiment
+from hybridkit_snake.cli import bundled_scenario, main
+from hybridkit_snake.experiment import tracking_errors
+from hybridkit_snake.summary import SUMMARY_KEYS, summarize
+
+
+@pytest.fixture(scope="module")
+def experiment():
+    scenario = load_scenario(bundled_scenario("paper")).with_overrides(duration=8.0)
+    return build_experiment(scenario, CompilationCache(None))
+
+
+@pytest.mark.parametrize("strategy", ["fixed", "random", "optimal"])
+def test_each_strategy_runs_and_tracks(experiment, strategy):
+    run = run_experiment(experiment, strategy)
+    result = run.result
+    assert result.stopped_by == ""
+    assert result.times[-1] == pytest.approx(8.0)
+    # eq. (7): |e(t)| = exp(-K t) |e(0)| with K = 1, in every mode used
+    errors = tracking_errors(run)
+    np.testing.assert_allclose(errors, np.exp(-result.times) * errors[0], rtol=1e-5, atol=1e-9)
+    if strategy == "fixed":
+        assert set(result.modes.tolist()) == {5}
+    if strategy == "optimal":
+        assert result.det.min() > experiment.scenario.controller.c_s
+        assert all(d.feasible > 0 for d in result.decisions)
+    summary = summarize(run)
+    assert tuple(summary) == SUMMARY_KEYS
+    assert summary["collided"] is False
+
+
+def test_runs_are_pure_functions_of_scenario_and_seed(experiment):
+    first = run_experiment(experiment, "random").result
+    again = run_experiment(pickle.loads(pickle.dumps(experiment)), "random").result
+    assert first.equals(again, include_timing=False)
+
+
+def test_printed_scenario_is_refused_with_every_determinant():
+    experiment = build_experiment(load_scenario(bundled_scenario("paper-as-printed")), CompilationCache(None))
+    with pytest.raises(ConfigurationError) as raised:
+        run_experiment(experiment)
+    text = str(raised.value)
+    assert text.startswith("initial.joints: the start is singular: det(A~^T A~) = ")
+    assert "in mode 1, which the run starts in" in text
+    for number in range(1, 17):
+        assert f"{number}: " in text.split("by mode: ")[1]
+
+
+def test_cli_refuses_the_printed_scenario(capsys):
+    assert main(["simulate", str(bundled_scenario("paper-as-printed")), "--out", "unused"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()[-1]
+    assert error.startswith("hybridkit-snake: error: initial.joints: the start is singular")
+
+
+def test_cli_simulate_writes_every_file(tmp_path, capsys):
+    status = main(["simulate", "paper", "--strategy", "optimal", "--duration", "4", "--animate", "--out", str(tmp_path)])
+    assert status == 0
+    for name in ("summary.json", "trajectory.csv", "motion.png", "w.png", "phi.png", "u_sigma.png", "det_dmin_V.png", "motion.gif"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert list(summary) == list(SUMMARY_KEYS)
+    assert summary["duration"] == pytest.approx(4.0)
+    with (tmp_path / "trajectory.csv").open() as stream:
+        header = next(csv.reader(stream))
+    assert header == (
+        ["t", "x_h", "y_h", "theta_h"] + [f"phi_{i}" for i in range(1, 6)] + [f"u_{i}" for i in range(1, 6)]
+        + ["mode", "det", "d_min", "V", "x_ob", "y_ob"]
+    )
+    assert "optimal: no collision" in capsys.readouterr().out
+
+
+def test_cli_compare_and_modes(tmp_path, capsys):
+    assert main(["compare", "paper", "--duration", "4", "--out", str(tmp_path)]) == 0
+    for name in ("comparison.png", "comparison.csv", "comparison.json"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert [s["strategy"] for s in json.loads((tmp_path / "comparison.json").read_text())] == ["fixed", "random", "optimal"]
+    capsys.readouterr()
+    assert main(["modes", "--links", "6"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "16 modes of a 6-link snake (eq. (4)):"
+    assert lines[1].split() == ["1", "grounded", "links", "2", "3", "4", "5", "6"]
+    assert lines[-1].split() == ["16", "grounded", "links", "4", "5", "6"]

@@ -1,0 +1,101 @@
+"""Scenario files: the schema's every refusal names its key."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+
+import numpy as np
+import pytest
+
+from hybridkit.errors import ConfigurationError
+from hybridkit_snake.cli import bundled_scenario
+from hybridkit_snake.scenario import load_scenario, n_modes, parse_scenario
+
+
+def paper_data():
+    return tomllib.loads(bundled_scenario("paper").read_text())
+
+
+def test_paper_scenario_holds_section_4_values():
+    scenario = load_scenario(bundled_scenario("paper"))
+    assert scenario.robot.links == 6
+    assert scenario.initial.head == (-0.01, -0.01, 3.24)
+    assert scenario.initial.joints == pytest.approx((-np.pi / 6, -np.pi / 6, np.pi / 6, np.pi / 6, np.pi / 6))
+    assert scenario.desired.start == pytest.approx((0.0, 0.0, np.pi))
+    assert scenario.desired.rate == (0.005, 0.0, 0.0)
+    assert scenario.obstacle.start == (-0.6, -0.3)
+    assert scenario.obstacle.velocity == (0.0055, 0.0045)
+    c = scenario.controller
+    assert (c.K, c.switch_period, c.k_n, c.a, c.b, c.c_s) == (1.0, 2.0, -0.05, 10.0, 1.0, 0.05)
+    printed = load_scenario(bundled_scenario("paper-as-printed"))
+    assert printed.initial.joints == pytest.approx((-np.pi / 6,) + (np.pi / 6,) * 4)
+
+
+def test_eq_4():
+    assert [n_modes(n) for n in (6, 8, 10)] == [16, 99, 466]
+
+
+def edit(path, value):
+    data = copy.deepcopy(paper_data())
+    table, key = path.split(".")
+    if value is KeyError:
+        del data[table][key]
+    else:
+        data[table][key] = value
+    return data
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "message"),
+    [
+        ("robot.wheels", 4, r"robot\.wheels: unknown key; expected one of"),
+        ("robot.l_f", 0.0, r"robot\.l_f: must be > 0, got 0\.0"),
+        ("robot.l_w", -0.043, r"robot\.l_w: must be > 0, got -0\.043"),
+        ("robot.links", 3, r"robot\.links: must be >= 4, got 3"),
+        ("robot.links", 6.5, r"robot\.links: must be an integer, got 6\.5"),
+        ("initial.joints", [0.1, 0.2], r"initial\.joints: must be a list of 5 numbers, got 2 values"),
+        ("initial.head", [0, 0, "x"], r"initial\.head: must hold finite numbers, got 'x'"),
+        ("initial.mode", 17, r"initial\.mode: mode 17 is out of range; a 6-link snake has modes 1\.\.16"),
+        ("desired.rate", [0.005, 0], r"desired\.rate: must be a list of 3 numbers"),
+        ("obstacle.radius", 0, r"obstacle\.radius: must be > 0, got 0"),
+        ("controller.switch_period", 0.0, r"controller\.switch_period: must be > 0, got 0\.0"),
+        ("controller.K", -1.0, r"controller\.K: must be > 0"),
+        ("controller.prediction", "psychic", r"controller\.prediction: must be one of \['frozen', 'constant_velocity'\]"),
+        ("controller.c_s", KeyError, r"controller\.c_s: is missing"),
+        ("simulation.dt", 0.0, r"simulation\.dt: must be > 0"),
+        ("simulation.dt", 500.0, r"simulation\.dt: 500\.0 s is longer than simulation\.duration = 120\.0 s"),
+        ("simulation.strategy", "greedy", r"simulation\.strategy: must be one of \['fixed', 'random', 'optimal'\]"),
+        ("simulation.fixed_mode", 0, r"simulation\.fixed_mode: mode 0 is out of range"),
+        ("simulation.seed", -1, r"simulation\.seed: must be >= 0, got -1"),
+    ],
+)
+def test_bad_values_name_their_key(path, value, message):
+    with pytest.raises(ConfigurationError, match=message):
+        parse_scenario(edit(path, value))
+
+
+def test_unknown_and_missing_tables():
+    data = paper_data()
+    data["hardwear"] = {}
+    with pytest.raises(ConfigurationError, match=r"hardwear: unknown table"):
+        parse_scenario(data)
+    data = paper_data()
+    del data["obstacle"]
+    with pytest.raises(ConfigurationError, match=r"obstacle: table is missing"):
+        parse_scenario(data)
+
+
+def test_unreadable_files(tmp_path):
+    (tmp_path / "broken.toml").write_text("[robot\nlinks = 6")
+    with pytest.raises(ConfigurationError, match="is not valid TOML"):
+        load_scenario(tmp_path / "broken.toml")
+    with pytest.raises(ConfigurationError, match="cannot be read"):
+        load_scenario(tmp_path / "absent.toml")
+
+
+def test_overrides_are_validated():
+    scenario = load_scenario(bundled_scenario("paper"))
+    assert scenario.with_overrides(strategy="fixed", fixed_mode=3).simulation.fixed_mode == 3
+    with pytest.raises(ConfigurationError, match=r"simulation\.fixed_mode: mode 99 is out of range"):
+        scenario.with_overrides(fixed_mode=99)
