@@ -20,7 +20,11 @@ from hybridkit.mode_graph import ModeGraph, Transition
 from hybridkit.modes import Mode, ModeSpace, modes_within_changes
 from hybridkit.parameter_sources import LinearMotion, ParameterSource, PredictionPolicy
 from hybridkit.prediction import Prediction, PredictionSettings, predict
-from hybridkit.pseudo_inverse import ControlStep, DampedPseudoInverseController, PseudoInverseController
+from hybridkit.pseudo_inverse import (
+    ControlStep,
+    DampedPseudoInverseController,
+    PseudoInverseController,
+)
 from hybridkit.reference import LinearReference, Reference
 from hybridkit.result import DecisionRecord, SimulationResult
 from hybridkit.scheduling import (

@@ -59,7 +59,9 @@ class ClosedLoop:
         needs = (cost or self.cost).needs_derivative
         return evaluate_mode(self.model, q, mode, with_derivative=needs)
 
-    def control(self, kinematics: ModeKinematics, t: float, cost: Cost | None = None) -> LoopEvaluation:
+    def control(
+        self, kinematics: ModeKinematics, t: float, cost: Cost | None = None
+    ) -> LoopEvaluation:
         """Eq. (5) and the plant's ``w'`` for already evaluated kinematics."""
         value, gradient = (cost or self.cost).value_and_gradient(kinematics, t)
         n_w = self.model.n_w
@@ -71,7 +73,9 @@ class ClosedLoop:
         w_rate = plant_rate(kinematics, step.u)
         return LoopEvaluation(kinematics, step, value, eta, w_rate)
 
-    def evaluate(self, q: FloatArray, t: float, mode: Mode, cost: Cost | None = None) -> LoopEvaluation:
+    def evaluate(
+        self, q: FloatArray, t: float, mode: Mode, cost: Cost | None = None
+    ) -> LoopEvaluation:
         """:meth:`kinematics` then :meth:`control`."""
         return self.control(self.kinematics(q, mode, cost), t, cost)
 

@@ -119,9 +119,7 @@ class NonFiniteStateError(HybridkitError, FloatingPointError):
         self.step = step
         self.time = time
         self.value = value
-        super().__init__(
-            f"non-finite {quantity} at step {step} (t = {time:.6g} s): {value!r}"
-        )
+        super().__init__(f"non-finite {quantity} at step {step} (t = {time:.6g} s): {value!r}")
 
 
 class ResultFormatError(HybridkitError, ValueError):

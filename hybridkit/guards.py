@@ -34,14 +34,20 @@ class GuardViolation:
     where: str
 
     def __str__(self) -> str:
-        return f"{self.guard} violated, margin {self.margin:.4g} at t = {self.time:.6g} s ({self.where})"
+        return (
+            f"{self.guard} violated, margin {self.margin:.4g} at t = {self.time:.6g} s "
+            f"({self.where})"
+        )
 
 
 @runtime_checkable
 class SwitchGuard(Protocol):
     """A condition on a switch ``source -> target`` at one instant."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """What the guard checks, for reports (``"eq. (10) ..."``)."""
+        ...
 
     def margin(self, q: FloatArray, t: float, source: Mode, target: Mode) -> float:
         """Signed margin at the switching instant; >= 0 means allowed."""
@@ -52,7 +58,10 @@ class SwitchGuard(Protocol):
 class FlowGuard(Protocol):
     """A condition on the flow in one mode, checked at each predicted sample."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """What the guard checks, for reports (``"eq. (12) ..."``)."""
+        ...
 
     def margin(self, kinematics: ModeKinematics, t: float) -> float:
         """Signed margin at one sample; >= 0 means allowed."""

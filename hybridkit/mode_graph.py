@@ -48,7 +48,9 @@ class ModeGraph:
         self._by_number[mode.number] = mode
         self._graph.add_node(mode)
 
-    def add_transition(self, source: Mode, target: Mode, guards: Sequence[SwitchGuard] = ()) -> None:
+    def add_transition(
+        self, source: Mode, target: Mode, guards: Sequence[SwitchGuard] = ()
+    ) -> None:
         """Allow ``source -> target`` under ``guards``."""
         self.add_mode(source)
         self.add_mode(target)

@@ -219,4 +219,3 @@ def modes_within_changes(space: ModeSpace, mode: Mode, changes: int) -> list[Mod
             if space.contains(active):
                 found.append(space.from_active(active))
     return found
-

@@ -39,7 +39,9 @@ def check_policy(policy: str) -> PredictionPolicy:
     for known in PREDICTION_POLICIES:
         if policy == known:
             return known
-    raise ParameterError(f"prediction policy {policy!r} is unknown; expected one of {PREDICTION_POLICIES}")
+    raise ParameterError(
+        f"prediction policy {policy!r} is unknown; expected one of {PREDICTION_POLICIES}"
+    )
 
 
 @dataclass(frozen=True, eq=False, init=False)
@@ -66,7 +68,9 @@ class LinearMotion:
         return self.velocity
 
 
-def predicted_source(source: ParameterSource, t_now: float, policy: PredictionPolicy) -> LinearMotion:
+def predicted_source(
+    source: ParameterSource, t_now: float, policy: PredictionPolicy
+) -> LinearMotion:
     """The prediction of ``source`` over a horizon starting at ``t_now``.
 
     ``"frozen"``: held at its value at ``t_now``; ``"constant_velocity"``: moved on from

@@ -125,7 +125,9 @@ def predict(
         for guard in flow_guards:
             margin = guard.margin(kinematics, t)
             if not margin >= 0.0:
-                violation = GuardViolation(guard.name, margin, t, f"prediction of {mode}, sample {j}")
+                violation = GuardViolation(
+                    guard.name, margin, t, f"prediction of {mode}, sample {j}"
+                )
                 return _result(mode, times, states, costs, integral, violation, False)
         try:
             evaluation = loop.control(kinematics, t, cost)

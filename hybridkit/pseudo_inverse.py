@@ -91,7 +91,8 @@ class PseudoInverseController:
         """The solution operator of eq. (7): ``e(t + tau) = exp(-K tau) e(t)``."""
         if isinstance(self._gain, float):
             return np.array(np.exp(-self._gain * tau))
-        return scipy.linalg.expm(-self._gain * tau)
+        transition: FloatArray = scipy.linalg.expm(-self._gain * tau)
+        return transition
 
     def compute(
         self,
@@ -120,7 +121,9 @@ class PseudoInverseController:
         B_inverse = self._inverse(B)
         tracking = B_inverse @ (A @ (w_d_rate - feedback))
         null_space = self.k_n * (eta - B_inverse @ (B @ eta))
-        return ControlStep(tracking + null_space, tracking, null_space, kinematics.det, kinematics.sigma_min)
+        return ControlStep(
+            tracking + null_space, tracking, null_space, kinematics.det, kinematics.sigma_min
+        )
 
     def null_space_projector(self, B_tilde: FloatArray) -> FloatArray:
         """``I - B~^+ B~`` as used by :meth:`compute`."""
@@ -158,7 +161,9 @@ class DampedPseudoInverseController(PseudoInverseController):
 
     def _inverse(self, B: FloatArray) -> FloatArray:
         rows = B.shape[0]
-        result: FloatArray = B.T @ np.linalg.solve(B @ B.T + self.damping**2 * np.eye(rows), np.eye(rows))
+        result: FloatArray = B.T @ np.linalg.solve(
+            B @ B.T + self.damping**2 * np.eye(rows), np.eye(rows)
+        )
         return result
 
     def _check_singular(self, kinematics: ModeKinematics) -> None:

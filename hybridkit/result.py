@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -138,7 +139,10 @@ class SimulationResult:
         )
 
     def sample_columns(self) -> dict[str, FloatArray | np.ndarray]:
-        """The per-sample table: t, coordinates, u_1.., mode, det, sigma_min, V, margins, channels."""
+        """The per-sample table.
+
+        Columns: t, coordinates, u_1.., mode, det, sigma_min, V, margins, channels.
+        """
         columns: dict[str, FloatArray | np.ndarray] = {"t": self.times}
         for i, name in enumerate(self.w_names + self.phi_names):
             columns[name] = self.q[:, i]
@@ -154,10 +158,11 @@ class SimulationResult:
     def save_csv(self, path: Path | str) -> None:
         """Write samples to ``path`` and decisions to ``<stem>.decisions.csv``."""
         path = Path(path)
-        comment = f"{FORMAT} n_w={len(self.w_names)} seed={self.seed} stopped_by={json.dumps(self.stopped_by)}"
+        stopped = json.dumps(self.stopped_by)
+        comment = f"{FORMAT} n_w={len(self.w_names)} seed={self.seed} stopped_by={stopped}"
         write_table(path, self.sample_columns(), comment)
         records = [asdict(d) for d in self.decisions]
-        names = [f for f in DecisionRecord.__dataclass_fields__]
+        names = list(DecisionRecord.__dataclass_fields__)
         columns: dict[str, list[object]] = {n: [r[n] for r in records] for n in names}
         columns["rejected_by"] = [json.dumps(r["rejected_by"], sort_keys=True) for r in records]
         write_table(decisions_path(path), columns, FORMAT)
@@ -203,8 +208,8 @@ class SimulationResult:
                 column("det"),
                 column("sigma_min"),
                 column("V"),
-                {n[len("margin:"):]: column(n) for n in names if n.startswith("margin:")},
-                {n[len("channel:"):]: column(n) for n in names if n.startswith("channel:")},
+                {n[len("margin:") :]: column(n) for n in names if n.startswith("margin:")},
+                {n[len("channel:") :]: column(n) for n in names if n.startswith("channel:")},
                 decisions,
                 seed,
                 json.loads(settings.get("stopped_by", '""')),
@@ -224,7 +229,7 @@ class SimulationResult:
             "stopped_by": self.stopped_by,
             "decisions": _decisions_json(self.decisions),
         }
-        arrays = {
+        arrays: dict[str, Any] = {
             "times": self.times,
             "q": self.q,
             "u": self.u,
@@ -244,7 +249,9 @@ class SimulationResult:
             with np.load(Path(path), allow_pickle=False) as archive:
                 header = json.loads(str(archive["header"]))
                 if header.get("format") != FORMAT:
-                    raise ResultFormatError(f"{path}: format {header.get('format')!r}, expected {FORMAT!r}")
+                    raise ResultFormatError(
+                        f"{path}: format {header.get('format')!r}, expected {FORMAT!r}"
+                    )
                 return cls(
                     tuple(header["w_names"]),
                     tuple(header["phi_names"]),
@@ -282,10 +289,13 @@ def _decisions_json(decisions: tuple[DecisionRecord, ...], include_timing: bool 
 def _parse_comment(comment: str, path: Path) -> dict[str, str]:
     if not comment.startswith(FORMAT):
         raise ResultFormatError(f"{path}: first line {comment!r} does not start with {FORMAT!r}")
-    rest = comment[len(FORMAT):]
+    rest = comment[len(FORMAT) :]
     settings: dict[str, str] = {}
     if " stopped_by=" in rest:
         rest, stopped = rest.split(" stopped_by=", 1)
         settings["stopped_by"] = stopped
-    settings.update(part.split("=", 1) for part in rest.split() if "=" in part)
+    for part in rest.split():
+        if "=" in part:
+            key, value = part.split("=", 1)
+            settings[key] = value
     return settings

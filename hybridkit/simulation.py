@@ -254,7 +254,9 @@ def _integrate(
         return q_rate
 
     ends_on_sample = sample_times.size > 0 and abs(sample_times[-1] - t_end) <= 1e-12
-    evaluate_at = np.clip(sample_times if ends_on_sample else np.append(sample_times, t_end), t_start, t_end)
+    evaluate_at = np.clip(
+        sample_times if ends_on_sample else np.append(sample_times, t_end), t_start, t_end
+    )
     events = [_StopEvent(loop, mode, guard) for guard in stop_guards]
     solution = solve_ivp(
         rate,

@@ -7,13 +7,14 @@ instead of a traceback from deep inside numpy.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hybridkit.errors import DimensionError, NonFiniteValueError, ParameterError
 
-FloatArray = NDArray[np.float64]
+FloatArray = NDArray[np.floating[Any]]
 
 
 def as_vector(name: str, value: ArrayLike, size: int | None = None) -> FloatArray:

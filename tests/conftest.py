@@ -7,9 +7,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from models import memory_cache, trailer_train  # noqa: E402
+from models import memory_cache, trailer_train
 
-from hybridkit import CompiledModel  # noqa: E402
+from hybridkit import CompiledModel
 
 
 @pytest.fixture(scope="session")

@@ -39,7 +39,7 @@ def trailer_train() -> KinematicModel:
         if i < TRAILERS - 1:
             model.add_no_slip_constraint(f"axle_{i + 1}", list(axle), list(normal), wheels)
         else:
-            coefficients = (normal.T * axle.jacobian(sp.Matrix(model.q)))
+            coefficients = normal.T * axle.jacobian(sp.Matrix(model.q))
             model.add_pfaffian_constraint(f"axle_{i + 1}", list(coefficients), wheels)
         model.add_body(f"trailer_{i + 1}", list(axle), MASSES[i + 1])
         model.add_point(f"axle_{i + 1}", list(axle))
@@ -90,7 +90,9 @@ def train_loop(model, K=1.0, k_n=-0.05, obstacle_velocity=(0.0, 0.0)):
     inverse_distance = sum(
         1 / sp.sqrt((p[0] - ox) ** 2 + (p[1] - oy) ** 2) for p in axle_points(declaration)
     )
-    function = compile_scalar_function("train-obstacle", inverse_distance, declaration.q, (ox, oy), memory_cache())
+    function = compile_scalar_function(
+        "train-obstacle", inverse_distance, declaration.q, (ox, oy), memory_cache()
+    )
     obstacle = LinearMotion(np.array([-0.3, 0.4]), np.array(obstacle_velocity))
     cost = SumCost([ExpressionCost(function, obstacle, 0.05), InverseDeterminantCost(0.01)])
     reference = LinearReference([0.0, 0.0, 0.0], [0.01, 0.0, 0.0])

@@ -18,8 +18,13 @@ def test_inverse_determinant_gradient_matches_finite_differences(train_model):
     for _ in range(5):
         q = np.array(TRAIN_START) + np.concatenate([[0, 0, 0], rng.uniform(-0.2, 0.2, 4)])
         for mode in train_space():
-            value, gradient = cost.value_and_gradient(evaluate_mode(train_model, q, mode, True), 0.0)
-            det = np.linalg.det(train_model.constraint_matrices(q)[0][list(mode.rows)].T @ train_model.constraint_matrices(q)[0][list(mode.rows)])
+            value, gradient = cost.value_and_gradient(
+                evaluate_mode(train_model, q, mode, True), 0.0
+            )
+            det = np.linalg.det(
+                train_model.constraint_matrices(q)[0][list(mode.rows)].T
+                @ train_model.constraint_matrices(q)[0][list(mode.rows)]
+            )
             assert value == pytest.approx(0.7 / det, rel=1e-12)
             for k in range(7):
                 step = np.eye(7)[k] * h
@@ -37,7 +42,10 @@ def test_summed_cost_gradient_matches_finite_differences(train_model):
     h = 1e-6
     for k in range(7):
         step = np.eye(7)[k] * h
-        numeric = (loop.cost.value(loop.kinematics(q + step, mode), t) - loop.cost.value(loop.kinematics(q - step, mode), t)) / (2 * h)
+        numeric = (
+            loop.cost.value(loop.kinematics(q + step, mode), t)
+            - loop.cost.value(loop.kinematics(q - step, mode), t)
+        ) / (2 * h)
         assert gradient[k] == pytest.approx(numeric, rel=1e-6, abs=1e-8)
     assert value == pytest.approx(loop.cost.value(loop.kinematics(q, mode), t), rel=1e-14)
 
@@ -53,10 +61,15 @@ def test_prediction_policies():
 def test_singular_configuration_has_infinite_cost_and_no_gradient(train_model):
     from dataclasses import replace
 
-    kinematics = replace(evaluate_mode(train_model, np.array(TRAIN_START), train_space().mode(1), True), det=0.0)
+    kinematics = replace(
+        evaluate_mode(train_model, np.array(TRAIN_START), train_space().mode(1), True), det=0.0
+    )
     cost = InverseDeterminantCost(1.0)
     assert cost.value(kinematics, 0.0) == np.inf
-    with pytest.raises(SingularConfigurationError, match=r"singular configuration in mode 1 .*det\(A~\^T A~\) = 0.000e\+00"):
+    with pytest.raises(
+        SingularConfigurationError,
+        match=r"singular configuration in mode 1 .*det\(A~\^T A~\) = 0.000e\+00",
+    ):
         cost.value_and_gradient(kinematics, 0.0)
 
 
@@ -65,9 +78,13 @@ def test_cost_parameter_validation(train_model):
 
     loop = train_loop(train_model)
     function = loop.cost.terms[0].function
-    with pytest.raises(DimensionError, match=r"parameters of 'train-obstacle' has shape \(3,\), expected \(2,\)"):
+    with pytest.raises(
+        DimensionError, match=r"parameters of 'train-obstacle' has shape \(3,\), expected \(2,\)"
+    ):
         ExpressionCost(function, LinearMotion([0, 0, 0], [0, 0, 0]))
     with pytest.raises(ParameterError, match="weight must be >= 0, got -1"):
         InverseDeterminantCost(-1)
     with pytest.raises(ParameterError, match="needs dA~/dq"):
-        InverseDeterminantCost(1.0).value_and_gradient(evaluate_mode(train_model, np.array(TRAIN_START), train_space().mode(1)), 0.0)
+        InverseDeterminantCost(1.0).value_and_gradient(
+            evaluate_mode(train_model, np.array(TRAIN_START), train_space().mode(1)), 0.0
+        )

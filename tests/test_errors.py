@@ -4,6 +4,7 @@ module checks the hierarchy itself and that no class is left untested."""
 from __future__ import annotations
 
 import inspect
+import re
 from pathlib import Path
 
 import pytest
@@ -12,14 +13,22 @@ from hybridkit import errors
 
 
 def error_classes():
-    return [c for _, c in inspect.getmembers(errors, inspect.isclass) if issubclass(c, errors.HybridkitError)]
+    return [
+        c
+        for _, c in inspect.getmembers(errors, inspect.isclass)
+        if issubclass(c, errors.HybridkitError)
+    ]
 
 
 @pytest.mark.parametrize("error", error_classes(), ids=lambda c: c.__name__)
 def test_every_error_derives_from_the_root_and_a_builtin(error):
     assert issubclass(error, errors.HybridkitError)
     if error is not errors.HybridkitError:
-        builtin = [b for b in error.__mro__ if b.__module__ == "builtins" and b not in (Exception, BaseException, object)]
+        builtin = [
+            b
+            for b in error.__mro__
+            if b.__module__ == "builtins" and b not in (Exception, BaseException, object)
+        ]
         assert builtin, f"{error.__name__} derives from no specific builtin"
 
 
@@ -29,7 +38,8 @@ def test_every_error_is_raised_by_some_test():
     for error in error_classes():
         if error is errors.HybridkitError:
             continue
-        assert f"pytest.raises({error.__name__}" in text, f"no test raises {error.__name__}"
+        pattern = rf"pytest\.raises\(\s*{error.__name__}\b"
+        assert re.search(pattern, text), f"no test raises {error.__name__}"
 
 
 def test_unknown_mode_error_reads_well():

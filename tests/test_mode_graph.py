@@ -43,9 +43,15 @@ def test_guards_hang_on_transitions():
 def test_unknown_modes_and_switches():
     space = ModeSpace(5, min_active=3)
     graph = ModeGraph.within_changes(space, 1)
-    with pytest.raises(UnknownModeError, match=r"unknown mode 99: expected one of the graph's modes 1\.\.16 \(16 modes\)"):
+    with pytest.raises(
+        UnknownModeError,
+        match=r"unknown mode 99: expected one of the graph's modes 1\.\.16 \(16 modes\)",
+    ):
         graph.mode(99)
-    with pytest.raises(UnknownModeError, match=r"unknown mode '1 -> 16': expected a switch to one of \[1, 2, 3, 4, 5, 6\]"):
+    with pytest.raises(
+        UnknownModeError,
+        match=r"unknown mode '1 -> 16': expected a switch to one of \[1, 2, 3, 4, 5, 6\]",
+    ):
         graph.guard(Transition(space.mode(1), space.mode(16)))
     foreign = ModeSpace(6, min_active=3).mode(40)
     with pytest.raises(UnknownModeError):

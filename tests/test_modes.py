@@ -44,7 +44,11 @@ def test_rules_always_and_never_active():
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.integers(3, 29).flatmap(lambda n: st.tuples(st.just(n), st.sets(st.integers(0, n - 1), min_size=3))))
+@given(
+    st.integers(3, 29).flatmap(
+        lambda n: st.tuples(st.just(n), st.sets(st.integers(0, n - 1), min_size=3))
+    )
+)
 def test_rank_and_unrank_are_inverse_without_enumerating(case):
     n_rows, active = case
     space = ModeSpace(n_rows, min_active=3)
@@ -61,7 +65,9 @@ def test_rank_agrees_with_enumeration():
 
 
 def test_labels():
-    space = ModeSpace(5, min_active=3, row_labels=("2", "3", "4", "5", "6"), label_prefix="grounded ")
+    space = ModeSpace(
+        5, min_active=3, row_labels=("2", "3", "4", "5", "6"), label_prefix="grounded "
+    )
     assert space.mode(1).label == "grounded 2,3,4,5,6"
     assert str(space.mode(16)) == "mode 16 (grounded 4,5,6)"
 
@@ -82,14 +88,19 @@ def test_mode_is_hashable_value():
 
 def test_unknown_mode_number_and_set():
     space = ModeSpace(5, min_active=3)
-    with pytest.raises(UnknownModeError, match=r"unknown mode 17: expected a mode number in 1\.\.16"):
+    with pytest.raises(
+        UnknownModeError, match=r"unknown mode 17: expected a mode number in 1\.\.16"
+    ):
         space.mode(17)
-    with pytest.raises(UnknownModeError, match=r"unknown mode \[0, 1\]: expected an active set of rows 0\.\.4 with 3\.\.5 rows"):
+    with pytest.raises(
+        UnknownModeError,
+        match=r"unknown mode \[0, 1\]: expected an active set of rows 0\.\.4 with 3\.\.5 rows",
+    ):
         space.number_of({0, 1})
 
 
 def test_bad_rules_are_refused():
-    with pytest.raises(ParameterError, match="rows \\[7\\] are outside 0..4"):
+    with pytest.raises(ParameterError, match=r"rows \[7\] are outside 0\.\.4"):
         ModeSpace(5, never_active={7})
     with pytest.raises(ParameterError, match="the rules admit no mode"):
         ModeSpace(3, min_active=4)

@@ -20,7 +20,12 @@ def test_prediction_matches_an_accurate_integration_of_the_closed_loop(train_mod
     assert prediction.feasible
     # independent reference: the full closed loop q' = (w', u) by an adaptive integrator
     reference = solve_ivp(
-        lambda t, q: loop.evaluate(q, t, mode).q_rate, (0.0, 2.0), q0, rtol=1e-11, atol=1e-12, t_eval=prediction.times
+        lambda t, q: loop.evaluate(q, t, mode).q_rate,
+        (0.0, 2.0),
+        q0,
+        rtol=1e-11,
+        atol=1e-12,
+        t_eval=prediction.times,
     )
     np.testing.assert_allclose(prediction.q, reference.y.T, atol=1e-7)
     # w follows eq. (7) exactly: e(t) = exp(-K t) e(0)
@@ -39,15 +44,26 @@ def test_prediction_freezes_the_obstacle_by_default(train_model):
     moving = predict(loop, q0, 1.0, mode, PredictionSettings(1.0, 0.1, "constant_velocity"))
     frozen_cost = loop.cost.predicted(1.0, "frozen")
     last = frozen.q[-1]
-    assert frozen.costs[-1] == pytest.approx(frozen_cost.value(loop.kinematics(last, mode), 2.0), rel=1e-12)
-    assert moving.costs[-1] == pytest.approx(loop.cost.value(loop.kinematics(moving.q[-1], mode), 2.0), rel=1e-12)
+    assert frozen.costs[-1] == pytest.approx(
+        frozen_cost.value(loop.kinematics(last, mode), 2.0), rel=1e-12
+    )
+    assert moving.costs[-1] == pytest.approx(
+        loop.cost.value(loop.kinematics(moving.q[-1], mode), 2.0), rel=1e-12
+    )
     assert frozen.costs[-1] != pytest.approx(moving.costs[-1], rel=1e-6)
 
 
 def test_prediction_stops_at_the_first_violated_flow_guard(train_model):
     loop = train_loop(train_model)
     mode = train_space().mode(4)  # det about 0.041 at the start
-    prediction = predict(loop, np.array(TRAIN_START), 0.0, mode, PredictionSettings(2.0, 0.1), [DeterminantGuard(0.05)])
+    prediction = predict(
+        loop,
+        np.array(TRAIN_START),
+        0.0,
+        mode,
+        PredictionSettings(2.0, 0.1),
+        [DeterminantGuard(0.05)],
+    )
     assert not prediction.feasible
     assert prediction.violation is not None
     assert prediction.violation.guard == "eq. (12) det(A~^T A~) > c_s"
@@ -60,7 +76,14 @@ def test_prediction_stops_once_the_bound_is_exceeded(train_model):
     loop = train_loop(train_model)
     mode = train_space().mode(1)
     full = predict(loop, np.array(TRAIN_START), 0.0, mode, PredictionSettings(2.0, 0.1))
-    cut = predict(loop, np.array(TRAIN_START), 0.0, mode, PredictionSettings(2.0, 0.1), cost_bound=full.integral / 2)
+    cut = predict(
+        loop,
+        np.array(TRAIN_START),
+        0.0,
+        mode,
+        PredictionSettings(2.0, 0.1),
+        cost_bound=full.integral / 2,
+    )
     assert not cut.completed
     assert cut.violation is None
     assert full.integral / 2 < cut.integral < full.integral

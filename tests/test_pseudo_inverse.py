@@ -17,7 +17,12 @@ joint_offsets = st.lists(st.floats(-0.3, 0.3), min_size=4, max_size=4).map(np.ar
 
 
 @settings(max_examples=40, deadline=None)
-@given(joint_offsets, vectors, vectors, st.lists(st.floats(-5, 5), min_size=4, max_size=4).map(np.array))
+@given(
+    joint_offsets,
+    vectors,
+    vectors,
+    st.lists(st.floats(-5, 5), min_size=4, max_size=4).map(np.array),
+)
 def test_closed_loop_is_eq_7_in_every_full_rank_mode(train_model, offsets, error, w_d_rate, eta):
     q = np.array(TRAIN_START) + np.concatenate([[0, 0, 0], offsets])
     w = q[:3]
@@ -54,7 +59,9 @@ def test_null_space_term_decreases_v(train_model):
     q = np.array(TRAIN_START)
     t = 0.0
     # w = w_d and w_d' = 0 make the first term of eq. (5) vanish
-    loop = type(loop)(loop.model, loop.controller, loop.cost, type(loop.reference)(q[:3], [0, 0, 0]))
+    loop = type(loop)(
+        loop.model, loop.controller, loop.cost, type(loop.reference)(q[:3], [0, 0, 0])
+    )
     evaluation = loop.evaluate(q, t, mode)
     assert np.max(np.abs(evaluation.control.tracking)) <= 1e-15
     assert np.linalg.norm(evaluation.control.u) > 1e-6
@@ -76,7 +83,9 @@ def test_singular_configuration_is_refused_with_mode_and_determinant(train_model
         controller.compute(kinematics, q[:3], q[:3], np.zeros(3), np.zeros(4))
     assert raised.value.mode == mode
     assert abs(raised.value.determinant) < 1e-20
-    assert str(raised.value).startswith("singular configuration in mode 1 (axles on ground 0,1,2,3): det(A~^T A~) = ")
+    assert str(raised.value).startswith(
+        "singular configuration in mode 1 (axles on ground 0,1,2,3): det(A~^T A~) = "
+    )
 
 
 def test_damped_controller_must_be_chosen_and_stays_bounded(train_model):
@@ -89,8 +98,12 @@ def test_damped_controller_must_be_chosen_and_stays_bounded(train_model):
     # away from singularities the damped inverse tends to the pseudo-inverse
     q = np.array(TRAIN_START)
     kinematics = evaluate_mode(train_model, q, train_space().mode(1))
-    plain = PseudoInverseController(1.0, -0.1).compute(kinematics, q[:3], q[:3], np.zeros(3), np.ones(4))
-    light = DampedPseudoInverseController(1.0, -0.1, damping=1e-7).compute(kinematics, q[:3], q[:3], np.zeros(3), np.ones(4))
+    plain = PseudoInverseController(1.0, -0.1).compute(
+        kinematics, q[:3], q[:3], np.zeros(3), np.ones(4)
+    )
+    light = DampedPseudoInverseController(1.0, -0.1, damping=1e-7).compute(
+        kinematics, q[:3], q[:3], np.zeros(3), np.ones(4)
+    )
     np.testing.assert_allclose(light.u, plain.u, atol=1e-9)
 
 
@@ -99,7 +112,9 @@ def test_gain_validation():
         PseudoInverseController(-1.0, -0.1)
     with pytest.raises(ParameterError, match="eigenvalues with positive real parts"):
         PseudoInverseController(np.diag([1.0, -1.0, 1.0]), -0.1)
-    with pytest.raises(DimensionError, match=r"K has shape \(2, 3\), expected a scalar or a square matrix"):
+    with pytest.raises(
+        DimensionError, match=r"K has shape \(2, 3\), expected a scalar or a square matrix"
+    ):
         PseudoInverseController(np.ones((2, 3)), -0.1)
     with pytest.raises(ParameterError, match="damping must be > 0"):
         DampedPseudoInverseController(1.0, -0.1, damping=0.0)
@@ -109,15 +124,21 @@ def test_error_transition_is_matrix_exponential():
     K = np.array([[1.0, 0.5, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 3.0]])
     transition = PseudoInverseController(K, -0.1).error_transition(0.7)
     # closed form for this upper-triangular K: e^{-0.7}, e^{-1.4}, off-diagonal by Sylvester
-    expected_offdiagonal = 0.5 * (np.exp(-1.4) - np.exp(-0.7))  # beta (e^alpha - e^delta) / (alpha - delta)
+    expected_offdiagonal = 0.5 * (
+        np.exp(-1.4) - np.exp(-0.7)
+    )  # beta (e^alpha - e^delta) / (alpha - delta)
     assert transition[0, 0] == pytest.approx(np.exp(-0.7))
     assert transition[1, 1] == pytest.approx(np.exp(-1.4))
     assert transition[0, 1] == pytest.approx(expected_offdiagonal)
-    assert float(PseudoInverseController(2.0, -0.1).error_transition(0.5)) == pytest.approx(np.exp(-1.0))
+    assert float(PseudoInverseController(2.0, -0.1).error_transition(0.5)) == pytest.approx(
+        np.exp(-1.0)
+    )
 
 
 def test_mode_with_too_few_rows_is_singular(train_model):
     q = np.array(TRAIN_START)
     kinematics = evaluate_mode(train_model, q, Mode(99, frozenset({0, 1}), "two"))
     with pytest.raises(SingularConfigurationError):
-        PseudoInverseController(1.0, -0.1).compute(kinematics, q[:3], q[:3], np.zeros(3), np.zeros(4))
+        PseudoInverseController(1.0, -0.1).compute(
+            kinematics, q[:3], q[:3], np.zeros(3), np.zeros(4)
+        )

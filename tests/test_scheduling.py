@@ -69,7 +69,9 @@ def test_no_feasible_mode_keeps_the_current_one_if_its_guards_hold(train_model):
     assert decision.fallback
     assert decision.chosen == space.mode(2)
     q = context.q
-    unsupported = [m for m in space if CommonSupportGuard(train_model).margin(q, 0.0, space.mode(2), m) < 0]
+    unsupported = [
+        m for m in space if CommonSupportGuard(train_model).margin(q, 0.0, space.mode(2), m) < 0
+    ]
     assert len(unsupported) == 1  # measured: one switch would leave the CoG unsupported
     assert decision.rejected_by == {"deadline": 4, "eq. (10) CoG in common support polygon": 1}
     assert decision.rejections[unsupported[0]].guard.startswith("eq. (10)")
@@ -78,12 +80,16 @@ def test_no_feasible_mode_keeps_the_current_one_if_its_guards_hold(train_model):
 
 def test_no_feasible_mode_raises_with_every_violation(train_model):
     loop, space, graph, _ = setup(train_model)
-    scheduler = ExhaustiveScheduler(loop, graph, PredictionSettings(1.0, 0.1), [DeterminantGuard(10.0)])
+    scheduler = ExhaustiveScheduler(
+        loop, graph, PredictionSettings(1.0, 0.1), [DeterminantGuard(10.0)]
+    )
     context = DecisionContext(np.array(TRAIN_START), 3.0, space.mode(1), space.mode(1))
     with pytest.raises(NoFeasibleModeError) as raised:
         scheduler.decide(context, np.random.default_rng(0))
     text = str(raised.value)
-    assert text.startswith("no feasible mode at t = 3 s (current mode 1 violates its own guards too)")
+    assert text.startswith(
+        "no feasible mode at t = 3 s (current mode 1 violates its own guards too)"
+    )
     violations = raised.value.violations
     assert set(violations) == set(space)
     for mode, violation in violations.items():
@@ -97,7 +103,9 @@ def test_random_scheduler_is_seeded_and_respects_guards(train_model):
     context = DecisionContext(np.array(TRAIN_START), 0.0, space.mode(1), space.mode(1))
     draws = [scheduler.decide(context, np.random.default_rng(7)).chosen for _ in range(3)]
     assert draws[0] == draws[1] == draws[2]
-    many = {scheduler.decide(context, np.random.default_rng(seed)).chosen.number for seed in range(60)}
+    many = {
+        scheduler.decide(context, np.random.default_rng(seed)).chosen.number for seed in range(60)
+    }
     # mode 4 has det 0.041 < c_s at t_k: it is never drawn
     assert 4 not in many
     assert many <= {1, 2, 3, 5}

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from models import TRAIN_START, memory_cache, train_loop, train_space, trailer_train
+from models import TRAIN_START, memory_cache, trailer_train, train_loop, train_space
 
 from hybridkit import (
     CommonSupportGuard,
@@ -23,7 +23,12 @@ from hybridkit import (
     simulate,
 )
 from hybridkit import simulation as simulation_module
-from hybridkit.errors import IntegrationError, NonFiniteStateError, ParameterError, ResultFormatError
+from hybridkit.errors import (
+    IntegrationError,
+    NonFiniteStateError,
+    ParameterError,
+    ResultFormatError,
+)
 
 
 @dataclass(frozen=True)
@@ -40,7 +45,9 @@ def optimal_run(train_model, duration=6.0, seed=0):
     scheduler = ExhaustiveScheduler(loop, graph, PredictionSettings(1.0, 0.1), guards)
     q0 = np.array(TRAIN_START) + np.array([0.03, -0.02, 0.04, 0, 0, 0, 0])
     settings = SimulationSettings(duration=duration, dt=0.1, switch_period=1.0)
-    return loop, simulate(loop, scheduler, q0, space.mode(1), settings, guards, {"heading": HeadingChannel()}, seed)
+    return loop, simulate(
+        loop, scheduler, q0, space.mode(1), settings, guards, {"heading": HeadingChannel()}, seed
+    )
 
 
 def test_trailer_train_derives_schedules_and_simulates(train_model):
@@ -107,7 +114,14 @@ def test_stop_guard_ends_the_run_at_the_crossing(train_model):
             return 1.234 - t
 
     settings = SimulationSettings(duration=3.0, dt=0.1, switch_period=1.0)
-    result = simulate(loop, FixedScheduler(space.mode(1)), np.array(TRAIN_START), space.mode(1), settings, stop_guards=[Timer()])
+    result = simulate(
+        loop,
+        FixedScheduler(space.mode(1)),
+        np.array(TRAIN_START),
+        space.mode(1),
+        settings,
+        stop_guards=[Timer()],
+    )
     assert result.times[-1] == pytest.approx(1.234, abs=1e-9)
     assert result.times[-2] == pytest.approx(1.2)
     assert result.stopped_by == "stop guard 'timer' reached zero at t = 1.234 s"
@@ -120,9 +134,13 @@ def test_errors_stop_the_run_when_asked(train_model):
     q0 = np.zeros(7)  # singular: every axle parallel
     with pytest.raises(Exception, match="singular configuration in mode 1"):
         simulate(loop, FixedScheduler(space.mode(1)), q0, space.mode(1), settings)
-    result = simulate(loop, FixedScheduler(space.mode(1)), q0, space.mode(1), settings, on_error="stop")
+    result = simulate(
+        loop, FixedScheduler(space.mode(1)), q0, space.mode(1), settings, on_error="stop"
+    )
     assert result.times.size == 0
-    assert result.stopped_by.startswith("SingularConfigurationError: singular configuration in mode 1")
+    assert result.stopped_by.startswith(
+        "SingularConfigurationError: singular configuration in mode 1"
+    )
 
 
 def test_non_finite_state_names_the_step_and_quantity(train_model, monkeypatch):
@@ -138,8 +156,12 @@ def test_non_finite_state_names_the_step_and_quantity(train_model, monkeypatch):
         return evaluation
 
     monkeypatch.setattr(type(loop), "evaluate", poisoned)
-    with pytest.raises(NonFiniteStateError, match=r"non-finite input u / rate w' at step 1 \(t = 1\.[5-9]\d* s\)"):
-        simulate(loop, FixedScheduler(space.mode(1)), np.array(TRAIN_START), space.mode(1), settings)
+    with pytest.raises(
+        NonFiniteStateError, match=r"non-finite input u / rate w' at step 1 \(t = 1\.[5-9]\d* s\)"
+    ):
+        simulate(
+            loop, FixedScheduler(space.mode(1)), np.array(TRAIN_START), space.mode(1), settings
+        )
 
 
 def test_integrator_failure_is_reported(train_model, monkeypatch):
@@ -151,8 +173,16 @@ def test_integrator_failure_is_reported(train_model, monkeypatch):
         message = "Required step size is less than spacing between numbers."
 
     monkeypatch.setattr(simulation_module, "solve_ivp", lambda *a, **k: Failed())
-    with pytest.raises(IntegrationError, match=r"integration failed in step 0 \(mode 1 .*Required step size"):
-        simulate(loop, FixedScheduler(space.mode(1)), np.array(TRAIN_START), space.mode(1), SimulationSettings(1.0, 0.1, 1.0))
+    with pytest.raises(
+        IntegrationError, match=r"integration failed in step 0 \(mode 1 .*Required step size"
+    ):
+        simulate(
+            loop,
+            FixedScheduler(space.mode(1)),
+            np.array(TRAIN_START),
+            space.mode(1),
+            SimulationSettings(1.0, 0.1, 1.0),
+        )
 
 
 def test_settings_and_initial_state_validation(train_model):
@@ -165,13 +195,26 @@ def test_settings_and_initial_state_validation(train_model):
     from hybridkit.errors import DimensionError, NonFiniteValueError
 
     with pytest.raises(DimensionError, match=r"q has shape \(3,\), expected \(7,\)"):
-        simulate(loop, FixedScheduler(space.mode(1)), [0, 0, 0], space.mode(1), SimulationSettings(1, 0.1, 1))
+        simulate(
+            loop,
+            FixedScheduler(space.mode(1)),
+            [0, 0, 0],
+            space.mode(1),
+            SimulationSettings(1, 0.1, 1),
+        )
     with pytest.raises(NonFiniteValueError, match="q must be finite"):
-        simulate(loop, FixedScheduler(space.mode(1)), [0, 0, np.nan, 0, 0, 0, 0], space.mode(1), SimulationSettings(1, 0.1, 1))
+        simulate(
+            loop,
+            FixedScheduler(space.mode(1)),
+            [0, 0, np.nan, 0, 0, 0, 0],
+            space.mode(1),
+            SimulationSettings(1, 0.1, 1),
+        )
 
 
 def test_compiled_model_is_shared_through_the_cache():
     cache = memory_cache()
     a = trailer_train().compile(cache)
     b = trailer_train().compile(cache)
-    assert a.key == b.key and len(cache.entries) == 1
+    assert a.key == b.key
+    assert len(cache.entries) == 1

@@ -47,7 +47,12 @@ def sideways_speeds(q: np.ndarray, q_rate: np.ndarray, h: float = 1e-6) -> np.nd
 
 
 @settings(max_examples=60, deadline=None)
-@given(configurations, st.lists(st.floats(-1, 1), min_size=4, max_size=4).map(np.array).filter(lambda v: np.linalg.norm(v) > 1e-3))
+@given(
+    configurations,
+    st.lists(st.floats(-1, 1), min_size=4, max_size=4)
+    .map(np.array)
+    .filter(lambda v: np.linalg.norm(v) > 1e-3),
+)
 def test_square_mode_solution_has_no_sideways_speed(train_model, q, phi_rate):
     A, B = train_model.constraint_matrices(q)
     for dropped in range(4):
@@ -60,7 +65,12 @@ def test_square_mode_solution_has_no_sideways_speed(train_model, q, phi_rate):
 
 
 @settings(max_examples=60, deadline=None)
-@given(configurations, st.lists(st.floats(-1, 1), min_size=3, max_size=3).map(np.array).filter(lambda v: np.linalg.norm(v) > 1e-3))
+@given(
+    configurations,
+    st.lists(st.floats(-1, 1), min_size=3, max_size=3)
+    .map(np.array)
+    .filter(lambda v: np.linalg.norm(v) > 1e-3),
+)
 def test_all_rows_consistent_solution_has_no_sideways_speed(train_model, q, w_rate):
     A, B = train_model.constraint_matrices(q)
     if abs(np.linalg.det(B)) < 1e-4:
@@ -82,7 +92,9 @@ def test_compiled_matrices_equal_lambdified_derivation(train_model):
         A, B = train_model.constraint_matrices(q)
         np.testing.assert_allclose(A, A_ref(q), rtol=0, atol=1e-14)
         np.testing.assert_allclose(B, B_ref(q), rtol=0, atol=1e-14)
-        np.testing.assert_allclose(train_model.center_of_gravity(q), np.ravel(cog_ref(q)), atol=1e-14)
+        np.testing.assert_allclose(
+            train_model.center_of_gravity(q), np.ravel(cog_ref(q)), atol=1e-14
+        )
 
 
 def test_center_of_gravity_is_mass_weighted_mean(train_model):
@@ -91,7 +103,12 @@ def test_center_of_gravity_is_mass_weighted_mean(train_model):
     declaration = trailer_train()
     q = np.array([0.3, -0.2, 0.5, 0.4, -0.3, 0.2, 0.1])
     bodies = [
-        np.array([float(sp.sympify(c).subs(dict(zip(declaration.q, q, strict=True)))) for c in b.center_of_gravity])
+        np.array(
+            [
+                float(sp.sympify(c).subs(dict(zip(declaration.q, q, strict=True))))
+                for c in b.center_of_gravity
+            ]
+        )
         for b in declaration.bodies
     ]
     expected = sum(m * p for m, p in zip(MASSES, bodies, strict=True)) / sum(MASSES)
@@ -107,7 +124,10 @@ def test_constraint_derivative_matches_finite_differences(train_model):
         for k in range(7):
             step = np.zeros(7)
             step[k] = h
-            reference = (train_model.constraint_matrices(q + step)[0] - train_model.constraint_matrices(q - step)[0]) / (2 * h)
+            reference = (
+                train_model.constraint_matrices(q + step)[0]
+                - train_model.constraint_matrices(q - step)[0]
+            ) / (2 * h)
             np.testing.assert_allclose(dA[:, :, k], reference, atol=1e-8)
 
 
@@ -134,7 +154,9 @@ def test_generated_code_reproduces_every_double():
 def test_compiled_model_pickles(train_model):
     copy = pickle.loads(pickle.dumps(train_model))
     q = np.linspace(-1, 1, 7)
-    np.testing.assert_array_equal(copy.constraint_matrices(q)[0], train_model.constraint_matrices(q)[0])
+    np.testing.assert_array_equal(
+        copy.constraint_matrices(q)[0], train_model.constraint_matrices(q)[0]
+    )
     assert copy.constraint_names == ("axle_1", "axle_2", "axle_3", "axle_4")
 
 
@@ -181,8 +203,12 @@ def test_scalar_function_gradient_matches_finite_differences():
     h = 1e-6
     for k in range(3):
         step = np.eye(3)[k] * h
-        assert gradient[k] == pytest.approx((reference(q + step, p) - reference(q - step, p)) / (2 * h), abs=1e-8)
-    values, gradients = function.value_and_gradient_batch(np.tile(q[:, None], (1, 3)), np.tile(p[:, None], (1, 3)))
+        assert gradient[k] == pytest.approx(
+            (reference(q + step, p) - reference(q - step, p)) / (2 * h), abs=1e-8
+        )
+    values, gradients = function.value_and_gradient_batch(
+        np.tile(q[:, None], (1, 3)), np.tile(p[:, None], (1, 3))
+    )
     np.testing.assert_allclose(values, value, rtol=1e-15)
     np.testing.assert_allclose(gradients, np.tile(gradient, (3, 1)), rtol=1e-15)
     assert pickle.loads(pickle.dumps(function)).value(q, p) == value
@@ -190,7 +216,9 @@ def test_scalar_function_gradient_matches_finite_differences():
 
 def test_scalar_function_with_stray_symbol_is_refused():
     x, stray = sp.symbols("x stray")
-    with pytest.raises(ModelDefinitionError, match=r"uses \['stray'\], which are neither coordinates"):
+    with pytest.raises(
+        ModelDefinitionError, match=r"uses \['stray'\], which are neither coordinates"
+    ):
         compile_scalar_function("f", x * stray, (x,), (), memory_cache())
 
 

@@ -87,7 +87,9 @@ class ExhaustiveScheduler:
                 False,
                 switch_margins(self.graph, context, chosen),
             )
-        return fallback_decision(self.loop, self.graph, self.flow_guards, context, candidates, rejections, started)
+        return fallback_decision(
+            self.loop, self.graph, self.flow_guards, context, candidates, rejections, started
+        )
 
 
 def fallback_decision(

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
@@ -49,6 +49,7 @@ class Output:
     @classmethod
     def from_array(cls, array: sp.Matrix | sp.Array | Sequence[sp.Expr]) -> Output:
         """Collect the non-zero entries of a sympy matrix or array (or a flat list)."""
+        items: dict[tuple[int, ...], Any]
         if isinstance(array, sp.MatrixBase):
             shape: tuple[int, ...] = tuple(array.shape)
             items = {(i, j): array[i, j] for i in range(shape[0]) for j in range(shape[1])}
@@ -94,7 +95,9 @@ def generate_function(
     """
     renaming: dict[sp.Symbol, sp.Symbol] = {}
     for name, symbols in arguments:
-        renaming.update(zip(symbols, [sp.Symbol(f"{name}_{i}") for i in range(len(symbols))], strict=True))
+        renaming.update(
+            zip(symbols, [sp.Symbol(f"{name}_{i}") for i in range(len(symbols))], strict=True)
+        )
     keys = [(k, index) for k, out in enumerate(outputs) for index in out.entries]
     expressions = [outputs[k].entries[index].xreplace(renaming) for k, index in keys]
     replacements, reduced = sp.cse(expressions, symbols=sp.numbered_symbols("_c"))
@@ -122,7 +125,9 @@ def _print_function(
     flavour: Flavour,
 ) -> str:
     printer = (
-        _ScalarPrinter({"fully_qualified_modules": True}) if flavour == "scalar" else _BatchPrinter()
+        _ScalarPrinter({"fully_qualified_modules": True})
+        if flavour == "scalar"
+        else _BatchPrinter()
     )
     lines = [f"def {function_name}({', '.join(name for name, _ in arguments)}):"]
     for name, symbols in arguments:

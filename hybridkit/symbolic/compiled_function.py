@@ -44,11 +44,15 @@ def compile_scalar_function(
     stray = expression.free_symbols - set(q) - set(parameters)
     if stray:
         raise ModelDefinitionError(
-            [f"function {name!r} uses {sorted(map(str, stray))}, which are neither "
-             f"coordinates {[str(s) for s in q]} nor parameters {[str(s) for s in parameters]}"]
+            [
+                f"function {name!r} uses {sorted(map(str, stray))}, which are neither "
+                f"coordinates {[str(s) for s in q]} nor parameters {[str(s) for s in parameters]}"
+            ]
         )
     store = cache if cache is not None else CompilationCache.default()
-    declaration = f"function {name}: {sp.srepr(expression)} q={sp.srepr(q)} p={sp.srepr(parameters)}"
+    declaration = (
+        f"function {name}: {sp.srepr(expression)} q={sp.srepr(q)} p={sp.srepr(parameters)}"
+    )
     key = cache_key(declaration)
     source = store.get(key)
     if source is None:
@@ -105,7 +109,9 @@ class CompiledScalarFunction:
         result: FloatArray = self._value_batch(q, p)
         return result
 
-    def value_and_gradient_batch(self, q: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def value_and_gradient_batch(
+        self, q: FloatArray, p: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
         """``(f, df/dq)`` for ``N`` columns: shapes ``(N,)`` and ``(N, n_q)``."""
         value, gradient = self._value_and_gradient_batch(q, p)
         return value, gradient

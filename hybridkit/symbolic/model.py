@@ -181,7 +181,7 @@ class KinematicModel:
         names = [c.name for c in self.constraints]
         for duplicate in sorted({n for n in names if names.count(n) > 1}):
             problems.append(f"constraint name {duplicate!r} is used more than once")
-        dimensions = set()
+        dimensions: set[int] = set()
         for constraint in self.constraints:
             free = set().union(*(c.free_symbols for c in constraint.coefficients)) - symbols
             if free:
@@ -238,7 +238,9 @@ class KinematicModel:
             f"phi={sp.srepr(self.phi)}",
         ]
         for c in self.constraints:
-            parts.append(f"constraint {c.name}: {sp.srepr(c.coefficients)} {sp.srepr(c.support_points)}")
+            parts.append(
+                f"constraint {c.name}: {sp.srepr(c.coefficients)} {sp.srepr(c.support_points)}"
+            )
         for b in self.bodies:
             parts.append(f"body {b.name}: {sp.srepr(b.center_of_gravity)} {b.mass!r}")
         for name, p in self.points.items():
@@ -255,4 +257,3 @@ class KinematicModel:
         from hybridkit.symbolic.compiled_model import compile_model
 
         return compile_model(self, cache)
-

@@ -80,7 +80,13 @@ def compare_command(arguments: argparse.Namespace) -> int:
 
     figure = comparison_figure(runs)
     figure.savefig(out / "comparison.png", dpi=110)
-    columns = {key: [s[key] if not isinstance(s[key], list) else " ".join(map(str, s[key])) for s in summaries] for key in summaries[0]}
+    columns = {
+        key: [
+            s[key] if not isinstance(s[key], list) else " ".join(map(str, s[key]))
+            for s in summaries
+        ]
+        for key in summaries[0]
+    }
     write_table(out / "comparison.csv", columns)
     (out / "comparison.json").write_text(json.dumps(summaries, indent=2) + "\n")
     for summary, run in zip(summaries, runs, strict=True):
@@ -99,11 +105,14 @@ def modes_command(arguments: argparse.Namespace) -> int:
 def _one_line(summary: dict[str, object], run: SnakeRun) -> str:
     ending = f"; stopped: {run.result.stopped_by}" if run.result.stopped_by else ""
     collided = (
-        f"collided at {summary['first_collision_time']:.1f} s" if summary["collided"] else "no collision"
+        f"collided at {summary['first_collision_time']:.1f} s"
+        if summary["collided"]
+        else "no collision"
     )
     return (
         f"{summary['strategy']}: {collided}, min det {summary['min_det']:.3g}, "
-        f"final tracking error {summary['final_tracking_error']:.2g}, {summary['switches']} switches, "
+        f"final tracking error {summary['final_tracking_error']:.2g}, "
+        f"{summary['switches']} switches, "
         f"{summary['duration']:.1f} s simulated in {summary['wall_time_s']:.1f} s{ending}"
     )
 
@@ -113,8 +122,12 @@ def parser() -> argparse.ArgumentParser:
     main = argparse.ArgumentParser(prog="hybridkit-snake", description=__doc__)
     commands = main.add_subparsers(dest="command", required=True)
 
-    simulate = commands.add_parser("simulate", help="simulate one scenario and write results and figures")
-    simulate.add_argument("scenario", help="a scenario TOML file, or the name of a bundled one (paper)")
+    simulate = commands.add_parser(
+        "simulate", help="simulate one scenario and write results and figures"
+    )
+    simulate.add_argument(
+        "scenario", help="a scenario TOML file, or the name of a bundled one (paper)"
+    )
     simulate.add_argument("--strategy", choices=STRATEGIES)
     simulate.add_argument("--fixed-mode", type=int)
     simulate.add_argument("--seed", type=int)
@@ -123,7 +136,9 @@ def parser() -> argparse.ArgumentParser:
     simulate.add_argument("--out", required=True, help="output directory")
     simulate.set_defaults(handler=simulate_command)
 
-    compare = commands.add_parser("compare", help="fixed, random and optimal switching on one scenario")
+    compare = commands.add_parser(
+        "compare", help="fixed, random and optimal switching on one scenario"
+    )
     compare.add_argument("scenario")
     compare.add_argument("--duration", type=float)
     compare.add_argument("--out", required=True)

@@ -128,17 +128,30 @@ def build_experiment(scenario: Scenario, cache: CompilationCache | None = None) 
     """Assemble the robot, cost, guards, controller and mode graph of ``scenario``."""
     r, c = scenario.robot, scenario.controller
     robot = SnakeRobot(r.links, r.l_f, r.l_b, r.l_g, r.l_w, cache=cache)
-    obstacle = MovingObstacle(scenario.obstacle.start, scenario.obstacle.velocity, scenario.obstacle.radius)
+    obstacle = MovingObstacle(
+        scenario.obstacle.start, scenario.obstacle.velocity, scenario.obstacle.radius
+    )
     loop = ClosedLoop(
         robot.model,
         PseudoInverseController(c.K, c.k_n),
         paper_cost(robot, obstacle.motion, c.a, c.b, cache),
         LinearReference(scenario.desired.start, scenario.desired.rate),
     )
-    graph = ModeGraph.complete(robot.modes, [CommonSupportGuard(robot.model)], name=f"snake-{r.links}")
+    graph = ModeGraph.complete(
+        robot.modes, [CommonSupportGuard(robot.model)], name=f"snake-{r.links}"
+    )
     flow_guards: tuple[FlowGuard, ...] = (SupportPolygonGuard(robot.model), DeterminantGuard(c.c_s))
     q0 = robot.configuration(scenario.initial.head, scenario.initial.joints)
-    return Experiment(scenario, robot, obstacle, loop, graph, flow_guards, q0, robot.modes.mode(scenario.initial.mode))
+    return Experiment(
+        scenario,
+        robot,
+        obstacle,
+        loop,
+        graph,
+        flow_guards,
+        q0,
+        robot.modes.mode(scenario.initial.mode),
+    )
 
 
 @dataclass(frozen=True)
@@ -192,7 +205,7 @@ def run_experiment(
 
 
 def tracking_errors(run: SnakeRun) -> FloatArray:
-    """``|w - w_d|`` at each sample (Euclidean, mixing metres and radians as the paper's fig. 12 does)."""
+    """``|w - w_d|`` at each sample: Euclidean, mixing metres and radians (as issue 3 asks)."""
     reference = run.experiment.loop.reference
     desired = np.array([reference.value(t) for t in run.result.times])
     result: FloatArray = np.linalg.norm(run.result.w - desired, axis=1)

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hybridkit import LinearMotion, ModeKinematics
 from hybridkit.validation import FloatArray, as_vector, positive_float
@@ -24,8 +25,14 @@ class MovingObstacle:
     motion: LinearMotion
     radius: float
 
-    def __init__(self, start: FloatArray | list[float], velocity: FloatArray | list[float], radius: float) -> None:
-        object.__setattr__(self, "motion", LinearMotion(as_vector("obstacle start", start, 2), as_vector("obstacle velocity", velocity, 2)))
+    def __init__(self, start: ArrayLike, velocity: ArrayLike, radius: float) -> None:
+        object.__setattr__(
+            self,
+            "motion",
+            LinearMotion(
+                as_vector("obstacle start", start, 2), as_vector("obstacle velocity", velocity, 2)
+            ),
+        )
         object.__setattr__(self, "radius", positive_float("obstacle radius", radius))
 
     def center(self, t: float) -> FloatArray:
@@ -37,7 +44,11 @@ def segment_distances(points: FloatArray, starts: FloatArray, ends: FloatArray) 
     """Distance from ``points`` (shape ``(2,)``) to each segment ``starts[i] -> ends[i]``."""
     edges = ends - starts
     lengths = np.einsum("ij,ij->i", edges, edges)
-    s = np.clip(np.einsum("ij,ij->i", points - starts, edges) / np.where(lengths > 0, lengths, 1.0), 0.0, 1.0)
+    s = np.clip(
+        np.einsum("ij,ij->i", points - starts, edges) / np.where(lengths > 0, lengths, 1.0),
+        0.0,
+        1.0,
+    )
     nearest = starts + s[:, None] * edges
     result: FloatArray = np.linalg.norm(points - nearest, axis=1)
     return result
@@ -58,7 +69,9 @@ class Clearance:
 
     def center_distance(self, q: FloatArray, t: float) -> float:
         """The paper's ``d_min``: least distance from a link centre to the obstacle centre."""
-        return float(np.linalg.norm(self.robot.link_centers(q) - self.obstacle.center(t), axis=1).min())
+        return float(
+            np.linalg.norm(self.robot.link_centers(q) - self.obstacle.center(t), axis=1).min()
+        )
 
 
 @dataclass(frozen=True)

@@ -9,13 +9,14 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
-from hybridkit_snake.experiment import SnakeRun  # noqa: E402
+from hybridkit_snake.experiment import SnakeRun
 
 FIGURES = ("motion.png", "w.png", "phi.png", "u_sigma.png", "det_dmin_V.png")
 
@@ -30,7 +31,9 @@ def _draw_robot(axes: Axes, run: SnakeRun, index: int, alpha: float = 1.0) -> No
     axes.plot(wheels[:, 0], wheels[:, 1], "o", color="black", ms=2, alpha=alpha)
     axes.plot(joints[0, 0], joints[0, 1], "o", color="tab:red", ms=3, alpha=alpha)
     centre = (result.channels["x_ob"][index], result.channels["y_ob"][index])
-    axes.add_patch(plt.Circle(centre, run.experiment.obstacle.radius, fill=False, color="tab:orange", alpha=alpha))
+    axes.add_patch(
+        Circle(centre, run.experiment.obstacle.radius, fill=False, color="tab:orange", alpha=alpha)
+    )
 
 
 def motion_figure(run: SnakeRun, snapshots: int = 7) -> Figure:
@@ -109,7 +112,12 @@ def write_animation(run: SnakeRun, path: Path, frames: int = 60) -> Path:
     """A GIF of the motion (Pillow writer, bundled with matplotlib's dependencies)."""
     figure, axes = plt.subplots(figsize=(6, 4.5))
     result = run.result
-    everything = np.vstack([run.experiment.robot.joint_positions(q) for q in result.q[:: max(1, result.times.size // 50)]])
+    everything = np.vstack(
+        [
+            run.experiment.robot.joint_positions(q)
+            for q in result.q[:: max(1, result.times.size // 50)]
+        ]
+    )
     obstacle = np.column_stack([result.channels["x_ob"], result.channels["y_ob"]])
     low = np.minimum(everything.min(axis=0), obstacle.min(axis=0)) - 0.1
     high = np.maximum(everything.max(axis=0), obstacle.max(axis=0)) + 0.1

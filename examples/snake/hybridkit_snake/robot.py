@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
+from numpy.typing import ArrayLike
 
 from hybridkit import (
     CompilationCache,
@@ -79,8 +80,13 @@ def build_model(n_links: int, geometry: SnakeGeometry) -> KinematicModel:
         normal = sp.Matrix([-sp.sin(theta), sp.cos(theta)])
         axle = joint + sp.Float(geometry.l_f) * e
         if i > 1:
-            wheels = [axle + sp.Float(geometry.l_w) * normal, axle - sp.Float(geometry.l_w) * normal]
-            model.add_no_slip_constraint(f"wheel_{i}", list(axle), list(normal), [list(p) for p in wheels])
+            wheels = [
+                axle + sp.Float(geometry.l_w) * normal,
+                axle - sp.Float(geometry.l_w) * normal,
+            ]
+            model.add_no_slip_constraint(
+                f"wheel_{i}", list(axle), list(normal), [list(p) for p in wheels]
+            )
         model.add_body(f"link_{i}", list(joint + sp.Float(geometry.l_g) * e))
         model.add_point(f"center_{i}", list(joint + half * e))
         model.add_point(f"joint_{i}", list(joint))
@@ -136,9 +142,11 @@ class SnakeRobot:
         """``3 + (n - 1)`` generalised coordinates."""
         return self.n_links + 2
 
-    def configuration(self, head: FloatArray | list[float], joints: FloatArray | list[float]) -> FloatArray:
+    def configuration(self, head: ArrayLike, joints: ArrayLike) -> FloatArray:
         """``q = (w, phi)`` from the head pose and the joint angles."""
-        return self.model.check_q(np.concatenate([np.asarray(head, float), np.asarray(joints, float)]))
+        return self.model.check_q(
+            np.concatenate([np.asarray(head, float), np.asarray(joints, float)])
+        )
 
     def grounded_links(self, mode: Mode) -> tuple[int, ...]:
         """The link numbers (2..n) grounded in ``mode``."""

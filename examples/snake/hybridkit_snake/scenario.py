@@ -125,7 +125,7 @@ class Scenario:
             "seed": seed,
             "duration": duration,
         }
-        table = {k: v for k, v in vars(self.simulation).items()}
+        table = dict(vars(self.simulation).items())
         table.update({k: v for k, v in values.items() if v is not None})
         simulation = _simulation(table)
         _check_modes(self.robot.links, self.initial.mode, simulation)
@@ -166,7 +166,10 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     links = robot_table.integer("links", minimum=4)
     robot = RobotSection(
         links,
-        *(robot_table.positive(key, default) for key, default in (("l_f", 0.088), ("l_b", 0.088), ("l_g", 0.088), ("l_w", 0.043))),
+        *(
+            robot_table.positive(key, default)
+            for key, default in (("l_f", 0.088), ("l_b", 0.088), ("l_g", 0.088), ("l_w", 0.043))
+        ),
     )
     initial_table = _Table("initial", data["initial"], {"head", "joints", "mode"})
     initial = InitialSection(
@@ -175,10 +178,14 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
         initial_table.integer("mode", default=1),
     )
     desired_table = _Table("desired", data["desired"], {"start", "rate"})
-    desired = DesiredSection(_triple(desired_table.vector("start", 3)), _triple(desired_table.vector("rate", 3)))
+    desired = DesiredSection(
+        _triple(desired_table.vector("start", 3)), _triple(desired_table.vector("rate", 3))
+    )
     obstacle_table = _Table("obstacle", data["obstacle"], {"start", "velocity", "radius"})
     start, velocity = obstacle_table.vector("start", 2), obstacle_table.vector("velocity", 2)
-    obstacle = ObstacleSection((start[0], start[1]), (velocity[0], velocity[1]), obstacle_table.positive("radius"))
+    obstacle = ObstacleSection(
+        (start[0], start[1]), (velocity[0], velocity[1]), obstacle_table.positive("radius")
+    )
     controller_table = _Table(
         "controller",
         data["controller"],
@@ -205,8 +212,10 @@ def _simulation(raw: Mapping[str, Any]) -> SimulationSection:
     )
     duration, dt = table.positive("duration"), table.positive("dt")
     if dt > duration:
-        raise ConfigurationError("simulation.dt", f"{dt} s is longer than simulation.duration = {duration} s")
-    section = SimulationSection(
+        raise ConfigurationError(
+            "simulation.dt", f"{dt} s is longer than simulation.duration = {duration} s"
+        )
+    return SimulationSection(
         duration,
         dt,
         table.choice("strategy", STRATEGIES, "optimal"),
@@ -214,14 +223,18 @@ def _simulation(raw: Mapping[str, Any]) -> SimulationSection:
         table.integer("seed", default=0, minimum=0),
         table.positive("singular_det", 1e-3),
     )
-    return section
 
 
 def _check_modes(links: int, initial_mode: int, simulation: SimulationSection) -> None:
     count = n_modes(links)
-    for key, value in (("initial.mode", initial_mode), ("simulation.fixed_mode", simulation.fixed_mode)):
+    for key, value in (
+        ("initial.mode", initial_mode),
+        ("simulation.fixed_mode", simulation.fixed_mode),
+    ):
         if not 1 <= value <= count:
-            raise ConfigurationError(key, f"mode {value} is out of range; a {links}-link snake has modes 1..{count}")
+            raise ConfigurationError(
+                key, f"mode {value} is out of range; a {links}-link snake has modes 1..{count}"
+            )
 
 
 def _triple(values: list[float]) -> tuple[float, float, float]:
@@ -236,7 +249,9 @@ class _Table:
         self.raw = raw
         unknown = sorted(set(raw) - allowed)
         if unknown:
-            raise ConfigurationError(f"{name}.{unknown[0]}", f"unknown key; expected one of {sorted(allowed)}")
+            raise ConfigurationError(
+                f"{name}.{unknown[0]}", f"unknown key; expected one of {sorted(allowed)}"
+            )
 
     def _get(self, key: str, default: Any) -> Any:
         if key in self.raw:
@@ -247,8 +262,14 @@ class _Table:
 
     def number(self, key: str, default: float | None = None) -> float:
         value = self._get(key, default)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ConfigurationError(f"{self.name}.{key}", f"must be a finite number, got {value!r}")
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not math.isfinite(value)
+        ):
+            raise ConfigurationError(
+                f"{self.name}.{key}", f"must be a finite number, got {value!r}"
+            )
         return float(value)
 
     def positive(self, key: str, default: float | None = None) -> float:
@@ -269,14 +290,24 @@ class _Table:
         value = self._get(key, None)
         if not isinstance(value, list) or len(value) != length:
             got = f"{len(value)} values" if isinstance(value, list) else repr(value)
-            raise ConfigurationError(f"{self.name}.{key}", f"must be a list of {length} numbers, got {got}")
+            raise ConfigurationError(
+                f"{self.name}.{key}", f"must be a list of {length} numbers, got {got}"
+            )
         for item in value:
-            if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
-                raise ConfigurationError(f"{self.name}.{key}", f"must hold finite numbers, got {item!r}")
+            if (
+                isinstance(item, bool)
+                or not isinstance(item, (int, float))
+                or not math.isfinite(item)
+            ):
+                raise ConfigurationError(
+                    f"{self.name}.{key}", f"must hold finite numbers, got {item!r}"
+                )
         return [float(v) for v in value]
 
     def choice(self, key: str, choices: tuple[Any, ...], default: str) -> Any:
         value = self._get(key, default)
         if value not in choices:
-            raise ConfigurationError(f"{self.name}.{key}", f"must be one of {list(choices)}, got {value!r}")
+            raise ConfigurationError(
+                f"{self.name}.{key}", f"must be one of {list(choices)}, got {value!r}"
+            )
         return value

@@ -11,6 +11,8 @@ import numpy as np
 from hybridkit.tables import write_table
 from hybridkit_snake.experiment import SnakeRun, tracking_errors
 
+CONTACT_TOLERANCE = 1e-12  # [m]: a collision event is located to about this, from either side
+
 SUMMARY_KEYS = (
     "strategy",
     "links",
@@ -34,12 +36,13 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
 
     ``duration`` is the simulated time reached (shorter than the scenario's when a
     collision or a near-singular configuration ended the run); ``collided`` is geometric
-    (the obstacle disc touches a link's widened body), ``min_clearance`` the least such
+    (the obstacle disc touches a link's widened body, to within
+    :data:`CONTACT_TOLERANCE`), ``min_clearance`` the least such
     gap, ``min_center_distance`` the paper's ``d_min``; tracking errors are ``|w - w_d|``.
     """
     result = run.result
     clearance = result.channels["clearance"]
-    touching = np.nonzero(clearance <= 0.0)[0]
+    touching = np.nonzero(clearance <= CONTACT_TOLERANCE)[0]
     errors = tracking_errors(run)
     after = errors[result.times >= 10.0]
     decisions = result.decisions
@@ -71,7 +74,10 @@ def write_summary(run: SnakeRun, path: Path) -> dict[str, Any]:
 
 
 def write_trajectory(run: SnakeRun, path: Path) -> None:
-    """Write ``trajectory.csv``: t, x_h, y_h, theta_h, phi_*, u_*, mode, det, d_min, V, x_ob, y_ob."""
+    """Write ``trajectory.csv``.
+
+    Columns: t, x_h, y_h, theta_h, phi_*, u_*, mode, det, d_min, V, x_ob, y_ob.
+    """
     result = run.result
     columns: dict[str, Any] = {"t": result.times}
     for i, name in enumerate(result.w_names + result.phi_names):

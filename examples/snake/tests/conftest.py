@@ -1,9 +1,9 @@
 from __future__ import annotations
 
 import pytest
+from hybridkit_snake import SnakeRobot
 
 from hybridkit import CompilationCache
-from hybridkit_snake import SnakeRobot
 
 
 @pytest.fixture(scope="session")

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hybridkit_snake.cost import paper_cost
 
 from hybridkit import CompilationCache, LinearMotion, evaluate_mode
-from hybridkit_snake.cost import paper_cost
 
 
 def test_eq_9_value_and_gradient(snake6):
@@ -19,11 +19,14 @@ def test_eq_9_value_and_gradient(snake6):
     value, gradient = cost.value_and_gradient(kinematics, t)
     distances = np.linalg.norm(snake6.link_centers(q) - obstacle.at(t), axis=1)
     A_t, _ = snake6.mode_matrices(q, mode)
-    assert value == pytest.approx(10.0 * np.sum(1 / distances) + 1.0 / np.linalg.det(A_t.T @ A_t), rel=1e-12)
+    assert value == pytest.approx(
+        10.0 * np.sum(1 / distances) + 1.0 / np.linalg.det(A_t.T @ A_t), rel=1e-12
+    )
     h = 1e-6
     for k in range(q.size):
         step = np.eye(q.size)[k] * h
         numeric = (
-            cost.value(evaluate_mode(snake6.model, q + step, mode), t) - cost.value(evaluate_mode(snake6.model, q - step, mode), t)
+            cost.value(evaluate_mode(snake6.model, q + step, mode), t)
+            - cost.value(evaluate_mode(snake6.model, q - step, mode), t)
         ) / (2 * h)
         assert gradient[k] == pytest.approx(numeric, rel=1e-6, abs=1e-6)

@@ -6,11 +6,11 @@ from math import comb
 
 import numpy as np
 import pytest
+from hybridkit_snake import SnakeRobot
 from reference import constraint_matrices, forward_kinematics
 
 from hybridkit import CommonSupportGuard, SupportPolygonGuard, evaluate_mode
 from hybridkit.errors import ParameterError
-from hybridkit_snake import SnakeRobot
 
 
 @pytest.mark.parametrize("n", range(4, 13))
@@ -34,9 +34,12 @@ def test_constraint_matrices_match_finite_differences(n):
     robot = SnakeRobot(n)
     rng = np.random.default_rng(n)
     for _ in range(5):
-        q = np.concatenate([rng.uniform(-1, 1, 2), rng.uniform(-np.pi, np.pi, 1), rng.uniform(-1.2, 1.2, n - 1)])
+        q = np.concatenate(
+            [rng.uniform(-1, 1, 2), rng.uniform(-np.pi, np.pi, 1), rng.uniform(-1.2, 1.2, n - 1)]
+        )
         A, B = robot.constraint_matrices(q)
-        assert A.shape == (n - 1, 3) and B.shape == (n - 1, n - 1)
+        assert A.shape == (n - 1, 3)
+        assert B.shape == (n - 1, n - 1)
         A_ref, B_ref = constraint_matrices(q, n)
         np.testing.assert_allclose(A, A_ref, atol=1e-8)
         np.testing.assert_allclose(B, B_ref, atol=1e-8)
@@ -95,7 +98,9 @@ def test_support_polygon_guards_on_a_straight_snake(snake6):
     assert margin == pytest.approx(-abs(cog[0] - axle_x[4]), abs=1e-12)
     # {2,3,4,5} -> {3,4,5,6}: common {3,4,5}, rectangle from -0.44 to -0.792: CoG inside,
     # nearest to the long edges at y = +-0.043
-    assert switch.margin(q, 0.0, snake6.mode_of([2, 3, 4, 5]), snake6.mode_of([3, 4, 5, 6])) == pytest.approx(0.043, abs=1e-12)
+    assert switch.margin(
+        q, 0.0, snake6.mode_of([2, 3, 4, 5]), snake6.mode_of([3, 4, 5, 6])
+    ) == pytest.approx(0.043, abs=1e-12)
 
 
 def test_printed_initial_condition_is_singular_in_every_mode(snake6):
@@ -107,5 +112,5 @@ def test_printed_initial_condition_is_singular_in_every_mode(snake6):
 def test_bad_robots_are_refused():
     with pytest.raises(ParameterError, match="n_links must be an integer >= 4, got 3"):
         SnakeRobot(3)
-    with pytest.raises(ParameterError, match="l_w must be > 0, got -0.01"):
+    with pytest.raises(ParameterError, match=r"l_w must be > 0, got -0\.01"):
         SnakeRobot(6, l_w=-0.01)

@@ -8,13 +8,13 @@ import pickle
 
 import numpy as np
 import pytest
-
-from hybridkit import CompilationCache
-from hybridkit.errors import ConfigurationError
 from hybridkit_snake import build_experiment, load_scenario, run_experiment
 from hybridkit_snake.cli import bundled_scenario, main
 from hybridkit_snake.experiment import tracking_errors
 from hybridkit_snake.summary import SUMMARY_KEYS, summarize
+
+from hybridkit import CompilationCache
+from hybridkit.errors import ConfigurationError
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +49,9 @@ def test_runs_are_pure_functions_of_scenario_and_seed(experiment):
 
 
 def test_printed_scenario_is_refused_with_every_determinant():
-    experiment = build_experiment(load_scenario(bundled_scenario("paper-as-printed")), CompilationCache(None))
+    experiment = build_experiment(
+        load_scenario(bundled_scenario("paper-as-printed")), CompilationCache(None)
+    )
     with pytest.raises(ConfigurationError) as raised:
         run_experiment(experiment)
     text = str(raised.value)
@@ -66,9 +68,30 @@ def test_cli_refuses_the_printed_scenario(capsys):
 
 
 def test_cli_simulate_writes_every_file(tmp_path, capsys):
-    status = main(["simulate", "paper", "--strategy", "optimal", "--duration", "4", "--animate", "--out", str(tmp_path)])
+    status = main(
+        [
+            "simulate",
+            "paper",
+            "--strategy",
+            "optimal",
+            "--duration",
+            "4",
+            "--animate",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert status == 0
-    for name in ("summary.json", "trajectory.csv", "motion.png", "w.png", "phi.png", "u_sigma.png", "det_dmin_V.png", "motion.gif"):
+    for name in (
+        "summary.json",
+        "trajectory.csv",
+        "motion.png",
+        "w.png",
+        "phi.png",
+        "u_sigma.png",
+        "det_dmin_V.png",
+        "motion.gif",
+    ):
         assert (tmp_path / name).stat().st_size > 0, name
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert list(summary) == list(SUMMARY_KEYS)
@@ -76,7 +99,9 @@ def test_cli_simulate_writes_every_file(tmp_path, capsys):
     with (tmp_path / "trajectory.csv").open() as stream:
         header = next(csv.reader(stream))
     assert header == (
-        ["t", "x_h", "y_h", "theta_h"] + [f"phi_{i}" for i in range(1, 6)] + [f"u_{i}" for i in range(1, 6)]
+        ["t", "x_h", "y_h", "theta_h"]
+        + [f"phi_{i}" for i in range(1, 6)]
+        + [f"u_{i}" for i in range(1, 6)]
         + ["mode", "det", "d_min", "V", "x_ob", "y_ob"]
     )
     assert "optimal: no collision" in capsys.readouterr().out
@@ -86,10 +111,29 @@ def test_cli_compare_and_modes(tmp_path, capsys):
     assert main(["compare", "paper", "--duration", "4", "--out", str(tmp_path)]) == 0
     for name in ("comparison.png", "comparison.csv", "comparison.json"):
         assert (tmp_path / name).stat().st_size > 0
-    assert [s["strategy"] for s in json.loads((tmp_path / "comparison.json").read_text())] == ["fixed", "random", "optimal"]
+    assert [s["strategy"] for s in json.loads((tmp_path / "comparison.json").read_text())] == [
+        "fixed",
+        "random",
+        "optimal",
+    ]
     capsys.readouterr()
     assert main(["modes", "--links", "6"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == "16 modes of a 6-link snake (eq. (4)):"
     assert lines[1].split() == ["1", "grounded", "links", "2", "3", "4", "5", "6"]
     assert lines[-1].split() == ["16", "grounded", "links", "4", "5", "6"]
+
+
+def test_a_collision_ends_the_run_and_is_reported():
+    scenario = load_scenario(bundled_scenario("paper")).with_overrides(
+        strategy="fixed", duration=80.0
+    )
+    run = run_experiment(build_experiment(scenario, CompilationCache(None)))
+    summary = summarize(run)
+    assert run.result.stopped_by.startswith(
+        "stop guard 'collision (obstacle touches a link)' reached zero at t = "
+    )
+    assert summary["collided"] is True
+    assert summary["first_collision_time"] == pytest.approx(run.result.times[-1])
+    assert 60.0 < summary["first_collision_time"] < 80.0
+    assert abs(summary["min_clearance"]) < 1e-9

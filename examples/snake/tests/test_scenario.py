@@ -7,10 +7,10 @@ import tomllib
 
 import numpy as np
 import pytest
-
-from hybridkit.errors import ConfigurationError
 from hybridkit_snake.cli import bundled_scenario
 from hybridkit_snake.scenario import load_scenario, n_modes, parse_scenario
+
+from hybridkit.errors import ConfigurationError
 
 
 def paper_data():
@@ -21,7 +21,9 @@ def test_paper_scenario_holds_section_4_values():
     scenario = load_scenario(bundled_scenario("paper"))
     assert scenario.robot.links == 6
     assert scenario.initial.head == (-0.01, -0.01, 3.24)
-    assert scenario.initial.joints == pytest.approx((-np.pi / 6, -np.pi / 6, np.pi / 6, np.pi / 6, np.pi / 6))
+    assert scenario.initial.joints == pytest.approx(
+        (-np.pi / 6, -np.pi / 6, np.pi / 6, np.pi / 6, np.pi / 6)
+    )
     assert scenario.desired.start == pytest.approx((0.0, 0.0, np.pi))
     assert scenario.desired.rate == (0.005, 0.0, 0.0)
     assert scenario.obstacle.start == (-0.6, -0.3)
@@ -54,18 +56,38 @@ def edit(path, value):
         ("robot.l_w", -0.043, r"robot\.l_w: must be > 0, got -0\.043"),
         ("robot.links", 3, r"robot\.links: must be >= 4, got 3"),
         ("robot.links", 6.5, r"robot\.links: must be an integer, got 6\.5"),
-        ("initial.joints", [0.1, 0.2], r"initial\.joints: must be a list of 5 numbers, got 2 values"),
+        (
+            "initial.joints",
+            [0.1, 0.2],
+            r"initial\.joints: must be a list of 5 numbers, got 2 values",
+        ),
         ("initial.head", [0, 0, "x"], r"initial\.head: must hold finite numbers, got 'x'"),
-        ("initial.mode", 17, r"initial\.mode: mode 17 is out of range; a 6-link snake has modes 1\.\.16"),
+        (
+            "initial.mode",
+            17,
+            r"initial\.mode: mode 17 is out of range; a 6-link snake has modes 1\.\.16",
+        ),
         ("desired.rate", [0.005, 0], r"desired\.rate: must be a list of 3 numbers"),
         ("obstacle.radius", 0, r"obstacle\.radius: must be > 0, got 0"),
         ("controller.switch_period", 0.0, r"controller\.switch_period: must be > 0, got 0\.0"),
         ("controller.K", -1.0, r"controller\.K: must be > 0"),
-        ("controller.prediction", "psychic", r"controller\.prediction: must be one of \['frozen', 'constant_velocity'\]"),
+        (
+            "controller.prediction",
+            "psychic",
+            r"controller\.prediction: must be one of \['frozen', 'constant_velocity'\]",
+        ),
         ("controller.c_s", KeyError, r"controller\.c_s: is missing"),
         ("simulation.dt", 0.0, r"simulation\.dt: must be > 0"),
-        ("simulation.dt", 500.0, r"simulation\.dt: 500\.0 s is longer than simulation\.duration = 120\.0 s"),
-        ("simulation.strategy", "greedy", r"simulation\.strategy: must be one of \['fixed', 'random', 'optimal'\]"),
+        (
+            "simulation.dt",
+            500.0,
+            r"simulation\.dt: 500\.0 s is longer than simulation\.duration = 120\.0 s",
+        ),
+        (
+            "simulation.strategy",
+            "greedy",
+            r"simulation\.strategy: must be one of \['fixed', 'random', 'optimal'\]",
+        ),
         ("simulation.fixed_mode", 0, r"simulation\.fixed_mode: mode 0 is out of range"),
         ("simulation.seed", -1, r"simulation\.seed: must be >= 0, got -1"),
     ],
@@ -97,5 +119,7 @@ def test_unreadable_files(tmp_path):
 def test_overrides_are_validated():
     scenario = load_scenario(bundled_scenario("paper"))
     assert scenario.with_overrides(strategy="fixed", fixed_mode=3).simulation.fixed_mode == 3
-    with pytest.raises(ConfigurationError, match=r"simulation\.fixed_mode: mode 99 is out of range"):
+    with pytest.raises(
+        ConfigurationError, match=r"simulation\.fixed_mode: mode 99 is out of range"
+    ):
         scenario.with_overrides(fixed_mode=99)
