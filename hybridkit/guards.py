@@ -121,6 +121,6 @@ class CommonSupportGuard:
 
 def grounded_support_margin(model: CompiledModel, q: FloatArray, rows: frozenset[int]) -> float:
     """Signed distance [m] of the model's CoG to the support polygon of ``rows``."""
-    points = model.support_points(q)
+    points = model.raw.support_points(q)
     selected = points[[i for i, r in enumerate(model.support_point_rows) if r in rows]]
     return support_margin(model.center_of_gravity(q), selected)

@@ -43,14 +43,18 @@ class ModeKinematics:
 def evaluate_mode(
     model: CompiledModel, q: FloatArray, mode: Mode, with_derivative: bool = False
 ) -> ModeKinematics:
-    """Evaluate eq. (2) for ``mode`` at ``q`` (a float array of length ``model.n_q``)."""
+    """Evaluate eq. (2) for ``mode`` at ``q``.
+
+    ``q`` must already be a finite float array of length ``model.n_q`` (this is the hot
+    path; :meth:`CompiledModel.check_q` makes one).
+    """
     rows = list(mode.rows)
     dA_tilde: FloatArray | None
     if with_derivative:
-        A, B, dA = model.constraint_matrices_with_derivative(q)
+        A, B, dA = model.raw.matrices_with_derivative(q)
         dA_tilde = dA[rows]
     else:
-        A, B = model.constraint_matrices(q)
+        A, B = model.raw.matrices(q)
         dA_tilde = None
     A_tilde, B_tilde = A[rows], B[rows]
     gram = A_tilde.T @ A_tilde

@@ -10,12 +10,14 @@ Dask workers).
 from __future__ import annotations
 
 import ast
+from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import sympy as sp
+from numpy.typing import ArrayLike
 
-from hybridkit.errors import ModelDefinitionError
+from hybridkit.errors import DimensionError, ModelDefinitionError, NonFiniteValueError
 from hybridkit.symbolic.cache import CompilationCache, cache_key, load_namespace
 from hybridkit.symbolic.codegen import MODULE_HEADER, Output, generate_function
 from hybridkit.validation import FloatArray, as_vector
@@ -117,6 +119,10 @@ class CompiledModel:
         self._functions: dict[str, Any] = {
             name: value for name, value in namespace.items() if callable(value)
         }
+        self.raw = SimpleNamespace(**self._functions)
+        """The generated functions themselves, for hot loops: they take ``q`` already
+        checked (a finite float ndarray of length ``n_q``, or ``(n_q, N)`` for the
+        ``*_batch`` ones) and check nothing."""
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (CompiledModel, (self.source, self.key))
@@ -151,38 +157,43 @@ class CompiledModel:
         """``q`` as a finite float vector of length ``n_q``, or a clear error."""
         return as_vector("q", q, self.n_q)
 
-    def constraint_matrices(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """``(A(q), B(q))`` of eq. (1), all rows. ``q`` must be a float array of ``n_q``."""
-        result: tuple[FloatArray, FloatArray] = self._functions["matrices"](q)
+    def constraint_matrices(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """``(A(q), B(q))`` of eq. (1), all rows."""
+        result: tuple[FloatArray, FloatArray] = self._functions["matrices"](self.check_q(q))
         return result
 
     def constraint_matrices_with_derivative(
-        self, q: FloatArray
+        self, q: ArrayLike
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(A, B, dA/dq)``; ``dA/dq`` has shape ``(m, n_w, n_q)``."""
         result: tuple[FloatArray, FloatArray, FloatArray] = self._functions[
             "matrices_with_derivative"
-        ](q)
+        ](self.check_q(q))
         return result
 
-    def constraint_matrices_batch(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def constraint_matrices_batch(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """``(A, B)`` for many configurations: ``q`` is ``(n_q, N)``, results ``(N, m, .)``."""
-        result: tuple[FloatArray, FloatArray] = self._functions["matrices_batch"](q)
+        array = np.asarray(q, dtype=float)
+        if array.ndim != 2 or array.shape[0] != self.n_q:
+            raise DimensionError("q", f"({self.n_q}, N)", array.shape)
+        if not np.all(np.isfinite(array)):
+            raise NonFiniteValueError("q", "an array with NaN or infinity")
+        result: tuple[FloatArray, FloatArray] = self._functions["matrices_batch"](array)
         return result
 
-    def support_points(self, q: FloatArray) -> FloatArray:
+    def support_points(self, q: ArrayLike) -> FloatArray:
         """All support points [m], shape ``(P, dimension)``; see ``support_point_rows``."""
-        result: FloatArray = self._functions["support_points"](q)
+        result: FloatArray = self._functions["support_points"](self.check_q(q))
         return result
 
-    def center_of_gravity(self, q: FloatArray) -> FloatArray:
+    def center_of_gravity(self, q: ArrayLike) -> FloatArray:
         """The mass-weighted centre of gravity of all bodies [m]."""
         if not self._has_bodies:
             raise ModelDefinitionError([f"model {self.name!r} declares no bodies"])
-        result: FloatArray = self._functions["center_of_gravity"](q)
+        result: FloatArray = self._functions["center_of_gravity"](self.check_q(q))
         return result
 
-    def points(self, q: FloatArray) -> FloatArray:
+    def points(self, q: ArrayLike) -> FloatArray:
         """The named points [m], shape ``(len(point_names), dimension)``."""
-        result: FloatArray = self._functions["points"](q)
+        result: FloatArray = self._functions["points"](self.check_q(q))
         return result
