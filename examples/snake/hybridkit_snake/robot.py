@@ -66,6 +66,16 @@ def snake_symbols(n_links: int) -> tuple[tuple[sp.Symbol, ...], tuple[sp.Symbol,
     return tuple(w), tuple(phi)
 
 
+def snake_mode_space(n_links: int) -> ModeSpace:
+    """Eq. (4): grounded sets of links 2..n with at least three grounded, numbered."""
+    return ModeSpace(
+        n_links - 1,
+        min_active=MIN_GROUNDED,
+        row_labels=tuple(str(link) for link in range(2, n_links + 1)),
+        label_prefix="grounded ",
+    )
+
+
 def build_model(n_links: int, geometry: SnakeGeometry) -> KinematicModel:
     """The symbolic declaration of the snake (see the module docstring)."""
     (x_h, y_h, theta_h), phi = snake_symbols(n_links)
@@ -121,12 +131,7 @@ class SnakeRobot:
         geometry = SnakeGeometry(self.l_f, self.l_b, self.l_g, self.l_w)
         object.__setattr__(self, "geometry", geometry)
         object.__setattr__(self, "model", build_model(self.n_links, geometry).compile(self.cache))
-        space = ModeSpace(
-            self.n_links - 1,
-            min_active=MIN_GROUNDED,
-            row_labels=tuple(str(link) for link in range(2, self.n_links + 1)),
-            label_prefix="grounded ",
-        )
+        space = snake_mode_space(self.n_links)
         object.__setattr__(self, "modes", space)
 
     def __getstate__(self) -> dict[str, object]:

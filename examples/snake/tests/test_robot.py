@@ -7,6 +7,7 @@ from math import comb
 import numpy as np
 import pytest
 from hybridkit_snake import SnakeRobot
+from hybridkit_snake.robot import snake_mode_space
 from reference import constraint_matrices, forward_kinematics
 
 from hybridkit import CommonSupportGuard, SupportPolygonGuard, evaluate_mode
@@ -15,14 +16,14 @@ from hybridkit.errors import ParameterError
 
 @pytest.mark.parametrize("n", range(4, 13))
 def test_mode_count_is_eq_4(n):
-    from hybridkit import ModeSpace
-
-    # the robot's space, without compiling a model for each n
-    space = ModeSpace(n - 1, min_active=3)
+    space = snake_mode_space(n)  # what SnakeRobot(n).modes is, without compiling each model
     assert space.count == sum(comb(n - 1, j) for j in range(3, n))
+    assert len(list(space)) == space.count
+    assert space.mode(1).label == "grounded " + ",".join(str(link) for link in range(2, n + 1))
 
 
 def test_paper_mode_counts_and_numbering(snake6):
+    assert snake6.modes == snake_mode_space(6)
     assert snake6.modes.count == 16
     assert snake6.grounded_links(snake6.modes.mode(1)) == (2, 3, 4, 5, 6)
     assert snake6.grounded_links(snake6.modes.mode(16)) == (4, 5, 6)
