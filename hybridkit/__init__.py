@@ -33,6 +33,7 @@ from hybridkit.scheduling import (
     ExhaustiveScheduler,
     FixedScheduler,
     ModeScheduler,
+    PrunedExactScheduler,
     RandomScheduler,
 )
 from hybridkit.simulation import SimulationSettings, simulate
@@ -79,6 +80,7 @@ __all__ = [
     "Prediction",
     "PredictionPolicy",
     "PredictionSettings",
+    "PrunedExactScheduler",
     "PseudoInverseController",
     "RandomScheduler",
     "Reference",

@@ -23,6 +23,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.errors import DimensionError, ParameterError, SingularConfigurationError
 from hybridkit.kinematics import ModeKinematics
 from hybridkit.parameter_sources import ParameterSource, PredictionPolicy, predicted_source
@@ -45,6 +46,12 @@ class Cost(Protocol):
 
     def value_and_gradient(self, kinematics: ModeKinematics, t: float) -> tuple[float, FloatArray]:
         """``(V, dV/dq)``; the gradient has one entry per coordinate of ``q``."""
+        ...
+
+    def value_and_gradient_batch(
+        self, batch: BatchKinematics, t: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(V, dV/dq)`` of ``M`` candidates at once: shapes ``(M,)`` and ``(M, n_q)``."""
         ...
 
     def predicted(self, t_now: float, policy: PredictionPolicy) -> Cost:
@@ -93,6 +100,22 @@ class InverseDeterminantCost:
         value = self.weight / kinematics.det
         return value, -value * trace
 
+    def value_and_gradient_batch(
+        self, batch: BatchKinematics, t: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """Values and gradients of ``M`` candidates; a non-positive det gives inf and 0."""
+        A = batch.A_tilde
+        if batch.dA_tilde_dq is None:
+            raise ParameterError("InverseDeterminantCost needs dA~/dq in the batch")
+        regular = batch.det > 0.0
+        gram = np.einsum("kmi,kmj->kij", A, A)
+        gram[~regular] = np.eye(gram.shape[1])
+        solved = np.linalg.solve(gram, np.swapaxes(A, 1, 2))  # (M, n_w, m)
+        trace = 2.0 * np.einsum("kwm,kmwq->kq", solved, batch.dA_tilde_dq)
+        values = np.where(regular, self.weight / np.where(regular, batch.det, 1.0), np.inf)
+        gradients = np.where(regular[:, None], -values[:, None] * trace, 0.0)
+        return values, gradients
+
     def predicted(self, t_now: float, policy: PredictionPolicy) -> InverseDeterminantCost:
         """Itself: the term does not depend on time."""
         return self
@@ -135,6 +158,14 @@ class ExpressionCost:
         value, gradient = self.function.value_and_gradient(kinematics.q, self.parameters.at(t))
         return self.weight * value, self.weight * gradient
 
+    def value_and_gradient_batch(
+        self, batch: BatchKinematics, t: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """``weight * (f, df/dq)`` for ``M`` configurations."""
+        parameters = np.repeat(self.parameters.at(t)[:, None], batch.q.shape[0], axis=1)
+        values, gradients = self.function.value_and_gradient_batch(batch.q.T, parameters)
+        return self.weight * values, self.weight * gradients
+
     def predicted(self, t_now: float, policy: PredictionPolicy) -> ExpressionCost:
         """The same expression with its parameters predicted from ``t_now``."""
         return ExpressionCost(
@@ -169,6 +200,17 @@ class SumCost:
             gradient = gradient + term_gradient
         return total, gradient
 
+    def value_and_gradient_batch(
+        self, batch: BatchKinematics, t: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """The sums of the terms' batched values and gradients."""
+        values, gradients = np.zeros(batch.q.shape[0]), np.zeros(batch.q.shape)
+        for term in self.terms:
+            term_values, term_gradients = term.value_and_gradient_batch(batch, t)
+            values = values + term_values
+            gradients = gradients + term_gradients
+        return values, gradients
+
     def predicted(self, t_now: float, policy: PredictionPolicy) -> SumCost:
         """The sum of the terms' predictions."""
         return SumCost([term.predicted(t_now, policy) for term in self.terms])
@@ -190,6 +232,12 @@ class ZeroCost:
     def value_and_gradient(self, kinematics: ModeKinematics, t: float) -> tuple[float, FloatArray]:
         """``(0, 0)``."""
         return 0.0, np.zeros(kinematics.q.size)
+
+    def value_and_gradient_batch(
+        self, batch: BatchKinematics, t: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """Zeros."""
+        return np.zeros(batch.q.shape[0]), np.zeros(batch.q.shape)
 
     def predicted(self, t_now: float, policy: PredictionPolicy) -> ZeroCost:
         """Itself."""

@@ -17,6 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+import numpy as np
+
+from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.kinematics import ModeKinematics
 from hybridkit.modes import Mode
 from hybridkit.support_polygon import support_margin
@@ -82,9 +85,18 @@ class DeterminantGuard:
     def __post_init__(self) -> None:
         finite_float("c_s", self.c_s)
 
+    #: Removing rows can only lower ``det(A~^T A~)`` (the Gram matrix loses a positive
+    #: semi-definite term), so a failure holds for every subset of the rows.
+    shrinks_with_rows = True
+
     def margin(self, kinematics: ModeKinematics, t: float) -> float:
         """``det(A~^T A~) - c_s``."""
         return kinematics.det - self.c_s
+
+    def margin_batch(self, batch: BatchKinematics, t: float) -> FloatArray:
+        """Margins of ``M`` candidates."""
+        result: FloatArray = batch.det - self.c_s
+        return result
 
 
 @dataclass(frozen=True)
@@ -98,9 +110,21 @@ class SupportPolygonGuard:
     model: CompiledModel
     name: str = "eq. (11) CoG in support polygon"
 
+    #: Fewer rows, fewer contacts, a smaller polygon: a failure holds for every subset.
+    shrinks_with_rows = True
+
     def margin(self, kinematics: ModeKinematics, t: float) -> float:
         """Signed distance of the CoG to the support polygon of ``kinematics.mode``."""
         return grounded_support_margin(self.model, kinematics.q, kinematics.mode.active)
+
+    def margin_batch(self, batch: BatchKinematics, t: float) -> FloatArray:
+        """Margins of ``M`` candidates (one hull each)."""
+        return np.array(
+            [
+                grounded_support_margin(self.model, q, frozenset(np.flatnonzero(mask).tolist()))
+                for q, mask in zip(batch.q, batch.masks, strict=True)
+            ]
+        )
 
 
 @dataclass(frozen=True)
@@ -113,6 +137,9 @@ class CommonSupportGuard:
 
     model: CompiledModel
     name: str = "eq. (10) CoG in common support polygon"
+
+    #: The margin depends on ``source.active & target.active`` only, and shrinks with it.
+    shrinks_with_rows = True
 
     def margin(self, q: FloatArray, t: float, source: Mode, target: Mode) -> float:
         """Signed distance of the CoG to the polygon of ``source.active & target.active``."""

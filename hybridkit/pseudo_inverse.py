@@ -125,6 +125,33 @@ class PseudoInverseController:
             tracking + null_space, tracking, null_space, kinematics.det, kinematics.sigma_min
         )
 
+    def compute_batch(
+        self,
+        A_tilde: FloatArray,
+        B_tilde: FloatArray,
+        w: FloatArray,
+        w_d: FloatArray,
+        w_d_rate: FloatArray,
+        eta: FloatArray,
+    ) -> FloatArray:
+        """Eq. (5) for ``M`` candidates with masked ``A~`` ``(M, m, n_w)``, ``B~``
+        ``(M, m, n_phi)``, one ``w``, ``w_d``, ``w_d_rate`` and ``eta`` ``(M, n_phi)``.
+
+        Checks no singularity: the caller's flow guards do (eq. (12)).
+        """
+        error = w - w_d
+        feedback = self._gain * error if isinstance(self._gain, float) else self._gain @ error
+        B_inverse = self._inverse_batch(B_tilde)
+        task = np.einsum("kmw,w->km", A_tilde, w_d_rate - feedback)
+        tracking = np.einsum("kpm,km->kp", B_inverse, task)
+        projected = np.einsum("kpm,kmr,kr->kp", B_inverse, B_tilde, eta)
+        result: FloatArray = tracking + self.k_n * (eta - projected)
+        return result
+
+    def _inverse_batch(self, B: FloatArray) -> FloatArray:
+        result: FloatArray = np.linalg.pinv(B, rcond=self.rcond)
+        return result
+
     def null_space_projector(self, B_tilde: FloatArray) -> FloatArray:
         """``I - B~^+ B~`` as used by :meth:`compute`."""
         result: FloatArray = np.eye(B_tilde.shape[1]) - self._inverse(B_tilde) @ B_tilde
@@ -164,6 +191,12 @@ class DampedPseudoInverseController(PseudoInverseController):
         result: FloatArray = B.T @ np.linalg.solve(
             B @ B.T + self.damping**2 * np.eye(rows), np.eye(rows)
         )
+        return result
+
+    def _inverse_batch(self, B: FloatArray) -> FloatArray:
+        rows = B.shape[1]
+        gram = B @ np.swapaxes(B, 1, 2) + self.damping**2 * np.eye(rows)
+        result: FloatArray = np.swapaxes(B, 1, 2) @ np.linalg.inv(gram)
         return result
 
     def _check_singular(self, kinematics: ModeKinematics) -> None:

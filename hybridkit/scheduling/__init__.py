@@ -4,12 +4,15 @@
   :class:`Decision` record;
 - :mod:`~hybridkit.scheduling.fixed`: one mode throughout;
 - :mod:`~hybridkit.scheduling.random_switching`: seeded random allowed switches;
-- :mod:`~hybridkit.scheduling.exhaustive`: the full search of eq. (13).
+- :mod:`~hybridkit.scheduling.exhaustive`: the full search of eq. (13), the reference;
+- :mod:`~hybridkit.scheduling.pruned`: the same minimiser by lattice pruning and batched
+  prediction.
 """
 
 from hybridkit.scheduling.decision import Decision, DecisionContext, ModeScheduler
 from hybridkit.scheduling.exhaustive import ExhaustiveScheduler
 from hybridkit.scheduling.fixed import FixedScheduler
+from hybridkit.scheduling.pruned import PrunedExactScheduler
 from hybridkit.scheduling.random_switching import RandomScheduler
 
 __all__ = [
@@ -18,5 +21,6 @@ __all__ = [
     "ExhaustiveScheduler",
     "FixedScheduler",
     "ModeScheduler",
+    "PrunedExactScheduler",
     "RandomScheduler",
 ]

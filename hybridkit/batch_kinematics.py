@@ -1,0 +1,76 @@
+"""Eq. (2) for many candidate modes at once, by masking rows instead of removing them.
+
+Zeroing the rows of the lifted constraints keeps every candidate's ``A~``, ``B~`` the same
+shape, so a whole set of candidates is evaluated in one numpy call: the zero rows change
+neither ``A~^T A~`` (so ``det`` is that of eq. (12)) nor the pseudo-inverse products of
+eq. (5) (``pinv`` of a matrix with zero rows is the pseudo-inverse of the rest, with zero
+columns in their place).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridkit.modes import Mode
+from hybridkit.symbolic.compiled_model import CompiledModel
+from hybridkit.validation import FloatArray
+
+
+def row_masks(modes: list[Mode], n_rows: int) -> FloatArray:
+    """A ``(M, n_rows)`` array: 1 where a mode's row is active, 0 where lifted."""
+    masks = np.zeros((len(modes), n_rows))
+    for i, mode in enumerate(modes):
+        masks[i, list(mode.rows)] = 1.0
+    return masks
+
+
+@dataclass(frozen=True)
+class BatchKinematics:
+    """Masked ``A~``, ``B~`` (and ``dA~/dq``) of ``M`` candidates.
+
+    Attributes:
+        q: Configurations, ``(M, n_q)``.
+        masks: Active rows, ``(M, m)``.
+        A_tilde: ``(M, m, n_w)``, lifted rows zero.
+        B_tilde: ``(M, m, n_phi)``, lifted rows zero.
+        dA_tilde_dq: ``(M, m, n_w, n_q)`` or None.
+        det: ``det(A~^T A~)``, ``(M,)``.
+    """
+
+    q: FloatArray
+    masks: FloatArray
+    A_tilde: FloatArray
+    B_tilde: FloatArray
+    dA_tilde_dq: FloatArray | None
+    det: FloatArray
+
+
+def evaluate_batch(
+    model: CompiledModel, q: FloatArray, masks: FloatArray, with_derivative: bool
+) -> BatchKinematics:
+    """Evaluate the masked eq. (2) for ``M`` configurations ``q`` (``(M, n_q)``)."""
+    dA_tilde: FloatArray | None
+    if with_derivative:
+        A, B, dA = model.raw.matrices_with_derivative_batch(q.T)
+        dA_tilde = dA * masks[:, :, None, None]
+    else:
+        A, B = model.raw.matrices_batch(q.T)
+        dA_tilde = None
+    A_tilde = A * masks[:, :, None]
+    B_tilde = B * masks[:, :, None]
+    gram = np.einsum("kmi,kmj->kij", A_tilde, A_tilde)
+    return BatchKinematics(q, masks, A_tilde, B_tilde, dA_tilde, np.linalg.det(gram))
+
+
+def select(batch: BatchKinematics, keep: np.ndarray) -> BatchKinematics:
+    """The candidates of ``batch`` where ``keep`` is true."""
+    return BatchKinematics(
+        batch.q[keep],
+        batch.masks[keep],
+        batch.A_tilde[keep],
+        batch.B_tilde[keep],
+        None if batch.dA_tilde_dq is None else batch.dA_tilde_dq[keep],
+        batch.det[keep],
+    )

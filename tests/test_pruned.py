@@ -1,0 +1,124 @@
+"""The pruned, batched search finds the exhaustive search's minimiser of eq. (13)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from models import TRAIN_START, train_loop, train_space
+
+from hybridkit import (
+    CommonSupportGuard,
+    DecisionContext,
+    DeterminantGuard,
+    ExhaustiveScheduler,
+    ModeGraph,
+    PredictionSettings,
+    PrunedExactScheduler,
+    SupportPolygonGuard,
+    evaluate_mode,
+)
+from hybridkit.batch_kinematics import evaluate_batch, row_masks
+from hybridkit.errors import ParameterError
+
+
+def schedulers(train_model, c_s):
+    loop = train_loop(train_model, obstacle_velocity=(0.02, -0.01))
+    graph = ModeGraph.complete(train_space(), [CommonSupportGuard(train_model)])
+    guards = (SupportPolygonGuard(train_model), DeterminantGuard(c_s))
+    prediction = PredictionSettings(1.0, 0.1)
+    return (
+        ExhaustiveScheduler(loop, graph, prediction, guards),
+        PrunedExactScheduler(loop, graph, prediction, guards),
+    )
+
+
+def test_masked_batch_equals_row_selection(train_model):
+    q = np.array(TRAIN_START)
+    modes = list(train_space())
+    batch = evaluate_batch(train_model, np.tile(q, (len(modes), 1)), row_masks(modes, 4), True)
+    loop = train_loop(train_model)
+    values, gradients = loop.cost.value_and_gradient_batch(batch, 0.3)
+    controller = loop.controller
+    for i, mode in enumerate(modes):
+        single = evaluate_mode(train_model, q, mode, True)
+        assert batch.det[i] == pytest.approx(single.det, rel=1e-12)
+        value, gradient = loop.cost.value_and_gradient(single, 0.3)
+        assert values[i] == pytest.approx(value, rel=1e-12)
+        np.testing.assert_allclose(gradients[i], gradient, rtol=1e-10, atol=1e-12)
+        eta = gradient[3:]
+        w_d, w_d_rate = q[:3] - 0.01, np.array([0.01, 0.0, 0.0])
+        u = controller.compute(single, q[:3], w_d, w_d_rate, eta).u
+        u_batch = controller.compute_batch(
+            batch.A_tilde[i : i + 1], batch.B_tilde[i : i + 1], q[:3], w_d, w_d_rate, eta[None]
+        )[0]
+        np.testing.assert_allclose(u_batch, u, atol=1e-12)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    st.lists(st.floats(-0.25, 0.25), min_size=7, max_size=7),
+    st.sampled_from([0.02, 0.05, 0.08]),
+    st.integers(1, 5),
+)
+def test_pruned_and_exhaustive_choose_the_same_mode(train_model, offsets, c_s, current):
+    exhaustive, pruned = schedulers(train_model, c_s)
+    q = np.array(TRAIN_START) + np.array(offsets)
+    mode = train_space().mode(current)
+    context = DecisionContext(q, 0.7, mode, mode)
+    try:
+        expected = exhaustive.decide(context, np.random.default_rng(0))
+    except Exception as error:  # the pruned search must fail the same way
+        with pytest.raises(type(error)):
+            pruned.decide(context, np.random.default_rng(0))
+        return
+    found = pruned.decide(context, np.random.default_rng(0))
+    assert found.chosen == expected.chosen
+    assert found.fallback == expected.fallback
+    assert set(found.costs) == set(expected.costs)
+    for mode_, cost in expected.costs.items():
+        assert found.costs[mode_] == pytest.approx(cost, rel=1e-9)
+    assert set(found.rejections) == set(expected.rejections)
+
+
+def test_a_failing_superset_rejects_its_subsets_unevaluated(train_model):
+    from hybridkit.errors import NoFeasibleModeError
+
+    exhaustive, pruned = schedulers(train_model, c_s=0.5)  # mode 1 (det 0.30) fails at t_k
+    mode = train_space().mode(1)
+    context = DecisionContext(np.array(TRAIN_START), 0.0, mode, mode)
+    with pytest.raises(NoFeasibleModeError) as expected:
+        exhaustive.decide(context, np.random.default_rng(0))
+    with pytest.raises(NoFeasibleModeError) as found:
+        pruned.decide(context, np.random.default_rng(0))
+    assert set(found.value.violations) == set(expected.value.violations) == set(train_space())
+    subsets = {m: v for m, v in found.value.violations.items() if m != mode}
+    assert all(v.where.startswith("pruned: prediction of mode 1") for v in subsets.values())
+    assert all(v.guard == "eq. (12) det(A~^T A~) > c_s" for v in subsets.values())
+    # the inherited margin bounds the true one from above (det only shrinks with rows);
+    # where several guards fail, the exhaustive search may cite another one first
+    compared = 0
+    for m, v in subsets.items():
+        if expected.value.violations[m].guard == v.guard:
+            assert expected.value.violations[m].margin <= v.margin
+            compared += 1
+    assert compared >= 3
+
+
+def test_guards_and_costs_without_batch_methods_are_refused(train_model):
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True)
+    class Plain:
+        name: str = "plain"
+
+        def margin(self, kinematics, t):
+            return 1.0
+
+    loop = train_loop(train_model)
+    graph = ModeGraph.complete(train_space())
+    with pytest.raises(
+        ParameterError, match=r"flow guards \['plain'\] have no margin_batch method"
+    ):
+        PrunedExactScheduler(loop, graph, PredictionSettings(1.0), [Plain()])
