@@ -17,12 +17,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-import numpy as np
-
 from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.kinematics import ModeKinematics
 from hybridkit.modes import Mode
-from hybridkit.support_polygon import support_margin
+from hybridkit.support_polygon import support_margin, support_margins_batch
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray, finite_float
 
@@ -118,13 +116,11 @@ class SupportPolygonGuard:
         return grounded_support_margin(self.model, kinematics.q, kinematics.mode.active)
 
     def margin_batch(self, batch: BatchKinematics, t: float) -> FloatArray:
-        """Margins of ``M`` candidates (one hull each)."""
-        return np.array(
-            [
-                grounded_support_margin(self.model, q, frozenset(np.flatnonzero(mask).tolist()))
-                for q, mask in zip(batch.q, batch.masks, strict=True)
-            ]
-        )
+        """Margins of ``M`` candidates (vectorised, no hulls)."""
+        points = self.model.raw.support_points_batch(batch.q.T)
+        centres = self.model.raw.center_of_gravity_batch(batch.q.T)
+        active = batch.masks[:, self.model.support_point_rows] > 0.5
+        return support_margins_batch(points, active, centres)
 
 
 @dataclass(frozen=True)

@@ -142,9 +142,9 @@ class PseudoInverseController:
         error = w - w_d
         feedback = self._gain * error if isinstance(self._gain, float) else self._gain @ error
         B_inverse = self._inverse_batch(B_tilde)
-        task = np.einsum("kmw,w->km", A_tilde, w_d_rate - feedback)
-        tracking = np.einsum("kpm,km->kp", B_inverse, task)
-        projected = np.einsum("kpm,kmr,kr->kp", B_inverse, B_tilde, eta)
+        task = A_tilde @ (w_d_rate - feedback)  # (M, m)
+        tracking = (B_inverse @ task[:, :, None])[:, :, 0]
+        projected = (B_inverse @ (B_tilde @ eta[:, :, None]))[:, :, 0]
         result: FloatArray = tracking + self.k_n * (eta - projected)
         return result
 

@@ -122,3 +122,26 @@ def test_guards_and_costs_without_batch_methods_are_refused(train_model):
         ParameterError, match=r"flow guards \['plain'\] have no margin_batch method"
     ):
         PrunedExactScheduler(loop, graph, PredictionSettings(1.0), [Plain()])
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.lists(st.floats(-0.25, 0.25), min_size=7, max_size=7), st.integers(1, 5))
+def test_branch_and_bound_keeps_the_minimiser(train_model, offsets, current):
+    exhaustive, plain = schedulers(train_model, 0.02)
+    bounding = PrunedExactScheduler(
+        plain.loop, plain.graph, plain.settings, plain.flow_guards, cost_is_nonnegative=True
+    )
+    mode = train_space().mode(current)
+    context = DecisionContext(np.array(TRAIN_START) + np.array(offsets), 0.7, mode, mode)
+    try:
+        expected = exhaustive.decide(context, np.random.default_rng(0))
+    except Exception as error:
+        with pytest.raises(type(error)):
+            bounding.decide(context, np.random.default_rng(0))
+        return
+    found = bounding.decide(context, np.random.default_rng(0))
+    assert found.chosen == expected.chosen
+    assert found.chosen_cost == pytest.approx(expected.chosen_cost, rel=1e-9)
+    assert set(found.costs) | set(found.bounded) | set(found.rejections) == set(train_space())
+    for bounded in found.bounded:
+        assert expected.rejections.get(bounded) or expected.costs[bounded] > expected.chosen_cost

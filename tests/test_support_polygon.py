@@ -38,3 +38,32 @@ def test_degenerate_polygons_have_no_interior():
     assert support_margin(np.array([3.0, 0.0]), segment) == pytest.approx(-1.0, abs=1e-12)
     assert support_margin(np.array([0.0, 1.0]), np.array([[0.0, 0.0]])) == pytest.approx(-1.0)
     assert support_margin(np.array([0.0, 0.0]), np.empty((0, 2))) == -np.inf
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from hypothesis.extra.numpy import arrays  # noqa: E402
+
+from hybridkit.support_polygon import support_margins_batch  # noqa: E402
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    arrays(float, (6, 2), elements=st.floats(-1, 1)),
+    arrays(bool, (6,)),
+    arrays(float, (2,), elements=st.floats(-1.5, 1.5)),
+)
+def test_batched_margins_equal_the_hull_margins(points, active, centre):
+    expected = support_margin(centre, points[active])
+    found = support_margins_batch(points[None], active[None], centre[None])[0]
+    if np.isinf(expected):
+        assert found == expected
+    else:
+        assert found == pytest.approx(expected, abs=1e-9)
+
+
+def test_batched_margins_on_the_square():
+    centres = np.array([[1.0, 1.0], [3.0, 3.0], [2.0, 1.0]])
+    points = np.repeat(SQUARE[None], 3, axis=0)
+    found = support_margins_batch(points, np.ones((3, 5), dtype=bool), centres)
+    np.testing.assert_allclose(found, [1.0, -np.sqrt(2.0), 0.0], atol=1e-12)

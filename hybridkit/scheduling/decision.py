@@ -58,6 +58,8 @@ class Decision:
         elapsed_s: Wall time the decision took [s] (the one non-deterministic field).
         fallback: True when no candidate was feasible and the current mode was kept.
         switch_margins: Margin of each switch guard on the chosen switch.
+        bounded: Candidates dropped by branch and bound (their partial cost already
+            exceeded a complete one): neither costed nor rejected.
     """
 
     time: float
@@ -70,6 +72,7 @@ class Decision:
     elapsed_s: float = 0.0
     fallback: bool = False
     switch_margins: Mapping[str, float] = field(default_factory=dict)
+    bounded: tuple[Mode, ...] = ()
 
     @property
     def rejected_by(self) -> dict[str, int]:

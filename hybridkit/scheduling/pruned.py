@@ -20,6 +20,11 @@ A rejected candidate may cite another failed guard than the exhaustive search wo
 (an inherited one is checked first), and an inherited margin is an upper bound on the
 candidate's own.
 
+With ``cost_is_nonnegative=True`` (valid when :math:`V \ge 0`, as eq. (9) is) the search
+also bounds: it predicts an incumbent first (the current mode if it survived), then
+drops a candidate as soon as its partial integral exceeds the incumbent's. Dropped
+candidates are listed in ``Decision.bounded``; they have no cost.
+
 Costs and flow guards must offer the batched methods (``value_and_gradient_batch``,
 ``margin_batch``); every cost and guard in hybridkit does.
 """
@@ -33,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridkit.batch_kinematics import evaluate_batch, row_masks, select
+from hybridkit.batch_kinematics import BatchKinematics, evaluate_batch, row_masks, select
 from hybridkit.closed_loop import ClosedLoop
 from hybridkit.errors import ParameterError
 from hybridkit.guards import FlowGuard, GuardViolation
@@ -67,12 +72,14 @@ class PrunedExactScheduler:
         graph: The allowed switches and their switch guards.
         settings: Horizon, step and parameter-prediction policy.
         flow_guards: Guards checked along each prediction; each needs ``margin_batch``.
+        cost_is_nonnegative: Allow branch and bound (only valid for ``V >= 0``).
     """
 
     loop: ClosedLoop
     graph: ModeGraph
     settings: PredictionSettings
     flow_guards: Sequence[FlowGuard] = ()
+    cost_is_nonnegative: bool = False
 
     def __post_init__(self) -> None:
         missing = [g.name for g in self.flow_guards if not hasattr(g, "margin_batch")]
@@ -89,7 +96,15 @@ class PrunedExactScheduler:
         candidates = self.graph.successors(context.current)
         rejections: dict[Mode, GuardViolation] = {}
         survivors = self._screen(context, candidates, rejections)
-        costs = self._predict(context, survivors, rejections) if survivors else {}
+        bounded: list[Mode] = []
+        if self.cost_is_nonnegative and len(survivors) > 1:
+            incumbent = context.current if context.current in survivors else survivors[0]
+            costs = self._predict(context, [incumbent], rejections, math.inf, bounded)
+            bound = costs.get(incumbent, math.inf)
+            others = [m for m in survivors if m != incumbent]
+            costs.update(self._predict(context, others, rejections, bound, bounded))
+        else:
+            costs = self._predict(context, survivors, rejections, math.inf, bounded)
         if not costs:
             return fallback_decision(
                 self.loop, self.graph, self.flow_guards, context, candidates, rejections, started
@@ -106,6 +121,7 @@ class PrunedExactScheduler:
             time.perf_counter() - started,
             False,
             switch_margins(self.graph, context, chosen),
+            tuple(bounded),
         )
 
     def _screen(
@@ -159,13 +175,41 @@ class PrunedExactScheduler:
             survivors.append(candidate)
         return survivors
 
+    @staticmethod
+    def _drop(
+        batch: BatchKinematics,
+        alive: np.ndarray,
+        keep: np.ndarray,
+        modes: list[Mode],
+        rejections: dict[Mode, GuardViolation],
+        guard: str,
+        margins: FloatArray,
+        t: float,
+        sample: int,
+    ) -> tuple[BatchKinematics, np.ndarray]:
+        """Reject the candidates where ``keep`` is false; return the rest."""
+        if keep.all():
+            return batch, alive
+        for index in np.flatnonzero(~keep):
+            mode = modes[alive[index]]
+            where = f"prediction of {mode}, sample {sample}"
+            rejections[mode] = GuardViolation(guard, float(margins[index]), t, where)
+        return select(batch, keep), alive[keep]
+
     def _predict(
         self,
         context: DecisionContext,
         survivors: list[Mode],
         rejections: dict[Mode, GuardViolation],
+        bound: float,
+        bounded: list[Mode],
     ) -> dict[Mode, float]:
-        """Predict every survivor together; return the integrals of the feasible ones."""
+        """Predict survivors together; return the integrals of the feasible ones.
+
+        A candidate whose partial integral exceeds ``bound`` is appended to ``bounded``.
+        """
+        if not survivors:
+            return {}
         loop, settings = self.loop, self.settings
         model, controller, reference = loop.model, loop.controller, loop.reference
         n_w = model.n_w
@@ -208,33 +252,35 @@ class PrunedExactScheduler:
             w = w_hat(t)
             q = np.hstack([np.broadcast_to(w, (alive.size, n_w)), phi[alive]])
             batch = evaluate_batch(model, q, masks[alive], needs)
-            keep = np.ones(alive.size, dtype=bool)
-            for guard in self.flow_guards:
+            for guard in self.flow_guards:  # in order, so the first failing guard is cited
                 margins = guard.margin_batch(batch, t)  # type: ignore[attr-defined]
-                for index in np.flatnonzero(keep & ~(margins >= 0.0)):
-                    mode = modes[alive[index]]
-                    rejections[mode] = GuardViolation(
-                        guard.name, float(margins[index]), t, f"prediction of {mode}, sample {j}"
-                    )
-                    keep[index] = False
-            for index in np.flatnonzero(keep & ~(batch.det > 0.0)):
-                mode = modes[alive[index]]
-                rejections[mode] = GuardViolation(
-                    "singular configuration",
-                    float(batch.det[index]),
-                    t,
-                    f"prediction of {mode}, sample {j}",
+                batch, alive = self._drop(
+                    batch, alive, margins >= 0.0, modes, rejections, guard.name, margins, t, j
                 )
-                keep[index] = False
-            if not keep.all():
-                batch = select(batch, keep)
-                alive = alive[keep]
+            batch, alive = self._drop(
+                batch,
+                alive,
+                batch.det > 0.0,
+                modes,
+                rejections,
+                "singular configuration",
+                batch.det,
+                t,
+                j,
+            )
             if alive.size == 0:
                 return {}
             values, gradients = cost.value_and_gradient_batch(batch, t)
             if j > 0:
                 integral[alive] += 0.5 * h * (previous[alive] + values)
             previous[alive] = values
+            over = integral[alive] > bound
+            if over.any():
+                bounded.extend(modes[i] for i in alive[over])
+                batch, alive = select(batch, ~over), alive[~over]
+                gradients = gradients[~over]
+                if alive.size == 0:
+                    return {}
             if j == steps:
                 break
             current_phi, current_masks = phi[alive], masks[alive]

@@ -140,7 +140,8 @@ def build_experiment(scenario: Scenario, cache: CompilationCache | None = None) 
     graph = ModeGraph.complete(
         robot.modes, [CommonSupportGuard(robot.model)], name=f"snake-{r.links}"
     )
-    flow_guards: tuple[FlowGuard, ...] = (SupportPolygonGuard(robot.model), DeterminantGuard(c.c_s))
+    # the cheap determinant first: a candidate failing both is cited for eq. (12)
+    flow_guards: tuple[FlowGuard, ...] = (DeterminantGuard(c.c_s), SupportPolygonGuard(robot.model))
     q0 = robot.configuration(scenario.initial.head, scenario.initial.joints)
     return Experiment(
         scenario,
