@@ -16,7 +16,7 @@ integral exceeds ``cost_bound`` (valid as a bound for non-negative costs).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,6 +83,21 @@ class Prediction:
         return self.completed and self.violation is None
 
 
+def closed_form_w(loop: ClosedLoop, q0: FloatArray, t0: float) -> Callable[[float], FloatArray]:
+    """Eq. (7) solved: ``w^(t) = w_d(t) + exp(-K (t - t0)) (w(t0) - w_d(t0))``."""
+    n_w = loop.model.n_w
+    error0 = q0[:n_w] - loop.reference.value(t0)
+
+    def w_hat(t: float) -> FloatArray:
+        decay = loop.controller.error_transition(t - t0)
+        result: FloatArray = loop.reference.value(t) + (
+            decay * error0 if decay.ndim == 0 else decay @ error0
+        )
+        return result
+
+    return w_hat
+
+
 def predict(
     loop: ClosedLoop,
     q0: FloatArray,
@@ -93,25 +108,16 @@ def predict(
     cost_bound: float = math.inf,
 ) -> Prediction:
     """Predict ``mode`` from ``(q0, t0)`` over ``settings.horizon`` (see the module doc)."""
-    n_w = loop.model.n_w
     cost = loop.cost.predicted(t0, settings.policy)
     steps = settings.steps
     h = settings.horizon / steps
-    error0 = q0[:n_w] - loop.reference.value(t0)
-    transition = loop.controller.error_transition
-
-    def w_hat(t: float) -> FloatArray:
-        decay = transition(t - t0)
-        result: FloatArray = loop.reference.value(t) + (
-            decay * error0 if decay.ndim == 0 else decay @ error0
-        )
-        return result
+    w_hat = closed_form_w(loop, q0, t0)
 
     def phi_rate(t: float, phi: FloatArray) -> FloatArray:
         q = np.concatenate([w_hat(t), phi])
         return loop.evaluate(q, t, mode, cost).control.u
 
-    phi = q0[n_w:].copy()
+    phi = q0[loop.model.n_w :].copy()
     times: list[float] = []
     states: list[FloatArray] = []
     costs: list[float] = []

@@ -74,22 +74,36 @@ class ExhaustiveScheduler:
             if violation is not None:
                 rejections[candidate] = violation
         if costs:
-            chosen = min(costs, key=lambda m: (costs[m], m.number))
-            return Decision(
-                context.t,
-                context.current,
-                chosen,
-                candidates,
-                costs,
-                rejections,
-                costs[chosen],
-                time.perf_counter() - started,
-                False,
-                switch_margins(self.graph, context, chosen),
-            )
+            return cheapest_decision(self.graph, context, candidates, costs, rejections, started)
         return fallback_decision(
             self.loop, self.graph, self.flow_guards, context, candidates, rejections, started
         )
+
+
+def cheapest_decision(
+    graph: ModeGraph,
+    context: DecisionContext,
+    candidates: tuple[Mode, ...],
+    costs: dict[Mode, float],
+    rejections: dict[Mode, GuardViolation],
+    started: float,
+    bounded: tuple[Mode, ...] = (),
+) -> Decision:
+    """The decision for the least-cost candidate (ties to the lower mode number)."""
+    chosen = min(costs, key=lambda m: (costs[m], m.number))
+    return Decision(
+        context.t,
+        context.current,
+        chosen,
+        candidates,
+        costs,
+        rejections,
+        costs[chosen],
+        time.perf_counter() - started,
+        False,
+        switch_margins(graph, context, chosen),
+        bounded,
+    )
 
 
 def fallback_decision(

@@ -44,14 +44,9 @@ from hybridkit.errors import ParameterError
 from hybridkit.guards import FlowGuard, GuardViolation
 from hybridkit.mode_graph import ModeGraph, Transition
 from hybridkit.modes import Mode
-from hybridkit.prediction import PredictionSettings
-from hybridkit.scheduling.decision import (
-    Decision,
-    DecisionContext,
-    first_switch_violation,
-    switch_margins,
-)
-from hybridkit.scheduling.exhaustive import fallback_decision
+from hybridkit.prediction import PredictionSettings, closed_form_w
+from hybridkit.scheduling.decision import Decision, DecisionContext, first_switch_violation
+from hybridkit.scheduling.exhaustive import cheapest_decision, fallback_decision
 from hybridkit.validation import FloatArray
 
 
@@ -109,19 +104,8 @@ class PrunedExactScheduler:
             return fallback_decision(
                 self.loop, self.graph, self.flow_guards, context, candidates, rejections, started
             )
-        chosen = min(costs, key=lambda m: (costs[m], m.number))
-        return Decision(
-            context.t,
-            context.current,
-            chosen,
-            candidates,
-            costs,
-            rejections,
-            costs[chosen],
-            time.perf_counter() - started,
-            False,
-            switch_margins(self.graph, context, chosen),
-            tuple(bounded),
+        return cheapest_decision(
+            self.graph, context, candidates, costs, rejections, started, tuple(bounded)
         )
 
     def _screen(
@@ -218,14 +202,7 @@ class PrunedExactScheduler:
         steps = settings.steps
         h = settings.horizon / steps
         t0 = context.t
-        error0 = context.q[:n_w] - reference.value(t0)
-
-        def w_hat(t: float) -> FloatArray:
-            decay = controller.error_transition(t - t0)
-            result: FloatArray = reference.value(t) + (
-                decay * error0 if decay.ndim == 0 else decay @ error0
-            )
-            return result
+        w_hat = closed_form_w(loop, context.q, t0)
 
         def rate(t: float, phi: FloatArray, masks: FloatArray) -> FloatArray:
             w = w_hat(t)
