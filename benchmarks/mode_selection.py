@@ -28,10 +28,18 @@ import tomllib
 import numpy as np
 from hybridkit_snake import build_experiment, parse_scenario, run_experiment
 from hybridkit_snake.cli import bundled_scenario
-from hybridkit_snake.cost import inverse_distance_function
+from hybridkit_snake.cost import inverse_distance_function, paper_cost
 from hybridkit_snake.robot import SnakeRobot
 
-from hybridkit import CompilationCache, DecisionContext, PrunedExactScheduler
+from hybridkit import (
+    ClosedLoop,
+    CompilationCache,
+    DecisionContext,
+    LinearMotion,
+    LinearReference,
+    PrunedExactScheduler,
+    PseudoInverseController,
+)
 
 
 def scenario(links: int, duration: float):
@@ -88,8 +96,18 @@ def decision(links: int, decisions: int) -> dict[str, object]:
 
 
 def control_step(links: int) -> dict[str, object]:
-    experiment = build_experiment(scenario(links, 2.0))
-    q, mode, loop = experiment.q0, experiment.initial_mode, experiment.loop
+    robot = SnakeRobot(links)
+    setup = scenario(links, 2.0)
+    c = setup.controller
+    obstacle = LinearMotion(setup.obstacle.start, setup.obstacle.velocity)
+    loop = ClosedLoop(
+        robot.model,
+        PseudoInverseController(c.K, c.k_n),
+        paper_cost(robot, obstacle, c.a, c.b),
+        LinearReference(setup.desired.start, setup.desired.rate),
+    )
+    q = robot.configuration(setup.initial.head, setup.initial.joints)
+    mode = robot.modes.mode(1)
     loop.evaluate(q, 0.0, mode)
     seconds = (
         median_time(lambda: loop.evaluate(q, 0.0, mode), 2000)

@@ -74,12 +74,26 @@ class ModeGraph:
 
     @classmethod
     def complete(
-        cls, space: ModeSpace, guards: Sequence[SwitchGuard] = (), name: str = "modes"
+        cls,
+        space: ModeSpace,
+        guards: Sequence[SwitchGuard] = (),
+        name: str = "modes",
+        max_modes: int = 1000,
     ) -> ModeGraph:
         """Every mode of ``space`` may switch to every other (the paper's full search).
 
-        Stores ``N^2`` edges: meant for spaces of up to a few hundred modes.
+        Stores ``N^2`` edges, so spaces of more than ``max_modes`` modes are refused
+        (a 12-link snake's 1981 modes would take about 4 million edges).
+
+        Raises:
+            ParameterError: if ``space`` has more than ``max_modes`` modes.
         """
+        if space.count > max_modes:
+            raise ParameterError(
+                f"a complete graph of {space.count} modes would hold {space.count**2} "
+                f"switches; expected at most max_modes = {max_modes} modes (use "
+                f"within_changes for larger spaces)"
+            )
         modes = list(space)
         return cls.from_transitions(
             modes, ((s, t) for s in modes for t in modes if s != t), guards, name

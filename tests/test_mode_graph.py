@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from hybridkit import ModeGraph, ModeSpace, Transition
@@ -21,6 +23,16 @@ def test_complete_graph_successors_include_self():
     mode = space.mode(4)
     assert [m.number for m in graph.successors(mode)] == list(range(1, 17))
     assert len(graph.transitions()) == 16 * 16
+
+
+def test_complete_graph_of_a_huge_space_is_refused():
+    from hybridkit.errors import ParameterError
+
+    count = sum(math.comb(19, j) for j in range(3, 20))  # 524097: a 20-link snake
+    with pytest.raises(
+        ParameterError, match=rf"a complete graph of {count} modes would hold {count**2} switches"
+    ):
+        ModeGraph.complete(ModeSpace(19, min_active=3))
 
 
 def test_within_changes_graph():
