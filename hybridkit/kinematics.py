@@ -29,6 +29,7 @@ class ModeKinematics:
         det: ``det(A~^T A~)``.
         sigma_min: Smallest singular value of ``A~`` (0 when ``A~`` has fewer rows than
             columns).
+        sigma_max: Largest singular value of ``A~``.
     """
 
     q: FloatArray
@@ -38,6 +39,7 @@ class ModeKinematics:
     dA_tilde_dq: FloatArray | None
     det: float
     sigma_min: float
+    sigma_max: float = 0.0
 
 
 def evaluate_mode(
@@ -59,7 +61,15 @@ def evaluate_mode(
     A_tilde, B_tilde = A[rows], B[rows]
     gram = A_tilde.T @ A_tilde
     det = float(np.linalg.det(gram))
-    smallest = float(np.linalg.eigvalsh(gram)[0]) if len(rows) >= A.shape[1] else 0.0
+    eigenvalues = np.linalg.eigvalsh(gram)  # squared singular values of A~, ascending
+    smallest = float(eigenvalues[0]) if len(rows) >= A.shape[1] else 0.0
     return ModeKinematics(
-        q, mode, A_tilde, B_tilde, dA_tilde, det, float(np.sqrt(max(smallest, 0.0)))
+        q,
+        mode,
+        A_tilde,
+        B_tilde,
+        dA_tilde,
+        det,
+        float(np.sqrt(max(smallest, 0.0))),
+        float(np.sqrt(max(float(eigenvalues[-1]), 0.0))),
     )

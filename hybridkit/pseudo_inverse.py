@@ -163,7 +163,7 @@ class PseudoInverseController:
 
     def _check_singular(self, kinematics: ModeKinematics) -> None:
         A = kinematics.A_tilde
-        largest = float(np.linalg.norm(A, 2)) if A.size else 0.0
+        largest = kinematics.sigma_max
         if A.shape[0] < A.shape[1] or kinematics.sigma_min <= self.rcond * max(largest, 1e-300):
             raise SingularConfigurationError(kinematics.mode, kinematics.det, kinematics.sigma_min)
 

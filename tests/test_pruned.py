@@ -141,7 +141,9 @@ def test_branch_and_bound_keeps_the_minimiser(train_model, offsets, current):
         return
     found = bounding.decide(context, np.random.default_rng(0))
     assert found.chosen == expected.chosen
-    assert found.chosen_cost == pytest.approx(expected.chosen_cost, rel=1e-9)
+    assert found.fallback == expected.fallback
+    if not expected.fallback:  # a fallback minimises nothing: its cost is NaN
+        assert found.chosen_cost == pytest.approx(expected.chosen_cost, rel=1e-9)
     assert set(found.costs) | set(found.bounded) | set(found.rejections) == set(train_space())
     for bounded in found.bounded:
         assert expected.rejections.get(bounded) or expected.costs[bounded] > expected.chosen_cost
