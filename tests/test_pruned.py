@@ -34,6 +34,17 @@ def schedulers(train_model, c_s):
     )
 
 
+def decide_both(reference, candidate, context):
+    """Both decisions, or None when the reference raises (the candidate must raise alike)."""
+    try:
+        expected = reference.decide(context, np.random.default_rng(0))
+    except Exception as error:
+        with pytest.raises(type(error)):
+            candidate.decide(context, np.random.default_rng(0))
+        return None
+    return expected, candidate.decide(context, np.random.default_rng(0))
+
+
 def test_masked_batch_equals_row_selection(train_model):
     q = np.array(TRAIN_START)
     modes = list(train_space())
@@ -66,14 +77,10 @@ def test_pruned_and_exhaustive_choose_the_same_mode(train_model, offsets, c_s, c
     exhaustive, pruned = schedulers(train_model, c_s)
     q = np.array(TRAIN_START) + np.array(offsets)
     mode = train_space().mode(current)
-    context = DecisionContext(q, 0.7, mode, mode)
-    try:
-        expected = exhaustive.decide(context, np.random.default_rng(0))
-    except Exception as error:  # the pruned search must fail the same way
-        with pytest.raises(type(error)):
-            pruned.decide(context, np.random.default_rng(0))
+    decisions = decide_both(exhaustive, pruned, DecisionContext(q, 0.7, mode, mode))
+    if decisions is None:
         return
-    found = pruned.decide(context, np.random.default_rng(0))
+    expected, found = decisions
     assert found.chosen == expected.chosen
     assert found.fallback == expected.fallback
     assert set(found.costs) == set(expected.costs)
@@ -133,13 +140,10 @@ def test_branch_and_bound_keeps_the_minimiser(train_model, offsets, current):
     )
     mode = train_space().mode(current)
     context = DecisionContext(np.array(TRAIN_START) + np.array(offsets), 0.7, mode, mode)
-    try:
-        expected = exhaustive.decide(context, np.random.default_rng(0))
-    except Exception as error:
-        with pytest.raises(type(error)):
-            bounding.decide(context, np.random.default_rng(0))
+    decisions = decide_both(exhaustive, bounding, context)
+    if decisions is None:
         return
-    found = bounding.decide(context, np.random.default_rng(0))
+    expected, found = decisions
     assert found.chosen == expected.chosen
     assert found.fallback == expected.fallback
     if not expected.fallback:  # a fallback minimises nothing: its cost is NaN
