@@ -25,6 +25,7 @@ from scipy.integrate import solve_ivp
 from hybridkit.closed_loop import ClosedLoop
 from hybridkit.errors import HybridkitError, IntegrationError, NonFiniteStateError, ParameterError
 from hybridkit.guards import FlowGuard
+from hybridkit.kinematics import evaluate_mode
 from hybridkit.modes import Mode
 from hybridkit.result import DecisionRecord, SimulationResult
 from hybridkit.scheduling.decision import DecisionContext, ModeScheduler
@@ -210,7 +211,7 @@ def _violated_at_start(
 ) -> tuple[str, float] | None:
     """The first stop guard already violated at ``(q, t)`` in ``mode``, as an event."""
     for guard in stop_guards:
-        if not guard.margin(loop.kinematics(q, mode), t) >= 0.0:
+        if not guard.margin(evaluate_mode(loop.model, q, mode), t) >= 0.0:
             return guard.name, t
     return None
 
@@ -225,7 +226,8 @@ class _StopEvent:
         self.loop, self.mode, self.guard = loop, mode, guard
 
     def __call__(self, t: float, state: FloatArray) -> float:
-        return self.guard.margin(self.loop.kinematics(state, self.mode), t)
+        # guards read no dA/dq: skip it even when the cost needs it
+        return self.guard.margin(evaluate_mode(self.loop.model, state, self.mode), t)
 
 
 def _integrate(

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 
 from hybridkit.guards import FlowGuard, GuardViolation
+from hybridkit.kinematics import evaluate_mode
 from hybridkit.mode_graph import ModeGraph, Transition
 from hybridkit.modes import Mode
 from hybridkit.validation import FloatArray
@@ -108,7 +109,7 @@ def first_flow_violation(
     """The first flow guard of ``mode`` that fails at the decision instant itself, or None."""
     if not flow_guards:
         return None
-    kinematics = loop.kinematics(context.q, mode)
+    kinematics = evaluate_mode(loop.model, context.q, mode)  # guards need no dA/dq
     for guard in flow_guards:
         margin = guard.margin(kinematics, context.t)
         if not margin >= 0.0:

@@ -42,6 +42,7 @@ from hybridkit.batch_kinematics import BatchKinematics, evaluate_batch, row_mask
 from hybridkit.closed_loop import ClosedLoop
 from hybridkit.errors import ParameterError
 from hybridkit.guards import FlowGuard, GuardViolation
+from hybridkit.kinematics import evaluate_mode
 from hybridkit.mode_graph import ModeGraph, Transition
 from hybridkit.modes import Mode
 from hybridkit.prediction import PredictionSettings, closed_form_w
@@ -118,7 +119,6 @@ class PrunedExactScheduler:
         current = _bits(context.current)
         failed_common: list[tuple[int, object, GuardViolation]] = []
         failed_rows: list[tuple[int, GuardViolation]] = []
-        cost = self.loop.cost.predicted(context.t, self.settings.policy)
         survivors: list[Mode] = []
         for candidate in sorted(candidates, key=lambda m: (-len(m.active), m.number)):
             rows = _bits(candidate)
@@ -143,7 +143,7 @@ class PrunedExactScheduler:
                 if getattr(guard, "shrinks_with_rows", False):
                     failed_common.append((rows & current, guard, violation))
                 continue
-            kinematics = self.loop.kinematics(context.q, candidate, cost)
+            kinematics = evaluate_mode(self.loop.model, context.q, candidate)
             for flow_guard in self.flow_guards:
                 margin = flow_guard.margin(kinematics, context.t)
                 if not margin >= 0.0:

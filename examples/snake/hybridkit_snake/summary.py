@@ -41,6 +41,18 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
     gap, ``min_center_distance`` the paper's ``d_min``; tracking errors are ``|w - w_d|``.
     """
     result = run.result
+    if result.times.size == 0:  # stopped before the first sample (see result.stopped_by)
+        empty: dict[str, Any] = dict.fromkeys(SUMMARY_KEYS)
+        empty.update(
+            strategy=run.strategy,
+            links=run.experiment.robot.n_links,
+            duration=0.0,
+            collided=False,
+            switches=0,
+            modes_used=[],
+            wall_time_s=run.wall_time_s,
+        )
+        return empty
     clearance = result.channels["clearance"]
     touching = np.nonzero(clearance <= CONTACT_TOLERANCE)[0]
     errors = tracking_errors(run)
@@ -60,7 +72,9 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
         "final_tracking_error": float(errors[-1]),
         "switches": switches,
         "modes_used": sorted({int(m) for m in result.modes}),
-        "decision_time_ms_median": float(np.median([d.elapsed_s for d in decisions]) * 1e3),
+        "decision_time_ms_median": (
+            float(np.median([d.elapsed_s for d in decisions]) * 1e3) if decisions else None
+        ),
         "wall_time_s": run.wall_time_s,
     }
     return {key: summary[key] for key in SUMMARY_KEYS}

@@ -137,3 +137,20 @@ def test_a_collision_ends_the_run_and_is_reported():
     assert summary["first_collision_time"] == pytest.approx(run.result.times[-1])
     assert 60.0 < summary["first_collision_time"] < 80.0
     assert abs(summary["min_clearance"]) < 1e-9
+
+
+def test_a_run_that_stops_before_its_first_sample_still_summarises():
+    import tomllib
+
+    from hybridkit_snake import parse_scenario
+
+    data = tomllib.loads(bundled_scenario("paper").read_text())
+    data["controller"]["c_s"] = 100.0  # above every mode's det (0.35 at most): nothing feasible
+    run = run_experiment(build_experiment(parse_scenario(data), CompilationCache(None)), "optimal")
+    summary = summarize(run)
+    assert run.result.times.size == 0
+    assert run.result.stopped_by.startswith("NoFeasibleModeError: no feasible mode at t = 0 s")
+    assert tuple(summary) == SUMMARY_KEYS
+    assert summary["duration"] == 0.0
+    assert summary["min_det"] is None
+    assert summary["decision_time_ms_median"] is None
