@@ -67,3 +67,35 @@ def test_batched_margins_on_the_square():
     points = np.repeat(SQUARE[None], 3, axis=0)
     found = support_margins_batch(points, np.ones((3, 5), dtype=bool), centres)
     np.testing.assert_allclose(found, [1.0, -np.sqrt(2.0), 0.0], atol=1e-12)
+
+
+from hybridkit.support_polygon import support_margins_by_directions  # noqa: E402
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    arrays(float, (4, 16, 2), elements=st.integers(-4, 4).map(lambda k: k / 4.0)),
+    arrays(bool, (4, 16)),
+    arrays(float, (4, 2), elements=st.floats(-1.5, 1.5)),
+)
+def test_gift_wrapping_equals_hulls_on_grids_with_collinear_and_repeated_points(
+    points, active, centres
+):
+    found = support_margins_batch(points, active, centres)
+    by_directions = support_margins_by_directions(points, active, centres)
+    for i in range(4):
+        expected = support_margin(centres[i], points[i][active[i]])
+        assert found[i] == pytest.approx(expected, abs=1e-9)
+        assert by_directions[i] == pytest.approx(expected, abs=1e-9)
+
+
+def test_gift_wrapping_on_many_points():
+    rng = np.random.default_rng(7)
+    points = rng.normal(size=(50, 38, 2))
+    active = rng.random((50, 38)) < 0.6
+    centres = rng.normal(scale=1.5, size=(50, 2))
+    found = support_margins_batch(points, active, centres)
+    expected = [support_margin(centres[i], points[i][active[i]]) for i in range(50)]
+    np.testing.assert_allclose(found, expected, atol=1e-12)
+    assert (found > 0).sum() >= 10  # both sides exercised
+    assert (found < 0).sum() >= 10
