@@ -28,6 +28,10 @@ from hybridkit.errors import DimensionError, ParameterError, SingularConfigurati
 from hybridkit.kinematics import ModeKinematics
 from hybridkit.validation import FloatArray, finite_float, positive_float
 
+WELL_CONDITIONED = 1e-8
+"""Batched eq. (5) solves through the Gram matrix when every Cholesky pivot of
+``B~ B~^T`` exceeds this fraction of its largest diagonal entry (about cond(B~) < 1e4)."""
+
 
 @dataclass(frozen=True)
 class ControlStep:
@@ -141,15 +145,39 @@ class PseudoInverseController:
         """
         error = w - w_d
         feedback = self._gain * error if isinstance(self._gain, float) else self._gain @ error
-        B_inverse = self._inverse_batch(B_tilde)
         task = A_tilde @ (w_d_rate - feedback)  # (M, m)
-        tracking = (B_inverse @ task[:, :, None])[:, :, 0]
-        projected = (B_inverse @ (B_tilde @ eta[:, :, None]))[:, :, 0]
-        result: FloatArray = tracking + self.k_n * (eta - projected)
+        right = np.stack([task, (B_tilde @ eta[:, :, None])[:, :, 0]], axis=2)  # (M, m, 2)
+        solved = self._apply_inverse_batch(B_tilde, right)  # B~^+ [task, B~ eta]
+        result: FloatArray = solved[:, :, 0] + self.k_n * (eta - solved[:, :, 1])
         return result
 
-    def _inverse_batch(self, B: FloatArray) -> FloatArray:
-        result: FloatArray = np.linalg.pinv(B, rcond=self.rcond)
+    def _apply_inverse_batch(self, B: FloatArray, right: FloatArray) -> FloatArray:
+        r""":math:`\tilde B^\dagger` applied to ``right`` ``(M, m, k)``, for masked stacks.
+
+        Where ``B~`` has full row rank, :math:`\tilde B^\dagger = \tilde B^T(\tilde B
+        \tilde B^T)^{-1}`; a masked (zero) row gets a unit pivot, so it contributes
+        nothing. The Gram matrix squares the condition number, so stacks whose Cholesky
+        pivots fall below ``WELL_CONDITIONED`` times the largest diagonal entry (and
+        stacks that are not positive definite) use the SVD pseudo-inverse instead.
+        """
+        rows = B.shape[1]
+        gram = B @ np.swapaxes(B, 1, 2)
+        diagonal = np.einsum("mii->mi", gram)
+        masked = diagonal == 0.0
+        regular = gram + masked[:, :, None] * np.eye(rows)
+        try:
+            pivots = np.einsum("mii->mi", np.linalg.cholesky(regular)) ** 2
+        except np.linalg.LinAlgError:
+            well = np.zeros(B.shape[0], dtype=bool)
+        else:
+            scale = diagonal.max(axis=1, keepdims=True)
+            well = np.all(masked | (pivots > WELL_CONDITIONED * scale), axis=1)
+        result = np.empty((B.shape[0], B.shape[2], right.shape[2]))
+        if well.any():
+            solved = np.linalg.solve(regular[well], right[well])
+            result[well] = np.swapaxes(B[well], 1, 2) @ solved
+        if not well.all():
+            result[~well] = np.linalg.pinv(B[~well], rcond=self.rcond) @ right[~well]
         return result
 
     def null_space_projector(self, B_tilde: FloatArray) -> FloatArray:
@@ -193,10 +221,10 @@ class DampedPseudoInverseController(PseudoInverseController):
         )
         return result
 
-    def _inverse_batch(self, B: FloatArray) -> FloatArray:
+    def _apply_inverse_batch(self, B: FloatArray, right: FloatArray) -> FloatArray:
         rows = B.shape[1]
         gram = B @ np.swapaxes(B, 1, 2) + self.damping**2 * np.eye(rows)
-        result: FloatArray = np.swapaxes(B, 1, 2) @ np.linalg.inv(gram)
+        result: FloatArray = np.swapaxes(B, 1, 2) @ np.linalg.solve(gram, right)
         return result
 
     def _check_singular(self, kinematics: ModeKinematics) -> None:
