@@ -183,6 +183,47 @@ def test_damaged_cache_file_is_regenerated(tmp_path):
     assert compiled.n_constraints == 4
 
 
+def test_a_known_recipe_skips_building_the_declaration(tmp_path):
+    from hybridkit import compile_recipe, compile_scalar_recipe, source_hash
+
+    builds: list[str] = []
+
+    def build_model():
+        builds.append("model")
+        return trailer_train()
+
+    recipe = f"trailer train {source_hash(trailer_train)}"
+    first = compile_recipe(recipe, build_model, CompilationCache(tmp_path))
+    again = compile_recipe(recipe, build_model, CompilationCache(tmp_path))  # fresh memory
+    assert builds == ["model"]
+    assert again.key == first.key == cache_key(trailer_train().declaration_text())
+    q = np.linspace(0.1, 0.7, 7)
+    np.testing.assert_array_equal(again.constraint_matrices(q)[0], first.constraint_matrices(q)[0])
+    compile_recipe(recipe + " edited", build_model, CompilationCache(tmp_path))
+    assert builds == ["model", "model"]
+    # a recipe whose module was deleted is rebuilt, not trusted
+    (tmp_path / f"{first.key}.py").unlink()
+    compile_recipe(recipe, build_model, CompilationCache(tmp_path))
+    assert builds == ["model"] * 3
+
+    x, y = sp.symbols("x y")
+
+    def build_function():
+        builds.append("function")
+        return x**2 * y, (x, y), ()
+
+    made = compile_scalar_recipe("square", "square", build_function, CompilationCache(tmp_path))
+    loaded = compile_scalar_recipe("square", "square", build_function, CompilationCache(tmp_path))
+    assert builds.count("function") == 1
+    assert loaded.value_and_gradient(np.array([3.0, 2.0]), np.array([]))[1].tolist() == [12.0, 9.0]
+    assert (loaded.n_q, loaded.n_parameters, loaded.key) == (2, 0, made.key)
+    recipe_files = list(tmp_path.glob("recipe-*.json"))
+    recipe_files[0].write_text("{not json")
+    compile_recipe(recipe, build_model, CompilationCache(tmp_path))
+    compile_scalar_recipe("square", "square", build_function, CompilationCache(tmp_path))
+    assert len(builds) == 5  # the damaged record was rebuilt, the other one reused
+
+
 def test_cache_key_changes_with_the_model():
     a = trailer_train()
     b = trailer_train()

@@ -7,9 +7,13 @@
 - :mod:`~hybridkit.symbolic.compiled_function`: compiled scalar functions and gradients.
 """
 
-from hybridkit.symbolic.cache import CompilationCache
-from hybridkit.symbolic.compiled_function import CompiledScalarFunction, compile_scalar_function
-from hybridkit.symbolic.compiled_model import CompiledModel, compile_model
+from hybridkit.symbolic.cache import CompilationCache, source_hash
+from hybridkit.symbolic.compiled_function import (
+    CompiledScalarFunction,
+    compile_scalar_function,
+    compile_scalar_recipe,
+)
+from hybridkit.symbolic.compiled_model import CompiledModel, compile_model, compile_recipe
 from hybridkit.symbolic.model import KinematicModel, SymbolicConstraints
 
 __all__ = [
@@ -19,5 +23,8 @@ __all__ = [
     "KinematicModel",
     "SymbolicConstraints",
     "compile_model",
+    "compile_recipe",
     "compile_scalar_function",
+    "compile_scalar_recipe",
+    "source_hash",
 ]

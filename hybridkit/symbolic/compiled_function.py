@@ -9,7 +9,7 @@ model, so the gradient :math:`\eta` of eq. (5) is analytic, never a finite diffe
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import sympy as sp
@@ -68,6 +68,34 @@ def compile_scalar_function(
         )
         store.put(key, source)
     return CompiledScalarFunction(name, source, key, len(q), len(parameters))
+
+
+def compile_scalar_recipe(
+    recipe: str,
+    name: str,
+    build: Callable[[], tuple[sp.Expr, Sequence[sp.Symbol], Sequence[sp.Symbol]]],
+    cache: CompilationCache | None = None,
+) -> CompiledScalarFunction:
+    """:func:`compile_scalar_function` of ``build()``'s (expression, q, parameters),
+    without calling ``build`` when ``recipe`` is known to the cache.
+
+    ``recipe`` must determine the expression completely (see
+    :func:`hybridkit.symbolic.compiled_model.compile_recipe`).
+    """
+    store = cache if cache is not None else CompilationCache.default()
+    record = store.get_recipe(recipe)
+    if record is not None:
+        source = store.get(str(record["key"]))
+        n_q, n_parameters = record.get("n_q"), record.get("n_parameters")
+        if source is not None and isinstance(n_q, int) and isinstance(n_parameters, int):
+            return CompiledScalarFunction(name, source, str(record["key"]), n_q, n_parameters)
+    expression, q, parameters = build()
+    compiled = compile_scalar_function(name, expression, q, parameters, store)
+    store.put_recipe(
+        recipe,
+        {"key": compiled.key, "n_q": compiled.n_q, "n_parameters": compiled.n_parameters},
+    )
+    return compiled
 
 
 class CompiledScalarFunction:

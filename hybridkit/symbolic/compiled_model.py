@@ -10,6 +10,7 @@ Dask workers).
 from __future__ import annotations
 
 import ast
+from collections.abc import Callable
 from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
@@ -86,6 +87,28 @@ def compile_model(model: KinematicModel, cache: CompilationCache | None = None) 
         source = generate_model_source(model)
         store.put(key, source)
     return CompiledModel(source, key)
+
+
+def compile_recipe(
+    recipe: str, build: Callable[[], KinematicModel], cache: CompilationCache | None = None
+) -> CompiledModel:
+    """The compiled model that ``build()`` declares, without calling it when ``recipe`` is known.
+
+    ``recipe`` must determine the declaration completely: name the builder, give its
+    parameters and a hash of its source (:func:`hybridkit.symbolic.source_hash`). A warm
+    start then skips building the sympy declaration, which for a 20-link snake costs
+    longer than loading the generated code.
+    """
+    store = cache if cache is not None else CompilationCache.default()
+    record = store.get_recipe(recipe)
+    if record is not None:
+        key = str(record["key"])
+        source = store.get(key)
+        if source is not None:
+            return CompiledModel(source, key)
+    compiled = compile_model(build(), store)
+    store.put_recipe(recipe, {"key": compiled.key})
+    return compiled
 
 
 class CompiledModel:
