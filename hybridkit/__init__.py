@@ -16,7 +16,8 @@ from hybridkit.guards import (
     SwitchGuard,
 )
 from hybridkit.kinematics import ModeKinematics, evaluate_mode
-from hybridkit.mode_graph import ModeGraph, Transition
+from hybridkit.lazy_mode_graph import LazyModeGraph
+from hybridkit.mode_graph import ModeGraph, SwitchGraph, Transition
 from hybridkit.modes import Mode, ModeSpace, modes_within_changes
 from hybridkit.parameter_sources import LinearMotion, ParameterSource, PredictionPolicy
 from hybridkit.prediction import Prediction, PredictionSettings, predict
@@ -32,6 +33,7 @@ from hybridkit.scheduling import (
     DecisionContext,
     ExhaustiveScheduler,
     FixedScheduler,
+    LocalSearchScheduler,
     ModeScheduler,
     PrunedExactScheduler,
     RandomScheduler,
@@ -43,7 +45,10 @@ from hybridkit.symbolic import (
     CompiledModel,
     CompiledScalarFunction,
     KinematicModel,
+    compile_recipe,
     compile_scalar_function,
+    compile_scalar_recipe,
+    source_hash,
 )
 
 __version__ = "0.1.0"
@@ -68,8 +73,10 @@ __all__ = [
     "GuardViolation",
     "InverseDeterminantCost",
     "KinematicModel",
+    "LazyModeGraph",
     "LinearMotion",
     "LinearReference",
+    "LocalSearchScheduler",
     "LoopEvaluation",
     "Mode",
     "ModeGraph",
@@ -88,14 +95,18 @@ __all__ = [
     "SimulationSettings",
     "SumCost",
     "SupportPolygonGuard",
+    "SwitchGraph",
     "SwitchGuard",
     "Transition",
     "ZeroCost",
     "__version__",
+    "compile_recipe",
     "compile_scalar_function",
+    "compile_scalar_recipe",
     "evaluate_mode",
     "modes_within_changes",
     "predict",
     "simulate",
+    "source_hash",
     "support_margin",
 ]

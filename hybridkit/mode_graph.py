@@ -6,12 +6,17 @@ sits a :class:`networkx.DiGraph` whose nodes are :class:`~hybridkit.modes.Mode` 
 and whose edges carry the switch guards. Staying in a mode is a self-loop, so the
 current mode is always one of its own successors. Graphs export to Graphviz dot and
 Mermaid text.
+
+Schedulers only need the :class:`SwitchGraph` protocol, which
+:class:`~hybridkit.lazy_mode_graph.LazyModeGraph` also implements without storing any
+edge (for spaces too large to list, such as a 30-link snake's).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import networkx as nx
 
@@ -26,6 +31,24 @@ class Transition:
 
     source: Mode
     target: Mode
+
+
+class SwitchGraph(Protocol):
+    """What a scheduler asks of a mode graph: the allowed switches and their guards."""
+
+    def __contains__(self, mode: object) -> bool: ...
+
+    def successors(self, mode: Mode) -> tuple[Mode, ...]:
+        """Modes reachable from ``mode`` in one switch (``mode`` itself included)."""
+        ...
+
+    def allows(self, source: Mode, target: Mode) -> bool:
+        """Whether ``source -> target`` is an allowed switch."""
+        ...
+
+    def guard(self, transition: Transition) -> tuple[SwitchGuard, ...]:
+        """The switch guards of an allowed switch."""
+        ...
 
 
 class ModeGraph:
@@ -136,6 +159,10 @@ class ModeGraph:
         """Modes reachable from ``mode`` in one switch (``mode`` itself included)."""
         self._check(mode)
         return tuple(sorted(self._graph.successors(mode), key=lambda m: m.number))
+
+    def allows(self, source: Mode, target: Mode) -> bool:
+        """Whether ``source -> target`` is an allowed switch."""
+        return bool(self._graph.has_edge(source, target))
 
     def transitions(self) -> tuple[Transition, ...]:
         """Every allowed switch, self-loops included."""

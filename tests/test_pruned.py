@@ -136,7 +136,12 @@ def test_guards_and_costs_without_batch_methods_are_refused(train_model):
 def test_branch_and_bound_keeps_the_minimiser(train_model, offsets, current):
     exhaustive, plain = schedulers(train_model, 0.02)
     bounding = PrunedExactScheduler(
-        plain.loop, plain.graph, plain.settings, plain.flow_guards, cost_is_nonnegative=True
+        plain.loop,
+        plain.graph,
+        plain.settings,
+        plain.flow_guards,
+        cost_is_nonnegative=True,
+        bound_after=1,
     )
     mode = train_space().mode(current)
     context = DecisionContext(np.array(TRAIN_START) + np.array(offsets), 0.7, mode, mode)

@@ -6,12 +6,15 @@
 - :mod:`~hybridkit.scheduling.random_switching`: seeded random allowed switches;
 - :mod:`~hybridkit.scheduling.exhaustive`: the full search of eq. (13), the reference;
 - :mod:`~hybridkit.scheduling.pruned`: the same minimiser by lattice pruning and batched
-  prediction.
+  prediction;
+- :mod:`~hybridkit.scheduling.local`: the same objective over a neighbourhood of the
+  current mode and seeded random candidates, for large mode spaces.
 """
 
 from hybridkit.scheduling.decision import Decision, DecisionContext, ModeScheduler
 from hybridkit.scheduling.exhaustive import ExhaustiveScheduler
 from hybridkit.scheduling.fixed import FixedScheduler
+from hybridkit.scheduling.local import LocalSearchScheduler
 from hybridkit.scheduling.pruned import PrunedExactScheduler
 from hybridkit.scheduling.random_switching import RandomScheduler
 
@@ -20,6 +23,7 @@ __all__ = [
     "DecisionContext",
     "ExhaustiveScheduler",
     "FixedScheduler",
+    "LocalSearchScheduler",
     "ModeScheduler",
     "PrunedExactScheduler",
     "RandomScheduler",

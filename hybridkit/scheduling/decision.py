@@ -17,7 +17,7 @@ import numpy as np
 
 from hybridkit.guards import FlowGuard, GuardViolation
 from hybridkit.kinematics import evaluate_mode
-from hybridkit.mode_graph import ModeGraph, Transition
+from hybridkit.mode_graph import SwitchGraph, Transition
 from hybridkit.modes import Mode
 from hybridkit.validation import FloatArray
 
@@ -91,7 +91,7 @@ class ModeScheduler(Protocol):
 
 
 def first_switch_violation(
-    graph: ModeGraph, context: DecisionContext, target: Mode
+    graph: SwitchGraph, context: DecisionContext, target: Mode
 ) -> GuardViolation | None:
     """The first switch guard of ``current -> target`` that fails, or None."""
     for guard in graph.guard(Transition(context.current, target)):
@@ -117,7 +117,7 @@ def first_flow_violation(
     return None
 
 
-def switch_margins(graph: ModeGraph, context: DecisionContext, target: Mode) -> dict[str, float]:
+def switch_margins(graph: SwitchGraph, context: DecisionContext, target: Mode) -> dict[str, float]:
     """Every switch guard's margin on ``current -> target``."""
     return {
         guard.name: guard.margin(context.q, context.t, context.current, target)

@@ -28,7 +28,7 @@ import numpy as np
 from hybridkit.closed_loop import ClosedLoop
 from hybridkit.errors import NoFeasibleModeError
 from hybridkit.guards import FlowGuard, GuardViolation
-from hybridkit.mode_graph import ModeGraph
+from hybridkit.mode_graph import SwitchGraph
 from hybridkit.modes import Mode
 from hybridkit.prediction import PredictionSettings, predict
 from hybridkit.scheduling.decision import (
@@ -52,7 +52,7 @@ class ExhaustiveScheduler:
     """
 
     loop: ClosedLoop
-    graph: ModeGraph
+    graph: SwitchGraph
     settings: PredictionSettings
     flow_guards: Sequence[FlowGuard] = ()
 
@@ -81,7 +81,7 @@ class ExhaustiveScheduler:
 
 
 def cheapest_decision(
-    graph: ModeGraph,
+    graph: SwitchGraph,
     context: DecisionContext,
     candidates: tuple[Mode, ...],
     costs: dict[Mode, float],
@@ -108,7 +108,7 @@ def cheapest_decision(
 
 def fallback_decision(
     loop: ClosedLoop,
-    graph: ModeGraph,
+    graph: SwitchGraph,
     flow_guards: Sequence[FlowGuard],
     context: DecisionContext,
     candidates: tuple[Mode, ...],

@@ -20,9 +20,10 @@ A rejected candidate may cite another failed guard than the exhaustive search wo
 (an inherited one is checked first), and an inherited margin is an upper bound on the
 candidate's own.
 
-With ``cost_is_nonnegative=True`` (valid when :math:`V \ge 0`, as eq. (9) is) the search
-also bounds: it predicts an incumbent first (the current mode if it survived), then
-drops a candidate as soon as its partial integral exceeds the incumbent's. Dropped
+With ``cost_is_nonnegative=True`` (valid when :math:`V \ge 0`, as eq. (9) is) and more
+than ``bound_after`` survivors, the search also bounds: it predicts an incumbent first
+(the current mode if it survived), then drops a candidate as soon as its partial
+integral exceeds the incumbent's. Dropped
 candidates are listed in ``Decision.bounded``; they have no cost.
 
 Costs and flow guards must offer the batched methods (``value_and_gradient_batch``,
@@ -43,7 +44,7 @@ from hybridkit.closed_loop import ClosedLoop
 from hybridkit.errors import ParameterError
 from hybridkit.guards import FlowGuard, GuardViolation
 from hybridkit.kinematics import evaluate_mode
-from hybridkit.mode_graph import ModeGraph, Transition
+from hybridkit.mode_graph import SwitchGraph, Transition
 from hybridkit.modes import Mode
 from hybridkit.prediction import PredictionSettings, closed_form_w
 from hybridkit.scheduling.decision import Decision, DecisionContext, first_switch_violation
@@ -69,13 +70,16 @@ class PrunedExactScheduler:
         settings: Horizon, step and parameter-prediction policy.
         flow_guards: Guards checked along each prediction; each needs ``margin_batch``.
         cost_is_nonnegative: Allow branch and bound (only valid for ``V >= 0``).
+        bound_after: Bound only above this many survivors: predicting the incumbent
+            alone first costs as many sequential RK4 stages as the whole batch.
     """
 
     loop: ClosedLoop
-    graph: ModeGraph
+    graph: SwitchGraph
     settings: PredictionSettings
     flow_guards: Sequence[FlowGuard] = ()
     cost_is_nonnegative: bool = False
+    bound_after: int = 24
 
     def __post_init__(self) -> None:
         missing = [g.name for g in self.flow_guards if not hasattr(g, "margin_batch")]
@@ -88,12 +92,18 @@ class PrunedExactScheduler:
 
     def decide(self, context: DecisionContext, rng: np.random.Generator) -> Decision:
         """The feasible successor of least predicted cost."""
+        return self.decide_among(context, self.graph.successors(context.current))
+
+    def decide_among(self, context: DecisionContext, candidates: tuple[Mode, ...]) -> Decision:
+        """The feasible mode of least predicted cost among ``candidates``.
+
+        Each candidate must be an allowed switch from ``context.current`` in the graph.
+        """
         started = time.perf_counter()
-        candidates = self.graph.successors(context.current)
         rejections: dict[Mode, GuardViolation] = {}
         survivors = self._screen(context, candidates, rejections)
         bounded: list[Mode] = []
-        if self.cost_is_nonnegative and len(survivors) > 1:
+        if self.cost_is_nonnegative and len(survivors) > self.bound_after:
             incumbent = context.current if context.current in survivors else survivors[0]
             costs = self._predict(context, [incumbent], rejections, math.inf, bounded)
             bound = costs.get(incumbent, math.inf)

@@ -18,7 +18,7 @@ import numpy as np
 from hybridkit.closed_loop import ClosedLoop
 from hybridkit.errors import ParameterError
 from hybridkit.guards import FlowGuard, GuardViolation
-from hybridkit.mode_graph import ModeGraph
+from hybridkit.mode_graph import SwitchGraph
 from hybridkit.modes import Mode
 from hybridkit.scheduling.decision import (
     Decision,
@@ -40,7 +40,7 @@ class RandomScheduler:
         flow_guards: Checked at the switching instant only.
     """
 
-    graph: ModeGraph
+    graph: SwitchGraph
     loop: ClosedLoop | None = None
     flow_guards: Sequence[FlowGuard] = ()
 

@@ -1,0 +1,109 @@
+"""A mode graph that stores no edges: switches follow from a rule over a mode space.
+
+:class:`~hybridkit.mode_graph.ModeGraph` stores every switch in networkx, which a
+12-link snake's 1981 modes (4 million switches) already make impractical. A
+:class:`LazyModeGraph` answers the same questions (:class:`~hybridkit.mode_graph.SwitchGraph`)
+from the :class:`~hybridkit.modes.ModeSpace` and a rule: every mode may switch to every
+other, or only to modes within ``changes`` lifted or grounded rows. Every switch has the
+same guards. Listing successors is refused above ``max_successors`` modes; a local
+search (:class:`~hybridkit.scheduling.local.LocalSearchScheduler`) asks :meth:`allows`
+of the candidates it draws instead.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from math import comb
+
+from hybridkit.errors import ParameterError, UnknownModeError
+from hybridkit.guards import SwitchGuard
+from hybridkit.mode_graph import Transition
+from hybridkit.modes import Mode, ModeSpace, modes_within_changes
+
+
+@dataclass(frozen=True)
+class LazyModeGraph:
+    """Switches between the modes of ``space``, computed on demand.
+
+    Args:
+        space: The modes.
+        guards: The switch guards of every switch (staying included).
+        changes: At most this many rows toggle in one switch; None for any switch.
+        name: Used in messages.
+        max_successors: :meth:`successors` refuses to list more modes than this.
+    """
+
+    space: ModeSpace
+    guards: Sequence[SwitchGuard] = ()
+    changes: int | None = None
+    name: str = "modes"
+    max_successors: int = 100_000
+    _guards: tuple[SwitchGuard, ...] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.changes is not None and (isinstance(self.changes, bool) or self.changes < 1):
+            raise ParameterError(f"changes must be None or an integer >= 1, got {self.changes!r}")
+        object.__setattr__(self, "_guards", tuple(self.guards))
+
+    def __contains__(self, mode: object) -> bool:
+        if not isinstance(mode, Mode) or not self.space.contains(mode.active):
+            return False
+        return self.space.number_of(mode.active) == mode.number
+
+    def mode(self, number: int) -> Mode:
+        """The mode with this number (:meth:`ModeSpace.mode`)."""
+        return self.space.mode(number)
+
+    def successor_count(self, mode: Mode) -> int:
+        """How many modes :meth:`successors` would list (``mode`` included)."""
+        self._check(mode)
+        if self.changes is None:
+            return self.space.count
+        free = len(self.space.free_rows)
+        if self.changes >= free:
+            return self.space.count
+        # an upper bound: the row-count rules may exclude some toggles
+        return sum(comb(free, k) for k in range(self.changes + 1))
+
+    def successors(self, mode: Mode) -> tuple[Mode, ...]:
+        """Modes reachable from ``mode`` in one switch, in number order.
+
+        Raises:
+            ParameterError: if that would list more than ``max_successors`` modes.
+        """
+        count = self.successor_count(mode)
+        if count > self.max_successors:
+            raise ParameterError(
+                f"mode {mode.number} of {self.name} has up to {count} successors; expected at "
+                f"most max_successors = {self.max_successors} (search locally instead: "
+                "LocalSearchScheduler)"
+            )
+        if self.changes is None or self.changes >= len(self.space.free_rows):
+            return tuple(self.space)
+        found = modes_within_changes(self.space, mode, self.changes)
+        return tuple(sorted(found, key=lambda m: m.number))
+
+    def allows(self, source: Mode, target: Mode) -> bool:
+        """Whether ``source -> target`` is an allowed switch."""
+        if source not in self or target not in self:
+            return False
+        return self.changes is None or len(source.active ^ target.active) <= self.changes
+
+    def guard(self, transition: Transition) -> tuple[SwitchGuard, ...]:
+        """The switch guards of ``transition`` (the same for every switch).
+
+        Raises:
+            UnknownModeError: if the switch is not allowed.
+        """
+        self._check(transition.source)
+        if not self.allows(transition.source, transition.target):
+            raise UnknownModeError(
+                f"{transition.source.number} -> {transition.target.number}",
+                f"a switch of {self.name} toggling at most {self.changes} rows",
+            )
+        return self._guards
+
+    def _check(self, mode: Mode) -> None:
+        if mode not in self:
+            raise UnknownModeError(mode, f"a mode of {self.name} (1..{self.space.count})")

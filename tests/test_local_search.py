@@ -1,0 +1,141 @@
+"""Lazy mode graphs and the local graph search of eq. (13)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from models import TRAIN_START, train_loop, train_space
+from test_pruned import decide_both
+
+from hybridkit import (
+    CommonSupportGuard,
+    DecisionContext,
+    DeterminantGuard,
+    ExhaustiveScheduler,
+    LazyModeGraph,
+    LocalSearchScheduler,
+    ModeGraph,
+    ModeSpace,
+    PredictionSettings,
+    SupportPolygonGuard,
+    Transition,
+)
+from hybridkit.errors import ParameterError, UnknownModeError
+
+SPACE = ModeSpace(9, min_active=3)  # 466 modes: the 10-link snake's eq. (4) count
+
+
+@pytest.mark.parametrize("changes", [None, 1, 2, 3])
+def test_lazy_graph_answers_as_the_stored_graph(changes):
+    stored = (
+        ModeGraph.complete(SPACE) if changes is None else ModeGraph.within_changes(SPACE, changes)
+    )
+    lazy = LazyModeGraph(SPACE, changes=changes)
+    for number in (1, 2, 37, 200, 466):
+        mode = SPACE.mode(number)
+        assert lazy.successors(mode) == stored.successors(mode)
+        assert lazy.successor_count(mode) >= len(stored.successors(mode))
+        for target in (SPACE.mode(1), SPACE.mode(120), SPACE.mode(466)):
+            assert lazy.allows(mode, target) == stored.allows(mode, target)
+
+
+def test_lazy_graph_guards_and_refusals():
+    guard = DeterminantGuard(0.1)  # any object works as a switch guard here
+    lazy = LazyModeGraph(SPACE, [guard], changes=1, max_successors=5)
+    one, two = SPACE.mode(1), SPACE.mode(2)  # 9 grounded / 8 grounded: one toggle
+    assert lazy.guard(Transition(one, two)) == (guard,)
+    far = SPACE.from_active({0, 1, 2})
+    assert not lazy.allows(one, far)
+    with pytest.raises(UnknownModeError, match="toggling at most 1 rows"):
+        lazy.guard(Transition(one, far))
+    with pytest.raises(ParameterError, match="up to 10 successors; expected at most"):
+        lazy.successors(one)
+    foreign = ModeSpace(9, min_active=2).mode(500)  # two rows: not a mode of SPACE
+    assert foreign not in lazy
+    with pytest.raises(UnknownModeError):
+        lazy.successors(foreign)
+    with pytest.raises(ParameterError, match="changes must be None or an integer >= 1"):
+        LazyModeGraph(SPACE, changes=0)
+
+
+def test_thirty_row_space_needs_no_listing():
+    space = ModeSpace(29, min_active=3)  # a 30-link snake: 536 870 476 modes
+    lazy = LazyModeGraph(space)
+    mode = space.mode(123_456_789)
+    with pytest.raises(ParameterError, match="LocalSearchScheduler"):
+        lazy.successors(mode)
+    assert lazy.allows(mode, space.mode(1))
+    assert lazy.successor_count(mode) == space.count == 536_870_476
+
+
+def local_scheduler(model, graph, changes, random_candidates, space=SPACE):
+    return LocalSearchScheduler(
+        train_loop(model),
+        graph,
+        space,
+        PredictionSettings(1.0),
+        changes=changes,
+        random_candidates=random_candidates,
+    )
+
+
+def test_candidates_are_the_neighbourhood_and_distinct_seeded_draws(train_model):
+    graph = LazyModeGraph(SPACE)
+    current = SPACE.mode(100)
+    scheduler = local_scheduler(train_model, graph, changes=1, random_candidates=6)
+    found = scheduler.candidates(current, np.random.default_rng(3))
+    toggles = [len(m.active ^ current.active) for m in found]
+    near = [m for m, k in zip(found, toggles, strict=True) if k <= 1]
+    assert current in found
+    assert len(near) == len(current.active) + (9 - len(current.active)) + 1  # every toggle
+    assert len(found) == len(near) + 6 == len(set(found))
+    assert [m.number for m in found] == sorted(m.number for m in found)
+    again = scheduler.candidates(current, np.random.default_rng(3))
+    assert again == found
+    assert scheduler.candidates(current, np.random.default_rng(4)) != found
+
+
+def test_candidates_keep_only_allowed_switches(train_model):
+    graph = ModeGraph.within_changes(SPACE, 1)
+    current = SPACE.mode(100)
+    scheduler = local_scheduler(train_model, graph, changes=2, random_candidates=5)
+    found = scheduler.candidates(current, np.random.default_rng(0))
+    assert set(found) == set(graph.successors(current))
+
+
+@pytest.mark.parametrize("value", [-1, 1.5, True])
+def test_bad_neighbourhood_sizes_are_refused(train_model, value):
+    with pytest.raises(ParameterError, match="must be an integer >= 0"):
+        local_scheduler(train_model, LazyModeGraph(SPACE), changes=value, random_candidates=0)
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    st.lists(st.floats(-0.25, 0.25), min_size=7, max_size=7),
+    st.sampled_from([0.02, 0.05]),
+    st.integers(1, 5),
+)
+def test_local_search_over_every_row_is_the_exact_search(train_model, offsets, c_s, current):
+    loop = train_loop(train_model, obstacle_velocity=(0.02, -0.01))
+    space = train_space()
+    guards = (SupportPolygonGuard(train_model), DeterminantGuard(c_s))
+    prediction = PredictionSettings(1.0, 0.1)
+    stored = ModeGraph.complete(space, [CommonSupportGuard(train_model)])
+    exhaustive = ExhaustiveScheduler(loop, stored, prediction, guards)
+    lazy = LazyModeGraph(space, [CommonSupportGuard(train_model)])
+    local = LocalSearchScheduler(
+        loop, lazy, space, prediction, guards, changes=space.n_rows, random_candidates=0
+    )
+    mode = space.mode(current)
+    context = DecisionContext(np.array(TRAIN_START) + np.array(offsets), 0.7, mode, mode)
+    decisions = decide_both(exhaustive, local, context)
+    if decisions is None:
+        return
+    expected, found = decisions
+    assert found.candidates == expected.candidates
+    assert found.chosen == expected.chosen
+    assert set(found.costs) == set(expected.costs)
+    for candidate, cost in expected.costs.items():
+        assert found.costs[candidate] == pytest.approx(cost, rel=1e-9)
