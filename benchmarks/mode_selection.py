@@ -1,9 +1,12 @@
 """Mode-selection benchmark (issue 5): prints medians measured in one process.
 
-Sections measured so far:
+Sections:
 
 - ``decision``: exhaustive (reference) against pruned exact search on the decisions of a
   scenario run, with their agreement;
+- ``local_search``: the local graph search (the scenario's ``local_changes`` and
+  ``local_random``) on the decisions of its own run, with its cost gap against the
+  pruned exact search on the same states where that is measured (n <= 12);
 - ``control_step_us``: one evaluation of eq. (5) with the eq. (9) gradient;
 - ``scenario_realtime_factor``: simulated seconds per wall second of the default paper
   scenario with optimal switching;
@@ -11,8 +14,7 @@ Sections measured so far:
   cold (empty cache) and warm (from the disk cache);
 - ``peak_rss_mb``.
 
-Local graph search is not implemented yet and is not reported. Usage:
-``python benchmarks/mode_selection.py [--json] [--links 6 8 10] [--decisions 5]``.
+Usage: ``python benchmarks/mode_selection.py [--json] [--decisions 3]``.
 """
 
 from __future__ import annotations
@@ -42,12 +44,14 @@ from hybridkit import (
 )
 
 
-def scenario(links: int, duration: float):
+def scenario(links: int, duration: float, search: str = "pruned", changes: int = 1):
+    """The paper scene with ``links`` links: paper.toml for 6, else long-N.toml's wavy start."""
     data = tomllib.loads(bundled_scenario("paper").read_text())
     data["simulation"]["duration"] = duration
-    if links != 6:  # a non-singular wavy start, bent away from the obstacle
+    if links != 6:  # the start of scenarios/long-{10,20,30}.toml, for any n
         data["robot"]["links"] = links
         data["initial"]["joints"] = [float(-0.5 * np.sin(0.9 * k + 0.3)) for k in range(links - 1)]
+    data["controller"].update(search=search, local_changes=changes, local_random=4)
     return parse_scenario(data)
 
 
@@ -61,7 +65,7 @@ def median_time(call, repeats: int) -> float:
 
 
 def decision(links: int, decisions: int) -> dict[str, object]:
-    experiment = build_experiment(scenario(links, 2.0 * decisions))
+    experiment = build_experiment(scenario(links, 2.0 * decisions, "exhaustive"))
     exhaustive = experiment.scheduler("optimal")
     pruned = PrunedExactScheduler(
         experiment.loop,
@@ -70,6 +74,8 @@ def decision(links: int, decisions: int) -> dict[str, object]:
         experiment.flow_guards,
         cost_is_nonnegative=True,
     )
+    if links > 10:  # the exhaustive reference is too slow to drive a run: pruned does
+        experiment = build_experiment(scenario(links, 2.0 * decisions, "pruned"))
     run = run_experiment(experiment, "optimal")
     indices = np.searchsorted(run.result.times, [d.time for d in run.result.decisions])
     exhaustive_s, pruned_s, same = [], [], 0
@@ -92,6 +98,42 @@ def decision(links: int, decisions: int) -> dict[str, object]:
         "pruned_ms": pruned_ms,
         "speedup": exhaustive_ms / pruned_ms,
         "agreement": same / len(indices),
+    }
+
+
+def local_search(links: int, decisions: int, changes: int) -> dict[str, object]:
+    experiment = build_experiment(scenario(links, 2.0 * decisions, "local", changes))
+    local = experiment.scheduler("optimal")
+    run = run_experiment(experiment, "optimal")
+    exact = (
+        PrunedExactScheduler(
+            experiment.loop,
+            experiment.graph,
+            local.settings,
+            experiment.flow_guards,
+            cost_is_nonnegative=True,
+        )
+        if links <= 12
+        else None
+    )
+    indices = np.searchsorted(run.result.times, [d.time for d in run.result.decisions])
+    seconds, gaps, candidates = [], [], []
+    for step, (record, index) in enumerate(zip(run.result.decisions, indices, strict=True)):
+        mode = experiment.robot.modes.mode(record.from_mode)
+        context = DecisionContext(run.result.q[index], record.time, mode, mode, step)
+        started = time.perf_counter()
+        found = local.decide(context, np.random.default_rng(step))
+        seconds.append(time.perf_counter() - started)
+        candidates.append(len(found.candidates))
+        if exact is not None and not found.fallback:
+            best = exact.decide(context, np.random.default_rng(step))
+            gaps.append((found.chosen_cost - best.chosen_cost) / best.chosen_cost)
+    return {
+        "links": links,
+        "changes": changes,
+        "candidates": statistics.median(candidates),
+        "ms": 1e3 * statistics.median(seconds),
+        "cost_gap_mean": statistics.mean(gaps) if gaps else None,
     }
 
 
@@ -133,13 +175,18 @@ def derivation(links: int) -> dict[str, object]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--json", action="store_true")
-    parser.add_argument("--links", type=int, nargs="+", default=[6, 8, 10])
-    parser.add_argument("--decisions", type=int, default=5)
+    parser.add_argument("--links", type=int, nargs="+", default=[6, 8, 10, 12])
+    parser.add_argument("--local-links", type=int, nargs="+", default=[8, 10, 12, 16, 20, 30])
+    parser.add_argument("--changes", type=int, default=1, help="local search radius k")
+    parser.add_argument("--decisions", type=int, default=3)
     arguments = parser.parse_args()
     report: dict[str, object] = {
-        "decision": [decision(n, arguments.decisions) for n in arguments.links],
-        "control_step_us": [control_step(n) for n in (6, 10, 20)],
         "derivation_s": [derivation(n) for n in (6, 10, 20)],
+        "decision": [decision(n, arguments.decisions) for n in arguments.links],
+        "local_search": [
+            local_search(n, arguments.decisions, arguments.changes) for n in arguments.local_links
+        ],
+        "control_step_us": [control_step(n) for n in (6, 10, 20, 30)],
     }
     experiment = build_experiment(scenario(6, 120.0))
     run = run_experiment(experiment, "optimal")

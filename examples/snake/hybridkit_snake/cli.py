@@ -20,7 +20,8 @@ from hybridkit_snake.summary import summarize, write_summary, write_trajectory
 
 
 def bundled_scenario(name: str) -> Path:
-    """The path of a scenario shipped with the package (``paper``, ``paper-as-printed``)."""
+    """The path of a scenario shipped with the package (``paper``, ``paper-as-printed``,
+    ``long-10``, ``long-20``, ``long-30``)."""
     return Path(str(resources.files("hybridkit_snake") / "scenarios" / f"{name}.toml"))
 
 

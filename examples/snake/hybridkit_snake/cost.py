@@ -19,25 +19,30 @@ from hybridkit import (
     InverseDeterminantCost,
     ParameterSource,
     SumCost,
-    compile_scalar_function,
+    compile_scalar_recipe,
+    source_hash,
 )
 from hybridkit.validation import positive_float
-from hybridkit_snake.robot import SnakeRobot, build_model
+from hybridkit_snake.robot import SnakeRobot, build_model, model_recipe
 
 
 def inverse_distance_function(
     robot: SnakeRobot, cache: CompilationCache | None = None
 ) -> CompiledScalarFunction:
     r""":math:`\sum_i 1/d_i` as a compiled function of ``q`` and ``(x_ob, y_ob)``."""
-    declaration = build_model(robot.n_links, robot.geometry)
-    x_ob, y_ob = sp.symbols("x_ob y_ob")
-    total = sp.Integer(0)
-    for i in range(1, robot.n_links + 1):
-        cx, cy = declaration.points[f"center_{i}"]
-        total += 1 / sp.sqrt((cx - x_ob) ** 2 + (cy - y_ob) ** 2)
-    return compile_scalar_function(
-        f"snake-{robot.n_links}-inverse-distance", total, declaration.q, (x_ob, y_ob), cache
-    )
+
+    def build() -> tuple[sp.Expr, tuple[sp.Symbol, ...], tuple[sp.Symbol, ...]]:
+        declaration = build_model(robot.n_links, robot.geometry)
+        x_ob, y_ob = sp.symbols("x_ob y_ob")
+        total = sp.Integer(0)
+        for i in range(1, robot.n_links + 1):
+            cx, cy = declaration.points[f"center_{i}"]
+            total += 1 / sp.sqrt((cx - x_ob) ** 2 + (cy - y_ob) ** 2)
+        return total, declaration.q, (x_ob, y_ob)
+
+    recipe = "inverse distance " + model_recipe(robot.n_links, robot.geometry)
+    recipe += " " + source_hash(inverse_distance_function)
+    return compile_scalar_recipe(recipe, f"snake-{robot.n_links}-inverse-distance", build, cache)
 
 
 def paper_cost(

@@ -8,7 +8,7 @@ functions of the scenario (and its seed), so runs can be farmed out.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,16 +21,20 @@ from hybridkit import (
     ExhaustiveScheduler,
     FixedScheduler,
     FlowGuard,
+    LazyModeGraph,
     LinearReference,
+    LocalSearchScheduler,
     Mode,
     ModeGraph,
     ModeScheduler,
     PredictionSettings,
+    PrunedExactScheduler,
     PseudoInverseController,
     RandomScheduler,
     SimulationResult,
     SimulationSettings,
     SupportPolygonGuard,
+    SwitchGraph,
     simulate,
 )
 from hybridkit.errors import ConfigurationError
@@ -61,7 +65,8 @@ class Experiment:
         robot: The snake model.
         obstacle: The moving obstacle.
         loop: Eq. (5) control with the eq. (9) cost and the linear reference.
-        graph: The complete mode graph with the eq. (10) switch guard.
+        graph: The complete mode graph with the eq. (10) switch guard (stored in networkx
+            up to ``STORED_GRAPH_MODES`` modes, lazy beyond).
         flow_guards: Eqs. (11) and (12).
         q0: The initial configuration.
         initial_mode: The mode in force at the start.
@@ -71,7 +76,7 @@ class Experiment:
     robot: SnakeRobot
     obstacle: MovingObstacle
     loop: ClosedLoop
-    graph: ModeGraph
+    graph: SwitchGraph
     flow_guards: tuple[FlowGuard, ...]
     q0: FloatArray
     initial_mode: Mode
@@ -92,11 +97,28 @@ class Experiment:
         settings = PredictionSettings(
             controller.switch_period, controller.prediction_step, controller.prediction
         )
-        return ExhaustiveScheduler(self.loop, self.graph, settings, self.flow_guards)
+        if controller.search == "exhaustive":
+            return ExhaustiveScheduler(self.loop, self.graph, settings, self.flow_guards)
+        if controller.search == "pruned":  # eq. (9) is >= 0: branch and bound is exact
+            return PrunedExactScheduler(
+                self.loop, self.graph, settings, self.flow_guards, cost_is_nonnegative=True
+            )
+        return LocalSearchScheduler(
+            self.loop,
+            self.graph,
+            self.robot.modes,
+            settings,
+            self.flow_guards,
+            changes=controller.local_changes,
+            random_candidates=controller.local_random,
+            cost_is_nonnegative=True,
+        )
 
-    def determinants(self) -> dict[int, float]:
-        """``det(A~^T A~)`` of every mode at the start."""
-        return {mode.number: self.robot.determinant(self.q0, mode) for mode in self.robot.modes}
+    def determinants(self, numbers: Sequence[int] | None = None) -> dict[int, float]:
+        """``det(A~^T A~)`` at the start of the modes ``numbers`` (every mode if None)."""
+        modes = self.robot.modes
+        chosen = list(modes) if numbers is None else [modes.mode(n) for n in numbers]
+        return {mode.number: self.robot.determinant(self.q0, mode) for mode in chosen}
 
     def check_start(self, strategy: Strategy | None = None) -> None:
         """Refuse a start that is singular in the mode(s) the run starts in.
@@ -112,9 +134,11 @@ class Experiment:
         first = [self.initial_mode.number]
         if chosen == "fixed":
             first.append(self.scenario.simulation.fixed_mode)
-        determinants = self.determinants()
+        determinants = self.determinants(first)
         bad = [m for m in first if not determinants[m] > threshold]
         if bad:
+            if self.robot.modes.count <= LISTED_DETERMINANTS:
+                determinants = self.determinants()
             listing = ", ".join(f"{m}: {d:.3g}" for m, d in determinants.items())
             raise ConfigurationError(
                 "initial.joints",
@@ -122,6 +146,13 @@ class Experiment:
                 f"simulation.singular_det = {threshold:g} in mode {bad[0]}, which the run starts "
                 f"in; det(A~^T A~) by mode: {listing}",
             )
+
+
+STORED_GRAPH_MODES = 1000
+"""Mode graphs up to this many modes are stored (networkx); larger ones are lazy."""
+
+LISTED_DETERMINANTS = 64
+"""A refused start lists every mode's determinant up to this many modes."""
 
 
 def build_experiment(scenario: Scenario, cache: CompilationCache | None = None) -> Experiment:
@@ -137,9 +168,12 @@ def build_experiment(scenario: Scenario, cache: CompilationCache | None = None) 
         paper_cost(robot, obstacle.motion, c.a, c.b, cache),
         LinearReference(scenario.desired.start, scenario.desired.rate),
     )
-    graph = ModeGraph.complete(
-        robot.modes, [CommonSupportGuard(robot.model)], name=f"snake-{r.links}"
-    )
+    switch_guards = [CommonSupportGuard(robot.model)]
+    graph: SwitchGraph
+    if robot.modes.count <= STORED_GRAPH_MODES:
+        graph = ModeGraph.complete(robot.modes, switch_guards, name=f"snake-{r.links}")
+    else:
+        graph = LazyModeGraph(robot.modes, switch_guards, name=f"snake-{r.links}")
     # the cheap determinant first: a candidate failing both is cited for eq. (12)
     flow_guards: tuple[FlowGuard, ...] = (DeterminantGuard(c.c_s), SupportPolygonGuard(robot.model))
     q0 = robot.configuration(scenario.initial.head, scenario.initial.joints)

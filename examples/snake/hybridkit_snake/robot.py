@@ -32,7 +32,9 @@ from hybridkit import (
     KinematicModel,
     Mode,
     ModeSpace,
+    compile_recipe,
     evaluate_mode,
+    source_hash,
 )
 from hybridkit.errors import ParameterError
 from hybridkit.validation import FloatArray, positive_float
@@ -105,6 +107,11 @@ def build_model(n_links: int, geometry: SnakeGeometry) -> KinematicModel:
     return model
 
 
+def model_recipe(n_links: int, geometry: SnakeGeometry) -> str:
+    """What determines :func:`build_model`'s declaration: a compilation-cache recipe."""
+    return f"hybridkit-snake model {n_links} {geometry!r} {source_hash(build_model, snake_symbols)}"
+
+
 @dataclass(frozen=True)
 class SnakeRobot:
     """An n-link wheeled snake robot (section 2).
@@ -130,7 +137,12 @@ class SnakeRobot:
             raise ParameterError(f"n_links must be an integer >= 4, got {self.n_links!r}")
         geometry = SnakeGeometry(self.l_f, self.l_b, self.l_g, self.l_w)
         object.__setattr__(self, "geometry", geometry)
-        object.__setattr__(self, "model", build_model(self.n_links, geometry).compile(self.cache))
+        model = compile_recipe(
+            model_recipe(self.n_links, geometry),
+            lambda: build_model(self.n_links, geometry),
+            self.cache,
+        )
+        object.__setattr__(self, "model", model)
         space = snake_mode_space(self.n_links)
         object.__setattr__(self, "modes", space)
 

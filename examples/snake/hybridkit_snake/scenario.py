@@ -29,6 +29,8 @@ from hybridkit.parameter_sources import PREDICTION_POLICIES, PredictionPolicy
 
 Strategy = Literal["fixed", "random", "optimal"]
 STRATEGIES: tuple[Strategy, ...] = ("fixed", "random", "optimal")
+Search = Literal["exhaustive", "pruned", "local"]
+SEARCHES: tuple[Search, ...] = ("exhaustive", "pruned", "local")
 
 
 @dataclass(frozen=True)
@@ -70,7 +72,13 @@ class ObstacleSection:
 
 @dataclass(frozen=True)
 class ControllerSection:
-    """``[controller]``: gains of eq. (5), weights of eq. (9), ``c_s`` of eq. (12), ``Delta T``."""
+    """``[controller]``: gains of eq. (5), weights of eq. (9), ``c_s`` of eq. (12), ``Delta T``.
+
+    ``search`` is how the optimal strategy solves eq. (13): ``"exhaustive"`` (the
+    reference), ``"pruned"`` (the same minimiser, faster) or ``"local"`` (modes within
+    ``local_changes`` toggled wheels plus ``local_random`` seeded random modes, for long
+    snakes).
+    """
 
     K: float
     k_n: float
@@ -80,6 +88,9 @@ class ControllerSection:
     switch_period: float
     prediction_step: float = 0.1
     prediction: PredictionPolicy = "frozen"
+    search: Search = "pruned"
+    local_changes: int = 2
+    local_random: int = 4
 
 
 @dataclass(frozen=True)
@@ -189,7 +200,19 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     controller_table = _Table(
         "controller",
         data["controller"],
-        {"K", "k_n", "a", "b", "c_s", "switch_period", "prediction_step", "prediction"},
+        {
+            "K",
+            "k_n",
+            "a",
+            "b",
+            "c_s",
+            "switch_period",
+            "prediction_step",
+            "prediction",
+            "search",
+            "local_changes",
+            "local_random",
+        },
     )
     controller = ControllerSection(
         K=controller_table.positive("K"),
@@ -200,6 +223,9 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
         switch_period=controller_table.positive("switch_period"),
         prediction_step=controller_table.positive("prediction_step", 0.1),
         prediction=controller_table.choice("prediction", PREDICTION_POLICIES, "frozen"),
+        search=controller_table.choice("search", SEARCHES, "pruned"),
+        local_changes=controller_table.integer("local_changes", default=2, minimum=1),
+        local_random=controller_table.integer("local_random", default=4, minimum=0),
     )
     simulation = _simulation(data["simulation"])
     _check_modes(links, initial.mode, simulation)
