@@ -195,5 +195,5 @@ class PoseError(HardwareError):
     """The head pose is stale or not finite, so the loop cannot close."""
 
 
-class StopRequested(HardwareError):
+class StopRequestedError(HardwareError):
     """The user asked the robot to stop (Ctrl-C)."""

@@ -118,15 +118,16 @@ def _read_group_class(protocol: int) -> type:
 
         errors: dict[int, int]
 
-        def txPacket(self) -> int:  # noqa: N802 - dynamixel-sdk's name
+        def txPacket(self) -> int:
             if not self.data_dict:
                 return int(sdk.COMM_NOT_AVAILABLE)
             if self.is_param_changed or not self.param:
                 self.makeParam()
             # Protocol1PacketHandler.bulkReadTx(port, param, param_length): no fast_option
-            return int(self.ph.bulkReadTx(self.port, self.param, len(self.data_dict) * 3))
+            sent: int = self.ph.bulkReadTx(self.port, self.param, len(self.data_dict) * 3)
+            return sent
 
-        def rxPacket(self) -> int:  # noqa: N802
+        def rxPacket(self) -> int:
             self.last_result = False
             self.errors = {}
             result = int(sdk.COMM_RX_FAIL)
@@ -136,16 +137,16 @@ def _read_group_class(protocol: int) -> type:
                 )
                 if result != sdk.COMM_SUCCESS:
                     self.failed = servo_id
-                    return result
+                    return int(result)
             self.last_result = True
-            return result
+            return int(result)
 
     class Protocol2SyncRead(sdk.GroupSyncRead):  # type: ignore[misc, name-defined]
         """``GroupSyncRead`` that keeps each servo's error byte."""
 
         errors: dict[int, int]
 
-        def rxPacket(self) -> int:  # noqa: N802
+        def rxPacket(self) -> int:
             self.last_result = False
             self.errors = {}
             result = int(sdk.COMM_RX_FAIL)
@@ -155,9 +156,9 @@ def _read_group_class(protocol: int) -> type:
                 )
                 if result != sdk.COMM_SUCCESS:
                     self.failed = servo_id
-                    return result
+                    return int(result)
             self.last_result = True
-            return result
+            return int(result)
 
     return Protocol1BulkRead if protocol == 1 else Protocol2SyncRead
 
@@ -255,7 +256,11 @@ class ServoBus:
             LOG.debug("read attempt %d failed: %s", attempt, self.packets.getTxRxResult(result))
         states = {}
         for servo_id in ids:
-            data = bytes(group.data_dict[servo_id][0] if self.model.protocol == 1 else group.data_dict[servo_id])
+            data = bytes(
+                group.data_dict[servo_id][0]
+                if self.model.protocol == 1
+                else group.data_dict[servo_id]
+            )
             values = {
                 role: self.model.field(role).decode(data[self.model.field(role).address - start :])
                 for role in STATE_ROLES
@@ -285,10 +290,10 @@ class ServoBus:
         """Raise for a fault bit; return True if only communication errors were reported."""
         retry = False
         for servo_id, error in errors.items():
-            if self.model.protocol == 1 and error & ~PROTOCOL_1_COMMUNICATION_ERRORS:
-                self._check_error(servo_id, error)
-            elif self.model.protocol == 2 and error and (
-                error & 0x80 or (error & 0x7F) not in PROTOCOL_2_COMMUNICATION_ERRORS
+            if (self.model.protocol == 1 and error & ~PROTOCOL_1_COMMUNICATION_ERRORS) or (
+                self.model.protocol == 2
+                and error
+                and (error & 0x80 or (error & 0x7F) not in PROTOCOL_2_COMMUNICATION_ERRORS)
             ):
                 self._check_error(servo_id, error)
             retry = retry or bool(error)
@@ -365,9 +370,7 @@ class ServoBus:
                 problems.append(f"servo {servo_id}: {error}")
                 continue
             if result != self._sdk.COMM_SUCCESS:
-                problems.append(
-                    f"servo {servo_id}: {self.packets.getTxRxResult(result).strip()}"
-                )
+                problems.append(f"servo {servo_id}: {self.packets.getTxRxResult(result).strip()}")
         return problems
 
     def close(self) -> None:

@@ -284,7 +284,7 @@ class ServoBusEmulator:
                 time.sleep(0.005)
                 continue
             for packet in self._stream.feed(data):
-                assert isinstance(packet, InstructionPacket)  # noqa: S101 - the stream kind
+                assert isinstance(packet, InstructionPacket)
                 self.update()
                 for reply in self.handle(packet):
                     self._send(reply)
@@ -382,8 +382,9 @@ class ServoBusEmulator:
             return self._range_error(servo)
         torque = self.model.field("torque_enable").address
         if servo.error and address <= torque < address + len(data) and data[torque - address]:
-            data = bytearray(data)
-            data[torque - address] = 0  # a faulted servo refuses torque until rebooted
+            edited = bytearray(data)
+            edited[torque - address] = 0
+            data = bytes(edited)  # a faulted servo refuses torque until rebooted
         servo.table[address : address + len(data)] = data
         return StatusPacket(servo.servo_id, servo.status_error())
 

@@ -1,4 +1,4 @@
-"""The ``hybridkit-snake`` command: simulate, compare strategies, list modes."""
+"""The ``hybridkit-snake`` command: simulate, compare strategies, list modes, drive servos."""
 
 from __future__ import annotations
 
@@ -148,6 +148,10 @@ def parser() -> argparse.ArgumentParser:
     modes = commands.add_parser("modes", help="list the numbered modes of an n-link snake")
     modes.add_argument("--links", type=int, required=True)
     modes.set_defaults(handler=modes_command)
+
+    from hybridkit_snake.hardware_cli import add_commands
+
+    add_commands(commands, _scenario)
     return main
 
 

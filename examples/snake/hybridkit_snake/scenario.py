@@ -110,6 +110,47 @@ class SimulationSection:
     singular_det: float = 1e-3
 
 
+PoseKind = Literal["odometry", "mocap"]
+
+
+@dataclass(frozen=True)
+class HardwareSection:
+    """``[hardware]``: the servo bus and the section 5 lifting (defaults for any n).
+
+    Servo ``yaw_ids[i]`` drives joint ``phi_{i+1}``, ``pitch_ids[i]`` the pitch joint of
+    link ``i + 2``. A joint angle is ``sign * (servo angle - offset)`` [rad].
+    """
+
+    port: str | None
+    baudrate: int
+    protocol: int
+    yaw_ids: tuple[int, ...]
+    pitch_ids: tuple[int, ...]
+    yaw_signs: tuple[float, ...]
+    yaw_offsets: tuple[float, ...]
+    pitch_signs: tuple[float, ...]
+    pitch_offsets: tuple[float, ...]
+    yaw_limit: float
+    pitch_limit: float
+    velocity_limit: float
+    rate: float
+    alpha: float
+    K_P: float
+    K_I: float
+    pose: PoseKind
+    max_pose_age: float
+    retries: int
+    mocap_rigid_body: int
+    mocap_server: str
+    mocap_local: str
+    mocap_up_axis: Literal["y", "z"]
+
+    @property
+    def servo_ids(self) -> tuple[int, ...]:
+        """Every servo, yaw first."""
+        return self.yaw_ids + self.pitch_ids
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A whole scenario file, validated."""
@@ -121,6 +162,12 @@ class Scenario:
     controller: ControllerSection
     simulation: SimulationSection
     name: str = "scenario"
+    hardware: HardwareSection | None = None
+
+    @property
+    def hardware_or_default(self) -> HardwareSection:
+        """The ``[hardware]`` table, or its defaults for this many links."""
+        return self.hardware or hardware_section({}, self.robot.links)
 
     def with_overrides(
         self,
@@ -161,13 +208,16 @@ def load_scenario(path: Path | str) -> Scenario:
 
 
 _TABLES = ("robot", "initial", "desired", "obstacle", "controller", "simulation")
+_OPTIONAL_TABLES = ("hardware",)
 
 
 def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     """Validate a scenario already read into nested mappings."""
-    unknown = sorted(set(data) - set(_TABLES))
+    unknown = sorted(set(data) - set(_TABLES) - set(_OPTIONAL_TABLES))
     if unknown:
-        raise ConfigurationError(unknown[0], f"unknown table; expected one of {list(_TABLES)}")
+        raise ConfigurationError(
+            unknown[0], f"unknown table; expected one of {list(_TABLES + _OPTIONAL_TABLES)}"
+        )
     for table in _TABLES:
         if table not in data:
             raise ConfigurationError(table, "table is missing")
@@ -229,7 +279,92 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     )
     simulation = _simulation(data["simulation"])
     _check_modes(links, initial.mode, simulation)
-    return Scenario(robot, initial, desired, obstacle, controller, simulation, name)
+    hardware = None
+    if "hardware" in data:
+        if not isinstance(data["hardware"], Mapping):
+            raise ConfigurationError("hardware", "must be a table")
+        hardware = hardware_section(data["hardware"], links)
+    return Scenario(robot, initial, desired, obstacle, controller, simulation, name, hardware)
+
+
+_HARDWARE_KEYS = {
+    "port",
+    "baudrate",
+    "protocol",
+    "yaw_ids",
+    "pitch_ids",
+    "yaw_signs",
+    "yaw_offsets",
+    "pitch_signs",
+    "pitch_offsets",
+    "yaw_limit",
+    "pitch_limit",
+    "velocity_limit",
+    "rate",
+    "alpha",
+    "K_P",
+    "K_I",
+    "pose",
+    "max_pose_age",
+    "retries",
+    "mocap_rigid_body",
+    "mocap_server",
+    "mocap_local",
+    "mocap_up_axis",
+}
+
+
+def hardware_section(raw: Mapping[str, Any], links: int) -> HardwareSection:
+    """Validate a ``[hardware]`` table for a ``links``-link snake (defaults filled in).
+
+    Defaults: yaw servos 1..n-1, pitch servos n..2n-2, signs +1, offsets 0, Protocol 1.0
+    at 1 Mbps, 100 Hz, alpha = pi/120, K_P = 4, K_I = 0.1 (section 5), odometry.
+    """
+    table = _Table("hardware", raw, _HARDWARE_KEYS)
+    joints = links - 1
+    port = raw.get("port")
+    if port is not None and (not isinstance(port, str) or not port):
+        raise ConfigurationError("hardware.port", f"must be a device path, got {port!r}")
+    protocol = table.number("protocol", 1.0)
+    if protocol not in (1.0, 2.0):
+        raise ConfigurationError("hardware.protocol", f"must be 1.0 or 2.0, got {protocol!r}")
+    yaw_ids = table.ids("yaw_ids", joints, range(1, joints + 1))
+    pitch_ids = table.ids("pitch_ids", joints, range(joints + 1, 2 * joints + 1))
+    repeated = sorted(set(yaw_ids) & set(pitch_ids))
+    if repeated:
+        raise ConfigurationError("hardware.pitch_ids", f"servo ids {repeated} are also yaw servos")
+    signs = {}
+    for key in ("yaw_signs", "pitch_signs"):
+        values = table.vector(key, joints, [1.0] * joints)
+        if any(v not in (1.0, -1.0) for v in values):
+            raise ConfigurationError(f"hardware.{key}", f"must hold 1 or -1, got {values}")
+        signs[key] = tuple(values)
+    pose = table.choice("pose", ("odometry", "mocap"), "odometry")
+    return HardwareSection(
+        port=port,
+        baudrate=table.integer("baudrate", default=1_000_000, minimum=9600),
+        protocol=int(protocol),
+        yaw_ids=yaw_ids,
+        pitch_ids=pitch_ids,
+        yaw_signs=signs["yaw_signs"],
+        yaw_offsets=tuple(table.vector("yaw_offsets", joints, [0.0] * joints)),
+        pitch_signs=signs["pitch_signs"],
+        pitch_offsets=tuple(table.vector("pitch_offsets", joints, [0.0] * joints)),
+        yaw_limit=table.positive("yaw_limit", math.radians(150.0)),
+        pitch_limit=table.positive("pitch_limit", math.radians(30.0)),
+        velocity_limit=table.positive("velocity_limit", 2.0),
+        rate=table.positive("rate", 100.0),
+        alpha=table.positive("alpha", math.pi / 120),
+        K_P=table.positive("K_P", 4.0),
+        K_I=table.positive("K_I", 0.1),
+        pose=pose,
+        max_pose_age=table.positive("max_pose_age", 0.1),
+        retries=table.integer("retries", default=3, minimum=1),
+        mocap_rigid_body=table.integer("mocap_rigid_body", default=1, minimum=0),
+        mocap_server=str(table.choice_text("mocap_server", "127.0.0.1")),
+        mocap_local=str(table.choice_text("mocap_local", "127.0.0.1")),
+        mocap_up_axis=table.choice("mocap_up_axis", ("y", "z"), "y"),
+    )
 
 
 def _simulation(raw: Mapping[str, Any]) -> SimulationSection:
@@ -312,8 +447,31 @@ class _Table:
             raise ConfigurationError(f"{self.name}.{key}", f"must be >= {minimum}, got {value}")
         return value
 
-    def vector(self, key: str, length: int) -> list[float]:
-        value = self._get(key, None)
+    def ids(self, key: str, length: int, default: range) -> tuple[int, ...]:
+        value = self._get(key, list(default))
+        if not isinstance(value, list) or len(value) != length:
+            got = f"{len(value)} values" if isinstance(value, list) else repr(value)
+            raise ConfigurationError(
+                f"{self.name}.{key}", f"must be a list of {length} servo ids, got {got}"
+            )
+        if any(isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 252 for v in value):
+            raise ConfigurationError(
+                f"{self.name}.{key}", f"must hold servo ids in 0..252, got {value}"
+            )
+        if len(set(value)) != len(value):
+            raise ConfigurationError(f"{self.name}.{key}", f"repeats a servo id: {value}")
+        return tuple(value)
+
+    def choice_text(self, key: str, default: str) -> str:
+        value = self._get(key, default)
+        if not isinstance(value, str) or not value:
+            raise ConfigurationError(
+                f"{self.name}.{key}", f"must be a non-empty string, got {value!r}"
+            )
+        return value
+
+    def vector(self, key: str, length: int, default: list[float] | None = None) -> list[float]:
+        value = self._get(key, default)
         if not isinstance(value, list) or len(value) != length:
             got = f"{len(value)} values" if isinstance(value, list) else repr(value)
             raise ConfigurationError(
