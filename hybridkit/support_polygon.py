@@ -159,7 +159,11 @@ def _margins_from_edges(
     nearest = to_centre - along[..., None] * edge
     segment_distance = np.hypot(nearest[..., 0], nearest[..., 1])
     has_edge = valid.any(axis=1)
-    inside = has_edge & np.all(np.where(valid, left >= 0.0, True), axis=1)
+    # a hull of no area (collinear points) has no inside: only the distance to it counts
+    twice_area = np.where(valid, a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], 0.0).sum(axis=1)
+    scale = np.where(valid, length_squared, 0.0).max(axis=1, initial=0.0)
+    solid = twice_area > 1e-12 * np.maximum(scale, 1e-300)
+    inside = has_edge & solid & np.all(np.where(valid, left >= 0.0, True), axis=1)
     inner = np.where(valid, left, np.inf).min(axis=1)
     outer = -np.where(valid, segment_distance, np.inf).min(axis=1)
     result: FloatArray = np.where(inside, inner, outer)
