@@ -15,7 +15,7 @@ simulated robot body can follow the servos (see the snake example's emulated bod
 Faults (:class:`FaultPlan`) are injected deterministically from a seed: dropped replies,
 corrupt checksums, error bits raised after a number of instructions (the servo then
 switches its torque off, as an MX-64's shutdown setting does) and a servo that stops
-answering.
+answering (its replies are lost; it still obeys what it hears, torque off included).
 """
 
 from __future__ import annotations
@@ -65,7 +65,8 @@ class FaultPlan:
         corrupt_probability: Chance that a reply's checksum (or CRC) is wrong.
         error_bits: ``servo id -> (after this many instructions, fault name)``; the fault
             name is one of the model's ``status_errors`` ("overload", "overheating" ...).
-        silent: ``servo id -> after this many instructions`` it answers nothing.
+        silent: ``servo id -> after this many instructions`` it answers nothing (it still
+            receives: a broken reply line).
         seed: Seed of the drop and corruption draws.
     """
 
@@ -303,14 +304,9 @@ class ServoBusEmulator:
 
     # -- instructions ----------------------------------------------------------------
 
-    def _answering(self, servo_id: int) -> EmulatedServo | None:
-        servo = self.servos.get(servo_id)
-        if servo is None:
-            return None
+    def _silent(self, servo_id: int) -> bool:
         after = self.faults.silent.get(servo_id)
-        if after is not None and self.instructions > after:
-            return None
-        return servo
+        return after is not None and self.instructions > after
 
     def _apply_faults(self) -> None:
         for servo_id, (after, name) in self.faults.error_bits.items():
@@ -335,22 +331,30 @@ class ServoBusEmulator:
                 return self._sync_read(p)
             if packet.servo_id == BROADCAST_ID:
                 if code == WRITE:
-                    for servo_id in self.servos:
-                        if self._answering(servo_id) is not None:
-                            self._write(self.servos[servo_id], p, wide)
+                    for each in self.servos.values():
+                        self._write(each, p, wide)
                 return []
-            servo = self._answering(packet.servo_id)
-            if servo is None:
+            addressed = self.servos.get(packet.servo_id)
+            if addressed is None:
                 return []
-            if code == PING:
-                extra = self.model.model_number.to_bytes(2, "little") + b"\x26" if wide else b""
-                return [StatusPacket(servo.servo_id, servo.status_error(), extra)]
-            if code == READ:
-                return [self._read(servo, p, wide)]
-            if code == WRITE:
-                return [self._write(servo, p, wide)]
-            error = PROTOCOL_2_INSTRUCTION_ERROR if wide else PROTOCOL_1_INSTRUCTION_ERROR
-            return [StatusPacket(servo.servo_id, error | servo.status_error())]
+            replies = self._execute(addressed, code, p, wide)
+            return [] if self._silent(addressed.servo_id) else replies
+
+    def _execute(self, servo: EmulatedServo, code: int, p: bytes, wide: bool) -> list[StatusPacket]:
+        """Act on an instruction addressed to ``servo``; return its reply."""
+        if code == PING:
+            extra = (
+                self.model.model_number.to_bytes(2, "little") + b"\x26"
+                if servo.model.protocol == 2
+                else b""
+            )
+            return [StatusPacket(servo.servo_id, servo.status_error(), extra)]
+        if code == READ:
+            return [self._read(servo, p, wide)]
+        if code == WRITE:
+            return [self._write(servo, p, wide)]
+        error = PROTOCOL_2_INSTRUCTION_ERROR if wide else PROTOCOL_1_INSTRUCTION_ERROR
+        return [StatusPacket(servo.servo_id, error | servo.status_error())]
 
     def _split(self, p: bytes, wide: bool) -> tuple[int, int, bytes]:
         """``(address, length, rest)`` of a READ/SYNC header."""
@@ -395,7 +399,7 @@ class ServoBusEmulator:
         if length == 0:
             return
         for start in range(0, len(rest) - length, length + 1):
-            servo = self._answering(rest[start])
+            servo = self.servos.get(rest[start])
             data = rest[start + 1 : start + 1 + length]
             if servo is not None and len(data) == length:
                 header = address.to_bytes(2, "little") if wide else bytes([address])
@@ -411,8 +415,8 @@ class ServoBusEmulator:
         else:  # 0x00, then [length, id, address] ...
             entries = [(p[i + 1], p[i + 2], p[i]) for i in range(1, len(p) - 2, 3)]
         for servo_id, address, length in entries:
-            servo = self._answering(servo_id)
-            if servo is None:
+            servo = self.servos.get(servo_id)
+            if servo is None or self._silent(servo_id):
                 break  # the servos after a silent one wait for it and stay silent too
             header = (
                 address.to_bytes(2, "little") + length.to_bytes(2, "little")
@@ -429,8 +433,8 @@ class ServoBusEmulator:
         replies = []
         header = address.to_bytes(2, "little") + length.to_bytes(2, "little")
         for servo_id in ids:
-            servo = self._answering(servo_id)
-            if servo is None:
+            servo = self.servos.get(servo_id)
+            if servo is None or self._silent(servo_id):
                 break
             replies.append(self._read(servo, header, True))
         return replies
