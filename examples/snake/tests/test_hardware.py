@@ -286,3 +286,26 @@ def test_dry_run_prints_packets_and_writes_outputs(tmp_path, capsys):
 def test_hardware_without_port_is_refused(capsys, tmp_path):
     assert main(["hardware", "paper", "--out", str(tmp_path)]) == 2
     assert "no port: give --port" in capsys.readouterr().err
+
+
+def test_goals_beyond_the_joint_limits_are_clamped_with_one_warning_each(caplog):
+    import time
+
+    from hybridkit_snake.hardware_cli import _initial_positions
+
+    from hybridkit.servo_bus import DryRunBus
+
+    experiment = emulated_experiment("optimal", yaw_limit=0.3)
+    bus = DryRunBus(MX64_PROTOCOL_1, lambda line: None, _initial_positions(experiment))
+    pose = SimulatedPoseSource(lambda: (experiment.q0[:3], time.monotonic()))
+    with caplog.at_level("WARNING", logger="hybridkit_snake.hardware"):
+        run = run_hardware(experiment, bus, pose, 0.5)
+    clamped = [r.getMessage() for r in caplog.records if "clamped" in r.getMessage()]
+    # phi(0) = (-pi/6, -pi/6, pi/6, pi/6, pi/6): every joint is beyond 0.3 rad
+    assert sorted(m.split(":")[0] for m in clamped) == [f"yaw joint {i}" for i in range(1, 6)]
+    assert all(m.endswith(("clamped to 0.3000", "clamped to -0.3000")) for m in clamped)
+    assert len(run.telemetry) >= 2  # one warning per joint and side, not per cycle
+    sync_writes = [packet for packet in bus.sent if packet[4] == 0x83]
+    last = sync_writes[-1]  # yaw goals at the limits, both sides
+    for limit in (0.3, -0.3):
+        assert MX64_PROTOCOL_1.radians_to_steps(limit).to_bytes(2, "little") in last
