@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
+from functools import cached_property
 from itertools import combinations
 from math import comb
 
@@ -94,7 +95,7 @@ class ModeSpace:
         """The largest admissible number of active rows."""
         return self.n_rows if self.max_active is None else self.max_active
 
-    @property
+    @cached_property
     def free_rows(self) -> tuple[int, ...]:
         """Rows that are active in some modes and lifted in others."""
         return tuple(
