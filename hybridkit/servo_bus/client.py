@@ -28,6 +28,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, Protocol
 
 from hybridkit.errors import (
@@ -110,6 +111,7 @@ def state_block(model: ServoModel) -> tuple[int, int]:
     return start, end - start
 
 
+@lru_cache(maxsize=2)
 def _read_group_class(protocol: int) -> type:
     sdk = _sdk()
 
@@ -206,6 +208,7 @@ class ServoBus:
         if not opened:
             raise PortError(f"cannot open {port} at {baudrate} baud")
         self.port_name = port
+        self._groups: dict[tuple[int, ...], Any] = {}
 
     # -- reading ---------------------------------------------------------------------
 
@@ -240,7 +243,9 @@ class ServoBus:
         """Every servo's present values, in one bulk (P1) or sync (P2) read."""
         ids = list(servo_ids)
         start, length = state_block(self.model)
-        group = self._read_group(ids, start, length)
+        group = self._groups.get(tuple(ids))
+        if group is None:  # the same servos every cycle: build their group once
+            group = self._groups[tuple(ids)] = self._read_group(ids, start, length)
         for attempt in range(1, self.retries + 1):
             result = group.txRxPacket()
             if result == self._sdk.COMM_SUCCESS:

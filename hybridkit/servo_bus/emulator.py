@@ -285,7 +285,8 @@ class ServoBusEmulator:
                 time.sleep(0.005)
                 continue
             for packet in self._stream.feed(data):
-                assert isinstance(packet, InstructionPacket)
+                if not isinstance(packet, InstructionPacket):  # an instruction stream
+                    continue
                 self.update()
                 for reply in self.handle(packet):
                     self._send(reply)
