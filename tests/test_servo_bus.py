@@ -95,7 +95,7 @@ def test_crc_and_e_manual_examples():
 @given(
     st.integers(0, 253),
     st.integers(0, 0x7F),
-    st.binary(max_size=60).map(lambda b: b.replace(b"\xff\xff\xfd", b"\xff\xff\xfd") + b""),
+    st.binary(max_size=60),
 )
 def test_packets_round_trip(protocol, servo_id, code, parameters):
     for kind, packet in (

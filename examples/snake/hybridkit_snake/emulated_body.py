@@ -17,7 +17,6 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from hybridkit.kinematics import evaluate_mode
 from hybridkit.servo_bus import EmulatedServo
 from hybridkit.validation import FloatArray
 from hybridkit_snake.pitch import grounded_from_pitch
@@ -72,24 +71,14 @@ class EmulatedBody:
             if grounded != self.grounded:
                 self.grounded_history.append((self.clock(), grounded))
             self.grounded = grounded
-            if self._phi is not None and sum(grounded) >= 1:
+            rows = [r for r, down in enumerate(grounded) if down]
+            if self._phi is not None and rows and np.any(phi != self._phi):
+                # eq. (2) in the rows of the wheels down, whether or not they form a mode
                 step = phi - self._phi
-                if np.any(step):
-                    mode = (
-                        self.robot.modes.from_active(r for r, down in enumerate(grounded) if down)
-                        if sum(grounded) >= 3
-                        else None
-                    )
-                    middle = np.concatenate([self.w, self._phi + step / 2])
-                    if mode is not None:
-                        k = evaluate_mode(self.robot.model, middle, mode)
-                        A, B = k.A_tilde, k.B_tilde
-                    else:  # fewer than three wheels down: not a mode, the same physics
-                        A_all, B_all = self.robot.model.constraint_matrices(middle)
-                        rows = [r for r, down in enumerate(grounded) if down]
-                        A, B = A_all[rows], B_all[rows]
-                    increment, *_ = np.linalg.lstsq(A, B @ step, rcond=None)
-                    self.w = self.w + increment
+                middle = np.concatenate([self.w, self._phi + step / 2])
+                A, B = self.robot.model.constraint_matrices(middle)
+                increment, *_ = np.linalg.lstsq(A[rows], B[rows] @ step, rcond=None)
+                self.w = self.w + increment
             self._phi = phi
             self.stamp = self.clock()
 
