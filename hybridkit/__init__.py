@@ -3,10 +3,15 @@
 Robots whose set of active velocity (Pfaffian) constraints changes at run time, after
 Tanaka & Matsuno, "Control of snake robots with switching constraints". See
 ``docs/architecture.md`` for which module implements which equation.
+
+Everything a robot package needs is importable from here (and the exceptions from
+:mod:`hybridkit.errors`); the submodules are the implementation.
 """
 
-from hybridkit.closed_loop import ClosedLoop, LoopEvaluation
+from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.costs import Cost, ExpressionCost, InverseDeterminantCost, SumCost, ZeroCost
+from hybridkit.csv_io import read_csv, write_csv
+from hybridkit.geometry import segment_distances
 from hybridkit.guards import (
     CommonSupportGuard,
     DeterminantGuard,
@@ -15,17 +20,27 @@ from hybridkit.guards import (
     SupportPolygonGuard,
     SwitchGuard,
 )
+from hybridkit.hybrid_loop import Channel, Plant, Recorder, run_hybrid_loop
 from hybridkit.kinematics import ModeKinematics, evaluate_mode
 from hybridkit.lazy_mode_graph import LazyModeGraph
 from hybridkit.mode_graph import ModeGraph, SwitchGraph, Transition
 from hybridkit.modes import Mode, ModeSpace, modes_within_changes
 from hybridkit.parameter_sources import LinearMotion, ParameterSource, PredictionPolicy
-from hybridkit.prediction import Prediction, PredictionSettings, predict
+from hybridkit.pose_sources import (
+    OdometryPoseSource,
+    PoseSample,
+    PoseSource,
+    SimulatedPoseSource,
+    checked_pose,
+    odometry_increment,
+)
+from hybridkit.prediction import Prediction, PredictionSettings, predict, predict_batch
 from hybridkit.pseudo_inverse import (
     ControlStep,
     DampedPseudoInverseController,
     PseudoInverseController,
 )
+from hybridkit.realtime import Actuators, RealTimePlant, RealTimeRun, RealTimeSettings, run_realtime
 from hybridkit.reference import LinearReference, Reference
 from hybridkit.result import DecisionRecord, SimulationResult
 from hybridkit.scheduling import (
@@ -38,7 +53,7 @@ from hybridkit.scheduling import (
     PrunedExactScheduler,
     RandomScheduler,
 )
-from hybridkit.simulation import SimulationSettings, simulate
+from hybridkit.simulation import OdePlant, SimulationSettings, simulate
 from hybridkit.support_polygon import support_margin
 from hybridkit.symbolic import (
     CompilationCache,
@@ -50,11 +65,21 @@ from hybridkit.symbolic import (
     compile_scalar_recipe,
     source_hash,
 )
+from hybridkit.system import HybridSystem, LoopEvaluation
+from hybridkit.validation import (
+    FloatArray,
+    as_vector,
+    finite_float,
+    non_negative_float,
+    positive_float,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "ClosedLoop",
+    "Actuators",
+    "BatchKinematics",
+    "Channel",
     "CommonSupportGuard",
     "CompilationCache",
     "CompiledModel",
@@ -69,8 +94,10 @@ __all__ = [
     "ExhaustiveScheduler",
     "ExpressionCost",
     "FixedScheduler",
+    "FloatArray",
     "FlowGuard",
     "GuardViolation",
+    "HybridSystem",
     "InverseDeterminantCost",
     "KinematicModel",
     "LazyModeGraph",
@@ -83,14 +110,24 @@ __all__ = [
     "ModeKinematics",
     "ModeScheduler",
     "ModeSpace",
+    "OdePlant",
+    "OdometryPoseSource",
     "ParameterSource",
+    "Plant",
+    "PoseSample",
+    "PoseSource",
     "Prediction",
     "PredictionPolicy",
     "PredictionSettings",
     "PrunedExactScheduler",
     "PseudoInverseController",
     "RandomScheduler",
+    "RealTimePlant",
+    "RealTimeRun",
+    "RealTimeSettings",
+    "Recorder",
     "Reference",
+    "SimulatedPoseSource",
     "SimulationResult",
     "SimulationSettings",
     "SumCost",
@@ -100,13 +137,25 @@ __all__ = [
     "Transition",
     "ZeroCost",
     "__version__",
+    "as_vector",
+    "checked_pose",
     "compile_recipe",
     "compile_scalar_function",
     "compile_scalar_recipe",
     "evaluate_mode",
+    "finite_float",
     "modes_within_changes",
+    "non_negative_float",
+    "odometry_increment",
+    "positive_float",
     "predict",
+    "predict_batch",
+    "read_csv",
+    "run_hybrid_loop",
+    "run_realtime",
+    "segment_distances",
     "simulate",
     "source_hash",
     "support_margin",
+    "write_csv",
 ]

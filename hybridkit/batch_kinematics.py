@@ -10,15 +10,17 @@ columns in their place).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
+from hybridkit.kinematics import ModeKinematics
 from hybridkit.modes import Mode
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray
 
 
-def row_masks(modes: list[Mode], n_rows: int) -> FloatArray:
+def row_masks(modes: tuple[Mode, ...] | list[Mode], n_rows: int) -> FloatArray:
     """A ``(M, n_rows)`` array: 1 where a mode's row is active, 0 where lifted."""
     masks = np.zeros((len(modes), n_rows))
     for i, mode in enumerate(modes):
@@ -31,6 +33,7 @@ class BatchKinematics:
     """Masked ``A~``, ``B~`` (and ``dA~/dq``) of ``M`` candidates.
 
     Attributes:
+        modes: The candidates, in order.
         q: Configurations, ``(M, n_q)``.
         masks: Active rows, ``(M, m)``.
         A_tilde: ``(M, m, n_w)``, lifted rows zero.
@@ -39,6 +42,7 @@ class BatchKinematics:
         det: ``det(A~^T A~)``, ``(M,)``.
     """
 
+    modes: tuple[Mode, ...]
     q: FloatArray
     masks: FloatArray
     A_tilde: FloatArray
@@ -46,27 +50,67 @@ class BatchKinematics:
     dA_tilde_dq: FloatArray | None
     det: FloatArray
 
+    @cached_property
+    def singular_values(self) -> tuple[FloatArray, FloatArray]:
+        """Smallest and largest singular values of each ``A~``, ``(M,)`` each.
+
+        From the eigenvalues of ``A~^T A~``; the smallest is 0 for a candidate with
+        fewer active rows than columns.
+        """
+        gram = np.einsum("kmi,kmj->kij", self.A_tilde, self.A_tilde)
+        eigenvalues = np.linalg.eigvalsh(gram)
+        rows = self.masks.sum(axis=1)
+        smallest = np.where(rows >= self.A_tilde.shape[2], eigenvalues[:, 0], 0.0)
+        return np.sqrt(np.maximum(smallest, 0.0)), np.sqrt(np.maximum(eigenvalues[:, -1], 0.0))
+
+    def __len__(self) -> int:
+        return len(self.modes)
+
+    def candidate(self, index: int) -> ModeKinematics:
+        """Candidate ``index`` as the :class:`ModeKinematics` of its active rows."""
+        rows = list(self.modes[index].rows)
+        sigma_min, sigma_max = self.singular_values
+        return ModeKinematics(
+            self.q[index],
+            self.modes[index],
+            self.A_tilde[index, rows],
+            self.B_tilde[index, rows],
+            None if self.dA_tilde_dq is None else self.dA_tilde_dq[index, rows],
+            float(self.det[index]),
+            float(sigma_min[index]),
+            float(sigma_max[index]),
+        )
+
 
 def evaluate_batch(
-    model: CompiledModel, q: FloatArray, masks: FloatArray, with_derivative: bool
+    model: CompiledModel,
+    q: FloatArray,
+    modes: tuple[Mode, ...],
+    masks: FloatArray,
+    with_derivative: bool,
 ) -> BatchKinematics:
-    """Evaluate the masked eq. (2) for ``M`` configurations ``q`` (``(M, n_q)``)."""
+    """Evaluate the masked eq. (2) for ``M`` configurations ``q`` (``(M, n_q)``).
+
+    ``masks`` is ``row_masks(modes, model.n_constraints)``, passed in so that a
+    prediction computes it once for all its stages.
+    """
     dA_tilde: FloatArray | None
     if with_derivative:
-        A, B, dA = model.raw.matrices_with_derivative_batch(q.T)
+        A, B, dA = model.unchecked.matrices_with_derivative_batch(q.T)
         dA_tilde = dA * masks[:, :, None, None]
     else:
-        A, B = model.raw.matrices_batch(q.T)
+        A, B = model.unchecked.matrices_batch(q.T)
         dA_tilde = None
     A_tilde = A * masks[:, :, None]
     B_tilde = B * masks[:, :, None]
     gram = np.einsum("kmi,kmj->kij", A_tilde, A_tilde)
-    return BatchKinematics(q, masks, A_tilde, B_tilde, dA_tilde, np.linalg.det(gram))
+    return BatchKinematics(modes, q, masks, A_tilde, B_tilde, dA_tilde, np.linalg.det(gram))
 
 
 def select(batch: BatchKinematics, keep: np.ndarray) -> BatchKinematics:
     """The candidates of ``batch`` where ``keep`` is true."""
     return BatchKinematics(
+        tuple(mode for mode, kept in zip(batch.modes, keep, strict=True) if kept),
         batch.q[keep],
         batch.masks[keep],
         batch.A_tilde[keep],

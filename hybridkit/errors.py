@@ -9,11 +9,7 @@ what was expected.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from hybridkit.guards import GuardViolation
-    from hybridkit.modes import Mode
+from typing import Any
 
 
 class HybridkitError(Exception):
@@ -81,32 +77,34 @@ class SingularConfigurationError(HybridkitError, ArithmeticError):
     paper's section 3).
     """
 
-    def __init__(self, mode: Mode, determinant: float, sigma_min: float) -> None:
+    def __init__(self, mode: object, determinant: float, sigma_min: float) -> None:
         self.mode = mode
         self.determinant = determinant
         self.sigma_min = sigma_min
         super().__init__(
-            f"singular configuration in mode {mode.number} ({mode.label}): "
+            f"singular configuration in {mode}: "
             f"det(A~^T A~) = {determinant:.3e}, smallest singular value of A~ = "
             f"{sigma_min:.3e}; expected A~ of full column rank"
         )
 
 
 class NoFeasibleModeError(HybridkitError, RuntimeError):
-    """No candidate mode satisfies its guards, and the current mode cannot be kept."""
+    """No candidate mode satisfies its guards, and the current mode cannot be kept.
 
-    def __init__(
-        self, time: float, current: Mode, violations: Mapping[Mode, GuardViolation]
-    ) -> None:
+    Attributes:
+        time: The switching instant [s].
+        current: The mode in force (a :class:`~hybridkit.modes.Mode`).
+        violations: Each candidate mode and the
+            :class:`~hybridkit.guards.GuardViolation` that rejected it.
+    """
+
+    def __init__(self, time: float, current: object, violations: Mapping[Any, object]) -> None:
         self.time = time
         self.current = current
         self.violations = dict(violations)
-        lines = "\n".join(
-            f"  - mode {mode.number} ({mode.label}): {violation}"
-            for mode, violation in self.violations.items()
-        )
+        lines = "\n".join(f"  - {mode}: {violation}" for mode, violation in self.violations.items())
         super().__init__(
-            f"no feasible mode at t = {time:.6g} s (current mode {current.number} violates "
+            f"no feasible mode at t = {time:.6g} s (current {current} violates "
             f"its own guards too); violated guard of each candidate:\n{lines}"
         )
 
@@ -148,47 +146,14 @@ class HardwareError(HybridkitError, RuntimeError):
 
     Attributes:
         reason: One line saying why, suitable as the last line a user sees.
+        run: What the real-time loop recorded up to the stop (a
+            :class:`~hybridkit.realtime.RealTimeRun`), or None when the loop never ran.
     """
 
-    def __init__(self, reason: str) -> None:
+    def __init__(self, reason: str, run: object = None) -> None:
         self.reason = reason
+        self.run = run
         super().__init__(reason)
-
-
-class PortError(HardwareError):
-    """The serial port cannot be opened or configured."""
-
-
-class ServoTimeoutError(HardwareError):
-    """A servo did not answer (or answered garbage) within the retries allowed.
-
-    Attributes:
-        servo_id: The servo that stayed silent.
-        attempts: How many times it was asked.
-    """
-
-    def __init__(self, servo_id: int, attempts: int, detail: str) -> None:
-        self.servo_id = servo_id
-        self.attempts = attempts
-        super().__init__(f"servo {servo_id} did not answer after {attempts} attempts ({detail})")
-
-
-class ServoStatusError(HardwareError):
-    """A servo's status packet reports an error (overload, overheating, voltage ...).
-
-    Attributes:
-        servo_id: The servo reporting it.
-        error: The raw error byte.
-        flags: The decoded error names.
-    """
-
-    def __init__(self, servo_id: int, error: int, flags: Sequence[str]) -> None:
-        self.servo_id = servo_id
-        self.error = error
-        self.flags = tuple(flags)
-        super().__init__(
-            f"servo {servo_id} reports {', '.join(flags) or 'an error'} (error byte 0x{error:02x})"
-        )
 
 
 class PoseError(HardwareError):
@@ -196,4 +161,24 @@ class PoseError(HardwareError):
 
 
 class StopRequestedError(HardwareError):
-    """The user asked the robot to stop (Ctrl-C)."""
+    """The process was asked to stop (Ctrl-C, SIGTERM, SIGHUP)."""
+
+
+class SystemDefinitionError(HybridkitError, ValueError):
+    """A :class:`~hybridkit.system.HybridSystem` is incomplete or inconsistent.
+
+    ``problems`` lists every problem found, so one check reports them all.
+    """
+
+    def __init__(self, problems: Sequence[str]) -> None:
+        self.problems = tuple(problems)
+        lines = "\n".join(f"  - {problem}" for problem in self.problems)
+        super().__init__(f"the hybrid system has {len(self.problems)} problem(s):\n{lines}")
+
+
+class HybridkitWarning(UserWarning):
+    """Root of the warnings hybridkit issues."""
+
+
+class PredictionDivergedWarning(HybridkitWarning):
+    """A candidate's fixed-step prediction of eq. (13) diverged; it was not ranked."""

@@ -53,10 +53,10 @@ def evaluate_mode(
     rows = list(mode.rows)
     dA_tilde: FloatArray | None
     if with_derivative:
-        A, B, dA = model.raw.matrices_with_derivative(q)
+        A, B, dA = model.unchecked.matrices_with_derivative(q)
         dA_tilde = dA[rows]
     else:
-        A, B = model.raw.matrices(q)
+        A, B = model.unchecked.matrices(q)
         dA_tilde = None
     A_tilde, B_tilde = A[rows], B[rows]
     gram = A_tilde.T @ A_tilde

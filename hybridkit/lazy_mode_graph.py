@@ -14,22 +14,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
 from math import comb
 
 from hybridkit.errors import ParameterError, UnknownModeError
-from hybridkit.guards import SwitchGuard
+from hybridkit.guards.base import SwitchGuard
 from hybridkit.mode_graph import Transition
 from hybridkit.modes import Mode, ModeSpace, modes_within_changes
-
-
-@lru_cache(maxsize=1 << 16)
-def _belongs(space: ModeSpace, mode: Mode) -> bool:
-    """Whether ``mode`` is a mode of ``space`` (its rows admitted, its number theirs).
-
-    Cached: a decision asks it of every candidate several times (allows, guard).
-    """
-    return space.contains(mode.active) and space.number_of(mode.active) == mode.number
 
 
 @dataclass(frozen=True)
@@ -57,7 +47,7 @@ class LazyModeGraph:
         object.__setattr__(self, "_guards", tuple(self.guards))
 
     def __contains__(self, mode: object) -> bool:
-        return isinstance(mode, Mode) and _belongs(self.space, mode)
+        return self.space.includes(mode)
 
     def mode(self, number: int) -> Mode:
         """The mode with this number (:meth:`ModeSpace.mode`)."""
@@ -110,6 +100,10 @@ class LazyModeGraph:
                 f"{transition.source.number} -> {transition.target.number}",
                 f"a switch of {self.name} toggling at most {self.changes} rows",
             )
+        return self._guards
+
+    def switch_guards(self) -> tuple[SwitchGuard, ...]:
+        """The guards every switch carries."""
         return self._guards
 
     def _check(self, mode: Mode) -> None:

@@ -21,7 +21,7 @@ from typing import Protocol
 import networkx as nx
 
 from hybridkit.errors import ParameterError, UnknownModeError
-from hybridkit.guards import SwitchGuard
+from hybridkit.guards.base import SwitchGuard
 from hybridkit.modes import Mode, ModeSpace, modes_within_changes
 
 
@@ -48,6 +48,10 @@ class SwitchGraph(Protocol):
 
     def guard(self, transition: Transition) -> tuple[SwitchGuard, ...]:
         """The switch guards of an allowed switch."""
+        ...
+
+    def switch_guards(self) -> tuple[SwitchGuard, ...]:
+        """Every distinct switch guard on some switch, in first-seen order."""
         ...
 
 
@@ -187,6 +191,14 @@ class ModeGraph:
             )
         guards: tuple[SwitchGuard, ...] = data["guards"]
         return guards
+
+    def switch_guards(self) -> tuple[SwitchGuard, ...]:
+        """Every distinct switch guard on some switch, in first-seen order."""
+        seen: dict[int, SwitchGuard] = {}
+        for _, _, guards in self._graph.edges(data="guards"):
+            for guard in guards:
+                seen.setdefault(id(guard), guard)
+        return tuple(seen.values())
 
     def to_dot(self, include_self_loops: bool = False) -> str:
         """The graph in Graphviz dot."""

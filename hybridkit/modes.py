@@ -12,9 +12,10 @@ number system, so a 30-row space (about 5e8 modes) works without listing it.
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 from itertools import combinations
 from math import comb
 
@@ -34,6 +35,14 @@ class Mode:
     number: int
     active: frozenset[int]
     label: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "active", frozenset(self.active))
+        bad = [r for r in self.active if isinstance(r, bool) or not isinstance(r, int) or r < 0]
+        if bad:
+            raise ParameterError(
+                f"mode {self.number!r}: active rows must be integers >= 0, got {sorted(bad)!r}"
+            )
 
     @property
     def rows(self) -> tuple[int, ...]:
@@ -155,13 +164,31 @@ class ModeSpace:
             previous = c
         return offset + rank + 1
 
+    def includes(self, mode: object) -> bool:
+        """Whether ``mode`` is one of this space's modes (its rows admitted, its number theirs)."""
+        return isinstance(mode, Mode) and _belongs(self, mode)
+
+    def require(self, mode: Mode, what: str = "mode") -> Mode:
+        """``mode`` if it belongs to this space.
+
+        Raises:
+            UnknownModeError: naming ``what`` and the space, e.g. for a mode of another robot.
+        """
+        if not self.includes(mode):
+            raise UnknownModeError(mode, f"{what}: a mode of this space, {self._description()}")
+        return mode
+
     def mode(self, number: int) -> Mode:
-        """The mode with this number.
+        """The mode with this number (any integer type: ``numpy.int64`` from a result too).
 
         Raises:
             UnknownModeError: if ``number`` is not in ``1..count``.
         """
-        if isinstance(number, bool) or not isinstance(number, int) or not 1 <= number <= self.count:
+        try:
+            number = operator.index(number) if not isinstance(number, bool) else -1
+        except TypeError:
+            raise UnknownModeError(number, f"a mode number in 1..{self.count}") from None
+        if not 1 <= number <= self.count:
             raise UnknownModeError(number, f"a mode number in 1..{self.count}")
         free, a = self.free_rows, len(self.always_active)
         remaining = number - 1
@@ -205,6 +232,13 @@ class ModeSpace:
             f"an active set of rows 0..{self.n_rows - 1} with {self.min_active}..{self.upper} "
             f"rows, including {sorted(self.always_active)}, excluding {sorted(self.never_active)}"
         )
+
+
+@lru_cache(maxsize=1 << 16)
+def _belongs(space: ModeSpace, mode: Mode) -> bool:
+    """Whether ``mode`` is a mode of ``space``; cached, as a decision asks it of every
+    candidate several times."""
+    return space.contains(mode.active) and space.number_of(mode.active) == mode.number
 
 
 def modes_within_changes(space: ModeSpace, mode: Mode, changes: int) -> list[Mode]:

@@ -1,32 +1,59 @@
-r"""Predicting one candidate mode over the horizon of eq. (13).
+r"""Predicting candidate modes over the horizon of eq. (13), many at once.
 
 Over :math:`[t_k, t_k + \Delta T]` the controlled coordinates follow the closed-form
 solution of eq. (7), :math:`\hat w(t) = w_d(t) + e^{-K(t-t_k)}(w(t_k) - w_d(t_k))`, and
 :math:`\hat\phi` is integrated from :math:`\dot{\hat\phi} = u_\sigma(\hat q, t)` of eq. (5)
 with the classical fourth-order Runge-Kutta method on a fixed step (a fixed, predictable
 cost per decision). The cost's time-varying parameters are predicted from :math:`t_k`
-(frozen by default, as in the paper). At every sample the flow guards are checked
-(eqs. (11), (12)); the integral of :math:`V` (trapezoidal rule) is the objective of
-eq. (13).
+(frozen by default, as in the paper). At every sample the system's flow guards are
+checked (eqs. (11), (12)), then the controller's singularity criterion; the integral of
+:math:`V` (trapezoidal rule) is the objective of eq. (13).
 
-A prediction stops early at the first violated flow guard, or as soon as its partial
-integral exceeds ``cost_bound`` (valid as a bound for non-negative costs).
+:func:`predict_batch` predicts ``M`` candidates together: lifted rows are masked
+(:mod:`hybridkit.batch_kinematics`), so each RK4 stage is one numpy evaluation for all of
+them. A candidate leaves the batch
+
+- at its first violated flow guard, or where ``A~`` is singular (a
+  :class:`~hybridkit.guards.GuardViolation` named ``"singular configuration"``), or where
+  ``V`` is not finite;
+- where the fixed step is too long for its dynamics (a
+  :class:`~hybridkit.errors.PredictionDivergedWarning` names the candidate and the step;
+  it is rejected as ``"prediction diverged"``, never ranked). The test is the classical
+  stiffness estimate of the RK4 stages, :math:`|h\lambda| \approx 2\|k_3 - k_2\| /
+  \|k_2 - k_1\|` (exact for :math:`\dot y = \lambda y`), against RK4's stability limit
+  on the negative real axis, 2.785; a non-finite state diverges too;
+- once its partial integral exceeds ``bound`` (valid as a bound for non-negative costs).
+
+:func:`predict` is a batch of one that keeps its trajectory.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from hybridkit.closed_loop import ClosedLoop
-from hybridkit.errors import SingularConfigurationError
-from hybridkit.guards import FlowGuard, GuardViolation
+from hybridkit.batch_kinematics import BatchKinematics, evaluate_batch, row_masks, select
+from hybridkit.errors import ParameterError, PredictionDivergedWarning
+from hybridkit.guards.base import GuardViolation
 from hybridkit.modes import Mode
 from hybridkit.parameter_sources import PredictionPolicy, check_policy
+from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray, positive_float
+
+RK4_STABILITY_LIMIT = 2.785
+"""Where the classical RK4 method's stability region meets the negative real axis,
+``|h lambda|`` (Hairer & Wanner, *Solving ODEs II*, section IV.2)."""
+
+MAX_PREDICTION_STEPS = 100_000
+"""Most fixed steps one prediction may take (``horizon / step``)."""
+
+SINGULAR = "singular configuration"
+DIVERGED = "prediction diverged"
+NON_FINITE_COST = "non-finite cost V"
 
 
 @dataclass(frozen=True)
@@ -38,6 +65,10 @@ class PredictionSettings:
         step: Integration step [s]; rounded down so that it divides the horizon.
         policy: How time-varying cost parameters are predicted (``"frozen"`` or
             ``"constant_velocity"``).
+
+    Raises:
+        ParameterError: for a non-positive horizon or step, or more than
+            :data:`MAX_PREDICTION_STEPS` steps.
     """
 
     horizon: float
@@ -48,6 +79,11 @@ class PredictionSettings:
         positive_float("horizon", self.horizon)
         positive_float("step", self.step)
         check_policy(self.policy)
+        if self.horizon / self.step > MAX_PREDICTION_STEPS:
+            raise ParameterError(
+                f"horizon = {self.horizon!r} s in steps of {self.step!r} s takes "
+                f"{self.horizon / self.step:.3g} steps; expected at most {MAX_PREDICTION_STEPS}"
+            )
 
     @property
     def steps(self) -> int:
@@ -57,40 +93,46 @@ class PredictionSettings:
 
 @dataclass(frozen=True)
 class Prediction:
-    """The predicted trajectory of one candidate mode.
+    """The prediction of one candidate mode.
 
     Attributes:
         mode: The candidate.
-        times: Sample times reached, shape ``(J,)``.
-        q: Predicted configurations, shape ``(J, n_q)``.
-        costs: ``V`` at each sample.
         integral: The trapezoidal integral of ``V`` over the samples reached.
-        violation: The first violated flow guard, or None.
+        violation: Why the candidate left the batch (a flow guard, a singular
+            configuration, divergence), or None.
         completed: Whether the whole horizon was predicted.
+        times: Sample times reached, ``(J,)`` (empty unless trajectories were kept).
+        q: Predicted configurations, ``(J, n_q)`` (likewise).
+        costs: ``V`` at each sample that got one (likewise).
     """
 
     mode: Mode
-    times: FloatArray
-    q: FloatArray
-    costs: FloatArray
     integral: float
     violation: GuardViolation | None
     completed: bool
+    times: FloatArray
+    q: FloatArray
+    costs: FloatArray
 
     @property
     def feasible(self) -> bool:
-        """Completed with no violated guard."""
+        """Completed with no violation."""
         return self.completed and self.violation is None
 
+    @property
+    def bounded(self) -> bool:
+        """Cut short by the bound: neither completed nor rejected."""
+        return not self.completed and self.violation is None
 
-def closed_form_w(loop: ClosedLoop, q0: FloatArray, t0: float) -> Callable[[float], FloatArray]:
+
+def closed_form_w(system: HybridSystem, q0: FloatArray, t0: float) -> Callable[[float], FloatArray]:
     """Eq. (7) solved: ``w^(t) = w_d(t) + exp(-K (t - t0)) (w(t0) - w_d(t0))``."""
-    n_w = loop.model.n_w
-    error0 = q0[:n_w] - loop.reference.value(t0)
+    n_w = system.model.n_w
+    error0 = q0[:n_w] - system.reference.value(t0)
 
     def w_hat(t: float) -> FloatArray:
-        decay = loop.controller.error_transition(t - t0)
-        result: FloatArray = loop.reference.value(t) + (
+        decay = system.controller.error_transition(t - t0)
+        result: FloatArray = system.reference.value(t) + (
             decay * error0 if decay.ndim == 0 else decay @ error0
         )
         return result
@@ -99,85 +141,193 @@ def closed_form_w(loop: ClosedLoop, q0: FloatArray, t0: float) -> Callable[[floa
 
 
 def predict(
-    loop: ClosedLoop,
+    system: HybridSystem,
     q0: FloatArray,
     t0: float,
     mode: Mode,
     settings: PredictionSettings,
-    flow_guards: Sequence[FlowGuard] = (),
-    cost_bound: float = math.inf,
+    bound: float = math.inf,
 ) -> Prediction:
-    """Predict ``mode`` from ``(q0, t0)`` over ``settings.horizon`` (see the module doc)."""
-    cost = loop.cost.predicted(t0, settings.policy)
+    """Predict ``mode`` alone from ``(q0, t0)``, keeping its trajectory (see the module doc)."""
+    return predict_batch(system, q0, t0, (mode,), settings, bound, keep_trajectories=True)[0]
+
+
+class _Trajectories:
+    """Per-candidate samples, kept only when asked for."""
+
+    def __init__(self, count: int, keep: bool) -> None:
+        self.keep = keep
+        self.times: list[list[float]] = [[] for _ in range(count)]
+        self.states: list[list[FloatArray]] = [[] for _ in range(count)]
+        self.costs: list[list[float]] = [[] for _ in range(count)]
+
+    def states_at(self, t: float, alive: np.ndarray, q: FloatArray) -> None:
+        if self.keep:
+            for row, index in enumerate(alive):
+                self.times[index].append(t)
+                self.states[index].append(q[row].copy())
+
+    def costs_at(self, alive: np.ndarray, values: FloatArray) -> None:
+        if self.keep:
+            for row, index in enumerate(alive):
+                self.costs[index].append(float(values[row]))
+
+    def of(self, index: int, n_q: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        states = np.array(self.states[index]) if self.states[index] else np.zeros((0, n_q))
+        return np.array(self.times[index]), states, np.array(self.costs[index])
+
+
+def predict_batch(
+    system: HybridSystem,
+    q0: FloatArray,
+    t0: float,
+    modes: Sequence[Mode],
+    settings: PredictionSettings,
+    bound: float = math.inf,
+    keep_trajectories: bool = False,
+) -> tuple[Prediction, ...]:
+    """Predict every mode of ``modes`` from ``(q0, t0)`` together (see the module doc).
+
+    Returns one :class:`Prediction` per mode, in order.
+    """
+    modes = tuple(modes)
+    count = len(modes)
+    model, controller, reference = system.model, system.controller, system.reference
+    n_w = model.n_w
+    cost = system.cost.predicted(t0, settings.policy)
+    needs = cost.needs_derivative
     steps = settings.steps
     h = settings.horizon / steps
-    w_hat = closed_form_w(loop, q0, t0)
+    w_hat = closed_form_w(system, q0, t0)
+    masks = row_masks(modes, model.n_constraints)
+    phi = np.tile(q0[n_w:], (count, 1))
+    integral = np.zeros(count)
+    previous = np.zeros(count)
+    violations: list[GuardViolation | None] = [None] * count
+    completed = np.zeros(count, dtype=bool)
+    alive = np.arange(count)
+    kept = _Trajectories(count, keep_trajectories)
 
-    def phi_rate(t: float, phi: FloatArray) -> FloatArray:
-        q = np.concatenate([w_hat(t), phi])
-        return loop.evaluate(q, t, mode, cost).control.u
+    def configurations(t: float, phi_rows: FloatArray) -> FloatArray:
+        return np.hstack([np.broadcast_to(w_hat(t), (phi_rows.shape[0], n_w)), phi_rows])
 
-    phi = q0[loop.model.n_w :].copy()
-    times: list[float] = []
-    states: list[FloatArray] = []
-    costs: list[float] = []
-    integral = 0.0
+    def control(t: float, kinematics: BatchKinematics, gradients: FloatArray) -> FloatArray:
+        """Eq. (5) for every candidate of ``kinematics``."""
+        return controller.compute_batch(
+            kinematics.A_tilde,
+            kinematics.B_tilde,
+            w_hat(t),
+            reference.value(t),
+            reference.rate(t),
+            gradients[:, n_w:],
+        )
+
+    def stage(t: float, phi_rows: FloatArray, like: BatchKinematics) -> FloatArray:
+        """An RK4 stage: ``u`` at ``(w^(t), phi_rows)`` in the modes of ``like``."""
+        kinematics = evaluate_batch(
+            model, configurations(t, phi_rows), like.modes, like.masks, needs
+        )
+        return control(t, kinematics, cost.value_and_gradient_batch(kinematics, t)[1])
+
+    def reject(
+        batch: BatchKinematics,
+        alive: np.ndarray,
+        keep: np.ndarray,
+        guard: str,
+        margins: FloatArray,
+        t: float,
+        where: str,
+    ) -> tuple[BatchKinematics, np.ndarray]:
+        """Record why the candidates where ``keep`` is false leave; return the rest."""
+        if keep.all():
+            return batch, alive
+        for row in np.flatnonzero(~keep):
+            index = alive[row]
+            violations[index] = GuardViolation(
+                guard, float(margins[row]), t, f"prediction of {modes[index]}, {where}"
+            )
+        return select(batch, keep), alive[keep]
+
     for j in range(steps + 1):
         t = t0 + j * h
-        q = np.concatenate([w_hat(t), phi])
-        kinematics = loop.kinematics(q, mode, cost)
-        times.append(t)
-        states.append(q)
-        for guard in flow_guards:
-            margin = guard.margin(kinematics, t)
-            if not margin >= 0.0:
-                violation = GuardViolation(
-                    guard.name, margin, t, f"prediction of {mode}, sample {j}"
-                )
-                return _result(mode, times, states, costs, integral, violation, False)
-        try:
-            evaluation = loop.control(kinematics, t, cost)
-        except SingularConfigurationError as error:
-            violation = GuardViolation(
-                "singular configuration", error.determinant, t, f"prediction of {mode}, sample {j}"
+        q = configurations(t, phi[alive])
+        kept.states_at(t, alive, q)
+        batch = evaluate_batch(model, q, tuple(modes[i] for i in alive), masks[alive], needs)
+        for guard in system.flow_guards:  # in order, so the first failing guard is cited
+            margins = guard.margin_batch(batch, t)
+            batch, alive = reject(
+                batch, alive, margins >= 0.0, guard.name, margins, t, f"sample {j}"
             )
-            return _result(mode, times, states, costs, integral, violation, False)
-        costs.append(evaluation.cost)
-        if j > 0:
-            integral += 0.5 * h * (costs[-2] + costs[-1])
-            if integral > cost_bound:
-                return _result(mode, times, states, costs, integral, None, False)
-        if j == steps:
+        regular = ~controller.singular(*batch.singular_values)
+        batch, alive = reject(batch, alive, regular, SINGULAR, batch.det, t, f"sample {j}")
+        if alive.size == 0:
             break
-        try:
-            k1 = evaluation.control.u
-            k2 = phi_rate(t + h / 2, phi + h / 2 * k1)
-            k3 = phi_rate(t + h / 2, phi + h / 2 * k2)
-            k4 = phi_rate(t + h, phi + h * k3)
-        except SingularConfigurationError as error:
-            violation = GuardViolation(
-                "singular configuration", error.determinant, t, f"prediction of {mode}, step {j}"
+        values, gradients = cost.value_and_gradient_batch(batch, t)
+        finite = np.isfinite(values)
+        kept.costs_at(alive[finite], values[finite])
+        if not finite.all():
+            batch, alive = reject(batch, alive, finite, NON_FINITE_COST, values, t, f"sample {j}")
+            values, gradients = values[finite], gradients[finite]
+            if alive.size == 0:
+                break
+        if j > 0:
+            integral[alive] += 0.5 * h * (previous[alive] + values)
+        previous[alive] = values
+        over = integral[alive] > bound
+        if over.any():
+            alive, batch, gradients = alive[~over], select(batch, ~over), gradients[~over]
+            if alive.size == 0:
+                break
+        if j == steps:
+            completed[alive] = True
+            break
+        current = phi[alive]
+        k1 = control(t, batch, gradients)
+        k2 = stage(t + h / 2, current + h / 2 * k1, batch)
+        k3 = stage(t + h / 2, current + h / 2 * k2, batch)
+        k4 = stage(t + h, current + h * k3, batch)
+        advanced = current + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        stiffness = _stiffness(k1, k2, k3)
+        diverged = (stiffness > RK4_STABILITY_LIMIT) | ~np.all(np.isfinite(advanced), axis=1)
+        phi[alive] = np.where(diverged[:, None], current, advanced)
+        if diverged.any():
+            for row in np.flatnonzero(diverged):
+                warnings.warn(
+                    f"the prediction of {modes[alive[row]]} from t = {t0:.6g} s diverged at "
+                    f"step {j} (t = {t:.6g} s): RK4 stiffness estimate |h lambda| = "
+                    f"{stiffness[row]:.3g} > {RK4_STABILITY_LIMIT}; it is not ranked "
+                    f"(shorten the prediction step h = {h:.3g} s, or lower the gains)",
+                    PredictionDivergedWarning,
+                    stacklevel=3,
+                )
+            batch, alive = reject(batch, alive, ~diverged, DIVERGED, stiffness, t, f"step {j}")
+            if alive.size == 0:
+                break
+    predictions = []
+    for index, mode in enumerate(modes):
+        times, states, costs = kept.of(index, model.n_q)
+        predictions.append(
+            Prediction(
+                mode,
+                float(integral[index]),
+                violations[index],
+                bool(completed[index]),
+                times,
+                states,
+                costs,
             )
-            return _result(mode, times, states, costs, integral, violation, False)
-        phi = phi + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return _result(mode, times, states, costs, integral, None, True)
+        )
+    return tuple(predictions)
 
 
-def _result(
-    mode: Mode,
-    times: list[float],
-    states: list[FloatArray],
-    costs: list[float],
-    integral: float,
-    violation: GuardViolation | None,
-    completed: bool,
-) -> Prediction:
-    return Prediction(
-        mode,
-        np.asarray(times),
-        np.asarray(states),
-        np.asarray(costs),
-        integral,
-        violation,
-        completed,
-    )
+def _stiffness(k1: FloatArray, k2: FloatArray, k3: FloatArray) -> FloatArray:
+    r""":math:`|h\lambda| \approx 2\|k_3 - k_2\|/\|k_2 - k_1\|` per candidate (0 where the
+    stages agree to rounding, which no stiff mode does); infinite where they are not finite."""
+    first = np.linalg.norm(k2 - k1, axis=1)
+    second = np.linalg.norm(k3 - k2, axis=1)
+    scale = np.linalg.norm(k1, axis=1)
+    meaningful = first > 1e-9 * np.maximum(scale, 1e-12)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        estimate = np.where(meaningful, 2.0 * second / np.where(meaningful, first, 1.0), 0.0)
+    result: FloatArray = np.where(np.isfinite(estimate), estimate, np.inf)
+    return result

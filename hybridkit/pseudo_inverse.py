@@ -189,10 +189,18 @@ class PseudoInverseController:
         result: FloatArray = np.linalg.pinv(B, rcond=self.rcond)
         return result
 
+    def singular(self, sigma_min: FloatArray, sigma_max: FloatArray) -> np.ndarray:
+        """Whether ``A~`` with these singular values is singular for this law.
+
+        The one criterion every consumer uses (the control step, the predictions of
+        eq. (13)): ``sigma_min <= rcond * sigma_max``; ``sigma_min`` is 0 when ``A~`` has
+        fewer rows than columns. Works elementwise on arrays.
+        """
+        result: np.ndarray = np.asarray(sigma_min) <= self.rcond * np.maximum(sigma_max, 1e-300)
+        return result
+
     def _check_singular(self, kinematics: ModeKinematics) -> None:
-        A = kinematics.A_tilde
-        largest = kinematics.sigma_max
-        if A.shape[0] < A.shape[1] or kinematics.sigma_min <= self.rcond * max(largest, 1e-300):
+        if self.singular(np.array(kinematics.sigma_min), np.array(kinematics.sigma_max)):
             raise SingularConfigurationError(kinematics.mode, kinematics.det, kinematics.sigma_min)
 
 
@@ -227,5 +235,6 @@ class DampedPseudoInverseController(PseudoInverseController):
         result: FloatArray = np.swapaxes(B, 1, 2) @ np.linalg.solve(gram, right)
         return result
 
-    def _check_singular(self, kinematics: ModeKinematics) -> None:
-        return None
+    def singular(self, sigma_min: FloatArray, sigma_max: FloatArray) -> np.ndarray:
+        """Never: the damped law stays bounded at a singular ``A~`` (it reports it)."""
+        return np.zeros(np.shape(sigma_min), dtype=bool)

@@ -16,9 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from hybridkit.csv_io import read_csv, write_csv
 from hybridkit.errors import ResultFormatError
+from hybridkit.guards.base import GuardViolation
 from hybridkit.scheduling.decision import Decision
-from hybridkit.tables import read_table, write_table
 from hybridkit.validation import FloatArray
 
 FORMAT = "hybridkit-result 1"
@@ -37,6 +38,9 @@ class DecisionRecord:
         elapsed_s: Wall time of the decision [s].
         fallback: Whether the current mode was kept for want of a feasible one.
         rejected_by: Candidates rejected, per guard name.
+        costs: Mode number -> predicted objective, for every feasible candidate.
+        rejections: Mode number -> the guard that rejected it, for every other candidate.
+        bounded: Mode numbers cut by branch and bound (partial cost above a complete one).
     """
 
     time: float
@@ -48,10 +52,13 @@ class DecisionRecord:
     elapsed_s: float
     fallback: bool
     rejected_by: dict[str, int] = field(default_factory=dict)
+    costs: dict[int, float] = field(default_factory=dict)
+    rejections: dict[int, GuardViolation] = field(default_factory=dict)
+    bounded: tuple[int, ...] = ()
 
     @classmethod
     def from_decision(cls, decision: Decision) -> DecisionRecord:
-        """Summarise a decision."""
+        """Summarise a decision, keeping every candidate's cost or rejection."""
         return cls(
             decision.time,
             decision.current.number,
@@ -62,7 +69,49 @@ class DecisionRecord:
             decision.elapsed_s,
             decision.fallback,
             decision.rejected_by,
+            {mode.number: float(cost) for mode, cost in decision.costs.items()},
+            {mode.number: violation for mode, violation in decision.rejections.items()},
+            tuple(mode.number for mode in decision.bounded),
         )
+
+    def explain(self, mode_number: int) -> str:
+        """Why mode ``mode_number`` was or was not chosen at this decision, in one line."""
+        chosen = f"mode {self.to_mode} was chosen at t = {self.time:.6g} s"
+        if mode_number == self.to_mode:
+            how = f"least predicted cost {self.cost:.6g}" if self.costs else "fallback or no search"
+            return f"{chosen} ({how})"
+        if mode_number in self.costs:
+            return (
+                f"mode {mode_number}: predicted cost {self.costs[mode_number]:.6g} > "
+                f"{self.cost:.6g}; {chosen}"
+            )
+        if mode_number in self.rejections:
+            return f"mode {mode_number}: rejected, {self.rejections[mode_number]}; {chosen}"
+        if mode_number in self.bounded:
+            return (
+                f"mode {mode_number}: cut by branch and bound (its partial cost passed a "
+                f"complete one); {chosen}"
+            )
+        return f"mode {mode_number}: not a candidate; {chosen}"
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-ready dict (mode numbers as string keys, violations as dicts)."""
+        record = asdict(self)
+        record["costs"] = {str(k): v for k, v in self.costs.items()}
+        record["rejections"] = {str(k): asdict(v) for k, v in self.rejections.items()}
+        record["bounded"] = list(self.bounded)
+        return record
+
+    @classmethod
+    def from_json(cls, record: dict[str, Any]) -> DecisionRecord:
+        """The inverse of :meth:`to_json`."""
+        values = dict(record)
+        values["costs"] = {int(k): float(v) for k, v in values.get("costs", {}).items()}
+        values["rejections"] = {
+            int(k): GuardViolation(**v) for k, v in values.get("rejections", {}).items()
+        }
+        values["bounded"] = tuple(int(v) for v in values.get("bounded", ()))
+        return cls(**values)
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,18 +209,19 @@ class SimulationResult:
         path = Path(path)
         stopped = json.dumps(self.stopped_by)
         comment = f"{FORMAT} n_w={len(self.w_names)} seed={self.seed} stopped_by={stopped}"
-        write_table(path, self.sample_columns(), comment)
-        records = [asdict(d) for d in self.decisions]
+        write_csv(path, self.sample_columns(), comment)
+        records = [d.to_json() for d in self.decisions]
         names = list(DecisionRecord.__dataclass_fields__)
         columns: dict[str, list[object]] = {n: [r[n] for r in records] for n in names}
-        columns["rejected_by"] = [json.dumps(r["rejected_by"], sort_keys=True) for r in records]
-        write_table(decisions_path(path), columns, FORMAT)
+        for name in _JSON_COLUMNS:
+            columns[name] = [json.dumps(r[name], sort_keys=True) for r in records]
+        write_csv(decisions_path(path), columns, FORMAT)
 
     @classmethod
     def load_csv(cls, path: Path | str) -> SimulationResult:
         """Read what :meth:`save_csv` wrote."""
         path = Path(path)
-        comment, table = read_table(path)
+        comment, table = read_csv(path)
         settings = _parse_comment(comment, path)
         try:
             n_w, seed = int(settings["n_w"]), int(settings["seed"])
@@ -183,18 +233,24 @@ class SimulationResult:
             def column(name: str) -> FloatArray:
                 return np.array([float(v) for v in table[name]])
 
-            _, decision_table = read_table(decisions_path(path))
+            _, decision_table = read_csv(decisions_path(path))
             decisions = tuple(
-                DecisionRecord(
-                    float(decision_table["time"][i]),
-                    int(decision_table["from_mode"][i]),
-                    int(decision_table["to_mode"][i]),
-                    int(decision_table["candidates"][i]),
-                    int(decision_table["feasible"][i]),
-                    float(decision_table["cost"][i]),
-                    float(decision_table["elapsed_s"][i]),
-                    decision_table["fallback"][i] == "1",
-                    json.loads(decision_table["rejected_by"][i]),
+                DecisionRecord.from_json(
+                    {
+                        "time": float(decision_table["time"][i]),
+                        "from_mode": int(decision_table["from_mode"][i]),
+                        "to_mode": int(decision_table["to_mode"][i]),
+                        "candidates": int(decision_table["candidates"][i]),
+                        "feasible": int(decision_table["feasible"][i]),
+                        "cost": float(decision_table["cost"][i]),
+                        "elapsed_s": float(decision_table["elapsed_s"][i]),
+                        "fallback": decision_table["fallback"][i] == "1",
+                        **{
+                            name: json.loads(decision_table[name][i])
+                            for name in _JSON_COLUMNS
+                            if name in decision_table
+                        },
+                    }
                 )
                 for i in range(len(decision_table["time"]))
             )
@@ -264,7 +320,7 @@ class SimulationResult:
                     archive["cost"],
                     {n: archive[f"margin_{i}"] for i, n in enumerate(header["guards"])},
                     {n: archive[f"channel_{i}"] for i, n in enumerate(header["channels"])},
-                    tuple(DecisionRecord(**d) for d in json.loads(header["decisions"])),
+                    tuple(DecisionRecord.from_json(d) for d in json.loads(header["decisions"])),
                     int(header["seed"]),
                     header.get("stopped_by", ""),
                 )
@@ -277,9 +333,12 @@ def decisions_path(path: Path) -> Path:
     return path.with_name(path.stem + ".decisions.csv")
 
 
+_JSON_COLUMNS = ("rejected_by", "costs", "rejections", "bounded")
+
+
 def _decisions_json(decisions: tuple[DecisionRecord, ...], include_timing: bool = True) -> str:
     # json writes NaN as NaN and reads it back; repr-exact floats survive the round trip
-    records = [asdict(d) for d in decisions]
+    records = [d.to_json() for d in decisions]
     if not include_timing:
         for record in records:
             record.pop("elapsed_s")

@@ -1,9 +1,11 @@
-r"""Running the hybrid loop of eq. (3): switch at :math:`t_k = k\Delta T`, flow in between.
+r"""Simulating the hybrid loop of eq. (3): the loop of :mod:`hybridkit.hybrid_loop` with
+an integrated plant.
 
-At each switching instant the scheduler chooses :math:`\sigma_k`; over
-:math:`[t_k, t_{k+1})` the plant :math:`\dot q = (\dot w, u)` with ``u`` of eq. (5) and
-:math:`\tilde A_\sigma \dot w = \tilde B_\sigma u` is integrated by
-``scipy.integrate.solve_ivp`` (adaptive, error-controlled), and sampled every ``dt``.
+Over :math:`[t_k, t_{k+1})` the :class:`OdePlant` integrates :math:`\dot q = (\dot w, u)`
+with ``u`` of eq. (5) and :math:`\tilde A_\sigma \dot w = \tilde B_\sigma u` by
+``scipy.integrate.solve_ivp`` (adaptive, error-controlled), sampled every ``dt``; the
+system's stop guards are ``solve_ivp`` events that end the run where a margin crosses
+zero.
 
 :func:`simulate` is a pure function of its arguments and ``seed``: the only random
 numbers come from ``numpy.random.default_rng(seed)``, handed to the scheduler, and every
@@ -14,30 +16,32 @@ measured decision times are not reproducible.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 
-from hybridkit.closed_loop import ClosedLoop
-from hybridkit.errors import HybridkitError, IntegrationError, NonFiniteStateError, ParameterError
-from hybridkit.guards import FlowGuard
+from hybridkit.errors import IntegrationError, NonFiniteStateError, ParameterError
+from hybridkit.guards.base import FlowGuard
+from hybridkit.hybrid_loop import (
+    Channel,
+    OnError,
+    Recorder,
+    run_hybrid_loop,
+    stop_guard_reason,
+    switching_times,
+)
 from hybridkit.kinematics import evaluate_mode
 from hybridkit.modes import Mode
-from hybridkit.result import DecisionRecord, SimulationResult
-from hybridkit.scheduling.decision import DecisionContext, ModeScheduler
+from hybridkit.result import SimulationResult
+from hybridkit.scheduling.decision import ModeScheduler
+from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray, as_vector, positive_float
 
 IntegrationMethod = Literal["RK45", "DOP853", "Radau", "BDF", "LSODA"]
-
-
-class Channel(Protocol):
-    """An extra quantity recorded at every sample, from ``q`` and ``t``."""
-
-    def __call__(self, q: FloatArray, t: float) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -78,32 +82,28 @@ class SimulationSettings:
     @property
     def switching_times(self) -> FloatArray:
         """``t_k = k Delta T`` before ``duration``."""
-        count = math.ceil(self.duration / self.switch_period - 1e-9)
-        return np.arange(max(count, 1)) * self.switch_period
+        return switching_times(self.duration, self.switch_period)
 
 
 def simulate(
-    loop: ClosedLoop,
+    system: HybridSystem,
     scheduler: ModeScheduler,
     q0: ArrayLike,
     initial_mode: Mode,
     settings: SimulationSettings,
-    flow_guards: Sequence[FlowGuard] = (),
     channels: Mapping[str, Channel] | None = None,
     seed: int = 0,
     progress: Callable[[float, float], None] | None = None,
-    on_error: Literal["raise", "stop"] = "raise",
-    stop_guards: Sequence[FlowGuard] = (),
+    on_error: OnError = "raise",
 ) -> SimulationResult:
-    """Simulate the switched closed loop from ``q0`` in ``initial_mode``.
+    """Simulate ``system`` under ``scheduler`` from ``q0`` in ``initial_mode``.
 
     Args:
-        loop: Model, controller, cost and reference.
+        system: Model, modes, graph, guards, controller, cost and reference.
         scheduler: Chooses the mode at each switching instant.
         q0: Initial configuration ``(w, phi)``.
         initial_mode: The mode in force before the first decision (:math:`\\sigma_{-1}`).
         settings: Duration, sampling, switching period and integrator.
-        flow_guards: Guards whose margins are recorded at each sample.
         channels: Extra quantities to record, by name.
         seed: Seeds the generator handed to the scheduler.
         progress: Called with ``(t, duration)`` after each switching interval.
@@ -111,107 +111,92 @@ def simulate(
             at the start of the interval that failed and returns what was recorded,
             with the error's message in ``SimulationResult.stopped_by`` (a failed run
             is a data point in a batch of scenarios).
-        stop_guards: Conditions that end the run (a collision, a near-singular
-            configuration): the run stops where a margin crosses zero, located by
-            ``solve_ivp``'s event detection; that instant is the last sample and
-            ``stopped_by`` names the guard.
+
+    The system's flow guards' margins are recorded at every sample; its stop guards end
+    the run where a margin crosses zero, located by ``solve_ivp``'s event detection:
+    that instant is the last sample and ``stopped_by`` names the guard.
 
     Raises:
         NonFiniteStateError: when the state or the input stops being finite.
         SingularConfigurationError: from the plain controller at a singular configuration.
         NoFeasibleModeError: from a scheduler that finds no admissible mode.
+        UnknownModeError: if ``initial_mode`` is not a mode of ``system``.
     """
-    model = loop.model
-    q = model.check_q(q0)
-    channels = dict(channels or {})
-    rng = np.random.default_rng(seed)
-    samples = settings.sample_times
-    n = samples.size
-    times = np.empty(n)
-    recorded_q = np.empty((n, model.n_q))
-    recorded_u = np.empty((n, model.n_phi))
-    modes = np.empty(n, dtype=int)
-    det, sigma_min, cost = np.empty(n), np.empty(n), np.empty(n)
-    margins = {guard.name: np.empty(n) for guard in flow_guards}
-    extra = {name: np.empty(n) for name in channels}
-    decisions: list[DecisionRecord] = []
-    current = previous = initial_mode
-    if on_error not in ("raise", "stop"):
-        raise ParameterError(f"on_error must be 'raise' or 'stop', got {on_error!r}")
-    switching = settings.switching_times
-    filled = 0
-    stopped_by = ""
-    event: tuple[str, float] | None = None
-    for k, t_k in enumerate(switching):
-        t_end = min(float(t_k) + settings.switch_period, settings.duration)
-        last = k == len(switching) - 1
-        inside = samples[(samples >= t_k - 1e-12) & ((samples < t_end - 1e-12) | last)]
-        try:
-            context = DecisionContext(q, float(t_k), current, previous, k)
-            decision = scheduler.decide(context, rng)
-            event = _violated_at_start(loop, q, float(t_k), decision.chosen, stop_guards)
-            if event is not None:
-                states, q_next = q[None, :], q
-            else:
-                states, q_next, event = _integrate(
-                    loop, q, float(t_k), t_end, decision.chosen, inside, settings, k, stop_guards
-                )
-            if event is not None:
-                inside = np.append(inside[inside < event[1]], event[1])
-                states = np.vstack([states[: inside.size - 1], q_next])
-            evaluations = [
-                loop.evaluate(q_j, float(t_j), decision.chosen)
-                for t_j, q_j in zip(inside, states, strict=True)
-            ]
-        except HybridkitError as error:
-            if on_error == "raise":
-                raise
-            stopped_by = f"{type(error).__name__}: {error}"
-            break
-        decisions.append(DecisionRecord.from_decision(decision))
-        previous, current, q = current, decision.chosen, q_next
-        for t_j, q_j, evaluation in zip(inside, states, evaluations, strict=True):
-            times[filled] = t_j
-            recorded_q[filled] = q_j
-            recorded_u[filled] = evaluation.control.u
-            modes[filled] = current.number
-            det[filled] = evaluation.kinematics.det
-            sigma_min[filled] = evaluation.kinematics.sigma_min
-            cost[filled] = evaluation.cost
-            for guard in flow_guards:
-                margins[guard.name][filled] = guard.margin(evaluation.kinematics, float(t_j))
-            for name, channel in channels.items():
-                extra[name][filled] = channel(q_j, float(t_j))
-            filled += 1
-        if progress is not None:
-            progress(t_end if event is None else event[1], settings.duration)
-        if event is not None:
-            stopped_by = f"stop guard {event[0]!r} reached zero at t = {event[1]:.6g} s"
-            break
-    return SimulationResult(
-        model.w_names,
-        model.phi_names,
-        times[:filled],
-        recorded_q[:filled],
-        recorded_u[:filled],
-        modes[:filled],
-        det[:filled],
-        sigma_min[:filled],
-        cost[:filled],
-        {name: values[:filled] for name, values in margins.items()},
-        {name: values[:filled] for name, values in extra.items()},
-        tuple(decisions),
-        seed,
-        stopped_by,
+    plant = OdePlant(system.model.check_q(q0), settings)
+    recorder = Recorder(system, channels)
+    stopped_by = run_hybrid_loop(
+        system,
+        scheduler,
+        plant,
+        initial_mode,
+        settings.duration,
+        settings.switch_period,
+        recorder,
+        np.random.default_rng(seed),
+        on_error,
+        progress,
     )
+    return recorder.result(seed, stopped_by)
+
+
+class OdePlant:
+    """The model itself as the plant: eq. (3) integrated by ``solve_ivp``.
+
+    Args:
+        q0: The initial configuration.
+        settings: Sampling, integrator and tolerances.
+    """
+
+    def __init__(self, q0: FloatArray, settings: SimulationSettings) -> None:
+        self.q = q0
+        self.settings = settings
+        self.samples = settings.sample_times
+
+    def state(self, t: float) -> tuple[float, FloatArray]:
+        """``(t, q(t))``: the integrated state at the switching instant."""
+        return t, self.q
+
+    def flow(
+        self, system: HybridSystem, mode: Mode, t_start: float, t_end: float, recorder: Recorder
+    ) -> str:
+        """Integrate from ``t_start`` to ``t_end`` or the first stop event; then record.
+
+        Nothing of the interval is recorded if it fails part-way.
+        """
+        samples, last = self.samples, t_end >= self.settings.duration - 1e-12
+        inside = samples[(samples >= t_start - 1e-12) & ((samples < t_end - 1e-12) | last)]
+        event = _violated_at_start(system, self.q, t_start, mode)
+        if event is not None:
+            states, q_next = self.q[None, :], self.q
+        else:
+            states, q_next, event = _integrate(
+                system,
+                self.q,
+                t_start,
+                t_end,
+                mode,
+                inside,
+                self.settings,
+                len(recorder.decisions) - 1,
+            )
+        if event is not None:
+            inside = np.append(inside[inside < event[1]], event[1])
+            states = np.vstack([states[: inside.size - 1], q_next])
+        evaluations = [
+            system.evaluate(q_j, float(t_j), mode) for t_j, q_j in zip(inside, states, strict=True)
+        ]
+        for t_j, evaluation in zip(inside, evaluations, strict=True):
+            recorder.sample(float(t_j), evaluation)
+        self.q = q_next
+        return "" if event is None else stop_guard_reason(*event)
 
 
 def _violated_at_start(
-    loop: ClosedLoop, q: FloatArray, t: float, mode: Mode, stop_guards: Sequence[FlowGuard]
+    system: HybridSystem, q: FloatArray, t: float, mode: Mode
 ) -> tuple[str, float] | None:
     """The first stop guard already violated at ``(q, t)`` in ``mode``, as an event."""
-    for guard in stop_guards:
-        if not guard.margin(evaluate_mode(loop.model, q, mode), t) >= 0.0:
+    for guard in system.stop_guards:
+        if not guard.margin(evaluate_mode(system.model, q, mode), t) >= 0.0:
             return guard.name, t
     return None
 
@@ -222,16 +207,16 @@ class _StopEvent:
     terminal = True
     direction = -1.0
 
-    def __init__(self, loop: ClosedLoop, mode: Mode, guard: FlowGuard) -> None:
-        self.loop, self.mode, self.guard = loop, mode, guard
+    def __init__(self, system: HybridSystem, mode: Mode, guard: FlowGuard) -> None:
+        self.system, self.mode, self.guard = system, mode, guard
 
     def __call__(self, t: float, state: FloatArray) -> float:
         # guards read no dA/dq: skip it even when the cost needs it
-        return self.guard.margin(evaluate_mode(self.loop.model, state, self.mode), t)
+        return self.guard.margin(evaluate_mode(self.system.model, state, self.mode), t)
 
 
 def _integrate(
-    loop: ClosedLoop,
+    system: HybridSystem,
     q: FloatArray,
     t_start: float,
     t_end: float,
@@ -239,7 +224,6 @@ def _integrate(
     sample_times: FloatArray,
     settings: SimulationSettings,
     step: int,
-    stop_guards: Sequence[FlowGuard] = (),
 ) -> tuple[FloatArray, FloatArray, tuple[str, float] | None]:
     """Flow in ``mode`` from ``(q, t_start)`` to ``t_end`` or the first stop event.
 
@@ -250,7 +234,7 @@ def _integrate(
     def rate(t: float, state: FloatArray) -> FloatArray:
         if not np.all(np.isfinite(state)):
             raise NonFiniteStateError("state q", step, t, state)
-        q_rate = loop.evaluate(state, t, mode).q_rate
+        q_rate = system.evaluate(state, t, mode).q_rate
         if not np.all(np.isfinite(q_rate)):
             raise NonFiniteStateError("input u / rate w'", step, t, q_rate)
         return q_rate
@@ -259,7 +243,8 @@ def _integrate(
     evaluate_at = np.clip(
         sample_times if ends_on_sample else np.append(sample_times, t_end), t_start, t_end
     )
-    events = [_StopEvent(loop, mode, guard) for guard in stop_guards]
+    stop_guards = system.stop_guards
+    events = [_StopEvent(system, mode, guard) for guard in stop_guards]
     solution = solve_ivp(
         rate,
         (t_start, t_end),

@@ -12,16 +12,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from hybridkit.geometry import segment_distances
 from hybridkit.validation import FloatArray
-
-
-def _distance_to_segment(point: FloatArray, start: FloatArray, end: FloatArray) -> float:
-    edge = end - start
-    length_squared = float(edge @ edge)
-    if length_squared == 0.0:
-        return float(np.linalg.norm(point - start))
-    s = float(np.clip((point - start) @ edge / length_squared, 0.0, 1.0))
-    return float(np.linalg.norm(point - (start + s * edge)))
 
 
 def support_margin(point: FloatArray, contacts: FloatArray) -> float:
@@ -49,16 +41,13 @@ def support_margin(point: FloatArray, contacts: FloatArray) -> float:
             if np.all(signed <= 0.0):
                 return float(-np.max(signed))
             vertices = contacts[hull.vertices]
-            return -min(
-                _distance_to_segment(point, vertices[i], vertices[(i + 1) % len(vertices)])
-                for i in range(len(vertices))
-            )
+            return -float(segment_distances(point, vertices, np.roll(vertices, -1, axis=0)).min())
     # degenerate: the hull is a segment (or a point); its extreme points along the line
     centred = contacts - contacts.mean(axis=0)
     direction = np.linalg.svd(centred, full_matrices=False)[2][0]
     along = centred @ direction
     start, end = contacts[np.argmin(along)], contacts[np.argmax(along)]
-    return -_distance_to_segment(point, start, end)
+    return -float(segment_distances(point, start[None], end[None])[0])
 
 
 def support_margins_batch(

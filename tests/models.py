@@ -70,16 +70,31 @@ def memory_cache() -> CompilationCache:
 TRAIN_START = (0.0, 0.0, 0.0, 0.35, -0.45, 0.5, -0.3)
 
 
-def train_loop(model, K=1.0, k_n=-0.05, obstacle_velocity=(0.0, 0.0)):
-    """The trailer train tracking a slow straight line while staying clear of a point."""
+def train_system(
+    model,
+    K=1.0,
+    k_n=-0.05,
+    obstacle_velocity=(0.0, 0.0),
+    flow_guards=(),
+    stop_guards=(),
+    graph=None,
+    cost=None,
+    controller=None,
+):
+    """The trailer train tracking a slow straight line while staying clear of a point.
+
+    The mode graph is complete with the eq. (10) switch guard unless ``graph`` is given.
+    """
     import numpy as np
 
     from hybridkit import (
-        ClosedLoop,
+        CommonSupportGuard,
         ExpressionCost,
+        HybridSystem,
         InverseDeterminantCost,
         LinearMotion,
         LinearReference,
+        ModeGraph,
         PseudoInverseController,
         SumCost,
         compile_scalar_function,
@@ -94,9 +109,21 @@ def train_loop(model, K=1.0, k_n=-0.05, obstacle_velocity=(0.0, 0.0)):
         "train-obstacle", inverse_distance, declaration.q, (ox, oy), memory_cache()
     )
     obstacle = LinearMotion(np.array([-0.3, 0.4]), np.array(obstacle_velocity))
-    cost = SumCost([ExpressionCost(function, obstacle, 0.05), InverseDeterminantCost(0.01)])
+    if cost is None:
+        cost = SumCost([ExpressionCost(function, obstacle, 0.05), InverseDeterminantCost(0.01)])
     reference = LinearReference([0.0, 0.0, 0.0], [0.01, 0.0, 0.0])
-    return ClosedLoop(model, PseudoInverseController(K, k_n), cost, reference)
+    if graph is None:
+        graph = ModeGraph.complete(train_space(), [CommonSupportGuard(model)])
+    return HybridSystem(
+        model,
+        train_space(),
+        graph,
+        controller or PseudoInverseController(K, k_n),
+        cost,
+        reference,
+        tuple(flow_guards),
+        tuple(stop_guards),
+    )
 
 
 def train_space():

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from models import TRAIN_START, train_loop, train_space
+from models import TRAIN_START, train_space, train_system
 
 from hybridkit import InverseDeterminantCost, LinearMotion, evaluate_mode
 from hybridkit.errors import DimensionError, ParameterError, SingularConfigurationError
@@ -34,20 +34,20 @@ def test_inverse_determinant_gradient_matches_finite_differences(train_model):
 
 
 def test_summed_cost_gradient_matches_finite_differences(train_model):
-    loop = train_loop(train_model, obstacle_velocity=(0.02, -0.01))
+    system = train_system(train_model, obstacle_velocity=(0.02, -0.01))
     mode = train_space().mode(3)
     q = np.array(TRAIN_START)
     t = 1.5
-    value, gradient = loop.cost.value_and_gradient(loop.kinematics(q, mode), t)
+    value, gradient = system.cost.value_and_gradient(system.kinematics(q, mode), t)
     h = 1e-6
     for k in range(7):
         step = np.eye(7)[k] * h
         numeric = (
-            loop.cost.value(loop.kinematics(q + step, mode), t)
-            - loop.cost.value(loop.kinematics(q - step, mode), t)
+            system.cost.value(system.kinematics(q + step, mode), t)
+            - system.cost.value(system.kinematics(q - step, mode), t)
         ) / (2 * h)
         assert gradient[k] == pytest.approx(numeric, rel=1e-6, abs=1e-8)
-    assert value == pytest.approx(loop.cost.value(loop.kinematics(q, mode), t), rel=1e-14)
+    assert value == pytest.approx(system.cost.value(system.kinematics(q, mode), t), rel=1e-14)
 
 
 def test_prediction_policies():
@@ -76,8 +76,8 @@ def test_singular_configuration_has_infinite_cost_and_no_gradient(train_model):
 def test_cost_parameter_validation(train_model):
     from hybridkit import ExpressionCost
 
-    loop = train_loop(train_model)
-    function = loop.cost.terms[0].function
+    system = train_system(train_model)
+    function = system.cost.terms[0].function
     with pytest.raises(
         DimensionError, match=r"parameters of 'train-obstacle' has shape \(3,\), expected \(2,\)"
     ):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from models import TRAIN_START, train_loop, train_space
+from models import TRAIN_START, train_space, train_system
 from test_pruned import decide_both
 
 from hybridkit import (
@@ -70,45 +70,40 @@ def test_thirty_row_space_needs_no_listing():
     assert lazy.successor_count(mode) == space.count == 536_870_476
 
 
-def local_scheduler(model, graph, changes, random_candidates, space=SPACE):
+def local_scheduler(changes, random_candidates):
     return LocalSearchScheduler(
-        train_loop(model),
-        graph,
-        space,
-        PredictionSettings(1.0),
-        changes=changes,
-        random_candidates=random_candidates,
+        PredictionSettings(1.0), changes=changes, random_candidates=random_candidates
     )
 
 
-def test_candidates_are_the_neighbourhood_and_distinct_seeded_draws(train_model):
+def test_candidates_are_the_neighbourhood_and_distinct_seeded_draws():
     graph = LazyModeGraph(SPACE)
     current = SPACE.mode(100)
-    scheduler = local_scheduler(train_model, graph, changes=1, random_candidates=6)
-    found = scheduler.candidates(current, np.random.default_rng(3))
+    scheduler = local_scheduler(changes=1, random_candidates=6)
+    found = scheduler.candidates(SPACE, graph, current, np.random.default_rng(3))
     toggles = [len(m.active ^ current.active) for m in found]
     near = [m for m, k in zip(found, toggles, strict=True) if k <= 1]
     assert current in found
     assert len(near) == len(current.active) + (9 - len(current.active)) + 1  # every toggle
     assert len(found) == len(near) + 6 == len(set(found))
     assert [m.number for m in found] == sorted(m.number for m in found)
-    again = scheduler.candidates(current, np.random.default_rng(3))
+    again = scheduler.candidates(SPACE, graph, current, np.random.default_rng(3))
     assert again == found
-    assert scheduler.candidates(current, np.random.default_rng(4)) != found
+    assert scheduler.candidates(SPACE, graph, current, np.random.default_rng(4)) != found
 
 
-def test_candidates_keep_only_allowed_switches(train_model):
+def test_candidates_keep_only_allowed_switches():
     graph = ModeGraph.within_changes(SPACE, 1)
     current = SPACE.mode(100)
-    scheduler = local_scheduler(train_model, graph, changes=2, random_candidates=5)
-    found = scheduler.candidates(current, np.random.default_rng(0))
+    scheduler = local_scheduler(changes=2, random_candidates=5)
+    found = scheduler.candidates(SPACE, graph, current, np.random.default_rng(0))
     assert set(found) == set(graph.successors(current))
 
 
 @pytest.mark.parametrize("value", [-1, 1.5, True])
-def test_bad_neighbourhood_sizes_are_refused(train_model, value):
+def test_bad_neighbourhood_sizes_are_refused(value):
     with pytest.raises(ParameterError, match="must be an integer >= 0"):
-        local_scheduler(train_model, LazyModeGraph(SPACE), changes=value, random_candidates=0)
+        local_scheduler(changes=value, random_candidates=0)
 
 
 @settings(max_examples=12, deadline=None)
@@ -118,19 +113,21 @@ def test_bad_neighbourhood_sizes_are_refused(train_model, value):
     st.integers(1, 5),
 )
 def test_local_search_over_every_row_is_the_exact_search(train_model, offsets, c_s, current):
-    loop = train_loop(train_model, obstacle_velocity=(0.02, -0.01))
     space = train_space()
     guards = (SupportPolygonGuard(train_model), DeterminantGuard(c_s))
-    prediction = PredictionSettings(1.0, 0.1)
-    stored = ModeGraph.complete(space, [CommonSupportGuard(train_model)])
-    exhaustive = ExhaustiveScheduler(loop, stored, prediction, guards)
-    lazy = LazyModeGraph(space, [CommonSupportGuard(train_model)])
-    local = LocalSearchScheduler(
-        loop, lazy, space, prediction, guards, changes=space.n_rows, random_candidates=0
+    stored = train_system(train_model, obstacle_velocity=(0.02, -0.01), flow_guards=guards)
+    lazy = train_system(
+        train_model,
+        obstacle_velocity=(0.02, -0.01),
+        flow_guards=guards,
+        graph=LazyModeGraph(space, [CommonSupportGuard(train_model)]),
     )
+    prediction = PredictionSettings(1.0, 0.1)
+    exhaustive = ExhaustiveScheduler(prediction)
+    local = LocalSearchScheduler(prediction, changes=space.n_rows, random_candidates=0)
     mode = space.mode(current)
     context = DecisionContext(np.array(TRAIN_START) + np.array(offsets), 0.7, mode, mode)
-    decisions = decide_both(exhaustive, local, context)
+    decisions = decide_both(stored, exhaustive, local, context, candidate_system=lazy)
     if decisions is None:
         return
     expected, found = decisions

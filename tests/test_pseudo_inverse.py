@@ -1,16 +1,18 @@
-"""Eq. (5) and its closed loop, eqs. (6)-(8)."""
+"""Eq. (5) and its closed system, eqs. (6)-(8)."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from models import TRAIN_START, train_loop, train_space
+from models import TRAIN_START, train_space, train_system
 
 from hybridkit import DampedPseudoInverseController, Mode, PseudoInverseController, evaluate_mode
-from hybridkit.closed_loop import plant_rate
 from hybridkit.errors import DimensionError, ParameterError, SingularConfigurationError
+from hybridkit.system import plant_rate
 
 vectors = st.lists(st.floats(-1, 1), min_size=3, max_size=3).map(np.array)
 joint_offsets = st.lists(st.floats(-0.3, 0.3), min_size=4, max_size=4).map(np.array)
@@ -54,20 +56,18 @@ def test_null_space_projector_annihilates_b(train_model, offsets):
 
 def test_null_space_term_decreases_v(train_model):
     """Eq. (8): with the task term zero, V decreases along u for k_n < 0."""
-    loop = train_loop(train_model, k_n=-0.05)
+    system = train_system(train_model, k_n=-0.05)
     mode = train_space().mode(2)  # three grounded axles: a one-dimensional null space
     q = np.array(TRAIN_START)
     t = 0.0
     # w = w_d and w_d' = 0 make the first term of eq. (5) vanish
-    loop = type(loop)(
-        loop.model, loop.controller, loop.cost, type(loop.reference)(q[:3], [0, 0, 0])
-    )
-    evaluation = loop.evaluate(q, t, mode)
+    system = dataclasses.replace(system, reference=type(system.reference)(q[:3], [0, 0, 0]))
+    evaluation = system.evaluate(q, t, mode)
     assert np.max(np.abs(evaluation.control.tracking)) <= 1e-15
     assert np.linalg.norm(evaluation.control.u) > 1e-6
     h = 1e-4
-    before = loop.evaluate(q - h * evaluation.q_rate, t, mode).cost
-    after = loop.evaluate(q + h * evaluation.q_rate, t, mode).cost
+    before = system.evaluate(q - h * evaluation.q_rate, t, mode).cost
+    after = system.evaluate(q + h * evaluation.q_rate, t, mode).cost
     v_dot = (after - before) / (2 * h)
     predicted = float(evaluation.eta @ evaluation.control.u)  # eta^T (I - B^+B) k_n eta
     assert v_dot < 0

@@ -1,4 +1,4 @@
-"""The hybrid loop end to end on the trailer train: nothing in hybridkit is snake-shaped."""
+"""The hybrid system end to end on the trailer train: nothing in hybridkit is snake-shaped."""
 
 from __future__ import annotations
 
@@ -7,14 +7,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from models import TRAIN_START, memory_cache, trailer_train, train_loop, train_space
+from models import TRAIN_START, memory_cache, trailer_train, train_space, train_system
 
 from hybridkit import (
-    CommonSupportGuard,
     DeterminantGuard,
     ExhaustiveScheduler,
     FixedScheduler,
-    ModeGraph,
+    FlowGuard,
     PredictionSettings,
     RandomScheduler,
     SimulationResult,
@@ -38,26 +37,25 @@ class HeadingChannel:
 
 
 def optimal_run(train_model, duration=6.0, seed=0):
-    loop = train_loop(train_model, obstacle_velocity=(0.02, -0.01))
-    space = train_space()
-    graph = ModeGraph.complete(space, [CommonSupportGuard(train_model)])
     guards = (SupportPolygonGuard(train_model), DeterminantGuard(0.03))
-    scheduler = ExhaustiveScheduler(loop, graph, PredictionSettings(1.0, 0.1), guards)
+    system = train_system(train_model, obstacle_velocity=(0.02, -0.01), flow_guards=guards)
+    space = train_space()
+    scheduler = ExhaustiveScheduler(PredictionSettings(1.0, 0.1))
     q0 = np.array(TRAIN_START) + np.array([0.03, -0.02, 0.04, 0, 0, 0, 0])
     settings = SimulationSettings(duration=duration, dt=0.1, switch_period=1.0)
-    return loop, simulate(
-        loop, scheduler, q0, space.mode(1), settings, guards, {"heading": HeadingChannel()}, seed
+    return system, simulate(
+        system, scheduler, q0, space.mode(1), settings, {"heading": HeadingChannel()}, seed
     )
 
 
 def test_trailer_train_derives_schedules_and_simulates(train_model):
-    loop, result = optimal_run(train_model)
+    system, result = optimal_run(train_model)
     assert result.times.size == 61
     assert result.times[-1] == pytest.approx(6.0)
     assert len(result.decisions) == 6
     assert result.stopped_by == ""
     # eq. (7) across switches: e(t) = exp(-t) e(0) whatever the modes
-    desired = np.array([loop.reference.value(t) for t in result.times])
+    desired = np.array([system.reference.value(t) for t in result.times])
     error = result.w - desired
     np.testing.assert_allclose(error, np.exp(-result.times)[:, None] * error[0], atol=1e-7)
     # every decision chose a feasible mode; det stays above c_s along the run
@@ -68,12 +66,11 @@ def test_trailer_train_derives_schedules_and_simulates(train_model):
 
 
 def test_runs_are_deterministic_and_arguments_pickle(train_model):
-    loop = train_loop(train_model)
+    system = train_system(train_model, flow_guards=(DeterminantGuard(0.03),))
     space = train_space()
-    graph = ModeGraph.complete(space, [CommonSupportGuard(train_model)])
-    scheduler = RandomScheduler(graph, loop, (DeterminantGuard(0.03),))
+    scheduler = RandomScheduler()
     settings = SimulationSettings(duration=4.0, dt=0.1, switch_period=0.5)
-    arguments = (loop, scheduler, np.array(TRAIN_START), space.mode(1), settings)
+    arguments = (system, scheduler, np.array(TRAIN_START), space.mode(1), settings)
     first = simulate(*arguments, seed=3)
     second = simulate(*pickle.loads(pickle.dumps(arguments)), seed=3)
     other = simulate(*arguments, seed=4)
@@ -102,24 +99,18 @@ def test_unreadable_results_are_refused(tmp_path):
 
 
 def test_stop_guard_ends_the_run_at_the_crossing(train_model):
-    loop = train_loop(train_model)
-    space = train_space()
-
     @dataclass(frozen=True)
-    class Timer:
+    class Timer(FlowGuard):
         name: str = "timer"
 
         def margin(self, kinematics, t):
             return 1.234 - t
 
+    system = train_system(train_model, stop_guards=[Timer()])
+    space = train_space()
     settings = SimulationSettings(duration=3.0, dt=0.1, switch_period=1.0)
     result = simulate(
-        loop,
-        FixedScheduler(space.mode(1)),
-        np.array(TRAIN_START),
-        space.mode(1),
-        settings,
-        stop_guards=[Timer()],
+        system, FixedScheduler(space.mode(1)), np.array(TRAIN_START), space.mode(1), settings
     )
     assert result.times[-1] == pytest.approx(1.234, abs=1e-9)
     assert result.times[-2] == pytest.approx(1.2)
@@ -127,14 +118,14 @@ def test_stop_guard_ends_the_run_at_the_crossing(train_model):
 
 
 def test_errors_stop_the_run_when_asked(train_model):
-    loop = train_loop(train_model)
+    system = train_system(train_model)
     space = train_space()
     settings = SimulationSettings(duration=2.0, dt=0.1, switch_period=1.0)
     q0 = np.zeros(7)  # singular: every axle parallel
     with pytest.raises(Exception, match="singular configuration in mode 1"):
-        simulate(loop, FixedScheduler(space.mode(1)), q0, space.mode(1), settings)
+        simulate(system, FixedScheduler(space.mode(1)), q0, space.mode(1), settings)
     result = simulate(
-        loop, FixedScheduler(space.mode(1)), q0, space.mode(1), settings, on_error="stop"
+        system, FixedScheduler(space.mode(1)), q0, space.mode(1), settings, on_error="stop"
     )
     assert result.times.size == 0
     assert result.stopped_by.startswith(
@@ -143,10 +134,10 @@ def test_errors_stop_the_run_when_asked(train_model):
 
 
 def test_non_finite_state_names_the_step_and_quantity(train_model, monkeypatch):
-    loop = train_loop(train_model)
+    system = train_system(train_model)
     space = train_space()
     settings = SimulationSettings(duration=3.0, dt=0.1, switch_period=1.0)
-    original = type(loop).evaluate
+    original = type(system).evaluate
 
     def poisoned(self, q, t, mode, cost=None):
         evaluation = original(self, q, t, mode, cost)
@@ -154,17 +145,17 @@ def test_non_finite_state_names_the_step_and_quantity(train_model, monkeypatch):
             evaluation.control.u[0] = np.nan
         return evaluation
 
-    monkeypatch.setattr(type(loop), "evaluate", poisoned)
+    monkeypatch.setattr(type(system), "evaluate", poisoned)
     with pytest.raises(
         NonFiniteStateError, match=r"non-finite input u / rate w' at step 1 \(t = 1\.[5-9]\d* s\)"
     ):
         simulate(
-            loop, FixedScheduler(space.mode(1)), np.array(TRAIN_START), space.mode(1), settings
+            system, FixedScheduler(space.mode(1)), np.array(TRAIN_START), space.mode(1), settings
         )
 
 
 def test_integrator_failure_is_reported(train_model, monkeypatch):
-    loop = train_loop(train_model)
+    system = train_system(train_model)
     space = train_space()
 
     class Failed:
@@ -176,7 +167,7 @@ def test_integrator_failure_is_reported(train_model, monkeypatch):
         IntegrationError, match=r"integration failed in step 0 \(mode 1 .*Required step size"
     ):
         simulate(
-            loop,
+            system,
             FixedScheduler(space.mode(1)),
             np.array(TRAIN_START),
             space.mode(1),
@@ -185,7 +176,7 @@ def test_integrator_failure_is_reported(train_model, monkeypatch):
 
 
 def test_settings_and_initial_state_validation(train_model):
-    loop = train_loop(train_model)
+    system = train_system(train_model)
     space = train_space()
     with pytest.raises(ParameterError, match="dt = 2 s is longer than duration = 1 s"):
         SimulationSettings(1, 2, 1)
@@ -195,7 +186,7 @@ def test_settings_and_initial_state_validation(train_model):
 
     with pytest.raises(DimensionError, match=r"q has shape \(3,\), expected \(7,\)"):
         simulate(
-            loop,
+            system,
             FixedScheduler(space.mode(1)),
             [0, 0, 0],
             space.mode(1),
@@ -203,7 +194,7 @@ def test_settings_and_initial_state_validation(train_model):
         )
     with pytest.raises(NonFiniteValueError, match="q must be finite"):
         simulate(
-            loop,
+            system,
             FixedScheduler(space.mode(1)),
             [0, 0, np.nan, 0, 0, 0, 0],
             space.mode(1),

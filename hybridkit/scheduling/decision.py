@@ -1,28 +1,29 @@
-"""What every mode scheduler is given and what it returns.
+"""What every mode scheduler is given and what it returns, and the helpers they share.
 
-A scheduler picks :math:`\\sigma_k` at the switching instant :math:`t_k` of eq. (3) from
-the state, the time and the current and previous modes, and reports a
-:class:`Decision`: the candidates it looked at, which ones each guard rejected, the
-cost it minimised and how long it took.
+A scheduler picks :math:`\\sigma_k` at the switching instant :math:`t_k` of eq. (3) for a
+:class:`~hybridkit.system.HybridSystem`, from the state, the time and the current and
+previous modes, and reports a :class:`Decision`: the candidates it looked at, the
+predicted cost of each one it ranked, the guard that rejected each one it did not, and
+how long it took.
 """
 
 from __future__ import annotations
 
+import time
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from hybridkit.guards import FlowGuard, GuardViolation
+from hybridkit.errors import NoFeasibleModeError
+from hybridkit.guards.base import GuardViolation
 from hybridkit.kinematics import evaluate_mode
-from hybridkit.mode_graph import SwitchGraph, Transition
+from hybridkit.mode_graph import Transition
 from hybridkit.modes import Mode
+from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray
-
-if TYPE_CHECKING:
-    from hybridkit.closed_loop import ClosedLoop
 
 
 @dataclass(frozen=True)
@@ -83,18 +84,20 @@ class Decision:
 
 @runtime_checkable
 class ModeScheduler(Protocol):
-    """Chooses the mode for the next switching interval."""
+    """Chooses the mode for the next switching interval of a system."""
 
-    def decide(self, context: DecisionContext, rng: np.random.Generator) -> Decision:
+    def decide(
+        self, system: HybridSystem, context: DecisionContext, rng: np.random.Generator
+    ) -> Decision:
         """The decision at ``context.t``; ``rng`` is the run's seeded generator."""
         ...
 
 
 def first_switch_violation(
-    graph: SwitchGraph, context: DecisionContext, target: Mode
+    system: HybridSystem, context: DecisionContext, target: Mode
 ) -> GuardViolation | None:
     """The first switch guard of ``current -> target`` that fails, or None."""
-    for guard in graph.guard(Transition(context.current, target)):
+    for guard in system.graph.guard(Transition(context.current, target)):
         margin = guard.margin(context.q, context.t, context.current, target)
         if not margin >= 0.0:
             return GuardViolation(
@@ -104,22 +107,93 @@ def first_switch_violation(
 
 
 def first_flow_violation(
-    loop: ClosedLoop, flow_guards: Sequence[FlowGuard], context: DecisionContext, mode: Mode
+    system: HybridSystem, context: DecisionContext, mode: Mode
 ) -> GuardViolation | None:
     """The first flow guard of ``mode`` that fails at the decision instant itself, or None."""
-    if not flow_guards:
+    if not system.flow_guards:
         return None
-    kinematics = evaluate_mode(loop.model, context.q, mode)  # guards need no dA/dq
-    for guard in flow_guards:
+    kinematics = evaluate_mode(system.model, context.q, mode)  # guards need no dA/dq
+    for guard in system.flow_guards:
         margin = guard.margin(kinematics, context.t)
         if not margin >= 0.0:
             return GuardViolation(guard.name, margin, context.t, f"{mode} at t = {context.t:.6g} s")
     return None
 
 
-def switch_margins(graph: SwitchGraph, context: DecisionContext, target: Mode) -> dict[str, float]:
+def switch_margins(
+    system: HybridSystem, context: DecisionContext, target: Mode
+) -> dict[str, float]:
     """Every switch guard's margin on ``current -> target``."""
     return {
         guard.name: guard.margin(context.q, context.t, context.current, target)
-        for guard in graph.guard(Transition(context.current, target))
+        for guard in system.graph.guard(Transition(context.current, target))
     }
+
+
+def cheapest_decision(
+    system: HybridSystem,
+    context: DecisionContext,
+    candidates: tuple[Mode, ...],
+    costs: dict[Mode, float],
+    rejections: dict[Mode, GuardViolation],
+    started: float,
+    bounded: tuple[Mode, ...] = (),
+) -> Decision:
+    """The decision for the least-cost candidate (ties to the lower mode number)."""
+    chosen = min(costs, key=lambda m: (costs[m], m.number))
+    return Decision(
+        context.t,
+        context.current,
+        chosen,
+        candidates,
+        costs,
+        rejections,
+        costs[chosen],
+        time.perf_counter() - started,
+        False,
+        switch_margins(system, context, chosen),
+        bounded,
+    )
+
+
+def fallback_decision(
+    system: HybridSystem,
+    context: DecisionContext,
+    candidates: tuple[Mode, ...],
+    rejections: dict[Mode, GuardViolation],
+    started: float,
+) -> Decision:
+    """Keep the current mode if its own guards hold now, else raise NoFeasibleModeError."""
+    current = context.current
+    own = first_switch_violation(system, context, current) or first_flow_violation(
+        system, context, current
+    )
+    if own is not None:
+        raise NoFeasibleModeError(context.t, current, rejections)
+    return Decision(
+        context.t,
+        current,
+        current,
+        candidates,
+        {},
+        rejections,
+        float("nan"),
+        time.perf_counter() - started,
+        True,
+        switch_margins(system, context, current),
+    )
+
+
+def least_cost_decision(
+    system: HybridSystem,
+    context: DecisionContext,
+    candidates: tuple[Mode, ...],
+    costs: dict[Mode, float],
+    rejections: dict[Mode, GuardViolation],
+    started: float,
+    bounded: tuple[Mode, ...] = (),
+) -> Decision:
+    """:func:`cheapest_decision` when some candidate is feasible, else :func:`fallback_decision`."""
+    if costs:
+        return cheapest_decision(system, context, candidates, costs, rejections, started, bounded)
+    return fallback_decision(system, context, candidates, rejections, started)

@@ -8,6 +8,7 @@ import numpy as np
 
 from hybridkit.modes import Mode
 from hybridkit.scheduling.decision import Decision, DecisionContext
+from hybridkit.system import HybridSystem
 
 
 @dataclass(frozen=True)
@@ -16,6 +17,13 @@ class FixedScheduler:
 
     mode: Mode
 
-    def decide(self, context: DecisionContext, rng: np.random.Generator) -> Decision:
-        """``self.mode``."""
+    def decide(
+        self, system: HybridSystem, context: DecisionContext, rng: np.random.Generator
+    ) -> Decision:
+        """``self.mode``.
+
+        Raises:
+            UnknownModeError: if ``mode`` is not a mode of ``system``.
+        """
+        system.require_mode(self.mode, "FixedScheduler.mode")
         return Decision(context.t, context.current, self.mode, (self.mode,))

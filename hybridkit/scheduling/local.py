@@ -17,41 +17,33 @@ rows, and a graph that allows every switch, it is the exact search.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from hybridkit.closed_loop import ClosedLoop
 from hybridkit.errors import ParameterError
-from hybridkit.guards import FlowGuard
 from hybridkit.mode_graph import SwitchGraph
 from hybridkit.modes import Mode, ModeSpace, modes_within_changes
 from hybridkit.prediction import PredictionSettings
 from hybridkit.scheduling.decision import Decision, DecisionContext
 from hybridkit.scheduling.pruned import PrunedExactScheduler
+from hybridkit.system import HybridSystem
 
 
 @dataclass(frozen=True)
 class LocalSearchScheduler:
     """Eq. (13) restricted to a neighbourhood plus seeded random candidates.
 
+    Random candidates are drawn from the system's mode space.
+
     Args:
-        loop: The closed loop whose cost is minimised.
-        graph: The allowed switches and their switch guards.
-        space: The mode space random candidates are drawn from.
         settings: Horizon, step and parameter-prediction policy.
-        flow_guards: Guards checked along each prediction; each needs ``margin_batch``.
         changes: Neighbourhood radius: rows toggled at most (``k``).
         random_candidates: Modes drawn at random per decision, beyond the neighbourhood.
         cost_is_nonnegative: Allow branch and bound (only valid for ``V >= 0``).
     """
 
-    loop: ClosedLoop
-    graph: SwitchGraph
-    space: ModeSpace
     settings: PredictionSettings
-    flow_guards: Sequence[FlowGuard] = ()
     changes: int = 2
     random_candidates: int = 4
     cost_is_nonnegative: bool = False
@@ -62,25 +54,29 @@ class LocalSearchScheduler:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ParameterError(f"{name} must be an integer >= 0, got {value!r}")
-        search = PrunedExactScheduler(
-            self.loop, self.graph, self.settings, self.flow_guards, self.cost_is_nonnegative
-        )
+        search = PrunedExactScheduler(self.settings, self.cost_is_nonnegative)
         object.__setattr__(self, "_search", search)
 
-    def candidates(self, current: Mode, rng: np.random.Generator) -> tuple[Mode, ...]:
-        """The neighbourhood of ``current`` and the random draws, allowed by the graph."""
-        near = modes_within_changes(self.space, current, self.changes)
-        chosen = {m.number: m for m in near if self.graph.allows(current, m)}
+    def candidates(
+        self, space: ModeSpace, graph: SwitchGraph, current: Mode, rng: np.random.Generator
+    ) -> tuple[Mode, ...]:
+        """The neighbourhood of ``current`` in ``space`` and the random draws, allowed by
+        ``graph``."""
+        near = modes_within_changes(space, current, self.changes)
+        chosen = {m.number: m for m in near if graph.allows(current, m)}
         chosen.setdefault(current.number, current)
-        wanted = len(chosen) + min(self.random_candidates, self.space.count - len(chosen))
+        wanted = len(chosen) + min(self.random_candidates, space.count - len(chosen))
         for _ in range(4 * self.random_candidates):
             if len(chosen) >= wanted:
                 break
-            mode = self.space.mode(int(rng.integers(1, self.space.count + 1)))
-            if mode.number not in chosen and self.graph.allows(current, mode):
+            mode = space.mode(int(rng.integers(1, space.count + 1)))
+            if mode.number not in chosen and graph.allows(current, mode):
                 chosen[mode.number] = mode
         return tuple(chosen[number] for number in sorted(chosen))
 
-    def decide(self, context: DecisionContext, rng: np.random.Generator) -> Decision:
+    def decide(
+        self, system: HybridSystem, context: DecisionContext, rng: np.random.Generator
+    ) -> Decision:
         """The feasible candidate of least predicted cost."""
-        return self._search.decide_among(context, self.candidates(context.current, rng))
+        candidates = self.candidates(system.modes, system.graph, context.current, rng)
+        return self._search.decide_among(system, context, candidates)

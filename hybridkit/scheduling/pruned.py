@@ -11,9 +11,9 @@ means:
    once a set fails such a guard, every candidate whose rows (for eq. (10), whose common
    rows) are a subset of it is rejected without being evaluated.
 2. **Batched prediction.** The survivors are predicted together
-   (:mod:`hybridkit.batch_kinematics`): one numpy evaluation of ``A``, ``B``, ``dA/dq``,
-   the cost gradient and eq. (5) per RK4 stage for all of them; a candidate leaves the
-   batch at its first violated flow guard.
+   (:func:`hybridkit.prediction.predict_batch`): one numpy evaluation of ``A``, ``B``,
+   ``dA/dq``, the cost gradient and eq. (5) per RK4 stage for all of them; a candidate
+   leaves the batch at its first violated flow guard.
 
 The chosen mode and the feasible candidates' costs are those of the exhaustive search.
 A rejected candidate may cite another failed guard than the exhaustive search would
@@ -26,30 +26,31 @@ than ``bound_after`` survivors, the search also bounds: it predicts an incumbent
 integral exceeds the incumbent's. Dropped
 candidates are listed in ``Decision.bounded``; they have no cost.
 
-Costs and flow guards must offer the batched methods (``value_and_gradient_batch``,
-``margin_batch``); every cost and guard in hybridkit does.
+Every cost and flow guard has the batched methods (``value_and_gradient_batch``,
+``margin_batch``): the base classes supply them as loops over the scalar ones, and
+hybridkit's own override them with vectorised forms.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from hybridkit.batch_kinematics import BatchKinematics, evaluate_batch, row_masks, select
-from hybridkit.closed_loop import ClosedLoop
-from hybridkit.errors import ParameterError
-from hybridkit.guards import FlowGuard, GuardViolation
+from hybridkit.guards.base import GuardViolation, SwitchGuard
 from hybridkit.kinematics import evaluate_mode
-from hybridkit.mode_graph import SwitchGraph, Transition
+from hybridkit.mode_graph import Transition
 from hybridkit.modes import Mode
-from hybridkit.prediction import PredictionSettings, closed_form_w
-from hybridkit.scheduling.decision import Decision, DecisionContext, first_switch_violation
-from hybridkit.scheduling.exhaustive import cheapest_decision, fallback_decision
-from hybridkit.validation import FloatArray
+from hybridkit.prediction import Prediction, PredictionSettings, predict_batch
+from hybridkit.scheduling.decision import (
+    Decision,
+    DecisionContext,
+    first_switch_violation,
+    least_cost_decision,
+)
+from hybridkit.system import HybridSystem
 
 
 def _bits(mode: Mode) -> int:
@@ -65,74 +66,67 @@ class PrunedExactScheduler:
     """Eq. (13) by lattice pruning and batched prediction (see the module docstring).
 
     Args:
-        loop: The closed loop whose cost is minimised.
-        graph: The allowed switches and their switch guards.
         settings: Horizon, step and parameter-prediction policy.
-        flow_guards: Guards checked along each prediction; each needs ``margin_batch``.
         cost_is_nonnegative: Allow branch and bound (only valid for ``V >= 0``).
         bound_after: Bound only above this many survivors: predicting the incumbent
             alone first costs as many sequential RK4 stages as the whole batch.
     """
 
-    loop: ClosedLoop
-    graph: SwitchGraph
     settings: PredictionSettings
-    flow_guards: Sequence[FlowGuard] = ()
     cost_is_nonnegative: bool = False
     bound_after: int = 24
 
-    def __post_init__(self) -> None:
-        missing = [g.name for g in self.flow_guards if not hasattr(g, "margin_batch")]
-        if missing:
-            raise ParameterError(f"flow guards {missing} have no margin_batch method")
-        if not hasattr(self.loop.cost, "value_and_gradient_batch"):
-            raise ParameterError(
-                f"cost {type(self.loop.cost).__name__} has no value_and_gradient_batch method"
-            )
-
-    def decide(self, context: DecisionContext, rng: np.random.Generator) -> Decision:
+    def decide(
+        self, system: HybridSystem, context: DecisionContext, rng: np.random.Generator
+    ) -> Decision:
         """The feasible successor of least predicted cost."""
-        return self.decide_among(context, self.graph.successors(context.current))
+        return self.decide_among(system, context, system.graph.successors(context.current))
 
-    def decide_among(self, context: DecisionContext, candidates: tuple[Mode, ...]) -> Decision:
+    def decide_among(
+        self, system: HybridSystem, context: DecisionContext, candidates: tuple[Mode, ...]
+    ) -> Decision:
         """The feasible mode of least predicted cost among ``candidates``.
 
         Each candidate must be an allowed switch from ``context.current`` in the graph.
         """
         started = time.perf_counter()
         rejections: dict[Mode, GuardViolation] = {}
-        survivors = self._screen(context, candidates, rejections)
-        bounded: list[Mode] = []
+        survivors = self._screen(system, context, candidates, rejections)
         if self.cost_is_nonnegative and len(survivors) > self.bound_after:
             incumbent = context.current if context.current in survivors else survivors[0]
-            costs = self._predict(context, [incumbent], rejections, math.inf, bounded)
-            bound = costs.get(incumbent, math.inf)
+            first = self._predict(system, context, [incumbent], math.inf)
+            bound = first[0].integral if first[0].feasible else math.inf
             others = [m for m in survivors if m != incumbent]
-            costs.update(self._predict(context, others, rejections, bound, bounded))
+            predictions = first + self._predict(system, context, others, bound)
         else:
-            costs = self._predict(context, survivors, rejections, math.inf, bounded)
-        if not costs:
-            return fallback_decision(
-                self.loop, self.graph, self.flow_guards, context, candidates, rejections, started
-            )
-        return cheapest_decision(
-            self.graph, context, candidates, costs, rejections, started, tuple(bounded)
-        )
+            predictions = self._predict(system, context, survivors, math.inf)
+        costs = {p.mode: p.integral for p in predictions if p.feasible}
+        rejections.update({p.mode: p.violation for p in predictions if p.violation is not None})
+        bounded = tuple(p.mode for p in predictions if p.bounded)
+        return least_cost_decision(system, context, candidates, costs, rejections, started, bounded)
+
+    def _predict(
+        self, system: HybridSystem, context: DecisionContext, modes: list[Mode], bound: float
+    ) -> tuple[Prediction, ...]:
+        if not modes:
+            return ()
+        return predict_batch(system, context.q, context.t, modes, self.settings, bound)
 
     def _screen(
         self,
+        system: HybridSystem,
         context: DecisionContext,
         candidates: tuple[Mode, ...],
         rejections: dict[Mode, GuardViolation],
     ) -> list[Mode]:
         """Switch guards and flow guards at t_k, with lattice pruning."""
         current = _bits(context.current)
-        failed_common: list[tuple[int, object, GuardViolation]] = []
+        failed_common: list[tuple[int, SwitchGuard, GuardViolation]] = []
         failed_rows: list[tuple[int, GuardViolation]] = []
         survivors: list[Mode] = []
         for candidate in sorted(candidates, key=lambda m: (-len(m.active), m.number)):
             rows = _bits(candidate)
-            guards = self.graph.guard(Transition(context.current, candidate))
+            guards = system.graph.guard(Transition(context.current, candidate))
             inherited = next(
                 (
                     v
@@ -146,21 +140,21 @@ class PrunedExactScheduler:
                     inherited.guard, inherited.margin, context.t, f"pruned: {inherited.where}"
                 )
                 continue
-            violation = first_switch_violation(self.graph, context, candidate)
+            violation = first_switch_violation(system, context, candidate)
             if violation is not None:
                 rejections[candidate] = violation
                 guard = next(g for g in guards if g.name == violation.guard)
-                if getattr(guard, "shrinks_with_rows", False):
+                if guard.shrinks_with_rows:
                     failed_common.append((rows & current, guard, violation))
                 continue
-            kinematics = evaluate_mode(self.loop.model, context.q, candidate)
-            for flow_guard in self.flow_guards:
+            kinematics = evaluate_mode(system.model, context.q, candidate)
+            for flow_guard in system.flow_guards:
                 margin = flow_guard.margin(kinematics, context.t)
                 if not margin >= 0.0:
                     violation = GuardViolation(
                         flow_guard.name, margin, context.t, f"prediction of {candidate}, sample 0"
                     )
-                    if getattr(flow_guard, "shrinks_with_rows", False):
+                    if flow_guard.shrinks_with_rows:
                         failed_rows.append((rows, violation))
                     break
             if violation is not None:
@@ -168,119 +162,3 @@ class PrunedExactScheduler:
                 continue
             survivors.append(candidate)
         return survivors
-
-    @staticmethod
-    def _drop(
-        batch: BatchKinematics,
-        alive: np.ndarray,
-        keep: np.ndarray,
-        modes: list[Mode],
-        rejections: dict[Mode, GuardViolation],
-        guard: str,
-        margins: FloatArray,
-        t: float,
-        sample: int,
-    ) -> tuple[BatchKinematics, np.ndarray]:
-        """Reject the candidates where ``keep`` is false; return the rest."""
-        if keep.all():
-            return batch, alive
-        for index in np.flatnonzero(~keep):
-            mode = modes[alive[index]]
-            where = f"prediction of {mode}, sample {sample}"
-            rejections[mode] = GuardViolation(guard, float(margins[index]), t, where)
-        return select(batch, keep), alive[keep]
-
-    def _predict(
-        self,
-        context: DecisionContext,
-        survivors: list[Mode],
-        rejections: dict[Mode, GuardViolation],
-        bound: float,
-        bounded: list[Mode],
-    ) -> dict[Mode, float]:
-        """Predict survivors together; return the integrals of the feasible ones.
-
-        A candidate whose partial integral exceeds ``bound`` is appended to ``bounded``.
-        """
-        if not survivors:
-            return {}
-        loop, settings = self.loop, self.settings
-        model, controller, reference = loop.model, loop.controller, loop.reference
-        n_w = model.n_w
-        cost = loop.cost.predicted(context.t, settings.policy)
-        needs = cost.needs_derivative
-        steps = settings.steps
-        h = settings.horizon / steps
-        t0 = context.t
-        w_hat = closed_form_w(loop, context.q, t0)
-
-        def rate(t: float, phi: FloatArray, masks: FloatArray) -> FloatArray:
-            w = w_hat(t)
-            q = np.hstack([np.broadcast_to(w, (phi.shape[0], n_w)), phi])
-            batch = evaluate_batch(model, q, masks, needs)
-            _, gradients = cost.value_and_gradient_batch(batch, t)
-            return controller.compute_batch(
-                batch.A_tilde,
-                batch.B_tilde,
-                w,
-                reference.value(t),
-                reference.rate(t),
-                gradients[:, n_w:],
-            )
-
-        modes = list(survivors)
-        masks = row_masks(modes, model.n_constraints)
-        phi = np.tile(context.q[n_w:], (len(modes), 1))
-        integral = np.zeros(len(modes))
-        previous = np.zeros(len(modes))
-        alive = np.arange(len(modes))
-        for j in range(steps + 1):
-            t = t0 + j * h
-            w = w_hat(t)
-            q = np.hstack([np.broadcast_to(w, (alive.size, n_w)), phi[alive]])
-            batch = evaluate_batch(model, q, masks[alive], needs)
-            for guard in self.flow_guards:  # in order, so the first failing guard is cited
-                margins = guard.margin_batch(batch, t)  # type: ignore[attr-defined]
-                batch, alive = self._drop(
-                    batch, alive, margins >= 0.0, modes, rejections, guard.name, margins, t, j
-                )
-            batch, alive = self._drop(
-                batch,
-                alive,
-                batch.det > 0.0,
-                modes,
-                rejections,
-                "singular configuration",
-                batch.det,
-                t,
-                j,
-            )
-            if alive.size == 0:
-                return {}
-            values, gradients = cost.value_and_gradient_batch(batch, t)
-            if j > 0:
-                integral[alive] += 0.5 * h * (previous[alive] + values)
-            previous[alive] = values
-            over = integral[alive] > bound
-            if over.any():
-                bounded.extend(modes[i] for i in alive[over])
-                batch, alive = select(batch, ~over), alive[~over]
-                gradients = gradients[~over]
-                if alive.size == 0:
-                    return {}
-            if j == steps:
-                break
-            current_phi, current_masks = phi[alive], masks[alive]
-            k1 = controller.compute_batch(
-                batch.A_tilde,
-                batch.B_tilde,
-                w,
-                reference.value(t),
-                reference.rate(t),
-                gradients[:, n_w:],
-            )
-            k2 = rate(t + h / 2, current_phi + h / 2 * k1, current_masks)
-            k3 = rate(t + h / 2, current_phi + h / 2 * k2, current_masks)
-            k4 = rate(t + h, current_phi + h * k3, current_masks)
-            phi[alive] = current_phi + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return {modes[i]: float(integral[i]) for i in alive if math.isfinite(integral[i])}

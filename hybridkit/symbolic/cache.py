@@ -13,6 +13,7 @@ import inspect
 import json
 import os
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 
@@ -45,6 +46,15 @@ def default_cache_directory() -> Path:
     if configured:
         return Path(configured)
     return Path.home() / ".cache" / "hybridkit"
+
+
+@dataclass(frozen=True)
+class KnownRecipe:
+    """A recipe found in the cache: its record, the module key and the module source."""
+
+    record: dict[str, object]
+    key: str
+    source: str
 
 
 class CompilationCache:
@@ -114,6 +124,15 @@ class CompilationCache:
             return None
         self._recipes[name] = text
         return record
+
+    def lookup_recipe(self, recipe: str) -> KnownRecipe | None:
+        """The record, key and cached source of ``recipe``, or None if any is missing."""
+        record = self.get_recipe(recipe)
+        if record is None:
+            return None
+        key = str(record.get("key"))
+        source = self.get(key)
+        return None if source is None else KnownRecipe(record, key, source)
 
     def put_recipe(self, recipe: str, record: dict[str, object]) -> None:
         """Record which cached module (``record["key"]``) ``recipe`` produced."""

@@ -83,12 +83,11 @@ def compile_scalar_recipe(
     :func:`hybridkit.symbolic.compiled_model.compile_recipe`).
     """
     store = cache if cache is not None else CompilationCache.default()
-    record = store.get_recipe(recipe)
-    if record is not None:
-        source = store.get(str(record["key"]))
-        n_q, n_parameters = record.get("n_q"), record.get("n_parameters")
-        if source is not None and isinstance(n_q, int) and isinstance(n_parameters, int):
-            return CompiledScalarFunction(name, source, str(record["key"]), n_q, n_parameters)
+    known = store.lookup_recipe(recipe)
+    if known is not None:
+        n_q, n_parameters = known.record.get("n_q"), known.record.get("n_parameters")
+        if isinstance(n_q, int) and isinstance(n_parameters, int):
+            return CompiledScalarFunction(name, known.source, known.key, n_q, n_parameters)
     expression, q, parameters = build()
     compiled = compile_scalar_function(name, expression, q, parameters, store)
     store.put_recipe(

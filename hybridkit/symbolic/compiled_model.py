@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import ast
 from collections.abc import Callable
-from types import SimpleNamespace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -100,15 +100,48 @@ def compile_recipe(
     longer than loading the generated code.
     """
     store = cache if cache is not None else CompilationCache.default()
-    record = store.get_recipe(recipe)
-    if record is not None:
-        key = str(record["key"])
-        source = store.get(key)
-        if source is not None:
-            return CompiledModel(source, key)
+    known = store.lookup_recipe(recipe)
+    if known is not None:
+        return CompiledModel(known.source, known.key)
     compiled = compile_model(build(), store)
     store.put_recipe(recipe, {"key": compiled.key})
     return compiled
+
+
+Matrices = tuple[FloatArray, FloatArray]
+MatricesWithDerivative = tuple[FloatArray, FloatArray, FloatArray]
+
+
+@dataclass(frozen=True)
+class GeneratedFunctions:
+    """The generated functions of a model, unchecked, for hot loops.
+
+    Each takes ``q`` already checked: a finite float ndarray of length ``n_q``, or
+    ``(n_q, N)`` for the ``*_batch`` forms, whose results gain a leading axis ``N``.
+
+    Attributes:
+        matrices: ``q -> (A, B)`` of eq. (1).
+        matrices_batch: The same for ``N`` configurations.
+        matrices_with_derivative: ``q -> (A, B, dA/dq)``, ``dA/dq`` of shape ``(m, n_w, n_q)``.
+        matrices_with_derivative_batch: The same for ``N`` configurations.
+        support_points: ``q -> (P, dimension)`` support points.
+        support_points_batch: The same for ``N`` configurations.
+        center_of_gravity: ``q -> (dimension,)``.
+        center_of_gravity_batch: The same for ``N`` configurations.
+        points: ``q -> (len(point_names), dimension)`` named points.
+        points_batch: The same for ``N`` configurations.
+    """
+
+    matrices: Callable[[FloatArray], Matrices]
+    matrices_batch: Callable[[FloatArray], Matrices]
+    matrices_with_derivative: Callable[[FloatArray], MatricesWithDerivative]
+    matrices_with_derivative_batch: Callable[[FloatArray], MatricesWithDerivative]
+    support_points: Callable[[FloatArray], FloatArray]
+    support_points_batch: Callable[[FloatArray], FloatArray]
+    center_of_gravity: Callable[[FloatArray], FloatArray]
+    center_of_gravity_batch: Callable[[FloatArray], FloatArray]
+    points: Callable[[FloatArray], FloatArray]
+    points_batch: Callable[[FloatArray], FloatArray]
 
 
 class CompiledModel:
@@ -139,13 +172,11 @@ class CompiledModel:
         self.support_point_rows = np.asarray(metadata["support_point_rows"], dtype=int)
         self.dimension: int = metadata["dimension"]
         self._has_bodies: bool = metadata["has_bodies"]
-        self._functions: dict[str, Any] = {
-            name: value for name, value in namespace.items() if callable(value)
+        functions: dict[str, Any] = {
+            name: namespace[name] for name in GeneratedFunctions.__dataclass_fields__
         }
-        self.raw = SimpleNamespace(**self._functions)
-        """The generated functions themselves, for hot loops: they take ``q`` already
-        checked (a finite float ndarray of length ``n_q``, or ``(n_q, N)`` for the
-        ``*_batch`` ones) and check nothing."""
+        self.unchecked = GeneratedFunctions(**functions)
+        """The generated functions, which check nothing (see :class:`GeneratedFunctions`)."""
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (CompiledModel, (self.source, self.key))
@@ -182,17 +213,13 @@ class CompiledModel:
 
     def constraint_matrices(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """``(A(q), B(q))`` of eq. (1), all rows."""
-        result: tuple[FloatArray, FloatArray] = self._functions["matrices"](self.check_q(q))
-        return result
+        return self.unchecked.matrices(self.check_q(q))
 
     def constraint_matrices_with_derivative(
         self, q: ArrayLike
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(A, B, dA/dq)``; ``dA/dq`` has shape ``(m, n_w, n_q)``."""
-        result: tuple[FloatArray, FloatArray, FloatArray] = self._functions[
-            "matrices_with_derivative"
-        ](self.check_q(q))
-        return result
+        return self.unchecked.matrices_with_derivative(self.check_q(q))
 
     def constraint_matrices_batch(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """``(A, B)`` for many configurations: ``q`` is ``(n_q, N)``, results ``(N, m, .)``."""
@@ -201,22 +228,18 @@ class CompiledModel:
             raise DimensionError("q", f"({self.n_q}, N)", array.shape)
         if not np.all(np.isfinite(array)):
             raise NonFiniteValueError("q", "an array with NaN or infinity")
-        result: tuple[FloatArray, FloatArray] = self._functions["matrices_batch"](array)
-        return result
+        return self.unchecked.matrices_batch(array)
 
     def support_points(self, q: ArrayLike) -> FloatArray:
         """All support points [m], shape ``(P, dimension)``; see ``support_point_rows``."""
-        result: FloatArray = self._functions["support_points"](self.check_q(q))
-        return result
+        return self.unchecked.support_points(self.check_q(q))
 
     def center_of_gravity(self, q: ArrayLike) -> FloatArray:
         """The mass-weighted centre of gravity of all bodies [m]."""
         if not self._has_bodies:
             raise ModelDefinitionError([f"model {self.name!r} declares no bodies"])
-        result: FloatArray = self._functions["center_of_gravity"](self.check_q(q))
-        return result
+        return self.unchecked.center_of_gravity(self.check_q(q))
 
     def points(self, q: ArrayLike) -> FloatArray:
         """The named points [m], shape ``(len(point_names), dimension)``."""
-        result: FloatArray = self._functions["points"](self.check_q(q))
-        return result
+        return self.unchecked.points(self.check_q(q))

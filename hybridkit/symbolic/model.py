@@ -197,6 +197,15 @@ class KinematicModel:
             if not body.mass > 0:
                 problems.append(f"body {body.name!r} has mass {body.mass}, expected > 0")
         dimensions.update(len(p) for p in self.points.values())
+        for constraint in self.constraints:
+            for point in constraint.support_points:
+                if len(point) != 2:
+                    problems.append(
+                        f"constraint {constraint.name!r} has a support point with {len(point)} "
+                        "coordinates, expected 2: support polygons (eqs. (10), (11)) lie in "
+                        "the ground plane"
+                    )
+                    break
         if len(dimensions) > 1:
             problems.append(
                 f"support points, bodies and points mix dimensions {sorted(dimensions)}"

@@ -1,4 +1,4 @@
-"""Reading and writing named columns as CSV, exactly (floats via ``repr``).
+"""CSV input and output of named columns, exact (floats via ``repr``).
 
 ``repr`` prints the shortest decimal that reads back as the same double, so a table
 written here and read back is bit-for-bit the same (NaN and infinities included).
@@ -26,7 +26,7 @@ def _text(value: object) -> str:
     return str(value)
 
 
-def write_table(
+def write_csv(
     path: Path | str, columns: Mapping[str, Sequence[object] | FloatArray], comment: str = ""
 ) -> None:
     """Write equally long ``columns`` to ``path``; an optional ``# comment`` first line."""
@@ -43,8 +43,8 @@ def write_table(
             writer.writerow([_text(v) for v in row])
 
 
-def read_table(path: Path | str) -> tuple[str, dict[str, list[str]]]:
-    """Read a table written by :func:`write_table`: its comment and its columns as text."""
+def read_csv(path: Path | str) -> tuple[str, dict[str, list[str]]]:
+    """Read a table written by :func:`write_csv`: its comment and its columns as text."""
     try:
         with Path(path).open(newline="") as stream:
             first = stream.readline()

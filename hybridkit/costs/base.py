@@ -1,0 +1,69 @@
+r"""The base class of every cost :math:`V(q)` (eqs. (5), (8), (9), (13)).
+
+A cost defines one method, :meth:`Cost.value_and_gradient`, for one candidate mode at one
+configuration; the base class supplies the rest:
+
+- :meth:`Cost.value` (the value of :meth:`Cost.value_and_gradient`);
+- :meth:`Cost.value_and_gradient_batch`, which the batched prediction of eq. (13) calls
+  for ``M`` candidates at once (a loop over the scalar method; a cost overrides it with a
+  vectorised form where speed matters);
+- :meth:`Cost.predicted` (the cost itself: no time-varying parameters);
+- :attr:`Cost.needs_derivative` (False: the gradient does not read ``dA~/dq``).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from hybridkit.batch_kinematics import BatchKinematics
+from hybridkit.errors import SingularConfigurationError
+from hybridkit.kinematics import ModeKinematics
+from hybridkit.parameter_sources import PredictionPolicy
+from hybridkit.validation import FloatArray
+
+
+class Cost(ABC):
+    """A scalar cost of the configuration, the mode and the time (see the module doc)."""
+
+    @property
+    def needs_derivative(self) -> bool:
+        """Whether :meth:`value_and_gradient` reads ``kinematics.dA_tilde_dq``."""
+        return False
+
+    @abstractmethod
+    def value_and_gradient(self, kinematics: ModeKinematics, t: float) -> tuple[float, FloatArray]:
+        """``(V, dV/dq)`` at ``kinematics.q`` in ``kinematics.mode`` and time ``t``.
+
+        The gradient has one entry per coordinate of ``q``.
+        """
+
+    def value(self, kinematics: ModeKinematics, t: float) -> float:
+        """``V`` alone."""
+        return self.value_and_gradient(kinematics, t)[0]
+
+    def value_and_gradient_batch(
+        self, batch: BatchKinematics, t: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(V, dV/dq)`` of ``M`` candidates: shapes ``(M,)`` and ``(M, n_q)``.
+
+        Loops over :meth:`value_and_gradient`. A candidate whose scalar method raises
+        :class:`~hybridkit.errors.SingularConfigurationError` gets ``V = inf`` and a zero
+        gradient (the predictor rejects it as singular).
+        """
+        values = np.empty(len(batch))
+        gradients = np.empty(batch.q.shape)
+        for index in range(len(batch)):
+            try:
+                values[index], gradients[index] = self.value_and_gradient(batch.candidate(index), t)
+            except SingularConfigurationError:
+                values[index], gradients[index] = np.inf, 0.0
+        return values, gradients
+
+    def predicted(self, t_now: float, policy: PredictionPolicy) -> Cost:
+        """This cost with its time-varying parameters predicted from ``t_now`` on.
+
+        Itself, for a cost without time-varying parameters.
+        """
+        return self

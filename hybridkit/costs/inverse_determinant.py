@@ -1,0 +1,80 @@
+r"""The singularity term of eq. (9): :math:`b / \det(\tilde A^T \tilde A)`.
+
+Its gradient comes from Jacobi's formula,
+:math:`\partial \det M/\partial q_k = \det M \,\mathrm{tr}(M^{-1}\partial M/\partial q_k)`
+with :math:`M = \tilde A^T \tilde A` and
+:math:`\partial M/\partial q_k = 2\,\mathrm{sym}(\tilde A^T \partial\tilde A/\partial q_k)`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridkit.batch_kinematics import BatchKinematics
+from hybridkit.costs.base import Cost
+from hybridkit.errors import ParameterError, SingularConfigurationError
+from hybridkit.kinematics import ModeKinematics
+from hybridkit.validation import FloatArray, non_negative_float
+
+
+@dataclass(frozen=True)
+class InverseDeterminantCost(Cost):
+    """``weight / det(A~^T A~)``: the paper's ``b`` term of eq. (9).
+
+    Args:
+        weight: The paper's ``b`` >= 0 (see ``docs/modelling.md`` on choosing it).
+    """
+
+    weight: float
+
+    def __post_init__(self) -> None:
+        non_negative_float("weight", self.weight)
+
+    @property
+    def needs_derivative(self) -> bool:
+        """True: the gradient needs ``dA~/dq``."""
+        return True
+
+    def value(self, kinematics: ModeKinematics, t: float) -> float:
+        """``weight / det(A~^T A~)`` (infinite at a singular configuration)."""
+        if kinematics.det <= 0.0:
+            return np.inf
+        return self.weight / kinematics.det
+
+    def value_and_gradient(self, kinematics: ModeKinematics, t: float) -> tuple[float, FloatArray]:
+        """Value and the Jacobi-formula gradient.
+
+        Raises:
+            SingularConfigurationError: where ``det(A~^T A~) <= 0``.
+        """
+        if kinematics.dA_tilde_dq is None:
+            raise ParameterError(
+                "InverseDeterminantCost needs dA~/dq: evaluate the mode with with_derivative=True"
+            )
+        A = kinematics.A_tilde
+        gram = A.T @ A
+        if kinematics.det <= 0.0:
+            raise SingularConfigurationError(kinematics.mode, kinematics.det, kinematics.sigma_min)
+        # tr(M^-1 dM_k) with dM_k = A^T dA_k + dA_k^T A  ->  2 tr(M^-1 A^T dA_k)
+        solved = np.linalg.solve(gram, A.T)  # M^-1 A^T, shape (n_w, m)
+        trace = 2.0 * np.einsum("wm,mwk->k", solved, kinematics.dA_tilde_dq)
+        value = self.weight / kinematics.det
+        return value, -value * trace
+
+    def value_and_gradient_batch(
+        self, batch: BatchKinematics, t: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """Values and gradients of ``M`` candidates; a non-positive det gives inf and 0."""
+        A = batch.A_tilde
+        if batch.dA_tilde_dq is None:
+            raise ParameterError("InverseDeterminantCost needs dA~/dq in the batch")
+        regular = batch.det > 0.0
+        gram = np.einsum("kmi,kmj->kij", A, A)
+        gram[~regular] = np.eye(gram.shape[1])
+        solved = np.linalg.solve(gram, np.swapaxes(A, 1, 2))  # (M, n_w, m)
+        trace = 2.0 * np.einsum("kwm,kmwq->kq", solved, batch.dA_tilde_dq)
+        values = np.where(regular, self.weight / np.where(regular, batch.det, 1.0), np.inf)
+        gradients = np.where(regular[:, None], -values[:, None] * trace, 0.0)
+        return values, gradients

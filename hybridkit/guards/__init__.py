@@ -1,0 +1,30 @@
+"""Guards: signed margins that decide which switches and predicted flows are allowed.
+
+A guard returns a margin; ``margin >= 0`` means satisfied, and its size says by how
+much.
+
+- :mod:`~hybridkit.guards.base`: :class:`SwitchGuard` (checked once at a switching
+  instant, like eq. (10)) and :class:`FlowGuard` (checked along a flow in one mode, like
+  eqs. (11), (12)), and :class:`GuardViolation`;
+- :mod:`~hybridkit.guards.determinant`: eq. (12), ``det(A~^T A~) > c_s``;
+- :mod:`~hybridkit.guards.static_stability`: eqs. (10) and (11), the centre of gravity
+  inside the support polygon.
+"""
+
+from hybridkit.guards.base import FlowGuard, GuardViolation, SwitchGuard
+from hybridkit.guards.determinant import DeterminantGuard
+from hybridkit.guards.static_stability import (
+    CommonSupportGuard,
+    SupportPolygonGuard,
+    grounded_support_margin,
+)
+
+__all__ = [
+    "CommonSupportGuard",
+    "DeterminantGuard",
+    "FlowGuard",
+    "GuardViolation",
+    "SupportPolygonGuard",
+    "SwitchGuard",
+    "grounded_support_margin",
+]

@@ -1,0 +1,80 @@
+"""The base classes of guards, and the record of a violated one.
+
+- a :class:`SwitchGuard` is checked once, at a switching instant :math:`t_k`, on the
+  state and the ``(source, target)`` modes, like eq. (10);
+- a :class:`FlowGuard` is checked along a flow in one mode, like eqs. (11) and (12): at
+  every sample of a prediction of eq. (13), and, as a *stop guard* of a
+  :class:`~hybridkit.system.HybridSystem`, along a run.
+
+A guard subclasses one of them, gives itself a ``name`` (unique within a system: results
+record margins by name) and defines ``margin``; a flow guard inherits ``margin_batch``
+(a loop over ``margin``) and may override it with a vectorised form.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from hybridkit.batch_kinematics import BatchKinematics
+from hybridkit.kinematics import ModeKinematics
+from hybridkit.modes import Mode
+from hybridkit.validation import FloatArray
+
+
+@dataclass(frozen=True)
+class GuardViolation:
+    """A guard that failed: its name, its margin, when and where."""
+
+    guard: str
+    margin: float
+    time: float
+    where: str
+
+    def __str__(self) -> str:
+        return (
+            f"{self.guard} violated, margin {self.margin:.4g} at t = {self.time:.6g} s "
+            f"({self.where})"
+        )
+
+
+class SwitchGuard(ABC):
+    """A condition on a switch ``source -> target`` at one instant.
+
+    Attributes:
+        name: What the guard checks, for reports (``"eq. (10) ..."``).
+        shrinks_with_rows: True when a failure for the common rows
+            ``source.active & target.active`` holds for every subset of them (eq. (10)
+            does): the pruned search then skips those subsets.
+    """
+
+    name: str
+    shrinks_with_rows: ClassVar[bool] = False
+
+    @abstractmethod
+    def margin(self, q: FloatArray, t: float, source: Mode, target: Mode) -> float:
+        """Signed margin at the switching instant; >= 0 means allowed."""
+
+
+class FlowGuard(ABC):
+    """A condition on the flow in one mode, checked at each sample.
+
+    Attributes:
+        name: What the guard checks, for reports (``"eq. (12) ..."``).
+        shrinks_with_rows: True when a failure in a mode holds for every mode whose
+            active rows are a subset of its rows (eqs. (11), (12) do).
+    """
+
+    name: str
+    shrinks_with_rows: ClassVar[bool] = False
+
+    @abstractmethod
+    def margin(self, kinematics: ModeKinematics, t: float) -> float:
+        """Signed margin at one sample; >= 0 means allowed."""
+
+    def margin_batch(self, batch: BatchKinematics, t: float) -> FloatArray:
+        """Margins of ``M`` candidates, ``(M,)``: a loop over :meth:`margin`."""
+        return np.array([self.margin(batch.candidate(i), t) for i in range(len(batch))])

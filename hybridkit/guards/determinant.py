@@ -1,0 +1,40 @@
+"""Eq. (12): :math:`\\det(\\tilde A^T \\tilde A) > c_s`, away from the singular configuration."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hybridkit.batch_kinematics import BatchKinematics
+from hybridkit.guards.base import FlowGuard
+from hybridkit.kinematics import ModeKinematics
+from hybridkit.validation import FloatArray, positive_float
+
+
+@dataclass(frozen=True)
+class DeterminantGuard(FlowGuard):
+    """Eq. (12): ``det(A~^T A~) > c_s``; margin ``det(A~^T A~) - c_s``.
+
+    Args:
+        c_s: The minimal admissible determinant, > 0 (the paper's ``c_s``; see
+            ``docs/modelling.md`` on how it scales).
+        name: For reports and result columns.
+    """
+
+    c_s: float
+    name: str = "eq. (12) det(A~^T A~) > c_s"
+
+    #: Removing rows can only lower ``det(A~^T A~)`` (the Gram matrix loses a positive
+    #: semi-definite term), so a failure holds for every subset of the rows.
+    shrinks_with_rows = True
+
+    def __post_init__(self) -> None:
+        positive_float("c_s", self.c_s)
+
+    def margin(self, kinematics: ModeKinematics, t: float) -> float:
+        """``det(A~^T A~) - c_s``."""
+        return kinematics.det - self.c_s
+
+    def margin_batch(self, batch: BatchKinematics, t: float) -> FloatArray:
+        """Margins of ``M`` candidates."""
+        result: FloatArray = batch.det - self.c_s
+        return result

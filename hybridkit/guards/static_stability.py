@@ -1,0 +1,66 @@
+r"""Eqs. (10) and (11): static stability, the centre of gravity in the support polygon.
+
+The support polygon :math:`P(q; c)` is the convex hull of the support points of the
+grounded rows :math:`c`; the margin is the signed distance [m] from the centre of gravity
+to its boundary (:mod:`hybridkit.support_polygon`).
+
+- :class:`CommonSupportGuard`, eq. (10): at :math:`t_k`, in the polygon of the rows
+  grounded before *and* after the switch, :math:`c(t_k) \cap c(t_{k-1})`;
+- :class:`SupportPolygonGuard`, eq. (11): along the flow, in the polygon of the mode's rows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hybridkit.batch_kinematics import BatchKinematics
+from hybridkit.guards.base import FlowGuard, SwitchGuard
+from hybridkit.kinematics import ModeKinematics
+from hybridkit.modes import Mode
+from hybridkit.support_polygon import support_margin, support_margins_batch
+from hybridkit.symbolic.compiled_model import CompiledModel
+from hybridkit.validation import FloatArray
+
+
+@dataclass(frozen=True)
+class SupportPolygonGuard(FlowGuard):
+    """Eq. (11): the centre of gravity inside the support polygon of the mode's rows."""
+
+    model: CompiledModel
+    name: str = "eq. (11) CoG in support polygon"
+
+    #: Fewer rows, fewer contacts, a smaller polygon: a failure holds for every subset.
+    shrinks_with_rows = True
+
+    def margin(self, kinematics: ModeKinematics, t: float) -> float:
+        """Signed distance of the CoG to the support polygon of ``kinematics.mode``."""
+        return grounded_support_margin(self.model, kinematics.q, kinematics.mode.active)
+
+    def margin_batch(self, batch: BatchKinematics, t: float) -> FloatArray:
+        """Margins of ``M`` candidates (vectorised, no hulls)."""
+        points = self.model.unchecked.support_points_batch(batch.q.T)
+        centres = self.model.unchecked.center_of_gravity_batch(batch.q.T)
+        active = batch.masks[:, self.model.support_point_rows] > 0.5
+        return support_margins_batch(points, active, centres)
+
+
+@dataclass(frozen=True)
+class CommonSupportGuard(SwitchGuard):
+    """Eq. (10): the CoG inside the support polygon of the rows active before *and* after."""
+
+    model: CompiledModel
+    name: str = "eq. (10) CoG in common support polygon"
+
+    #: The margin depends on ``source.active & target.active`` only, and shrinks with it.
+    shrinks_with_rows = True
+
+    def margin(self, q: FloatArray, t: float, source: Mode, target: Mode) -> float:
+        """Signed distance of the CoG to the polygon of ``source.active & target.active``."""
+        return grounded_support_margin(self.model, q, source.active & target.active)
+
+
+def grounded_support_margin(model: CompiledModel, q: FloatArray, rows: frozenset[int]) -> float:
+    """Signed distance [m] of the model's CoG to the support polygon of ``rows``."""
+    points = model.unchecked.support_points(q)
+    selected = points[[i for i, r in enumerate(model.support_point_rows) if r in rows]]
+    return support_margin(model.center_of_gravity(q), selected)

@@ -1,0 +1,195 @@
+r"""The hybrid loop of eq. (3), once, for every plant: switch at :math:`t_k`, flow between.
+
+At each switching instant :math:`t_k = k\Delta T` the loop asks the plant for the state,
+the scheduler for :math:`\sigma_k`, and the plant to flow in that mode until
+:math:`t_{k+1}`; the plant hands every sample to a :class:`Recorder`. The plant is what
+differs between a simulation and a robot:
+
+- :class:`~hybridkit.simulation.OdePlant` integrates :math:`\dot q = (\dot w, u)` with
+  ``solve_ivp`` (:func:`~hybridkit.simulation.simulate`);
+- :class:`~hybridkit.realtime.RealTimePlant` reads measured joints and a pose source and
+  writes joint goals through an :class:`~hybridkit.realtime.Actuators` interface, at a
+  fixed rate (:func:`~hybridkit.realtime.run_realtime`).
+
+A plant's flow may end the run early (a stop guard of the system reached zero) by
+returning the reason; a :class:`~hybridkit.errors.HybridkitError` ends it as
+``on_error`` says. Every decision is recorded when it is made; a sample is recorded once
+the plant has it, so whatever ends a run, the recorder holds everything gathered.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Literal, Protocol
+
+import numpy as np
+
+from hybridkit.errors import HybridkitError, ParameterError
+from hybridkit.modes import Mode
+from hybridkit.result import DecisionRecord, SimulationResult
+from hybridkit.scheduling.decision import DecisionContext, ModeScheduler
+from hybridkit.system import HybridSystem, LoopEvaluation
+from hybridkit.validation import FloatArray
+
+OnError = Literal["raise", "stop"]
+
+
+class Channel(Protocol):
+    """An extra quantity recorded at every sample, from ``q`` and ``t``."""
+
+    def __call__(self, q: FloatArray, t: float) -> float: ...
+
+
+class Recorder:
+    """Collects the samples and decisions of one run, and makes its result.
+
+    Args:
+        system: The system run; its flow guards' margins are recorded by name.
+        channels: Extra quantities to record, by name.
+    """
+
+    def __init__(self, system: HybridSystem, channels: Mapping[str, Channel] | None = None):
+        self.system = system
+        self.channels = dict(channels or {})
+        self.times: list[float] = []
+        self.q: list[FloatArray] = []
+        self.u: list[FloatArray] = []
+        self.modes: list[int] = []
+        self.det: list[float] = []
+        self.sigma_min: list[float] = []
+        self.cost: list[float] = []
+        self.margins: dict[str, list[float]] = {g.name: [] for g in system.flow_guards}
+        self.extra: dict[str, list[float]] = {name: [] for name in self.channels}
+        self.decisions: list[DecisionRecord] = []
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    def sample(
+        self,
+        t: float,
+        evaluation: LoopEvaluation,
+        u: FloatArray | None = None,
+        extra: Mapping[str, float] | None = None,
+    ) -> None:
+        """Record one sample: ``evaluation`` at ``t`` (``u`` as applied, if it differs).
+
+        ``extra`` are plant quantities (a cycle time, a servo's load); a name missing
+        from a sample is recorded as NaN there.
+        """
+        kinematics = evaluation.kinematics
+        q = kinematics.q
+        self.times.append(t)
+        self.q.append(q)
+        self.u.append(evaluation.control.u if u is None else u)
+        self.modes.append(kinematics.mode.number)
+        self.det.append(kinematics.det)
+        self.sigma_min.append(kinematics.sigma_min)
+        self.cost.append(evaluation.cost)
+        for guard in self.system.flow_guards:
+            self.margins[guard.name].append(guard.margin(kinematics, t))
+        for name, channel in self.channels.items():
+            self.extra[name].append(channel(q, t))
+        for name, value in (extra or {}).items():
+            self.extra.setdefault(name, [np.nan] * (len(self.times) - 1)).append(float(value))
+        for values in self.extra.values():
+            if len(values) < len(self.times):
+                values.append(np.nan)
+
+    def decision(self, record: DecisionRecord) -> None:
+        """Record one decision."""
+        self.decisions.append(record)
+
+    def result(self, seed: int, stopped_by: str) -> SimulationResult:
+        """The :class:`~hybridkit.result.SimulationResult` of what was recorded."""
+        model = self.system.model
+        count = len(self.times)
+        return SimulationResult(
+            model.w_names,
+            model.phi_names,
+            np.array(self.times, dtype=float),
+            np.array(self.q, dtype=float).reshape(count, model.n_q),
+            np.array(self.u, dtype=float).reshape(count, model.n_phi),
+            np.array(self.modes, dtype=int),
+            np.array(self.det, dtype=float),
+            np.array(self.sigma_min, dtype=float),
+            np.array(self.cost, dtype=float),
+            {name: np.array(values, dtype=float) for name, values in self.margins.items()},
+            {name: np.array(values, dtype=float) for name, values in self.extra.items()},
+            tuple(self.decisions),
+            seed,
+            stopped_by,
+        )
+
+
+class Plant(Protocol):
+    """What the hybrid loop drives: an integrated model or a robot."""
+
+    def state(self, t: float) -> tuple[float, FloatArray]:
+        """The time and the configuration ``q`` at the switching instant ``t``.
+
+        A simulation returns ``t`` itself; a robot the time it measured at.
+        """
+        ...
+
+    def flow(
+        self, system: HybridSystem, mode: Mode, t_start: float, t_end: float, recorder: Recorder
+    ) -> str:
+        """Flow in ``mode`` from ``t_start`` until ``t_end``, recording every sample.
+
+        Returns "" when ``t_end`` is reached, else why the run ends there (a stop guard).
+        """
+        ...
+
+
+def switching_times(duration: float, switch_period: float) -> FloatArray:
+    """``t_k = k Delta T`` before ``duration`` (at least ``t_0 = 0``)."""
+    count = int(np.ceil(duration / switch_period - 1e-9))
+    return np.arange(max(count, 1)) * switch_period
+
+
+def run_hybrid_loop(
+    system: HybridSystem,
+    scheduler: ModeScheduler,
+    plant: Plant,
+    initial_mode: Mode,
+    duration: float,
+    switch_period: float,
+    recorder: Recorder,
+    rng: np.random.Generator,
+    on_error: OnError = "raise",
+    progress: Callable[[float, float], None] | None = None,
+) -> str:
+    """Run eq. (3) on ``plant`` from ``initial_mode`` for ``duration`` (see the module doc).
+
+    Returns "" for a complete run, else why it ended early.
+
+    Raises:
+        HybridkitError: from the scheduler or the plant, when ``on_error == "raise"``.
+    """
+    if on_error not in ("raise", "stop"):
+        raise ParameterError(f"on_error must be 'raise' or 'stop', got {on_error!r}")
+    system.require_mode(initial_mode, "initial_mode")
+    current = previous = initial_mode
+    for k, t_k in enumerate(switching_times(duration, switch_period)):
+        t_end = min(float(t_k) + switch_period, duration)
+        try:
+            t, q = plant.state(float(t_k))
+            decision = scheduler.decide(system, DecisionContext(q, t, current, previous, k), rng)
+            recorder.decision(DecisionRecord.from_decision(decision))
+            previous, current = current, decision.chosen
+            ended = plant.flow(system, current, t, t_end, recorder)
+        except HybridkitError as error:
+            if on_error == "raise":
+                raise
+            return f"{type(error).__name__}: {error}"
+        if progress is not None:
+            progress(recorder.times[-1] if ended and recorder.times else t_end, duration)
+        if ended:
+            return ended
+    return ""
+
+
+def stop_guard_reason(name: str, t: float) -> str:
+    """The ``stopped_by`` text of a stop guard that reached zero at ``t``."""
+    return f"stop guard {name!r} reached zero at t = {t:.6g} s"

@@ -1,0 +1,301 @@
+r"""Running the hybrid loop on a robot: the loop of :mod:`hybridkit.hybrid_loop` with a
+measured plant.
+
+Each control cycle (``RealTimeSettings.rate``) of :class:`RealTimePlant`:
+
+1. read the actuated coordinates :math:`\phi` (:meth:`Actuators.read`);
+2. the controlled coordinates :math:`w` from a pose source
+   (:func:`~hybridkit.pose_sources.checked_pose`: stale or non-finite stops the robot);
+3. at each switching instant the scheduler picks the mode (eq. (13));
+4. :math:`u` of eq. (5) in that mode, limited to ``velocity_limit``, integrated into the
+   joint goals, which :meth:`Actuators.command` sends (the robot package also realises
+   the mode there: the snake lifts wheels by its pitch joints);
+5. the system's stop guards end the run where a margin crosses zero.
+
+:func:`run_realtime` ends every run, whatever ends it (the duration, a stop guard, a
+:class:`~hybridkit.errors.HardwareError`, any other exception, Ctrl-C, SIGTERM or
+SIGHUP), with :meth:`Actuators.stop` (torque off); the samples gathered up to then are
+kept in the :class:`RealTimeRun`, returned or carried by the error raised.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass
+from types import FrameType
+from typing import Protocol
+
+import numpy as np
+
+from hybridkit.errors import HardwareError, HybridkitError, ParameterError, StopRequestedError
+from hybridkit.hybrid_loop import Channel, Recorder, run_hybrid_loop, stop_guard_reason
+from hybridkit.modes import Mode
+from hybridkit.pose_sources import PoseSource, checked_pose
+from hybridkit.result import SimulationResult
+from hybridkit.scheduling.decision import ModeScheduler
+from hybridkit.system import HybridSystem
+from hybridkit.validation import FloatArray, positive_float
+
+
+class Actuators(Protocol):
+    """A robot's actuated joints, as the real-time loop drives them.
+
+    A robot package implements it over its bus (the snake's Dynamixel servos); the loop
+    never names a vendor.
+    """
+
+    def start(self) -> FloatArray:
+        """Check the hardware, enable it, and return the measured ``phi`` [rad]."""
+        ...
+
+    def read(self) -> FloatArray:
+        """The measured actuated coordinates ``phi`` [rad]."""
+        ...
+
+    def command(self, goals: FloatArray, mode: Mode, period: float) -> FloatArray:
+        """Send joint goals [rad] for the next ``period`` [s] in ``mode``; return the
+        goals as sent (after the hardware's limits)."""
+        ...
+
+    def telemetry(self) -> Mapping[str, float]:
+        """This cycle's extra readings (loads, temperatures ...), recorded per sample."""
+        ...
+
+    def stop(self) -> list[str]:
+        """Make the robot safe (torque off); never raise; return what could not be confirmed."""
+        ...
+
+
+@dataclass(frozen=True)
+class RealTimeSettings:
+    """Timing of a real-time run.
+
+    Args:
+        duration: How long to run [s]; finite and > 0.
+        switch_period: The paper's ``Delta T`` [s].
+        rate: Control cycles per second [Hz].
+        velocity_limit: ``|u|`` is clipped to this [rad/s].
+        max_pose_age: A pose older than this stops the robot [s].
+    """
+
+    duration: float
+    switch_period: float
+    rate: float = 100.0
+    velocity_limit: float = 2.0
+    max_pose_age: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("duration", "switch_period", "rate", "velocity_limit", "max_pose_age"):
+            positive_float(name, getattr(self, name))
+
+    @property
+    def period(self) -> float:
+        """One control cycle [s]."""
+        return 1.0 / self.rate
+
+
+@dataclass(frozen=True)
+class RealTimeRun:
+    """A finished (or stopped) real-time run.
+
+    Attributes:
+        result: One sample per control cycle (``q`` measured, ``u`` as sent), with the
+            actuators' telemetry and ``cycle_s`` among the channels, and every decision;
+            ``stopped_by`` says why it ended early (empty if it ran its duration).
+        achieved_rate_hz: Cycles per second of wall time.
+        overruns: Cycles that took longer than the period.
+        stop_problems: What :meth:`Actuators.stop` could not confirm.
+    """
+
+    result: SimulationResult
+    achieved_rate_hz: float
+    overruns: int
+    stop_problems: tuple[str, ...]
+
+    @property
+    def cycles(self) -> int:
+        """Control cycles recorded."""
+        return int(self.result.times.size)
+
+    @property
+    def stopped_by(self) -> str:
+        """Why the run ended early ("" if it ran its duration)."""
+        return self.result.stopped_by
+
+
+class RealTimePlant:
+    """The robot as the plant of the hybrid loop (see the module docstring)."""
+
+    def __init__(
+        self,
+        actuators: Actuators,
+        pose_source: PoseSource,
+        settings: RealTimeSettings,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self.actuators, self.pose_source, self.settings = actuators, pose_source, settings
+        self.clock, self.sleep = clock, sleep
+        self.goals: FloatArray = np.zeros(0)
+        self.started = clock()
+        self.overruns = 0
+        self._measured: tuple[float, FloatArray] | None = None
+        self._mode: Mode | None = None
+
+    def start(self, mode: Mode) -> None:
+        """Enable the actuators; time starts now, in ``mode``."""
+        self.goals = np.asarray(self.actuators.start(), dtype=float)
+        self._mode = mode
+        self.started = self.clock()
+
+    def _measure(self, mode: Mode) -> tuple[float, FloatArray]:
+        now = self.clock()
+        phi = np.asarray(self.actuators.read(), dtype=float)
+        w = checked_pose(self.pose_source, now, phi, mode, self.settings.max_pose_age)
+        return now, np.concatenate([w, phi])
+
+    def state(self, t: float) -> tuple[float, FloatArray]:
+        """Measure now (the pose in the mode in force); the next cycle reuses it."""
+        mode = self._mode
+        if mode is None:
+            raise ParameterError("RealTimePlant.start must be called before the loop runs")
+        self._measured = self._measure(mode)
+        return self._measured[0] - self.started, self._measured[1]
+
+    def flow(
+        self, system: HybridSystem, mode: Mode, t_start: float, t_end: float, recorder: Recorder
+    ) -> str:
+        """Control cycles in ``mode`` until ``t_end``; "" or the stop guard that fired."""
+        self._mode = mode
+        period, limit = self.settings.period, self.settings.velocity_limit
+        while True:
+            if self._measured is not None:
+                (now, q), self._measured = self._measured, None
+            else:
+                if self.clock() - self.started >= t_end:
+                    return ""
+                now, q = self._measure(mode)
+            t = now - self.started
+            evaluation = system.evaluate(q, t, mode)
+            for guard in system.stop_guards:
+                if not guard.margin(evaluation.kinematics, t) >= 0.0:
+                    recorder.sample(t, evaluation, np.zeros(system.model.n_phi))
+                    return stop_guard_reason(guard.name, t)
+            u = np.clip(evaluation.control.u, -limit, limit)
+            self.goals = self.actuators.command(self.goals + u * period, mode, period)
+            elapsed = self.clock() - now
+            recorder.sample(t, evaluation, u, {**self.actuators.telemetry(), "cycle_s": elapsed})
+            if elapsed > period:
+                self.overruns += 1
+            else:
+                self.sleep(period - elapsed)
+
+    def achieved_rate(self, cycles: int) -> float:
+        """Cycles per second of wall time since :meth:`start`."""
+        return cycles / max(self.clock() - self.started, 1e-9)
+
+
+class _StopRequests:
+    """SIGTERM and SIGHUP raise :class:`StopRequestedError` while the robot runs; once
+    :meth:`stopping` is called, they (and Ctrl-C) are held off, so nothing interrupts
+    the safe stop itself."""
+
+    def __init__(self) -> None:
+        self._stopping = False
+
+    def __call__(self, number: int, frame: FrameType | None) -> None:
+        if not self._stopping:
+            raise StopRequestedError(f"stopped by {signal.Signals(number).name}")
+
+    def stopping(self) -> None:
+        self._stopping = True
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, self)
+
+
+@contextmanager
+def _stop_requests() -> Iterator[_StopRequests]:
+    """Install :class:`_StopRequests` (the main thread only can take signals)."""
+    requests = _StopRequests()
+    if threading.current_thread() is not threading.main_thread():
+        yield requests
+        return
+    names = [name for name in ("SIGTERM", "SIGHUP", "SIGINT") if hasattr(signal, name)]
+    previous = {name: signal.getsignal(getattr(signal, name)) for name in names}
+    for name in names:
+        if name != "SIGINT":
+            signal.signal(getattr(signal, name), requests)
+    try:
+        yield requests
+    finally:
+        for name, handler in previous.items():
+            signal.signal(getattr(signal, name), handler)
+
+
+def run_realtime(
+    system: HybridSystem,
+    scheduler: ModeScheduler,
+    actuators: Actuators,
+    pose_source: PoseSource,
+    initial_mode: Mode,
+    settings: RealTimeSettings,
+    channels: Mapping[str, Channel] | None = None,
+    seed: int = 0,
+    clock: Callable[[], float] = time.monotonic,
+    sleep: Callable[[float], None] = time.sleep,
+) -> RealTimeRun:
+    """Run ``system`` on the robot behind ``actuators`` (see the module docstring).
+
+    Returns the run when it lasts its duration.
+
+    Raises:
+        StopRequestedError: on Ctrl-C, SIGTERM or SIGHUP, with the run so far in ``.run``.
+        HardwareError: on anything else that ends the run early (a stop guard, a bus
+            fault, a stale pose, any exception), with the run so far in ``.run``; the
+            actuators were stopped first.
+    """
+    recorder = Recorder(system, channels)
+    plant = RealTimePlant(actuators, pose_source, settings, clock, sleep)
+    stopped_by = ""
+    stop_requested = False
+    with _stop_requests() as requests:
+        try:
+            plant.start(initial_mode)
+            stopped_by = run_hybrid_loop(
+                system,
+                scheduler,
+                plant,
+                initial_mode,
+                settings.duration,
+                settings.switch_period,
+                recorder,
+                np.random.default_rng(seed),
+            )
+        except KeyboardInterrupt:
+            stopped_by, stop_requested = "stopped by Ctrl-C", True
+        except StopRequestedError as error:
+            stopped_by, stop_requested = error.reason, True
+        except HardwareError as error:
+            stopped_by = error.reason
+        except HybridkitError as error:
+            stopped_by = str(error)
+        except Exception as error:  # a bus library's own exception: stop safely all the same
+            stopped_by = f"{type(error).__name__}: {error}"
+        finally:
+            requests.stopping()
+            problems = tuple(actuators.stop())
+    run = RealTimeRun(
+        recorder.result(seed, stopped_by),
+        plant.achieved_rate(len(recorder)),
+        plant.overruns,
+        problems,
+    )
+    if stop_requested:
+        raise StopRequestedError(stopped_by, run)
+    if stopped_by:
+        raise HardwareError(stopped_by, run)
+    return run

@@ -1,0 +1,211 @@
+r"""The switched system of eq. (3) as one validated value: :class:`HybridSystem`.
+
+A :class:`HybridSystem` holds everything that defines the problem, so that algorithms
+(the schedulers of eq. (13), :func:`~hybridkit.simulation.simulate`, the real-time loop)
+take one value instead of the same lists threaded through several calls:
+
+- the compiled model of eq. (1) and the :class:`~hybridkit.modes.ModeSpace` of eq. (2);
+- the mode graph (the allowed switches, with the switch guards of eq. (10) on them);
+- the flow guards of eqs. (11), (12), checked along every prediction of eq. (13);
+- the stop guards, which end a run where their margin crosses zero (a collision);
+- the controller of eq. (5), the cost :math:`V` and the reference :math:`w_d`.
+
+It also evaluates the closed loop of one mode: for a configuration, a time and a mode,
+the input ``u`` of eq. (5) and the plant's response ``w'`` from ``A~ w' = B~ u``.
+
+Every problem with the parts is reported at once, by
+:class:`~hybridkit.errors.SystemDefinitionError`; guard names must be unique, since
+results record margins by name.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hybridkit.costs.base import Cost
+from hybridkit.errors import SystemDefinitionError
+from hybridkit.guards.base import FlowGuard, SwitchGuard
+from hybridkit.kinematics import ModeKinematics, evaluate_mode
+from hybridkit.mode_graph import SwitchGraph
+from hybridkit.modes import Mode, ModeSpace
+from hybridkit.pseudo_inverse import ControlStep, PseudoInverseController
+from hybridkit.reference import Reference
+from hybridkit.symbolic.compiled_model import CompiledModel
+from hybridkit.validation import FloatArray
+
+
+@dataclass(frozen=True)
+class LoopEvaluation:
+    """Everything one evaluation of the closed loop computes.
+
+    Attributes:
+        kinematics: ``A~``, ``B~`` and the singularity measures.
+        control: The terms of eq. (5).
+        cost: ``V`` at this configuration and time.
+        eta: ``(dV/dphi)^T``.
+        w_rate: ``w'`` of the plant, the least-squares solution of ``A~ w' = B~ u``.
+    """
+
+    kinematics: ModeKinematics
+    control: ControlStep
+    cost: float
+    eta: FloatArray
+    w_rate: FloatArray
+
+    @property
+    def q_rate(self) -> FloatArray:
+        """``q' = (w', u)``."""
+        return np.concatenate([self.w_rate, self.control.u])
+
+
+def plant_rate(kinematics: ModeKinematics, u: FloatArray) -> FloatArray:
+    """``w'`` from ``A~ w' = B~ u`` (eq. (3)), in the least-squares sense."""
+    A = kinematics.A_tilde
+    right = kinematics.B_tilde @ u
+    if kinematics.sigma_min > 0.0:
+        result: FloatArray = np.linalg.solve(A.T @ A, A.T @ right)
+        return result
+    solution: FloatArray = np.linalg.lstsq(A, right, rcond=None)[0]
+    return solution
+
+
+@dataclass(frozen=True)
+class HybridSystem:
+    """A switched kinematic constraint system under eq. (5) control (see the module doc).
+
+    Args:
+        model: The compiled model of eq. (1).
+        modes: The mode space; its rows are the model's constraint rows.
+        graph: The allowed switches and their switch guards (eq. (10)).
+        controller: The law of eq. (5).
+        cost: The sub-task cost ``V`` (eq. (9) for the snake).
+        reference: The desired trajectory ``w_d``.
+        flow_guards: Checked along every prediction of eq. (13), in order (eqs. (11),
+            (12)); their margins are recorded by name in every run.
+        stop_guards: End a run where a margin crosses zero (a collision, a near-singular
+            configuration).
+
+    Raises:
+        SystemDefinitionError: listing every problem found.
+    """
+
+    model: CompiledModel
+    modes: ModeSpace
+    graph: SwitchGraph
+    controller: PseudoInverseController
+    cost: Cost
+    reference: Reference
+    flow_guards: tuple[FlowGuard, ...] = ()
+    stop_guards: tuple[FlowGuard, ...] = ()
+    switch_guards: tuple[SwitchGuard, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "flow_guards", tuple(self.flow_guards))
+        object.__setattr__(self, "stop_guards", tuple(self.stop_guards))
+        problems = self._problems()
+        if problems:
+            raise SystemDefinitionError(problems)
+
+    def _problems(self) -> list[str]:
+        problems: list[str] = []
+        if not isinstance(self.model, CompiledModel):
+            return [f"model is a {type(self.model).__name__}, expected a CompiledModel"]
+        if not isinstance(self.modes, ModeSpace):
+            problems.append(f"modes is a {type(self.modes).__name__}, expected a ModeSpace")
+        elif self.modes.n_rows != self.model.n_constraints:
+            problems.append(
+                f"the mode space has {self.modes.n_rows} rows but model {self.model.name!r} "
+                f"has {self.model.n_constraints} constraint rows"
+            )
+        if not isinstance(self.controller, PseudoInverseController):
+            problems.append(
+                f"controller is a {type(self.controller).__name__}, expected a "
+                "PseudoInverseController"
+            )
+        problems.extend(_family_problems("cost", [self.cost], Cost))
+        if not isinstance(self.reference, Reference):
+            problems.append(
+                f"reference is a {type(self.reference).__name__}, which lacks value(t) and rate(t)"
+            )
+        else:
+            shape = np.shape(self.reference.value(0.0))
+            if shape != (self.model.n_w,):
+                problems.append(
+                    f"reference.value(0) has shape {shape}, expected ({self.model.n_w},) "
+                    f"(one entry per controlled coordinate {list(self.model.w_names)})"
+                )
+        problems.extend(_family_problems("flow guard", self.flow_guards, FlowGuard))
+        problems.extend(_family_problems("stop guard", self.stop_guards, FlowGuard))
+        switch_guards = tuple(self.graph.switch_guards())
+        object.__setattr__(self, "switch_guards", switch_guards)
+        problems.extend(_family_problems("switch guard", switch_guards, SwitchGuard))
+        names: dict[str, list[str]] = {}
+        for kind, guards in (
+            ("flow", self.flow_guards),
+            ("stop", self.stop_guards),
+            ("switch", switch_guards),
+        ):
+            for guard in guards:
+                names.setdefault(str(getattr(guard, "name", None)), []).append(kind)
+        for name, kinds in names.items():
+            if len(kinds) > 1:
+                problems.append(
+                    f"guard name {name!r} is used by {len(kinds)} guards ({', '.join(kinds)}); "
+                    "each guard needs its own name (results record margins by name)"
+                )
+        return problems
+
+    def require_mode(self, mode: Mode, what: str = "mode") -> Mode:
+        """``mode`` if it belongs to :attr:`modes` (not another system's), else an error."""
+        return self.modes.require(mode, what)
+
+    def kinematics(self, q: FloatArray, mode: Mode, cost: Cost | None = None) -> ModeKinematics:
+        """Eq. (2) at ``q``, with ``dA~/dq`` when the cost needs it."""
+        needs = (cost or self.cost).needs_derivative
+        return evaluate_mode(self.model, q, mode, with_derivative=needs)
+
+    def control(
+        self, kinematics: ModeKinematics, t: float, cost: Cost | None = None
+    ) -> LoopEvaluation:
+        """Eq. (5) and the plant's ``w'`` for already evaluated kinematics."""
+        value, gradient = (cost or self.cost).value_and_gradient(kinematics, t)
+        n_w = self.model.n_w
+        eta = gradient[n_w:]
+        q = kinematics.q
+        step = self.controller.compute(
+            kinematics, q[:n_w], self.reference.value(t), self.reference.rate(t), eta
+        )
+        return LoopEvaluation(kinematics, step, value, eta, plant_rate(kinematics, step.u))
+
+    def evaluate(
+        self, q: FloatArray, t: float, mode: Mode, cost: Cost | None = None
+    ) -> LoopEvaluation:
+        """:meth:`kinematics` then :meth:`control`."""
+        return self.control(self.kinematics(q, mode, cost), t, cost)
+
+    def tracking_errors(self, times: FloatArray, w: FloatArray) -> FloatArray:
+        """``|w - w_d|`` at each time: the Euclidean norm, mixing units as ``w`` does."""
+        desired = np.array([self.reference.value(float(t)) for t in times]).reshape(w.shape)
+        result: FloatArray = np.linalg.norm(w - desired, axis=1)
+        return result
+
+
+def _family_problems(kind: str, members: Sequence[object], base: type) -> list[str]:
+    """Why each of ``members`` is not a usable ``base`` (a cost, a guard ...)."""
+    problems = []
+    for index, member in enumerate(members):
+        label = f"{kind} {index + 1} ({type(member).__name__})"
+        if not isinstance(member, base):
+            required = sorted(getattr(base, "__abstractmethods__", ()))
+            missing = [m for m in required if not callable(getattr(member, m, None))]
+            detail = f"; it lacks {', '.join(missing)}" if missing else ""
+            problems.append(
+                f"{label} is not a hybridkit.{base.__name__}: subclass it and define "
+                f"{', '.join(required)}{detail}"
+            )
+        elif kind != "cost" and not isinstance(getattr(member, "name", None), str):
+            problems.append(f"{label} has no name: give it a name string")
+    return problems
