@@ -11,8 +11,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from hybridkit import write_csv
 from hybridkit.errors import HybridkitError
-from hybridkit.tables import write_table
 from hybridkit_snake.experiment import SnakeRun, build_experiment, run_experiment
 from hybridkit_snake.robot import SnakeRobot
 from hybridkit_snake.scenario import STRATEGIES, Scenario, load_scenario
@@ -43,7 +43,6 @@ def _progress_bar(duration: float, label: str) -> tuple[tqdm, Callable[[float, f
 
 def _run(scenario: Scenario, strategy: str | None, label: str) -> SnakeRun:
     experiment = build_experiment(scenario)
-    experiment.check_start(strategy)  # type: ignore[arg-type]
     bar, update = _progress_bar(scenario.simulation.duration, label)
     try:
         return run_experiment(experiment, strategy, update)  # type: ignore[arg-type]
@@ -88,7 +87,7 @@ def compare_command(arguments: argparse.Namespace) -> int:
         ]
         for key in summaries[0]
     }
-    write_table(out / "comparison.csv", columns)
+    write_csv(out / "comparison.csv", columns)
     (out / "comparison.json").write_text(json.dumps(summaries, indent=2) + "\n")
     for summary, run in zip(summaries, runs, strict=True):
         print(_one_line(summary, run))
@@ -149,7 +148,7 @@ def parser() -> argparse.ArgumentParser:
     modes.add_argument("--links", type=int, required=True)
     modes.set_defaults(handler=modes_command)
 
-    from hybridkit_snake.hardware_cli import add_commands
+    from hybridkit_snake.hardware.cli import add_commands
 
     add_commands(commands, _scenario)
     return main

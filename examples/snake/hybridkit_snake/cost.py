@@ -20,9 +20,9 @@ from hybridkit import (
     ParameterSource,
     SumCost,
     compile_scalar_recipe,
+    positive_float,
     source_hash,
 )
-from hybridkit.validation import positive_float
 from hybridkit_snake.robot import SnakeRobot, build_model, model_recipe
 
 

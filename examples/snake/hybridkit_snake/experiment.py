@@ -1,8 +1,9 @@
 """From a scenario to a run: the robot, eq. (9), the guards (10)-(12) and the schedulers.
 
-:func:`build_experiment` assembles everything a scenario describes from hybridkit's
-public parts; :func:`run_scenario` checks the start and simulates it. Both are pure
-functions of the scenario (and its seed), so runs can be farmed out.
+:func:`build_experiment` assembles the :class:`hybridkit.HybridSystem` a scenario
+describes from hybridkit's public parts; :func:`run_experiment` checks the start and
+simulates it. Both are pure functions of the scenario (and its seed), so runs can be
+farmed out.
 """
 
 from __future__ import annotations
@@ -11,16 +12,14 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from hybridkit import (
-    ClosedLoop,
     CommonSupportGuard,
     CompilationCache,
     DeterminantGuard,
     ExhaustiveScheduler,
     FixedScheduler,
-    FlowGuard,
+    FloatArray,
+    HybridSystem,
     LazyModeGraph,
     LinearReference,
     LocalSearchScheduler,
@@ -38,7 +37,6 @@ from hybridkit import (
     simulate,
 )
 from hybridkit.errors import ConfigurationError
-from hybridkit.validation import FloatArray
 from hybridkit_snake.cost import paper_cost
 from hybridkit_snake.obstacle import Clearance, CollisionGuard, MovingObstacle
 from hybridkit_snake.robot import SnakeRobot
@@ -64,10 +62,10 @@ class Experiment:
         scenario: The validated scenario.
         robot: The snake model.
         obstacle: The moving obstacle.
-        loop: Eq. (5) control with the eq. (9) cost and the linear reference.
-        graph: The complete mode graph with the eq. (10) switch guard (stored in networkx
-            up to ``STORED_GRAPH_MODES`` modes, lazy beyond).
-        flow_guards: Eqs. (11) and (12).
+        system: Eq. (5) control with the eq. (9) cost and the linear reference; the
+            complete mode graph with the eq. (10) switch guard (stored in networkx up to
+            ``STORED_GRAPH_MODES`` modes, lazy beyond); flow guards (12), (11); stop
+            guards for a collision and a near-singular configuration.
         q0: The initial configuration.
         initial_mode: The mode in force at the start.
     """
@@ -75,9 +73,7 @@ class Experiment:
     scenario: Scenario
     robot: SnakeRobot
     obstacle: MovingObstacle
-    loop: ClosedLoop
-    graph: SwitchGraph
-    flow_guards: tuple[FlowGuard, ...]
+    system: HybridSystem
     q0: FloatArray
     initial_mode: Mode
 
@@ -92,23 +88,17 @@ class Experiment:
         if chosen == "fixed":
             return FixedScheduler(self.robot.modes.mode(self.scenario.simulation.fixed_mode))
         if chosen == "random":
-            return RandomScheduler(self.graph, self.loop, self.flow_guards)
+            return RandomScheduler()
         controller = self.scenario.controller
         settings = PredictionSettings(
             controller.switch_period, controller.prediction_step, controller.prediction
         )
         if controller.search == "exhaustive":
-            return ExhaustiveScheduler(self.loop, self.graph, settings, self.flow_guards)
+            return ExhaustiveScheduler(settings)
         if controller.search == "pruned":  # eq. (9) is >= 0: branch and bound is exact
-            return PrunedExactScheduler(
-                self.loop, self.graph, settings, self.flow_guards, cost_is_nonnegative=True
-            )
+            return PrunedExactScheduler(settings, cost_is_nonnegative=True)
         return LocalSearchScheduler(
-            self.loop,
-            self.graph,
-            self.robot.modes,
             settings,
-            self.flow_guards,
             changes=controller.local_changes,
             random_candidates=controller.local_random,
             cost_is_nonnegative=True,
@@ -158,15 +148,9 @@ LISTED_DETERMINANTS = 64
 def build_experiment(scenario: Scenario, cache: CompilationCache | None = None) -> Experiment:
     """Assemble the robot, cost, guards, controller and mode graph of ``scenario``."""
     r, c = scenario.robot, scenario.controller
-    robot = SnakeRobot(r.links, r.l_f, r.l_b, r.l_g, r.l_w, cache=cache)
+    robot = SnakeRobot(r.links, r.geometry, cache=cache)
     obstacle = MovingObstacle(
         scenario.obstacle.start, scenario.obstacle.velocity, scenario.obstacle.radius
-    )
-    loop = ClosedLoop(
-        robot.model,
-        PseudoInverseController(c.K, c.k_n),
-        paper_cost(robot, obstacle.motion, c.a, c.b, cache),
-        LinearReference(scenario.desired.start, scenario.desired.rate),
     )
     switch_guards = [CommonSupportGuard(robot.model)]
     graph: SwitchGraph
@@ -174,18 +158,23 @@ def build_experiment(scenario: Scenario, cache: CompilationCache | None = None) 
         graph = ModeGraph.complete(robot.modes, switch_guards, name=f"snake-{r.links}")
     else:
         graph = LazyModeGraph(robot.modes, switch_guards, name=f"snake-{r.links}")
-    # the cheap determinant first: a candidate failing both is cited for eq. (12)
-    flow_guards: tuple[FlowGuard, ...] = (DeterminantGuard(c.c_s), SupportPolygonGuard(robot.model))
+    system = HybridSystem(
+        robot.model,
+        robot.modes,
+        graph,
+        PseudoInverseController(c.K, c.k_n),
+        paper_cost(robot, obstacle.motion, c.a, c.b, cache),
+        LinearReference(scenario.desired.start, scenario.desired.rate),
+        # the cheap determinant first: a candidate failing both is cited for eq. (12)
+        flow_guards=(DeterminantGuard(c.c_s), SupportPolygonGuard(robot.model)),
+        stop_guards=(
+            CollisionGuard(Clearance(robot, obstacle)),
+            DeterminantGuard(scenario.simulation.singular_det, name="near-singular det(A~^T A~)"),
+        ),
+    )
     q0 = robot.configuration(scenario.initial.head, scenario.initial.joints)
     return Experiment(
-        scenario,
-        robot,
-        obstacle,
-        loop,
-        graph,
-        flow_guards,
-        q0,
-        robot.modes.mode(scenario.initial.mode),
+        scenario, robot, obstacle, system, q0, robot.modes.mode(scenario.initial.mode)
     )
 
 
@@ -207,8 +196,9 @@ def run_experiment(
     """Check the start and simulate ``experiment`` with ``strategy``.
 
     A run ends at the first collision or when ``det(A~^T A~)`` falls to
-    ``simulation.singular_det`` (near-singular); one that meets a singular configuration or finds
-    no feasible mode stops there too. The result says why in ``stopped_by``.
+    ``simulation.singular_det`` (near-singular): the system's stop guards; one that meets a
+    singular configuration or finds no feasible mode stops there too. The result says why
+    in ``stopped_by``.
     """
     chosen: Strategy = strategy or experiment.scenario.simulation.strategy
     experiment.check_start(chosen)
@@ -216,12 +206,11 @@ def run_experiment(
     clearance = experiment.clearance
     started = time.perf_counter()
     result = simulate(
-        experiment.loop,
+        experiment.system,
         experiment.scheduler(chosen),
         experiment.q0,
         experiment.initial_mode,
         SimulationSettings(simulation.duration, simulation.dt, controller.switch_period),
-        flow_guards=experiment.flow_guards,
         channels={
             "d_min": clearance.center_distance,
             "clearance": clearance.clearance,
@@ -231,17 +220,5 @@ def run_experiment(
         seed=simulation.seed,
         progress=progress,
         on_error="stop",
-        stop_guards=(
-            CollisionGuard(clearance),
-            DeterminantGuard(simulation.singular_det, name="near-singular det(A~^T A~)"),
-        ),
     )
     return SnakeRun(experiment, chosen, result, time.perf_counter() - started)
-
-
-def tracking_errors(run: SnakeRun) -> FloatArray:
-    """``|w - w_d|`` at each sample: Euclidean, mixing metres and radians (as issue 3 asks)."""
-    reference = run.experiment.loop.reference
-    desired = np.array([reference.value(t) for t in run.result.times])
-    result: FloatArray = np.linalg.norm(run.result.w - desired, axis=1)
-    return result

@@ -13,8 +13,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hybridkit import LinearMotion, ModeKinematics
-from hybridkit.validation import FloatArray, as_vector, positive_float
+from hybridkit import (
+    FloatArray,
+    FlowGuard,
+    LinearMotion,
+    ModeKinematics,
+    as_vector,
+    positive_float,
+    segment_distances,
+)
 from hybridkit_snake.robot import SnakeRobot
 
 
@@ -40,20 +47,6 @@ class MovingObstacle:
         return self.motion.at(t)
 
 
-def segment_distances(points: FloatArray, starts: FloatArray, ends: FloatArray) -> FloatArray:
-    """Distance from ``points`` (shape ``(2,)``) to each segment ``starts[i] -> ends[i]``."""
-    edges = ends - starts
-    lengths = np.einsum("ij,ij->i", edges, edges)
-    s = np.clip(
-        np.einsum("ij,ij->i", points - starts, edges) / np.where(lengths > 0, lengths, 1.0),
-        0.0,
-        1.0,
-    )
-    nearest = starts + s[:, None] * edges
-    result: FloatArray = np.linalg.norm(points - nearest, axis=1)
-    return result
-
-
 @dataclass(frozen=True)
 class Clearance:
     """Distances between the robot and the obstacle at one instant [m]."""
@@ -75,7 +68,7 @@ class Clearance:
 
 
 @dataclass(frozen=True)
-class CollisionGuard:
+class CollisionGuard(FlowGuard):
     """A flow guard whose margin is the clearance [m]: negative once the obstacle touches a link.
 
     Used as a stop guard, it ends a run at the instant of the first collision.

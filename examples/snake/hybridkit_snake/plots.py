@@ -54,7 +54,7 @@ def motion_figure(run: SnakeRun, snapshots: int = 7) -> Figure:
 def time_figures(run: SnakeRun) -> dict[str, Figure]:
     """Figs. 12-15 of the paper for this run."""
     result, times = run.result, run.result.times
-    reference = np.array([run.experiment.loop.reference.value(t) for t in times])
+    reference = np.array([run.experiment.system.reference.value(t) for t in times])
     figures: dict[str, Figure] = {}
 
     figure, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6))

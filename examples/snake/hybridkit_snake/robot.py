@@ -29,22 +29,24 @@ from numpy.typing import ArrayLike
 from hybridkit import (
     CompilationCache,
     CompiledModel,
+    FloatArray,
     KinematicModel,
     Mode,
     ModeSpace,
     compile_recipe,
     evaluate_mode,
+    positive_float,
     source_hash,
 )
 from hybridkit.errors import ParameterError
-from hybridkit.validation import FloatArray, positive_float
 
 MIN_GROUNDED = 3
 
 
 @dataclass(frozen=True)
 class SnakeGeometry:
-    """Link dimensions [m] (defaults: the paper's robot, section 5)."""
+    """Link dimensions [m]; the defaults are the paper's robot (section 5), and the only
+    place they are written."""
 
     l_f: float = 0.088
     l_b: float = 0.088
@@ -118,25 +120,22 @@ class SnakeRobot:
 
     Args:
         n_links: Number of links, >= 4.
-        l_f, l_b, l_g, l_w: Link dimensions [m]; the paper's by default.
+        geometry: Link dimensions [m]; the paper's by default.
         cache: Compilation cache for the generated code (the default one if None).
     """
 
     n_links: int
-    l_f: float = 0.088
-    l_b: float = 0.088
-    l_g: float = 0.088
-    l_w: float = 0.043
+    geometry: SnakeGeometry = field(default_factory=SnakeGeometry)
     cache: CompilationCache | None = field(default=None, compare=False, repr=False)
-    geometry: SnakeGeometry = field(init=False, repr=False)
     model: CompiledModel = field(init=False, repr=False, compare=False)
     modes: ModeSpace = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if isinstance(self.n_links, bool) or not isinstance(self.n_links, int) or self.n_links < 4:
             raise ParameterError(f"n_links must be an integer >= 4, got {self.n_links!r}")
-        geometry = SnakeGeometry(self.l_f, self.l_b, self.l_g, self.l_w)
-        object.__setattr__(self, "geometry", geometry)
+        if not isinstance(self.geometry, SnakeGeometry):
+            raise ParameterError(f"geometry must be a SnakeGeometry, got {self.geometry!r}")
+        geometry = self.geometry
         model = compile_recipe(
             model_recipe(self.n_links, geometry),
             lambda: build_model(self.n_links, geometry),
@@ -153,6 +152,11 @@ class SnakeRobot:
 
     def __setstate__(self, state: dict[str, object]) -> None:
         self.__dict__.update(state)
+
+    @property
+    def l_w(self) -> float:
+        """Half the wheel track [m]: the half-width of a link's body."""
+        return self.geometry.l_w
 
     @property
     def n_q(self) -> int:

@@ -17,15 +17,19 @@ naming the key.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
+from hybridkit import PredictionPolicy
 from hybridkit.errors import ConfigurationError
-from hybridkit.parameter_sources import PREDICTION_POLICIES, PredictionPolicy
+from hybridkit_snake.robot import SnakeGeometry
+
+PREDICTION_POLICIES: tuple[PredictionPolicy, ...] = get_args(PredictionPolicy)
 
 Strategy = Literal["fixed", "random", "optimal"]
 STRATEGIES: tuple[Strategy, ...] = ("fixed", "random", "optimal")
@@ -35,13 +39,10 @@ SEARCHES: tuple[Search, ...] = ("exhaustive", "pruned", "local")
 
 @dataclass(frozen=True)
 class RobotSection:
-    """``[robot]``: number of links and dimensions [m]."""
+    """``[robot]``: number of links and dimensions [m] (``l_f``, ``l_b``, ``l_g``, ``l_w``)."""
 
     links: int
-    l_f: float = 0.088
-    l_b: float = 0.088
-    l_g: float = 0.088
-    l_w: float = 0.043
+    geometry: SnakeGeometry = dataclasses.field(default_factory=SnakeGeometry)
 
 
 @dataclass(frozen=True)
@@ -223,13 +224,14 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
             raise ConfigurationError(table, "table is missing")
         if not isinstance(data[table], Mapping):
             raise ConfigurationError(table, "must be a table")
-    robot_table = _Table("robot", data["robot"], {"links", "l_f", "l_b", "l_g", "l_w"})
+    defaults = SnakeGeometry()
+    dimensions = {f.name: float(getattr(defaults, f.name)) for f in dataclasses.fields(defaults)}
+    robot_table = _Table("robot", data["robot"], {"links", *dimensions})
     links = robot_table.integer("links", minimum=4)
     robot = RobotSection(
         links,
-        *(
-            robot_table.positive(key, default)
-            for key, default in (("l_f", 0.088), ("l_b", 0.088), ("l_g", 0.088), ("l_w", 0.043))
+        SnakeGeometry(
+            **{key: robot_table.positive(key, default) for key, default in dimensions.items()}
         ),
     )
     initial_table = _Table("initial", data["initial"], {"head", "joints", "mode"})

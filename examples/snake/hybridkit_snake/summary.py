@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from hybridkit.tables import write_table
-from hybridkit_snake.experiment import SnakeRun, tracking_errors
+from hybridkit import SimulationResult, write_csv
+from hybridkit_snake.experiment import Experiment, SnakeRun
 
 CONTACT_TOLERANCE = 1e-12  # [m]: a collision event is located to about this, from either side
 
@@ -55,10 +55,6 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
         return empty
     clearance = result.channels["clearance"]
     touching = np.nonzero(clearance <= CONTACT_TOLERANCE)[0]
-    errors = tracking_errors(run)
-    after = errors[result.times >= 10.0]
-    decisions = result.decisions
-    switches = sum(1 for d in decisions if d.to_mode != d.from_mode)
     summary = {
         "strategy": run.strategy,
         "links": run.experiment.robot.n_links,
@@ -68,16 +64,36 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
         "min_clearance": float(clearance.min()),
         "min_center_distance": float(result.channels["d_min"].min()),
         "min_det": float(result.det.min()),
+        **tracking_statistics(run.experiment, result),
+        **decision_statistics(result),
+        "wall_time_s": run.wall_time_s,
+    }
+    return {key: summary[key] for key in SUMMARY_KEYS}
+
+
+def tracking_statistics(experiment: Experiment, result: SimulationResult) -> dict[str, Any]:
+    """``max_tracking_error_after_10s`` and ``final_tracking_error`` of ``|w - w_d|``
+    (None without samples); shared by simulation and hardware summaries."""
+    if result.times.size == 0:
+        return {"max_tracking_error_after_10s": None, "final_tracking_error": None}
+    errors = experiment.system.tracking_errors(result.times, result.w)
+    after = errors[result.times >= 10.0]
+    return {
         "max_tracking_error_after_10s": float(after.max()) if after.size else None,
         "final_tracking_error": float(errors[-1]),
-        "switches": switches,
+    }
+
+
+def decision_statistics(result: SimulationResult) -> dict[str, Any]:
+    """``switches``, ``modes_used`` and ``decision_time_ms_median`` of a run."""
+    decisions = result.decisions
+    return {
+        "switches": sum(1 for d in decisions if d.to_mode != d.from_mode),
         "modes_used": sorted({int(m) for m in result.modes}),
         "decision_time_ms_median": (
             float(np.median([d.elapsed_s for d in decisions]) * 1e3) if decisions else None
         ),
-        "wall_time_s": run.wall_time_s,
     }
-    return {key: summary[key] for key in SUMMARY_KEYS}
 
 
 def write_summary(run: SnakeRun, path: Path) -> dict[str, Any]:
@@ -106,4 +122,4 @@ def write_trajectory(run: SnakeRun, path: Path) -> None:
         x_ob=result.channels["x_ob"],
         y_ob=result.channels["y_ob"],
     )
-    write_table(path, columns)
+    write_csv(path, columns)

@@ -9,22 +9,24 @@ import numpy as np
 import pytest
 from hybridkit_snake import build_experiment, load_scenario, parse_scenario
 from hybridkit_snake.cli import bundled_scenario, main
-from hybridkit_snake.emulated_body import EmulatedBody
-from hybridkit_snake.hardware import run_hardware, tracking_errors, write_hardware_outputs
-from hybridkit_snake.mx64 import MX64_PROTOCOL_1, mx64
-from hybridkit_snake.pitch import PitchController, grounded_from_pitch, pitch_targets
+from hybridkit_snake.hardware import DryRunBus, FaultPlan, ServoBus, ServoBusEmulator
+from hybridkit_snake.hardware.emulated_body import EmulatedBody
+from hybridkit_snake.hardware.motion_capture import MotionCapturePoseSource, planar_pose
+from hybridkit_snake.hardware.mx64 import MX64_PROTOCOL_1, mx64
+from hybridkit_snake.hardware.pitch import PitchController, grounded_from_pitch, pitch_targets
+from hybridkit_snake.hardware.run import run_hardware, write_hardware_outputs
 from hybridkit_snake.robot import snake_mode_space
 
-from hybridkit import CompilationCache, FixedScheduler, SimulationSettings, simulate
-from hybridkit.errors import ConfigurationError, HardwareError, PoseError, StopRequestedError
-from hybridkit.pose_sources import (
-    MotionCapturePoseSource,
+from hybridkit import (
+    CompilationCache,
+    FixedScheduler,
     OdometryPoseSource,
     SimulatedPoseSource,
+    SimulationSettings,
     checked_pose,
-    planar_pose,
+    simulate,
 )
-from hybridkit.servo_bus import FaultPlan, ServoBus, ServoBusEmulator
+from hybridkit.errors import ConfigurationError, HardwareError, PoseError, StopRequestedError
 
 ALPHA = math.pi / 120
 
@@ -80,7 +82,7 @@ def test_odometry_reconstructs_the_simulated_head_pose():
     experiment = build_experiment(load_scenario(bundled_scenario("paper")), CompilationCache(None))
     mode = experiment.robot.modes.mode(5)
     result = simulate(
-        experiment.loop,
+        experiment.system,
         FixedScheduler(mode),
         experiment.q0,
         experiment.initial_mode,
@@ -178,15 +180,15 @@ def test_closed_loop_through_adapter_and_emulator_tracks_and_lifts_by_table_1(pr
         bus = ServoBus(emulator.port, model)
         run = run_hardware(experiment, bus, SimulatedPoseSource(body.pose), 6.5)
         assert all(s.get("torque_enable") == 0 for s in emulator.servos.values())
-    telemetry = run.telemetry
-    errors = tracking_errors(run, experiment)
-    times = telemetry.array("t")
+    result = run.result
+    errors = experiment.system.tracking_errors(result.times, result.w)
+    times = result.times
     print(
         f"protocol {protocol}.0: |w - w_d| {errors[0]:.4f} at t = 0, {errors[-1]:.5f} at "
-        f"t = {times[-1]:.2f} s; {run.achieved_rate_hz:.1f} Hz; {len(run.decisions)} decisions"
+        f"t = {times[-1]:.2f} s; {run.achieved_rate_hz:.1f} Hz; {len(result.decisions)} decisions"
     )
     assert errors[-1] < 0.05 * errors[0]  # e = exp(-K t) e(0) ideally: 0.0015 e(0) at 6.5 s
-    modes = telemetry.array("mode").astype(int)
+    modes = result.modes
     used = sorted({int(m) for m in modes})
     assert len(used) >= 3  # random switching every 2 s
     space = experiment.robot.modes
@@ -195,7 +197,7 @@ def test_closed_loop_through_adapter_and_emulator_tracks_and_lifts_by_table_1(pr
         expected = pitch_targets(grounded, hardware.alpha)
         rows = np.flatnonzero(modes == number)
         for link, target in zip(range(2, 7), expected, strict=True):
-            assert np.all(telemetry.array(f"psi_target_{link}")[rows] == target)
+            assert np.all(result.channels[f"psi_target_{link}"][rows] == target)
     # the body really lifted: its grounded sets followed the pitch servos
     assert len(body.grounded_history) >= 2
 
@@ -228,7 +230,7 @@ def test_every_fault_ends_in_torque_off_and_a_clear_error(faults, message, tmp_p
     assert summary["stopped_by"] == raised.value.reason
     assert (tmp_path / "telemetry.csv").exists()
     if "@90" in faults:  # the fault came mid-run: what was logged before it is kept
-        assert 0 < len(run.telemetry) == summary["cycles"]
+        assert 0 < run.cycles == summary["cycles"]
 
 
 class InterruptingPose:
@@ -255,7 +257,7 @@ def test_ctrl_c_switches_every_servo_off_and_keeps_the_telemetry():
         with pytest.raises(StopRequestedError, match="stopped by Ctrl-C") as raised:
             run_hardware(experiment, bus, pose, 5.0)
         assert all(s.get("torque_enable") == 0 for s in emulator.servos.values())
-    assert len(raised.value.run.telemetry) == 19
+    assert raised.value.run.cycles == 19
 
 
 def test_stale_pose_stops_the_robot():
@@ -291,9 +293,7 @@ def test_hardware_without_port_is_refused(capsys, tmp_path):
 def test_goals_beyond_the_joint_limits_are_clamped_with_one_warning_each(caplog):
     import time
 
-    from hybridkit_snake.hardware_cli import _initial_positions
-
-    from hybridkit.servo_bus import DryRunBus
+    from hybridkit_snake.hardware.cli import _initial_positions
 
     experiment = emulated_experiment("optimal", yaw_limit=0.3)
     bus = DryRunBus(MX64_PROTOCOL_1, lambda line: None, _initial_positions(experiment))
@@ -304,7 +304,7 @@ def test_goals_beyond_the_joint_limits_are_clamped_with_one_warning_each(caplog)
     # phi(0) = (-pi/6, -pi/6, pi/6, pi/6, pi/6): every joint is beyond 0.3 rad
     assert sorted(m.split(":")[0] for m in clamped) == [f"yaw joint {i}" for i in range(1, 6)]
     assert all(m.endswith(("clamped to 0.3000", "clamped to -0.3000")) for m in clamped)
-    assert len(run.telemetry) >= 2  # one warning per joint and side, not per cycle
+    assert run.cycles >= 2  # one warning per joint and side, not per cycle
     sync_writes = [packet for packet in bus.sent if packet[4] == 0x83]
     last = sync_writes[-1]  # yaw goals at the limits, both sides
     for limit in (0.3, -0.3):

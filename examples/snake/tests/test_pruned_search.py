@@ -26,7 +26,7 @@ def experiment(links: int, duration: float):
 def test_every_decision_agrees(links, duration):
     setup = experiment(links, duration)
     exhaustive = setup.scheduler("optimal")
-    pruned = PrunedExactScheduler(setup.loop, setup.graph, exhaustive.settings, setup.flow_guards)
+    pruned = PrunedExactScheduler(exhaustive.settings)
     run = run_experiment(setup, "optimal")
     indices = np.searchsorted(run.result.times, [d.time for d in run.result.decisions])
     assert len(indices) == round(duration / 2.0)
@@ -34,7 +34,7 @@ def test_every_decision_agrees(links, duration):
     for record, index in zip(run.result.decisions, indices, strict=True):
         current = setup.robot.modes.mode(record.from_mode)
         context = DecisionContext(run.result.q[index], record.time, current, previous)
-        found = pruned.decide(context, np.random.default_rng(0))
+        found = pruned.decide(setup.system, context, np.random.default_rng(0))
         assert found.chosen.number == record.to_mode
         assert found.chosen_cost == pytest.approx(record.cost, rel=1e-9)
         assert len(found.costs) == record.feasible
@@ -48,11 +48,7 @@ def test_local_search_over_every_wheel_is_the_exact_search():
     setup = experiment(links, 4.0)
     reference = setup.scheduler("optimal")
     local = LocalSearchScheduler(
-        setup.loop,
-        setup.graph,
-        setup.robot.modes,
         reference.settings,
-        setup.flow_guards,
         changes=links - 1,  # k = n - 1: every mode of the 8-link snake is a neighbour
         random_candidates=0,
         cost_is_nonnegative=True,
@@ -62,7 +58,7 @@ def test_local_search_over_every_wheel_is_the_exact_search():
     for record, index in zip(run.result.decisions, indices, strict=True):
         current = setup.robot.modes.mode(record.from_mode)
         context = DecisionContext(run.result.q[index], record.time, current, current)
-        found = local.decide(context, np.random.default_rng(0))
+        found = local.decide(setup.system, context, np.random.default_rng(0))
         assert len(found.candidates) == record.candidates == 99
         assert found.chosen.number == record.to_mode
         assert found.chosen_cost == pytest.approx(record.cost, rel=1e-9)

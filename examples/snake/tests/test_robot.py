@@ -7,7 +7,7 @@ from math import comb
 import numpy as np
 import pytest
 from hybridkit_snake import SnakeRobot
-from hybridkit_snake.robot import snake_mode_space
+from hybridkit_snake.robot import SnakeGeometry, snake_mode_space
 from reference import constraint_matrices, forward_kinematics
 
 from hybridkit import CommonSupportGuard, SupportPolygonGuard, evaluate_mode
@@ -114,4 +114,4 @@ def test_bad_robots_are_refused():
     with pytest.raises(ParameterError, match="n_links must be an integer >= 4, got 3"):
         SnakeRobot(3)
     with pytest.raises(ParameterError, match=r"l_w must be > 0, got -0\.01"):
-        SnakeRobot(6, l_w=-0.01)
+        SnakeRobot(6, SnakeGeometry(l_w=-0.01))

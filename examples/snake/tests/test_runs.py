@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from hybridkit_snake import build_experiment, load_scenario, run_experiment
 from hybridkit_snake.cli import bundled_scenario, main
-from hybridkit_snake.experiment import tracking_errors
 from hybridkit_snake.summary import SUMMARY_KEYS, summarize
 
 from hybridkit import CompilationCache
@@ -30,7 +29,7 @@ def test_each_strategy_runs_and_tracks(experiment, strategy):
     assert result.stopped_by == ""
     assert result.times[-1] == pytest.approx(8.0)
     # eq. (7): |e(t)| = exp(-K t) |e(0)| with K = 1, in every mode used
-    errors = tracking_errors(run)
+    errors = experiment.system.tracking_errors(result.times, result.w)
     np.testing.assert_allclose(errors, np.exp(-result.times) * errors[0], rtol=1e-5, atol=1e-9)
     if strategy == "fixed":
         assert set(result.modes.tolist()) == {5}

@@ -11,25 +11,28 @@ import math
 
 import dynamixel_sdk as sdk
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
-from hybridkit.errors import ParameterError, PortError, ServoStatusError, ServoTimeoutError
-from hybridkit.servo_bus import (
+from hybridkit_snake.hardware import (
     DryRunBus,
     EmulatedServo,
     FaultPlan,
     Field,
-    InstructionPacket,
-    PacketStream,
     ServoBus,
     ServoBusEmulator,
     ServoModel,
+)
+from hybridkit_snake.hardware.errors import PortError, ServoStatusError, ServoTimeoutError
+from hybridkit_snake.hardware.packets import (
+    InstructionPacket,
+    PacketStream,
     StatusPacket,
     crc16,
     encode,
 )
-from hybridkit.servo_bus.client import protocol1_bulk_read_class
+from hybridkit_snake.hardware.servo_bus import protocol1_bulk_read_class
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hybridkit.errors import ParameterError
 
 # a small servo model of our own (the MX-64 tables are the snake example's)
 FIELDS_1 = {

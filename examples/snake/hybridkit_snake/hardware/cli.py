@@ -10,13 +10,16 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from hybridkit import OdometryPoseSource, PoseSource, RealTimeRun
 from hybridkit.errors import HardwareError
-from hybridkit.pose_sources import MotionCapturePoseSource, OdometryPoseSource, PoseSource
-from hybridkit.servo_bus import Bus, DryRunBus, FaultPlan, ServoBus, ServoBusEmulator
-from hybridkit_snake.emulated_body import EmulatedBody
 from hybridkit_snake.experiment import Experiment, build_experiment
-from hybridkit_snake.hardware import run_hardware, write_hardware_outputs
-from hybridkit_snake.mx64 import mx64
+from hybridkit_snake.hardware.dry_run import DryRunBus
+from hybridkit_snake.hardware.emulated_body import EmulatedBody
+from hybridkit_snake.hardware.emulator import FaultPlan, ServoBusEmulator
+from hybridkit_snake.hardware.motion_capture import MotionCapturePoseSource
+from hybridkit_snake.hardware.mx64 import mx64
+from hybridkit_snake.hardware.run import run_hardware, write_hardware_outputs
+from hybridkit_snake.hardware.servo_bus import Bus, ServoBus
 from hybridkit_snake.scenario import Scenario, load_scenario
 
 
@@ -81,9 +84,8 @@ def hardware_command(arguments: argparse.Namespace, scenario_path: Path) -> int:
     try:
         run = run_hardware(experiment, bus, pose_source(experiment), duration)
     except HardwareError as error:
-        stopped = getattr(error, "run", None)
-        if stopped is not None:
-            write_hardware_outputs(stopped, experiment, out)
+        if isinstance(error.run, RealTimeRun):
+            write_hardware_outputs(error.run, experiment, out)
         print(f"hybridkit-snake: robot stopped: {error.reason}", file=sys.stderr)
         return 1
     summary = write_hardware_outputs(run, experiment, out)

@@ -1,7 +1,7 @@
-"""A bus with no port: it prints the packets a :class:`~hybridkit.servo_bus.ServoBus`
+"""A bus with no port: it prints the packets a :class:`~hybridkit_snake.hardware.servo_bus.ServoBus`
 would send, and reports every servo at its last goal (ideal servos).
 
-The packets are encoded by :func:`hybridkit.servo_bus.packets.encode` exactly as
+The packets are encoded by :func:`hybridkit_snake.hardware.packets.encode` exactly as
 dynamixel-sdk frames them (the tests compare both on the emulator).
 """
 
@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping
 
-from hybridkit.servo_bus.client import STATE_ROLES, ServoState, state_block
-from hybridkit.servo_bus.packets import (
+from hybridkit_snake.hardware.packets import (
     BROADCAST_ID,
     BULK_READ,
     PING,
@@ -21,7 +20,8 @@ from hybridkit.servo_bus.packets import (
     describe,
     encode,
 )
-from hybridkit.servo_bus.servo_model import ServoModel
+from hybridkit_snake.hardware.servo_bus import STATE_ROLES, ServoState, state_block
+from hybridkit_snake.hardware.servo_model import ServoModel
 
 
 class DryRunBus:

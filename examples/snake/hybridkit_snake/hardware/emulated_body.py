@@ -2,11 +2,12 @@ r"""A simulated snake body behind the servo-bus emulator, for closed loops with 
 
 :class:`EmulatedBody` is the emulator's observer: after every motion update it reads
 the yaw servos' angles :math:`\phi`, decides from the pitch servos' angles which wheels
-are down (:func:`~hybridkit_snake.pitch.grounded_from_pitch`, Table 1 inverted) and moves
-the head by eq. (2), :math:`\tilde A \Delta w = \tilde B \Delta\phi`, in that grounded set.
+are down (:func:`~hybridkit_snake.hardware.pitch.grounded_from_pitch`, Table 1 inverted)
+and moves the head by eq. (2), :math:`\tilde A \Delta w = \tilde B \Delta\phi`, in that
+grounded set (:func:`hybridkit.odometry_increment`).
 So the body moves according to the wheels its pitch angles actually put down, and a
 lift takes the pitch servos' time, not the controller's instant. :meth:`pose` is the
-provider of a :class:`hybridkit.pose_sources.SimulatedPoseSource`.
+provider of a :class:`hybridkit.SimulatedPoseSource`.
 """
 
 from __future__ import annotations
@@ -17,9 +18,9 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from hybridkit.servo_bus import EmulatedServo
-from hybridkit.validation import FloatArray
-from hybridkit_snake.pitch import grounded_from_pitch
+from hybridkit import FloatArray, odometry_increment
+from hybridkit_snake.hardware.emulator import EmulatedServo
+from hybridkit_snake.hardware.pitch import grounded_from_pitch
 from hybridkit_snake.robot import SnakeRobot
 from hybridkit_snake.scenario import HardwareSection
 
@@ -74,11 +75,7 @@ class EmulatedBody:
             rows = [r for r, down in enumerate(grounded) if down]
             if self._phi is not None and rows and np.any(phi != self._phi):
                 # eq. (2) in the rows of the wheels down, whether or not they form a mode
-                step = phi - self._phi
-                middle = np.concatenate([self.w, self._phi + step / 2])
-                A, B = self.robot.model.constraint_matrices(middle)
-                increment, *_ = np.linalg.lstsq(A[rows], B[rows] @ step, rcond=None)
-                self.w = self.w + increment
+                self.w = self.w + odometry_increment(self.robot.model, self.w, self._phi, phi, rows)
             self._phi = phi
             self.stamp = self.clock()
 

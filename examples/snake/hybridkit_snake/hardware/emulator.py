@@ -2,12 +2,12 @@
 
 :class:`ServoBusEmulator` opens a pty whose slave end a real client (dynamixel-sdk's
 ``PortHandler``, at any baud rate) opens like a USB-RS485 adapter. A thread parses the
-instruction packets written to it (:class:`~hybridkit.servo_bus.packets.PacketStream`)
+instruction packets written to it (:class:`~hybridkit_snake.hardware.packets.PacketStream`)
 and answers as the servos would: PING, READ, WRITE, SYNC_WRITE, BULK_READ (both
 protocols) and SYNC_READ (Protocol 2.0), with checksums or CRC-16 and byte stuffing.
 
 Each :class:`EmulatedServo` holds a control table laid out by its
-:class:`~hybridkit.servo_bus.servo_model.ServoModel` and, with torque on, moves its present
+:class:`~hybridkit_snake.hardware.servo_model.ServoModel` and, with torque on, moves its present
 position toward the goal no faster than its speed limit and the model's no-load speed.
 An optional ``observer`` is called with the elapsed time after every motion update, so a
 simulated robot body can follow the servos (see the snake example's emulated body).
@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hybridkit.errors import ParameterError
-from hybridkit.servo_bus.packets import (
+from hybridkit_snake.hardware.packets import (
     BROADCAST_ID,
     BULK_READ,
     PING,
@@ -45,9 +45,9 @@ from hybridkit.servo_bus.packets import (
     StatusPacket,
     encode,
 )
-from hybridkit.servo_bus.servo_model import ServoModel
+from hybridkit_snake.hardware.servo_model import ServoModel
 
-LOG = logging.getLogger("hybridkit.servo_bus.emulator")
+LOG = logging.getLogger("hybridkit_snake.hardware.emulator")
 
 PROTOCOL_1_INSTRUCTION_ERROR = 0x40
 PROTOCOL_1_RANGE_ERROR = 0x08

@@ -17,7 +17,7 @@ Both: 4096 steps per turn, 2048 at the centre; no-load speed 63 rpm at 12 V.
 from __future__ import annotations
 
 from hybridkit.errors import ParameterError
-from hybridkit.servo_bus import Field, ServoModel
+from hybridkit_snake.hardware.servo_model import Field, ServoModel
 
 PROTOCOL_1_ERRORS = {
     0x01: "input voltage",

@@ -1,7 +1,7 @@
 """Dynamixel packets, Protocol 1.0 and 2.0: framing, checksums, streaming parsers.
 
 The client side of a bus uses dynamixel-sdk's own packet handlers; this module is the
-other side (the emulator's parser and encoder of :mod:`hybridkit.servo_bus.emulator`) and
+other side (the emulator's parser and encoder of :mod:`hybridkit_snake.hardware.emulator`) and
 the decoder of ``--dry-run`` packet listings. Framing, after ROBOTIS' e-Manual:
 
 - **Protocol 1.0**: ``FF FF ID LEN INST|ERR PARAM... CHK`` with ``LEN = params + 2`` and

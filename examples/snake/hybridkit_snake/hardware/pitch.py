@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hybridkit import FloatArray, positive_float
 from hybridkit.errors import DimensionError, ParameterError
-from hybridkit.validation import FloatArray, positive_float
 
 
 def pitch_targets(grounded: Sequence[bool], alpha: float) -> FloatArray:

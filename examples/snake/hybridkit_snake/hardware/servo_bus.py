@@ -31,17 +31,12 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, Protocol
 
-from hybridkit.errors import (
-    HardwareError,
-    ParameterError,
-    PortError,
-    ServoStatusError,
-    ServoTimeoutError,
-)
-from hybridkit.servo_bus.packets import BROADCAST_ID
-from hybridkit.servo_bus.servo_model import ServoModel
+from hybridkit.errors import HardwareError, ParameterError
+from hybridkit_snake.hardware.errors import PortError, ServoStatusError, ServoTimeoutError
+from hybridkit_snake.hardware.packets import BROADCAST_ID
+from hybridkit_snake.hardware.servo_model import ServoModel
 
-LOG = logging.getLogger("hybridkit.servo_bus")
+LOG = logging.getLogger("hybridkit_snake.hardware.servo_bus")
 
 STATE_ROLES = (
     "present_position",

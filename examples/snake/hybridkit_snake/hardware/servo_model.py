@@ -20,7 +20,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from hybridkit.errors import ParameterError
-from hybridkit.servo_bus.packets import ProtocolVersion
+from hybridkit_snake.hardware.packets import ProtocolVersion
 
 
 @dataclass(frozen=True)
