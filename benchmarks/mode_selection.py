@@ -30,18 +30,10 @@ import tomllib
 import numpy as np
 from hybridkit_snake import build_experiment, parse_scenario, run_experiment
 from hybridkit_snake.cli import bundled_scenario
-from hybridkit_snake.cost import inverse_distance_function, paper_cost
+from hybridkit_snake.cost import inverse_distance_function
 from hybridkit_snake.robot import SnakeRobot
 
-from hybridkit import (
-    ClosedLoop,
-    CompilationCache,
-    DecisionContext,
-    LinearMotion,
-    LinearReference,
-    PrunedExactScheduler,
-    PseudoInverseController,
-)
+from hybridkit import CompilationCache, DecisionContext, PrunedExactScheduler
 
 
 def scenario(links: int, duration: float, search: str = "pruned", changes: int = 1):
@@ -67,13 +59,7 @@ def median_time(call, repeats: int) -> float:
 def decision(links: int, decisions: int) -> dict[str, object]:
     experiment = build_experiment(scenario(links, 2.0 * decisions, "exhaustive"))
     exhaustive = experiment.scheduler("optimal")
-    pruned = PrunedExactScheduler(
-        experiment.loop,
-        experiment.graph,
-        exhaustive.settings,
-        experiment.flow_guards,
-        cost_is_nonnegative=True,
-    )
+    pruned = PrunedExactScheduler(exhaustive.settings, cost_is_nonnegative=True)
     if links > 10:  # the exhaustive reference is too slow to drive a run: pruned does
         experiment = build_experiment(scenario(links, 2.0 * decisions, "pruned"))
     run = run_experiment(experiment, "optimal")
@@ -83,10 +69,10 @@ def decision(links: int, decisions: int) -> dict[str, object]:
         mode = experiment.robot.modes.mode(record.from_mode)
         context = DecisionContext(run.result.q[index], record.time, mode, mode)
         started = time.perf_counter()
-        reference = exhaustive.decide(context, np.random.default_rng(0))
+        reference = exhaustive.decide(experiment.system, context, np.random.default_rng(0))
         exhaustive_s.append(time.perf_counter() - started)
         started = time.perf_counter()
-        found = pruned.decide(context, np.random.default_rng(0))
+        found = pruned.decide(experiment.system, context, np.random.default_rng(0))
         pruned_s.append(time.perf_counter() - started)
         same += found.chosen == reference.chosen
     exhaustive_ms = 1e3 * statistics.median(exhaustive_s)
@@ -105,28 +91,19 @@ def local_search(links: int, decisions: int, changes: int) -> dict[str, object]:
     experiment = build_experiment(scenario(links, 2.0 * decisions, "local", changes))
     local = experiment.scheduler("optimal")
     run = run_experiment(experiment, "optimal")
-    exact = (
-        PrunedExactScheduler(
-            experiment.loop,
-            experiment.graph,
-            local.settings,
-            experiment.flow_guards,
-            cost_is_nonnegative=True,
-        )
-        if links <= 12
-        else None
-    )
+    exact = PrunedExactScheduler(local.settings, cost_is_nonnegative=True) if links <= 12 else None
+    system = experiment.system
     indices = np.searchsorted(run.result.times, [d.time for d in run.result.decisions])
     seconds, gaps, candidates = [], [], []
     for step, (record, index) in enumerate(zip(run.result.decisions, indices, strict=True)):
         mode = experiment.robot.modes.mode(record.from_mode)
         context = DecisionContext(run.result.q[index], record.time, mode, mode, step)
         started = time.perf_counter()
-        found = local.decide(context, np.random.default_rng(step))
+        found = local.decide(system, context, np.random.default_rng(step))
         seconds.append(time.perf_counter() - started)
         candidates.append(len(found.candidates))
         if exact is not None and not found.fallback:
-            best = exact.decide(context, np.random.default_rng(step))
+            best = exact.decide(system, context, np.random.default_rng(step))
             gaps.append((found.chosen_cost - best.chosen_cost) / best.chosen_cost)
     return {
         "links": links,
@@ -138,24 +115,10 @@ def local_search(links: int, decisions: int, changes: int) -> dict[str, object]:
 
 
 def control_step(links: int) -> dict[str, object]:
-    robot = SnakeRobot(links)
-    setup = scenario(links, 2.0)
-    c = setup.controller
-    obstacle = LinearMotion(setup.obstacle.start, setup.obstacle.velocity)
-    loop = ClosedLoop(
-        robot.model,
-        PseudoInverseController(c.K, c.k_n),
-        paper_cost(robot, obstacle, c.a, c.b),
-        LinearReference(setup.desired.start, setup.desired.rate),
-    )
-    q = robot.configuration(setup.initial.head, setup.initial.joints)
-    mode = robot.modes.mode(1)
-    loop.evaluate(q, 0.0, mode)
-    seconds = (
-        median_time(lambda: loop.evaluate(q, 0.0, mode), 2000)
-        if links <= 10
-        else median_time(lambda: loop.evaluate(q, 0.0, mode), 500)
-    )
+    experiment = build_experiment(scenario(links, 2.0))
+    system, q, mode = experiment.system, experiment.q0, experiment.robot.modes.mode(1)
+    system.evaluate(q, 0.0, mode)
+    seconds = median_time(lambda: system.evaluate(q, 0.0, mode), 2000 if links <= 10 else 500)
     return {"links": links, "us": 1e6 * seconds}
 
 
