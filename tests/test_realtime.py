@@ -1,0 +1,156 @@
+"""The real-time loop on ideal actuators and a fake clock: the same hybrid loop as
+``simulate``, and a safe stop, with the data kept, whatever ends it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from models import TRAIN_START, train_space, train_system
+
+from hybridkit import (
+    DeterminantGuard,
+    FixedScheduler,
+    OdometryPoseSource,
+    RandomScheduler,
+    RealTimeSettings,
+    SimulationSettings,
+    run_realtime,
+    simulate,
+)
+from hybridkit.errors import (
+    HardwareError,
+    NonFiniteValueError,
+    ParameterError,
+    StopRequestedError,
+)
+
+
+class Clock:
+    """A clock that only sleeping moves: runs are instant and deterministic."""
+
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += seconds
+
+
+class IdealActuators:
+    """Joints that reach their goals within one cycle; counts how often it was stopped."""
+
+    def __init__(self, phi0, fail_at=None, failure=None) -> None:
+        self.phi = np.array(phi0, dtype=float)
+        self.reads = 0
+        self.stops = 0
+        self.fail_at, self.failure = fail_at, failure or OSError("port vanished")
+
+    def start(self):
+        return self.phi.copy()
+
+    def read(self):
+        self.reads += 1
+        if self.reads == self.fail_at:
+            raise self.failure
+        return self.phi.copy()
+
+    def command(self, goals, mode, period):
+        self.phi = np.array(goals, dtype=float)
+        return self.phi
+
+    def telemetry(self):
+        return {"reads": float(self.reads)}
+
+    def stop(self):
+        self.stops += 1
+        return []
+
+
+def realtime_run(train_model, duration=2.0, rate=256.0, **actuator):
+    # 1/256 s is exact in binary: the fake clock lands on every instant exactly
+    system = train_system(train_model, flow_guards=[DeterminantGuard(0.01)])
+    q0 = np.array(TRAIN_START) + np.array([0.03, -0.02, 0.04, 0, 0, 0, 0])
+    actuators = IdealActuators(q0[3:], **actuator)
+    clock = Clock()
+    pose = OdometryPoseSource(system.model, q0[:3])
+    settings = RealTimeSettings(duration, 1.0, rate=rate, velocity_limit=10.0)
+    mode = train_space().mode(2)
+    run = lambda: run_realtime(  # noqa: E731
+        system,
+        FixedScheduler(mode),
+        actuators,
+        pose,
+        mode,
+        settings,
+        clock=clock,
+        sleep=clock.sleep,
+    )
+    return system, q0, actuators, run
+
+
+def test_ideal_actuators_reproduce_the_simulation(train_model):
+    system, q0, actuators, run = realtime_run(train_model)
+    robot = run()
+    mode = train_space().mode(2)
+    simulated = simulate(
+        system, FixedScheduler(mode), q0, mode, SimulationSettings(2.0, 1 / 256, 1.0)
+    )
+    assert robot.cycles == 512
+    assert robot.overruns == 0
+    assert actuators.stops == 1
+    assert robot.achieved_rate_hz == pytest.approx(256.0)
+    np.testing.assert_array_equal(robot.result.times, simulated.times[:512])
+    # explicit Euler at 1/256 s against an adaptive integration: first order in the period
+    np.testing.assert_allclose(robot.result.q, simulated.q[:512], atol=3e-4)  # measured 1.9e-4
+    errors = system.tracking_errors(robot.result.times, robot.result.w)
+    assert errors[-1] == pytest.approx(np.exp(-robot.result.times[-1]) * errors[0], rel=0.01)
+    assert robot.result.channels["reads"][-1] == 512.0
+    assert [d.to_mode for d in robot.result.decisions] == [2, 2]
+
+
+@pytest.mark.parametrize(
+    ("failure", "error", "reason"),
+    [
+        (OSError("port vanished"), HardwareError, "OSError: port vanished"),
+        (KeyboardInterrupt(), StopRequestedError, "stopped by Ctrl-C"),
+        (StopRequestedError("stopped by SIGTERM"), StopRequestedError, "stopped by SIGTERM"),
+    ],
+)
+def test_every_ending_stops_the_actuators_and_keeps_the_samples(
+    train_model, failure, error, reason
+):
+    _, _, actuators, run = realtime_run(train_model, fail_at=51, failure=failure)
+    with pytest.raises(error) as raised:
+        run()
+    assert raised.value.reason == reason
+    assert actuators.stops == 1
+    kept = raised.value.run
+    assert kept.stopped_by == reason
+    assert kept.cycles == 50  # read 1 served the decision and cycle 1; read 51 failed
+
+
+def test_a_stop_guard_stops_the_robot(train_model):
+    system, q0, actuators, _ = realtime_run(train_model)
+    stopping = train_system(train_model, stop_guards=[DeterminantGuard(10.0, name="too close")])
+    clock = Clock()
+    mode = train_space().mode(1)
+    with pytest.raises(HardwareError, match="stop guard 'too close' reached zero at t = 0 s"):
+        run_realtime(
+            stopping,
+            RandomScheduler(),
+            actuators,
+            OdometryPoseSource(system.model, q0[:3]),
+            mode,
+            RealTimeSettings(1.0, 0.5),
+            clock=clock,
+            sleep=clock.sleep,
+        )
+    assert actuators.stops == 1
+
+
+@pytest.mark.parametrize("duration", [0.0, -1.0, float("nan"), float("inf")])
+def test_durations_that_cannot_finish_are_refused(duration):
+    with pytest.raises((ParameterError, NonFiniteValueError), match="duration"):
+        RealTimeSettings(duration, 1.0)
