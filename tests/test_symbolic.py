@@ -280,3 +280,31 @@ def test_validation_reports_every_problem_at_once():
     assert "mass -1.0, expected > 0" in text
     assert "body 'b' uses ['z'], not coordinates of q" in text
     assert len(raised.value.problems) >= 5
+
+
+def _chain(direction_scale: float, length: float):
+    """Three trailers on a wheelless tractor, every no-slip direction scaled alike."""
+    x, y, th = sp.symbols("x y theta")
+    angles = sp.symbols("a_1:4")
+    model = KinematicModel(f"chain-{direction_scale}-{length}", w=[x, y, th], phi=angles)
+    hitch, heading = sp.Matrix([x, y]), th
+    for i, angle in enumerate(angles):
+        heading = heading + angle
+        axle = hitch - length * sp.Matrix([sp.cos(heading), sp.sin(heading)])
+        normal = [direction_scale * -sp.sin(heading), direction_scale * sp.cos(heading)]
+        model.add_no_slip_constraint(f"axle_{i}", list(axle), normal)
+        hitch = axle
+    return model.compile(CompilationCache(None))
+
+
+def test_det_scales_as_documented_in_modelling_md():
+    # docs/modelling.md: n -> s n scales det(A~^T A~) by s^(2 n_w); lengths -> L * lengths
+    # scale it by L^2 (only the heading column of A carries a length)
+    from hybridkit import ModeSpace, evaluate_mode
+
+    q = np.array([0.0, 0.0, 0.3, 0.4, -0.5, 0.6])
+    mode = ModeSpace(3).mode(1)
+    base = evaluate_mode(_chain(1.0, 0.2), q, mode).det
+    assert base > 0.01
+    assert evaluate_mode(_chain(2.0, 0.2), q, mode).det == pytest.approx(2.0**6 * base, rel=1e-12)
+    assert evaluate_mode(_chain(1.0, 0.4), q, mode).det == pytest.approx(2.0**2 * base, rel=1e-12)
