@@ -176,8 +176,32 @@ class SystemDefinitionError(HybridkitError, ValueError):
         super().__init__(f"the hybrid system has {len(self.problems)} problem(s):\n{lines}")
 
 
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a run, carrying what the run recorded up to then.
+
+    It is a :class:`KeyboardInterrupt`, deliberately outside :class:`HybridkitError`: a
+    script stops as Ctrl-C always stops it, and ``except Exception`` never swallows it,
+    while a program that wants the partial run catches this class.
+
+    Attributes:
+        reason: ``"interrupted by Ctrl-C at t = ... s"``.
+        result: The :class:`~hybridkit.result.SimulationResult` so far (its
+            ``stopped_by`` is ``reason``), or None where the loop has none to give.
+    """
+
+    def __init__(self, reason: str, result: object = None) -> None:
+        self.reason = reason
+        self.result = result
+        super().__init__(reason)
+
+
 class HybridkitWarning(UserWarning):
     """Root of the warnings hybridkit issues."""
+
+
+class CacheIntegrityWarning(HybridkitWarning):
+    """A compiled-model cache file failed its checksum (or could not be read); it is
+    regenerated."""
 
 
 class PredictionDivergedWarning(HybridkitWarning):

@@ -9,7 +9,10 @@ to ``<stem>.decisions.csv`` beside it; ``save_npz`` writes one archive.
 
 from __future__ import annotations
 
+import hashlib
 import json
+import zipfile
+import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -209,19 +212,19 @@ class SimulationResult:
         path = Path(path)
         stopped = json.dumps(self.stopped_by)
         comment = f"{FORMAT} n_w={len(self.w_names)} seed={self.seed} stopped_by={stopped}"
-        write_csv(path, self.sample_columns(), comment)
+        write_csv(path, self.sample_columns(), comment, integrity=True)
         records = [d.to_json() for d in self.decisions]
         names = list(DecisionRecord.__dataclass_fields__)
         columns: dict[str, list[object]] = {n: [r[n] for r in records] for n in names}
         for name in _JSON_COLUMNS:
             columns[name] = [json.dumps(r[name], sort_keys=True) for r in records]
-        write_csv(decisions_path(path), columns, FORMAT)
+        write_csv(decisions_path(path), columns, FORMAT, integrity=True)
 
     @classmethod
     def load_csv(cls, path: Path | str) -> SimulationResult:
         """Read what :meth:`save_csv` wrote."""
         path = Path(path)
-        comment, table = read_csv(path)
+        comment, table = read_csv(path, require_integrity=True)
         settings = _parse_comment(comment, path)
         try:
             n_w, seed = int(settings["n_w"]), int(settings["seed"])
@@ -233,7 +236,7 @@ class SimulationResult:
             def column(name: str) -> FloatArray:
                 return np.array([float(v) for v in table[name]])
 
-            _, decision_table = read_csv(decisions_path(path))
+            _, decision_table = read_csv(decisions_path(path), require_integrity=True)
             decisions = tuple(
                 DecisionRecord.from_json(
                     {
@@ -274,7 +277,8 @@ class SimulationResult:
             raise ResultFormatError(f"{path} is not a hybridkit result table: {error!r}") from error
 
     def save_npz(self, path: Path | str) -> None:
-        """Write every field to one ``.npz`` archive (no pickles)."""
+        """Write every field to one ``.npz`` archive (no pickles), with a digest of every
+        array in its header."""
         header = {
             "format": FORMAT,
             "w_names": list(self.w_names),
@@ -296,11 +300,18 @@ class SimulationResult:
         }
         arrays.update({f"margin_{i}": v for i, v in enumerate(self.guard_margins.values())})
         arrays.update({f"channel_{i}": v for i, v in enumerate(self.channels.values())})
+        header["rows"] = int(self.times.size)
+        header["sha256"] = _arrays_digest(arrays)
         np.savez(Path(path), header=np.array(json.dumps(header)), **arrays)
 
     @classmethod
     def load_npz(cls, path: Path | str) -> SimulationResult:
-        """Read what :meth:`save_npz` wrote."""
+        """Read what :meth:`save_npz` wrote.
+
+        Raises:
+            ResultFormatError: naming the file, if it is not a readable archive, has
+                arrays of inconsistent lengths, or does not match its digest.
+        """
         try:
             with np.load(Path(path), allow_pickle=False) as archive:
                 header = json.loads(str(archive["header"]))
@@ -308,6 +319,8 @@ class SimulationResult:
                     raise ResultFormatError(
                         f"{path}: format {header.get('format')!r}, expected {FORMAT!r}"
                     )
+                arrays = {name: archive[name] for name in archive.files if name != "header"}
+                _check_archive(path, header, arrays)
                 return cls(
                     tuple(header["w_names"]),
                     tuple(header["phi_names"]),
@@ -324,8 +337,36 @@ class SimulationResult:
                     int(header["seed"]),
                     header.get("stopped_by", ""),
                 )
-        except (OSError, KeyError, ValueError) as error:
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as error:
             raise ResultFormatError(f"cannot read result archive {path}: {error!r}") from error
+
+
+def _arrays_digest(arrays: dict[str, Any]) -> str:
+    """SHA-256 over every array's name, dtype, shape and bytes, in name order."""
+    digest = hashlib.sha256()
+    for name in sorted(arrays):
+        array = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name} {array.dtype.str} {array.shape}\n".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
+
+
+def _check_archive(path: Path | str, header: dict[str, Any], arrays: dict[str, Any]) -> None:
+    """Refuse an archive whose arrays disagree in length or with the header's digest."""
+    rows = arrays["times"].shape[0]
+    short = sorted(
+        f"{name} {array.shape}"
+        for name, array in arrays.items()
+        if array.ndim == 0 or array.shape[0] != rows
+    )
+    if short:
+        raise ResultFormatError(
+            f"{path} is damaged: {rows} times but arrays {', '.join(short)} disagree"
+        )
+    if "sha256" in header and _arrays_digest(arrays) != header["sha256"]:
+        raise ResultFormatError(f"{path} is damaged: its arrays do not match their digest")
+    if "rows" in header and header["rows"] != rows:
+        raise ResultFormatError(f"{path} has {rows} rows, its header says {header['rows']}")
 
 
 def decisions_path(path: Path) -> Path:

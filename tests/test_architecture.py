@@ -44,7 +44,13 @@ def test_errors_import_no_domain_module():
 
 def test_the_example_imports_only_the_public_api():
     public = set(hybridkit.__all__)
-    errors = {name for name in vars(hybridkit.errors) if name.endswith(("Error", "Warning"))}
+    errors = {
+        name
+        for name, value in vars(hybridkit.errors).items()
+        if isinstance(value, type)
+        and issubclass(value, BaseException)
+        and value.__module__ == "hybridkit.errors"
+    }
     files = sorted(SNAKE.rglob("*.py"))
     assert len(files) > 20
     private = []

@@ -33,8 +33,9 @@ def test_every_error_derives_from_the_root_and_a_builtin(error):
 
 
 def test_every_error_is_raised_by_some_test():
-    tests = Path(__file__).parent.parent
-    text = "\n".join(p.read_text() for p in tests.rglob("test_*.py") if p.name != "test_errors.py")
+    root = Path(__file__).parent.parent
+    files = [*(root / "tests").rglob("test_*.py"), *(root / "examples").rglob("test_*.py")]
+    text = "\n".join(p.read_text() for p in files if p.name != "test_errors.py")
     for error in error_classes():
         if error is errors.HybridkitError:
             continue

@@ -92,8 +92,13 @@ def test_results_round_trip_without_loss(train_model, tmp_path):
 
 def test_unreadable_results_are_refused(tmp_path):
     (tmp_path / "bad.csv").write_text("# something else\nt\n1\n")
-    with pytest.raises(ResultFormatError, match=r"does not start with 'hybridkit-result 1'"):
+    with pytest.raises(ResultFormatError, match=r"bad\.csv has no integrity line"):
         SimulationResult.load_csv(tmp_path / "bad.csv")
+    from hybridkit import write_csv
+
+    write_csv(tmp_path / "other.csv", {"t": [1.0]}, "something else", integrity=True)
+    with pytest.raises(ResultFormatError, match=r"does not start with 'hybridkit-result 1'"):
+        SimulationResult.load_csv(tmp_path / "other.csv")
     with pytest.raises(ResultFormatError, match="cannot read result archive"):
         SimulationResult.load_npz(tmp_path / "missing.npz")
 

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from models import axle_normals, axle_points, memory_cache, trailer_train
 
 from hybridkit import CompilationCache, KinematicModel, compile_scalar_function
-from hybridkit.errors import ModelDefinitionError
+from hybridkit.errors import CacheIntegrityWarning, ModelDefinitionError
 from hybridkit.symbolic import compiled_model
 from hybridkit.symbolic.cache import cache_key
 
@@ -178,7 +178,8 @@ def test_damaged_cache_file_is_regenerated(tmp_path):
     model = trailer_train()
     key = cache_key(model.declaration_text())
     (tmp_path / f"{key}.py").write_text("def broken(:\n")
-    compiled = model.compile(CompilationCache(tmp_path))
+    with pytest.warns(CacheIntegrityWarning, match=f"{key}.py: its content does not match"):
+        compiled = model.compile(CompilationCache(tmp_path))
     assert "def matrices" in (tmp_path / f"{key}.py").read_text()
     assert compiled.n_constraints == 4
 
@@ -219,8 +220,16 @@ def test_a_known_recipe_skips_building_the_declaration(tmp_path):
     assert (loaded.n_q, loaded.n_parameters, loaded.key) == (2, 0, made.key)
     recipe_files = list(tmp_path.glob("recipe-*.json"))
     recipe_files[0].write_text("{not json")
-    compile_recipe(recipe, build_model, CompilationCache(tmp_path))
-    compile_scalar_recipe("square", "square", build_function, CompilationCache(tmp_path))
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        compile_recipe(recipe, build_model, CompilationCache(tmp_path))
+        compile_scalar_recipe("square", "square", build_function, CompilationCache(tmp_path))
+    assert [str(w.message).split(": ", 1)[1] for w in caught] == [
+        "it is not a recipe record with a matching checksum; regenerating it"
+    ]
+    assert caught[0].category is CacheIntegrityWarning
     assert len(builds) == 5  # the damaged record was rebuilt, the other one reused
 
 

@@ -3,7 +3,13 @@
 Deriving and compiling a 20-link model takes seconds; loading its generated module
 takes milliseconds. The key hashes the model declaration (not the derived matrices),
 the code generator's version and sympy's version, so a changed model or generator never
-loads stale code. Files are written atomically; a damaged file is regenerated.
+loads stale code.
+
+Files are written atomically. Each module file starts with a line holding a SHA-256 of
+its key and source, and each recipe record a SHA-256 of its recipe and key; both are
+checked *before* anything is executed. A file that fails (empty, truncated, garbage,
+edited, or a valid module of another model) is reported once by a
+:class:`~hybridkit.errors.CacheIntegrityWarning` naming it, and regenerated.
 """
 
 from __future__ import annotations
@@ -13,13 +19,27 @@ import inspect
 import json
 import os
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 
 import sympy
 
-CODEGEN_VERSION = "1"
+from hybridkit.errors import CacheIntegrityWarning
+
+CODEGEN_VERSION = "2"
+CHECKSUM_PREFIX = "# hybridkit-module sha256="
+
+
+def module_checksum(key: str, source: str) -> str:
+    """The SHA-256 a cached module file records: of its key and its source."""
+    return hashlib.sha256(f"{key}\n{source}".encode()).hexdigest()
+
+
+def recipe_checksum(recipe_name: str, key: str) -> str:
+    """The SHA-256 a recipe record carries: of the recipe's file name and its module key."""
+    return hashlib.sha256(f"{recipe_name}\n{key}".encode()).hexdigest()
 
 
 def cache_key(declaration: str) -> str:
@@ -90,15 +110,28 @@ class CompilationCache:
             return None
         path = self.directory / f"{key}.py"
         try:
-            source = path.read_text()
-        except OSError:
+            text = path.read_bytes().decode("utf-8")
+        except FileNotFoundError:
             return None
-        try:
-            compile(source, str(path), "exec")
-        except SyntaxError:
+        except (OSError, UnicodeDecodeError) as error:
+            self._damaged(path, f"unreadable ({error})")
+            return None
+        first, _, source = text.partition("\n")
+        if first != CHECKSUM_PREFIX + module_checksum(key, source):
+            self._damaged(path, "its content does not match its checksum")
             return None
         self._memory[key] = source
         return source
+
+    def _damaged(self, path: Path, why: str) -> None:
+        """Say once per file that a cached file was refused and will be regenerated."""
+        if path not in _REPORTED:
+            _REPORTED.add(path)
+            warnings.warn(
+                f"compiled-model cache file {path}: {why}; regenerating it",
+                CacheIntegrityWarning,
+                stacklevel=3,
+            )
 
     def get_recipe(self, recipe: str) -> dict[str, object] | None:
         """What :meth:`put_recipe` recorded for ``recipe`` (with its source cached), or None.
@@ -109,18 +142,28 @@ class CompilationCache:
         """
         name = f"recipe-{cache_key(recipe)}"
         text = self._recipes.get(name)
-        if text is None and self.directory is not None:
+        path = None if self.directory is None else self.directory / f"{name}.json"
+        if text is None and path is not None:
             try:
-                text = (self.directory / f"{name}.json").read_text()
-            except OSError:
+                text = path.read_bytes().decode("utf-8")
+            except FileNotFoundError:
+                return None
+            except (OSError, UnicodeDecodeError) as error:
+                self._damaged(path, f"unreadable ({error})")
                 return None
         if text is None:
             return None
         try:
             record = json.loads(text)
         except json.JSONDecodeError:
+            record = None
+        if not isinstance(record, dict) or record.get("check") != recipe_checksum(
+            name, str(record.get("key"))
+        ):
+            if path is not None:
+                self._damaged(path, "it is not a recipe record with a matching checksum")
             return None
-        if not isinstance(record, dict) or self.get(str(record.get("key"))) is None:
+        if self.get(str(record.get("key"))) is None:
             return None
         self._recipes[name] = text
         return record
@@ -137,14 +180,15 @@ class CompilationCache:
     def put_recipe(self, recipe: str, record: dict[str, object]) -> None:
         """Record which cached module (``record["key"]``) ``recipe`` produced."""
         name = f"recipe-{cache_key(recipe)}"
-        text = json.dumps(record, sort_keys=True)
+        checked = {**record, "check": recipe_checksum(name, str(record.get("key")))}
+        text = json.dumps(checked, sort_keys=True)
         self._recipes[name] = text
         self._write(f"{name}.json", text)
 
     def put(self, key: str, source: str) -> None:
         """Keep ``source`` under ``key``; write it to disk atomically if there is a directory."""
         self._memory[key] = source
-        self._write(f"{key}.py", source)
+        self._write(f"{key}.py", f"{CHECKSUM_PREFIX}{module_checksum(key, source)}\n{source}")
 
     def _write(self, filename: str, text: str) -> None:
         if self.directory is None:
@@ -160,6 +204,7 @@ class CompilationCache:
 
 
 _DEFAULT: CompilationCache | None = None
+_REPORTED: set[Path] = set()
 
 
 def load_namespace(source: str, filename: str) -> dict[str, object]:

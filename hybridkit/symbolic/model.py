@@ -35,6 +35,10 @@ if TYPE_CHECKING:
 
 SymbolicPoint = tuple[sp.Expr, ...]
 
+RESERVED_COLUMNS = ("t", "mode", "det", "sigma_min", "V")
+"""Column names of a :class:`~hybridkit.result.SimulationResult` table that no coordinate
+may take (nor ``u_1``, ``u_2`` ..., ``margin:*`` and ``channel:*``)."""
+
 
 @dataclass(frozen=True)
 class ConstraintDeclaration:
@@ -176,6 +180,19 @@ class KinematicModel:
                 problems.append(f"coordinate {symbol!r} is not a sympy Symbol")
         if len(symbols) != len(self.q):
             problems.append(f"q = {self.q} repeats a symbol")
+        names = [str(symbol) for symbol in self.q]
+        for repeated in sorted({n for n in names if names.count(n) > 1}):
+            problems.append(
+                f"two coordinates are named {repeated!r}: results store coordinates by name"
+            )
+        reserved = set(RESERVED_COLUMNS) | {f"u_{i + 1}" for i in range(len(self.phi))}
+        for name in names:
+            if name in reserved or name.startswith(("margin:", "channel:")):
+                problems.append(
+                    f"coordinate {name!r} is a result column name; rename it (reserved: "
+                    f"{', '.join(sorted(RESERVED_COLUMNS))}, u_1..u_{len(self.phi)}, "
+                    "margin:*, channel:*)"
+                )
         if not self.constraints:
             problems.append("no constraints declared")
         names = [c.name for c in self.constraints]
@@ -191,6 +208,14 @@ class KinematicModel:
                 )
             if all(c == 0 for c in constraint.coefficients):
                 problems.append(f"constraint {constraint.name!r} has all coefficients zero")
+            infinite = [
+                str(c) for c in constraint.coefficients if c.has(sp.zoo, sp.oo, -sp.oo, sp.nan)
+            ]
+            if infinite:
+                problems.append(
+                    f"constraint {constraint.name!r} has non-finite coefficients {infinite} "
+                    "(a division by zero in its declaration?)"
+                )
             dimensions.update(len(p) for p in constraint.support_points)
         for body in self.bodies:
             dimensions.add(len(body.center_of_gravity))
