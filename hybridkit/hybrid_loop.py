@@ -24,7 +24,7 @@ from typing import Literal, Protocol
 
 import numpy as np
 
-from hybridkit.errors import HybridkitError, ParameterError
+from hybridkit.errors import HybridkitError, ParameterError, RunInterrupted
 from hybridkit.modes import Mode
 from hybridkit.result import DecisionRecord, SimulationResult
 from hybridkit.scheduling.decision import DecisionContext, ModeScheduler
@@ -74,7 +74,7 @@ class Recorder:
     ) -> None:
         """Record one sample: ``evaluation`` at ``t`` (``u`` as applied, if it differs).
 
-        ``extra`` are plant quantities (a cycle time, a servo's load); a name missing
+        ``extra`` are plant quantities (a cycle time, an actuator's load); a name missing
         from a sample is recorded as NaN there.
         """
         kinematics = evaluation.kinematics
@@ -166,27 +166,35 @@ def run_hybrid_loop(
 
     Raises:
         HybridkitError: from the scheduler or the plant, when ``on_error == "raise"``.
+        RunInterrupted: on Ctrl-C (a ``KeyboardInterrupt``); the recorder keeps the run.
     """
     if on_error not in ("raise", "stop"):
         raise ParameterError(f"on_error must be 'raise' or 'stop', got {on_error!r}")
     system.require_mode(initial_mode, "initial_mode")
     current = previous = initial_mode
-    for k, t_k in enumerate(switching_times(duration, switch_period)):
-        t_end = min(float(t_k) + switch_period, duration)
-        try:
-            t, q = plant.state(float(t_k))
-            decision = scheduler.decide(system, DecisionContext(q, t, current, previous, k), rng)
-            recorder.decision(DecisionRecord.from_decision(decision))
-            previous, current = current, decision.chosen
-            ended = plant.flow(system, current, t, t_end, recorder)
-        except HybridkitError as error:
-            if on_error == "raise":
-                raise
-            return f"{type(error).__name__}: {error}"
-        if progress is not None:
-            progress(recorder.times[-1] if ended and recorder.times else t_end, duration)
-        if ended:
-            return ended
+    try:
+        for k, t_k in enumerate(switching_times(duration, switch_period)):
+            t_end = min(float(t_k) + switch_period, duration)
+            try:
+                t, q = plant.state(float(t_k))
+                context = DecisionContext(q, t, current, previous, k)
+                decision = scheduler.decide(system, context, rng)
+                recorder.decision(DecisionRecord.from_decision(decision))
+                previous, current = current, decision.chosen
+                ended = plant.flow(system, current, t, t_end, recorder)
+            except HybridkitError as error:
+                if on_error == "raise":
+                    raise
+                return f"{type(error).__name__}: {error}"
+            if progress is not None:
+                progress(recorder.times[-1] if ended and recorder.times else t_end, duration)
+            if ended:
+                return ended
+    except KeyboardInterrupt as interrupt:  # anywhere: the scheduler, the plant, a callback
+        if isinstance(interrupt, RunInterrupted):
+            raise
+        reached = f"{recorder.times[-1]:.6g} s" if recorder.times else "the start"
+        raise RunInterrupted(f"interrupted by Ctrl-C at t = {reached}") from None
     return ""
 
 

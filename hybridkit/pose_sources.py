@@ -5,12 +5,12 @@ Eq. (5) needs :math:`w` (the snake's head pose) at every control cycle. A
 force and the time:
 
 - :class:`OdometryPoseSource` integrates eq. (2), :math:`\tilde A \dot w = \tilde B
-  \dot\phi`, over the measured joint increments (the default without motion capture;
+  \dot\phi`, over the measured joint increments (the default without an external pose;
   it drifts with wheel slip, as odometry does); :func:`odometry_increment` is that step,
   for any set of grounded rows (an emulated body uses it too);
 - :class:`SimulatedPoseSource` reads a simulated body (tests, an emulator).
 
-A robot package adds its own (the snake's motion-capture source). Every source is read
+A robot package adds its own (an external tracker). Every source is read
 through :func:`checked_pose`: a non-finite pose, or one older than ``max_age``, raises
 :class:`~hybridkit.errors.PoseError`, which stops the robot.
 """

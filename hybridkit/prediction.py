@@ -67,8 +67,8 @@ class PredictionSettings:
             ``"constant_velocity"``).
 
     Raises:
-        ParameterError: for a non-positive horizon or step, or more than
-            :data:`MAX_PREDICTION_STEPS` steps.
+        ParameterError: for a non-positive horizon or step, a step longer than the
+            horizon, or more than :data:`MAX_PREDICTION_STEPS` steps.
     """
 
     horizon: float
@@ -79,6 +79,11 @@ class PredictionSettings:
         positive_float("horizon", self.horizon)
         positive_float("step", self.step)
         check_policy(self.policy)
+        if self.step > self.horizon:
+            raise ParameterError(
+                f"step = {self.step!r} s is longer than horizon = {self.horizon!r} s: the "
+                "prediction would be one step of the whole horizon"
+            )
         if self.horizon / self.step > MAX_PREDICTION_STEPS:
             raise ParameterError(
                 f"horizon = {self.horizon!r} s in steps of {self.step!r} s takes "

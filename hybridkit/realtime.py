@@ -9,7 +9,7 @@ Each control cycle (``RealTimeSettings.rate``) of :class:`RealTimePlant`:
 3. at each switching instant the scheduler picks the mode (eq. (13));
 4. :math:`u` of eq. (5) in that mode, limited to ``velocity_limit``, integrated into the
    joint goals, which :meth:`Actuators.command` sends (the robot package also realises
-   the mode there: the snake lifts wheels by its pitch joints);
+   the mode there, for instance by lifting a wheel);
 5. the system's stop guards end the run where a margin crosses zero.
 
 :func:`run_realtime` ends every run, whatever ends it (the duration, a stop guard, a
@@ -44,7 +44,7 @@ from hybridkit.validation import FloatArray, positive_float
 class Actuators(Protocol):
     """A robot's actuated joints, as the real-time loop drives them.
 
-    A robot package implements it over its bus (the snake's Dynamixel servos); the loop
+    A robot package implements it over its own bus; the loop
     never names a vendor.
     """
 

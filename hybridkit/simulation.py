@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 
-from hybridkit.errors import IntegrationError, NonFiniteStateError, ParameterError
+from hybridkit.errors import IntegrationError, NonFiniteStateError, ParameterError, RunInterrupted
 from hybridkit.guards.base import FlowGuard
 from hybridkit.hybrid_loop import (
     Channel,
@@ -43,6 +43,13 @@ from hybridkit.validation import FloatArray, as_vector, positive_float
 
 IntegrationMethod = Literal["RK45", "DOP853", "Radau", "BDF", "LSODA"]
 
+MAX_SAMPLES = 10_000_000
+"""Most samples one run may record (``duration / dt``): 10^7 samples of a 30-link snake's
+state are about 2.6 GB."""
+
+MAX_SWITCHING_INSTANTS = 1_000_000
+"""Most switching instants (decisions) one run may take (``duration / switch_period``)."""
+
 
 @dataclass(frozen=True)
 class SimulationSettings:
@@ -54,6 +61,10 @@ class SimulationSettings:
         switch_period: The paper's ``Delta T`` between switching instants [s].
         method: A ``solve_ivp`` method.
         rtol, atol: Its relative and absolute tolerances.
+
+    Raises:
+        ParameterError: for a value out of range, or a run of more than
+            :data:`MAX_SAMPLES` samples or :data:`MAX_SWITCHING_INSTANTS` decisions.
     """
 
     duration: float
@@ -68,6 +79,17 @@ class SimulationSettings:
             positive_float(name, getattr(self, name))
         if self.dt > self.duration:
             raise ParameterError(f"dt = {self.dt} s is longer than duration = {self.duration} s")
+        if self.duration / self.dt > MAX_SAMPLES:
+            raise ParameterError(
+                f"dt = {self.dt!r} s over duration = {self.duration!r} s makes "
+                f"{self.duration / self.dt:.3g} samples; expected at most {MAX_SAMPLES}"
+            )
+        if self.duration / self.switch_period > MAX_SWITCHING_INSTANTS:
+            raise ParameterError(
+                f"switch_period = {self.switch_period!r} s over duration = {self.duration!r} s "
+                f"makes {self.duration / self.switch_period:.3g} decisions; expected at most "
+                f"{MAX_SWITCHING_INSTANTS}"
+            )
         if self.method not in ("RK45", "DOP853", "Radau", "BDF", "LSODA"):
             raise ParameterError(
                 f"method {self.method!r} is unknown; expected RK45, DOP853, Radau, BDF or LSODA"
@@ -75,9 +97,13 @@ class SimulationSettings:
 
     @property
     def sample_times(self) -> FloatArray:
-        """``0, dt, 2 dt, ...`` up to ``duration``."""
+        """``0, dt, 2 dt, ...`` up to ``duration``, and ``duration`` itself when ``dt``
+        does not divide it (so a run always ends with a sample at its end)."""
         count = math.floor(self.duration / self.dt + 1e-9) + 1
-        return np.arange(count) * self.dt
+        times = np.arange(count) * self.dt
+        if self.duration - times[-1] > 1e-9 * self.duration:
+            times = np.append(times, self.duration)
+        return times
 
     @property
     def switching_times(self) -> FloatArray:
@@ -121,21 +147,27 @@ def simulate(
         SingularConfigurationError: from the plain controller at a singular configuration.
         NoFeasibleModeError: from a scheduler that finds no admissible mode.
         UnknownModeError: if ``initial_mode`` is not a mode of ``system``.
+        RunInterrupted: on Ctrl-C (a ``KeyboardInterrupt``), with the samples of every
+            finished interval in ``.result``.
     """
     plant = OdePlant(system.model.check_q(q0), settings)
     recorder = Recorder(system, channels)
-    stopped_by = run_hybrid_loop(
-        system,
-        scheduler,
-        plant,
-        initial_mode,
-        settings.duration,
-        settings.switch_period,
-        recorder,
-        np.random.default_rng(seed),
-        on_error,
-        progress,
-    )
+    try:
+        stopped_by = run_hybrid_loop(
+            system,
+            scheduler,
+            plant,
+            initial_mode,
+            settings.duration,
+            settings.switch_period,
+            recorder,
+            np.random.default_rng(seed),
+            on_error,
+            progress,
+        )
+    except RunInterrupted as interrupted:
+        interrupted.result = recorder.result(seed, interrupted.reason)
+        raise
     return recorder.result(seed, stopped_by)
 
 

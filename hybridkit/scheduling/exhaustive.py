@@ -6,10 +6,12 @@ r"""The finite-horizon mode search of eq. (13), by full enumeration: the referen
     \quad\text{subject to eqs. (10), (11), (12)}
 
 Each successor of the current mode in the system's mode graph is checked against its
-switch guards (eq. (10)) at :math:`t_k`, then predicted alone
-(:func:`hybridkit.prediction.predict`) with the flow guards (eqs. (11), (12)) checked
-along the prediction. The feasible candidate with the least integral wins; ties go to the
-lower mode number.
+switch guards (eq. (10)) at :math:`t_k`; those that pass are all predicted, together
+(:func:`hybridkit.prediction.predict_batch`: no pruning, no bound), with the flow guards
+(eqs. (11), (12)) checked along each prediction. The feasible candidate with the least
+integral wins; ties go to the lower mode number. It is the reference of the pruned and
+local searches' logic; the batched prediction itself is checked against single-mode
+evaluation and an adaptive integrator in the tests.
 
 When no candidate is feasible the current mode is kept if its own guards hold at
 :math:`t_k` (its switch guards for staying, and its flow guards at the current state),
@@ -26,7 +28,7 @@ import numpy as np
 
 from hybridkit.guards.base import GuardViolation
 from hybridkit.modes import Mode
-from hybridkit.prediction import PredictionSettings, predict
+from hybridkit.prediction import PredictionSettings, predict_batch
 from hybridkit.scheduling.decision import (
     Decision,
     DecisionContext,
@@ -38,7 +40,7 @@ from hybridkit.system import HybridSystem
 
 @dataclass(frozen=True)
 class ExhaustiveScheduler:
-    """Eq. (13) solved by predicting every allowed successor, one at a time.
+    """Eq. (13) solved by predicting every allowed successor.
 
     Args:
         settings: Horizon, step and parameter-prediction policy.
@@ -52,15 +54,17 @@ class ExhaustiveScheduler:
         """The feasible successor of least predicted cost (see the module docstring)."""
         started = time.perf_counter()
         candidates = system.graph.successors(context.current)
-        costs: dict[Mode, float] = {}
         rejections: dict[Mode, GuardViolation] = {}
+        allowed = []
         for candidate in candidates:
             violation = first_switch_violation(system, context, candidate)
             if violation is None:
-                prediction = predict(system, context.q, context.t, candidate, self.settings)
-                violation = prediction.violation
-                if violation is None:
-                    costs[candidate] = prediction.integral
-            if violation is not None:
+                allowed.append(candidate)
+            else:
                 rejections[candidate] = violation
+        predictions = (
+            predict_batch(system, context.q, context.t, allowed, self.settings) if allowed else ()
+        )
+        costs = {p.mode: p.integral for p in predictions if p.feasible}
+        rejections.update({p.mode: p.violation for p in predictions if p.violation is not None})
         return least_cost_decision(system, context, candidates, costs, rejections, started)
