@@ -6,7 +6,10 @@
 - :mod:`~hybridkit_snake.scenario`: scenario files (section 4's values ship as ``paper``);
 - :mod:`~hybridkit_snake.experiment`: guards (10)-(12), schedulers, runs;
 - :mod:`~hybridkit_snake.summary`, :mod:`~hybridkit_snake.plots`,
-  :mod:`~hybridkit_snake.cli`: outputs and the ``hybridkit-snake`` command.
+  :mod:`~hybridkit_snake.arguments`, :mod:`~hybridkit_snake.cli`: outputs and the
+  ``hybridkit-snake`` command;
+- :mod:`~hybridkit_snake.hardware`: section 5, the Dynamixel bus, Table 1 lifting,
+  eq. (14), motion capture and the hardware run.
 """
 
 from hybridkit_snake.experiment import Experiment, SnakeRun, build_experiment, run_experiment

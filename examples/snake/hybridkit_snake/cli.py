@@ -4,32 +4,31 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
-from importlib import resources
 from pathlib import Path
 
 from tqdm import tqdm
 
-from hybridkit import write_csv
-from hybridkit.errors import HybridkitError
-from hybridkit_snake.experiment import SnakeRun, build_experiment, run_experiment
-from hybridkit_snake.robot import SnakeRobot
-from hybridkit_snake.scenario import STRATEGIES, Scenario, load_scenario
+from hybridkit import SimulationResult, write_csv
+from hybridkit.errors import ConfigurationError, HybridkitError, RunInterrupted
+from hybridkit_snake.arguments import (
+    bundled_scenario,
+    output_folder,
+    positive_seconds,
+    prepare_output,
+    scenario_path,
+)
+from hybridkit_snake.experiment import Experiment, SnakeRun, build_experiment, run_experiment
+from hybridkit_snake.robot import snake_mode_space
+from hybridkit_snake.scenario import STRATEGIES, Scenario, Strategy, load_scenario
 from hybridkit_snake.summary import summarize, write_summary, write_trajectory
 
+__all__ = ["bundled_scenario", "main", "parser"]
 
-def bundled_scenario(name: str) -> Path:
-    """The path of a scenario shipped with the package (``paper``, ``paper-as-printed``,
-    ``long-10``, ``long-20``, ``long-30``)."""
-    return Path(str(resources.files("hybridkit_snake") / "scenarios" / f"{name}.toml"))
-
-
-def _scenario(path: str) -> Path:
-    candidate = Path(path)
-    if not candidate.exists() and not candidate.suffix and bundled_scenario(path).exists():
-        return bundled_scenario(path)
-    return candidate
+INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT), partial outputs written."""
 
 
 def _progress_bar(duration: float, label: str) -> tuple[tqdm, Callable[[float, float], None]]:
@@ -41,40 +40,72 @@ def _progress_bar(duration: float, label: str) -> tuple[tqdm, Callable[[float, f
     return bar, update
 
 
-def _run(scenario: Scenario, strategy: str | None, label: str) -> SnakeRun:
+def _run(scenario: Scenario, strategy: Strategy | None, label: str) -> tuple[SnakeRun, bool]:
+    """The run, and whether Ctrl-C cut it short (then it holds what was recorded)."""
     experiment = build_experiment(scenario)
     bar, update = _progress_bar(scenario.simulation.duration, label)
+    chosen: Strategy = strategy or scenario.simulation.strategy
     try:
-        return run_experiment(experiment, strategy, update)  # type: ignore[arg-type]
+        return run_experiment(experiment, chosen, update), False
+    except RunInterrupted as interrupted:
+        if not isinstance(interrupted.result, SimulationResult):
+            raise
+        return _partial(experiment, chosen, interrupted.result), True
     finally:
         bar.close()
 
 
-def simulate_command(arguments: argparse.Namespace) -> int:
-    scenario = load_scenario(_scenario(arguments.scenario)).with_overrides(
-        arguments.strategy, arguments.fixed_mode, arguments.seed, arguments.duration
-    )
-    out = Path(arguments.out)
-    out.mkdir(parents=True, exist_ok=True)
-    run = _run(scenario, None, scenario.simulation.strategy)
+def _partial(experiment: Experiment, strategy: Strategy, result: SimulationResult) -> SnakeRun:
+    return SnakeRun(experiment, strategy, result, float("nan"))
+
+
+def _write_run(run: SnakeRun, out: Path, animate: bool = False) -> dict[str, object]:
+    """summary.json, trajectory.csv and (when there are samples) the figures."""
     from hybridkit_snake.plots import write_animation, write_figures
 
     summary = write_summary(run, out / "summary.json")
     write_trajectory(run, out / "trajectory.csv")
-    write_figures(run, out)
-    if arguments.animate:
-        write_animation(run, out / "motion.gif")
-    print(_one_line(summary, run))
-    return 0
+    if run.result.times.size:
+        write_figures(run, out)
+        if animate:
+            write_animation(run, out / "motion.gif")
+    return summary
+
+
+def _check_overrides(scenario: Scenario, arguments: argparse.Namespace) -> None:
+    strategy = arguments.strategy or scenario.simulation.strategy
+    if arguments.fixed_mode is not None and strategy != "fixed":
+        raise ConfigurationError(
+            "--fixed-mode",
+            f"is used only by the fixed strategy, and this run's strategy is {strategy!r}: "
+            "add --strategy fixed",
+        )
+
+
+def simulate_command(arguments: argparse.Namespace) -> int:
+    out = prepare_output(arguments.out)
+    scenario = load_scenario(scenario_path(arguments.scenario))
+    _check_overrides(scenario, arguments)
+    scenario = scenario.with_overrides(
+        arguments.strategy, arguments.fixed_mode, arguments.seed, arguments.duration
+    )
+    run, interrupted = _run(scenario, None, scenario.simulation.strategy)
+    summary = _write_run(run, out, arguments.animate and not interrupted)
+    print(_one_line(summary, run), file=sys.stderr if interrupted else sys.stdout)
+    return INTERRUPTED if interrupted else 0
 
 
 def compare_command(arguments: argparse.Namespace) -> int:
-    scenario = load_scenario(_scenario(arguments.scenario))
+    out = prepare_output(arguments.out)
+    scenario = load_scenario(scenario_path(arguments.scenario))
     if arguments.duration is not None:
         scenario = scenario.with_overrides(duration=arguments.duration)
-    out = Path(arguments.out)
-    out.mkdir(parents=True, exist_ok=True)
-    runs = [_run(scenario, strategy, strategy) for strategy in STRATEGIES]
+    runs = []
+    for strategy in STRATEGIES:
+        run, interrupted = _run(scenario, strategy, strategy)
+        runs.append(run)
+        if interrupted:
+            break
     summaries = [summarize(run) for run in runs]
     from hybridkit_snake.plots import comparison_figure
 
@@ -91,19 +122,29 @@ def compare_command(arguments: argparse.Namespace) -> int:
     (out / "comparison.json").write_text(json.dumps(summaries, indent=2) + "\n")
     for summary, run in zip(summaries, runs, strict=True):
         print(_one_line(summary, run))
-    return 0
+    return INTERRUPTED if interrupted else 0
 
 
 def modes_command(arguments: argparse.Namespace) -> int:
-    robot = SnakeRobot(arguments.links)
-    print(f"{robot.modes.count} modes of a {arguments.links}-link snake (eq. (4)):")
-    for mode in robot.modes:
-        print(f"{mode.number:>6}  grounded links {' '.join(map(str, robot.grounded_links(mode)))}")
+    if arguments.links < 4:
+        raise ConfigurationError("--links", f"must be >= 4, got {arguments.links}")
+    if arguments.limit < 0:
+        raise ConfigurationError("--limit", f"must be >= 0, got {arguments.limit}")
+    space = snake_mode_space(arguments.links)  # numbering needs no compiled model
+    print(f"{space.count} modes of a {arguments.links}-link snake (eq. (4)):")
+    for mode in space:
+        if mode.number > arguments.limit:
+            print(f"... {space.count - arguments.limit} more (--limit {space.count} lists all)")
+            break
+        links = " ".join(str(row + 2) for row in mode.rows)
+        print(f"{mode.number:>6}  grounded links {links}")
     return 0
 
 
 def _one_line(summary: dict[str, object], run: SnakeRun) -> str:
     ending = f"; stopped: {run.result.stopped_by}" if run.result.stopped_by else ""
+    if not run.result.times.size:
+        return f"{summary['strategy']}: no sample{ending}"
     collided = (
         f"collided at {summary['first_collision_time']:.1f} s"
         if summary["collided"]
@@ -112,8 +153,9 @@ def _one_line(summary: dict[str, object], run: SnakeRun) -> str:
     return (
         f"{summary['strategy']}: {collided}, min det {summary['min_det']:.3g}, "
         f"final tracking error {summary['final_tracking_error']:.2g}, "
-        f"{summary['switches']} switches, "
-        f"{summary['duration']:.1f} s simulated in {summary['wall_time_s']:.1f} s{ending}"
+        f"{summary['switches']} switches, {summary['duration']:.1f} s simulated"
+        + (f" in {summary['wall_time_s']:.1f} s" if summary["wall_time_s"] is not None else "")
+        + ending
     )
 
 
@@ -131,26 +173,29 @@ def parser() -> argparse.ArgumentParser:
     simulate.add_argument("--strategy", choices=STRATEGIES)
     simulate.add_argument("--fixed-mode", type=int)
     simulate.add_argument("--seed", type=int)
-    simulate.add_argument("--duration", type=float)
+    simulate.add_argument("--duration", type=positive_seconds)
     simulate.add_argument("--animate", action="store_true", help="also write motion.gif")
-    simulate.add_argument("--out", required=True, help="output directory")
+    simulate.add_argument("--out", type=output_folder, required=True, help="output directory")
     simulate.set_defaults(handler=simulate_command)
 
     compare = commands.add_parser(
         "compare", help="fixed, random and optimal switching on one scenario"
     )
     compare.add_argument("scenario")
-    compare.add_argument("--duration", type=float)
-    compare.add_argument("--out", required=True)
+    compare.add_argument("--duration", type=positive_seconds)
+    compare.add_argument("--out", type=output_folder, required=True)
     compare.set_defaults(handler=compare_command)
 
     modes = commands.add_parser("modes", help="list the numbered modes of an n-link snake")
     modes.add_argument("--links", type=int, required=True)
+    modes.add_argument(
+        "--limit", type=int, default=1000, help="list at most this many modes (default 1000)"
+    )
     modes.set_defaults(handler=modes_command)
 
     from hybridkit_snake.hardware.cli import add_commands
 
-    add_commands(commands, _scenario)
+    add_commands(commands)
     return main
 
 
@@ -162,6 +207,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except HybridkitError as error:
         print(f"hybridkit-snake: error: {error}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `hybridkit-snake modes --links 30 | head`: the reader left
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     return status
 
 

@@ -90,9 +90,10 @@ class Experiment:
         if chosen == "random":
             return RandomScheduler()
         controller = self.scenario.controller
-        settings = PredictionSettings(
-            controller.switch_period, controller.prediction_step, controller.prediction
-        )
+        # eq. (13) over [t_k, t_k+1], but never past the end of the run
+        horizon = min(controller.switch_period, self.scenario.simulation.duration)
+        step = min(controller.prediction_step, horizon)
+        settings = PredictionSettings(horizon, step, controller.prediction)
         if controller.search == "exhaustive":
             return ExhaustiveScheduler(settings)
         if controller.search == "pruned":  # eq. (9) is >= 0: branch and bound is exact

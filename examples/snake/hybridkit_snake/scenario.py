@@ -188,6 +188,8 @@ class Scenario:
         table.update({k: v for k, v in values.items() if v is not None})
         simulation = _simulation(table)
         _check_modes(self.robot.links, self.initial.mode, simulation)
+        _check_timing(self.controller, simulation)
+        _check_search(self.robot.links, self.controller, simulation)
         return replace(self, simulation=simulation)
 
 
@@ -200,9 +202,17 @@ def load_scenario(path: Path | str) -> Scenario:
     """Read and validate a scenario file."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_bytes().decode("utf-8"))
+    except IsADirectoryError as error:
+        raise ConfigurationError(str(path), "is a folder, expected a scenario file") from error
     except OSError as error:
         raise ConfigurationError(str(path), f"cannot be read: {error.strerror}") from error
+    except UnicodeDecodeError as error:
+        raise ConfigurationError(
+            str(path),
+            f"is not UTF-8 text (byte {error.start} is 0x{error.object[error.start]:02x}); "
+            "TOML files are UTF-8",
+        ) from error
     except tomllib.TOMLDecodeError as error:
         raise ConfigurationError(str(path), f"is not valid TOML: {error}") from error
     return parse_scenario(data, path.stem)
@@ -281,6 +291,8 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     )
     simulation = _simulation(data["simulation"])
     _check_modes(links, initial.mode, simulation)
+    _check_timing(controller, simulation)
+    _check_search(links, controller, simulation)
     hardware = None
     if "hardware" in data:
         if not isinstance(data["hardware"], Mapping):
@@ -386,6 +398,61 @@ def _simulation(raw: Mapping[str, Any]) -> SimulationSection:
         table.integer("seed", default=0, minimum=0),
         table.positive("singular_det", 1e-3),
     )
+
+
+MAX_SAMPLES = 10_000_000
+"""Most samples a run may record (``duration / dt``), as ``hybridkit.simulate`` allows."""
+
+MAX_PREDICTION_STEPS = 100_000
+"""Most RK4 steps one prediction may take (``switch_period / prediction_step``)."""
+
+
+MAX_LISTED_MODES = 100_000
+"""Most modes a search may list per decision: the exact searches and random switching
+consider every mode, so beyond this a scenario needs ``search = "local"``."""
+
+
+def _check_search(links: int, controller: ControllerSection, simulation: SimulationSection) -> None:
+    """Refuse a strategy that would list more modes per decision than can be listed."""
+    count = n_modes(links)
+    if count <= MAX_LISTED_MODES:
+        return
+    if simulation.strategy == "optimal" and controller.search != "local":
+        raise ConfigurationError(
+            "controller.search",
+            f"{controller.search!r} considers all {count} modes of a {links}-link snake at "
+            f'every decision; at most {MAX_LISTED_MODES} can be listed: use search = "local"',
+        )
+    if simulation.strategy == "random":
+        raise ConfigurationError(
+            "simulation.strategy",
+            f"random switching draws among all {count} modes of a {links}-link snake; at most "
+            f'{MAX_LISTED_MODES} can be listed: use "optimal" with search = "local", or "fixed"',
+        )
+
+
+def _check_timing(controller: ControllerSection, simulation: SimulationSection) -> None:
+    """Refuse timing that would run out of memory, never finish, or truncate silently."""
+    if simulation.duration / simulation.dt > MAX_SAMPLES:
+        raise ConfigurationError(
+            "simulation.dt",
+            f"{simulation.dt!r} s over simulation.duration = {simulation.duration!r} s makes "
+            f"{simulation.duration / simulation.dt:.3g} samples; expected at most {MAX_SAMPLES}",
+        )
+    if controller.prediction_step > controller.switch_period:
+        raise ConfigurationError(
+            "controller.prediction_step",
+            f"{controller.prediction_step!r} s is longer than controller.switch_period = "
+            f"{controller.switch_period!r} s: each prediction would be a single RK4 step",
+        )
+    horizon = min(controller.switch_period, simulation.duration)
+    if horizon / controller.prediction_step > MAX_PREDICTION_STEPS:
+        raise ConfigurationError(
+            "controller.prediction_step",
+            f"{controller.prediction_step!r} s over a horizon of {horizon!r} s makes "
+            f"{horizon / controller.prediction_step:.3g} RK4 steps per prediction; expected at "
+            f"most {MAX_PREDICTION_STEPS}",
+        )
 
 
 def _check_modes(links: int, initial_mode: int, simulation: SimulationSection) -> None:

@@ -28,6 +28,7 @@ SUMMARY_KEYS = (
     "modes_used",
     "decision_time_ms_median",
     "wall_time_s",
+    "stopped_by",
 )
 
 
@@ -38,7 +39,9 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
     collision or a near-singular configuration ended the run); ``collided`` is geometric
     (the obstacle disc touches a link's widened body, to within
     :data:`CONTACT_TOLERANCE`), ``min_clearance`` the least such
-    gap, ``min_center_distance`` the paper's ``d_min``; tracking errors are ``|w - w_d|``.
+    gap, ``min_center_distance`` the paper's ``d_min``; tracking errors are ``|w - w_d|``;
+    ``stopped_by`` is why the run ended early ("" if it ran its duration). A run with no
+    sample has null measures; ``wall_time_s`` is null when Ctrl-C cut the run short.
     """
     result = run.result
     if result.times.size == 0:  # stopped before the first sample (see result.stopped_by)
@@ -48,9 +51,10 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
             links=run.experiment.robot.n_links,
             duration=0.0,
             collided=False,
-            switches=0,
+            switches=decision_statistics(result)["switches"],
             modes_used=[],
-            wall_time_s=run.wall_time_s,
+            wall_time_s=_finite_or_none(run.wall_time_s),
+            stopped_by=result.stopped_by,
         )
         return empty
     clearance = result.channels["clearance"]
@@ -66,9 +70,14 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
         "min_det": float(result.det.min()),
         **tracking_statistics(run.experiment, result),
         **decision_statistics(result),
-        "wall_time_s": run.wall_time_s,
+        "wall_time_s": _finite_or_none(run.wall_time_s),
+        "stopped_by": result.stopped_by,
     }
     return {key: summary[key] for key in SUMMARY_KEYS}
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if np.isfinite(value) else None
 
 
 def tracking_statistics(experiment: Experiment, result: SimulationResult) -> dict[str, Any]:
@@ -103,20 +112,26 @@ def write_summary(run: SnakeRun, path: Path) -> dict[str, Any]:
     return summary
 
 
+def trajectory_columns(result: SimulationResult) -> dict[str, Any]:
+    """The columns every ``trajectory.csv`` starts with: t, x_h, y_h, theta_h, phi_*,
+    u_*, mode, det (simulated or measured)."""
+    columns: dict[str, Any] = {"t": result.times}
+    for i, name in enumerate(result.w_names + result.phi_names):
+        columns[name] = result.q[:, i]
+    for i in range(len(result.phi_names)):
+        columns[f"u_{i + 1}"] = result.u[:, i]
+    columns.update(mode=result.modes, det=result.det)
+    return columns
+
+
 def write_trajectory(run: SnakeRun, path: Path) -> None:
     """Write ``trajectory.csv``.
 
     Columns: t, x_h, y_h, theta_h, phi_*, u_*, mode, det, d_min, V, x_ob, y_ob.
     """
     result = run.result
-    columns: dict[str, Any] = {"t": result.times}
-    for i, name in enumerate(result.w_names + result.phi_names):
-        columns[name] = result.q[:, i]
-    for i in range(len(result.phi_names)):
-        columns[f"u_{i + 1}"] = result.u[:, i]
+    columns = trajectory_columns(result)
     columns.update(
-        mode=result.modes,
-        det=result.det,
         d_min=result.channels["d_min"],
         V=result.cost,
         x_ob=result.channels["x_ob"],

@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import signal
 import sys
 import threading
-from pathlib import Path
+import time
 from typing import Any
 
 from hybridkit import OdometryPoseSource, PoseSource, RealTimeRun
 from hybridkit.errors import HardwareError
+from hybridkit_snake.arguments import output_folder, positive_seconds, prepare_output, scenario_path
 from hybridkit_snake.experiment import Experiment, build_experiment
 from hybridkit_snake.hardware.dry_run import DryRunBus
 from hybridkit_snake.hardware.emulated_body import EmulatedBody
@@ -65,8 +67,9 @@ def pose_source(experiment: Experiment) -> PoseSource:
     return OdometryPoseSource(experiment.robot.model, experiment.q0[:3])
 
 
-def hardware_command(arguments: argparse.Namespace, scenario_path: Path) -> int:
-    scenario = load_scenario(scenario_path)
+def hardware_command(arguments: argparse.Namespace) -> int:
+    out = prepare_output(arguments.out)  # before the first servo moves
+    scenario = load_scenario(scenario_path(arguments.scenario))
     protocol = None if arguments.protocol is None else int(float(arguments.protocol))
     scenario = _with_hardware(scenario, port=arguments.port, protocol=protocol)
     hardware = scenario.hardware_or_default
@@ -79,8 +82,7 @@ def hardware_command(arguments: argparse.Namespace, scenario_path: Path) -> int:
         bus = DryRunBus(model, print, _initial_positions(experiment))
     else:
         bus = ServoBus(str(hardware.port), model, hardware.baudrate, hardware.retries)
-    duration = arguments.duration or scenario.simulation.duration
-    out = Path(arguments.out)
+    duration = scenario.simulation.duration if arguments.duration is None else arguments.duration
     try:
         run = run_hardware(experiment, bus, pose_source(experiment), duration)
     except HardwareError as error:
@@ -97,8 +99,8 @@ def hardware_command(arguments: argparse.Namespace, scenario_path: Path) -> int:
     return 0
 
 
-def emulate_command(arguments: argparse.Namespace, scenario_path: Path) -> int:
-    scenario = load_scenario(scenario_path)
+def emulate_command(arguments: argparse.Namespace) -> int:
+    scenario = load_scenario(scenario_path(arguments.scenario))
     protocol = None if arguments.protocol is None else int(float(arguments.protocol))
     scenario = _with_hardware(scenario, protocol=protocol)
     hardware = scenario.hardware_or_default
@@ -121,16 +123,26 @@ def emulate_command(arguments: argparse.Namespace, scenario_path: Path) -> int:
             file=sys.stderr,
             flush=True,
         )
+        report = arguments.report or math.inf
+        next_report = time.monotonic() + report
         try:
-            while not stop.wait(arguments.report or 3600.0):
-                w, _ = body.pose()
-                print(f"head {w.round(4).tolist()}, grounded {body.grounded}", file=sys.stderr)
+            while not stop.wait(0.1):
+                if emulator.failure is not None:
+                    print(
+                        f"hybridkit-snake: the emulated bus stopped: {emulator.failure!r}",
+                        file=sys.stderr,
+                    )
+                    return 1
+                if time.monotonic() >= next_report:
+                    next_report += report
+                    w, _ = body.pose()
+                    print(f"head {w.round(4).tolist()}, grounded {body.grounded}", file=sys.stderr)
         except KeyboardInterrupt:
             pass
     return 0
 
 
-def add_commands(commands: Any, scenario_of: Any) -> None:
+def add_commands(commands: Any) -> None:
     """Register ``hardware`` and ``emulate`` on the ``hybridkit-snake`` parser."""
     hardware = commands.add_parser(
         "hardware", help="run the controller on Dynamixel servos (section 5)"
@@ -138,12 +150,14 @@ def add_commands(commands: Any, scenario_of: Any) -> None:
     hardware.add_argument("scenario")
     hardware.add_argument("--port", help="serial device, e.g. /dev/ttyUSB0")
     hardware.add_argument("--protocol", choices=["1.0", "2.0"])
-    hardware.add_argument("--duration", type=float, help="seconds (the scenario's if omitted)")
+    hardware.add_argument(
+        "--duration", type=positive_seconds, help="seconds (the scenario's if omitted)"
+    )
     hardware.add_argument(
         "--dry-run", action="store_true", help="no port: print the packets it would send"
     )
-    hardware.add_argument("--out", required=True, help="output directory")
-    hardware.set_defaults(handler=lambda a: hardware_command(a, scenario_of(a.scenario)))
+    hardware.add_argument("--out", type=output_folder, required=True, help="output directory")
+    hardware.set_defaults(handler=hardware_command)
 
     emulate = commands.add_parser(
         "emulate", help="emulate the robot's servo bus on a pseudo-terminal; prints its path"
@@ -154,4 +168,4 @@ def add_commands(commands: Any, scenario_of: Any) -> None:
         "--faults", help="e.g. drop=0.05,corrupt=0.01,overload=3@2000,silent=4@5000"
     )
     emulate.add_argument("--report", type=float, help="print the body's pose every S seconds")
-    emulate.set_defaults(handler=lambda a: emulate_command(a, scenario_of(a.scenario)))
+    emulate.set_defaults(handler=emulate_command)

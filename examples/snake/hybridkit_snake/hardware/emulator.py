@@ -86,8 +86,10 @@ class FaultPlan:
     def parse(cls, text: str, seed: int = 0) -> FaultPlan:
         """A plan from ``"drop=0.05,corrupt=0.02,overload=3@200,silent=4@500"``.
 
-        ``NAME=ID@N`` raises fault ``NAME`` on servo ``ID`` after ``N`` instructions
-        (``silent`` makes it stop answering).
+        ``drop=P`` and ``corrupt=P`` are per-reply probabilities in [0, 1]. ``NAME=ID@N``
+        raises fault ``NAME`` on servo ``ID`` after ``N >= 0`` instructions (``silent``
+        makes it stop answering); the emulator checks ``NAME`` and ``ID`` against its
+        model and servos.
 
         Raises:
             ParameterError: naming the item that cannot be read.
@@ -95,23 +97,30 @@ class FaultPlan:
         drop = corrupt = 0.0
         errors: dict[int, tuple[int, str]] = {}
         silent: dict[int, int] = {}
+        expected = (
+            "expected drop=P, corrupt=P or NAME=ID@N (a fault on servo ID after N >= 0 "
+            "instructions)"
+        )
         for item in filter(None, (part.strip() for part in text.split(","))):
-            name, _, value = item.partition("=")
+            name, equals, value = item.partition("=")
             try:
+                if not equals or not name:
+                    raise ValueError
                 if name == "drop":
                     drop = float(value)
                 elif name == "corrupt":
                     corrupt = float(value)
                 else:
-                    servo, _, after = value.partition("@")
+                    servo, at, after = value.partition("@")
+                    servo_id, count = int(servo), int(after)
+                    if not at or servo_id < 0 or count < 0:
+                        raise ValueError
                     if name == "silent":
-                        silent[int(servo)] = int(after or 0)
+                        silent[servo_id] = count
                     else:
-                        errors[int(servo)] = (int(after or 0), name.replace("_", " "))
+                        errors[servo_id] = (count, name.replace("_", " "))
             except ValueError:
-                raise ParameterError(
-                    f"fault {item!r}: expected drop=P, corrupt=P or NAME=ID@N (N instructions)"
-                ) from None
+                raise ParameterError(f"fault {item!r}: {expected}") from None
         return cls(drop, corrupt, errors, silent, seed)
 
 
@@ -214,12 +223,22 @@ class ServoBusEmulator:
                 raise ParameterError(
                     f"fault on servo {servo_id}, which is not on the bus {sorted(self.servos)}"
                 )
+        known = set(model.status_errors.values())
+        for servo_id, (_, name) in self.faults.error_bits.items():
+            if name not in known:
+                raise ParameterError(
+                    f"fault {name!r} on servo {servo_id}: {model.name} has no such fault; "
+                    f"expected silent or one of {sorted(known)}"
+                )
         self.observer = observer
+        self.failure: Exception | None = None
+        """What stopped the serving thread, if anything did (it then stops answering)."""
         self._time = time_source
         self._rng = np.random.default_rng(self.faults.seed)
         self._stream = PacketStream(model.protocol, "instruction")
         self.instructions = 0
         self.replies = 0
+        self.dropped = 0
         self.lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -284,16 +303,22 @@ class ServoBusEmulator:
             except OSError:  # no client has the port open
                 time.sleep(0.005)
                 continue
-            for packet in self._stream.feed(data):
-                if not isinstance(packet, InstructionPacket):  # an instruction stream
-                    continue
-                self.update()
-                for reply in self.handle(packet):
-                    self._send(reply)
+            try:
+                for packet in self._stream.feed(data):
+                    if not isinstance(packet, InstructionPacket):  # an instruction stream
+                        continue
+                    self.update()
+                    for reply in self.handle(packet):
+                        self._send(reply)
+            except Exception as error:  # an emulator bug: fail loudly, never go silent
+                LOG.exception("the emulated bus stopped serving")
+                self.failure = error
+                return
 
     def _send(self, reply: StatusPacket) -> None:
         data = bytearray(encode(self.model.protocol, reply))
         if self._rng.random() < self.faults.drop_probability:
+            self.dropped += 1
             return
         if self._rng.random() < self.faults.corrupt_probability:
             data[-1] ^= 0xFF

@@ -23,6 +23,7 @@ from hybridkit import PoseSource, RealTimeRun, RealTimeSettings, run_realtime, w
 from hybridkit_snake.experiment import Experiment
 from hybridkit_snake.hardware.actuators import SnakeServoActuators
 from hybridkit_snake.hardware.servo_bus import Bus
+from hybridkit_snake.summary import decision_statistics, tracking_statistics, trajectory_columns
 
 
 def run_hardware(
@@ -81,8 +82,6 @@ HARDWARE_SUMMARY_KEYS = (
 
 def hardware_summary(run: RealTimeRun, experiment: Experiment) -> dict[str, Any]:
     """``summary.json`` of a hardware run (keys :data:`HARDWARE_SUMMARY_KEYS`)."""
-    from hybridkit_snake.summary import decision_statistics, tracking_statistics
-
     hardware = experiment.scenario.hardware_or_default
     result = run.result
     return {
@@ -105,12 +104,7 @@ def write_hardware_outputs(run: RealTimeRun, experiment: Experiment, out: Path) 
     ``telemetry.csv`` (everything per cycle) and ``summary.json``; return the summary."""
     out.mkdir(parents=True, exist_ok=True)
     result = run.result
-    columns: dict[str, Any] = {"t": result.times}
-    for i, name in enumerate(result.w_names + result.phi_names):
-        columns[name] = result.q[:, i]
-    for i in range(len(result.phi_names)):
-        columns[f"u_{i + 1}"] = result.u[:, i]
-    columns.update(mode=result.modes, det=result.det)
+    columns = trajectory_columns(result)
     write_csv(out / "trajectory.csv", columns)
     write_csv(out / "telemetry.csv", {**columns, **result.channels})
     summary = {key: hardware_summary(run, experiment)[key] for key in HARDWARE_SUMMARY_KEYS}

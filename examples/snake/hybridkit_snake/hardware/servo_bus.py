@@ -235,32 +235,40 @@ class ServoBus:
         return found
 
     def read_state(self, servo_ids: Iterable[int]) -> dict[int, ServoState]:
-        """Every servo's present values, in one bulk (P1) or sync (P2) read."""
+        """Every servo's present values, in one bulk (P1) or sync (P2) read.
+
+        When that read fails (a lost or corrupt reply), each servo is read on its own,
+        with up to ``retries`` attempts each: a servo is lost only when ``retries`` of
+        its own replies in a row are. With a per-reply loss probability ``p`` and ``N``
+        servos, a cycle loses a servo with probability about
+        ``(1 - (1 - p)^N) * N * p^retries``: for ``drop=0.05``, 3 retries and 10 servos,
+        once in about 2000 cycles (20 s at 100 Hz), where retrying the whole group lost
+        one in 16 (``0.40^3``).
+
+        Raises:
+            ServoTimeoutError: naming the first servo lost.
+            ServoStatusError: for a fault bit (overload, overheating ...).
+        """
         ids = list(servo_ids)
         start, length = state_block(self.model)
         group = self._groups.get(tuple(ids))
         if group is None:  # the same servos every cycle: build their group once
             group = self._groups[tuple(ids)] = self._read_group(ids, start, length)
-        for attempt in range(1, self.retries + 1):
-            result = group.txRxPacket()
-            if result == self._sdk.COMM_SUCCESS:
-                if not self._errors_to_retry(group.errors):
-                    break
-                result = self._sdk.COMM_RX_CORRUPT
-                group.failed = next(i for i, e in group.errors.items() if e)
-            if attempt == self.retries:
-                failed = getattr(group, "failed", ids[0])
-                raise ServoTimeoutError(
-                    failed, attempt, self.packets.getTxRxResult(result).strip() or "no reply"
+        result = group.txRxPacket()
+        if result == self._sdk.COMM_SUCCESS and not self._errors_to_retry(group.errors):
+            blocks = {
+                servo_id: bytes(
+                    group.data_dict[servo_id][0]
+                    if self.model.protocol == 1
+                    else group.data_dict[servo_id]
                 )
-            LOG.debug("read attempt %d failed: %s", attempt, self.packets.getTxRxResult(result))
+                for servo_id in ids
+            }
+        else:
+            LOG.debug("group read failed (%s): servo by servo", self._result_text(result))
+            blocks = {servo_id: self._read_one(servo_id, start, length) for servo_id in ids}
         states = {}
-        for servo_id in ids:
-            data = bytes(
-                group.data_dict[servo_id][0]
-                if self.model.protocol == 1
-                else group.data_dict[servo_id]
-            )
+        for servo_id, data in blocks.items():
             values = {
                 role: self.model.field(role).decode(data[self.model.field(role).address - start :])
                 for role in STATE_ROLES
@@ -273,6 +281,21 @@ class ServoBus:
                 values["present_temperature"],
             )
         return states
+
+    def _read_one(self, servo_id: int, start: int, length: int) -> bytes:
+        """One servo's state block, retried up to ``retries`` times."""
+        for attempt in range(1, self.retries + 1):
+            data, result, error = self.packets.readTxRx(self.port, servo_id, start, length)
+            if result == self._sdk.COMM_SUCCESS:
+                if not self._errors_to_retry({servo_id: error}):
+                    return bytes(data)
+                result = self._sdk.COMM_RX_CORRUPT
+            if attempt == self.retries:
+                raise ServoTimeoutError(servo_id, attempt, self._result_text(result))
+        raise ServoTimeoutError(servo_id, self.retries, "no reply")  # pragma: no cover
+
+    def _result_text(self, result: int) -> str:
+        return str(self.packets.getTxRxResult(result)).strip() or "no reply"
 
     def _read_group(self, ids: list[int], start: int, length: int) -> Any:
         cls = _read_group_class(self.model.protocol)

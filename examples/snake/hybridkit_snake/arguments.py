@@ -1,0 +1,68 @@
+"""Command-line arguments shared by every ``hybridkit-snake`` command, checked up front.
+
+A scenario names a file or a bundled scenario; ``--duration`` is a finite positive number
+of seconds; ``--out`` a folder proven writable before any work (or any servo) starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+from importlib import resources
+from pathlib import Path
+
+from hybridkit.errors import ConfigurationError
+
+
+def bundled_scenario(name: str) -> Path:
+    """The path of a scenario shipped with the package (``paper``, ``paper-as-printed``,
+    ``long-10``, ``long-20``, ``long-30``)."""
+    return Path(str(resources.files("hybridkit_snake") / "scenarios" / f"{name}.toml"))
+
+
+def scenario_path(path: str) -> Path:
+    """A scenario file, or a bundled scenario's name (a folder of that name does not hide it)."""
+    candidate = Path(path)
+    if candidate.is_file():
+        return candidate
+    if not candidate.suffix and bundled_scenario(path).exists():
+        return bundled_scenario(path)
+    return candidate
+
+
+def positive_seconds(text: str) -> float:
+    """``--duration``: a finite number of seconds > 0 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds > 0, got {text!r}")
+    return value
+
+
+def output_folder(text: str) -> Path:
+    """``--out``: a non-empty path (argparse type); :func:`prepare_output` checks it."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a folder path, got an empty string")
+    return Path(text)
+
+
+def prepare_output(folder: Path) -> Path:
+    """Create ``folder`` and prove it writable, before any work is done.
+
+    Raises:
+        ConfigurationError: naming ``--out``, if it is a file or cannot be written.
+    """
+    if folder.exists() and not folder.is_dir():
+        raise ConfigurationError("--out", f"{folder} is a file, expected a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as error:
+        raise ConfigurationError(
+            "--out", f"cannot write into {folder}: {error.strerror or error}"
+        ) from error
+    return folder

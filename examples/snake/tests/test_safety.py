@@ -1,0 +1,302 @@
+"""Issue 10: the robot always stops, nothing gathered is lost, bad requests are refused
+before anything runs. Hardware cases run on the emulated bus; signals go to a real child."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+import tomllib
+from pathlib import Path
+
+import pytest
+from hybridkit_snake import build_experiment, load_scenario, parse_scenario
+from hybridkit_snake.cli import bundled_scenario, main
+from hybridkit_snake.hardware import FaultPlan, ServoBus, ServoBusEmulator
+from hybridkit_snake.hardware.cli import _initial_positions
+from hybridkit_snake.hardware.mx64 import MX64_PROTOCOL_1
+
+from hybridkit import CompilationCache
+from hybridkit.errors import ConfigurationError, ParameterError
+
+PAPER = bundled_scenario("paper")
+
+
+def start_emulator(scenario=PAPER, faults=None):
+    experiment = build_experiment(load_scenario(scenario), CompilationCache(None))
+    hardware = experiment.scenario.hardware_or_default
+    emulator = ServoBusEmulator(MX64_PROTOCOL_1, hardware.servo_ids, faults)
+    for servo_id, steps in _initial_positions(experiment).items():
+        emulator.servos[servo_id].position = float(steps)
+        emulator.servos[servo_id].set("present_position", steps)
+    emulator.start()
+    return emulator
+
+
+def torque(emulator):
+    return {s.get("torque_enable") for s in emulator.servos.values()}
+
+
+def wait_for(condition, seconds):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+# -- hardware safety ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", "inf", "soon"])
+@pytest.mark.parametrize("command", ["hardware", "simulate"])
+def test_a_duration_that_cannot_finish_is_refused(value, command, tmp_path, capsys):
+    flag = "--dry-run" if command == "hardware" else "--animate"
+    with pytest.raises(SystemExit) as raised:
+        main([command, "paper", flag, "--duration", value, "--out", str(tmp_path / "out")])
+    assert raised.value.code == 2
+    error = capsys.readouterr().err
+    assert f"--duration: expected a finite number of seconds > 0, got '{value}'" in error
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("name", ["SIGTERM", "SIGHUP"])
+def test_a_signal_to_the_hardware_process_ends_in_torque_off_and_outputs(name, tmp_path):
+    emulator = start_emulator()
+    out = tmp_path / "out"
+    try:
+        command = ["hardware", "paper", "--port", emulator.port, "--duration", "60"]
+        child = subprocess.Popen(
+            [sys.executable, "-m", "hybridkit_snake.cli", *command, "--out", str(out)],
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        # running: every servo's torque on, and the loop reading them cycle after cycle
+        assert wait_for(lambda: torque(emulator) == {1} and emulator.instructions > 300, 60)
+        child.send_signal(getattr(signal, name))
+        _, error = child.communicate(timeout=20)
+        assert torque(emulator) == {0}  # the torque off reached every servo on the bus
+    finally:
+        emulator.stop()
+    assert child.returncode == 1
+    assert f"robot stopped: stopped by {name}" in error
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stopped_by"] == f"stopped by {name}"
+    assert summary["torque_off_problems"] == []
+    assert summary["cycles"] > 10
+    rows = (out / "telemetry.csv").read_text().count("\n") - 1
+    assert rows == summary["cycles"]
+
+
+def test_an_emulator_killed_mid_run_still_leaves_every_output(tmp_path, capsys):
+    emulator = subprocess.Popen(
+        [sys.executable, "-m", "hybridkit_snake.cli", "emulate", "paper", "--report", "0.2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    port = emulator.stdout.readline().strip()
+    killed = threading.Event()
+
+    def kill_once_the_robot_moves() -> None:
+        heads = (line for line in emulator.stderr if line.startswith("head "))
+        first = next(heads, None)
+        for line in heads:
+            if line.split(",")[:2] != first.split(",")[:2]:  # the wheels moved the head
+                emulator.kill()
+                killed.set()
+                return
+
+    watcher = threading.Thread(target=kill_once_the_robot_moves, daemon=True)
+    watcher.start()
+    try:
+        status = main(
+            ["hardware", "paper", "--port", port, "--duration", "60", "--out", str(tmp_path)]
+        )
+    finally:
+        emulator.kill()
+        emulator.wait()
+    assert killed.is_set()
+    assert status == 1
+    error = capsys.readouterr().err
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert f"robot stopped: {summary['stopped_by']}" in error
+    assert summary["cycles"] > 5
+    # the bus is gone: torque off was tried on every servo and each failure is listed
+    assert len(summary["torque_off_problems"]) >= 10
+    assert (tmp_path / "telemetry.csv").read_text().count("\n") - 1 == summary["cycles"]
+
+
+def test_an_unwritable_output_folder_is_refused_before_any_servo_moves(tmp_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    for out in (blocker, blocker / "below"):
+        status = main(["hardware", "paper", "--dry-run", "--duration", "1", "--out", str(out)])
+        captured = capsys.readouterr()
+        assert status == 2
+        assert "--out: " in captured.err
+        assert captured.out == ""  # the dry run printed no packet: nothing was sent
+
+
+@pytest.mark.parametrize(
+    ("faults", "message"),
+    [
+        ("foo=3@200", "fault 'foo' on servo 3: MX-64 has no such fault; expected silent or"),
+        ("overload=3", r"fault 'overload=3': expected drop=P, corrupt=P or NAME=ID@N"),
+        ("overload=3@-1", r"fault 'overload=3@-1': expected"),
+        ("overload=99@10", "fault on servo 99, which is not on the bus"),
+        ("drop=1.5", r"drop_probability must be in \[0, 1\], got 1.5"),
+        ("drop", r"fault 'drop': expected"),
+    ],
+)
+def test_bad_fault_plans_are_refused_by_name(faults, message):
+    with pytest.raises(ParameterError, match=message):
+        ServoBusEmulator(MX64_PROTOCOL_1, range(1, 11), FaultPlan.parse(faults))
+
+
+def test_a_lost_reply_is_retried_per_servo():
+    emulator = start_emulator(faults=FaultPlan.parse("drop=0.05", seed=3))
+    try:
+        bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
+        ids = list(emulator.servos)
+        for _ in range(150):
+            states = bus.read_state(ids)
+            assert sorted(states) == ids
+        bus.close()
+    finally:
+        emulator.stop()
+    # about 1 in 20 replies was dropped: a whole-group retry would have failed some read
+    # (a ten-servo read fails with 0.40, three in a row with 0.064: in 150 reads, ~10 times)
+    assert emulator.dropped >= 60
+
+
+# -- runs and results -----------------------------------------------------------------
+
+
+def scenario_file(tmp_path, **changes):
+    data = tomllib.loads(PAPER.read_text())
+    for key, value in changes.items():
+        table, name = key.split("__")
+        data[table][name] = value
+    path = tmp_path / "scenario.toml"
+    lines = []
+    for table, values in data.items():
+        lines.append(f"[{table}]")
+        lines.extend(f"{name} = {json.dumps(value)}" for name, value in values.items())
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_ctrl_c_in_simulate_writes_what_it_has(tmp_path, monkeypatch, capsys):
+    import hybridkit_snake.cli as cli
+
+    original = cli._progress_bar
+
+    def interrupting(duration, label):
+        bar, update = original(duration, label)
+
+        def interrupt(t, total):
+            update(t, total)
+            if t >= 6.0:
+                raise KeyboardInterrupt
+
+        return bar, interrupt
+
+    monkeypatch.setattr(cli, "_progress_bar", interrupting)
+    assert main(["simulate", "paper", "--out", str(tmp_path)]) == 130
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["stopped_by"] == "interrupted by Ctrl-C at t = 5.9 s"
+    assert summary["duration"] == 5.9
+    assert (tmp_path / "trajectory.csv").read_text().count("\n") == 1 + 60
+    assert "interrupted by Ctrl-C" in capsys.readouterr().err
+
+
+def test_a_run_that_stops_before_its_first_sample_says_why(tmp_path, capsys):
+    path = scenario_file(tmp_path, controller__c_s=1e9)
+    assert main(["simulate", str(path), "--out", str(tmp_path / "one")]) == 0
+    summary = json.loads((tmp_path / "one" / "summary.json").read_text())
+    assert summary["stopped_by"].startswith("NoFeasibleModeError: no feasible mode at t = 0 s")
+    assert summary["duration"] == 0.0
+    assert summary["min_det"] is None
+    assert "optimal: no sample; stopped: NoFeasibleModeError" in capsys.readouterr().out
+    assert main(["compare", str(path), "--out", str(tmp_path / "all")]) == 0
+    assert (tmp_path / "all" / "comparison.png").exists()
+
+
+def test_work_that_cannot_finish_is_refused_or_bounded(tmp_path):
+    with pytest.raises(ConfigurationError, match=r"simulation\.dt: 1e-09 s over .* samples"):
+        load_scenario(scenario_file(tmp_path, simulation__dt=1e-9))
+    long_period = scenario_file(tmp_path, controller__switch_period=1e9, simulation__duration=2.0)
+    started = time.perf_counter()
+    assert main(["simulate", str(long_period), "--out", str(tmp_path / "out")]) == 0
+    assert time.perf_counter() - started < 60  # the horizon is the run's 2 s, not 1e9 s
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["duration"] == 2.0
+
+
+def test_modes_are_listed_up_to_a_limit_and_a_closed_pipe_is_quiet(capsys):
+    assert main(["modes", "--links", "30", "--limit", "3"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "536870476 modes of a 30-link snake (eq. (4)):"
+    assert len(lines) == 5
+    assert lines[-1] == "... 536870473 more (--limit 536870476 lists all)"
+    shell = subprocess.run(
+        f"{sys.executable} -m hybridkit_snake.cli modes --links 12 --limit 2000 | head -n 2",
+        shell=True,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert shell.stdout.count("\n") == 2
+    assert "Traceback" not in shell.stderr
+
+
+def test_nothing_is_truncated_silently(tmp_path, capsys):
+    ragged = scenario_file(tmp_path, simulation__dt=0.3, simulation__duration=2.0)
+    assert main(["simulate", str(ragged), "--out", str(tmp_path / "ragged")]) == 0
+    assert json.loads((tmp_path / "ragged" / "summary.json").read_text())["duration"] == 2.0
+    long_step = scenario_file(tmp_path, controller__prediction_step=3.0)
+    with pytest.raises(ConfigurationError, match=r"controller\.prediction_step: 3\.0 s is longer"):
+        load_scenario(long_step)
+    assert main(["simulate", "paper", "--fixed-mode", "3", "--out", str(tmp_path / "x")]) == 2
+    assert "--fixed-mode: is used only by the fixed strategy" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["simulate", "paper", "--out", ""])
+    assert "--out: expected a folder path, got an empty string" in capsys.readouterr().err
+
+
+def test_a_folder_named_like_a_bundled_scenario_does_not_hide_it(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    Path("paper").mkdir()
+    assert main(["simulate", "paper", "--duration", "2", "--out", "out"]) == 0
+    assert json.loads(Path("out/summary.json").read_text())["duration"] == 2.0
+
+
+def test_a_scenario_that_is_not_utf8_is_refused(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(PAPER.read_text().replace("Section", "Secci\xf3n").encode("latin-1"))
+    with pytest.raises(
+        ConfigurationError, match=r"latin1.toml: is not UTF-8 text \(byte \d+ is 0xf3\)"
+    ):
+        load_scenario(path)
+
+
+def test_a_folder_is_not_a_scenario(tmp_path):
+    with pytest.raises(ConfigurationError, match="is a folder, expected a scenario file"):
+        load_scenario(tmp_path)
+
+
+def test_searches_that_would_list_too_many_modes_are_refused_by_key():
+    data = tomllib.loads(bundled_scenario("long-20").read_text())
+    assert parse_scenario(data).controller.search == "local"  # the shipped file is fine
+    data["controller"]["search"] = "pruned"
+    with pytest.raises(ConfigurationError, match=r"controller.search: 'pruned' considers all "
+                       r"524097 modes of a 20-link snake .* use search = \"local\""):  # fmt: skip
+        parse_scenario(data)
+    data["controller"]["search"] = "local"
+    with pytest.raises(ConfigurationError, match=r"simulation\.strategy: random switching draws"):
+        parse_scenario(data).with_overrides(strategy="random")
