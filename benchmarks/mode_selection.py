@@ -115,7 +115,7 @@ def local_search(links: int, decisions: int, changes: int) -> dict[str, object]:
 
 
 def control_step(links: int) -> dict[str, object]:
-    experiment = build_experiment(scenario(links, 2.0))
+    experiment = build_experiment(scenario(links, 2.0, "local"))  # no listing of 5e8 modes
     system, q, mode = experiment.system, experiment.q0, experiment.robot.modes.mode(1)
     system.evaluate(q, 0.0, mode)
     seconds = median_time(lambda: system.evaluate(q, 0.0, mode), 2000 if links <= 10 else 500)
