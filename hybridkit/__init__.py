@@ -56,13 +56,16 @@ from hybridkit.scheduling import (
 from hybridkit.simulation import OdePlant, SimulationSettings, simulate
 from hybridkit.support_polygon import support_margin
 from hybridkit.symbolic import (
+    EXPORT_FORMATS,
     CompilationCache,
     CompiledModel,
     CompiledScalarFunction,
+    ExportedFunction,
     KinematicModel,
     compile_recipe,
     compile_scalar_function,
     compile_scalar_recipe,
+    export_model,
     source_hash,
 )
 from hybridkit.system import HybridSystem, LoopEvaluation
@@ -77,6 +80,7 @@ from hybridkit.validation import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "EXPORT_FORMATS",
     "Actuators",
     "BatchKinematics",
     "Channel",
@@ -92,6 +96,7 @@ __all__ = [
     "DecisionRecord",
     "DeterminantGuard",
     "ExhaustiveScheduler",
+    "ExportedFunction",
     "ExpressionCost",
     "FixedScheduler",
     "FloatArray",
@@ -143,6 +148,7 @@ __all__ = [
     "compile_scalar_function",
     "compile_scalar_recipe",
     "evaluate_mode",
+    "export_model",
     "finite_float",
     "modes_within_changes",
     "non_negative_float",

@@ -4,7 +4,10 @@
 - :mod:`~hybridkit.symbolic.codegen`: sympy expressions to Python source with CSE;
 - :mod:`~hybridkit.symbolic.cache`: memory and disk cache of generated code;
 - :mod:`~hybridkit.symbolic.compiled_model`: the numeric :class:`CompiledModel`;
-- :mod:`~hybridkit.symbolic.compiled_function`: compiled scalar functions and gradients.
+- :mod:`~hybridkit.symbolic.compiled_function`: compiled scalar functions and gradients;
+- :mod:`~hybridkit.symbolic.simplify`: the compact trigonometric form, for reading;
+- :mod:`~hybridkit.symbolic.typeset`: eq. (1) in LaTeX and Markdown;
+- :mod:`~hybridkit.symbolic.export`: the model as LaTeX, Markdown, C99 or standalone Python.
 """
 
 from hybridkit.symbolic.cache import CompilationCache, source_hash
@@ -14,17 +17,21 @@ from hybridkit.symbolic.compiled_function import (
     compile_scalar_recipe,
 )
 from hybridkit.symbolic.compiled_model import CompiledModel, compile_model, compile_recipe
+from hybridkit.symbolic.export import EXPORT_FORMATS, ExportedFunction, export_model
 from hybridkit.symbolic.model import KinematicModel, SymbolicConstraints
 
 __all__ = [
+    "EXPORT_FORMATS",
     "CompilationCache",
     "CompiledModel",
     "CompiledScalarFunction",
+    "ExportedFunction",
     "KinematicModel",
     "SymbolicConstraints",
     "compile_model",
     "compile_recipe",
     "compile_scalar_function",
     "compile_scalar_recipe",
+    "export_model",
     "source_hash",
 ]

@@ -1,14 +1,18 @@
-"""Turning sympy expressions into plain Python/numpy source code.
+"""Turning sympy expressions into source code: one printer layer, several targets.
 
 Every output of one generated function shares one common-subexpression elimination
-(``sympy.cse``), so the trigonometry of a long kinematic chain is evaluated once. Two
-flavours are generated from the same expressions:
+(:func:`eliminate_common_subexpressions`, ``sympy.cse``), so the trigonometry of a long
+kinematic chain is evaluated once. The targets print the same eliminated expressions:
 
-- ``scalar``: ``q`` is one configuration, shape ``(n_q,)``; scalar maths through the
-  :mod:`math` module (much faster than numpy ufuncs on Python floats);
-- ``batch``: ``q`` has shape ``(n_q, N)``; numpy ufuncs, outputs gain a leading axis ``N``.
+- Python ``scalar``: ``q`` is one configuration, shape ``(n_q,)``; scalar maths through
+  the :mod:`math` module (much faster than numpy ufuncs on Python floats);
+- Python ``batch``: ``q`` has shape ``(n_q, N)``; numpy ufuncs, outputs gain a leading
+  axis ``N``;
+- C99 (:func:`generate_c_function`): a ``void`` function of ``const double`` input
+  arrays writing row-major output arrays, with no allocation.
 
-Floats are printed with ``repr`` so the generated code reproduces every double exactly.
+Floats are printed with ``repr`` (17 significant digits) so the generated code
+reproduces every double exactly.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import sympy as sp
+from sympy.printing.c import C99CodePrinter
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.pycode import PythonCodePrinter
 
@@ -30,6 +35,11 @@ class _ScalarPrinter(PythonCodePrinter):  # type: ignore[misc]
 
 
 class _BatchPrinter(NumPyPrinter):  # type: ignore[misc]
+    def _print_Float(self, expr: sp.Float) -> str:
+        return repr(float(expr))
+
+
+class _CPrinter(C99CodePrinter):  # type: ignore[misc]
     def _print_Float(self, expr: sp.Float) -> str:
         return repr(float(expr))
 
@@ -93,14 +103,7 @@ def generate_function(
         outputs: What the function returns: one array, or a tuple when several.
         flavours: Which of ``"scalar"`` and ``"batch"`` to generate.
     """
-    renaming: dict[sp.Symbol, sp.Symbol] = {}
-    for name, symbols in arguments:
-        renaming.update(
-            zip(symbols, [sp.Symbol(f"{name}_{i}") for i in range(len(symbols))], strict=True)
-        )
-    keys = [(k, index) for k, out in enumerate(outputs) for index in out.entries]
-    expressions = [outputs[k].entries[index].xreplace(renaming) for k, index in keys]
-    replacements, reduced = sp.cse(expressions, symbols=sp.numbered_symbols("_c"))
+    keys, replacements, reduced = eliminate_common_subexpressions(arguments, outputs)
     return {
         flavour: _print_function(
             function_name if flavour == "scalar" else f"{function_name}_batch",
@@ -113,6 +116,101 @@ def generate_function(
         )
         for flavour in flavours
     }
+
+
+Eliminated = tuple[
+    list[tuple[int, tuple[int, ...]]], list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]
+]
+
+
+def eliminate_common_subexpressions(
+    arguments: Sequence[tuple[str, Sequence[sp.Symbol]]], outputs: Sequence[Output]
+) -> Eliminated:
+    """One ``sympy.cse`` over every non-zero entry of ``outputs``, shared by every target.
+
+    Each argument's symbols are renamed ``<name>_<i>`` (the ``i``-th entry of argument
+    ``name``). Returns the ``(output, index)`` key of each entry, the temporaries
+    ``_c0, _c1 ...`` in order, and the reduced entries.
+    """
+    renaming: dict[sp.Symbol, sp.Symbol] = {}
+    for name, symbols in arguments:
+        renaming.update(
+            zip(symbols, [sp.Symbol(f"{name}_{i}") for i in range(len(symbols))], strict=True)
+        )
+    keys = [(k, index) for k, out in enumerate(outputs) for index in out.entries]
+    expressions = [outputs[k].entries[index].xreplace(renaming) for k, index in keys]
+    replacements, reduced = sp.cse(expressions, symbols=sp.numbered_symbols("_c"))
+    return keys, replacements, reduced
+
+
+def generate_c_function(
+    function_name: str,
+    arguments: Sequence[tuple[str, Sequence[sp.Symbol]]],
+    outputs: Sequence[tuple[str, Output]],
+    returns_first_scalar: bool = False,
+) -> tuple[str, str]:
+    """A C99 function computing ``outputs``: its prototype and its definition.
+
+    Arguments are ``const double name[len]``; each output is ``double name[size]``,
+    row-major (the last index fastest), fully written (zeros included), so the caller
+    allocates and the function never does. With ``returns_first_scalar`` the first
+    output must be a scalar and is the function's ``double`` return value instead.
+    Argument entries the expressions do not use are not read, and an unused argument
+    is cast to ``void``, so the code compiles warning-free with ``-Wall -Wextra``.
+    """
+    keys, replacements, reduced = eliminate_common_subexpressions(
+        arguments, [out for _, out in outputs]
+    )
+    printer = _CPrinter()
+    used = set().union(
+        *(e.free_symbols for _, e in replacements), *(e.free_symbols for e in reduced)
+    )
+    parameters = [f"const double {name}[{max(len(symbols), 1)}]" for name, symbols in arguments]
+    returned = outputs[0][0] if returns_first_scalar else None
+    for name, out in outputs:
+        if name != returned:
+            parameters.append(f"double {name}[{max(_size(out.shape), 1)}]")
+    kind = "double" if returns_first_scalar else "void"
+    prototype = f"{kind} {function_name}({', '.join(parameters)})"
+    lines = [prototype, "{"]
+    for name, symbols in arguments:
+        names = [f"{name}_{i}" for i in range(len(symbols))]
+        read = [n for n in names if sp.Symbol(n) in used]
+        if not read:
+            lines.append(f"    (void){name};")
+        for i, local in enumerate(names):
+            if local in {str(r) for r in read}:
+                lines.append(f"    const double {local} = {name}[{i}];")
+    for symbol, expr in replacements:
+        lines.append(f"    const double {symbol} = {printer.doprint(expr)};")
+    by_key = dict(zip(keys, reduced, strict=True))
+    for k, (name, out) in enumerate(outputs):
+        if name == returned:
+            continue
+        size = _size(out.shape)
+        lines.append(f"    for (int i = 0; i < {size}; ++i) {{ {name}[i] = 0.0; }}")
+        for (kk, index), value in by_key.items():
+            if kk == k:
+                lines.append(f"    {name}[{_flat(index, out.shape)}] = {printer.doprint(value)};")
+    if returned is not None:
+        lines.append(f"    return {printer.doprint(by_key.get((0, ()), sp.Integer(0)))};")
+    lines.append("}")
+    return prototype + ";", "\n".join(lines) + "\n"
+
+
+def _size(shape: tuple[int, ...]) -> int:
+    size = 1
+    for extent in shape:
+        size *= extent
+    return size
+
+
+def _flat(index: tuple[int, ...], shape: tuple[int, ...]) -> int:
+    """Row-major position of ``index`` in an array of ``shape``."""
+    flat = 0
+    for i, extent in zip(index, shape, strict=True):
+        flat = flat * extent + i
+    return flat
 
 
 def _print_function(

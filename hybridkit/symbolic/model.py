@@ -30,8 +30,11 @@ import sympy as sp
 from hybridkit.errors import ModelDefinitionError
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     from hybridkit.symbolic.cache import CompilationCache
     from hybridkit.symbolic.compiled_model import CompiledModel
+    from hybridkit.symbolic.export import ExportedFunction, ExportFormat
 
 SymbolicPoint = tuple[sp.Expr, ...]
 
@@ -254,6 +257,26 @@ class KinematicModel:
         dA_dq = sp.derive_by_array(A, self.q)  # shape (n_q, m, n_w)
         dA_dq = sp.permutedims(dA_dq, (1, 2, 0))
         return SymbolicConstraints(A=A, B=B, dA_dq=dA_dq)
+
+    def simplified(self) -> SymbolicConstraints:
+        """``A``, ``B`` and ``dA/dq`` in compact trigonometric form, for reading
+        (:mod:`hybridkit.symbolic.simplify`); equal to :meth:`derive`'s."""
+        from hybridkit.symbolic.simplify import compact_constraints
+
+        return compact_constraints(self.derive(), self.q)
+
+    def export(
+        self,
+        format: ExportFormat,
+        directory: Path | str,
+        functions: Sequence[ExportedFunction] = (),
+    ) -> tuple[Path, ...]:
+        """Write the derived model as ``"latex"``, ``"markdown"``, ``"c"`` or ``"python"``
+        into ``directory``, with optional scalar ``functions`` and their gradients; return
+        the files written (:mod:`hybridkit.symbolic.export`)."""
+        from hybridkit.symbolic.export import export_model
+
+        return export_model(self, format, directory, functions)
 
     def center_of_gravity(self) -> SymbolicPoint:
         """The mass-weighted mean of the bodies' centres of gravity."""
