@@ -11,7 +11,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from hybridkit import SimulationResult, write_csv
+from hybridkit import EXPORT_FORMATS, ExportedFunction, SimulationResult, write_csv
 from hybridkit.errors import ConfigurationError, HybridkitError, RunInterrupted
 from hybridkit_snake.arguments import (
     bundled_scenario,
@@ -20,8 +20,9 @@ from hybridkit_snake.arguments import (
     prepare_output,
     scenario_path,
 )
+from hybridkit_snake.cost import inverse_distance
 from hybridkit_snake.experiment import Experiment, SnakeRun, build_experiment, run_experiment
-from hybridkit_snake.robot import snake_mode_space
+from hybridkit_snake.robot import SnakeGeometry, build_model, snake_mode_space
 from hybridkit_snake.scenario import STRATEGIES, Scenario, Strategy, load_scenario
 from hybridkit_snake.summary import summarize, write_summary, write_trajectory
 
@@ -141,6 +142,19 @@ def modes_command(arguments: argparse.Namespace) -> int:
     return 0
 
 
+def model_command(arguments: argparse.Namespace) -> int:
+    if arguments.links < 3:
+        raise ConfigurationError("--links", f"must be >= 3, got {arguments.links}")
+    out = prepare_output(arguments.out)
+    geometry = SnakeGeometry()
+    model = build_model(arguments.links, geometry)
+    expression, _, parameters = inverse_distance(arguments.links, geometry, model)
+    obstacle = ExportedFunction("inverse_distance", expression, parameters)
+    for path in model.export(arguments.format, out, [obstacle]):
+        print(path)
+    return 0
+
+
 def _one_line(summary: dict[str, object], run: SnakeRun) -> str:
     ending = f"; stopped: {run.result.stopped_by}" if run.result.stopped_by else ""
     if not run.result.times.size:
@@ -192,6 +206,15 @@ def parser() -> argparse.ArgumentParser:
         "--limit", type=int, default=1000, help="list at most this many modes (default 1000)"
     )
     modes.set_defaults(handler=modes_command)
+
+    model = commands.add_parser(
+        "model",
+        help="export A(q), B(q), dA/dq and eq. (9)'s obstacle term: LaTeX, Markdown, C, Python",
+    )
+    model.add_argument("--links", type=int, required=True, help="number of links, >= 3")
+    model.add_argument("--format", choices=EXPORT_FORMATS, required=True)
+    model.add_argument("--out", type=output_folder, required=True, help="output directory")
+    model.set_defaults(handler=model_command)
 
     from hybridkit_snake.hardware.cli import add_commands
 

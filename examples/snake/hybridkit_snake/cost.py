@@ -17,32 +17,45 @@ from hybridkit import (
     CompiledScalarFunction,
     ExpressionCost,
     InverseDeterminantCost,
+    KinematicModel,
     ParameterSource,
     SumCost,
     compile_scalar_recipe,
     positive_float,
     source_hash,
 )
-from hybridkit_snake.robot import SnakeRobot, build_model, model_recipe
+from hybridkit_snake.robot import SnakeGeometry, SnakeRobot, build_model, model_recipe
+
+
+def inverse_distance(
+    n_links: int, geometry: SnakeGeometry, declaration: KinematicModel | None = None
+) -> tuple[sp.Expr, tuple[sp.Symbol, ...], tuple[sp.Symbol, ...]]:
+    r""":math:`\sum_i 1/d_i` of eq. (9): the expression, the coordinates ``q`` and the
+    parameters ``(x_ob, y_ob)``, the obstacle centre.
+
+    ``declaration`` is :func:`~hybridkit_snake.robot.build_model`'s, if already built.
+    """
+    declaration = declaration or build_model(n_links, geometry)
+    x_ob, y_ob = sp.symbols("x_ob y_ob")
+    total = sp.Integer(0)
+    for i in range(1, n_links + 1):
+        cx, cy = declaration.points[f"center_{i}"]
+        total += 1 / sp.sqrt((cx - x_ob) ** 2 + (cy - y_ob) ** 2)
+    return total, declaration.q, (x_ob, y_ob)
 
 
 def inverse_distance_function(
     robot: SnakeRobot, cache: CompilationCache | None = None
 ) -> CompiledScalarFunction:
     r""":math:`\sum_i 1/d_i` as a compiled function of ``q`` and ``(x_ob, y_ob)``."""
-
-    def build() -> tuple[sp.Expr, tuple[sp.Symbol, ...], tuple[sp.Symbol, ...]]:
-        declaration = build_model(robot.n_links, robot.geometry)
-        x_ob, y_ob = sp.symbols("x_ob y_ob")
-        total = sp.Integer(0)
-        for i in range(1, robot.n_links + 1):
-            cx, cy = declaration.points[f"center_{i}"]
-            total += 1 / sp.sqrt((cx - x_ob) ** 2 + (cy - y_ob) ** 2)
-        return total, declaration.q, (x_ob, y_ob)
-
     recipe = "inverse distance " + model_recipe(robot.n_links, robot.geometry)
-    recipe += " " + source_hash(inverse_distance_function)
-    return compile_scalar_recipe(recipe, f"snake-{robot.n_links}-inverse-distance", build, cache)
+    recipe += " " + source_hash(inverse_distance_function, inverse_distance)
+    return compile_scalar_recipe(
+        recipe,
+        f"snake-{robot.n_links}-inverse-distance",
+        lambda: inverse_distance(robot.n_links, robot.geometry),
+        cache,
+    )
 
 
 def paper_cost(
