@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ast
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -89,12 +90,14 @@ def test_the_python_module_needs_numpy_only(tmp_path):
         for alias in node.names
     }
     assert imported == {"math", "numpy"}
-    run = subprocess.run(
-        ["python3", "-I", "-c", f"import runpy; runpy.run_path({str(path)!r})"],
-        capture_output=True,
-        text=True,
+    blocked = (  # hybridkit made unimportable: the module must run on numpy alone
+        "import sys, runpy; sys.modules['hybridkit'] = None; "
+        f"module = runpy.run_path({str(path)!r}); "
+        "print(module['matrices'](__import__('numpy').zeros(7))[0].shape)"
     )
-    assert run.returncode == 0, run.stderr  # runs in an interpreter without hybridkit
+    run = subprocess.run([sys.executable, "-c", blocked], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout == "(4, 3)\n"
 
 
 def test_typeset_forms_have_one_row_per_named_constraint(tmp_path):
