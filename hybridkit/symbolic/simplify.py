@@ -7,7 +7,8 @@ product-to-sum rule (``sympy.simplify.fu.TR10i``), and removes ``sin^2 + cos^2``
 (``TR5``). For the snake that gives the form of the paper: sums of link lengths times
 sines and cosines of sums of joint angles.
 
-Two things make it fast enough for a 20-link chain (5.7 s for ``A`` and ``B``):
+Two things make it fast enough for a 20-link chain (about 4.3 s for ``A`` and ``B``,
+against 34 s for the rule on whole entries):
 
 - every distinct trigonometric argument (a long sum of angles) is replaced by a fresh
   symbol while the rule runs, and restored afterwards;
@@ -48,7 +49,7 @@ def compact(expression: sp.Expr) -> sp.Expr:
         terms[0] if len(terms) == 1 else sp.expand_mul(TR5(TR10i(sp.Add(*terms))))
         for terms in groups.values()
     ]
-    result: sp.Expr = sp.factor_terms(sp.Add(*parts).xreplace(restore))
+    result: sp.Expr = sp.Add(*parts).xreplace(restore)
     return result
 
 
