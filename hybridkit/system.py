@@ -105,6 +105,12 @@ class HybridSystem:
     def __post_init__(self) -> None:
         object.__setattr__(self, "flow_guards", tuple(self.flow_guards))
         object.__setattr__(self, "stop_guards", tuple(self.stop_guards))
+        switch_guards = getattr(self.graph, "switch_guards", None)
+        if not callable(switch_guards):
+            raise SystemDefinitionError(
+                [f"graph is a {type(self.graph).__name__}, which is not a SwitchGraph"]
+            )
+        object.__setattr__(self, "switch_guards", tuple(switch_guards()))
         problems = self._problems()
         if problems:
             raise SystemDefinitionError(problems)
@@ -139,14 +145,12 @@ class HybridSystem:
                 )
         problems.extend(_family_problems("flow guard", self.flow_guards, FlowGuard))
         problems.extend(_family_problems("stop guard", self.stop_guards, FlowGuard))
-        switch_guards = tuple(self.graph.switch_guards())
-        object.__setattr__(self, "switch_guards", switch_guards)
-        problems.extend(_family_problems("switch guard", switch_guards, SwitchGuard))
+        problems.extend(_family_problems("switch guard", self.switch_guards, SwitchGuard))
         names: dict[str, list[str]] = {}
         for kind, guards in (
             ("flow", self.flow_guards),
             ("stop", self.stop_guards),
-            ("switch", switch_guards),
+            ("switch", self.switch_guards),
         ):
             for guard in guards:
                 names.setdefault(str(getattr(guard, "name", None)), []).append(kind)

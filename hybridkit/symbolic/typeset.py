@@ -79,22 +79,20 @@ def latex_document(
     lines = [
         f"% {title}: A(q) w' = B(q) phi' (eq. (1)), one row per constraint; derived by hybridkit",
         rf"% w = ({', '.join(map(str, w))}), phi = ({', '.join(map(str, phi))})",
-        r"\begin{align*}",
     ]
     equations = row_equations(constraints, w, phi)
-    for number, (name, equation) in enumerate(zip(names, equations, strict=True)):
-        end = r" \\" if number < len(equations) - 1 else ""
-        lines.append(rf"  {_text(name)}:\quad & {equation}{end}")
-    lines.append(r"\end{align*}")
+    lines += _align(list(zip(names, equations, strict=True)))
     entries = derivative_entries(constraints, w, q)
     if entries:
         lines.append(r"% the non-zero entries of dA/dq, row by row")
-        lines.append(r"\begin{align*}")
-        for number, (row, entry) in enumerate(entries):
-            end = r" \\" if number < len(entries) - 1 else ""
-            lines.append(rf"  {_text(names[row])}:\quad & {entry}{end}")
-        lines.append(r"\end{align*}")
+        lines += _align([(names[row], entry) for row, entry in entries])
     return "\n".join(lines) + "\n"
+
+
+def _align(rows: list[tuple[str, str]]) -> list[str]:
+    """An ``align*`` block: one ``name: equation`` line per row."""
+    body = [rf"  {_text(name)}:\quad & {equation}" for name, equation in rows]
+    return [r"\begin{align*}", " \\\\\n".join(body), r"\end{align*}"]
 
 
 def markdown_document(

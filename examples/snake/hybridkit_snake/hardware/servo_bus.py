@@ -93,7 +93,7 @@ def _sdk() -> Any:
         import dynamixel_sdk
     except ImportError as error:  # pragma: no cover - a declared dependency
         raise HardwareError(
-            "dynamixel-sdk is not installed: pip install 'hybridkit[hardware]'"
+            "dynamixel-sdk is not installed: pip install dynamixel-sdk (hybridkit-snake needs it)"
         ) from error
     return dynamixel_sdk
 
@@ -133,7 +133,6 @@ def _read_group_class(protocol: int) -> type:
                     self.port, servo_id, entry[2]
                 )
                 if result != sdk.COMM_SUCCESS:
-                    self.failed = servo_id
                     return int(result)
             self.last_result = True
             return int(result)
@@ -152,7 +151,6 @@ def _read_group_class(protocol: int) -> type:
                     self.port, servo_id, self.data_length
                 )
                 if result != sdk.COMM_SUCCESS:
-                    self.failed = servo_id
                     return int(result)
             self.last_result = True
             return int(result)
