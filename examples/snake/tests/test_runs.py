@@ -153,3 +153,36 @@ def test_a_run_that_stops_before_its_first_sample_still_summarises():
     assert summary["duration"] == 0.0
     assert summary["min_det"] is None
     assert summary["decision_time_ms_median"] is None
+
+
+def test_the_paper_run_keeps_the_numbers_in_results_md():
+    """docs/results.md's section 4 table, measured: optimal switching on paper.toml."""
+    scenario = load_scenario(bundled_scenario("paper"))
+    run = run_experiment(build_experiment(scenario, CompilationCache(None)), "optimal")
+    summary = summarize(run)
+    assert summary["stopped_by"] == ""
+    assert summary["duration"] == 120.0
+    assert not summary["collided"]
+    assert summary["min_det"] == pytest.approx(0.0547, abs=5e-5)  # > c_s = 0.05
+    assert summary["min_clearance"] == pytest.approx(0.0057, abs=5e-5)  # 5.7 mm
+    assert summary["min_center_distance"] == pytest.approx(0.098, abs=5e-4)
+    assert summary["switches"] == 30
+    assert summary["modes_used"] == [1, 2, 4, 5, 9, 12]
+    assert summary["max_tracking_error_after_10s"] == pytest.approx(4.5e-6, rel=0.02)
+
+
+def test_the_fixed_run_collides_when_results_md_says():
+    scenario = load_scenario(bundled_scenario("paper"))
+    run = run_experiment(build_experiment(scenario, CompilationCache(None)), "fixed")
+    summary = summarize(run)
+    assert summary["collided"]
+    assert summary["first_collision_time"] == pytest.approx(71.1, abs=0.05)
+    assert summary["min_det"] == pytest.approx(0.074, abs=5e-4)
+
+
+def test_the_random_run_collides_when_results_md_says():
+    scenario = load_scenario(bundled_scenario("paper"))
+    run = run_experiment(build_experiment(scenario, CompilationCache(None)), "random")
+    summary = summarize(run)
+    assert summary["collided"]
+    assert summary["first_collision_time"] == pytest.approx(83.6, abs=0.05)  # seed 0
