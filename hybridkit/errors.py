@@ -45,16 +45,24 @@ class ParameterError(HybridkitError, ValueError):
     """A parameter is outside its allowed range (a negative gain, a zero period ...)."""
 
 
-class ModelDefinitionError(HybridkitError, ValueError):
-    """A symbolic model declaration is incomplete or inconsistent.
+class DefinitionError(HybridkitError, ValueError):
+    """A definition with problems; ``problems`` lists every one, so one check reports all.
 
-    ``problems`` lists every problem found, so one validation reports them all.
+    Subclasses name what is defined (``subject``).
     """
+
+    subject = "definition"
 
     def __init__(self, problems: Sequence[str]) -> None:
         self.problems = tuple(problems)
         lines = "\n".join(f"  - {problem}" for problem in self.problems)
-        super().__init__(f"the model has {len(self.problems)} problem(s):\n{lines}")
+        super().__init__(f"the {self.subject} has {len(self.problems)} problem(s):\n{lines}")
+
+
+class ModelDefinitionError(DefinitionError):
+    """A symbolic model declaration is incomplete or inconsistent."""
+
+    subject = "model"
 
 
 class UnknownModeError(HybridkitError, KeyError):
@@ -164,16 +172,10 @@ class StopRequestedError(HardwareError):
     """The process was asked to stop (Ctrl-C, SIGTERM, SIGHUP)."""
 
 
-class SystemDefinitionError(HybridkitError, ValueError):
-    """A :class:`~hybridkit.system.HybridSystem` is incomplete or inconsistent.
+class SystemDefinitionError(DefinitionError):
+    """A :class:`~hybridkit.system.HybridSystem` is incomplete or inconsistent."""
 
-    ``problems`` lists every problem found, so one check reports them all.
-    """
-
-    def __init__(self, problems: Sequence[str]) -> None:
-        self.problems = tuple(problems)
-        lines = "\n".join(f"  - {problem}" for problem in self.problems)
-        super().__init__(f"the hybrid system has {len(self.problems)} problem(s):\n{lines}")
+    subject = "hybrid system"
 
 
 class RunInterrupted(KeyboardInterrupt):

@@ -38,6 +38,7 @@ from hybridkit import (
 )
 from hybridkit.batch_kinematics import evaluate_batch, row_masks
 from hybridkit.errors import (
+    DefinitionError,
     ModelDefinitionError,
     ParameterError,
     PredictionDivergedWarning,
@@ -317,3 +318,11 @@ def test_lazy_and_stored_graphs_expose_their_switch_guards(train_model):
     assert stored.switch_guards() == (guard,)
     assert LazyModeGraph(train_space(), [guard]).switch_guards() == (guard,)
     assert ModeGraph.complete(train_space()).switch_guards() == ()
+
+
+def test_one_base_catches_every_definition_problem(train_model):
+    empty = KinematicModel("empty", w=[sp.Symbol("x")], phi=[])
+    with pytest.raises(DefinitionError, match=r"^the model has 2 problem\(s\):"):
+        empty.validate()
+    with pytest.raises(DefinitionError, match=r"^the hybrid system has 1 problem\(s\):"):
+        dataclasses.replace(train_system(train_model), modes=ModeSpace(9, min_active=3))
