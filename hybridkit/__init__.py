@@ -55,6 +55,15 @@ from hybridkit.scheduling import (
 )
 from hybridkit.simulation import OdePlant, SimulationSettings, simulate
 from hybridkit.support_polygon import support_margin
+from hybridkit.sweep import (
+    SweepProgress,
+    SweepRun,
+    local_client,
+    read_sweep,
+    run_sweep,
+    spawn_seeds,
+)
+from hybridkit.sweep import grid as sweep_grid
 from hybridkit.symbolic import (
     EXPORT_FORMATS,
     CompilationCache,
@@ -137,6 +146,8 @@ __all__ = [
     "SimulationSettings",
     "SumCost",
     "SupportPolygonGuard",
+    "SweepProgress",
+    "SweepRun",
     "SwitchGraph",
     "SwitchGuard",
     "Transition",
@@ -150,6 +161,7 @@ __all__ = [
     "evaluate_mode",
     "export_model",
     "finite_float",
+    "local_client",
     "modes_within_changes",
     "non_negative_float",
     "odometry_increment",
@@ -157,11 +169,15 @@ __all__ = [
     "predict",
     "predict_batch",
     "read_csv",
+    "read_sweep",
     "run_hybrid_loop",
     "run_realtime",
+    "run_sweep",
     "segment_distances",
     "simulate",
     "source_hash",
+    "spawn_seeds",
     "support_margin",
+    "sweep_grid",
     "write_csv",
 ]
