@@ -1,0 +1,123 @@
+"""Scenario sweeps of the snake on Dask: ``hybridkit-snake sweep`` and ``sweep-report``.
+
+``sweep SPEC.toml --out DIR`` runs every run of a :mod:`~hybridkit_snake.sweep_spec`
+through :func:`hybridkit.run_sweep`: on a local cluster of ``--workers`` processes (the
+core count by default), or on an existing cluster (``--scheduler tcp://HOST:PORT``).
+Finished runs land in ``DIR/runs.parquet`` (a dataset folder, one file per run) as they
+finish, so the same command after an interruption does only what is left; then it writes
+``DIR/report.md`` and its figures (:mod:`~hybridkit_snake.sweep_report`), which
+``sweep-report DIR`` rebuilds from the Parquet data alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from tqdm import tqdm
+
+from hybridkit import SweepProgress, local_client, run_sweep
+from hybridkit.errors import ConfigurationError
+from hybridkit_snake.arguments import output_folder, prepare_output
+from hybridkit_snake.experiment import build_experiment, run_experiment
+from hybridkit_snake.scenario import Scenario
+from hybridkit_snake.summary import summarize
+from hybridkit_snake.sweep_spec import SweepSpec, apply, load_sweep_spec
+
+INTERRUPTED = 130
+
+
+@dataclass(frozen=True)
+class SnakeSweepRun:
+    """One run of a sweep: the base scenario with a run's parameters, simulated."""
+
+    base: Mapping[str, Any]
+    scenario_name: str
+
+    def __call__(self, parameters: Mapping[str, Any], seed: int) -> dict[str, Any]:
+        from hybridkit_snake.scenario import parse_scenario
+
+        scenario = parse_scenario(apply(self.base, parameters, seed), self.scenario_name)
+        return summarize(run_experiment(build_experiment(scenario)))
+
+
+def warm_cache(spec: SweepSpec) -> None:
+    """Compile every model size the sweep uses once, before fanning out."""
+    sizes: dict[int, Scenario] = {}
+    for run in spec.sweep_runs():
+        scenario = spec.scenario_of(run.parameters, run.seed)
+        sizes.setdefault(scenario.robot.links, scenario)
+    for scenario in sizes.values():
+        build_experiment(scenario)
+
+
+def sweep_command(arguments: argparse.Namespace) -> int:
+    out = prepare_output(arguments.out)
+    spec = load_sweep_spec(arguments.spec)
+    runs = spec.sweep_runs()
+    warm_cache(spec)
+    if arguments.scheduler:
+        from distributed import Client
+
+        client = Client(arguments.scheduler)  # type: ignore[no-untyped-call]
+    else:
+        workers = arguments.workers or os.cpu_count() or 1
+        if workers < 1:
+            raise ConfigurationError("--workers", f"must be >= 1, got {workers}")
+        client = local_client(workers)
+    bar = tqdm(total=len(runs), unit="run", desc="sweep", file=sys.stderr)
+
+    def update(state: SweepProgress) -> None:
+        bar.n = state.skipped + state.done
+        bar.set_postfix(failed=state.failed, refresh=False)
+        bar.refresh()
+
+    try:
+        state = run_sweep(
+            SnakeSweepRun(spec.base, spec.scenario_name), runs, out / "runs.parquet", client, update
+        )
+    except KeyboardInterrupt:
+        print(
+            f"hybridkit-snake: sweep interrupted; the finished runs are in {out / 'runs.parquet'}: "
+            "run the same command again to do the rest",
+            file=sys.stderr,
+        )
+        return INTERRUPTED
+    finally:
+        bar.close()
+        client.close()  # type: ignore[no-untyped-call]
+    from hybridkit_snake.sweep_report import write_report
+
+    report = write_report(out)
+    print(
+        f"sweep: {state.done} runs done ({state.failed} failed), {state.skipped} already there; "
+        f"report in {report}"
+    )
+    return 0
+
+
+def sweep_report_command(arguments: argparse.Namespace) -> int:
+    from hybridkit_snake.sweep_report import write_report
+
+    folder = arguments.folder
+    if not (folder / "runs.parquet").is_dir():
+        raise ConfigurationError(str(folder), "has no runs.parquet dataset (run `sweep` first)")
+    print(write_report(folder))
+    return 0
+
+
+def add_commands(commands: Any) -> None:
+    """Register ``sweep`` and ``sweep-report`` on the ``hybridkit-snake`` parser."""
+    sweep = commands.add_parser("sweep", help="run a scenario sweep on Dask (resumable)")
+    sweep.add_argument("spec", help="a sweep TOML file")
+    sweep.add_argument("--out", type=output_folder, required=True, help="output directory")
+    sweep.add_argument("--workers", type=int, help="local worker processes (the core count)")
+    sweep.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT")
+    sweep.set_defaults(handler=sweep_command)
+    report = commands.add_parser("sweep-report", help="rebuild a sweep's report.md and figures")
+    report.add_argument("folder", type=output_folder, help="the sweep's --out directory")
+    report.set_defaults(handler=sweep_report_command)

@@ -1,0 +1,176 @@
+"""A sweep's report, from its Parquet data alone: success rates and distributions.
+
+A run *succeeds* when it ran (``status = "ok"``), did not collide and was not stopped
+early (an empty ``stopped_by``). ``report.md`` gives, per strategy, the success rate
+with its 95 % Wilson score interval, then the success rate against each varied key
+(numeric keys in quintile bins, others by value), and figures of both and of the
+distributions of the least clearance, the least ``det(A~^T A~)`` and the median
+decision time. The varied keys are the columns that are neither a run's bookkeeping
+nor a summary key.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hybridkit import read_sweep
+from hybridkit_snake.summary import SUMMARY_KEYS
+
+BOOKKEEPING = ("run_id", "strategy", "seed", "status", "error", "wall_s")
+Z_95 = 1.959963984540054  # the standard normal's 97.5 % quantile
+
+
+def wilson_interval(successes: int, count: int, z: float = Z_95) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion (``(0, 1)`` for no trial)."""
+    if count == 0:
+        return 0.0, 1.0
+    p = successes / count
+    denominator = 1 + z * z / count
+    centre = (p + z * z / (2 * count)) / denominator
+    half = z * math.sqrt(p * (1 - p) / count + z * z / (4 * count * count)) / denominator
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def succeeded(row: dict[str, Any]) -> bool:
+    """Ran, did not collide, was not stopped early."""
+    return row["status"] == "ok" and not row.get("collided") and not row.get("stopped_by")
+
+
+def varied_keys(rows: list[dict[str, Any]]) -> list[str]:
+    """Columns that are neither bookkeeping nor summary keys, in first-seen order."""
+    seen: dict[str, None] = {}
+    for row in rows:
+        for key in row:
+            if key not in BOOKKEEPING and key not in SUMMARY_KEYS:
+                seen.setdefault(key)
+    return list(seen)
+
+
+def _bins(values: list[Any]) -> tuple[list[str], list[int]]:
+    """Quintile bins of numeric values (labels, bin of each value), or the values."""
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        array = np.asarray(values, dtype=float)
+        edges = np.unique(np.quantile(array, np.linspace(0, 1, 6)))
+        if edges.size < 2:
+            return [f"{array[0]:.4g}"], [0] * len(values)
+        index = np.clip(np.searchsorted(edges, array, side="right") - 1, 0, edges.size - 2)
+        labels = [f"{edges[i]:.4g} to {edges[i + 1]:.4g}" for i in range(edges.size - 1)]
+        return labels, [int(i) for i in index]
+    labels = sorted({str(v) for v in values})
+    return labels, [labels.index(str(v)) for v in values]
+
+
+def write_report(folder: Path) -> Path:
+    """Write ``folder/report.md`` and its figures from ``folder/runs.parquet``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read_sweep(folder / "runs.parquet")
+    strategies = sorted({str(r["strategy"]) for r in rows})
+    by_strategy: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for row in rows:
+        by_strategy[str(row["strategy"])].append(row)
+    lines = [
+        "# Sweep report",
+        "",
+        f"{len(rows)} runs; {sum(r['status'] != 'ok' for r in rows)} failed to run. A run "
+        "succeeds when it ran its whole duration with no collision.",
+        "",
+        "| strategy | runs | successes | success rate | 95 % interval (Wilson) |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    rates = {}
+    for strategy in strategies:
+        group = by_strategy[strategy]
+        wins = sum(succeeded(r) for r in group)
+        low, high = wilson_interval(wins, len(group))
+        rates[strategy] = (wins / len(group), low, high)
+        lines.append(
+            f"| {strategy} | {len(group)} | {wins} | {wins / len(group):.3f} | "
+            f"{low:.3f}-{high:.3f} |"
+        )
+    figure, axes = plt.subplots(figsize=(5, 3))
+    centres = [rates[s][0] for s in strategies]
+    errors = [[c - rates[s][1] for s, c in zip(strategies, centres, strict=True)],
+              [rates[s][2] - c for s, c in zip(strategies, centres, strict=True)]]  # fmt: skip
+    axes.bar(strategies, centres, yerr=errors, capsize=4, color="tab:blue")
+    axes.set(ylabel="success rate", ylim=(0, 1))
+    figure.tight_layout()
+    figure.savefig(folder / "success_by_strategy.png", dpi=110)
+    plt.close(figure)
+    lines += ["", "![success rate by strategy](success_by_strategy.png)"]
+    for key in varied_keys(rows):
+        labels, index = _bins([r[key] for r in rows])
+        lines += ["", f"## Success rate against `{key}`", ""]
+        lines += ["| " + key + " | " + " | ".join(strategies) + " |"]
+        lines += ["| --- |" + " --- |" * len(strategies)]
+        figure, axes = plt.subplots(figsize=(6, 3))
+        for strategy in strategies:
+            values = []
+            for b in range(len(labels)):
+                members = [
+                    r
+                    for r, i in zip(rows, index, strict=True)
+                    if i == b and r["strategy"] == strategy
+                ]
+                values.append(
+                    sum(succeeded(r) for r in members) / len(members) if members else math.nan
+                )
+            axes.plot(labels, values, marker="o", label=strategy)
+        for b, label in enumerate(labels):
+            cells = []
+            for strategy in strategies:
+                members = [
+                    r
+                    for r, i in zip(rows, index, strict=True)
+                    if i == b and r["strategy"] == strategy
+                ]
+                wins = sum(succeeded(r) for r in members)
+                cells.append(f"{wins}/{len(members)}" if members else "-")
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        axes.set(xlabel=key, ylabel="success rate", ylim=(0, 1.05))
+        axes.legend(loc="best")
+        axes.tick_params(axis="x", labelrotation=20)
+        name = "success_vs_" + "".join(c if c.isalnum() else "_" for c in key) + ".png"
+        figure.savefig(folder / name, dpi=110, bbox_inches="tight")
+        plt.close(figure)
+        lines += ["", f"![success against {key}]({name})"]
+    figure, axes = plt.subplots(1, 3, figsize=(11, 3))
+    for axis, (key, label) in zip(
+        axes,
+        (
+            ("min_clearance", "least clearance [m]"),
+            ("min_det", "least det(A~^T A~)"),
+            ("decision_time_ms_median", "median decision time [ms]"),
+        ),
+        strict=True,
+    ):
+        for strategy in strategies:
+            values = [
+                r[key]
+                for r in by_strategy[strategy]
+                if r["status"] == "ok" and r.get(key) is not None
+            ]
+            if values:
+                axis.hist(values, bins=20, alpha=0.5, label=strategy)
+        axis.set(xlabel=label, ylabel="runs")
+    axes[0].legend(loc="best")
+    figure.tight_layout()
+    figure.savefig(folder / "distributions.png", dpi=110)
+    plt.close(figure)
+    lines += ["", "## Distributions", "", "![distributions](distributions.png)", ""]
+    failed = [r for r in rows if r["status"] != "ok"]
+    if failed:
+        lines += ["## Runs that failed to run", "", "| run | error |", "| --- | --- |"]
+        lines += [f"| {r['run_id']} | {r['error']} |" for r in failed[:50]]
+        lines.append("")
+    path = folder / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

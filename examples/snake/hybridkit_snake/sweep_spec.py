@@ -1,0 +1,220 @@
+"""Sweep specifications: which scenario, which strategies, which keys vary and how.
+
+.. code-block:: toml
+
+    [sweep]
+    scenario = "paper"                  # a bundled name, or a path (relative to this file)
+    runs = 500                          # draws per strategy (a pure grid ignores it)
+    seed = 1                            # the master seed
+    strategies = ["fixed", "random", "optimal"]
+
+    [vary]                              # scenario keys; a list is a grid, a table a draw
+    "obstacle.radius" = { uniform = [0.01, 0.06] }
+    "obstacle.velocity" = { choice = [[0.0055, 0.0045], [0.011, 0.009]] }
+    "obstacle.start.0" = { uniform = [-0.8, -0.4] }   # one component of a vector key
+    "simulation.duration" = [60.0]
+
+Draws are ``uniform = [low, high]``, ``normal = [mean, sd]`` or ``choice = [...]``. The
+runs are every strategy times every grid point times ``runs`` draws (one when nothing
+is drawn). Run ``i`` gets the ``i``-th seed of ``SeedSequence(seed)``: its draws and its
+simulation seed come from it, so a sweep's table does not depend on how it is run.
+Every run's scenario is built and validated before any run starts, so an unknown key,
+a bad distribution or an out-of-range value is refused naming the key.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hybridkit import SweepRun, spawn_seeds, sweep_grid
+from hybridkit.errors import ConfigurationError
+from hybridkit_snake.arguments import scenario_path
+from hybridkit_snake.scenario import STRATEGIES, Scenario, Strategy, parse_scenario
+
+DISTRIBUTIONS = ("uniform", "normal", "choice")
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep specification (see the module docstring)."""
+
+    base: Mapping[str, Any]
+    scenario_name: str
+    runs: int
+    seed: int
+    strategies: tuple[Strategy, ...]
+    grid: Mapping[str, list[Any]]
+    draws: Mapping[str, tuple[str, Any]]
+
+    @property
+    def varied(self) -> tuple[str, ...]:
+        """The varied keys, as named in the spec."""
+        return (*self.grid, *self.draws)
+
+    def sweep_runs(self) -> list[SweepRun]:
+        """Every run, in order, with its parameters and seed."""
+        points = sweep_grid(self.grid)
+        per_point = self.runs if self.draws else 1
+        count = len(self.strategies) * len(points) * per_point
+        seeds = spawn_seeds(self.seed, count)
+        runs = []
+        for index in range(count):
+            strategy = self.strategies[index // (len(points) * per_point)]
+            point = points[(index // per_point) % len(points)]
+            rng = np.random.default_rng(seeds[index])
+            drawn = {
+                key: _draw(rng, kind, argument) for key, (kind, argument) in self.draws.items()
+            }
+            parameters = {"strategy": strategy, **point, **drawn}
+            runs.append(SweepRun(f"{strategy}-{index:06d}", parameters, seeds[index]))
+        return runs
+
+    def scenario_of(self, parameters: Mapping[str, Any], seed: int) -> Scenario:
+        """The scenario of one run (raises ConfigurationError naming a bad key)."""
+        return parse_scenario(apply(self.base, parameters, seed), self.scenario_name)
+
+
+def apply(base: Mapping[str, Any], parameters: Mapping[str, Any], seed: int) -> dict[str, Any]:
+    """The scenario data with ``parameters`` (dotted keys, and ``strategy``) and ``seed``."""
+    data = copy.deepcopy(dict(base))
+    for key, value in parameters.items():
+        if key == "strategy":
+            data["simulation"]["strategy"] = value
+            continue
+        table, name, *component = key.split(".")
+        if component:  # TABLE.KEY.INDEX: one entry of a vector
+            vector = list(data.setdefault(table, {})[name])
+            vector[int(component[0])] = value
+            data[table][name] = vector
+        else:
+            data.setdefault(table, {})[name] = value
+    data["simulation"]["seed"] = seed % 2**31
+    return data
+
+
+def _draw(rng: np.random.Generator, kind: str, argument: Any) -> Any:
+    if kind == "uniform":
+        return float(rng.uniform(argument[0], argument[1]))
+    if kind == "normal":
+        return float(rng.normal(argument[0], argument[1]))
+    return argument[int(rng.integers(len(argument)))]
+
+
+def load_sweep_spec(path: Path | str) -> SweepSpec:
+    """Read and validate a sweep file: every run's scenario is built once to check it."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        raise ConfigurationError(
+            str(path), f"is not a readable TOML sweep file: {error}"
+        ) from error
+    spec = parse_sweep_spec(data, path.parent)
+    for run in spec.sweep_runs():
+        try:
+            spec.scenario_of(run.parameters, run.seed)
+        except ConfigurationError as error:
+            values = ", ".join(f"{k} = {v!r}" for k, v in run.parameters.items())
+            raise ConfigurationError(
+                error.key, f"{error.problem} (in run {run.run_id}: {values})"
+            ) from error
+    return spec
+
+
+def parse_sweep_spec(data: Mapping[str, Any], folder: Path = Path(".")) -> SweepSpec:
+    """Validate a sweep file's tables (the runs' scenarios are checked by
+    :func:`load_sweep_spec`)."""
+    unknown = sorted(set(data) - {"sweep", "vary"})
+    if unknown:
+        raise ConfigurationError(unknown[0], "unknown table; expected [sweep] and [vary]")
+    sweep = data.get("sweep")
+    if not isinstance(sweep, Mapping):
+        raise ConfigurationError("sweep", "table is missing")
+    extra = sorted(set(sweep) - {"scenario", "runs", "seed", "strategies"})
+    if extra:
+        raise ConfigurationError(
+            f"sweep.{extra[0]}", "unknown key; expected scenario, runs, seed, strategies"
+        )
+    name = sweep.get("scenario")
+    if not isinstance(name, str) or not name:
+        raise ConfigurationError("sweep.scenario", f"must be a scenario name or path, got {name!r}")
+    candidate = folder / name
+    file = candidate if candidate.is_file() else scenario_path(name)
+    try:
+        base = tomllib.loads(file.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        raise ConfigurationError("sweep.scenario", f"{name!r} cannot be read: {error}") from error
+    runs, seed = sweep.get("runs", 1), sweep.get("seed", 0)
+    for key, value, minimum in (("runs", runs, 1), ("seed", seed, 0)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise ConfigurationError(
+                f"sweep.{key}", f"must be an integer >= {minimum}, got {value!r}"
+            )
+    strategies = sweep.get("strategies", ["optimal"])
+    if (
+        not isinstance(strategies, list)
+        or not strategies
+        or any(s not in STRATEGIES for s in strategies)
+        or len(set(strategies)) != len(strategies)
+    ):
+        raise ConfigurationError(
+            "sweep.strategies",
+            f"must list distinct strategies of {list(STRATEGIES)}, got {strategies!r}",
+        )
+    grid_values: dict[str, list[Any]] = {}
+    draws: dict[str, tuple[str, Any]] = {}
+    vary = data.get("vary", {})
+    if not isinstance(vary, Mapping):
+        raise ConfigurationError("vary", "must be a table")
+    for key, value in vary.items():
+        where = f"vary.{key}"
+        if "." not in key or key.startswith("simulation.strategy") or key == "simulation.seed":
+            raise ConfigurationError(
+                where, "expected a scenario key TABLE.KEY (strategy and seed come from [sweep])"
+            )
+        if isinstance(value, list):
+            if not value:
+                raise ConfigurationError(where, "a grid needs at least one value")
+            grid_values[key] = value
+        elif isinstance(value, Mapping):
+            draws[key] = _distribution(where, value)
+        else:
+            raise ConfigurationError(
+                where, f"expected a list (a grid) or a table (a draw), got {value!r}"
+            )
+    return SweepSpec(base, Path(name).stem, runs, seed, tuple(strategies), grid_values, draws)
+
+
+def _distribution(where: str, table: Mapping[str, Any]) -> tuple[str, Any]:
+    if len(table) != 1 or next(iter(table)) not in DISTRIBUTIONS:
+        raise ConfigurationError(
+            where, f"expected one of {list(DISTRIBUTIONS)}, got {dict(table)!r}"
+        )
+    kind, argument = next(iter(table.items()))
+    if kind == "choice":
+        if not isinstance(argument, list) or not argument:
+            raise ConfigurationError(where, f"choice needs a non-empty list, got {argument!r}")
+        return kind, argument
+    if (
+        not isinstance(argument, list)
+        or len(argument) != 2
+        or not all(
+            isinstance(a, (int, float)) and not isinstance(a, bool) and math.isfinite(a)
+            for a in argument
+        )
+    ):
+        raise ConfigurationError(where, f"{kind} needs two finite numbers, got {argument!r}")
+    low, high = float(argument[0]), float(argument[1])
+    if kind == "uniform" and not low < high:
+        raise ConfigurationError(where, f"uniform needs low < high, got {argument!r}")
+    if kind == "normal" and not high > 0:
+        raise ConfigurationError(where, f"normal needs a standard deviation > 0, got {argument!r}")
+    return kind, (low, high)

@@ -1,0 +1,216 @@
+"""Sweeps on Dask (issue 12): a real scheduler and two workers on loopback give the table
+a local cluster and one worker give; a killed sweep rerun has every run once; a failing
+run is a row; a bad spec is refused by name."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from hybridkit_snake.cli import main
+from hybridkit_snake.sweep_spec import load_sweep_spec
+
+from hybridkit import read_sweep
+from hybridkit.errors import ConfigurationError
+
+TIMING = {"wall_s", "wall_time_s", "decision_time_ms_median"}
+BIN = Path(sys.executable).parent
+
+
+def write_spec(folder: Path, body: str) -> Path:
+    path = folder / "spec.toml"
+    path.write_text(body)
+    return path
+
+
+SMALL = """
+[sweep]
+scenario = "paper"
+runs = 2
+seed = 7
+strategies = ["fixed", "random", "optimal"]
+
+[vary]
+"obstacle.radius" = { uniform = [0.01, 0.06] }
+"obstacle.velocity" = { choice = [[0.0055, 0.0045], [0.011, 0.009]] }
+"simulation.duration" = [4.0]
+"""
+
+
+def table(folder: Path) -> list[dict]:
+    return [
+        {k: v for k, v in row.items() if k not in TIMING}
+        for row in read_sweep(folder / "runs.parquet")
+    ]
+
+
+def wait_for(condition, seconds):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def test_a_cluster_a_local_cluster_and_one_worker_give_one_table(tmp_path):
+    spec = write_spec(tmp_path, SMALL)
+    file = tmp_path / "scheduler.json"
+    environment = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    scheduler = subprocess.Popen(
+        [
+            str(BIN / "dask"),
+            "scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "0",
+            "--no-dashboard",
+            "--scheduler-file",
+            str(file),
+        ],
+        env=environment,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    workers = []
+    try:
+        assert wait_for(file.exists, 60)
+        assert wait_for(lambda: "tcp://" in file.read_text(), 10)
+        address = __import__("json").loads(file.read_text())["address"]
+        workers = [
+            subprocess.Popen(
+                [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--no-dashboard"],
+                env=environment,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+            for _ in range(2)
+        ]
+        from distributed import Client
+
+        with Client(address) as client:
+            assert wait_for(lambda: len(client.scheduler_info()["workers"]) == 2, 60)
+        assert (
+            main(["sweep", str(spec), "--out", str(tmp_path / "cluster"), "--scheduler", address])
+            == 0
+        )
+    finally:
+        for process in [*workers, scheduler]:
+            process.terminate()
+        for process in [*workers, scheduler]:
+            process.wait(timeout=30)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "local"), "--workers", "2"]) == 0
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "one"), "--workers", "1"]) == 0
+    cluster = table(tmp_path / "cluster")
+    assert len(cluster) == 6
+    assert {row["status"] for row in cluster} == {"ok"}
+    assert cluster == table(tmp_path / "local") == table(tmp_path / "one")
+    assert (tmp_path / "cluster" / "report.md").read_text().startswith("# Sweep report")
+
+
+def test_a_sweep_killed_half_way_and_run_again_has_every_run_once(tmp_path):
+    spec = write_spec(
+        tmp_path,
+        SMALL.replace("runs = 2", "runs = 6").replace(
+            '"simulation.duration" = [4.0]', '"simulation.duration" = [12.0]'
+        ),
+    )
+    out = tmp_path / "out"
+    child = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "hybridkit_snake.cli",
+            "sweep",
+            str(spec),
+            "--out",
+            str(out),
+            "--workers",
+            "2",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,  # its local cluster's workers die with it
+    )
+    dataset = out / "runs.parquet"
+    assert wait_for(lambda: dataset.is_dir() and len(list(dataset.glob("*.parquet"))) >= 3, 120)
+    os.killpg(child.pid, signal.SIGKILL)
+    child.wait(timeout=30)
+    before = {p.stem for p in dataset.glob("*.parquet")}
+    assert 3 <= len(before) < 18
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "2"]) == 0
+    rows = read_sweep(dataset)
+    expected = {run.run_id for run in load_sweep_spec(spec).sweep_runs()}
+    assert len(rows) == len(expected) == 18
+    assert {row["run_id"] for row in rows} == expected
+    kept = [p for p in dataset.glob("*.parquet") if p.stem in before]
+    assert len(kept) == len(before)  # what was done before the kill was not redone
+    assert not list(dataset.glob(".*.tmp"))
+
+
+def test_a_failing_run_is_a_row_with_its_error(tmp_path, capsys):
+    spec = write_spec(
+        tmp_path,
+        """
+[sweep]
+scenario = "paper"
+runs = 1
+strategies = ["optimal"]
+
+[vary]
+"simulation.duration" = [2.0]
+"initial.joints" = [
+    [-0.5235987756, -0.5235987756, 0.5235987756, 0.5235987756, 0.5235987756],
+    [-0.5235987755982988, 0.5235987755982988, 0.5235987755982988, 0.5235987755982988,
+     0.5235987755982988],
+]
+""",
+    )
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "1"]) == 0
+    rows = read_sweep(tmp_path / "out" / "runs.parquet")
+    assert [row["status"] for row in rows] == ["ok", "failed"]
+    assert rows[1]["error"].startswith("ConfigurationError: initial.joints: the start is singular")
+    assert "1 failed" in capsys.readouterr().out
+    assert main(["sweep-report", str(tmp_path / "out")]) == 0
+    assert (
+        "| optimal-000001 | ConfigurationError: initial.joints"
+        in (tmp_path / "out" / "report.md").read_text()
+    )
+
+
+@pytest.mark.parametrize(
+    ("vary", "message"),
+    [
+        ('"obstacle.radiu" = [0.02]', r"obstacle\.radiu: unknown key"),
+        ('"obstacle.radius" = { uniform = [0.06, 0.01] }', "uniform needs low < high"),
+        ('"obstacle.radius" = { normal = [0.01, 0.05] }', r"obstacle\.radius: must be > 0, got -"),
+        (
+            '"obstacle.radius" = { poisson = [1, 2] }',
+            "expected one of \\['uniform', 'normal', 'choice'\\]",
+        ),
+        ('"simulation.seed" = [1, 2]', "strategy and seed come from \\[sweep\\]"),
+        ('"obstacle.radius" = []', "a grid needs at least one value"),
+    ],
+)
+def test_a_bad_spec_is_refused_by_name_before_any_run(vary, message, tmp_path):
+    spec = write_spec(tmp_path, f'[sweep]\nscenario = "paper"\nruns = 20\n\n[vary]\n{vary}\n')
+    with pytest.raises(ConfigurationError, match=message):
+        load_sweep_spec(spec)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    assert not (tmp_path / "out" / "runs.parquet").exists()
+
+
+def test_unknown_strategies_and_tables_are_refused(tmp_path):
+    for body, message in (
+        ('[sweep]\nscenario = "paper"\nstrategies = ["greedy"]\n', r"sweep\.strategies: must list"),
+        ('[sweep]\nscenario = "paper"\n[extra]\n', "extra: unknown table"),
+        ('[sweep]\nscenario = "nowhere"\n', r"sweep\.scenario: 'nowhere' cannot be read"),
+    ):
+        with pytest.raises(ConfigurationError, match=message):
+            load_sweep_spec(write_spec(tmp_path, body))
