@@ -16,10 +16,8 @@ import argparse
 import json
 import tempfile
 import time
-import tomllib
 from pathlib import Path
 
-from hybridkit_snake.cli import bundled_scenario
 from hybridkit_snake.sweep import SnakeSweepRun, warm_cache
 from hybridkit_snake.sweep_spec import parse_sweep_spec
 
@@ -41,7 +39,6 @@ def main() -> None:
             },
         }
     )
-    assert tomllib.loads(bundled_scenario("paper").read_text())  # the bundled scenario
     runs = spec.sweep_runs()
     function = SnakeSweepRun(spec.base, spec.scenario_name)
     warm_cache(spec)

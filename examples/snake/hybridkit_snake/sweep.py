@@ -24,7 +24,7 @@ from hybridkit import SweepProgress, local_client, run_sweep
 from hybridkit.errors import ConfigurationError
 from hybridkit_snake.arguments import output_folder, prepare_output
 from hybridkit_snake.experiment import build_experiment, run_experiment
-from hybridkit_snake.scenario import Scenario
+from hybridkit_snake.scenario import Scenario, parse_scenario
 from hybridkit_snake.summary import summarize
 from hybridkit_snake.sweep_spec import SweepSpec, apply, load_sweep_spec
 
@@ -39,8 +39,6 @@ class SnakeSweepRun:
     scenario_name: str
 
     def __call__(self, parameters: Mapping[str, Any], seed: int) -> dict[str, Any]:
-        from hybridkit_snake.scenario import parse_scenario
-
         scenario = parse_scenario(apply(self.base, parameters, seed), self.scenario_name)
         return summarize(run_experiment(build_experiment(scenario)))
 
@@ -56,6 +54,12 @@ def warm_cache(spec: SweepSpec) -> None:
 
 
 def sweep_command(arguments: argparse.Namespace) -> int:
+    if arguments.workers is not None and arguments.scheduler:
+        raise ConfigurationError(
+            "--workers", "is for a local cluster; an existing cluster (--scheduler) has its own"
+        )
+    if arguments.workers is not None and arguments.workers < 1:
+        raise ConfigurationError("--workers", f"must be >= 1, got {arguments.workers}")
     out = prepare_output(arguments.out)
     spec = load_sweep_spec(arguments.spec)
     runs = spec.sweep_runs()
@@ -65,10 +69,7 @@ def sweep_command(arguments: argparse.Namespace) -> int:
 
         client = Client(arguments.scheduler)  # type: ignore[no-untyped-call]
     else:
-        workers = arguments.workers or os.cpu_count() or 1
-        if workers < 1:
-            raise ConfigurationError("--workers", f"must be >= 1, got {workers}")
-        client = local_client(workers)
+        client = local_client(arguments.workers or os.cpu_count() or 1)
     bar = tqdm(total=len(runs), unit="run", desc="sweep", file=sys.stderr)
 
     def update(state: SweepProgress) -> None:

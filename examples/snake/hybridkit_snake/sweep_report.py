@@ -111,30 +111,27 @@ def write_report(folder: Path) -> Path:
         lines += ["", f"## Success rate against `{key}`", ""]
         lines += ["| " + key + " | " + " | ".join(strategies) + " |"]
         lines += ["| --- |" + " --- |" * len(strategies)]
+        counts = {  # (strategy, bin) -> (successes, runs)
+            (strategy, b): (0, 0) for strategy in strategies for b in range(len(labels))
+        }
+        for row, b in zip(rows, index, strict=True):
+            wins, runs = counts[(str(row["strategy"]), b)]
+            counts[(str(row["strategy"]), b)] = (wins + succeeded(row), runs + 1)
+        for b, label in enumerate(labels):
+            cells = [
+                f"{counts[(s, b)][0]}/{counts[(s, b)][1]}" if counts[(s, b)][1] else "-"
+                for s in strategies
+            ]
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
         figure, axes = plt.subplots(figsize=(6, 3))
         for strategy in strategies:
-            values = []
-            for b in range(len(labels)):
-                members = [
-                    r
-                    for r, i in zip(rows, index, strict=True)
-                    if i == b and r["strategy"] == strategy
-                ]
-                values.append(
-                    sum(succeeded(r) for r in members) / len(members) if members else math.nan
-                )
+            values = [
+                counts[(strategy, b)][0] / counts[(strategy, b)][1]
+                if counts[(strategy, b)][1]
+                else math.nan
+                for b in range(len(labels))
+            ]
             axes.plot(labels, values, marker="o", label=strategy)
-        for b, label in enumerate(labels):
-            cells = []
-            for strategy in strategies:
-                members = [
-                    r
-                    for r, i in zip(rows, index, strict=True)
-                    if i == b and r["strategy"] == strategy
-                ]
-                wins = sum(succeeded(r) for r in members)
-                cells.append(f"{wins}/{len(members)}" if members else "-")
-            lines.append(f"| {label} | " + " | ".join(cells) + " |")
         axes.set(xlabel=key, ylabel="success rate", ylim=(0, 1.05))
         axes.legend(loc="best")
         axes.tick_params(axis="x", labelrotation=20)

@@ -8,7 +8,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 import tomllib
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from hybridkit_snake.cli import bundled_scenario, main
 from hybridkit_snake.hardware import FaultPlan, ServoBus, ServoBusEmulator
 from hybridkit_snake.hardware.cli import _initial_positions
 from hybridkit_snake.hardware.mx64 import MX64_PROTOCOL_1
+from polling import wait_for
 
 from hybridkit import CompilationCache
 from hybridkit.errors import ConfigurationError, ParameterError
@@ -38,15 +38,6 @@ def start_emulator(scenario=PAPER, faults=None):
 
 def torque(emulator):
     return {s.get("torque_enable") for s in emulator.servos.values()}
-
-
-def wait_for(condition, seconds):
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 # -- hardware safety ------------------------------------------------------------------
@@ -231,9 +222,10 @@ def test_work_that_cannot_finish_is_refused_or_bounded(tmp_path):
     with pytest.raises(ConfigurationError, match=r"simulation\.dt: 1e-09 s over .* samples"):
         load_scenario(scenario_file(tmp_path, simulation__dt=1e-9))
     long_period = scenario_file(tmp_path, controller__switch_period=1e9, simulation__duration=2.0)
-    started = time.perf_counter()
+    experiment = build_experiment(load_scenario(long_period), CompilationCache(None))
+    settings = experiment.scheduler().settings  # the horizon is the run's 2 s, not 1e9 s
+    assert (settings.horizon, settings.steps) == (2.0, 20)
     assert main(["simulate", str(long_period), "--out", str(tmp_path / "out")]) == 0
-    assert time.perf_counter() - started < 60  # the horizon is the run's 2 s, not 1e9 s
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["duration"] == 2.0
 

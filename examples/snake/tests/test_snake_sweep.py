@@ -8,12 +8,12 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 from hybridkit_snake.cli import main
 from hybridkit_snake.sweep_spec import load_sweep_spec
+from polling import wait_for
 
 from hybridkit import read_sweep
 from hybridkit.errors import ConfigurationError
@@ -47,15 +47,6 @@ def table(folder: Path) -> list[dict]:
         {k: v for k, v in row.items() if k not in TIMING}
         for row in read_sweep(folder / "runs.parquet")
     ]
-
-
-def wait_for(condition, seconds):
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.1)
-    return False
 
 
 def test_a_cluster_a_local_cluster_and_one_worker_give_one_table(tmp_path):
@@ -214,3 +205,13 @@ def test_unknown_strategies_and_tables_are_refused(tmp_path):
     ):
         with pytest.raises(ConfigurationError, match=message):
             load_sweep_spec(write_spec(tmp_path, body))
+
+
+def test_worker_counts_are_checked_before_anything_runs(tmp_path, capsys):
+    spec = write_spec(tmp_path, SMALL)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "a"), "--workers", "0"]) == 2
+    assert "--workers: must be >= 1, got 0" in capsys.readouterr().err
+    command = ["sweep", str(spec), "--out", str(tmp_path / "b"), "--workers", "2"]
+    assert main([*command, "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert "--workers: is for a local cluster" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists()
