@@ -9,14 +9,24 @@ Everything a robot package needs is importable from here (and the exceptions fro
 """
 
 from hybridkit.batch_kinematics import BatchKinematics
-from hybridkit.costs import Cost, ExpressionCost, InverseDeterminantCost, SumCost, ZeroCost
+from hybridkit.costs import (
+    Cost,
+    ExpressionCost,
+    InverseDeterminantCost,
+    JointLimitBarrierCost,
+    ObstacleClearanceCost,
+    SumCost,
+    ZeroCost,
+)
 from hybridkit.csv_io import read_csv, write_csv
-from hybridkit.geometry import segment_distances
+from hybridkit.geometry import segment_distances, segment_pair_distances
 from hybridkit.guards import (
     CommonSupportGuard,
     DeterminantGuard,
     FlowGuard,
     GuardViolation,
+    JointLimitGuard,
+    SelfCollisionGuard,
     SupportPolygonGuard,
     SwitchGuard,
 )
@@ -64,6 +74,7 @@ from hybridkit.sweep import (
     spawn_seeds,
 )
 from hybridkit.sweep import grid as sweep_grid
+from hybridkit.switching import SwitchingController
 from hybridkit.symbolic import (
     EXPORT_FORMATS,
     CompilationCache,
@@ -78,6 +89,12 @@ from hybridkit.symbolic import (
     source_hash,
 )
 from hybridkit.system import HybridSystem, LoopEvaluation
+from hybridkit.transitions import (
+    FixedTransition,
+    InstantTransition,
+    RowTransitions,
+    TransitionModel,
+)
 from hybridkit.validation import (
     FloatArray,
     as_vector,
@@ -108,11 +125,15 @@ __all__ = [
     "ExportedFunction",
     "ExpressionCost",
     "FixedScheduler",
+    "FixedTransition",
     "FloatArray",
     "FlowGuard",
     "GuardViolation",
     "HybridSystem",
+    "InstantTransition",
     "InverseDeterminantCost",
+    "JointLimitBarrierCost",
+    "JointLimitGuard",
     "KinematicModel",
     "LazyModeGraph",
     "LinearMotion",
@@ -124,6 +145,7 @@ __all__ = [
     "ModeKinematics",
     "ModeScheduler",
     "ModeSpace",
+    "ObstacleClearanceCost",
     "OdePlant",
     "OdometryPoseSource",
     "ParameterSource",
@@ -141,6 +163,8 @@ __all__ = [
     "RealTimeSettings",
     "Recorder",
     "Reference",
+    "RowTransitions",
+    "SelfCollisionGuard",
     "SimulatedPoseSource",
     "SimulationResult",
     "SimulationSettings",
@@ -150,7 +174,9 @@ __all__ = [
     "SweepRun",
     "SwitchGraph",
     "SwitchGuard",
+    "SwitchingController",
     "Transition",
+    "TransitionModel",
     "ZeroCost",
     "__version__",
     "as_vector",
@@ -174,6 +200,7 @@ __all__ = [
     "run_realtime",
     "run_sweep",
     "segment_distances",
+    "segment_pair_distances",
     "simulate",
     "source_hash",
     "spawn_seeds",

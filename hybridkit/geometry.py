@@ -1,7 +1,8 @@
-"""Planar distances shared by guards, costs and examples: point to segments.
+"""Distances shared by guards, costs and examples: point to segments, segment to segment.
 
-Used by the support polygon margins of eqs. (10), (11) (distance to a hull edge) and by
-examples that measure clearance between a point and link bodies.
+Used by the support polygon margins of eqs. (10), (11) (distance to a hull edge), by the
+self-collision guard and the obstacle clearance cost (capsule bodies), and by examples
+that measure clearance between a point and link bodies.
 """
 
 from __future__ import annotations
@@ -25,4 +26,64 @@ def segment_distances(point: FloatArray, starts: FloatArray, ends: FloatArray) -
     )
     nearest = starts + along[:, None] * edges
     result: FloatArray = np.linalg.norm(point - nearest, axis=1)
+    return result
+
+
+def segment_pair_distances(
+    starts_a: FloatArray, ends_a: FloatArray, starts_b: FloatArray, ends_b: FloatArray
+) -> FloatArray:
+    """Least distance [m] between segments ``a[i]`` and ``b[i]``, in any dimension.
+
+    Every argument has shape ``(..., k, dimension)``; the result ``(..., k)``. A segment
+    whose ends coincide is a point. The closest points are the clamped minimiser of
+    ``|a(s) - b(t)|^2`` over ``s, t in [0, 1]`` (Ericson, *Real-Time Collision
+    Detection*, section 5.1.9), or for (nearly) parallel segments the nearest of their
+    ends to the other segment; crossing segments are at distance 0.
+    """
+    d1, d2 = ends_a - starts_a, ends_b - starts_b
+    r = starts_a - starts_b
+    a = np.einsum("...i,...i->...", d1, d1)
+    e = np.einsum("...i,...i->...", d2, d2)
+    f = np.einsum("...i,...i->...", d2, r)
+    c = np.einsum("...i,...i->...", d1, r)
+    b = np.einsum("...i,...i->...", d1, d2)
+    tiny = 1e-300
+    a_point, e_point = a <= tiny, e <= tiny
+    safe_a, safe_e = np.where(a_point, 1.0, a), np.where(e_point, 1.0, e)
+    denominator = a * e - b * b
+    # s on the line of a closest to the line of b (0 for parallel lines), clamped
+    s = np.where(
+        denominator > 1e-12 * np.maximum(a * e, tiny),
+        np.clip((b * f - c * e) / np.where(denominator > 0, denominator, 1.0), 0.0, 1.0),
+        0.0,
+    )
+    t = (b * s + f) / safe_e
+    # t outside [0, 1]: clamp it and recompute s for that end of b
+    s = np.where(t < 0.0, np.clip(-c / safe_a, 0.0, 1.0), s)
+    s = np.where(t > 1.0, np.clip((b - c) / safe_a, 0.0, 1.0), s)
+    t = np.clip(t, 0.0, 1.0)
+    # degenerate segments: a point against a segment, or two points
+    t = np.where(a_point, np.clip(f / safe_e, 0.0, 1.0), t)
+    s = np.where(a_point, 0.0, s)
+    s = np.where(e_point & ~a_point, np.clip(-c / safe_a, 0.0, 1.0), s)
+    t = np.where(e_point, 0.0, t)
+    gap = (starts_a + s[..., None] * d1) - (starts_b + t[..., None] * d2)
+    closest = np.sqrt(np.einsum("...i,...i->...", gap, gap))
+    # (near-)parallel lines: the minimum may sit at any end, so take the ends too
+    ends = [
+        _point_segment(starts_a, starts_b, d2, safe_e),
+        _point_segment(ends_a, starts_b, d2, safe_e),
+        _point_segment(starts_b, starts_a, d1, safe_a),
+        _point_segment(ends_b, starts_a, d1, safe_a),
+    ]
+    result: FloatArray = np.minimum(closest, np.minimum.reduce(ends))
+    return result
+
+
+def _point_segment(
+    point: FloatArray, start: FloatArray, edge: FloatArray, length_squared: FloatArray
+) -> FloatArray:
+    along = np.clip(np.einsum("...i,...i->...", point - start, edge) / length_squared, 0.0, 1.0)
+    gap = point - (start + along[..., None] * edge)
+    result: FloatArray = np.sqrt(np.einsum("...i,...i->...", gap, gap))
     return result

@@ -198,6 +198,8 @@ def run_hybrid_loop(
     return ""
 
 
-def stop_guard_reason(name: str, t: float) -> str:
-    """The ``stopped_by`` text of a stop guard that reached zero at ``t``."""
-    return f"stop guard {name!r} reached zero at t = {t:.6g} s"
+def stop_guard_reason(name: str, t: float, detail: str = "") -> str:
+    """The ``stopped_by`` text of a stop guard that reached zero at ``t``, with the
+    guard's ``explain`` (which links, which joint) when it has one."""
+    reason = f"stop guard {name!r} reached zero at t = {t:.6g} s"
+    return f"{reason}: {detail}" if detail else reason

@@ -24,6 +24,13 @@ them. A candidate leaves the batch
   on the negative real axis, 2.785; a non-finite state diverges too;
 - once its partial integral exceeds ``bound`` (valid as a bound for non-negative costs).
 
+When the system's transitions take time (:mod:`hybridkit.transitions`) and the mode in
+force before the switch is given (``source``), each candidate is predicted with the rows
+that are on at each instant: the source's rows until they change, as the transition
+model says, then the candidate's. A change that falls inside an RK4 step takes effect
+at the stages after it. The blend of a smoothed controller (``system.smoothing``) is not
+predicted: it lasts a fraction of the horizon, and both its laws give the same ``w'``.
+
 :func:`predict` is a batch of one that keeps its trajectory.
 """
 
@@ -42,6 +49,7 @@ from hybridkit.guards.base import GuardViolation
 from hybridkit.modes import Mode
 from hybridkit.parameter_sources import PredictionPolicy, check_policy
 from hybridkit.system import HybridSystem
+from hybridkit.transitions import RowTransitions
 from hybridkit.validation import FloatArray, positive_float
 
 RK4_STABILITY_LIMIT = 2.785
@@ -152,9 +160,49 @@ def predict(
     mode: Mode,
     settings: PredictionSettings,
     bound: float = math.inf,
+    source: Mode | None = None,
 ) -> Prediction:
     """Predict ``mode`` alone from ``(q0, t0)``, keeping its trajectory (see the module doc)."""
-    return predict_batch(system, q0, t0, (mode,), settings, bound, keep_trajectories=True)[0]
+    return predict_batch(
+        system, q0, t0, (mode,), settings, bound, keep_trajectories=True, source=source
+    )[0]
+
+
+class _RowTimeline:
+    """Each candidate's active rows over the horizon, as masks ``(M, m)`` by instant."""
+
+    def __init__(
+        self,
+        system: HybridSystem,
+        modes: tuple[Mode, ...],
+        masks: FloatArray,
+        t0: float,
+        source: Mode | None,
+    ) -> None:
+        self.times: FloatArray = np.zeros(0)
+        self.stacks = [masks]
+        if source is None or system.transitions.is_instant(system.modes.n_rows):
+            return
+        start = RowTransitions.settled(source.active)
+        timelines = [start.command(m.active, t0, system.transitions) for m in modes]
+        times = sorted({c.time for rt in timelines for c in rt.pending if c.time > t0})
+        self.times = np.array(times)
+        self.stacks = []
+        for instant in [t0, *times]:
+            rows = [rt.at(instant) for rt in timelines]
+            stack = np.zeros_like(masks)
+            for i, active in enumerate(rows):
+                stack[i, sorted(active)] = 1.0
+            self.stacks.append(stack)
+
+    def at(self, t: float, starting: bool = True) -> FloatArray:
+        """The masks in force at ``t``: from ``t`` on if ``starting`` (a sample, the start
+        of a step), else up to ``t`` (an RK4 stage inside or at the end of a step)."""
+        if self.times.size == 0:
+            return self.stacks[0]
+        if starting:
+            return self.stacks[int(np.searchsorted(self.times, t + 1e-12, side="right"))]
+        return self.stacks[int(np.searchsorted(self.times, t - 1e-12, side="left"))]
 
 
 class _Trajectories:
@@ -190,8 +238,12 @@ def predict_batch(
     settings: PredictionSettings,
     bound: float = math.inf,
     keep_trajectories: bool = False,
+    source: Mode | None = None,
 ) -> tuple[Prediction, ...]:
     """Predict every mode of ``modes`` from ``(q0, t0)`` together (see the module doc).
+
+    ``source`` is the mode in force before the switch; with it, a system whose
+    transitions take time predicts each candidate through its transition.
 
     Returns one :class:`Prediction` per mode, in order.
     """
@@ -205,6 +257,7 @@ def predict_batch(
     h = settings.horizon / steps
     w_hat = closed_form_w(system, q0, t0)
     masks = row_masks(modes, model.n_constraints)
+    timeline = _RowTimeline(system, modes, masks, t0, source)
     phi = np.tile(q0[n_w:], (count, 1))
     integral = np.zeros(count)
     previous = np.zeros(count)
@@ -227,10 +280,12 @@ def predict_batch(
             gradients[:, n_w:],
         )
 
-    def stage(t: float, phi_rows: FloatArray, like: BatchKinematics) -> FloatArray:
-        """An RK4 stage: ``u`` at ``(w^(t), phi_rows)`` in the modes of ``like``."""
+    def stage(
+        t: float, phi_rows: FloatArray, like: BatchKinematics, rows: np.ndarray
+    ) -> FloatArray:
+        """An RK4 stage: ``u`` at ``(w^(t), phi_rows)`` for the candidates ``rows``."""
         kinematics = evaluate_batch(
-            model, configurations(t, phi_rows), like.modes, like.masks, needs
+            model, configurations(t, phi_rows), like.modes, timeline.at(t, False)[rows], needs
         )
         return control(t, kinematics, cost.value_and_gradient_batch(kinematics, t)[1])
 
@@ -257,7 +312,9 @@ def predict_batch(
         t = t0 + j * h
         q = configurations(t, phi[alive])
         kept.states_at(t, alive, q)
-        batch = evaluate_batch(model, q, tuple(modes[i] for i in alive), masks[alive], needs)
+        batch = evaluate_batch(
+            model, q, tuple(modes[i] for i in alive), timeline.at(t)[alive], needs
+        )
         for guard in system.flow_guards:  # in order, so the first failing guard is cited
             margins = guard.margin_batch(batch, t)
             batch, alive = reject(
@@ -288,9 +345,9 @@ def predict_batch(
             break
         current = phi[alive]
         k1 = control(t, batch, gradients)
-        k2 = stage(t + h / 2, current + h / 2 * k1, batch)
-        k3 = stage(t + h / 2, current + h / 2 * k2, batch)
-        k4 = stage(t + h, current + h * k3, batch)
+        k2 = stage(t + h / 2, current + h / 2 * k1, batch, alive)
+        k3 = stage(t + h / 2, current + h / 2 * k2, batch, alive)
+        k4 = stage(t + h, current + h * k3, batch, alive)
         advanced = current + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         stiffness = _stiffness(k1, k2, k3)
         diverged = (stiffness > RK4_STABILITY_LIMIT) | ~np.all(np.isfinite(advanced), axis=1)

@@ -37,6 +37,7 @@ from hybridkit.modes import Mode
 from hybridkit.pose_sources import PoseSource, checked_pose
 from hybridkit.result import SimulationResult
 from hybridkit.scheduling.decision import ModeScheduler
+from hybridkit.switching import SwitchingController
 from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray, positive_float
 
@@ -145,6 +146,7 @@ class RealTimePlant:
         self.overruns = 0
         self._measured: tuple[float, FloatArray] | None = None
         self._mode: Mode | None = None
+        self._controller: SwitchingController | None = None
 
     def start(self, mode: Mode) -> None:
         """Enable the actuators; time starts now, in ``mode``."""
@@ -169,7 +171,15 @@ class RealTimePlant:
     def flow(
         self, system: HybridSystem, mode: Mode, t_start: float, t_end: float, recorder: Recorder
     ) -> str:
-        """Control cycles in ``mode`` until ``t_end``; "" or the stop guard that fired."""
+        """Control cycles in ``mode`` until ``t_end``; "" or the stop guard that fired.
+
+        Eq. (5) follows the system's transition model and smoothing
+        (:class:`~hybridkit.switching.SwitchingController`); the robot's own rows follow
+        the actuators.
+        """
+        if self._controller is None:
+            self._controller = SwitchingController(system, self._mode or mode)
+        self._controller.command(mode, t_start)
         self._mode = mode
         period, limit = self.settings.period, self.settings.velocity_limit
         while True:
@@ -180,11 +190,11 @@ class RealTimePlant:
                     return ""
                 now, q = self._measure(mode)
             t = now - self.started
-            evaluation = system.evaluate(q, t, mode)
+            evaluation = self._controller.evaluate(q, t)
             for guard in system.stop_guards:
                 if not guard.margin(evaluation.kinematics, t) >= 0.0:
                     recorder.sample(t, evaluation, np.zeros(system.model.n_phi))
-                    return stop_guard_reason(guard.name, t)
+                    return stop_guard_reason(guard.name, t, guard.explain(evaluation.kinematics, t))
             u = np.clip(evaluation.control.u, -limit, limit)
             self.goals = self.actuators.command(self.goals + u * period, mode, period)
             elapsed = self.clock() - now

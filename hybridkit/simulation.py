@@ -15,6 +15,7 @@ measured decision times are not reproducible.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -34,11 +35,13 @@ from hybridkit.hybrid_loop import (
     stop_guard_reason,
     switching_times,
 )
-from hybridkit.kinematics import evaluate_mode
+from hybridkit.kinematics import ModeKinematics, evaluate_mode
 from hybridkit.modes import Mode
 from hybridkit.result import SimulationResult
 from hybridkit.scheduling.decision import ModeScheduler
-from hybridkit.system import HybridSystem
+from hybridkit.switching import SwitchingController, mode_of_rows, row_residuals
+from hybridkit.system import HybridSystem, LoopEvaluation, plant_rate
+from hybridkit.transitions import RowTransitions, TransitionModel
 from hybridkit.validation import FloatArray, as_vector, positive_float
 
 IntegrationMethod = Literal["RK45", "DOP853", "Radau", "BDF", "LSODA"]
@@ -121,6 +124,7 @@ def simulate(
     seed: int = 0,
     progress: Callable[[float, float], None] | None = None,
     on_error: OnError = "raise",
+    plant_transitions: TransitionModel | None = None,
 ) -> SimulationResult:
     """Simulate ``system`` under ``scheduler`` from ``q0`` in ``initial_mode``.
 
@@ -137,6 +141,9 @@ def simulate(
             at the start of the interval that failed and returns what was recorded,
             with the error's message in ``SimulationResult.stopped_by`` (a failed run
             is a data point in a batch of scenarios).
+        plant_transitions: How the simulated robot's rows follow a command (a wheel
+            takes time to lift); the system's own assumption if None. A controller that
+            assumes instant switches on a plant that lags is the paper's on a real robot.
 
     The system's flow guards' margins are recorded at every sample; its stop guards end
     the run where a margin crosses zero, located by ``solve_ivp``'s event detection:
@@ -149,8 +156,19 @@ def simulate(
         UnknownModeError: if ``initial_mode`` is not a mode of ``system``.
         RunInterrupted: on Ctrl-C (a ``KeyboardInterrupt``), with the samples of every
             finished interval in ``.result``.
+        ParameterError: for a transition that outlasts the switching period.
     """
-    plant = OdePlant(system.model.check_q(q0), settings)
+    for label, model in (("the system's", system.transitions), ("the plant's", plant_transitions)):
+        if model is None:
+            continue
+        longest = model.longest(system.modes.n_rows)
+        if longest >= settings.switch_period:
+            raise ParameterError(
+                f"{label} transitions take up to {longest:.6g} s, not shorter than "
+                f"switch_period = {settings.switch_period!r} s: a switch must be complete "
+                "before the next decision"
+            )
+    plant = OdePlant(system.model.check_q(q0), settings, initial_mode, plant_transitions)
     recorder = Recorder(system, channels)
     try:
         stopped_by = run_hybrid_loop(
@@ -174,62 +192,172 @@ def simulate(
 class OdePlant:
     """The model itself as the plant: eq. (3) integrated by ``solve_ivp``.
 
+    The plant's rows follow the commanded mode as ``transitions`` says (the system's
+    assumption if None): over a transition the body moves with the rows physically on,
+    ``A_P w' = B_P u`` in the least-squares sense (the motion that slips least, summed
+    over the grounded rows), whatever rows the controller used. Each sample records the
+    plant's ``lateral_slip``, the largest ``|A_i w' - B_i u|`` over the rows on (m/s for
+    a unit no-slip direction), and ``physical_mode``, the number of the rows on (0 if
+    they are no mode of the space).
+
     Args:
         q0: The initial configuration.
         settings: Sampling, integrator and tolerances.
+        initial_mode: The mode whose rows are on at the start (the first command's if
+            None).
+        transitions: How the plant's rows follow a command.
     """
 
-    def __init__(self, q0: FloatArray, settings: SimulationSettings) -> None:
+    def __init__(
+        self,
+        q0: FloatArray,
+        settings: SimulationSettings,
+        initial_mode: Mode | None = None,
+        transitions: TransitionModel | None = None,
+    ) -> None:
         self.q = q0
         self.settings = settings
         self.samples = settings.sample_times
+        self.initial_mode = initial_mode
+        self.transitions = transitions
+        self.controller: SwitchingController | None = None
+        self.physical: RowTransitions | None = None
 
     def state(self, t: float) -> tuple[float, FloatArray]:
         """``(t, q(t))``: the integrated state at the switching instant."""
         return t, self.q
+
+    def _command(self, system: HybridSystem, mode: Mode, t: float) -> None:
+        start = self.initial_mode if self.initial_mode is not None else mode
+        if self.controller is None or self.physical is None:
+            self.controller = SwitchingController(system, start)
+            self.physical = RowTransitions.settled(start.active)
+        self.controller.command(mode, t)
+        model = self.transitions if self.transitions is not None else system.transitions
+        self.physical = self.physical.command(mode.active, t, model)
 
     def flow(
         self, system: HybridSystem, mode: Mode, t_start: float, t_end: float, recorder: Recorder
     ) -> str:
         """Integrate from ``t_start`` to ``t_end`` or the first stop event; then record.
 
-        Nothing of the interval is recorded if it fails part-way.
+        The interval is integrated piecewise between the instants where the plant's
+        rows change or a blend of the controller starts or ends. Nothing of the interval
+        is recorded if it fails part-way.
         """
+        self._command(system, mode, t_start)
+        assert self.controller is not None
+        assert self.physical is not None
+        controller, physical = self.controller, self.physical
         samples, last = self.samples, t_end >= self.settings.duration - 1e-12
         inside = samples[(samples >= t_start - 1e-12) & ((samples < t_end - 1e-12) | last)]
-        event = _violated_at_start(system, self.q, t_start, mode)
-        if event is not None:
-            states, q_next = self.q[None, :], self.q
-        else:
-            states, q_next, event = _integrate(
-                system,
-                self.q,
-                t_start,
-                t_end,
-                mode,
-                inside,
-                self.settings,
-                len(recorder.decisions) - 1,
-            )
+        cuts = sorted(
+            set(physical.change_times(t_start, t_end))
+            | set(controller.change_times(t_start, t_end))
+        )
+        bounds = [t_start, *cuts, t_end]
+        event = _violated_at_start(system, self.q, t_start, controller.mode_at(t_start))
+        q = self.q
+        pieces: list[FloatArray] = []
+        if event is None:
+            for index, (a, b) in enumerate(itertools.pairwise(bounds)):
+                final = index == len(bounds) - 2
+                chosen = (inside >= a - 1e-12) & ((inside < b - 1e-12) | final)
+                states, q, event = _integrate(
+                    system,
+                    _ClosedLoop(system, controller, physical, len(recorder.decisions) - 1),
+                    controller.mode_at(a),
+                    q,
+                    a,
+                    b,
+                    inside[chosen],
+                    self.settings,
+                    len(recorder.decisions) - 1,
+                )
+                pieces.append(states)
+                if event is not None:
+                    break
+        states = np.vstack(pieces) if pieces else q[None, :]
         if event is not None:
             inside = np.append(inside[inside < event[1]], event[1])
-            states = np.vstack([states[: inside.size - 1], q_next])
-        evaluations = [
-            system.evaluate(q_j, float(t_j), mode) for t_j, q_j in zip(inside, states, strict=True)
-        ]
-        for t_j, evaluation in zip(inside, evaluations, strict=True):
-            recorder.sample(float(t_j), evaluation)
-        self.q = q_next
-        return "" if event is None else stop_guard_reason(*event)
+            states = np.vstack([states[: inside.size - 1], q])
+        closed_loop = _ClosedLoop(system, controller, physical, len(recorder.decisions) - 1)
+        for t_j, q_j in zip(inside, states, strict=True):
+            evaluation, extra = closed_loop.sample(q_j, float(t_j))
+            recorder.sample(float(t_j), evaluation, extra=extra)
+        self.q = q
+        if event is None:
+            return ""
+        guard, t_event = event
+        return stop_guard_reason(
+            guard.name,
+            t_event,
+            guard.explain(evaluate_mode(system.model, q, controller.mode_at(t_event)), t_event),
+        )
+
+
+class _ClosedLoop:
+    """The controller and the plant's rows at one instant: ``q'`` and what a sample records."""
+
+    def __init__(
+        self,
+        system: HybridSystem,
+        controller: SwitchingController,
+        physical: RowTransitions,
+        step: int,
+    ) -> None:
+        self.system, self.controller, self.physical, self.step = (
+            system,
+            controller,
+            physical,
+            step,
+        )
+        self.simple = system.instant_switching and not physical.pending
+
+    def _physical(self, q: FloatArray, t: float, evaluation: LoopEvaluation) -> ModeKinematics:
+        rows = self.physical.at(t)
+        if rows == evaluation.kinematics.mode.active:
+            return evaluation.kinematics
+        mode = mode_of_rows(self.system, rows, evaluation.kinematics.mode)
+        return evaluate_mode(self.system.model, q, mode)
+
+    def rate(self, t: float, state: FloatArray) -> FloatArray:
+        """``q' = (w', u)`` with ``w'`` of the rows physically on."""
+        if not np.all(np.isfinite(state)):
+            raise NonFiniteStateError("state q", self.step, t, state)
+        if self.simple:
+            q_rate = self.system.evaluate(state, t, self.controller.mode_at(t)).q_rate
+        else:
+            evaluation = self.controller.evaluate(state, t)
+            physical = self._physical(state, t, evaluation)
+            w_rate = (
+                evaluation.w_rate
+                if physical is evaluation.kinematics
+                else plant_rate(physical, evaluation.control.u)
+            )
+            q_rate = np.concatenate([w_rate, evaluation.control.u])
+        if not np.all(np.isfinite(q_rate)):
+            raise NonFiniteStateError("input u / rate w'", self.step, t, q_rate)
+        return q_rate
+
+    def sample(self, q: FloatArray, t: float) -> tuple[LoopEvaluation, dict[str, float]]:
+        """The controller's evaluation at ``(q, t)`` and the plant's slip and rows."""
+        evaluation = self.controller.evaluate(q, t)
+        physical = self._physical(q, t, evaluation)
+        u = evaluation.control.u
+        w_rate = evaluation.w_rate if physical is evaluation.kinematics else plant_rate(physical, u)
+        residuals = row_residuals(physical.A_tilde, physical.B_tilde, w_rate, u)
+        slip = float(np.abs(residuals).max()) if residuals.size else math.nan
+        return evaluation, {"lateral_slip": slip, "physical_mode": float(physical.mode.number)}
 
 
 def _violated_at_start(
     system: HybridSystem, q: FloatArray, t: float, mode: Mode
-) -> tuple[str, float] | None:
+) -> tuple[FlowGuard, float] | None:
     """The first stop guard already violated at ``(q, t)`` in ``mode``, as an event."""
     for guard in system.stop_guards:
         if not guard.margin(evaluate_mode(system.model, q, mode), t) >= 0.0:
-            return guard.name, t
+            return guard, t
     return None
 
 
@@ -249,28 +377,21 @@ class _StopEvent:
 
 def _integrate(
     system: HybridSystem,
+    closed_loop: _ClosedLoop,
+    mode: Mode,
     q: FloatArray,
     t_start: float,
     t_end: float,
-    mode: Mode,
     sample_times: FloatArray,
     settings: SimulationSettings,
     step: int,
-) -> tuple[FloatArray, FloatArray, tuple[str, float] | None]:
-    """Flow in ``mode`` from ``(q, t_start)`` to ``t_end`` or the first stop event.
+) -> tuple[FloatArray, FloatArray, tuple[FlowGuard, float] | None]:
+    """Flow from ``(q, t_start)`` to ``t_end`` or the first stop event (stop guards
+    evaluated in ``mode``, the controller's rows over the piece).
 
     Returns the states at the sample times reached, the final state, and the stop
-    event (guard name, time) if one ended the interval.
+    event (guard, time) if one ended the piece.
     """
-
-    def rate(t: float, state: FloatArray) -> FloatArray:
-        if not np.all(np.isfinite(state)):
-            raise NonFiniteStateError("state q", step, t, state)
-        q_rate = system.evaluate(state, t, mode).q_rate
-        if not np.all(np.isfinite(q_rate)):
-            raise NonFiniteStateError("input u / rate w'", step, t, q_rate)
-        return q_rate
-
     ends_on_sample = sample_times.size > 0 and abs(sample_times[-1] - t_end) <= 1e-12
     evaluate_at = np.clip(
         sample_times if ends_on_sample else np.append(sample_times, t_end), t_start, t_end
@@ -278,7 +399,7 @@ def _integrate(
     stop_guards = system.stop_guards
     events = [_StopEvent(system, mode, guard) for guard in stop_guards]
     solution = solve_ivp(
-        rate,
+        closed_loop.rate,
         (t_start, t_end),
         q,
         method=settings.method,
@@ -299,6 +420,6 @@ def _integrate(
         fired = next(i for i, times in enumerate(solution.t_events) if times.size)
         t_event = float(solution.t_events[fired][0])
         final = as_vector("q", solution.y_events[fired][0])
-        return states, final, (stop_guards[fired].name, t_event)
+        return states, final, (stop_guards[fired], t_event)
     samples = states if ends_on_sample else states[:-1]
     return samples, as_vector("q", states[-1]), None

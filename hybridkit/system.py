@@ -8,7 +8,11 @@ take one value instead of the same lists threaded through several calls:
 - the mode graph (the allowed switches, with the switch guards of eq. (10) on them);
 - the flow guards of eqs. (11), (12), checked along every prediction of eq. (13);
 - the stop guards, which end a run where their margin crosses zero (a collision);
-- the controller of eq. (5), the cost :math:`V` and the reference :math:`w_d`.
+- the controller of eq. (5), the cost :math:`V` and the reference :math:`w_d`;
+- how the controller takes a switch: the mode transitions it assumes (instant, the
+  paper's assumption, unless a :class:`~hybridkit.transitions.TransitionModel` says how
+  long rows take to come on and go off) and the time over which it blends ``u``
+  (:mod:`hybridkit.switching`).
 
 It also evaluates the closed loop of one mode: for a configuration, a time and a mode,
 the input ``u`` of eq. (5) and the plant's response ``w'`` from ``A~ w' = B~ u``.
@@ -34,6 +38,7 @@ from hybridkit.modes import Mode, ModeSpace
 from hybridkit.pseudo_inverse import ControlStep, PseudoInverseController
 from hybridkit.reference import Reference
 from hybridkit.symbolic.compiled_model import CompiledModel
+from hybridkit.transitions import InstantTransition, TransitionModel
 from hybridkit.validation import FloatArray
 
 
@@ -87,6 +92,11 @@ class HybridSystem:
             (12)); their margins are recorded by name in every run.
         stop_guards: End a run where a margin crosses zero (a collision, a near-singular
             configuration).
+        transitions: The mode transitions the controller and the predictions of eq. (13)
+            assume: instant (the paper) by default; with a model whose rows take time, the
+            controller is transition-aware (:mod:`hybridkit.switching`).
+        smoothing: Seconds over which ``u`` is blended across each change of the
+            controller's rows; 0 (the paper) switches at once.
 
     Raises:
         SystemDefinitionError: listing every problem found.
@@ -100,6 +110,8 @@ class HybridSystem:
     reference: Reference
     flow_guards: tuple[FlowGuard, ...] = ()
     stop_guards: tuple[FlowGuard, ...] = ()
+    transitions: TransitionModel = field(default_factory=InstantTransition)
+    smoothing: float = 0.0
     switch_guards: tuple[SwitchGuard, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -143,6 +155,17 @@ class HybridSystem:
                     f"reference.value(0) has shape {shape}, expected ({self.model.n_w},) "
                     f"(one entry per controlled coordinate {list(self.model.w_names)})"
                 )
+        if not isinstance(self.transitions, TransitionModel):
+            problems.append(
+                f"transitions is a {type(self.transitions).__name__}, expected a "
+                "hybridkit.TransitionModel (InstantTransition, FixedTransition ...)"
+            )
+        if not (
+            isinstance(self.smoothing, (int, float))
+            and not isinstance(self.smoothing, bool)
+            and 0.0 <= self.smoothing < float("inf")
+        ):
+            problems.append(f"smoothing = {self.smoothing!r}, expected seconds >= 0")
         problems.extend(_family_problems("flow guard", self.flow_guards, FlowGuard))
         problems.extend(_family_problems("stop guard", self.stop_guards, FlowGuard))
         problems.extend(_family_problems("switch guard", self.switch_guards, SwitchGuard))
@@ -161,6 +184,11 @@ class HybridSystem:
                     "each guard needs its own name (results record margins by name)"
                 )
         return problems
+
+    @property
+    def instant_switching(self) -> bool:
+        """Whether the controller switches as the paper does: instant rows, no blend."""
+        return self.smoothing == 0.0 and self.transitions.is_instant(self.modes.n_rows)
 
     def require_mode(self, mode: Mode, what: str = "mode") -> Mode:
         """``mode`` if it belongs to :attr:`modes` (not another system's), else an error."""

@@ -20,8 +20,13 @@ MASSES = (2.0, 1.0, 1.5, 0.7, 1.2)  # tractor, trailers [kg]
 TRAILERS = 4
 
 
-def trailer_train() -> KinematicModel:
-    """The declaration of the trailer train (3 controlled, 4 actuated coordinates)."""
+def trailer_train(collision_radius: float | None = None) -> KinematicModel:
+    """The declaration of the trailer train (3 controlled, 4 actuated coordinates).
+
+    With ``collision_radius`` it also declares capsule bodies: the tractor from its
+    reference point to the first hitch, each trailer from its hitch to its axle;
+    bodies sharing a hitch may touch.
+    """
     x, y, theta = sp.symbols("x y theta")
     beta = sp.symbols(f"beta_1:{TRAILERS + 1}")
     model = KinematicModel("trailer-train", w=(x, y, theta), phi=beta)
@@ -31,6 +36,8 @@ def trailer_train() -> KinematicModel:
     for i in range(TRAILERS):
         back = sp.Matrix([sp.cos(heading), sp.sin(heading)])
         hitch = reference - HITCH_OFFSETS[i] * back
+        if collision_radius is not None and i == 0:
+            model.add_collision_body("tractor", list(reference), list(hitch), collision_radius)
         heading = heading + beta[i]
         along = sp.Matrix([sp.cos(heading), sp.sin(heading)])
         normal = sp.Matrix([-sp.sin(heading), sp.cos(heading)])
@@ -43,6 +50,9 @@ def trailer_train() -> KinematicModel:
             model.add_pfaffian_constraint(f"axle_{i + 1}", list(coefficients), wheels)
         model.add_body(f"trailer_{i + 1}", list(axle), MASSES[i + 1])
         model.add_point(f"axle_{i + 1}", list(axle))
+        if collision_radius is not None:
+            model.add_collision_body(f"trailer_{i + 1}", list(hitch), list(axle), collision_radius)
+            model.allow_contact("tractor" if i == 0 else f"trailer_{i}", f"trailer_{i + 1}")
         reference = axle
     return model
 

@@ -218,8 +218,7 @@ def test_a_known_recipe_skips_building_the_declaration(tmp_path):
     assert builds.count("function") == 1
     assert loaded.value_and_gradient(np.array([3.0, 2.0]), np.array([]))[1].tolist() == [12.0, 9.0]
     assert (loaded.n_q, loaded.n_parameters, loaded.key) == (2, 0, made.key)
-    recipe_files = list(tmp_path.glob("recipe-*.json"))
-    recipe_files[0].write_text("{not json")
+    (tmp_path / f"recipe-{cache_key(recipe)}.json").write_text("{not json")
     import warnings
 
     with warnings.catch_warnings(record=True) as caught:

@@ -8,11 +8,15 @@ much.
   eqs. (11), (12)), and :class:`GuardViolation`;
 - :mod:`~hybridkit.guards.determinant`: eq. (12), ``det(A~^T A~) > c_s``;
 - :mod:`~hybridkit.guards.static_stability`: eqs. (10) and (11), the centre of gravity
-  inside the support polygon.
+  inside the support polygon;
+- :mod:`~hybridkit.guards.joint_limits`: every actuated coordinate within its bounds;
+- :mod:`~hybridkit.guards.self_collision`: the model's capsule bodies apart.
 """
 
 from hybridkit.guards.base import FlowGuard, GuardViolation, SwitchGuard
 from hybridkit.guards.determinant import DeterminantGuard
+from hybridkit.guards.joint_limits import JointLimitGuard
+from hybridkit.guards.self_collision import SelfCollisionGuard, pair_clearances
 from hybridkit.guards.static_stability import (
     CommonSupportGuard,
     SupportPolygonGuard,
@@ -24,7 +28,10 @@ __all__ = [
     "DeterminantGuard",
     "FlowGuard",
     "GuardViolation",
+    "JointLimitGuard",
+    "SelfCollisionGuard",
     "SupportPolygonGuard",
     "SwitchGuard",
     "grounded_support_margin",
+    "pair_clearances",
 ]

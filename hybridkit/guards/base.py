@@ -8,7 +8,9 @@
 
 A guard subclasses one of them, gives itself a ``name`` (unique within a system: results
 record margins by name) and defines ``margin``; a flow guard inherits ``margin_batch``
-(a loop over ``margin``) and may override it with a vectorised form.
+(a loop over ``margin``) and may override it with a vectorised form, and ``explain``
+(nothing) and may say which part of the robot holds the least margin: a run a stop guard
+ends reports it (``"links 3 and 5"``, ``"phi_2 at its lower limit"``).
 """
 
 from __future__ import annotations
@@ -78,3 +80,7 @@ class FlowGuard(ABC):
     def margin_batch(self, batch: BatchKinematics, t: float) -> FloatArray:
         """Margins of ``M`` candidates, ``(M,)``: a loop over :meth:`margin`."""
         return np.array([self.margin(batch.candidate(i), t) for i in range(len(batch))])
+
+    def explain(self, kinematics: ModeKinematics, t: float) -> str:
+        """Where the margin is least, for a person ("links 3 and 5"); "" if nothing to add."""
+        return ""

@@ -63,7 +63,11 @@ class ExhaustiveScheduler:
             else:
                 rejections[candidate] = violation
         predictions = (
-            predict_batch(system, context.q, context.t, allowed, self.settings) if allowed else ()
+            predict_batch(
+                system, context.q, context.t, allowed, self.settings, source=context.current
+            )
+            if allowed
+            else ()
         )
         costs = {p.mode: p.integral for p in predictions if p.feasible}
         rejections.update({p.mode: p.violation for p in predictions if p.violation is not None})

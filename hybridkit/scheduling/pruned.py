@@ -110,7 +110,9 @@ class PrunedExactScheduler:
     ) -> tuple[Prediction, ...]:
         if not modes:
             return ()
-        return predict_batch(system, context.q, context.t, modes, self.settings, bound)
+        return predict_batch(
+            system, context.q, context.t, modes, self.settings, bound, source=context.current
+        )
 
     def _screen(
         self,
@@ -119,7 +121,13 @@ class PrunedExactScheduler:
         candidates: tuple[Mode, ...],
         rejections: dict[Mode, GuardViolation],
     ) -> list[Mode]:
-        """Switch guards and flow guards at t_k, with lattice pruning."""
+        """Switch guards and flow guards at t_k, with lattice pruning.
+
+        With transitions that take time, a candidate still runs in the source's rows at
+        t_k, so only the switch guards are screened; its prediction checks the flow
+        guards from sample 0.
+        """
+        instant = system.transitions.is_instant(system.modes.n_rows)
         current = _bits(context.current)
         failed_common: list[tuple[int, SwitchGuard, GuardViolation]] = []
         failed_rows: list[tuple[int, GuardViolation]] = []
@@ -146,6 +154,9 @@ class PrunedExactScheduler:
                 guard = next(g for g in guards if g.name == violation.guard)
                 if guard.shrinks_with_rows:
                     failed_common.append((rows & current, guard, violation))
+                continue
+            if not instant:  # at t_k the candidate still runs in the source's rows
+                survivors.append(candidate)
                 continue
             kinematics = evaluate_mode(system.model, context.q, candidate)
             for flow_guard in system.flow_guards:

@@ -28,7 +28,7 @@ import sympy
 
 from hybridkit.errors import CacheIntegrityWarning
 
-CODEGEN_VERSION = "2"
+CODEGEN_VERSION = "3"
 CHECKSUM_PREFIX = "# hybridkit-module sha256="
 
 

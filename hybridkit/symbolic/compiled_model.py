@@ -43,6 +43,9 @@ def generate_model_source(model: KinematicModel) -> str:
         "support_point_rows": support_rows,
         "dimension": dimension,
         "has_bodies": bool(model.bodies),
+        "collision_body_names": [c.name for c in model.collision_bodies],
+        "collision_radii": [c.radius for c in model.collision_bodies],
+        "collision_pairs": [list(pair) for pair in model.collision_pairs()],
     }
     parts = [MODULE_HEADER, f"METADATA = {metadata!r}\n\n"]
     A, B = Output.from_array(derived.A), Output.from_array(derived.B)
@@ -55,12 +58,28 @@ def generate_model_source(model: KinematicModel) -> str:
     )
     cog = model.center_of_gravity() if model.bodies else (sp.Integer(0),) * dimension
     cog_out = Output.from_array(list(cog))
+    ends = [list(c.start) for c in model.collision_bodies] + [
+        list(c.end) for c in model.collision_bodies
+    ]  # starts, then ends: (2 S, dimension)
+    ends_matrix = sp.Matrix(ends) if ends else sp.zeros(0, dimension)
+    segments_out = Output.from_array(ends_matrix)
+    jacobian = {
+        (i, k, v): sp.diff(x, symbol)
+        for i, row in enumerate(ends)
+        for k, x in enumerate(row)
+        for v, symbol in enumerate(model.q)
+    }
+    segment_jacobian_out = Output(
+        (len(ends), dimension, len(model.q)), {k: d for k, d in jacobian.items() if d != 0}
+    )
     functions = {
         "matrices": [A, B],
         "matrices_with_derivative": [A, B, dA],
         "support_points": [support_out],
         "center_of_gravity": [cog_out],
         "points": [points_out],
+        "collision_ends": [segments_out],
+        "collision_ends_with_jacobian": [segments_out, segment_jacobian_out],
     }
     for name, outputs in functions.items():
         parts.extend(source + "\n" for source in generate_function(name, q, outputs).values())
@@ -130,6 +149,12 @@ class GeneratedFunctions:
         center_of_gravity_batch: The same for ``N`` configurations.
         points: ``q -> (len(point_names), dimension)`` named points.
         points_batch: The same for ``N`` configurations.
+        collision_ends: ``q -> (2 S, dimension)``: the start points of the ``S``
+            collision bodies, then their end points.
+        collision_ends_batch: The same for ``N`` configurations.
+        collision_ends_with_jacobian: ``q -> (ends, d ends / dq)``, the Jacobian of shape
+            ``(2 S, dimension, n_q)``.
+        collision_ends_with_jacobian_batch: The same for ``N`` configurations.
     """
 
     matrices: Callable[[FloatArray], Matrices]
@@ -142,6 +167,10 @@ class GeneratedFunctions:
     center_of_gravity_batch: Callable[[FloatArray], FloatArray]
     points: Callable[[FloatArray], FloatArray]
     points_batch: Callable[[FloatArray], FloatArray]
+    collision_ends: Callable[[FloatArray], FloatArray]
+    collision_ends_batch: Callable[[FloatArray], FloatArray]
+    collision_ends_with_jacobian: Callable[[FloatArray], tuple[FloatArray, FloatArray]]
+    collision_ends_with_jacobian_batch: Callable[[FloatArray], tuple[FloatArray, FloatArray]]
 
 
 class CompiledModel:
@@ -157,6 +186,9 @@ class CompiledModel:
         constraint_names: One per row of ``A`` and ``B``.
         point_names: The named points, in order.
         support_point_rows: For each support point, the constraint row it belongs to.
+        collision_body_names: The capsule bodies, in order.
+        collision_radii: Their radii [m], ``(S,)``.
+        collision_pairs: The index pairs ``(P, 2)`` that may not touch.
     """
 
     def __init__(self, source: str, key: str) -> None:
@@ -172,6 +204,9 @@ class CompiledModel:
         self.support_point_rows = np.asarray(metadata["support_point_rows"], dtype=int)
         self.dimension: int = metadata["dimension"]
         self._has_bodies: bool = metadata["has_bodies"]
+        self.collision_body_names: tuple[str, ...] = tuple(metadata["collision_body_names"])
+        self.collision_radii = np.asarray(metadata["collision_radii"], dtype=float)
+        self.collision_pairs = np.asarray(metadata["collision_pairs"], dtype=int).reshape(-1, 2)
         functions: dict[str, Any] = {
             name: namespace[name] for name in GeneratedFunctions.__dataclass_fields__
         }
@@ -243,3 +278,9 @@ class CompiledModel:
     def points(self, q: ArrayLike) -> FloatArray:
         """The named points [m], shape ``(len(point_names), dimension)``."""
         return self.unchecked.points(self.check_q(q))
+
+    def collision_segments(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """The collision bodies' segment starts and ends [m], each ``(S, dimension)``."""
+        ends = self.unchecked.collision_ends(self.check_q(q))
+        count = len(self.collision_body_names)
+        return ends[:count], ends[count:]

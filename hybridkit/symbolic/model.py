@@ -16,7 +16,10 @@ passive-wheel constraint). Stacking the rows gives eq. (1) of Tanaka & Matsuno,
 A constraint may carry support points (the wheel contacts of a wheel pair): the
 support polygon of a mode is the convex hull of the support points of its active rows
 (eqs. (10), (11)). Bodies with masses give the centre of gravity; named points are
-available to cost functions and plots.
+available to cost functions and plots. Collision bodies are capsules (a segment between
+two points of ``q``, widened by a radius): the self-collision guard keeps every pair
+apart except those declared allowed to touch (:meth:`KinematicModel.allow_contact`, for
+links sharing a joint), and the obstacle clearance cost measures from their surface.
 """
 
 from __future__ import annotations
@@ -68,6 +71,16 @@ class BodyDeclaration:
 
 
 @dataclass(frozen=True)
+class CollisionBodyDeclaration:
+    """A capsule: the segment ``start -> end`` [m] widened by ``radius`` [m]."""
+
+    name: str
+    start: SymbolicPoint
+    end: SymbolicPoint
+    radius: float
+
+
+@dataclass(frozen=True)
 class SymbolicConstraints:
     """The symbolic matrices of eq. (1): ``A(q) w' = B(q) phi'``.
 
@@ -103,6 +116,8 @@ class KinematicModel:
         self.constraints: list[ConstraintDeclaration] = []
         self.bodies: list[BodyDeclaration] = []
         self.points: dict[str, SymbolicPoint] = {}
+        self.collision_bodies: list[CollisionBodyDeclaration] = []
+        self.allowed_contacts: list[tuple[str, str]] = []
         self._late_problems: list[str] = []
 
     @property
@@ -166,6 +181,44 @@ class KinematicModel:
             self._late_problems.append(f"point {name!r} is declared twice")
         self.points[name] = tuple(sp.sympify(x) for x in point)
 
+    def add_collision_body(
+        self, name: str, start: Sequence[sp.Expr], end: Sequence[sp.Expr], radius: float
+    ) -> None:
+        """Add a capsule body: the segment ``start -> end`` widened by ``radius`` [m].
+
+        Every pair of collision bodies must stay apart (the self-collision guard) unless
+        :meth:`allow_contact` exempts it.
+        """
+        self.collision_bodies.append(
+            CollisionBodyDeclaration(
+                name,
+                tuple(sp.sympify(x) for x in start),
+                tuple(sp.sympify(x) for x in end),
+                float(radius),
+            )
+        )
+
+    def allow_contact(self, first: str, second: str) -> None:
+        """Exempt the collision bodies ``first`` and ``second`` from the self-collision
+        guard (links that share a joint always touch there)."""
+        self.allowed_contacts.append((first, second))
+
+    def collision_pairs(self) -> tuple[tuple[int, int], ...]:
+        """The index pairs ``(i, j)``, ``i < j``, of collision bodies that may not touch."""
+        index = {body.name: i for i, body in enumerate(self.collision_bodies)}
+        allowed = {
+            frozenset((index[a], index[b]))
+            for a, b in self.allowed_contacts
+            if a in index and b in index
+        }
+        count = len(self.collision_bodies)
+        return tuple(
+            (i, j)
+            for i in range(count)
+            for j in range(i + 1, count)
+            if frozenset((i, j)) not in allowed
+        )
+
     def validate(self) -> None:
         """Check the whole declaration and report every problem at once.
 
@@ -225,6 +278,7 @@ class KinematicModel:
             if not body.mass > 0:
                 problems.append(f"body {body.name!r} has mass {body.mass}, expected > 0")
         dimensions.update(len(p) for p in self.points.values())
+        problems.extend(self._collision_problems(symbols, dimensions))
         for constraint in self.constraints:
             for point in constraint.support_points:
                 if len(point) != 2:
@@ -246,6 +300,38 @@ class KinematicModel:
                 problems.append(f"{label} uses {sorted(map(str, free))}, not coordinates of q")
         if problems:
             raise ModelDefinitionError(problems)
+
+    def _collision_problems(self, symbols: set[sp.Symbol], dimensions: set[int]) -> list[str]:
+        problems: list[str] = []
+        names = [body.name for body in self.collision_bodies]
+        for duplicate in sorted({n for n in names if names.count(n) > 1}):
+            problems.append(f"collision body name {duplicate!r} is used more than once")
+        for body in self.collision_bodies:
+            if len(body.start) != len(body.end):
+                problems.append(
+                    f"collision body {body.name!r}: start has {len(body.start)} coordinates "
+                    f"but end has {len(body.end)}"
+                )
+            dimensions.update({len(body.start), len(body.end)})
+            if not (body.radius >= 0 and body.radius < float("inf")):
+                problems.append(
+                    f"collision body {body.name!r} has radius {body.radius!r}, expected a "
+                    "finite number >= 0 [m]"
+                )
+            free = set().union(*(x.free_symbols for x in body.start + body.end)) - symbols
+            if free:
+                problems.append(
+                    f"collision body {body.name!r} uses {sorted(map(str, free))}, "
+                    "not coordinates of q"
+                )
+        for first, second in self.allowed_contacts:
+            unknown = [n for n in (first, second) if n not in names]
+            if unknown:
+                problems.append(
+                    f"allow_contact({first!r}, {second!r}) names {unknown}, which are not "
+                    f"collision bodies (declared: {names})"
+                )
+        return problems
 
     def derive(self) -> SymbolicConstraints:
         """Return the symbolic ``A``, ``B`` of eq. (1) and ``dA/dq``."""
@@ -302,6 +388,13 @@ class KinematicModel:
             parts.append(f"body {b.name}: {sp.srepr(b.center_of_gravity)} {b.mass!r}")
         for name, p in self.points.items():
             parts.append(f"point {name}: {sp.srepr(p)}")
+        for capsule in self.collision_bodies:
+            parts.append(
+                f"collision body {capsule.name}: {sp.srepr(capsule.start)} "
+                f"{sp.srepr(capsule.end)} {capsule.radius!r}"
+            )
+        for first, second in self.allowed_contacts:
+            parts.append(f"allowed contact {first} {second}")
         return "\n".join(parts)
 
     def compile(self, cache: CompilationCache | None = None) -> CompiledModel:

@@ -1,0 +1,75 @@
+r"""A joint-range barrier: a cost that grows without bound at the joint limits.
+
+.. math::  V = w \sum_i \left( \frac{c_i^2}{(u_i - \phi_i)(\phi_i - l_i)} - 1 \right),
+           \qquad c_i = \frac{u_i - l_i}{2},
+
+zero with every joint at the centre of its range, positive elsewhere inside, and
+infinite at a limit. As a null-space term of eq. (5) (with :math:`k_n < 0`) it turns the
+joints back from their limits before the joint-limit guard has to refuse a mode.
+Outside the range ``V`` is infinite with a zero gradient: a prediction reaching there is
+rejected as a non-finite cost.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridkit.batch_kinematics import BatchKinematics
+from hybridkit.costs.base import Cost
+from hybridkit.errors import ParameterError
+from hybridkit.guards.joint_limits import JointLimitGuard
+from hybridkit.kinematics import ModeKinematics
+from hybridkit.validation import FloatArray, finite_float
+
+
+@dataclass(frozen=True)
+class JointLimitBarrierCost(Cost):
+    """The barrier of the module doc over the bounds of a :class:`JointLimitGuard`.
+
+    Args:
+        limits: The joint limits (finite on both sides).
+        weight: ``w`` > 0 [cost units].
+
+    Raises:
+        ParameterError: for an infinite bound or a weight that is not positive.
+    """
+
+    limits: JointLimitGuard
+    weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (np.all(np.isfinite(self.limits.lower)) and np.all(np.isfinite(self.limits.upper))):
+            raise ParameterError("a joint-range barrier needs finite lower and upper limits")
+        if not finite_float("weight", self.weight) > 0.0:
+            raise ParameterError(f"weight must be > 0, got {self.weight!r}")
+
+    def _terms(self, phi: FloatArray) -> tuple[FloatArray, FloatArray]:
+        low, high = self.limits.lower, self.limits.upper
+        above, below = phi - low, high - phi
+        half = (high - low) / 2.0
+        inside = np.all((above > 0.0) & (below > 0.0), axis=-1)
+        product = np.where((above > 0.0) & (below > 0.0), above * below, 1.0)
+        values = self.weight * np.sum(half**2 / product - 1.0, axis=-1)
+        # d/dphi of c^2 / (above * below) is -c^2 (below - above) / (above * below)^2
+        gradient = self.weight * (-(half**2) * (below - above) / product**2)
+        values = np.where(inside, values, np.inf)
+        gradient = np.where(np.asarray(inside)[..., None], gradient, 0.0)
+        return values, gradient
+
+    def value_and_gradient(self, kinematics: ModeKinematics, t: float) -> tuple[float, FloatArray]:
+        """``(V, dV/dq)``; ``dV/dw = 0``."""
+        n_w = self.limits.n_w
+        value, gradient = self._terms(kinematics.q[n_w:])
+        return float(value), np.concatenate([np.zeros(n_w), gradient])
+
+    def value_and_gradient_batch(
+        self, batch: BatchKinematics, t: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(V, dV/dq)`` of ``M`` candidates."""
+        n_w = self.limits.n_w
+        values, gradient = self._terms(batch.q[:, n_w:])
+        gradients = np.zeros(batch.q.shape)
+        gradients[:, n_w:] = gradient
+        return values, gradients
