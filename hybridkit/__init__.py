@@ -29,6 +29,7 @@ from hybridkit.guards import (
     SelfCollisionGuard,
     SupportPolygonGuard,
     SwitchGuard,
+    pair_clearances,
 )
 from hybridkit.hybrid_loop import Channel, Plant, Recorder, run_hybrid_loop
 from hybridkit.kinematics import ModeKinematics, evaluate_mode
@@ -191,6 +192,7 @@ __all__ = [
     "modes_within_changes",
     "non_negative_float",
     "odometry_increment",
+    "pair_clearances",
     "positive_float",
     "predict",
     "predict_batch",

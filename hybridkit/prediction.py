@@ -27,9 +27,10 @@ them. A candidate leaves the batch
 When the system's transitions take time (:mod:`hybridkit.transitions`) and the mode in
 force before the switch is given (``source``), each candidate is predicted with the rows
 that are on at each instant: the source's rows until they change, as the transition
-model says, then the candidate's. A change that falls inside an RK4 step takes effect
-at the stages after it. The blend of a smoothed controller (``system.smoothing``) is not
-predicted: it lasts a fraction of the horizon, and both its laws give the same ``w'``.
+model says, then the candidate's. The instants of those changes are added to the fixed
+grid, so no RK4 step straddles one. The blend of a smoothed controller
+(``system.smoothing``) is not predicted: it lasts a fraction of the horizon, and both
+its laws give the same ``w'``.
 
 :func:`predict` is a batch of one that keeps its trajectory.
 """
@@ -258,6 +259,8 @@ def predict_batch(
     w_hat = closed_form_w(system, q0, t0)
     masks = row_masks(modes, model.n_constraints)
     timeline = _RowTimeline(system, modes, masks, t0, source)
+    grid = _sample_times(t0, h, steps, timeline.times)
+    steps = grid.size - 1
     phi = np.tile(q0[n_w:], (count, 1))
     integral = np.zeros(count)
     previous = np.zeros(count)
@@ -309,7 +312,9 @@ def predict_batch(
         return select(batch, keep), alive[keep]
 
     for j in range(steps + 1):
-        t = t0 + j * h
+        t = float(grid[j])
+        if j > 0:
+            h = t - float(grid[j - 1])
         q = configurations(t, phi[alive])
         kept.states_at(t, alive, q)
         batch = evaluate_batch(
@@ -343,6 +348,7 @@ def predict_batch(
         if j == steps:
             completed[alive] = True
             break
+        h = float(grid[j + 1]) - t
         current = phi[alive]
         k1 = control(t, batch, gradients)
         k2 = stage(t + h / 2, current + h / 2 * k1, batch, alive)
@@ -380,6 +386,19 @@ def predict_batch(
             )
         )
     return tuple(predictions)
+
+
+def _sample_times(t0: float, h: float, steps: int, changes: FloatArray) -> FloatArray:
+    """The fixed grid ``t0 + j h``, with the instants where a candidate's rows change
+    added, so that no RK4 step straddles a change."""
+    grid = t0 + h * np.arange(steps + 1)
+    inside = changes[(changes > grid[0] + 1e-9) & (changes < grid[-1] - 1e-9)]
+    fresh = (
+        inside[np.abs(inside[:, None] - grid[None, :]).min(axis=1) > 1e-9]
+        if inside.size
+        else inside
+    )
+    return np.sort(np.concatenate([grid, fresh])) if fresh.size else grid
 
 
 def _stiffness(k1: FloatArray, k2: FloatArray, k3: FloatArray) -> FloatArray:

@@ -8,6 +8,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
@@ -20,6 +21,7 @@ from hybridkit_snake.arguments import (
     prepare_output,
     scenario_path,
 )
+from hybridkit_snake.controllers import controller_variants
 from hybridkit_snake.cost import inverse_distance
 from hybridkit_snake.experiment import Experiment, SnakeRun, build_experiment, run_experiment
 from hybridkit_snake.robot import SnakeGeometry, build_model, snake_mode_space
@@ -101,28 +103,42 @@ def compare_command(arguments: argparse.Namespace) -> int:
     scenario = load_scenario(scenario_path(arguments.scenario))
     if arguments.duration is not None:
         scenario = scenario.with_overrides(duration=arguments.duration)
-    runs = []
-    for strategy in STRATEGIES:
-        run, interrupted = _run(scenario, strategy, strategy)
+    runs: list[SnakeRun] = []
+    rows: list[dict[str, Any]] = []
+    variants: list[tuple[str, str, Scenario, Strategy | None]]
+    if arguments.controllers:
+        variants = [(c, p, s, None) for c, p, s in controller_variants(scenario)]
+    else:
+        variants = [("", "", scenario, strategy) for strategy in STRATEGIES]
+    interrupted = False
+    for controller, plant, chosen, strategy in variants:
+        label = f"{controller} / {plant}" if controller else str(strategy)
+        run, interrupted = _run(chosen, strategy, label)
         runs.append(run)
+        summary = summarize(run)
+        rows.append(
+            {"controller": controller, "plant": plant, **summary} if controller else summary
+        )
         if interrupted:
             break
-    summaries = [summarize(run) for run in runs]
-    from hybridkit_snake.plots import comparison_figure
+    from hybridkit_snake.plots import comparison_figure, controllers_figure
 
-    figure = comparison_figure(runs)
-    figure.savefig(out / "comparison.png", dpi=110)
+    if arguments.controllers:
+        labels = [f"{row['controller']} / {row['plant']}" for row in rows]
+        controllers_figure(runs, labels).savefig(out / "controllers.png", dpi=110)
+    comparison_figure(runs).savefig(out / "comparison.png", dpi=110)
     columns = {
         key: [
-            s[key] if not isinstance(s[key], list) else " ".join(map(str, s[key]))
-            for s in summaries
+            row[key] if not isinstance(row[key], list) else " ".join(map(str, row[key]))
+            for row in rows
         ]
-        for key in summaries[0]
+        for key in rows[0]
     }
     write_csv(out / "comparison.csv", columns)
-    (out / "comparison.json").write_text(json.dumps(summaries, indent=2) + "\n")
-    for summary, run in zip(summaries, runs, strict=True):
-        print(_one_line(summary, run))
+    (out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
+    for row, run in zip(rows, runs, strict=True):
+        prefix = f"{row['controller']} / {row['plant']} " if arguments.controllers else ""
+        print(prefix + _one_line(row, run))
     return INTERRUPTED if interrupted else 0
 
 
@@ -197,6 +213,12 @@ def parser() -> argparse.ArgumentParser:
     )
     compare.add_argument("scenario")
     compare.add_argument("--duration", type=positive_seconds)
+    compare.add_argument(
+        "--controllers",
+        action="store_true",
+        help="the paper's controller against the scenario's, optimal switching, on the "
+        "instant plant and on the lagging pitch-servo plant",
+    )
     compare.add_argument("--out", type=output_folder, required=True)
     compare.set_defaults(handler=compare_command)
 

@@ -6,6 +6,11 @@ with :math:`d_i` the distance from link :math:`i`'s centre to the obstacle centr
 :math:`(x_{ob}, y_{ob})`. The first term is a sympy expression compiled with its exact
 gradient (:func:`hybridkit.compile_scalar_function`), the obstacle centre a run-time
 parameter; the second is :class:`hybridkit.InverseDeterminantCost` (Jacobi's formula).
+
+Its surface form (:func:`surface_cost`, ``obstacle_term = "surface"``) replaces
+:math:`1/d_i` by :math:`1/c_i`, :math:`c_i` the gap between the obstacle disc and link
+:math:`i`'s widened body (:class:`hybridkit.ObstacleClearanceCost`), so the obstacle's
+radius counts.
 """
 
 from __future__ import annotations
@@ -18,12 +23,14 @@ from hybridkit import (
     ExpressionCost,
     InverseDeterminantCost,
     KinematicModel,
+    ObstacleClearanceCost,
     ParameterSource,
     SumCost,
     compile_scalar_recipe,
     positive_float,
     source_hash,
 )
+from hybridkit_snake.obstacle import MovingObstacle
 from hybridkit_snake.robot import SnakeGeometry, SnakeRobot, build_model, model_recipe
 
 
@@ -71,6 +78,19 @@ def paper_cost(
     return SumCost(
         [
             ExpressionCost(inverse_distance_function(robot, cache), obstacle, a),
+            InverseDeterminantCost(b),
+        ]
+    )
+
+
+def surface_cost(robot: SnakeRobot, obstacle: MovingObstacle, a: float, b: float) -> SumCost:
+    """Eq. (9) on surface clearance: ``a sum_i 1/c_i + b / det(A~^T A~)``, with ``c_i`` the
+    gap [m] between the obstacle disc and link ``i``'s body widened by ``l_w``."""
+    positive_float("a", a)
+    positive_float("b", b)
+    return SumCost(
+        [
+            ObstacleClearanceCost(robot.model, obstacle.motion, obstacle.radius, a),
             InverseDeterminantCost(b),
         ]
     )

@@ -15,11 +15,17 @@ from dataclasses import dataclass
 from hybridkit import (
     CommonSupportGuard,
     CompilationCache,
+    Cost,
     DeterminantGuard,
     ExhaustiveScheduler,
     FixedScheduler,
+    FixedTransition,
     FloatArray,
+    FlowGuard,
     HybridSystem,
+    InstantTransition,
+    JointLimitBarrierCost,
+    JointLimitGuard,
     LazyModeGraph,
     LinearReference,
     LocalSearchScheduler,
@@ -30,17 +36,21 @@ from hybridkit import (
     PrunedExactScheduler,
     PseudoInverseController,
     RandomScheduler,
+    SelfCollisionGuard,
     SimulationResult,
     SimulationSettings,
+    SumCost,
     SupportPolygonGuard,
     SwitchGraph,
+    TransitionModel,
     simulate,
 )
 from hybridkit.errors import ConfigurationError
-from hybridkit_snake.cost import paper_cost
+from hybridkit_snake.cost import paper_cost, surface_cost
 from hybridkit_snake.obstacle import Clearance, CollisionGuard, MovingObstacle
 from hybridkit_snake.robot import SnakeRobot
 from hybridkit_snake.scenario import Scenario, Strategy
+from hybridkit_snake.transitions import PitchServoTransition
 
 
 @dataclass(frozen=True)
@@ -55,6 +65,16 @@ class ObstacleCoordinate:
 
 
 @dataclass(frozen=True)
+class SelfClearance:
+    """Channel: the least clearance [m] between the widened bodies of non-adjacent links."""
+
+    robot: SnakeRobot
+
+    def __call__(self, q: FloatArray, t: float) -> float:
+        return float(self.robot.self_clearances(q).min())
+
+
+@dataclass(frozen=True)
 class Experiment:
     """Everything a scenario builds.
 
@@ -62,12 +82,16 @@ class Experiment:
         scenario: The validated scenario.
         robot: The snake model.
         obstacle: The moving obstacle.
-        system: Eq. (5) control with the eq. (9) cost and the linear reference; the
-            complete mode graph with the eq. (10) switch guard (stored in networkx up to
-            ``STORED_GRAPH_MODES`` modes, lazy beyond); flow guards (12), (11); stop
-            guards for a collision and a near-singular configuration.
+        system: Eq. (5) control with the eq. (9) cost (or its surface form, plus the
+            joint-range barrier) and the linear reference; the complete mode graph with
+            the eq. (10) switch guard (stored in networkx up to ``STORED_GRAPH_MODES``
+            modes, lazy beyond); flow guards (12), (11), then the joint limits and
+            self-collision when the scenario has them; stop guards for a collision, a
+            near-singular configuration, a joint at its limit and two links touching.
         q0: The initial configuration.
         initial_mode: The mode in force at the start.
+        plant_transitions: How the simulated wheels follow a commanded mode
+            (``[plant] transition``).
     """
 
     scenario: Scenario
@@ -76,6 +100,7 @@ class Experiment:
     system: HybridSystem
     q0: FloatArray
     initial_mode: Mode
+    plant_transitions: TransitionModel
 
     @property
     def clearance(self) -> Clearance:
@@ -146,6 +171,55 @@ LISTED_DETERMINANTS = 64
 """A refused start lists every mode's determinant up to this many modes."""
 
 
+def plant_transitions(scenario: Scenario) -> TransitionModel:
+    """The ``[plant] transition`` of ``scenario`` as a transition model."""
+    kind = scenario.plant.transition
+    if kind == "instant":
+        return InstantTransition()
+    if kind == "pitch_servo":
+        hardware = scenario.hardware_or_default
+        return PitchServoTransition(hardware.K_P, hardware.K_I)
+    return FixedTransition(float(kind))
+
+
+def motion_guards(robot: SnakeRobot, scenario: Scenario, stop: bool) -> tuple[FlowGuard, ...]:
+    """The joint-limit and self-collision guards ``scenario`` asks for, named for flow
+    guards (checked along predictions) or for stop guards (ending a run)."""
+    guards: list[FlowGuard] = []
+    limit = scenario.robot.joint_limit
+    if limit is not None:
+        name = "joint limit reached" if stop else "joint limits (|phi_i| <= joint_limit)"
+        guards.append(JointLimitGuard(robot.model, limit, name=name))
+    if scenario.robot.self_collision:
+        name = "self-collision (two links touch)" if stop else "self-collision (links apart)"
+        guards.append(SelfCollisionGuard(robot.model, name=name))
+    return tuple(guards)
+
+
+def build_cost(
+    robot: SnakeRobot,
+    obstacle: MovingObstacle,
+    scenario: Scenario,
+    cache: CompilationCache | None = None,
+) -> Cost:
+    """Eq. (9) (``obstacle_term = "center"``) or its surface form, plus the joint-range
+    barrier when ``joint_barrier > 0``."""
+    c = scenario.controller
+    if c.obstacle_term == "center":
+        cost: Cost = paper_cost(robot, obstacle.motion, c.a, c.b, cache)
+    else:
+        cost = surface_cost(robot, obstacle, c.a, c.b)
+    if c.joint_barrier > 0.0:
+        limit = scenario.robot.joint_limit or DEFAULT_BARRIER_LIMIT
+        barrier = JointLimitBarrierCost(JointLimitGuard(robot.model, limit), c.joint_barrier)
+        cost = SumCost([cost, barrier])
+    return cost
+
+
+DEFAULT_BARRIER_LIMIT = 2.618
+"""The barrier's range [rad] when the scenario sets no joint limit (150 deg)."""
+
+
 def build_experiment(scenario: Scenario, cache: CompilationCache | None = None) -> Experiment:
     """Assemble the robot, cost, guards, controller and mode graph of ``scenario``."""
     r, c = scenario.robot, scenario.controller
@@ -159,23 +233,31 @@ def build_experiment(scenario: Scenario, cache: CompilationCache | None = None) 
         graph = ModeGraph.complete(robot.modes, switch_guards, name=f"snake-{r.links}")
     else:
         graph = LazyModeGraph(robot.modes, switch_guards, name=f"snake-{r.links}")
+    plant = plant_transitions(scenario)
     system = HybridSystem(
         robot.model,
         robot.modes,
         graph,
         PseudoInverseController(c.K, c.k_n),
-        paper_cost(robot, obstacle.motion, c.a, c.b, cache),
+        build_cost(robot, obstacle, scenario, cache),
         LinearReference(scenario.desired.start, scenario.desired.rate),
         # the cheap determinant first: a candidate failing both is cited for eq. (12)
-        flow_guards=(DeterminantGuard(c.c_s), SupportPolygonGuard(robot.model)),
+        flow_guards=(
+            DeterminantGuard(c.c_s),
+            SupportPolygonGuard(robot.model),
+            *motion_guards(robot, scenario, stop=False),
+        ),
         stop_guards=(
             CollisionGuard(Clearance(robot, obstacle)),
             DeterminantGuard(scenario.simulation.singular_det, name="near-singular det(A~^T A~)"),
+            *motion_guards(robot, scenario, stop=True),
         ),
+        transitions=plant if c.transition_aware else InstantTransition(),
+        smoothing=c.smoothing,
     )
     q0 = robot.configuration(scenario.initial.head, scenario.initial.joints)
     return Experiment(
-        scenario, robot, obstacle, system, q0, robot.modes.mode(scenario.initial.mode)
+        scenario, robot, obstacle, system, q0, robot.modes.mode(scenario.initial.mode), plant
     )
 
 
@@ -215,11 +297,13 @@ def run_experiment(
         channels={
             "d_min": clearance.center_distance,
             "clearance": clearance.clearance,
+            "self_clearance": SelfClearance(experiment.robot),
             "x_ob": ObstacleCoordinate(experiment.obstacle, 0),
             "y_ob": ObstacleCoordinate(experiment.obstacle, 1),
         },
         seed=simulation.seed,
         progress=progress,
         on_error="stop",
+        plant_transitions=experiment.plant_transitions,
     )
     return SnakeRun(experiment, chosen, result, time.perf_counter() - started)

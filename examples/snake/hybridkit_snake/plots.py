@@ -151,3 +151,26 @@ def comparison_figure(runs: list[SnakeRun]) -> Figure:
     axes[1].set(xlabel="t [s]", ylabel="det(A~^T A~)")
     figure.tight_layout()
     return figure
+
+
+def controllers_figure(runs: list[SnakeRun], labels: list[str]) -> Figure:
+    """``|w - w_d|`` and the lateral slip of grounded axles over time, one line per run,
+    with the switching instants (mode changes) marked."""
+    figure, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    for run, label in zip(runs, labels, strict=True):
+        result = run.result
+        if not result.times.size:
+            continue
+        errors = run.experiment.system.tracking_errors(result.times, result.w)
+        axes[0].semilogy(result.times, np.maximum(errors, 1e-12), label=label, lw=1.0)
+        axes[1].plot(result.times, result.channels["lateral_slip"] * 1e3, label=label, lw=1.0)
+    first = runs[0].result
+    for decision in first.decisions:
+        if decision.to_mode != decision.from_mode:
+            for axis in axes:
+                axis.axvline(decision.time, color="grey", lw=0.4, alpha=0.5)
+    axes[0].set_ylabel("|w - w_d|")
+    axes[0].legend(loc="best", fontsize=8)
+    axes[1].set(xlabel="t [s]", ylabel="lateral slip [mm/s]")
+    figure.tight_layout()
+    return figure

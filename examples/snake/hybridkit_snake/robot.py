@@ -13,6 +13,8 @@ Conventions (also in ``docs/snake.md``):
 - the wheels of links 2..n do not slide sideways: :math:`n_i \cdot \dot a_i = 0` for the
   axle centre :math:`a_i`, one row of eq. (1) per wheeled link; ``A`` is
   :math:`(n-1)\times 3`, ``B`` is :math:`(n-1)\times(n-1)`;
+- collision bodies: link :math:`i`'s body is the segment :math:`P_i P_{i+1}` widened by
+  :math:`l_w` (half the wheel track); links sharing a joint may touch;
 - modes (eq. (4)): the sets of grounded links among 2..n with at least three grounded,
   numbered by :class:`hybridkit.ModeSpace` (more grounded first, then lexicographic), so
   mode 1 has links 2..n grounded.
@@ -35,6 +37,7 @@ from hybridkit import (
     ModeSpace,
     compile_recipe,
     evaluate_mode,
+    pair_clearances,
     positive_float,
     source_hash,
 )
@@ -86,6 +89,7 @@ def build_model(n_links: int, geometry: SnakeGeometry) -> KinematicModel:
     model = KinematicModel(f"snake-{n_links}", w=(x_h, y_h, theta_h), phi=phi)
     theta = theta_h
     joint = sp.Matrix([x_h, y_h])
+    width = float(geometry.l_w)
     half = sp.Float(geometry.link_length / 2)
     for i in range(1, n_links + 1):
         if i > 1:
@@ -104,7 +108,11 @@ def build_model(n_links: int, geometry: SnakeGeometry) -> KinematicModel:
         model.add_body(f"link_{i}", list(joint + sp.Float(geometry.l_g) * e))
         model.add_point(f"center_{i}", list(joint + half * e))
         model.add_point(f"joint_{i}", list(joint))
-        joint = joint + sp.Float(geometry.link_length) * e
+        following = joint + sp.Float(geometry.link_length) * e
+        model.add_collision_body(f"link_{i}", list(joint), list(following), width)
+        if i > 1:
+            model.allow_contact(f"link_{i - 1}", f"link_{i}")
+        joint = following
     model.add_point(f"joint_{n_links + 1}", list(joint))
     return model
 
@@ -204,6 +212,13 @@ class SnakeRobot:
         """Wheel contact points of the grounded links [m], shape ``(2 k, 2)``."""
         points = self.model.support_points(self.model.check_q(q))
         return points[np.isin(self.model.support_point_rows, mode.rows)]
+
+    def self_clearances(self, q: FloatArray) -> FloatArray:
+        """Clearance [m] between the widened bodies of every pair of non-adjacent links,
+        in the order of ``model.collision_pairs`` (negative where they overlap)."""
+        return pair_clearances(
+            self.model, self.model.unchecked.collision_ends(self.model.check_q(q))
+        )
 
     def center_of_gravity(self, q: FloatArray) -> FloatArray:
         """Whole-body centre of gravity [m] (equal link masses)."""

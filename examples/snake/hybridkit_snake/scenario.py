@@ -7,12 +7,14 @@ naming the key.
 
 .. code-block:: toml
 
-    [robot]       # links, l_f, l_b, l_g, l_w
+    [robot]       # links, l_f, l_b, l_g, l_w, joint_limit, self_collision
     [initial]     # head (3 values), joints (links - 1 values), mode (default 1)
     [desired]     # start (3), rate (3): w_d = start + rate t
     [obstacle]    # start (2), velocity (2), radius
-    [controller]  # K, k_n, a, b, c_s, switch_period, prediction_step, prediction
+    [controller]  # K, k_n, a, b, c_s, switch_period, prediction_step, prediction,
+                  # search, transition_aware, smoothing, obstacle_term, joint_barrier
     [simulation]  # duration, dt, strategy, fixed_mode, seed, singular_det
+    [plant]       # transition (optional table)
 """
 
 from __future__ import annotations
@@ -35,14 +37,36 @@ Strategy = Literal["fixed", "random", "optimal"]
 STRATEGIES: tuple[Strategy, ...] = ("fixed", "random", "optimal")
 Search = Literal["exhaustive", "pruned", "local"]
 SEARCHES: tuple[Search, ...] = ("exhaustive", "pruned", "local")
+ObstacleTerm = Literal["center", "surface"]
+OBSTACLE_TERMS: tuple[ObstacleTerm, ...] = ("center", "surface")
+TransitionKind = Literal["instant", "pitch_servo"]
+
+DEFAULT_JOINT_LIMIT = math.radians(150.0)
+"""The yaw joints' limit [rad], the hardware's (``[hardware] yaw_limit``)."""
 
 
 @dataclass(frozen=True)
 class RobotSection:
-    """``[robot]``: number of links and dimensions [m] (``l_f``, ``l_b``, ``l_g``, ``l_w``)."""
+    """``[robot]``: number of links, dimensions [m] (``l_f``, ``l_b``, ``l_g``, ``l_w``),
+    the yaw joints' limit [rad] (None: unlimited, the paper) and whether the widened
+    bodies of non-adjacent links must stay apart."""
 
     links: int
     geometry: SnakeGeometry = dataclasses.field(default_factory=SnakeGeometry)
+    joint_limit: float | None = DEFAULT_JOINT_LIMIT
+    self_collision: bool = True
+
+
+@dataclass(frozen=True)
+class PlantSection:
+    """``[plant]``: how the simulated robot's wheels follow a commanded mode.
+
+    ``transition``: ``"instant"`` (the paper's assumption), ``"pitch_servo"`` (the pitch
+    joints under Table 1 and eq. (14) with the ``[hardware]`` gains: 0.918 s at K_P = 4,
+    K_I = 0.1) or a duration in seconds.
+    """
+
+    transition: TransitionKind | float = "instant"
 
 
 @dataclass(frozen=True)
@@ -79,6 +103,13 @@ class ControllerSection:
     reference), ``"pruned"`` (the same minimiser, faster) or ``"local"`` (modes within
     ``local_changes`` toggled wheels plus ``local_random`` seeded random modes, for long
     snakes).
+
+    ``transition_aware``: eq. (5) and the predictions use the wheels the plant has down
+    (as ``[plant] transition`` says) rather than the commanded mode; ``smoothing``: seconds
+    over which ``u`` is blended across each change (0: the paper's jump);
+    ``obstacle_term``: ``"center"`` (eq. (9), link centres to the obstacle centre) or
+    ``"surface"`` (``a sum 1/clearance`` over the widened links and the obstacle disc);
+    ``joint_barrier``: the weight of the joint-range barrier term (0: off).
     """
 
     K: float
@@ -92,6 +123,10 @@ class ControllerSection:
     search: Search = "pruned"
     local_changes: int = 2
     local_random: int = 4
+    transition_aware: bool = True
+    smoothing: float = 0.0
+    obstacle_term: ObstacleTerm = "center"
+    joint_barrier: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -164,6 +199,7 @@ class Scenario:
     simulation: SimulationSection
     name: str = "scenario"
     hardware: HardwareSection | None = None
+    plant: PlantSection = dataclasses.field(default_factory=PlantSection)
 
     @property
     def hardware_or_default(self) -> HardwareSection:
@@ -219,7 +255,7 @@ def load_scenario(path: Path | str) -> Scenario:
 
 
 _TABLES = ("robot", "initial", "desired", "obstacle", "controller", "simulation")
-_OPTIONAL_TABLES = ("hardware",)
+_OPTIONAL_TABLES = ("hardware", "plant")
 
 
 def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
@@ -236,13 +272,17 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
             raise ConfigurationError(table, "must be a table")
     defaults = SnakeGeometry()
     dimensions = {f.name: float(getattr(defaults, f.name)) for f in dataclasses.fields(defaults)}
-    robot_table = _Table("robot", data["robot"], {"links", *dimensions})
+    robot_table = _Table(
+        "robot", data["robot"], {"links", "joint_limit", "self_collision", *dimensions}
+    )
     links = robot_table.integer("links", minimum=4)
     robot = RobotSection(
         links,
         SnakeGeometry(
             **{key: robot_table.positive(key, default) for key, default in dimensions.items()}
         ),
+        _joint_limit(robot_table),
+        robot_table.boolean("self_collision", True),
     )
     initial_table = _Table("initial", data["initial"], {"head", "joints", "mode"})
     initial = InitialSection(
@@ -274,6 +314,10 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
             "search",
             "local_changes",
             "local_random",
+            "transition_aware",
+            "smoothing",
+            "obstacle_term",
+            "joint_barrier",
         },
     )
     controller = ControllerSection(
@@ -288,6 +332,10 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
         search=controller_table.choice("search", SEARCHES, "pruned"),
         local_changes=controller_table.integer("local_changes", default=2, minimum=1),
         local_random=controller_table.integer("local_random", default=4, minimum=0),
+        transition_aware=controller_table.boolean("transition_aware", True),
+        smoothing=controller_table.non_negative("smoothing", 0.0),
+        obstacle_term=controller_table.choice("obstacle_term", OBSTACLE_TERMS, "center"),
+        joint_barrier=controller_table.non_negative("joint_barrier", 0.0),
     )
     simulation = _simulation(data["simulation"])
     _check_modes(links, initial.mode, simulation)
@@ -298,7 +346,42 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
         if not isinstance(data["hardware"], Mapping):
             raise ConfigurationError("hardware", "must be a table")
         hardware = hardware_section(data["hardware"], links)
-    return Scenario(robot, initial, desired, obstacle, controller, simulation, name, hardware)
+    plant = PlantSection()
+    if "plant" in data:
+        if not isinstance(data["plant"], Mapping):
+            raise ConfigurationError("plant", "must be a table")
+        plant = _plant(data["plant"], controller)
+    return Scenario(
+        robot, initial, desired, obstacle, controller, simulation, name, hardware, plant
+    )
+
+
+def _joint_limit(table: _Table) -> float | None:
+    value = table.raw.get("joint_limit", DEFAULT_JOINT_LIMIT)
+    if value is False:
+        return None
+    limit = table.number("joint_limit", DEFAULT_JOINT_LIMIT)
+    if not 0.0 < limit <= math.pi:
+        raise ConfigurationError(
+            "robot.joint_limit",
+            f"must be in (0, pi] rad per yaw joint, or false for none; got {value!r}",
+        )
+    return limit
+
+
+def _plant(raw: Mapping[str, Any], controller: ControllerSection) -> PlantSection:
+    table = _Table("plant", raw, {"transition"})
+    value = raw.get("transition", "instant")
+    if isinstance(value, str):
+        return PlantSection(table.choice("transition", ("instant", "pitch_servo"), "instant"))
+    seconds = table.number("transition")
+    if not 0.0 <= seconds < controller.switch_period:
+        raise ConfigurationError(
+            "plant.transition",
+            f'must be "instant", "pitch_servo" or seconds in [0, switch_period = '
+            f"{controller.switch_period:g}); got {value!r}",
+        )
+    return PlantSection(seconds)
 
 
 _HARDWARE_KEYS = {
@@ -506,6 +589,18 @@ class _Table:
         value = self.number(key, default)
         if value <= 0:
             raise ConfigurationError(f"{self.name}.{key}", f"must be > 0, got {value!r}")
+        return value
+
+    def non_negative(self, key: str, default: float | None = None) -> float:
+        value = self.number(key, default)
+        if value < 0:
+            raise ConfigurationError(f"{self.name}.{key}", f"must be >= 0, got {value!r}")
+        return value
+
+    def boolean(self, key: str, default: bool) -> bool:
+        value = self._get(key, default)
+        if not isinstance(value, bool):
+            raise ConfigurationError(f"{self.name}.{key}", f"must be true or false, got {value!r}")
         return value
 
     def integer(self, key: str, default: int | None = None, minimum: int | None = None) -> int:

@@ -27,6 +27,11 @@ SUMMARY_KEYS = (
     "switches",
     "modes_used",
     "decision_time_ms_median",
+    "self_collided",
+    "min_self_clearance",
+    "max_abs_joint_angle",
+    "max_lateral_slip",
+    "peak_joint_acceleration",
     "wall_time_s",
     "stopped_by",
 )
@@ -40,8 +45,10 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
     (the obstacle disc touches a link's widened body, to within
     :data:`CONTACT_TOLERANCE`), ``min_clearance`` the least such
     gap, ``min_center_distance`` the paper's ``d_min``; tracking errors are ``|w - w_d|``;
-    ``stopped_by`` is why the run ended early ("" if it ran its duration). A run with no
-    sample has null measures; ``wall_time_s`` is null when Ctrl-C cut the run short.
+    ``stopped_by`` is why the run ended early ("" if it ran its duration). The motion
+    measures (:func:`motion_statistics`) say whether a robot could make the run. A run
+    with no sample has null measures; ``wall_time_s`` is null when Ctrl-C cut the run
+    short.
     """
     result = run.result
     if result.times.size == 0:  # stopped before the first sample (see result.stopped_by)
@@ -53,6 +60,7 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
             collided=False,
             switches=decision_statistics(result)["switches"],
             modes_used=[],
+            self_collided=False,
             wall_time_s=_finite_or_none(run.wall_time_s),
             stopped_by=result.stopped_by,
         )
@@ -70,6 +78,7 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
         "min_det": float(result.det.min()),
         **tracking_statistics(run.experiment, result),
         **decision_statistics(result),
+        **motion_statistics(result),
         "wall_time_s": _finite_or_none(run.wall_time_s),
         "stopped_by": result.stopped_by,
     }
@@ -105,6 +114,36 @@ def decision_statistics(result: SimulationResult) -> dict[str, Any]:
     }
 
 
+def motion_statistics(result: SimulationResult) -> dict[str, Any]:
+    """What a robot would feel of a run.
+
+    - ``self_collided``, ``min_self_clearance``: whether and how near the widened bodies
+      of two non-adjacent links came together [m] (the ``self_clearance`` channel);
+    - ``max_abs_joint_angle``: the largest ``|phi_i|`` [rad];
+    - ``max_lateral_slip``: the largest sideways speed of a grounded axle [m/s], the
+      violation of its no-slip row (zero when the controller uses the rows the plant
+      has down);
+    - ``peak_joint_acceleration``: the largest ``|u(t_j+1) - u(t_j)| / dt`` over the
+      samples [rad/s^2]: a jump of ``u`` at a switch reads as jump / dt.
+    """
+    clearance = result.channels["self_clearance"]
+    rates = (
+        np.abs(np.diff(result.u, axis=0)) / np.diff(result.times)[:, None]
+        if result.times.size > 1
+        else np.zeros((0, result.u.shape[1]))
+    )
+    slip = result.channels.get("lateral_slip", np.full(result.times.size, np.nan))
+    return {
+        "self_collided": bool(np.any(clearance <= CONTACT_TOLERANCE)),
+        "min_self_clearance": float(clearance.min()),
+        "max_abs_joint_angle": float(np.abs(result.phi).max()),
+        "max_lateral_slip": _finite_or_none(
+            float(np.nanmax(slip)) if np.any(np.isfinite(slip)) else np.nan
+        ),
+        "peak_joint_acceleration": float(rates.max()) if rates.size else None,
+    }
+
+
 def write_summary(run: SnakeRun, path: Path) -> dict[str, Any]:
     """Write ``summary.json``; return the summary."""
     summary = summarize(run)
@@ -127,7 +166,8 @@ def trajectory_columns(result: SimulationResult) -> dict[str, Any]:
 def write_trajectory(run: SnakeRun, path: Path) -> None:
     """Write ``trajectory.csv``.
 
-    Columns: t, x_h, y_h, theta_h, phi_*, u_*, mode, det, d_min, V, x_ob, y_ob.
+    Columns: t, x_h, y_h, theta_h, phi_*, u_*, mode, det, d_min, V, x_ob, y_ob,
+    physical_mode (the wheels the plant has down), lateral_slip [m/s], self_clearance [m].
     """
     result = run.result
     columns = trajectory_columns(result)
@@ -136,5 +176,9 @@ def write_trajectory(run: SnakeRun, path: Path) -> None:
         V=result.cost,
         x_ob=result.channels["x_ob"],
         y_ob=result.channels["y_ob"],
+        # plant quantities: absent from a run stopped before its first sample
+        physical_mode=result.channels.get("physical_mode", result.modes).astype(int),
+        lateral_slip=result.channels.get("lateral_slip", np.full(result.times.size, np.nan)),
+        self_clearance=result.channels["self_clearance"],
     )
     write_csv(path, columns)

@@ -102,6 +102,7 @@ def test_cli_simulate_writes_every_file(tmp_path, capsys):
         + [f"phi_{i}" for i in range(1, 6)]
         + [f"u_{i}" for i in range(1, 6)]
         + ["mode", "det", "d_min", "V", "x_ob", "y_ob"]
+        + ["physical_mode", "lateral_slip", "self_clearance"]
     )
     assert "optimal: no collision" in capsys.readouterr().out
 
@@ -156,8 +157,9 @@ def test_a_run_that_stops_before_its_first_sample_still_summarises():
 
 
 def test_the_paper_run_keeps_the_numbers_in_results_md():
-    """docs/results.md's section 4 table, measured: optimal switching on paper.toml."""
-    scenario = load_scenario(bundled_scenario("paper"))
+    """docs/results.md's section 4 table, measured: the paper's controller, optimal
+    switching (paper-original.toml), and what a robot would feel of it."""
+    scenario = load_scenario(bundled_scenario("paper-original"))
     run = run_experiment(build_experiment(scenario, CompilationCache(None)), "optimal")
     summary = summarize(run)
     assert summary["stopped_by"] == ""
@@ -169,10 +171,32 @@ def test_the_paper_run_keeps_the_numbers_in_results_md():
     assert summary["switches"] == 30
     assert summary["modes_used"] == [1, 2, 4, 5, 9, 12]
     assert summary["max_tracking_error_after_10s"] == pytest.approx(4.5e-6, rel=0.02)
+    # issue 11: links cross and phi_3 winds past 280 deg
+    assert summary["self_collided"]
+    assert summary["min_self_clearance"] == pytest.approx(-0.086)  # crossing: -2 l_w
+    assert np.degrees(summary["max_abs_joint_angle"]) == pytest.approx(282.1, abs=0.1)
+    assert summary["max_lateral_slip"] < 1e-12  # instant plant: nothing slips
+
+
+def test_the_constrained_paper_run_keeps_the_numbers_in_results_md():
+    """docs/results.md's constrained run: the defaults (joint limits 150 deg, no
+    self-collision) on paper.toml, the whole 120 s."""
+    scenario = load_scenario(bundled_scenario("paper"))
+    run = run_experiment(build_experiment(scenario, CompilationCache(None)), "optimal")
+    summary = summarize(run)
+    assert summary["stopped_by"] == ""
+    assert summary["duration"] == 120.0
+    assert not summary["collided"]
+    assert not summary["self_collided"]
+    assert summary["min_det"] == pytest.approx(0.0571, abs=5e-5)  # > c_s = 0.05
+    assert summary["min_clearance"] == pytest.approx(0.0057, abs=5e-5)
+    assert summary["min_self_clearance"] == pytest.approx(0.0641, abs=5e-5)
+    assert np.degrees(summary["max_abs_joint_angle"]) == pytest.approx(121.5, abs=0.1)
+    assert summary["switches"] == 31
 
 
 def test_the_fixed_run_collides_when_results_md_says():
-    scenario = load_scenario(bundled_scenario("paper"))
+    scenario = load_scenario(bundled_scenario("paper-original"))
     run = run_experiment(build_experiment(scenario, CompilationCache(None)), "fixed")
     summary = summarize(run)
     assert summary["collided"]
@@ -181,7 +205,7 @@ def test_the_fixed_run_collides_when_results_md_says():
 
 
 def test_the_random_run_collides_when_results_md_says():
-    scenario = load_scenario(bundled_scenario("paper"))
+    scenario = load_scenario(bundled_scenario("paper-original"))
     run = run_experiment(build_experiment(scenario, CompilationCache(None)), "random")
     summary = summarize(run)
     assert summary["collided"]

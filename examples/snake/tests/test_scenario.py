@@ -44,7 +44,7 @@ def edit(path, value):
     if value is KeyError:
         del data[table][key]
     else:
-        data[table][key] = value
+        data.setdefault(table, {})[key] = value
     return data
 
 
@@ -90,11 +90,52 @@ def edit(path, value):
         ),
         ("simulation.fixed_mode", 0, r"simulation\.fixed_mode: mode 0 is out of range"),
         ("simulation.seed", -1, r"simulation\.seed: must be >= 0, got -1"),
+        ("robot.joint_limit", 0.0, r"robot\.joint_limit: must be in \(0, pi\] rad"),
+        ("robot.joint_limit", 4.0, r"robot\.joint_limit: must be in \(0, pi\] rad"),
+        ("robot.joint_limit", True, r"robot\.joint_limit: must be a finite number, got True"),
+        ("robot.self_collision", "yes", r"robot\.self_collision: must be true or false"),
+        (
+            "plant.transition",
+            "slow",
+            r"plant\.transition: must be one of \['instant', 'pitch_servo'\]",
+        ),
+        (
+            "plant.transition",
+            2.0,
+            r"plant\.transition: must be .* seconds in \[0, switch_period = 2\)",
+        ),
+        ("plant.transition", -0.5, r"plant\.transition: must be .* got -0\.5"),
+        ("plant.lag", 1.0, r"plant\.lag: unknown key"),
+        ("controller.transition_aware", 1, r"controller\.transition_aware: must be true or false"),
+        ("controller.smoothing", -0.1, r"controller\.smoothing: must be >= 0, got -0\.1"),
+        ("controller.obstacle_term", "edge", r"controller\.obstacle_term: must be one of"),
+        ("controller.joint_barrier", -1.0, r"controller\.joint_barrier: must be >= 0"),
     ],
 )
 def test_bad_values_name_their_key(path, value, message):
     with pytest.raises(ConfigurationError, match=message):
         parse_scenario(edit(path, value))
+
+
+def test_motion_keys_and_their_defaults():
+    scenario = load_scenario(bundled_scenario("paper"))
+    assert scenario.robot.joint_limit == pytest.approx(2.618, abs=1e-3)  # 150 deg
+    assert scenario.robot.self_collision is True
+    assert scenario.plant.transition == "instant"
+    c = scenario.controller
+    assert (c.transition_aware, c.smoothing, c.obstacle_term, c.joint_barrier) == (
+        True,
+        0.0,
+        "center",
+        0.0,
+    )
+    original = load_scenario(bundled_scenario("paper-original"))
+    assert original.robot.joint_limit is None
+    assert original.robot.self_collision is False
+    assert original.controller.transition_aware is False
+    lagging = parse_scenario(edit("plant.transition", "pitch_servo"))
+    assert lagging.plant.transition == "pitch_servo"
+    assert parse_scenario(edit("plant.transition", 0.5)).plant.transition == 0.5
 
 
 def test_unknown_and_missing_tables():

@@ -1,0 +1,147 @@
+"""The snake's physical motion (issue 11): pitch transitions, guards, costs and the
+lagging plant, against independent references."""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+
+import numpy as np
+import pytest
+from hybridkit_snake import build_experiment, parse_scenario, run_experiment
+from hybridkit_snake.cli import bundled_scenario
+from hybridkit_snake.experiment import plant_transitions
+from hybridkit_snake.hardware.pitch import PitchController
+from hybridkit_snake.summary import summarize
+from hybridkit_snake.transitions import (
+    PitchServoTransition,
+    pitch_error_ratio,
+    pitch_settle_time,
+)
+from scipy.integrate import solve_ivp
+
+from hybridkit import CompilationCache, evaluate_mode, segment_pair_distances
+from hybridkit.errors import ParameterError
+
+
+def scenario(**tables):
+    data = copy.deepcopy(tomllib.loads(bundled_scenario("paper").read_text()))
+    for table, values in tables.items():
+        data.setdefault(table, {}).update(values)
+    return parse_scenario(data)
+
+
+def test_the_pitch_error_follows_eq_14():
+    """The closed form against eq. (14) integrated by solve_ivp, for three gain pairs."""
+    for K_P, K_I in ((4.0, 0.1), (4.0, 4.0), (1.0, 3.0)):  # over-, critically, under-damped
+
+        def rate(t, state, K_P=K_P, K_I=K_I):
+            error, integral = state
+            return [-K_P * error - K_I * integral, error]
+
+        times = np.linspace(0.0, 5.0, 51)
+        solution = solve_ivp(rate, (0.0, 5.0), [1.0, 0.0], t_eval=times, rtol=1e-11, atol=1e-13)
+        np.testing.assert_allclose(pitch_error_ratio(times, K_P, K_I), solution.y[0], atol=1e-9)
+
+
+def test_the_settle_time_is_when_the_servo_loop_arrives():
+    """0.918 s at section 5's gains; the discrete eq. (14) loop of the hardware code
+    (PitchController at 1 kHz) reaches 2 % of its step within a millisecond of it."""
+    delay = pitch_settle_time(4.0, 0.1)
+    assert delay == pytest.approx(0.9176, abs=1e-4)
+    controller = PitchController(4.0, 0.1, 1)
+    psi, target, dt = np.array([math.pi / 120]), np.array([-math.pi / 120]), 1e-4
+    step = psi - target
+    t, last_outside = 0.0, 0.0
+    while t < 5.0:
+        psi = psi + controller.rate(psi, target, dt) * dt
+        t += dt
+        if abs(psi[0] - target[0]) > 0.02 * abs(step[0]):
+            last_outside = t
+    assert last_outside == pytest.approx(delay, abs=1e-3)
+    assert PitchServoTransition(4.0, 0.1).on_delay(3) == pytest.approx(delay)
+    with pytest.raises(ParameterError, match="settle must be in"):
+        pitch_settle_time(4.0, 0.1, settle=1.5)
+
+
+def test_the_scenario_builds_the_guards_and_transitions_it_names():
+    default = build_experiment(scenario(), CompilationCache(None))
+    names = [g.name for g in default.system.flow_guards]
+    assert names[2:] == ["joint limits (|phi_i| <= joint_limit)", "self-collision (links apart)"]
+    stops = [g.name for g in default.system.stop_guards]
+    assert stops[2:] == ["joint limit reached", "self-collision (two links touch)"]
+    lagging = scenario(plant={"transition": "pitch_servo"}, controller={"smoothing": 0.5})
+    built = build_experiment(lagging, CompilationCache(None))
+    assert built.system.transitions.on_delay(0) == pytest.approx(0.9176, abs=1e-4)
+    assert built.system.smoothing == 0.5
+    unaware = scenario(plant={"transition": 0.7}, controller={"transition_aware": False})
+    assert build_experiment(unaware, CompilationCache(None)).system.transitions.on_delay(0) == 0.0
+    assert plant_transitions(unaware).on_delay(0) == 0.7
+
+
+def test_self_clearance_of_the_snake_against_dense_sampling():
+    built = build_experiment(scenario(), CompilationCache(None))
+    robot = built.robot
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q = robot.configuration([0.0, 0.0, 0.3], rng.uniform(-2.6, 2.6, 5))
+        joints = robot.joint_positions(q)
+        s = np.linspace(0, 1, 301)[:, None]
+        reference = math.inf
+        for i in range(6):
+            for j in range(i + 2, 6):
+                a = joints[i] + s * (joints[i + 1] - joints[i])
+                b = joints[j] + s * (joints[j + 1] - joints[j])
+                reference = min(reference, np.linalg.norm(a[:, None] - b[None], axis=2).min())
+        got = robot.self_clearances(q).min()
+        assert got == pytest.approx(reference - 2 * robot.l_w, abs=6e-4)  # grid: 0.59 mm
+        assert got <= reference - 2 * robot.l_w + 1e-12
+    direct = segment_pair_distances(
+        joints[None, 0], joints[None, 1], joints[None, 2], joints[None, 3]
+    )
+    assert direct[0] >= 0.0
+
+
+def test_the_surface_cost_is_the_clearance_the_collision_check_measures():
+    built = build_experiment(
+        scenario(controller={"obstacle_term": "surface"}), CompilationCache(None)
+    )
+    q, t = built.q0, 3.0
+    kinematics = evaluate_mode(built.robot.model, q, built.initial_mode)
+    joints = built.robot.joint_positions(q)
+    centre = built.obstacle.center(t)
+    gaps = []
+    for i in range(6):
+        edge = joints[i + 1] - joints[i]
+        s = np.clip((centre - joints[i]) @ edge / (edge @ edge), 0, 1)
+        gaps.append(np.linalg.norm(centre - joints[i] - s * edge) - 0.043 - 0.03)
+    obstacle_term = built.system.cost.terms[0]
+    assert obstacle_term.value(kinematics, t) == pytest.approx(10.0 * sum(1 / g for g in gaps))
+    assert min(gaps) == pytest.approx(built.clearance.clearance(q, t), abs=1e-12)
+
+
+@pytest.fixture(scope="module")
+def lagging_runs():
+    """The paper's controller and the aware, smoothed one on the pitch-servo plant, 30 s."""
+    runs = {}
+    for label, controller in (
+        ("paper", {"transition_aware": False, "smoothing": 0.0}),
+        ("aware", {"transition_aware": True, "smoothing": 0.5}),
+    ):
+        chosen = scenario(
+            plant={"transition": "pitch_servo"},
+            controller=controller,
+            simulation={"duration": 30.0},
+        )
+        runs[label] = run_experiment(build_experiment(chosen, CompilationCache(None)))
+    return runs
+
+
+def test_the_aware_controller_does_not_slip_on_the_lagging_plant(lagging_runs):
+    aware, paper = summarize(lagging_runs["aware"]), summarize(lagging_runs["paper"])
+    assert aware["max_lateral_slip"] < 1e-9
+    assert paper["max_lateral_slip"] > 1e-3
+    assert aware["peak_joint_acceleration"] < paper["peak_joint_acceleration"]
+    physical = lagging_runs["paper"].result.channels["physical_mode"]
+    assert np.any(physical != lagging_runs["paper"].result.modes)  # the wheels lag
