@@ -97,7 +97,8 @@ class SingularConfigurationError(HybridkitError, ArithmeticError):
 
 
 class NoFeasibleModeError(HybridkitError, RuntimeError):
-    """No candidate mode satisfies its guards, and the current mode cannot be kept.
+    """No candidate mode satisfies its guards, and the current mode cannot (or may not)
+    be kept.
 
     Attributes:
         time: The switching instant [s].
@@ -106,14 +107,20 @@ class NoFeasibleModeError(HybridkitError, RuntimeError):
             :class:`~hybridkit.guards.GuardViolation` that rejected it.
     """
 
-    def __init__(self, time: float, current: object, violations: Mapping[Any, object]) -> None:
+    def __init__(
+        self,
+        time: float,
+        current: object,
+        violations: Mapping[Any, object],
+        why_not_current: str = "violates its own guards too",
+    ) -> None:
         self.time = time
         self.current = current
         self.violations = dict(violations)
         lines = "\n".join(f"  - {mode}: {violation}" for mode, violation in self.violations.items())
         super().__init__(
-            f"no feasible mode at t = {time:.6g} s (current {current} violates "
-            f"its own guards too); violated guard of each candidate:\n{lines}"
+            f"no feasible mode at t = {time:.6g} s (current {current} {why_not_current}); "
+            f"violated guard of each candidate:\n{lines}"
         )
 
 

@@ -165,3 +165,22 @@ def test_pruned_and_exhaustive_searches_agree_with_transitions(train_model):
         )
         assert pruned.chosen == exact.chosen
         assert pruned.costs[pruned.chosen] == pytest.approx(exact.costs[exact.chosen], rel=1e-12)
+
+
+def test_a_strict_search_stops_where_no_mode_is_admissible(train_model):
+    """keep_current=False raises at once; the default keeps the current mode."""
+    from hybridkit import DeterminantGuard
+    from hybridkit.errors import NoFeasibleModeError
+
+    system = train_system(train_model, flow_guards=(DeterminantGuard(1e6),))  # none passes
+    context = DecisionContext(
+        np.array(TRAIN_START), 0.0, system.modes.mode(1), system.modes.mode(1), 0
+    )
+    settings = PredictionSettings(2.0, 0.1)
+    for scheduler in (ExhaustiveScheduler, PrunedExactScheduler):
+        with pytest.raises(NoFeasibleModeError, match="is not kept: the scheduler stops instead"):
+            scheduler(settings, keep_current=False).decide(
+                system, context, np.random.default_rng(0)
+            )
+        with pytest.raises(NoFeasibleModeError, match="violates its own guards too"):
+            scheduler(settings).decide(system, context, np.random.default_rng(0))

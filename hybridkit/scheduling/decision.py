@@ -192,8 +192,15 @@ def least_cost_decision(
     rejections: dict[Mode, GuardViolation],
     started: float,
     bounded: tuple[Mode, ...] = (),
+    keep_current: bool = True,
 ) -> Decision:
-    """:func:`cheapest_decision` when some candidate is feasible, else :func:`fallback_decision`."""
+    """:func:`cheapest_decision` when some candidate is feasible, else
+    :func:`fallback_decision` (``keep_current``) or
+    :class:`~hybridkit.errors.NoFeasibleModeError` at once."""
     if costs:
         return cheapest_decision(system, context, candidates, costs, rejections, started, bounded)
+    if not keep_current:
+        raise NoFeasibleModeError(
+            context.t, context.current, rejections, "is not kept: the scheduler stops instead"
+        )
     return fallback_decision(system, context, candidates, rejections, started)

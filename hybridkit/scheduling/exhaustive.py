@@ -44,9 +44,14 @@ class ExhaustiveScheduler:
 
     Args:
         settings: Horizon, step and parameter-prediction policy.
+        keep_current: When no candidate is feasible, keep the current mode while its
+            own guards hold at ``t_k`` (True), or raise
+            :class:`~hybridkit.errors.NoFeasibleModeError` there (False: no mode
+            admissible over the horizon ends the run).
     """
 
     settings: PredictionSettings
+    keep_current: bool = True
 
     def decide(
         self, system: HybridSystem, context: DecisionContext, rng: np.random.Generator
@@ -71,4 +76,6 @@ class ExhaustiveScheduler:
         )
         costs = {p.mode: p.integral for p in predictions if p.feasible}
         rejections.update({p.mode: p.violation for p in predictions if p.violation is not None})
-        return least_cost_decision(system, context, candidates, costs, rejections, started)
+        return least_cost_decision(
+            system, context, candidates, costs, rejections, started, (), self.keep_current
+        )

@@ -41,12 +41,14 @@ class LocalSearchScheduler:
         changes: Neighbourhood radius: rows toggled at most (``k``).
         random_candidates: Modes drawn at random per decision, beyond the neighbourhood.
         cost_is_nonnegative: Allow branch and bound (only valid for ``V >= 0``).
+        keep_current: As for :class:`~hybridkit.scheduling.exhaustive.ExhaustiveScheduler`.
     """
 
     settings: PredictionSettings
     changes: int = 2
     random_candidates: int = 4
     cost_is_nonnegative: bool = False
+    keep_current: bool = True
     _search: PrunedExactScheduler = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -54,7 +56,9 @@ class LocalSearchScheduler:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ParameterError(f"{name} must be an integer >= 0, got {value!r}")
-        search = PrunedExactScheduler(self.settings, self.cost_is_nonnegative)
+        search = PrunedExactScheduler(
+            self.settings, self.cost_is_nonnegative, keep_current=self.keep_current
+        )
         object.__setattr__(self, "_search", search)
 
     def candidates(

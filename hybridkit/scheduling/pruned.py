@@ -70,11 +70,13 @@ class PrunedExactScheduler:
         cost_is_nonnegative: Allow branch and bound (only valid for ``V >= 0``).
         bound_after: Bound only above this many survivors: predicting the incumbent
             alone first costs as many sequential RK4 stages as the whole batch.
+        keep_current: As for :class:`~hybridkit.scheduling.exhaustive.ExhaustiveScheduler`.
     """
 
     settings: PredictionSettings
     cost_is_nonnegative: bool = False
     bound_after: int = 24
+    keep_current: bool = True
 
     def decide(
         self, system: HybridSystem, context: DecisionContext, rng: np.random.Generator
@@ -103,7 +105,9 @@ class PrunedExactScheduler:
         costs = {p.mode: p.integral for p in predictions if p.feasible}
         rejections.update({p.mode: p.violation for p in predictions if p.violation is not None})
         bounded = tuple(p.mode for p in predictions if p.bounded)
-        return least_cost_decision(system, context, candidates, costs, rejections, started, bounded)
+        return least_cost_decision(
+            system, context, candidates, costs, rejections, started, bounded, self.keep_current
+        )
 
     def _predict(
         self, system: HybridSystem, context: DecisionContext, modes: list[Mode], bound: float

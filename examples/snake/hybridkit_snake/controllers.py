@@ -2,8 +2,9 @@
 
 :func:`paper_controller` turns a scenario's controller into the paper's own (no joint
 limits, no self-collision guard, eq. (9) on link centres, switches assumed instant, no
-smoothing); :func:`controller_variants` pairs both controllers with both plants, the
-runs ``hybridkit-snake compare --controllers`` makes.
+smoothing, the current mode kept when none is admissible); :func:`controller_variants`
+pairs both controllers with both plants, the runs ``hybridkit-snake compare
+--controllers`` makes.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ def paper_controller(scenario: Scenario) -> Scenario:
             smoothing=0.0,
             obstacle_term="center",
             joint_barrier=0.0,
+            infeasible="keep",
         ),
     )
 

@@ -119,15 +119,17 @@ class Experiment:
         horizon = min(controller.switch_period, self.scenario.simulation.duration)
         step = min(controller.prediction_step, horizon)
         settings = PredictionSettings(horizon, step, controller.prediction)
+        keep = controller.infeasible == "keep"
         if controller.search == "exhaustive":
-            return ExhaustiveScheduler(settings)
+            return ExhaustiveScheduler(settings, keep_current=keep)
         if controller.search == "pruned":  # eq. (9) is >= 0: branch and bound is exact
-            return PrunedExactScheduler(settings, cost_is_nonnegative=True)
+            return PrunedExactScheduler(settings, cost_is_nonnegative=True, keep_current=keep)
         return LocalSearchScheduler(
             settings,
             changes=controller.local_changes,
             random_candidates=controller.local_random,
             cost_is_nonnegative=True,
+            keep_current=keep,
         )
 
     def determinants(self, numbers: Sequence[int] | None = None) -> dict[int, float]:

@@ -12,7 +12,8 @@ naming the key.
     [desired]     # start (3), rate (3): w_d = start + rate t
     [obstacle]    # start (2), velocity (2), radius
     [controller]  # K, k_n, a, b, c_s, switch_period, prediction_step, prediction,
-                  # search, transition_aware, smoothing, obstacle_term, joint_barrier
+                  # search, transition_aware, smoothing, obstacle_term, joint_barrier,
+                  # infeasible
     [simulation]  # duration, dt, strategy, fixed_mode, seed, singular_det
     [plant]       # transition (optional table)
 """
@@ -40,6 +41,8 @@ SEARCHES: tuple[Search, ...] = ("exhaustive", "pruned", "local")
 ObstacleTerm = Literal["center", "surface"]
 OBSTACLE_TERMS: tuple[ObstacleTerm, ...] = ("center", "surface")
 TransitionKind = Literal["instant", "pitch_servo"]
+Infeasible = Literal["stop", "keep"]
+INFEASIBLE: tuple[Infeasible, ...] = ("stop", "keep")
 
 DEFAULT_JOINT_LIMIT = math.radians(150.0)
 """The yaw joints' limit [rad], the hardware's (``[hardware] yaw_limit``)."""
@@ -109,7 +112,11 @@ class ControllerSection:
     over which ``u`` is blended across each change (0: the paper's jump);
     ``obstacle_term``: ``"center"`` (eq. (9), link centres to the obstacle centre) or
     ``"surface"`` (``a sum 1/clearance`` over the widened links and the obstacle disc);
-    ``joint_barrier``: the weight of the joint-range barrier term (0: off).
+    ``joint_barrier``: the weight of the joint-range barrier term (0: off);
+    ``infeasible``: what the optimal strategy does when no mode is admissible over the
+    horizon: ``"stop"`` the run there, naming every candidate's violated guard, or
+    ``"keep"`` the current mode while its guards hold at ``t_k`` (the behaviour before
+    issue 11, kept by ``paper-original.toml``).
     """
 
     K: float
@@ -127,6 +134,7 @@ class ControllerSection:
     smoothing: float = 0.0
     obstacle_term: ObstacleTerm = "center"
     joint_barrier: float = 0.0
+    infeasible: Infeasible = "stop"
 
 
 @dataclass(frozen=True)
@@ -318,6 +326,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
             "smoothing",
             "obstacle_term",
             "joint_barrier",
+            "infeasible",
         },
     )
     controller = ControllerSection(
@@ -336,6 +345,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
         smoothing=controller_table.non_negative("smoothing", 0.0),
         obstacle_term=controller_table.choice("obstacle_term", OBSTACLE_TERMS, "center"),
         joint_barrier=controller_table.non_negative("joint_barrier", 0.0),
+        infeasible=controller_table.choice("infeasible", INFEASIBLE, "stop"),
     )
     simulation = _simulation(data["simulation"])
     _check_modes(links, initial.mode, simulation)

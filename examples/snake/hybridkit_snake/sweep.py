@@ -16,6 +16,7 @@ import os
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
@@ -111,8 +112,23 @@ def sweep_report_command(arguments: argparse.Namespace) -> int:
     return 0
 
 
+def motion_report_command(arguments: argparse.Namespace) -> int:
+    from hybridkit_snake.motion_report import write_motion_report
+
+    sweeps: dict[str, Path] = {}
+    for item in arguments.sweeps:
+        label, _, folder = item.partition("=")
+        if not label or not folder:
+            raise ConfigurationError(item, "expected LABEL=DIR, such as paper=out/motion-paper")
+        if not (Path(folder) / "runs.parquet").is_dir():
+            raise ConfigurationError(folder, "has no runs.parquet dataset (run `sweep` first)")
+        sweeps[label] = Path(folder)
+    print(write_motion_report(sweeps, arguments.out))
+    return 0
+
+
 def add_commands(commands: Any) -> None:
-    """Register ``sweep`` and ``sweep-report`` on the ``hybridkit-snake`` parser."""
+    """Register ``sweep``, ``sweep-report`` and ``motion-report`` on the parser."""
     sweep = commands.add_parser("sweep", help="run a scenario sweep on Dask (resumable)")
     sweep.add_argument("spec", help="a sweep TOML file")
     sweep.add_argument("--out", type=output_folder, required=True, help="output directory")
@@ -122,3 +138,9 @@ def add_commands(commands: Any) -> None:
     report = commands.add_parser("sweep-report", help="rebuild a sweep's report.md and figures")
     report.add_argument("folder", type=output_folder, help="the sweep's --out directory")
     report.set_defaults(handler=sweep_report_command)
+    motion = commands.add_parser(
+        "motion-report", help="success tables of motion sweeps, by controller, speed, radius"
+    )
+    motion.add_argument("sweeps", nargs="+", help="LABEL=DIR, one per sweep")
+    motion.add_argument("--out", type=Path, required=True, help="the Markdown file to write")
+    motion.set_defaults(handler=motion_report_command)

@@ -145,3 +145,45 @@ def test_the_aware_controller_does_not_slip_on_the_lagging_plant(lagging_runs):
     assert aware["peak_joint_acceleration"] < paper["peak_joint_acceleration"]
     physical = lagging_runs["paper"].result.channels["physical_mode"]
     assert np.any(physical != lagging_runs["paper"].result.modes)  # the wheels lag
+
+
+def test_with_no_admissible_mode_the_constrained_run_stops_there():
+    """The printed phi(0) read tail-first: at t = 98 s no mode keeps det > c_s over the
+    horizon; the run stops there, with det > c_s up to that instant (docs/results.md)."""
+    chosen = scenario(initial={"joints": [math.pi / 6] * 4 + [-math.pi / 6]})
+    summary = summarize(run_experiment(build_experiment(chosen, CompilationCache(None))))
+    assert summary["stopped_by"].startswith("NoFeasibleModeError: no feasible mode at t = 98 s")
+    assert "is not kept: the scheduler stops instead" in summary["stopped_by"]
+    assert summary["min_det"] > chosen.controller.c_s
+    assert summary["duration"] == pytest.approx(97.9)
+
+
+def test_the_motion_tables_count_both_criteria():
+    from hybridkit_snake.motion_report import motion_tables, speed_factor
+
+    def row(radius, speed, collided=False, self_collided=False, angle=1.0, stopped=""):
+        return {
+            "status": "ok",
+            "collided": collided,
+            "stopped_by": stopped,
+            "self_collided": self_collided,
+            "max_abs_joint_angle": angle,
+            "obstacle.radius": radius,
+            "obstacle.velocity": f"{0.0055 * speed} {0.0045 * speed}",
+            "controller.prediction": "frozen",
+        }
+
+    rows = [
+        row(0.015, 1),
+        row(0.015, 1, self_collided=True),  # the paper's success, not a robot's
+        row(0.025, 2, angle=3.0),  # |phi| past 150 deg: likewise
+        row(0.055, 4, collided=True),
+        row(0.045, 3, stopped="NoFeasibleModeError: ..."),
+    ]
+    assert [speed_factor(r) for r in rows] == [1, 1, 2, 4, 3]
+    text = motion_tables({"paper": rows})
+    assert "| paper, frozen | 5 | 3/5 (0.60, " in text
+    assert " | 1/5 (0.20, " in text
+    assert "| 1x | 1/2 (0.50, " in text
+    assert "| 1-2 cm | 1/2 (0.50, " in text
+    assert "| 5-6 cm | 0/1 (0.00, " in text

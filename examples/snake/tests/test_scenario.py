@@ -110,6 +110,11 @@ def edit(path, value):
         ("controller.smoothing", -0.1, r"controller\.smoothing: must be >= 0, got -0\.1"),
         ("controller.obstacle_term", "edge", r"controller\.obstacle_term: must be one of"),
         ("controller.joint_barrier", -1.0, r"controller\.joint_barrier: must be >= 0"),
+        (
+            "controller.infeasible",
+            "wait",
+            r"controller\.infeasible: must be one of \['stop', 'keep'\]",
+        ),
     ],
 )
 def test_bad_values_name_their_key(path, value, message):
