@@ -26,7 +26,12 @@ from hybridkit_snake.cost import inverse_distance
 from hybridkit_snake.experiment import Experiment, SnakeRun, build_experiment, run_experiment
 from hybridkit_snake.robot import SnakeGeometry, build_model, snake_mode_space
 from hybridkit_snake.scenario import STRATEGIES, Scenario, Strategy, load_scenario
-from hybridkit_snake.summary import summarize, write_summary, write_trajectory
+from hybridkit_snake.summary import (
+    summarize,
+    switch_tracking_statistics,
+    write_summary,
+    write_trajectory,
+)
 
 __all__ = ["bundled_scenario", "main", "parser"]
 
@@ -116,9 +121,10 @@ def compare_command(arguments: argparse.Namespace) -> int:
         run, interrupted = _run(chosen, strategy, label)
         runs.append(run)
         summary = summarize(run)
-        rows.append(
-            {"controller": controller, "plant": plant, **summary} if controller else summary
-        )
+        if controller:
+            switches = switch_tracking_statistics(run.experiment, run.result)
+            summary = {"controller": controller, "plant": plant, **summary, **switches}
+        rows.append(summary)
         if interrupted:
             break
     from hybridkit_snake.plots import comparison_figure, controllers_figure

@@ -114,6 +114,26 @@ def decision_statistics(result: SimulationResult) -> dict[str, Any]:
     }
 
 
+def switch_tracking_statistics(experiment: Experiment, result: SimulationResult) -> dict[str, Any]:
+    """``|w - w_d|`` after the switches: for each decision that changed the mode at
+    ``t_k``, the largest error over ``[t_k, t_k + Delta T)``; the median and the largest
+    of those (None without a switch). The paper blames its experiment's tracking errors
+    on switches (section 5)."""
+    period = experiment.scenario.controller.switch_period
+    errors = experiment.system.tracking_errors(result.times, result.w)
+    peaks = []
+    for decision in result.decisions:
+        if decision.to_mode == decision.from_mode:
+            continue
+        window = (result.times >= decision.time) & (result.times < decision.time + period)
+        if np.any(window):
+            peaks.append(float(errors[window].max()))
+    return {
+        "switch_tracking_error_median": float(np.median(peaks)) if peaks else None,
+        "switch_tracking_error_max": float(np.max(peaks)) if peaks else None,
+    }
+
+
 def motion_statistics(result: SimulationResult) -> dict[str, Any]:
     """What a robot would feel of a run.
 

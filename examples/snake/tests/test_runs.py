@@ -117,6 +117,21 @@ def test_cli_compare_and_modes(tmp_path, capsys):
         "optimal",
     ]
     capsys.readouterr()
+    out = tmp_path / "controllers"
+    assert (
+        main(["compare", "paper-lagging", "--controllers", "--duration", "30", "--out", str(out)])
+        == 0
+    )
+    rows = json.loads((out / "comparison.json").read_text())
+    assert [(r["controller"], r["plant"]) for r in rows] == [
+        ("paper", "instant"),
+        ("constrained", "instant"),
+        ("paper", "pitch_servo"),
+        ("constrained", "pitch_servo"),
+    ]
+    assert rows[3]["max_lateral_slip"] < 1e-9 < rows[2]["max_lateral_slip"]
+    assert (out / "controllers.png").stat().st_size > 0
+    assert capsys.readouterr().out.splitlines()[2].startswith("paper / pitch_servo optimal: ")
     assert main(["modes", "--links", "6"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == "16 modes of a 6-link snake (eq. (4)):"
