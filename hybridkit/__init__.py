@@ -34,6 +34,7 @@ from hybridkit.guards import (
 from hybridkit.hybrid_loop import Channel, Plant, Recorder, run_hybrid_loop
 from hybridkit.kinematics import ModeKinematics, evaluate_mode
 from hybridkit.lazy_mode_graph import LazyModeGraph
+from hybridkit.mcap_log import McapRunWriter
 from hybridkit.mode_graph import ModeGraph, SwitchGraph, Transition
 from hybridkit.modes import Mode, ModeSpace, modes_within_changes
 from hybridkit.parameter_sources import LinearMotion, ParameterSource, PredictionPolicy
@@ -141,6 +142,7 @@ __all__ = [
     "LinearReference",
     "LocalSearchScheduler",
     "LoopEvaluation",
+    "McapRunWriter",
     "Mode",
     "ModeGraph",
     "ModeKinematics",

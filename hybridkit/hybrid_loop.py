@@ -40,15 +40,42 @@ class Channel(Protocol):
     def __call__(self, q: FloatArray, t: float) -> float: ...
 
 
+class RecordSink(Protocol):
+    """Receives each sample and decision as a :class:`Recorder` records it."""
+
+    def sample(
+        self,
+        t: float,
+        q: FloatArray,
+        u: FloatArray,
+        mode: int,
+        det: float,
+        sigma_min: float,
+        cost: float,
+        margins: Mapping[str, float],
+        channels: Mapping[str, float],
+    ) -> None: ...
+
+    def decision(self, record: DecisionRecord) -> None: ...
+
+
 class Recorder:
     """Collects the samples and decisions of one run, and makes its result.
 
     Args:
         system: The system run; its flow guards' margins are recorded by name.
         channels: Extra quantities to record, by name.
+        sink: Also receives every sample and decision as it is recorded (a
+            :class:`~hybridkit.mcap_log.McapRunWriter` streaming a robot's log).
     """
 
-    def __init__(self, system: HybridSystem, channels: Mapping[str, Channel] | None = None):
+    def __init__(
+        self,
+        system: HybridSystem,
+        channels: Mapping[str, Channel] | None = None,
+        sink: RecordSink | None = None,
+    ):
+        self.sink = sink
         self.system = system
         self.channels = dict(channels or {})
         self.times: list[float] = []
@@ -95,10 +122,24 @@ class Recorder:
         for values in self.extra.values():
             if len(values) < len(self.times):
                 values.append(np.nan)
+        if self.sink is not None:
+            self.sink.sample(
+                t,
+                q,
+                self.u[-1],
+                self.modes[-1],
+                self.det[-1],
+                self.sigma_min[-1],
+                self.cost[-1],
+                {name: values[-1] for name, values in self.margins.items()},
+                {name: values[-1] for name, values in self.extra.items()},
+            )
 
     def decision(self, record: DecisionRecord) -> None:
         """Record one decision."""
         self.decisions.append(record)
+        if self.sink is not None:
+            self.sink.decision(record)
 
     def result(self, seed: int, stopped_by: str) -> SimulationResult:
         """The :class:`~hybridkit.result.SimulationResult` of what was recorded."""

@@ -32,7 +32,13 @@ from typing import Protocol
 import numpy as np
 
 from hybridkit.errors import HardwareError, HybridkitError, ParameterError, StopRequestedError
-from hybridkit.hybrid_loop import Channel, Recorder, run_hybrid_loop, stop_guard_reason
+from hybridkit.hybrid_loop import (
+    Channel,
+    Recorder,
+    RecordSink,
+    run_hybrid_loop,
+    stop_guard_reason,
+)
 from hybridkit.modes import Mode
 from hybridkit.pose_sources import PoseSource, checked_pose
 from hybridkit.result import SimulationResult
@@ -257,8 +263,13 @@ def run_realtime(
     seed: int = 0,
     clock: Callable[[], float] = time.monotonic,
     sleep: Callable[[float], None] = time.sleep,
+    sink: RecordSink | None = None,
 ) -> RealTimeRun:
     """Run ``system`` on the robot behind ``actuators`` (see the module docstring).
+
+    ``sink`` receives every sample and decision as it is recorded (an
+    :class:`~hybridkit.mcap_log.McapRunWriter`, so a crash keeps the log to the last
+    cycle).
 
     Returns the run when it lasts its duration.
 
@@ -268,7 +279,7 @@ def run_realtime(
             fault, a stale pose, any exception), with the run so far in ``.run``; the
             actuators were stopped first.
     """
-    recorder = Recorder(system, channels)
+    recorder = Recorder(system, channels, sink)
     plant = RealTimePlant(actuators, pose_source, settings, clock, sleep)
     stopped_by = ""
     stop_requested = False

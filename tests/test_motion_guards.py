@@ -71,28 +71,17 @@ def test_segment_distance_matches_the_reference(dimension, values):
     assert got == pytest.approx(reference_segment_distance(a0, a1, b0, b1), abs=1e-9)
 
 
-def test_segment_distance_special_cases():
-    crossing = segment_pair_distances(
-        np.array([[-1.0, 0.0]]),
-        np.array([[1.0, 0.0]]),
-        np.array([[0.0, -1.0]]),
-        np.array([[0.0, 1.0]]),
-    )
-    assert crossing[0] == pytest.approx(0.0, abs=1e-15)
-    parallel = segment_pair_distances(
-        np.array([[0.0, 0.0]]),
-        np.array([[2.0, 0.0]]),
-        np.array([[1.0, 0.5]]),
-        np.array([[3.0, 0.5]]),
-    )
-    assert parallel[0] == pytest.approx(0.5)
-    points = segment_pair_distances(
-        np.array([[0.0, 0.0]]),
-        np.array([[0.0, 0.0]]),
-        np.array([[3.0, 4.0]]),
-        np.array([[3.0, 4.0]]),
-    )
-    assert points[0] == pytest.approx(5.0)
+@pytest.mark.parametrize(
+    ("ends", "expected"),
+    [
+        ([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]], 0.0),  # crossing
+        ([[0.0, 0.0], [2.0, 0.0], [1.0, 0.5], [3.0, 0.5]], 0.5),  # parallel, overlapping
+        ([[0.0, 0.0], [0.0, 0.0], [3.0, 4.0], [3.0, 4.0]], 5.0),  # two points
+    ],
+)
+def test_segment_distance_special_cases(ends, expected):
+    a0, a1, b0, b1 = (np.array([point]) for point in ends)
+    assert segment_pair_distances(a0, a1, b0, b1)[0] == pytest.approx(expected, abs=1e-15)
 
 
 def shapes(count):

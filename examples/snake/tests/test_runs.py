@@ -12,7 +12,7 @@ from hybridkit_snake import build_experiment, load_scenario, run_experiment
 from hybridkit_snake.cli import bundled_scenario, main
 from hybridkit_snake.summary import SUMMARY_KEYS, summarize
 
-from hybridkit import CompilationCache
+from hybridkit import CompilationCache, SimulationResult
 from hybridkit.errors import ConfigurationError
 
 
@@ -84,6 +84,7 @@ def test_cli_simulate_writes_every_file(tmp_path, capsys):
     for name in (
         "summary.json",
         "trajectory.csv",
+        "run.mcap",
         "motion.png",
         "w.png",
         "phi.png",
@@ -105,6 +106,9 @@ def test_cli_simulate_writes_every_file(tmp_path, capsys):
         + ["physical_mode", "lateral_slip", "self_clearance"]
     )
     assert "optimal: no collision" in capsys.readouterr().out
+    log = SimulationResult.from_mcap(tmp_path / "run.mcap")
+    assert log.times.size == 41  # 0 .. 4 s every 0.1 s
+    assert set(log.channels) >= {"clearance", "self_clearance", "x_ob", "lateral_slip"}
 
 
 def test_cli_compare_and_modes(tmp_path, capsys):

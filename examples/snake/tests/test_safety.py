@@ -11,6 +11,7 @@ import threading
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hybridkit_snake import build_experiment, load_scenario, parse_scenario
 from hybridkit_snake.cli import bundled_scenario, main
@@ -19,8 +20,9 @@ from hybridkit_snake.hardware.cli import _initial_positions
 from hybridkit_snake.hardware.mx64 import MX64_PROTOCOL_1
 from polling import wait_for
 
-from hybridkit import CompilationCache
+from hybridkit import CompilationCache, SimulationResult
 from hybridkit.errors import ConfigurationError, ParameterError
+from hybridkit.mcap_log import TRUNCATED
 
 PAPER = bundled_scenario("paper")
 
@@ -81,6 +83,31 @@ def test_a_signal_to_the_hardware_process_ends_in_torque_off_and_outputs(name, t
     assert summary["cycles"] > 10
     rows = (out / "telemetry.csv").read_text().count("\n") - 1
     assert rows == summary["cycles"]
+    log = SimulationResult.from_mcap(out / "run.mcap")  # written as the run went
+    assert log.times.size == summary["cycles"]
+    assert log.stopped_by == f"stopped by {name}"
+    assert "cycle_s" in log.channels
+
+
+def test_a_hardware_process_killed_outright_keeps_its_log_to_the_last_cycle(tmp_path):
+    emulator = start_emulator()
+    out = tmp_path / "out"
+    try:
+        command = ["hardware", "paper", "--port", emulator.port, "--duration", "60"]
+        child = subprocess.Popen(
+            [sys.executable, "-m", "hybridkit_snake.cli", *command, "--out", str(out)],
+            stderr=subprocess.DEVNULL,
+        )
+        assert wait_for(lambda: emulator.instructions > 300, 60)
+        child.kill()  # SIGKILL: no handler runs, nothing is closed
+        child.wait(timeout=20)
+    finally:
+        emulator.stop()
+    log = SimulationResult.from_mcap(out / "run.mcap")
+    assert log.times.size > 10
+    assert np.all(np.diff(log.times) > 0)
+    assert log.stopped_by == TRUNCATED
+    assert not (out / "summary.json").exists()  # only the streamed log survives
 
 
 def test_an_emulator_killed_mid_run_still_leaves_every_output(tmp_path, capsys):

@@ -84,7 +84,7 @@ def hardware_command(arguments: argparse.Namespace) -> int:
         bus = ServoBus(str(hardware.port), model, hardware.baudrate, hardware.retries)
     duration = scenario.simulation.duration if arguments.duration is None else arguments.duration
     try:
-        run = run_hardware(experiment, bus, pose_source(experiment), duration)
+        run = run_hardware(experiment, bus, pose_source(experiment), duration, log=out / "run.mcap")
     except HardwareError as error:
         if isinstance(error.run, RealTimeRun):
             write_hardware_outputs(error.run, experiment, out)

@@ -19,7 +19,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from hybridkit import PoseSource, RealTimeRun, RealTimeSettings, run_realtime, write_csv
+from hybridkit import (
+    McapRunWriter,
+    PoseSource,
+    RealTimeRun,
+    RealTimeSettings,
+    run_realtime,
+    write_csv,
+)
+from hybridkit.errors import HardwareError
 from hybridkit_snake.experiment import Experiment
 from hybridkit_snake.hardware.actuators import SnakeServoActuators
 from hybridkit_snake.hardware.servo_bus import Bus
@@ -33,8 +41,12 @@ def run_hardware(
     duration: float,
     clock: Callable[[], float] = time.monotonic,
     sleep: Callable[[float], None] = time.sleep,
+    log: Path | None = None,
 ) -> RealTimeRun:
     """Run ``experiment`` on ``bus`` for ``duration`` seconds (see the module docstring).
+
+    With ``log``, every cycle is written to that MCAP file as it happens
+    (:class:`hybridkit.McapRunWriter`), so a crash keeps the log to the last cycle.
 
     Raises:
         HardwareError: (or ``StopRequestedError``) when the run ends early, with the run
@@ -49,17 +61,39 @@ def run_hardware(
         hardware.velocity_limit,
         hardware.max_pose_age,
     )
-    return run_realtime(
-        experiment.system,
-        experiment.scheduler(),
-        SnakeServoActuators(bus, hardware),
-        pose_source,
-        experiment.initial_mode,
-        settings,
-        seed=scenario.simulation.seed,
-        clock=clock,
-        sleep=sleep,
+    system = experiment.system
+    sink = (
+        McapRunWriter(
+            log,
+            system.model.w_names,
+            system.model.phi_names,
+            [guard.name for guard in system.flow_guards],
+            [],
+            scenario.simulation.seed,
+        )
+        if log is not None
+        else None
     )
+    try:
+        run = run_realtime(
+            system,
+            experiment.scheduler(),
+            SnakeServoActuators(bus, hardware),
+            pose_source,
+            experiment.initial_mode,
+            settings,
+            seed=scenario.simulation.seed,
+            clock=clock,
+            sleep=sleep,
+            sink=sink,
+        )
+    except HardwareError as error:  # StopRequestedError too: the log says why
+        if sink is not None:
+            sink.finish(error.reason)
+        raise
+    if sink is not None:
+        sink.finish(run.stopped_by)
+    return run
 
 
 HARDWARE_SUMMARY_KEYS = (
