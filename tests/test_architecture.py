@@ -6,12 +6,15 @@ import ast
 import re
 from pathlib import Path
 
+import pytest
+
 import hybridkit
 import hybridkit.errors
 
 ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "hybridkit"
 SNAKE = ROOT / "examples" / "snake" / "hybridkit_snake"
+ROVER = ROOT / "examples" / "rover" / "hybridkit_rover"
 
 
 def imports(path: Path) -> list[tuple[str, tuple[str, ...]]]:
@@ -42,7 +45,8 @@ def test_errors_import_no_domain_module():
     assert modules == ["__future__", "collections.abc", "typing"]
 
 
-def test_the_example_imports_only_the_public_api():
+@pytest.mark.parametrize(("package", "least"), [(SNAKE, 20), (ROVER, 5)], ids=["snake", "rover"])
+def test_the_examples_import_only_the_public_api(package, least):
     public = set(hybridkit.__all__)
     errors = {
         name
@@ -51,8 +55,8 @@ def test_the_example_imports_only_the_public_api():
         and issubclass(value, BaseException)
         and value.__module__ == "hybridkit.errors"
     }
-    files = sorted(SNAKE.rglob("*.py"))
-    assert len(files) > 20
+    files = sorted(package.rglob("*.py"))
+    assert len(files) > least
     private = []
     for path in files:
         for module, names in imports(path):

@@ -10,18 +10,19 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-BLOCKS = [
-    pytest.param(block, id=f"{page.name}-{number}")
-    for page in PAGES
-    for number, block in enumerate(re.findall(r"```python\n(.*?)```", page.read_text(), re.S))
-]
+BLOCKS = {page.name: re.findall(r"```python\n(.*?)```", page.read_text(), re.S) for page in PAGES}
 
 
 def test_the_docs_have_python_examples():
-    assert len(BLOCKS) >= 3
+    assert sum(len(blocks) for blocks in BLOCKS.values()) >= 3
+    assert len(BLOCKS["tutorial.md"]) >= 8
 
 
-@pytest.mark.parametrize("block", BLOCKS)
-def test_every_python_block_runs(block, tmp_path, monkeypatch):
+@pytest.mark.parametrize("page", [name for name, blocks in BLOCKS.items() if blocks])
+def test_every_python_block_runs(page, tmp_path, monkeypatch):
+    """A page's blocks run in order in one namespace, as a reader runs them (the
+    tutorial builds on its earlier blocks)."""
     monkeypatch.chdir(tmp_path)
-    exec(compile(block, "<docs>", "exec"), {})
+    namespace: dict[str, object] = {}
+    for number, block in enumerate(BLOCKS[page]):
+        exec(compile(block, f"<{page} block {number}>", "exec"), namespace)

@@ -1,0 +1,95 @@
+"""The ``hybridkit-rover`` command: simulate the rover, or compare its strategies."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from hybridkit.errors import HybridkitError
+from hybridkit_rover.experiment import RoverRun, build_experiment, run_scenario, summarize
+from hybridkit_rover.scenario import STRATEGIES, bundled_scenario, load_scenario
+
+
+def _scenario_path(text: str) -> Path:
+    bundled = bundled_scenario(text)
+    return bundled if bundled.is_file() else Path(text)
+
+
+def write_run(run: RoverRun, out: Path) -> dict[str, object]:
+    """``summary.json``, ``trajectory.csv``, ``run.mcap`` and the figures of a run."""
+    from hybridkit_rover.plots import gait, top_view
+
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(run)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    run.result.save_csv(out / "trajectory.csv")
+    run.result.to_mcap(out / "run.mcap")
+    if run.result.times.size:
+        run.result.plot(run.experiment.system.reference, title=run.strategy).savefig(
+            out / "time.png", dpi=100
+        )
+        top_view(run).savefig(out / "motion.png", dpi=110)
+        gait(run).savefig(out / "gait.png", dpi=110)
+    return summary
+
+
+def _line(summary: dict[str, object]) -> str:
+    ending = f"; stopped: {summary['stopped_by']}" if summary["stopped_by"] else ""
+    return (
+        f"{summary['strategy']}: {summary['duration']:.1f} s, {summary['distance']:.2f} m, "
+        f"{summary['switches']} switches, |phi| up to {summary['max_abs_joint_angle_deg']:.1f} deg"
+        + ending
+    )
+
+
+def simulate_command(arguments: argparse.Namespace) -> int:
+    scenario = load_scenario(_scenario_path(arguments.scenario))
+    run = run_scenario(build_experiment(scenario), arguments.strategy)
+    print(_line(write_run(run, arguments.out)))
+    return 0
+
+
+def compare_command(arguments: argparse.Namespace) -> int:
+    scenario = load_scenario(_scenario_path(arguments.scenario))
+    experiment = build_experiment(scenario)
+    rows = []
+    for strategy in STRATEGIES:
+        summary = write_run(run_scenario(experiment, strategy), arguments.out / strategy)
+        rows.append(summary)
+        print(_line(summary))
+    (arguments.out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of ``hybridkit-rover``."""
+    main = argparse.ArgumentParser(prog="hybridkit-rover", description=__doc__)
+    commands = main.add_subparsers(dest="command", required=True)
+    simulate = commands.add_parser("simulate", help="simulate a scenario, write its outputs")
+    simulate.add_argument("scenario", nargs="?", default="walk", help="a path or `walk`")
+    simulate.add_argument("--strategy", choices=STRATEGIES)
+    simulate.add_argument("--out", type=Path, required=True)
+    simulate.set_defaults(handler=simulate_command)
+    compare = commands.add_parser("compare", help="fixed, random and optimal switching")
+    compare.add_argument("scenario", nargs="?", default="walk")
+    compare.add_argument("--out", type=Path, required=True)
+    compare.set_defaults(handler=compare_command)
+    return main
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; a bad scenario exits with status 2 and one line."""
+    arguments = parser().parse_args(argv)
+    try:
+        status: int = arguments.handler(arguments)
+    except HybridkitError as error:
+        print(f"hybridkit-rover: error: {error}", file=sys.stderr)
+        return 2
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

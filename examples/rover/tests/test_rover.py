@@ -1,0 +1,114 @@
+"""The rover: its eq. (1) against finite differences, the scenario checks, and the claim
+of its README (a fixed mode fails, optimal switching walks on)."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import tomllib
+
+import numpy as np
+import pytest
+from hybridkit_rover import (
+    SUMMARY_KEYS,
+    build_experiment,
+    bundled_scenario,
+    parse_scenario,
+    run_scenario,
+    summarize,
+)
+from hybridkit_rover.cli import main
+
+from hybridkit import CompilationCache, SimulationResult
+from hybridkit.errors import ConfigurationError
+
+
+def walk(**tables):
+    data = copy.deepcopy(tomllib.loads(bundled_scenario("walk").read_text()))
+    for table, values in tables.items():
+        data[table].update(values)
+    return parse_scenario(data)
+
+
+@pytest.fixture(scope="module")
+def experiment():
+    return build_experiment(walk(simulation={"duration": 20.0}), CompilationCache(None))
+
+
+def test_the_no_slip_rows_match_finite_differences(experiment):
+    """Row i is n_i . dp_i/dq: A = n . dp/dw, B = -n . dp/dphi, p_i the wheel."""
+    model = experiment.rover.model
+    q = np.array([0.1, -0.2, 0.3, 0.2, -0.1, 0.4, -0.3, 0.1, 0.25])
+    A, B = model.constraint_matrices(q)
+    step = 1e-6
+    wheels = lambda state: experiment.rover.hips_and_wheels(state)[1]  # noqa: E731
+    jacobian = np.stack(
+        [(wheels(q + step * e) - wheels(q - step * e)) / (2 * step) for e in np.eye(q.size)], axis=2
+    )  # (legs, 2, n_q)
+    for i in range(6):
+        angle = q[2] + math.radians(experiment.rover.geometry.legs[i].neutral_deg) + q[3 + i]
+        normal = np.array([-math.sin(angle), math.cos(angle)])
+        row = normal @ jacobian[i]
+        np.testing.assert_allclose(A[i], row[:3], atol=1e-8)
+        np.testing.assert_allclose(B[i], -row[3:], atol=1e-8)
+    assert np.count_nonzero(np.abs(B) > 1e-12) == 6  # each wheel's row holds its own leg only
+
+
+def test_a_fixed_mode_reaches_a_joint_limit_and_optimal_switching_walks_on(experiment):
+    fixed = summarize(run_scenario(experiment, "fixed"))
+    assert fixed["stopped_by"].startswith(
+        "stop guard 'joint limit reached' reached zero at t = 6.79"
+    )
+    assert fixed["max_abs_joint_angle_deg"] == pytest.approx(50.0)
+    optimal = summarize(run_scenario(experiment, "optimal"))
+    assert optimal["completed"] is True
+    assert optimal["duration"] == pytest.approx(20.0)
+    assert optimal["distance"] == pytest.approx(0.4, abs=1e-6)  # 2 cm/s for 20 s
+    assert optimal["max_abs_joint_angle_deg"] < 30.0
+    assert optimal["switches"] >= 30
+    assert optimal["min_det"] > experiment.scenario.controller["c_s"]
+    assert tuple(optimal) == SUMMARY_KEYS
+
+
+@pytest.mark.parametrize(
+    ("table", "values", "message"),
+    [
+        ("robot", {"legs": 4}, r"robot\.legs: unknown key"),
+        ("robot", {"leg_length": 0.0}, r"robot\.leg_length: must be > 0"),
+        ("initial", {"joints": [0.0] * 5}, r"initial\.joints: must be a list of 6 numbers"),
+        ("controller", {"k_n": 0.5}, r"controller\.k_n: must be < 0"),
+        ("controller", {"prediction_step": 1.0}, r"controller\.prediction_step: must not exceed"),
+        ("simulation", {"strategy": "greedy"}, r"simulation\.strategy: must be one of"),
+        (
+            "simulation",
+            {"fixed_mode": 50},
+            r"simulation\.fixed_mode: mode 50 is out of range 1\.\.42",
+        ),
+    ],
+)
+def test_bad_values_name_their_key(table, values, message):
+    with pytest.raises(ConfigurationError, match=message):
+        build_experiment(walk(**{table: values}), CompilationCache(None))
+
+
+def test_the_command_writes_every_output(tmp_path):
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(
+        bundled_scenario("walk").read_text().replace("duration = 60.0", "duration = 3.0")
+    )
+    assert main(["simulate", str(scenario), "--out", str(tmp_path / "out")]) == 0
+    out = tmp_path / "out"
+    for name in (
+        "summary.json",
+        "trajectory.csv",
+        "run.mcap",
+        "time.png",
+        "motion.png",
+        "gait.png",
+    ):
+        assert (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["duration"] == pytest.approx(3.0)
+    assert SimulationResult.from_mcap(out / "run.mcap").times.size == 31
+    assert main(["simulate", str(tmp_path / "missing.toml"), "--out", str(out)]) == 2
