@@ -35,10 +35,15 @@ from hybridkit_snake.robot import SnakeRobot
 
 from hybridkit import CompilationCache, DecisionContext, PrunedExactScheduler
 
+SCENARIO = "paper-original"
+"""The bundled scenario measured: the paper's controller (``--scenario paper`` measures
+the constrained defaults, with the joint-limit and self-collision guards)."""
+
 
 def scenario(links: int, duration: float, search: str = "pruned", changes: int = 1):
-    """The paper scene with ``links`` links: paper.toml for 6, else long-N.toml's wavy start."""
-    data = tomllib.loads(bundled_scenario("paper").read_text())
+    """The paper scene with ``links`` links: the scenario's start for 6, else
+    long-N.toml's wavy start."""
+    data = tomllib.loads(bundled_scenario(SCENARIO).read_text())
     data["simulation"]["duration"] = duration
     if links != 6:  # the start of scenarios/long-{10,20,30}.toml, for any n
         data["robot"]["links"] = links
@@ -142,7 +147,9 @@ def main() -> None:
     parser.add_argument("--local-links", type=int, nargs="+", default=[8, 10, 12, 16, 20, 30])
     parser.add_argument("--changes", type=int, default=1, help="local search radius k")
     parser.add_argument("--decisions", type=int, default=3)
+    parser.add_argument("--scenario", default=SCENARIO, help="a bundled scenario name")
     arguments = parser.parse_args()
+    globals()["SCENARIO"] = arguments.scenario
     report: dict[str, object] = {
         "derivation_s": [derivation(n) for n in (6, 10, 20)],
         "decision": [decision(n, arguments.decisions) for n in arguments.links],

@@ -89,7 +89,8 @@ class McapRunWriter:
 
     Args:
         path: The file to write.
-        w_names, phi_names: Coordinate names.
+        w_names: The controlled coordinates' names.
+        phi_names: The actuated coordinates' names.
         guard_names: The flow guards whose margins each sample carries.
         channel_names: The extra channels each sample carries.
         seed: The run's seed.

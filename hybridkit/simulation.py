@@ -63,7 +63,8 @@ class SimulationSettings:
         dt: Sampling period of the recorded trajectory [s].
         switch_period: The paper's ``Delta T`` between switching instants [s].
         method: A ``solve_ivp`` method.
-        rtol, atol: Its relative and absolute tolerances.
+        rtol: Its relative tolerance.
+        atol: Its absolute tolerance.
 
     Raises:
         ParameterError: for a value out of range, or a run of more than

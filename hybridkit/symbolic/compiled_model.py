@@ -182,7 +182,8 @@ class CompiledModel:
 
     Attributes:
         name: The model's name.
-        w_names, phi_names: Coordinate names, in order.
+        w_names: The controlled coordinates' names, in order.
+        phi_names: The actuated coordinates' names, in order.
         constraint_names: One per row of ``A`` and ``B``.
         point_names: The named points, in order.
         support_point_rows: For each support point, the constraint row it belongs to.

@@ -86,7 +86,8 @@ class PitchServoTransition(TransitionModel):
     """Every wheel comes down and lifts :func:`pitch_settle_time` after its command.
 
     Args:
-        K_P, K_I: The gains of eq. (14) (``[hardware]``: 4 and 0.1 in section 5).
+        K_P: The proportional gain of eq. (14) (``[hardware]``: 4 in section 5).
+        K_I: Its integral gain (0.1 in section 5).
         settle: The fraction of the step within which a joint counts as arrived.
     """
 

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import threading
 import tomllib
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -18,11 +19,12 @@ from hybridkit_snake.cli import bundled_scenario, main
 from hybridkit_snake.hardware import FaultPlan, ServoBus, ServoBusEmulator
 from hybridkit_snake.hardware.cli import _initial_positions
 from hybridkit_snake.hardware.mx64 import MX64_PROTOCOL_1
+from mcap.reader import make_reader
 from polling import wait_for
 
 from hybridkit import CompilationCache, SimulationResult
 from hybridkit.errors import ConfigurationError, ParameterError
-from hybridkit.mcap_log import TRUNCATED
+from hybridkit.mcap_log import SAMPLE_TOPICS, TRUNCATED
 
 PAPER = bundled_scenario("paper")
 
@@ -87,6 +89,11 @@ def test_a_signal_to_the_hardware_process_ends_in_torque_off_and_outputs(name, t
     assert log.times.size == summary["cycles"]
     assert log.stopped_by == f"stopped by {name}"
     assert "cycle_s" in log.channels
+    with (out / "run.mcap").open("rb") as stream:  # and mcap's own reader agrees
+        reader = make_reader(stream)
+        counts = Counter(channel.topic for _, channel, _ in reader.iter_messages())
+    samples = {f"/hybridkit/{t}": summary["cycles"] for t in SAMPLE_TOPICS}
+    assert dict(counts) == {**samples, "/hybridkit/decisions": len(log.decisions)}
 
 
 def test_a_hardware_process_killed_outright_keeps_its_log_to_the_last_cycle(tmp_path):
