@@ -180,6 +180,20 @@ class McapRunWriter:
         self._write("channels", t, {"t": t, **{k: float(v) for k, v in channels.items()}})
         self.stream.flush()
 
+    def sample_of(self, result: SimulationResult, j: int) -> None:
+        """Sample ``j`` of a recorded ``result``, as :meth:`sample`."""
+        self.sample(
+            float(result.times[j]),
+            result.q[j],
+            result.u[j],
+            int(result.modes[j]),
+            float(result.det[j]),
+            float(result.sigma_min[j]),
+            float(result.cost[j]),
+            {name: float(values[j]) for name, values in result.guard_margins.items()},
+            {name: float(values[j]) for name, values in result.channels.items()},
+        )
+
     def decision(self, record: DecisionRecord) -> None:
         """One decision record, then flush."""
         self._write(DECISIONS, record.time, record.to_json())
@@ -211,17 +225,7 @@ def write_mcap(result: SimulationResult, path: Path | str) -> Path:
         while next_decision < len(decisions) and decisions[next_decision].time <= t:
             writer.decision(decisions[next_decision])
             next_decision += 1
-        writer.sample(
-            float(t),
-            result.q[j],
-            result.u[j],
-            int(result.modes[j]),
-            float(result.det[j]),
-            float(result.sigma_min[j]),
-            float(result.cost[j]),
-            {name: float(values[j]) for name, values in result.guard_margins.items()},
-            {name: float(values[j]) for name, values in result.channels.items()},
-        )
+        writer.sample_of(result, j)
     for record in decisions[next_decision:]:
         writer.decision(record)
     writer.finish(result.stopped_by)

@@ -76,17 +76,7 @@ def test_a_log_cut_short_keeps_every_sample_written(result, tmp_path):
         path, result.w_names, result.phi_names, list(result.guard_margins), list(result.channels), 0
     )
     for j in range(5):
-        writer.sample(
-            float(result.times[j]),
-            result.q[j],
-            result.u[j],
-            int(result.modes[j]),
-            float(result.det[j]),
-            float(result.sigma_min[j]),
-            float(result.cost[j]),
-            {g: float(v[j]) for g, v in result.guard_margins.items()},
-            {c: float(v[j]) for c, v in result.channels.items()},
-        )
+        writer.sample_of(result, j)
     writer.stream.close()  # the process dies: no summary, no footer
     back = SimulationResult.from_mcap(path)
     assert back.times.size == 5

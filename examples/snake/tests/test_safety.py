@@ -59,17 +59,20 @@ def test_a_duration_that_cannot_finish_is_refused(value, command, tmp_path, caps
     assert not (tmp_path / "out").exists()
 
 
+def hardware_child(port: str, out: Path, stderr: int) -> subprocess.Popen[str]:
+    """``hybridkit-snake hardware paper`` for 60 s on ``port``, as its own process."""
+    command = ["hardware", "paper", "--port", port, "--duration", "60", "--out", str(out)]
+    return subprocess.Popen(
+        [sys.executable, "-m", "hybridkit_snake.cli", *command], stderr=stderr, text=True
+    )
+
+
 @pytest.mark.parametrize("name", ["SIGTERM", "SIGHUP"])
 def test_a_signal_to_the_hardware_process_ends_in_torque_off_and_outputs(name, tmp_path):
     emulator = start_emulator()
     out = tmp_path / "out"
     try:
-        command = ["hardware", "paper", "--port", emulator.port, "--duration", "60"]
-        child = subprocess.Popen(
-            [sys.executable, "-m", "hybridkit_snake.cli", *command, "--out", str(out)],
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+        child = hardware_child(emulator.port, out, subprocess.PIPE)
         # running: every servo's torque on, and the loop reading them cycle after cycle
         assert wait_for(lambda: torque(emulator) == {1} and emulator.instructions > 300, 60)
         child.send_signal(getattr(signal, name))
@@ -100,11 +103,7 @@ def test_a_hardware_process_killed_outright_keeps_its_log_to_the_last_cycle(tmp_
     emulator = start_emulator()
     out = tmp_path / "out"
     try:
-        command = ["hardware", "paper", "--port", emulator.port, "--duration", "60"]
-        child = subprocess.Popen(
-            [sys.executable, "-m", "hybridkit_snake.cli", *command, "--out", str(out)],
-            stderr=subprocess.DEVNULL,
-        )
+        child = hardware_child(emulator.port, out, subprocess.DEVNULL)
         assert wait_for(lambda: emulator.instructions > 300, 60)
         child.kill()  # SIGKILL: no handler runs, nothing is closed
         child.wait(timeout=20)
