@@ -299,7 +299,8 @@ def test_goals_beyond_the_joint_limits_are_clamped_with_one_warning_each(caplog)
     bus = DryRunBus(MX64_PROTOCOL_1, lambda line: None, _initial_positions(experiment))
     pose = SimulatedPoseSource(lambda: (experiment.q0[:3], time.monotonic()))
     with caplog.at_level("WARNING", logger="hybridkit_snake.hardware"):
-        run = run_hardware(experiment, bus, pose, 0.5)
+        # no homing: the start shape is beyond this yaw limit, which homing refuses
+        run = run_hardware(experiment, bus, pose, 0.5, homing=None)
     clamped = [r.getMessage() for r in caplog.records if "clamped" in r.getMessage()]
     # phi(0) = (-pi/6, -pi/6, pi/6, pi/6, pi/6): every joint is beyond 0.3 rad
     assert sorted(m.split(":")[0] for m in clamped) == [f"yaw joint {i}" for i in range(1, 6)]

@@ -15,10 +15,13 @@ Each control cycle the real-time loop of :mod:`hybridkit.realtime` calls
 from __future__ import annotations
 
 import logging
+import time
+from collections.abc import Callable
 
 import numpy as np
 
 from hybridkit import FloatArray, Mode
+from hybridkit_snake.hardware.homing import HomingReport, HomingSettings, check_reachable, home
 from hybridkit_snake.hardware.pitch import PitchController, pitch_targets
 from hybridkit_snake.hardware.servo_bus import Bus, ServoState
 from hybridkit_snake.scenario import HardwareSection
@@ -95,10 +98,33 @@ def prepare(bus: Bus, hardware: HardwareSection) -> None:
 
 
 class SnakeServoActuators:
-    """The yaw and pitch servos of ``hardware`` on ``bus`` (see the module docstring)."""
+    """The yaw and pitch servos of ``hardware`` on ``bus`` (see the module docstring).
 
-    def __init__(self, bus: Bus, hardware: HardwareSection) -> None:
+    Args:
+        bus: The servo bus.
+        hardware: Ids, signs, offsets, limits and gains.
+        home_to: If given, :meth:`start` first drives the yaw joints to this shape
+            (:mod:`~hybridkit_snake.hardware.homing`) with ``home_mode``'s wheels down.
+        home_mode: The mode whose Table 1 targets hold while homing.
+        homing: Speed, tolerance and time allowance of homing.
+        clock, sleep: Time for homing's cycles.
+    """
+
+    def __init__(
+        self,
+        bus: Bus,
+        hardware: HardwareSection,
+        home_to: FloatArray | None = None,
+        home_mode: Mode | None = None,
+        homing: HomingSettings | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
         self.bus, self.hardware = bus, hardware
+        self.home_to, self.home_mode = home_to, home_mode
+        self.homing = homing or HomingSettings()
+        self.clock, self.sleep = clock, sleep
+        self.homing_report: HomingReport | None = None
         self.pitch = PitchController(hardware.K_P, hardware.K_I, len(hardware.pitch_ids))
         self.clamp_yaw = JointClamp("yaw joint", hardware.yaw_limit)
         self.clamp_pitch = JointClamp("pitch joint of link", hardware.pitch_limit)
@@ -114,11 +140,27 @@ class SnakeServoActuators:
         return joint_angles(states, h.yaw_ids, h.yaw_signs, h.yaw_offsets, self.bus)
 
     def start(self) -> FloatArray:
-        """Ping, set speed limits and torque on; the pitch goals start where they are."""
+        """Ping, set speed limits and torque on, the pitch goals where they are; then
+        home to ``home_to`` if given (an unreachable shape is refused first)."""
+        if self.home_to is not None:
+            check_reachable(self.home_to, self.hardware)
         prepare(self.bus, self.hardware)
         states = self.bus.read_state(self.hardware.servo_ids)
         self._psi_goal = self._angles(states, pitch=True)
-        return self._angles(states, pitch=False)
+        phi = self._angles(states, pitch=False)
+        if self.home_to is None or self.home_mode is None:
+            return phi
+        self.homing_report = home(
+            self.read,
+            self.command,
+            self.home_to,
+            self.home_mode,
+            1.0 / self.hardware.rate,
+            self.homing,
+            self.clock,
+            self.sleep,
+        )
+        return self.read()
 
     def read(self) -> FloatArray:
         """One bulk or sync read: ``phi`` (``psi`` is kept for :meth:`command`)."""

@@ -154,6 +154,11 @@ def add_commands(commands: Any) -> None:
         "--duration", type=positive_seconds, help="seconds (the scenario's if omitted)"
     )
     hardware.add_argument(
+        "--no-home",
+        action="store_true",
+        help="start from wherever the joints are, not from the scenario's shape",
+    )
+    hardware.add_argument(
         "--dry-run", action="store_true", help="no port: print the packets it would send"
     )
     hardware.add_argument("--out", type=output_folder, required=True, help="output directory")

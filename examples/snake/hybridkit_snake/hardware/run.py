@@ -30,8 +30,12 @@ from hybridkit import (
 from hybridkit.errors import HardwareError
 from hybridkit_snake.experiment import Experiment
 from hybridkit_snake.hardware.actuators import SnakeServoActuators
+from hybridkit_snake.hardware.homing import HomingSettings
 from hybridkit_snake.hardware.servo_bus import Bus
 from hybridkit_snake.summary import decision_statistics, tracking_statistics, trajectory_columns
+
+DEFAULT_HOMING = HomingSettings()
+"""0.3 rad/s, within 1 deg."""
 
 
 def run_hardware(
@@ -42,10 +46,13 @@ def run_hardware(
     clock: Callable[[], float] = time.monotonic,
     sleep: Callable[[float], None] = time.sleep,
     log: Path | None = None,
+    homing: HomingSettings | None = DEFAULT_HOMING,
 ) -> RealTimeRun:
     """Run ``experiment`` on ``bus`` for ``duration`` seconds (see the module docstring).
 
-    With ``log``, every cycle is written to that MCAP file as it happens
+    First the joints are driven to the scenario's initial shape
+    (:mod:`~hybridkit_snake.hardware.homing`); ``homing=None`` starts from wherever they
+    are. With ``log``, every cycle is written to that MCAP file as it happens
     (:class:`hybridkit.McapRunWriter`), so a crash keeps the log to the last cycle.
 
     Raises:
@@ -62,6 +69,15 @@ def run_hardware(
         hardware.max_pose_age,
     )
     system = experiment.system
+    actuators = SnakeServoActuators(
+        bus,
+        hardware,
+        home_to=None if homing is None else experiment.q0[3:],
+        home_mode=experiment.initial_mode,
+        homing=homing,
+        clock=clock,
+        sleep=sleep,
+    )
     sink = (
         McapRunWriter(
             log,
@@ -78,7 +94,7 @@ def run_hardware(
         run = run_realtime(
             system,
             experiment.scheduler(),
-            SnakeServoActuators(bus, hardware),
+            actuators,
             pose_source,
             experiment.initial_mode,
             settings,

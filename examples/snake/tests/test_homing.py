@@ -1,0 +1,86 @@
+"""Homing to the scenario's shape before a hardware run (on the emulated bus)."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+import numpy as np
+import pytest
+from hybridkit_snake import build_experiment, parse_scenario
+from hybridkit_snake.cli import bundled_scenario
+from hybridkit_snake.hardware import ServoBus, ServoBusEmulator
+from hybridkit_snake.hardware.emulated_body import EmulatedBody
+from hybridkit_snake.hardware.homing import HomingSettings
+from hybridkit_snake.hardware.mx64 import MX64_PROTOCOL_1
+from hybridkit_snake.hardware.run import run_hardware
+
+from hybridkit import CompilationCache, SimulatedPoseSource
+from hybridkit.errors import HardwareError
+
+
+def experiment(joints=None):
+    data = tomllib.loads(bundled_scenario("paper").read_text())
+    data["simulation"]["strategy"] = "random"
+    if joints is not None:
+        data["initial"]["joints"] = joints
+    return build_experiment(parse_scenario(data), CompilationCache(None))
+
+
+def straight_robot(chosen):
+    """The emulator with every servo at its centre: the snake lies straight."""
+    hardware = chosen.scenario.hardware_or_default
+    body = EmulatedBody(chosen.robot, hardware, chosen.q0[:3])
+    return ServoBusEmulator(MX64_PROTOCOL_1, hardware.servo_ids, observer=body), body
+
+
+def torque(emulator):
+    return {s.get("torque_enable") for s in emulator.servos.values()}
+
+
+def test_a_straight_robot_without_homing_stops_at_the_start():
+    chosen = experiment()
+    emulator, body = straight_robot(chosen)
+    with emulator:
+        bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
+        with pytest.raises(HardwareError, match=r"singular configuration in mode 1") as raised:
+            run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 1.0, homing=None)
+        assert torque(emulator) == {0}
+    assert raised.value.run.cycles == 0
+
+
+def test_homing_brings_the_joints_to_the_start_shape_and_the_run_goes_on():
+    chosen = experiment()
+    emulator, body = straight_robot(chosen)
+    with emulator:
+        bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
+        run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 1.0)
+        assert torque(emulator) == {0}  # the run's own end
+    assert run.stopped_by == ""
+    first = run.result.phi[0]
+    assert np.abs(first - chosen.q0[3:]).max() <= math.radians(1.0) + 0.002  # one servo step
+    assert run.cycles > 10
+
+
+def test_an_unreachable_shape_is_refused_before_any_servo_moves():
+    chosen = experiment(joints=[-0.5, -0.5, 2.8, 0.5, 0.5])  # 160 deg > the 150 deg yaw limit
+    emulator, body = straight_robot(chosen)
+    with emulator:
+        bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
+        with pytest.raises(HardwareError, match=r"yaw joint 3 \(phi_3\) at 160\.4 deg, beyond"):
+            run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 1.0)
+        assert torque(emulator) == {0}
+        assert {s.get("goal_position") for s in emulator.servos.values()} == {
+            MX64_PROTOCOL_1.center_step
+        }
+
+
+def test_joints_that_do_not_arrive_stop_the_robot():
+    chosen = experiment()
+    emulator, body = straight_robot(chosen)
+    slow = HomingSettings(speed=0.3, settle_s=0.1, tolerance=1e-6)  # tighter than a step
+    with emulator:
+        bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
+        with pytest.raises(HardwareError, match=r"homing: yaw joint \d \(phi_\d\) is at"):
+            run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 1.0, homing=slow)
+        assert torque(emulator) == {0}
