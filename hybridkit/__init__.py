@@ -56,6 +56,7 @@ from hybridkit.realtime import Actuators, RealTimePlant, RealTimeRun, RealTimeSe
 from hybridkit.reference import LinearReference, Reference
 from hybridkit.result import DecisionRecord, SimulationResult
 from hybridkit.scheduling import (
+    AheadOfTimeScheduler,
     Decision,
     DecisionContext,
     ExhaustiveScheduler,
@@ -110,6 +111,7 @@ __version__ = "0.1.0"
 __all__ = [
     "EXPORT_FORMATS",
     "Actuators",
+    "AheadOfTimeScheduler",
     "BatchKinematics",
     "Channel",
     "CommonSupportGuard",

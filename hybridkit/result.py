@@ -49,6 +49,8 @@ class DecisionRecord:
         costs: Mode number -> predicted objective, for every feasible candidate.
         rejections: Mode number -> the guard that rejected it, for every other candidate.
         bounded: Mode numbers cut by branch and bound (partial cost above a complete one).
+        late: Whether a decision computed ahead of time missed its instant, so the
+            current mode was kept.
     """
 
     time: float
@@ -63,6 +65,7 @@ class DecisionRecord:
     costs: dict[int, float] = field(default_factory=dict)
     rejections: dict[int, GuardViolation] = field(default_factory=dict)
     bounded: tuple[int, ...] = ()
+    late: bool = False
 
     @classmethod
     def from_decision(cls, decision: Decision) -> DecisionRecord:
@@ -80,6 +83,7 @@ class DecisionRecord:
             {mode.number: float(cost) for mode, cost in decision.costs.items()},
             {mode.number: violation for mode, violation in decision.rejections.items()},
             tuple(mode.number for mode in decision.bounded),
+            decision.late,
         )
 
     def explain(self, mode_number: int) -> str:
@@ -87,6 +91,8 @@ class DecisionRecord:
         chosen = f"mode {self.to_mode} was chosen at t = {self.time:.6g} s"
         if mode_number == self.to_mode:
             how = f"least predicted cost {self.cost:.6g}" if self.costs else "fallback or no search"
+            if self.late:
+                how = "the decision computed ahead of time was late: the current mode was kept"
             return f"{chosen} ({how})"
         if mode_number in self.costs:
             return (
@@ -276,6 +282,7 @@ class SimulationResult:
                         "cost": float(decision_table["cost"][i]),
                         "elapsed_s": float(decision_table["elapsed_s"][i]),
                         "fallback": decision_table["fallback"][i] == "1",
+                        "late": decision_table.get("late", ["0"] * (i + 1))[i] == "1",
                         **{
                             name: json.loads(decision_table[name][i])
                             for name in _JSON_COLUMNS

@@ -8,9 +8,12 @@
 - :mod:`~hybridkit.scheduling.pruned`: the same minimiser by lattice pruning and batched
   prediction;
 - :mod:`~hybridkit.scheduling.local`: the same objective over a neighbourhood of the
-  current mode and seeded random candidates, for large mode spaces.
+  current mode and seeded random candidates, for large mode spaces;
+- :mod:`~hybridkit.scheduling.ahead`: any of them, computed one switching period ahead
+  in a worker, so a robot's loop never waits for a decision.
 """
 
+from hybridkit.scheduling.ahead import AheadOfTimeScheduler
 from hybridkit.scheduling.decision import Decision, DecisionContext, ModeScheduler
 from hybridkit.scheduling.exhaustive import ExhaustiveScheduler
 from hybridkit.scheduling.fixed import FixedScheduler
@@ -19,6 +22,7 @@ from hybridkit.scheduling.pruned import PrunedExactScheduler
 from hybridkit.scheduling.random_switching import RandomScheduler
 
 __all__ = [
+    "AheadOfTimeScheduler",
     "Decision",
     "DecisionContext",
     "ExhaustiveScheduler",

@@ -62,6 +62,8 @@ class Decision:
         switch_margins: Margin of each switch guard on the chosen switch.
         bounded: Candidates dropped by branch and bound (their partial cost already
             exceeded a complete one): neither costed nor rejected.
+        late: True when a decision computed ahead of time was not ready at its instant
+            and the current mode was kept (:mod:`hybridkit.scheduling.ahead`).
     """
 
     time: float
@@ -75,6 +77,7 @@ class Decision:
     fallback: bool = False
     switch_margins: Mapping[str, float] = field(default_factory=dict)
     bounded: tuple[Mode, ...] = ()
+    late: bool = False
 
     @property
     def rejected_by(self) -> dict[str, int]:

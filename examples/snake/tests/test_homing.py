@@ -84,3 +84,27 @@ def test_joints_that_do_not_arrive_stop_the_robot():
         with pytest.raises(HardwareError, match=r"homing: yaw joint \d \(phi_\d\) is at"):
             run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 1.0, homing=slow)
         assert torque(emulator) == {0}
+
+
+def test_an_optimal_hardware_run_decides_ahead_and_reports_its_cycles(tmp_path):
+    """Optimal switching on the emulated robot: decisions from the worker process, the
+    cycle percentiles and the late count in summary.json, the late flag in telemetry."""
+    from hybridkit_snake.hardware.run import HARDWARE_SUMMARY_KEYS, write_hardware_outputs
+
+    data = tomllib.loads(bundled_scenario("paper").read_text())
+    chosen = build_experiment(parse_scenario(data), CompilationCache(None))  # optimal
+    emulator, body = straight_robot(chosen)
+    with emulator:
+        bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
+        run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 4.5)
+    summary = write_hardware_outputs(run, chosen, tmp_path)
+    assert tuple(summary) == HARDWARE_SUMMARY_KEYS
+    decisions = run.result.decisions
+    assert [round(d.time) for d in decisions] == [0, 2, 4]
+    assert summary["late_decisions"] == sum(d.late for d in decisions)
+    on_time = [d for d in decisions[1:] if not d.late]
+    assert all(d.candidates == 16 for d in on_time)  # a whole search, made by the worker
+    cycles = summary["cycle_ms_p50"], summary["cycle_ms_p99"], summary["cycle_ms_max"]
+    assert 0 < cycles[0] <= cycles[1] <= cycles[2]
+    header = (tmp_path / "telemetry.csv").read_text().splitlines()
+    assert "decision_late" in next(line for line in header if not line.startswith("#"))

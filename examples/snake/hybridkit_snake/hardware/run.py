@@ -19,8 +19,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from hybridkit import (
+    AheadOfTimeScheduler,
     McapRunWriter,
+    ModeScheduler,
     PoseSource,
     RealTimeRun,
     RealTimeSettings,
@@ -47,13 +51,17 @@ def run_hardware(
     sleep: Callable[[float], None] = time.sleep,
     log: Path | None = None,
     homing: HomingSettings | None = DEFAULT_HOMING,
+    ahead: bool = True,
 ) -> RealTimeRun:
     """Run ``experiment`` on ``bus`` for ``duration`` seconds (see the module docstring).
 
     First the joints are driven to the scenario's initial shape
     (:mod:`~hybridkit_snake.hardware.homing`); ``homing=None`` starts from wherever they
-    are. With ``log``, every cycle is written to that MCAP file as it happens
-    (:class:`hybridkit.McapRunWriter`), so a crash keeps the log to the last cycle.
+    are. With ``ahead`` (and the optimal strategy) each decision is computed one
+    switching period ahead in a worker process (:class:`hybridkit.AheadOfTimeScheduler`),
+    so the servo cycle never waits for one. With ``log``, every cycle is written to that
+    MCAP file as it happens (:class:`hybridkit.McapRunWriter`), so a crash keeps the log
+    to the last cycle.
 
     Raises:
         HardwareError: (or ``StopRequestedError``) when the run ends early, with the run
@@ -90,10 +98,16 @@ def run_hardware(
         if log is not None
         else None
     )
+    scheduler: ModeScheduler = experiment.scheduler()
+    if ahead and scenario.simulation.strategy == "optimal":
+        controller = scenario.controller
+        scheduler = AheadOfTimeScheduler(
+            scheduler, controller.switch_period, controller.prediction_step, "process"
+        )
     try:
         run = run_realtime(
             system,
-            experiment.scheduler(),
+            scheduler,
             actuators,
             pose_source,
             experiment.initial_mode,
@@ -107,6 +121,9 @@ def run_hardware(
         if sink is not None:
             sink.finish(error.reason)
         raise
+    finally:
+        if isinstance(scheduler, AheadOfTimeScheduler):
+            scheduler.close()
     if sink is not None:
         sink.finish(run.stopped_by)
     return run
@@ -125,6 +142,10 @@ HARDWARE_SUMMARY_KEYS = (
     "switches",
     "modes_used",
     "decision_time_ms_median",
+    "late_decisions",
+    "cycle_ms_p50",
+    "cycle_ms_p99",
+    "cycle_ms_max",
     "stopped_by",
     "torque_off_problems",
 )
@@ -134,6 +155,8 @@ def hardware_summary(run: RealTimeRun, experiment: Experiment) -> dict[str, Any]
     """``summary.json`` of a hardware run (keys :data:`HARDWARE_SUMMARY_KEYS`)."""
     hardware = experiment.scenario.hardware_or_default
     result = run.result
+    cycles = result.channels.get("cycle_s", np.zeros(0))
+    cycles = cycles[np.isfinite(cycles)] * 1e3
     return {
         "links": experiment.robot.n_links,
         "protocol": float(hardware.protocol),
@@ -144,6 +167,10 @@ def hardware_summary(run: RealTimeRun, experiment: Experiment) -> dict[str, Any]
         "overruns": run.overruns,
         **tracking_statistics(experiment, result),
         **decision_statistics(result),
+        "late_decisions": sum(1 for d in result.decisions if d.late),
+        "cycle_ms_p50": float(np.percentile(cycles, 50)) if cycles.size else None,
+        "cycle_ms_p99": float(np.percentile(cycles, 99)) if cycles.size else None,
+        "cycle_ms_max": float(cycles.max()) if cycles.size else None,
         "stopped_by": run.stopped_by,
         "torque_off_problems": list(run.stop_problems),
     }
@@ -156,7 +183,13 @@ def write_hardware_outputs(run: RealTimeRun, experiment: Experiment, out: Path) 
     result = run.result
     columns = trajectory_columns(result)
     write_csv(out / "trajectory.csv", columns)
-    write_csv(out / "telemetry.csv", {**columns, **result.channels})
+    late = np.zeros(result.times.size, dtype=int)
+    for decision in result.decisions:  # the intervals a late decision left in the old mode
+        if decision.late:
+            late[result.times >= decision.time] = 1
+        else:
+            late[result.times >= decision.time] = 0
+    write_csv(out / "telemetry.csv", {**columns, **result.channels, "decision_late": late})
     summary = {key: hardware_summary(run, experiment)[key] for key in HARDWARE_SUMMARY_KEYS}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary

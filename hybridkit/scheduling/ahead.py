@@ -1,0 +1,167 @@
+r"""Decisions computed ahead of time, so that a robot's control loop never waits for one.
+
+A decision of eq. (13) takes tens to hundreds of milliseconds; a servo cycle is 10 ms.
+Taken at :math:`t_k` inside the loop, it stalls the robot at every switching instant.
+:class:`AheadOfTimeScheduler` wraps any scheduler:
+
+- the first decision, at :math:`t_0`, is made at once (the robot has not moved yet);
+- each decision for :math:`t_{k+1}` starts as soon as :math:`\sigma_k` is known, in a
+  worker process (or thread): the state at :math:`t_{k+1}` is predicted from
+  :math:`q(t_k)` in :math:`\sigma_k` (:func:`hybridkit.prediction.predict`, eq. (7) and
+  RK4 over :math:`\Delta T`), and the wrapped scheduler decides from there;
+- at :math:`t_{k+1}` the loop takes that decision if it is ready, and if the switch
+  guards (eq. (10)) hold on the state measured then; otherwise it keeps the current
+  mode (``fallback``). A decision not ready is recorded with ``late=True`` and counted
+  (:attr:`AheadOfTimeScheduler.late`).
+
+The worker holds its own copy of the system and the wrapped scheduler (sent once,
+pickled), so the decision runs beside the loop, not in it. Close the scheduler
+(:meth:`AheadOfTimeScheduler.close`, or use it as a context manager) to stop the worker.
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
+from typing import Any, Literal
+
+import numpy as np
+
+from hybridkit.errors import ParameterError
+from hybridkit.prediction import PredictionSettings, predict
+from hybridkit.scheduling.decision import (
+    Decision,
+    DecisionContext,
+    ModeScheduler,
+    first_switch_violation,
+)
+from hybridkit.system import HybridSystem
+
+WorkerKind = Literal["process", "thread"]
+
+_WORKER: dict[str, Any] = {}
+
+
+def _install(system: HybridSystem, inner: ModeScheduler, settings: PredictionSettings) -> None:
+    _WORKER.update(system=system, inner=inner, settings=settings)
+
+
+def predicted_context(
+    system: HybridSystem, context: DecisionContext, chosen: Decision, settings: PredictionSettings
+) -> DecisionContext:
+    """The context at ``context.t + settings.horizon`` after ``chosen``: the state
+    predicted in ``chosen.chosen`` (the current one where the prediction stops early)."""
+    prediction = predict(system, context.q, context.t, chosen.chosen, settings)
+    q = prediction.q[-1] if prediction.completed else context.q
+    return DecisionContext(
+        q, context.t + settings.horizon, chosen.chosen, context.current, context.step + 1
+    )
+
+
+def _decide_ahead(context: DecisionContext, chosen: Decision, seed: int) -> Decision:
+    system: HybridSystem = _WORKER["system"]
+    ahead = predicted_context(system, context, chosen, _WORKER["settings"])
+    inner: ModeScheduler = _WORKER["inner"]
+    return inner.decide(system, ahead, np.random.default_rng(seed))
+
+
+class AheadOfTimeScheduler:
+    """Any scheduler, its decisions computed one switching period ahead (module doc).
+
+    Args:
+        inner: The scheduler that decides.
+        switch_period: ``Delta T`` [s]: how far ahead the state is predicted.
+        step: The RK4 step of that prediction [s].
+        worker: ``"process"`` (the decision beside the loop, not sharing its
+            interpreter) or ``"thread"``.
+        seed: Seeds each decision's generator (``seed + k`` for decision ``k``).
+
+    Attributes:
+        late: How many decisions were not ready at their instant.
+    """
+
+    def __init__(
+        self,
+        inner: ModeScheduler,
+        switch_period: float,
+        step: float = 0.1,
+        worker: WorkerKind = "process",
+        seed: int = 0,
+    ) -> None:
+        if worker not in ("process", "thread"):
+            raise ParameterError(f"worker must be 'process' or 'thread', got {worker!r}")
+        self.inner = inner
+        self.settings = PredictionSettings(switch_period, min(step, switch_period))
+        self.worker = worker
+        self.seed = seed
+        self.late = 0
+        self._executor: Executor | None = None
+        self._pending: tuple[Future[Decision], float] | None = None
+
+    def _start(self, system: HybridSystem) -> Executor:
+        if self._executor is None:
+            arguments = (system, self.inner, self.settings)
+            if self.worker == "process":
+                self._executor = ProcessPoolExecutor(1, initializer=_install, initargs=arguments)
+            else:
+                _install(*arguments)
+                self._executor = ThreadPoolExecutor(1)
+        return self._executor
+
+    def decide(
+        self, system: HybridSystem, context: DecisionContext, rng: np.random.Generator
+    ) -> Decision:
+        """The decision for ``context.t`` computed ahead of time (or at once for the first)."""
+        executor = self._start(system)
+        started = time.perf_counter()
+        if self._pending is None:
+            decision = self.inner.decide(system, context, rng)
+        else:
+            future, _ = self._pending
+            if future.done():
+                ahead = future.result()
+                # decided on the predicted state: the switch guards must hold on the real one
+                kept = first_switch_violation(system, context, ahead.chosen) is not None
+                decision = Decision(
+                    context.t,
+                    context.current,
+                    context.current if kept else ahead.chosen,
+                    ahead.candidates,
+                    ahead.costs,
+                    ahead.rejections,
+                    ahead.chosen_cost,
+                    ahead.elapsed_s,
+                    ahead.fallback or kept,
+                    ahead.switch_margins,
+                    ahead.bounded,
+                )
+            else:
+                future.cancel()
+                self.late += 1
+                decision = Decision(
+                    context.t,
+                    context.current,
+                    context.current,
+                    (context.current,),
+                    elapsed_s=time.perf_counter() - started,
+                    fallback=True,
+                    late=True,
+                )
+        self._pending = (
+            executor.submit(_decide_ahead, context, decision, self.seed + context.step + 1),
+            context.t + self.settings.horizon,
+        )
+        return decision
+
+    def close(self) -> None:
+        """Stop the worker (pending decisions are dropped)."""
+        if self._executor is not None:
+            self._executor.shutdown(wait=False, cancel_futures=True)
+            self._executor = None
+        self._pending = None
+
+    def __enter__(self) -> AheadOfTimeScheduler:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,92 @@
+"""Decisions computed ahead of time: the same decisions from the predicted state, and
+late ones counted with the current mode kept."""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from models import TRAIN_START, train_system
+
+from hybridkit import (
+    AheadOfTimeScheduler,
+    Decision,
+    DecisionContext,
+    ExhaustiveScheduler,
+    PredictionSettings,
+    SimulationSettings,
+    simulate,
+)
+from hybridkit.errors import ParameterError
+from hybridkit.scheduling.ahead import predicted_context
+
+SETTINGS = PredictionSettings(2.0, 0.1)
+
+
+def start_context(system):
+    mode = system.modes.mode(1)
+    return DecisionContext(np.array(TRAIN_START), 0.0, mode, mode, 0)
+
+
+@pytest.mark.parametrize("worker", ["thread", "process"])
+def test_the_next_decision_is_the_inner_one_from_the_predicted_state(train_model, worker):
+    system = train_system(train_model)
+    inner = ExhaustiveScheduler(SETTINGS)
+    context = start_context(system)
+    with AheadOfTimeScheduler(inner, 2.0, 0.1, worker=worker) as ahead:
+        first = ahead.decide(system, context, np.random.default_rng(0))
+        assert first.chosen == inner.decide(system, context, np.random.default_rng(0)).chosen
+        ahead._pending[0].result(timeout=60)  # let the worker finish, as a 2 s interval would
+        later = DecisionContext(
+            np.array(TRAIN_START) + 0.001, 2.0, first.chosen, context.current, 1
+        )
+        second = ahead.decide(system, later, np.random.default_rng(0))
+    reference = inner.decide(
+        system, predicted_context(system, context, first, ahead.settings), np.random.default_rng(1)
+    )
+    assert second.chosen == reference.chosen
+    assert second.costs == pytest.approx(reference.costs, rel=1e-12)
+    assert second.time == 2.0
+    assert not second.late
+    assert ahead.late == 0
+
+
+@dataclass
+class Stuck:
+    """Decides at once in the caller's thread, never in a worker's."""
+
+    inner: ExhaustiveScheduler
+    release: threading.Event
+
+    def decide(self, system, context, rng) -> Decision:
+        if threading.current_thread() is not threading.main_thread():
+            self.release.wait(30)
+        return self.inner.decide(system, context, rng)
+
+
+def test_a_late_decision_keeps_the_current_mode_and_is_counted(train_model):
+    system = train_system(train_model)
+    release = threading.Event()
+    ahead = AheadOfTimeScheduler(
+        Stuck(ExhaustiveScheduler(SETTINGS), release), 2.0, worker="thread"
+    )
+    try:
+        result = simulate(
+            system, ahead, TRAIN_START, system.modes.mode(1), SimulationSettings(8.0, 0.1, 2.0)
+        )
+    finally:
+        release.set()
+        ahead.close()
+    late = [d for d in result.decisions if d.late]
+    assert ahead.late == 3 == len(late)  # t = 2, 4, 6: the worker never finished
+    first = result.decisions[0]
+    assert all(d.from_mode == d.to_mode == first.to_mode for d in late)
+    assert set(result.modes.tolist()) == {first.to_mode}
+    assert "late: the current mode was kept" in late[0].explain(first.to_mode)
+
+
+def test_the_worker_kind_is_checked():
+    with pytest.raises(ParameterError, match="worker must be 'process' or 'thread'"):
+        AheadOfTimeScheduler(ExhaustiveScheduler(SETTINGS), 2.0, worker="gpu")
