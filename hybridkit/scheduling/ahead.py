@@ -1,8 +1,8 @@
 r"""Decisions computed ahead of time, so that a robot's control loop never waits for one.
 
-A decision of eq. (13) takes tens to hundreds of milliseconds; a robot's control cycle is
-10 ms.
-Taken at :math:`t_k` inside the loop, it stalls the robot at every switching instant.
+A decision of eq. (13) takes tens to hundreds of milliseconds; a robot's control cycle
+is 10 ms. Taken at :math:`t_k` inside the loop, it stalls the robot at every switching
+instant.
 :class:`AheadOfTimeScheduler` wraps any scheduler:
 
 - the first decision, at :math:`t_0`, is made at once (the robot has not moved yet);

@@ -2,7 +2,8 @@
 
 :func:`paper_controller` turns a scenario's controller into the paper's own (no joint
 limits, no self-collision guard, eq. (9) on link centres, switches assumed instant, no
-smoothing, the current mode kept when none is admissible); :func:`controller_variants`
+smoothing, the current mode kept when none is admissible, a horizon of one switching
+period); :func:`controller_variants`
 pairs both controllers with both plants, the runs ``hybridkit-snake compare
 --controllers`` makes.
 """
@@ -29,6 +30,7 @@ def paper_controller(scenario: Scenario) -> Scenario:
             obstacle_term="center",
             joint_barrier=0.0,
             infeasible="keep",
+            horizon=None,
         ),
     )
 

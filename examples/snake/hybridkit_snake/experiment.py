@@ -115,8 +115,11 @@ class Experiment:
         if chosen == "random":
             return RandomScheduler()
         controller = self.scenario.controller
-        # eq. (13) over [t_k, t_k+1], but never past the end of the run
-        horizon = min(controller.switch_period, self.scenario.simulation.duration)
+        # eq. (13) over [t_k, t_k + horizon] (the switching period unless set), but never
+        # past the end of the run
+        horizon = min(
+            controller.horizon or controller.switch_period, self.scenario.simulation.duration
+        )
         step = min(controller.prediction_step, horizon)
         settings = PredictionSettings(horizon, step, controller.prediction)
         keep = controller.infeasible == "keep"

@@ -13,7 +13,7 @@ naming the key.
     [obstacle]    # start (2), velocity (2), radius
     [controller]  # K, k_n, a, b, c_s, switch_period, prediction_step, prediction,
                   # search, transition_aware, smoothing, obstacle_term, joint_barrier,
-                  # infeasible
+                  # infeasible, horizon
     [simulation]  # duration, dt, strategy, fixed_mode, seed, singular_det
     [plant]       # transition (optional table)
 """
@@ -116,7 +116,9 @@ class ControllerSection:
     ``infeasible``: what the optimal strategy does when no mode is admissible over the
     horizon: ``"stop"`` the run there, naming every candidate's violated guard, or
     ``"keep"`` the current mode while its guards hold at ``t_k`` (the behaviour before
-    issue 11, kept by ``paper-original.toml``).
+    issue 11, kept by ``paper-original.toml``); ``horizon``: the prediction horizon of
+    eq. (13) [s], the switching period if None (the paper). With wheels that take time to
+    switch, a horizon of two periods lets a switch pay off after its transition.
     """
 
     K: float
@@ -135,6 +137,7 @@ class ControllerSection:
     obstacle_term: ObstacleTerm = "center"
     joint_barrier: float = 0.0
     infeasible: Infeasible = "stop"
+    horizon: float | None = None
 
 
 @dataclass(frozen=True)
@@ -327,6 +330,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
             "obstacle_term",
             "joint_barrier",
             "infeasible",
+            "horizon",
         },
     )
     controller = ControllerSection(
@@ -346,6 +350,7 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
         obstacle_term=controller_table.choice("obstacle_term", OBSTACLE_TERMS, "center"),
         joint_barrier=controller_table.non_negative("joint_barrier", 0.0),
         infeasible=controller_table.choice("infeasible", INFEASIBLE, "stop"),
+        horizon=(controller_table.positive("horizon") if "horizon" in data["controller"] else None),
     )
     simulation = _simulation(data["simulation"])
     _check_modes(links, initial.mode, simulation)
@@ -538,7 +543,13 @@ def _check_timing(controller: ControllerSection, simulation: SimulationSection) 
             f"{controller.prediction_step!r} s is longer than controller.switch_period = "
             f"{controller.switch_period!r} s: each prediction would be a single RK4 step",
         )
-    horizon = min(controller.switch_period, simulation.duration)
+    horizon = min(controller.horizon or controller.switch_period, simulation.duration)
+    if controller.horizon is not None and controller.prediction_step > controller.horizon:
+        raise ConfigurationError(
+            "controller.horizon",
+            f"{controller.horizon!r} s is shorter than controller.prediction_step = "
+            f"{controller.prediction_step!r} s",
+        )
     if horizon / controller.prediction_step > MAX_PREDICTION_STEPS:
         raise ConfigurationError(
             "controller.prediction_step",

@@ -187,3 +187,19 @@ def test_the_motion_tables_count_both_criteria():
     assert "| 1x | 1/2 (0.50, " in text
     assert "| 1-2 cm | 1/2 (0.50, " in text
     assert "| 5-6 cm | 0/1 (0.00, " in text
+
+
+def test_the_lagging_scenario_runs_its_whole_scene_without_slip():
+    """paper-lagging.toml (docs/results.md): on the pitch-servo plant, the aware, smoothed
+    controller with a 4 s horizon runs 120 s with no collision of either kind."""
+    from hybridkit_snake import load_scenario
+
+    scenario = load_scenario(bundled_scenario("paper-lagging"))
+    assert scenario.controller.horizon == 4.0
+    summary = summarize(run_experiment(build_experiment(scenario, CompilationCache(None))))
+    assert summary["stopped_by"] == ""
+    assert not summary["collided"]
+    assert not summary["self_collided"]
+    assert summary["max_lateral_slip"] < 1e-12
+    assert summary["min_det"] > scenario.controller.c_s
+    assert summary["switches"] == 38
