@@ -271,6 +271,8 @@ class SimulationResult:
                 return np.array([float(v) for v in table[name]])
 
             _, decision_table = read_csv(decisions_path(path), require_integrity=True)
+            count = len(decision_table["time"])
+            late = decision_table.get("late", ["0"] * count)  # files from before issue 15
             decisions = tuple(
                 DecisionRecord.from_json(
                     {
@@ -282,7 +284,7 @@ class SimulationResult:
                         "cost": float(decision_table["cost"][i]),
                         "elapsed_s": float(decision_table["elapsed_s"][i]),
                         "fallback": decision_table["fallback"][i] == "1",
-                        "late": decision_table.get("late", ["0"] * (i + 1))[i] == "1",
+                        "late": late[i] == "1",
                         **{
                             name: json.loads(decision_table[name][i])
                             for name in _JSON_COLUMNS
@@ -290,7 +292,7 @@ class SimulationResult:
                         },
                     }
                 )
-                for i in range(len(decision_table["time"]))
+                for i in range(count)
             )
             return cls(
                 tuple(coordinate_names[:n_w]),

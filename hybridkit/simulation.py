@@ -228,14 +228,17 @@ class OdePlant:
         """``(t, q(t))``: the integrated state at the switching instant."""
         return t, self.q
 
-    def _command(self, system: HybridSystem, mode: Mode, t: float) -> None:
+    def _command(
+        self, system: HybridSystem, mode: Mode, t: float
+    ) -> tuple[SwitchingController, RowTransitions]:
+        """Command ``mode`` at ``t`` to the controller and the plant's rows."""
         start = self.initial_mode if self.initial_mode is not None else mode
-        if self.controller is None or self.physical is None:
-            self.controller = SwitchingController(system, start)
-            self.physical = RowTransitions.settled(start.active)
-        self.controller.command(mode, t)
+        controller = self.controller or SwitchingController(system, start)
+        physical = self.physical or RowTransitions.settled(start.active)
+        controller.command(mode, t)
         model = self.transitions if self.transitions is not None else system.transitions
-        self.physical = self.physical.command(mode.active, t, model)
+        self.controller, self.physical = controller, physical.command(mode.active, t, model)
+        return self.controller, self.physical
 
     def flow(
         self, system: HybridSystem, mode: Mode, t_start: float, t_end: float, recorder: Recorder
@@ -246,10 +249,8 @@ class OdePlant:
         rows change or a blend of the controller starts or ends. Nothing of the interval
         is recorded if it fails part-way.
         """
-        self._command(system, mode, t_start)
-        assert self.controller is not None
-        assert self.physical is not None
-        controller, physical = self.controller, self.physical
+        controller, physical = self._command(system, mode, t_start)
+        closed_loop = _ClosedLoop(system, controller, physical, len(recorder.decisions) - 1)
         samples, last = self.samples, t_end >= self.settings.duration - 1e-12
         inside = samples[(samples >= t_start - 1e-12) & ((samples < t_end - 1e-12) | last)]
         cuts = sorted(
@@ -266,7 +267,7 @@ class OdePlant:
                 chosen = (inside >= a - 1e-12) & ((inside < b - 1e-12) | final)
                 states, q, event = _integrate(
                     system,
-                    _ClosedLoop(system, controller, physical, len(recorder.decisions) - 1),
+                    closed_loop,
                     controller.mode_at(a),
                     q,
                     a,
@@ -282,7 +283,6 @@ class OdePlant:
         if event is not None:
             inside = np.append(inside[inside < event[1]], event[1])
             states = np.vstack([states[: inside.size - 1], q])
-        closed_loop = _ClosedLoop(system, controller, physical, len(recorder.decisions) - 1)
         for t_j, q_j in zip(inside, states, strict=True):
             evaluation, extra = closed_loop.sample(q_j, float(t_j))
             recorder.sample(float(t_j), evaluation, extra=extra)
@@ -314,12 +314,15 @@ class _ClosedLoop:
             step,
         )
         self.simple = system.instant_switching and not physical.pending
+        self._modes: dict[frozenset[int], Mode] = {}  # the plant's rows -> their mode
 
     def _physical(self, q: FloatArray, t: float, evaluation: LoopEvaluation) -> ModeKinematics:
         rows = self.physical.at(t)
         if rows == evaluation.kinematics.mode.active:
             return evaluation.kinematics
-        mode = mode_of_rows(self.system, rows, evaluation.kinematics.mode)
+        mode = self._modes.get(rows)
+        if mode is None:
+            mode = self._modes[rows] = mode_of_rows(self.system, rows, evaluation.kinematics.mode)
         return evaluate_mode(self.system.model, q, mode)
 
     def rate(self, t: float, state: FloatArray) -> FloatArray:

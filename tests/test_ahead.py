@@ -38,7 +38,7 @@ def test_the_next_decision_is_the_inner_one_from_the_predicted_state(train_model
     with AheadOfTimeScheduler(inner, 2.0, 0.1, worker=worker) as ahead:
         first = ahead.decide(system, context, np.random.default_rng(0))
         assert first.chosen == inner.decide(system, context, np.random.default_rng(0)).chosen
-        ahead._pending[0].result(timeout=60)  # let the worker finish, as a 2 s interval would
+        ahead._pending.result(timeout=60)  # let the worker finish, as a 2 s interval would
         later = DecisionContext(
             np.array(TRAIN_START) + 0.001, 2.0, first.chosen, context.current, 1
         )

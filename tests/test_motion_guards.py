@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from models import TRAIN_START, memory_cache, trailer_train, train_system
+from models import TRAIN_START, memory_cache, trailer_train, train_space, train_system
 
 from hybridkit import (
     FixedScheduler,
@@ -109,16 +109,12 @@ def test_self_clearance_matches_dense_sampling(capsule_model, phi):
 
 
 def frozen_mode():
-    from models import train_space
-
     return train_space().mode(1)
 
 
 def test_batched_margins_equal_the_scalar_ones(capsule_model):
     rng = np.random.default_rng(3)
     q = np.hstack([np.zeros((5, 3)), rng.uniform(-2.5, 2.5, (5, 4))])
-    from models import train_space
-
     modes = tuple(train_space())
     batch = evaluate_batch(capsule_model, q, modes, row_masks(modes, 4), False)
     guards = [SelfCollisionGuard(capsule_model), JointLimitGuard(capsule_model, 1.2)]
@@ -244,8 +240,6 @@ def test_clearance_cost_against_its_definition_and_finite_differences(capsule_mo
         up = cost.value(evaluate_mode(capsule_model, q + dq, frozen_mode()), 2.0)
         down = cost.value(evaluate_mode(capsule_model, q - dq, frozen_mode()), 2.0)
         assert gradient[k] == pytest.approx((up - down) / 2e-6, rel=1e-5, abs=1e-8)
-    from models import train_space
-
     modes = tuple(train_space())[:3]
     qs = np.vstack([q, q + 0.05, q - 0.05])
     batch = evaluate_batch(capsule_model, qs, modes, row_masks(modes, 4), False)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
+from dataclasses import replace
 from typing import Any, Literal
 
 import numpy as np
@@ -97,7 +98,7 @@ class AheadOfTimeScheduler:
         self.seed = seed
         self.late = 0
         self._executor: Executor | None = None
-        self._pending: tuple[Future[Decision], float] | None = None
+        self._pending: Future[Decision] | None = None
 
     def _start(self, system: HybridSystem) -> Executor:
         if self._executor is None:
@@ -118,23 +119,17 @@ class AheadOfTimeScheduler:
         if self._pending is None:
             decision = self.inner.decide(system, context, rng)
         else:
-            future, _ = self._pending
+            future = self._pending
             if future.done():
                 ahead = future.result()
                 # decided on the predicted state: the switch guards must hold on the real one
                 kept = first_switch_violation(system, context, ahead.chosen) is not None
-                decision = Decision(
-                    context.t,
-                    context.current,
-                    context.current if kept else ahead.chosen,
-                    ahead.candidates,
-                    ahead.costs,
-                    ahead.rejections,
-                    ahead.chosen_cost,
-                    ahead.elapsed_s,
-                    ahead.fallback or kept,
-                    ahead.switch_margins,
-                    ahead.bounded,
+                decision = replace(
+                    ahead,
+                    time=context.t,
+                    current=context.current,
+                    chosen=context.current if kept else ahead.chosen,
+                    fallback=ahead.fallback or kept,
                 )
             else:
                 future.cancel()
@@ -148,9 +143,8 @@ class AheadOfTimeScheduler:
                     fallback=True,
                     late=True,
                 )
-        self._pending = (
-            executor.submit(_decide_ahead, context, decision, self.seed + context.step + 1),
-            context.t + self.settings.horizon,
+        self._pending = executor.submit(
+            _decide_ahead, context, decision, self.seed + context.step + 1
         )
         return decision
 
