@@ -47,6 +47,7 @@ import numpy as np
 from hybridkit.batch_kinematics import BatchKinematics, evaluate_batch, row_masks, select
 from hybridkit.errors import ParameterError, PredictionDivergedWarning
 from hybridkit.guards.base import GuardViolation
+from hybridkit.kernels import numba_available
 from hybridkit.modes import Mode
 from hybridkit.parameter_sources import PredictionPolicy, check_policy
 from hybridkit.system import HybridSystem
@@ -246,9 +247,20 @@ def predict_batch(
     ``source`` is the mode in force before the switch; with it, a system whose
     transitions take time predicts each candidate through its transition.
 
-    Returns one :class:`Prediction` per mode, in order.
+    Returns one :class:`Prediction` per mode, in order. Without trajectories the
+    compiled path runs where ``system.backend`` allows (:mod:`hybridkit.kernels`).
+
+    Raises:
+        ParameterError: with ``system.backend == "numba"`` when numba is missing or a part of the
+            system has no compiled form (the message names it).
     """
     modes = tuple(modes)
+    if not keep_trajectories and system.backend != "numpy" and modes:
+        compiled = _compiled(system, q0, t0, modes, settings, bound, source)
+        if not isinstance(compiled, str):
+            return compiled
+        if system.backend == "numba":
+            raise ParameterError(f"backend = 'numba' cannot compile this system: {compiled}")
     count = len(modes)
     model, controller, reference = system.model, system.controller, system.reference
     n_w = model.n_w
@@ -386,6 +398,24 @@ def predict_batch(
             )
         )
     return tuple(predictions)
+
+
+def _compiled(
+    system: HybridSystem,
+    q0: FloatArray,
+    t0: float,
+    modes: tuple[Mode, ...],
+    settings: PredictionSettings,
+    bound: float,
+    source: Mode | None,
+) -> tuple[Prediction, ...] | str:
+    """The compiled predictions, or why there are none (numba missing, a part with no
+    compiled form)."""
+    if not numba_available():
+        return "numba is not installed"
+    from hybridkit.kernels.prediction import compiled_predict_batch
+
+    return compiled_predict_batch(system, q0, t0, modes, settings, bound, source)
 
 
 def _sample_times(t0: float, h: float, steps: int, changes: FloatArray) -> FloatArray:

@@ -39,6 +39,7 @@ from hybridkit.hybrid_loop import (
     run_hybrid_loop,
     stop_guard_reason,
 )
+from hybridkit.kernels.prediction import warm_up
 from hybridkit.modes import Mode
 from hybridkit.pose_sources import PoseSource, checked_pose
 from hybridkit.result import SimulationResult
@@ -285,6 +286,7 @@ def run_realtime(
     stop_requested = False
     with _stop_requests() as requests:
         try:
+            warm_up(system)  # compile or load the kernels before anything moves
             plant.start(initial_mode)
             stopped_by = run_hybrid_loop(
                 system,

@@ -35,6 +35,7 @@ from hybridkit.hybrid_loop import (
     stop_guard_reason,
     switching_times,
 )
+from hybridkit.kernels.closed_loop import CompiledClosedLoop
 from hybridkit.kinematics import ModeKinematics, evaluate_mode
 from hybridkit.modes import Mode
 from hybridkit.result import SimulationResult
@@ -223,6 +224,18 @@ class OdePlant:
         self.transitions = transitions
         self.controller: SwitchingController | None = None
         self.physical: RowTransitions | None = None
+        self._compiled: dict[int, CompiledClosedLoop | None] = {}
+
+    def _compiled_loop(self, system: HybridSystem) -> CompiledClosedLoop | None:
+        """The system's compiled closed loop where its backend allows one."""
+        if id(system) not in self._compiled:
+            found = None if system.backend == "numpy" else CompiledClosedLoop.of(system)
+            if isinstance(found, str):
+                if system.backend == "numba":
+                    raise ParameterError(f"backend = 'numba' cannot compile this system: {found}")
+                found = None
+            self._compiled[id(system)] = found
+        return self._compiled[id(system)]
 
     def state(self, t: float) -> tuple[float, FloatArray]:
         """``(t, q(t))``: the integrated state at the switching instant."""
@@ -250,7 +263,9 @@ class OdePlant:
         is recorded if it fails part-way.
         """
         controller, physical = self._command(system, mode, t_start)
-        closed_loop = _ClosedLoop(system, controller, physical, len(recorder.decisions) - 1)
+        closed_loop = _ClosedLoop(
+            system, controller, physical, len(recorder.decisions) - 1, self._compiled_loop(system)
+        )
         samples, last = self.samples, t_end >= self.settings.duration - 1e-12
         inside = samples[(samples >= t_start - 1e-12) & ((samples < t_end - 1e-12) | last)]
         cuts = sorted(
@@ -306,6 +321,7 @@ class _ClosedLoop:
         controller: SwitchingController,
         physical: RowTransitions,
         step: int,
+        compiled: CompiledClosedLoop | None = None,
     ) -> None:
         self.system, self.controller, self.physical, self.step = (
             system,
@@ -313,6 +329,7 @@ class _ClosedLoop:
             physical,
             step,
         )
+        self.compiled = compiled
         self.simple = system.instant_switching and not physical.pending
         self._modes: dict[frozenset[int], Mode] = {}  # the plant's rows -> their mode
 
@@ -330,7 +347,9 @@ class _ClosedLoop:
         if not np.all(np.isfinite(state)):
             raise NonFiniteStateError("state q", self.step, t, state)
         if self.simple:
-            q_rate = self.system.evaluate(state, t, self.controller.mode_at(t)).q_rate
+            mode = self.controller.mode_at(t)
+            fast = None if self.compiled is None else self.compiled.q_rate(state, t, mode)
+            q_rate = self.system.evaluate(state, t, mode).q_rate if fast is None else fast
         else:
             evaluation = self.controller.evaluate(state, t)
             physical = self._physical(state, t, evaluation)

@@ -32,6 +32,7 @@ import numpy as np
 from hybridkit.costs.base import Cost
 from hybridkit.errors import SystemDefinitionError
 from hybridkit.guards.base import FlowGuard, SwitchGuard
+from hybridkit.kernels import BACKENDS, Backend
 from hybridkit.kinematics import ModeKinematics, evaluate_mode
 from hybridkit.mode_graph import SwitchGraph
 from hybridkit.modes import Mode, ModeSpace
@@ -97,6 +98,10 @@ class HybridSystem:
             controller is transition-aware (:mod:`hybridkit.switching`).
         smoothing: Seconds over which ``u`` is blended across each change of the
             controller's rows; 0 (the paper) switches at once.
+        backend: Where the predictions of eq. (13) and the control step run:
+            ``"auto"`` (compiled where every part has a compiled form, else numpy),
+            ``"numba"`` (compiled, or an error naming the part that has none) or
+            ``"numpy"`` (the reference implementation); see :mod:`hybridkit.kernels`.
 
     Raises:
         SystemDefinitionError: listing every problem found.
@@ -112,6 +117,7 @@ class HybridSystem:
     stop_guards: tuple[FlowGuard, ...] = ()
     transitions: TransitionModel = field(default_factory=InstantTransition)
     smoothing: float = 0.0
+    backend: Backend = "auto"
     switch_guards: tuple[SwitchGuard, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -166,6 +172,8 @@ class HybridSystem:
             and 0.0 <= self.smoothing < float("inf")
         ):
             problems.append(f"smoothing = {self.smoothing!r}, expected seconds >= 0")
+        if self.backend not in BACKENDS:
+            problems.append(f"backend = {self.backend!r}, expected one of {BACKENDS}")
         problems.extend(_family_problems("flow guard", self.flow_guards, FlowGuard))
         problems.extend(_family_problems("stop guard", self.stop_guards, FlowGuard))
         problems.extend(_family_problems("switch guard", self.switch_guards, SwitchGuard))

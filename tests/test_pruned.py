@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -99,6 +101,9 @@ def test_a_failing_superset_rejects_its_subsets_unevaluated(train_model):
     from hybridkit.errors import NoFeasibleModeError
 
     system, exhaustive, pruned = schedulers(train_model, c_s=0.5)  # mode 1 (det 0.30) fails
+    # the lattice screens in Python on the numpy path; compiled, every candidate is
+    # predicted and fails at its own sample 0 (test_kernels holds the two to one answer)
+    system = dataclasses.replace(system, backend="numpy")
     mode = train_space().mode(1)
     context = DecisionContext(np.array(TRAIN_START), 0.0, mode, mode)
     with pytest.raises(NoFeasibleModeError) as expected:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 from dataclasses import dataclass
 
@@ -139,7 +140,7 @@ def test_errors_stop_the_run_when_asked(train_model):
 
 
 def test_non_finite_state_names_the_step_and_quantity(train_model, monkeypatch):
-    system = train_system(train_model)
+    system = dataclasses.replace(train_system(train_model), backend="numpy")  # poisoned below
     space = train_space()
     settings = SimulationSettings(duration=3.0, dt=0.1, switch_period=1.0)
     original = type(system).evaluate

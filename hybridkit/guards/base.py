@@ -8,7 +8,8 @@
 
 A guard subclasses one of them, gives itself a ``name`` (unique within a system: results
 record margins by name) and defines ``margin``; a flow guard inherits ``margin_batch``
-(a loop over ``margin``) and may override it with a vectorised form, and ``explain``
+(a loop over ``margin``) and may override it with a vectorised form (a switch guard
+likewise, over the targets of one source), and ``explain``
 (nothing) and may say which part of the robot holds the least margin: a run a stop guard
 ends reports it (``"links 3 and 5"``, ``"phi_2 at its lower limit"``).
 """
@@ -59,6 +60,13 @@ class SwitchGuard(ABC):
     @abstractmethod
     def margin(self, q: FloatArray, t: float, source: Mode, target: Mode) -> float:
         """Signed margin at the switching instant; >= 0 means allowed."""
+
+    def margin_batch(
+        self, q: FloatArray, t: float, source: Mode, targets: tuple[Mode, ...]
+    ) -> FloatArray:
+        """Margins of the switches ``source -> target`` for every target, ``(M,)``: a loop
+        over :meth:`margin`; a guard overrides it with a vectorised form."""
+        return np.array([self.margin(q, t, source, target) for target in targets])
 
 
 class FlowGuard(ABC):

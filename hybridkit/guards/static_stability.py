@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.guards.base import FlowGuard, SwitchGuard
 from hybridkit.kinematics import ModeKinematics
@@ -57,6 +59,23 @@ class CommonSupportGuard(SwitchGuard):
     def margin(self, q: FloatArray, t: float, source: Mode, target: Mode) -> float:
         """Signed distance of the CoG to the polygon of ``source.active & target.active``."""
         return grounded_support_margin(self.model, q, source.active & target.active)
+
+    def margin_batch(
+        self, q: FloatArray, t: float, source: Mode, targets: tuple[Mode, ...]
+    ) -> FloatArray:
+        """Margins of every ``source -> target`` at once (vectorised, no hulls)."""
+        if not targets:
+            return np.zeros(0)
+        points = self.model.unchecked.support_points(q)
+        centre = self.model.unchecked.center_of_gravity(q)
+        rows = self.model.support_point_rows
+        active = np.array(
+            [[r in source.active and r in target.active for r in rows] for target in targets]
+        )
+        count = len(targets)
+        return support_margins_batch(
+            np.broadcast_to(points, (count, *points.shape)), active, np.tile(centre, (count, 1))
+        )
 
 
 def grounded_support_margin(model: CompiledModel, q: FloatArray, rows: frozenset[int]) -> float:

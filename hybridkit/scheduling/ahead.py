@@ -22,6 +22,7 @@ pickled), so the decision runs beside the loop, not in it. Close the scheduler
 
 from __future__ import annotations
 
+import signal
 import time
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import replace
@@ -30,6 +31,7 @@ from typing import Any, Literal
 import numpy as np
 
 from hybridkit.errors import ParameterError
+from hybridkit.kernels.prediction import warm_up
 from hybridkit.prediction import PredictionSettings, predict
 from hybridkit.scheduling.decision import (
     Decision,
@@ -44,8 +46,16 @@ WorkerKind = Literal["process", "thread"]
 _WORKER: dict[str, Any] = {}
 
 
-def _install(system: HybridSystem, inner: ModeScheduler, settings: PredictionSettings) -> None:
+def _install(
+    system: HybridSystem, inner: ModeScheduler, settings: PredictionSettings, process: bool
+) -> None:
+    if process:  # the loop's process handles stop signals; a worker just ends with it
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if hasattr(signal, "SIGHUP"):
+            signal.signal(signal.SIGHUP, signal.SIG_DFL)
     _WORKER.update(system=system, inner=inner, settings=settings)
+    warm_up(system)
 
 
 def predicted_context(
@@ -102,7 +112,7 @@ class AheadOfTimeScheduler:
 
     def _start(self, system: HybridSystem) -> Executor:
         if self._executor is None:
-            arguments = (system, self.inner, self.settings)
+            arguments = (system, self.inner, self.settings, self.worker == "process")
             if self.worker == "process":
                 self._executor = ProcessPoolExecutor(1, initializer=_install, initargs=arguments)
             else:

@@ -18,7 +18,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from hybridkit.errors import NoFeasibleModeError
-from hybridkit.guards.base import GuardViolation
+from hybridkit.guards.base import GuardViolation, SwitchGuard
 from hybridkit.kinematics import evaluate_mode
 from hybridkit.mode_graph import Transition
 from hybridkit.modes import Mode
@@ -107,6 +107,32 @@ def first_switch_violation(
                 guard.name, margin, context.t, f"switch {context.current.number} -> {target.number}"
             )
     return None
+
+
+def switch_violations(
+    system: HybridSystem, context: DecisionContext, targets: tuple[Mode, ...]
+) -> dict[Mode, GuardViolation]:
+    """:func:`first_switch_violation` of every target, each guard evaluated once for all
+    the targets it guards (:meth:`~hybridkit.SwitchGuard.margin_batch`)."""
+    current = context.current
+    guards_of = {target: system.graph.guard(Transition(current, target)) for target in targets}
+    margins: dict[tuple[int, Mode], float] = {}
+    seen: list[SwitchGuard] = []
+    for guards in guards_of.values():
+        seen.extend(g for g in guards if all(g is not other for other in seen))
+    for guard in seen:
+        guarded = tuple(t for t in targets if any(g is guard for g in guards_of[t]))
+        values = guard.margin_batch(context.q, context.t, current, guarded)
+        margins.update({(id(guard), t): float(m) for t, m in zip(guarded, values, strict=True)})
+    violations: dict[Mode, GuardViolation] = {}
+    for target, guards in guards_of.items():
+        for guard in guards:
+            margin = margins[(id(guard), target)]
+            if not margin >= 0.0:
+                where = f"switch {current.number} -> {target.number}"
+                violations[target] = GuardViolation(guard.name, margin, context.t, where)
+                break
+    return violations
 
 
 def first_flow_violation(

@@ -32,8 +32,8 @@ from hybridkit.prediction import PredictionSettings, predict_batch
 from hybridkit.scheduling.decision import (
     Decision,
     DecisionContext,
-    first_switch_violation,
     least_cost_decision,
+    switch_violations,
 )
 from hybridkit.system import HybridSystem
 
@@ -59,14 +59,8 @@ class ExhaustiveScheduler:
         """The feasible successor of least predicted cost (see the module docstring)."""
         started = time.perf_counter()
         candidates = system.graph.successors(context.current)
-        rejections: dict[Mode, GuardViolation] = {}
-        allowed = []
-        for candidate in candidates:
-            violation = first_switch_violation(system, context, candidate)
-            if violation is None:
-                allowed.append(candidate)
-            else:
-                rejections[candidate] = violation
+        rejections: dict[Mode, GuardViolation] = switch_violations(system, context, candidates)
+        allowed = [candidate for candidate in candidates if candidate not in rejections]
         predictions = (
             predict_batch(
                 system, context.q, context.t, allowed, self.settings, source=context.current

@@ -15,6 +15,10 @@ means:
    ``dA/dq``, the cost gradient and eq. (5) per RK4 stage for all of them; a candidate
    leaves the batch at its first violated flow guard.
 
+When the predictions run compiled (:mod:`hybridkit.kernels`), step 1 keeps only the
+switch guards (evaluated for all candidates at once): a compiled candidate that fails a
+flow guard at sample 0 costs a microsecond, less than screening it in Python.
+
 The chosen mode and the feasible candidates' costs are those of the exhaustive search.
 A rejected candidate may cite another failed guard than the exhaustive search would
 (an inherited one is checked first), and an inherited margin is an upper bound on the
@@ -40,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybridkit.guards.base import GuardViolation, SwitchGuard
+from hybridkit.kernels.prediction import predicts_compiled
 from hybridkit.kinematics import evaluate_mode
 from hybridkit.mode_graph import Transition
 from hybridkit.modes import Mode
@@ -49,6 +54,7 @@ from hybridkit.scheduling.decision import (
     DecisionContext,
     first_switch_violation,
     least_cost_decision,
+    switch_violations,
 )
 from hybridkit.system import HybridSystem
 
@@ -131,6 +137,11 @@ class PrunedExactScheduler:
         t_k, so only the switch guards are screened; its prediction checks the flow
         guards from sample 0.
         """
+        if predicts_compiled(system):
+            # a compiled prediction that fails at sample 0 costs a microsecond: screening
+            # the flow guards first, in Python, would cost more than it saves
+            rejections.update(switch_violations(system, context, candidates))
+            return [candidate for candidate in candidates if candidate not in rejections]
         instant = system.transitions.is_instant(system.modes.n_rows)
         current = _bits(context.current)
         failed_common: list[tuple[int, SwitchGuard, GuardViolation]] = []

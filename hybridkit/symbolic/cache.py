@@ -28,7 +28,7 @@ import sympy
 
 from hybridkit.errors import CacheIntegrityWarning
 
-CODEGEN_VERSION = "3"
+CODEGEN_VERSION = "4"
 CHECKSUM_PREFIX = "# hybridkit-module sha256="
 
 

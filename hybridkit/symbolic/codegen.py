@@ -8,6 +8,9 @@ kinematic chain is evaluated once. The targets print the same eliminated express
   the :mod:`math` module (much faster than numpy ufuncs on Python floats);
 - Python ``batch``: ``q`` has shape ``(n_q, N)``; numpy ufuncs, outputs gain a leading
   axis ``N``;
+- Python ``kernel``: ``q`` is one configuration; the arrays are written into output
+  arguments (zeroed first) and only scalar outputs are returned, so the function
+  allocates nothing. It is plain Python that numba compiles (:mod:`hybridkit.kernels`);
 - C99 (:func:`generate_c_function`): a ``void`` function of ``const double`` input
   arrays writing row-major output arrays, with no allocation.
 
@@ -26,7 +29,7 @@ from sympy.printing.c import C99CodePrinter
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.pycode import PythonCodePrinter
 
-Flavour = Literal["scalar", "batch"]
+Flavour = Literal["scalar", "batch", "kernel"]
 
 
 class _ScalarPrinter(PythonCodePrinter):  # type: ignore[misc]
@@ -94,19 +97,19 @@ def generate_function(
     """Return the source of ``def function_name(arg, ...)`` computing ``outputs``.
 
     One common-subexpression elimination serves every flavour; the batch function is
-    named ``function_name + "_batch"``.
+    named ``function_name + "_batch"``, the kernel ``function_name + "_kernel"``.
 
     Args:
         function_name: Name of the generated (scalar) function.
         arguments: For each positional argument, its name and the symbols it unpacks to
             (one entry of the argument vector each).
         outputs: What the function returns: one array, or a tuple when several.
-        flavours: Which of ``"scalar"`` and ``"batch"`` to generate.
+        flavours: Which of ``"scalar"``, ``"batch"`` and ``"kernel"`` to generate.
     """
     keys, replacements, reduced = eliminate_common_subexpressions(arguments, outputs)
     return {
         flavour: _print_function(
-            function_name if flavour == "scalar" else f"{function_name}_batch",
+            function_name if flavour == "scalar" else f"{function_name}_{flavour}",
             arguments,
             outputs,
             keys,
@@ -222,6 +225,8 @@ def _print_function(
     reduced: list[sp.Expr],
     flavour: Flavour,
 ) -> str:
+    if flavour == "kernel":
+        return _print_kernel(function_name, arguments, outputs, keys, replacements, reduced)
     printer = (
         _ScalarPrinter({"fully_qualified_modules": True})
         if flavour == "scalar"
@@ -258,6 +263,46 @@ def _print_function(
                     lines.append(f"    _out{k}[{subscript}] = {printer.doprint(value)}")
         returned.append(f"_out{k}")
     lines.append(f"    return {', '.join(returned)}")
+    return "\n".join(lines) + "\n"
+
+
+def _print_kernel(
+    function_name: str,
+    arguments: Sequence[tuple[str, Sequence[sp.Symbol]]],
+    outputs: Sequence[Output],
+    keys: list[tuple[int, tuple[int, ...]]],
+    replacements: list[tuple[sp.Symbol, sp.Expr]],
+    reduced: list[sp.Expr],
+) -> str:
+    """``def name(args..., _out0, ...)``: array outputs written in place, scalars returned.
+
+    Only the argument entries the expressions use are read, so numba sees no dead loads.
+    """
+    printer = _ScalarPrinter({"fully_qualified_modules": True})
+    arrays = [k for k, out in enumerate(outputs) if out.shape != ()]
+    parameters = [name for name, _ in arguments] + [f"_out{k}" for k in arrays]
+    lines = [f"def {function_name}({', '.join(parameters)}):"]
+    used = set().union(
+        *(e.free_symbols for _, e in replacements), *(e.free_symbols for e in reduced)
+    )
+    for name, symbols in arguments:
+        for i in range(len(symbols)):
+            if sp.Symbol(f"{name}_{i}") in used:
+                lines.append(f"    {name}_{i} = {name}[{i}]")
+    for symbol, expr in replacements:
+        lines.append(f"    {symbol} = {printer.doprint(expr)}")
+    by_key = dict(zip(keys, reduced, strict=True))
+    returned = []
+    for k, out in enumerate(outputs):
+        if out.shape == ():
+            returned.append(f"float({printer.doprint(by_key.get((k, ()), sp.Integer(0)))})")
+            continue
+        lines.append(f"    _out{k}.fill(0.0)")
+        for (kk, index), value in by_key.items():
+            if kk == k:
+                subscript = ", ".join(str(i) for i in index)
+                lines.append(f"    _out{k}[{subscript}] = {printer.doprint(value)}")
+    lines.append(f"    return {', '.join(returned) if returned else 'None'}")
     return "\n".join(lines) + "\n"
 
 

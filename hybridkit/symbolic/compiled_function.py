@@ -60,11 +60,16 @@ def compile_scalar_function(
         arguments = [("q", q), ("p", parameters)]
         outputs = [Output.scalar(expression), Output.from_array(gradient)]
         functions = [
-            generate_function("value_and_gradient", arguments, outputs),
+            generate_function(
+                "value_and_gradient", arguments, outputs, ("scalar", "batch", "kernel")
+            ),
             generate_function("value", arguments, outputs[:1]),
         ]
-        source = MODULE_HEADER + "".join(
-            text + "\n" for generated in functions for text in generated.values()
+        kernel = functions[0].pop("kernel")
+        source = (
+            MODULE_HEADER
+            + "".join(text + "\n" for generated in functions for text in generated.values())
+            + f"KERNEL_SOURCE = {kernel!r}\n"
         )
         store.put(key, source)
     return CompiledScalarFunction(name, source, key, len(q), len(parameters))
@@ -115,6 +120,8 @@ class CompiledScalarFunction:
         self._value_and_gradient: Any = namespace["value_and_gradient"]
         self._value_batch: Any = namespace["value_batch"]
         self._value_and_gradient_batch: Any = namespace["value_and_gradient_batch"]
+        self.kernel_source: str = str(namespace.get("KERNEL_SOURCE", ""))
+        """``value_and_gradient_kernel(q, p, gradient) -> value``, plain Python for numba."""
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (

@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike
 
 from hybridkit.errors import DimensionError, ModelDefinitionError, NonFiniteValueError
 from hybridkit.symbolic.cache import CompilationCache, cache_key, load_namespace
-from hybridkit.symbolic.codegen import MODULE_HEADER, Output, generate_function
+from hybridkit.symbolic.codegen import MODULE_HEADER, Flavour, Output, generate_function
 from hybridkit.validation import FloatArray, as_vector
 
 if TYPE_CHECKING:
@@ -81,9 +81,27 @@ def generate_model_source(model: KinematicModel) -> str:
         "collision_ends": [segments_out],
         "collision_ends_with_jacobian": [segments_out, segment_jacobian_out],
     }
+    kernels = []
     for name, outputs in functions.items():
-        parts.extend(source + "\n" for source in generate_function(name, q, outputs).values())
+        flavours: tuple[Flavour, ...] = ("scalar", "batch")
+        if name in KERNEL_FUNCTIONS:
+            flavours = ("scalar", "batch", "kernel")
+        generated = generate_function(name, q, outputs, flavours)
+        kernels.append(generated.pop("kernel", ""))
+        parts.extend(source + "\n" for source in generated.values())
+    parts.append(f"KERNEL_SOURCE = {''.join(kernels)!r}\n")
     return "".join(parts)
+
+
+KERNEL_FUNCTIONS = (
+    "matrices",
+    "matrices_with_derivative",
+    "support_points",
+    "center_of_gravity",
+    "collision_ends",
+)
+"""The functions also generated as allocation-free kernels (``<name>_kernel(q, out...)``)
+for numba (:mod:`hybridkit.kernels`), kept as text in the module's ``KERNEL_SOURCE``."""
 
 
 def _dimension(model: KinematicModel) -> int:
@@ -213,6 +231,8 @@ class CompiledModel:
         }
         self.unchecked = GeneratedFunctions(**functions)
         """The generated functions, which check nothing (see :class:`GeneratedFunctions`)."""
+        self.kernel_source: str = str(namespace.get("KERNEL_SOURCE", ""))
+        """The plain-Python kernels of :data:`KERNEL_FUNCTIONS`, for numba to compile."""
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (CompiledModel, (self.source, self.key))

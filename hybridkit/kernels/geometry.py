@@ -1,0 +1,180 @@
+"""Geometry for the compiled flow guards, one configuration at a time.
+
+- :func:`support_margin`: the signed distance of the centre of gravity to the support
+  polygon (eqs. (10), (11)) by Andrew's monotone chain hull, with the conventions of
+  :func:`hybridkit.support_polygon.support_margin` (positive inside; a polygon of no
+  area is a segment or a point, whose margin is minus the distance to it; no contact
+  gives ``-inf``);
+- :func:`segment_distance`: the least distance between two segments, as
+  :func:`hybridkit.geometry.segment_pair_distances` computes it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _cross(ox, oy, ax, ay, bx, by):  # type: ignore[no-untyped-def]
+    return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+
+
+@njit(cache=True)
+def _point_segment(px, py, ax, ay, bx, by):  # type: ignore[no-untyped-def]
+    ex, ey = bx - ax, by - ay
+    length = ex * ex + ey * ey
+    along = 0.0
+    if length > 0.0:
+        along = min(max(((px - ax) * ex + (py - ay) * ey) / length, 0.0), 1.0)
+    dx, dy = px - (ax + along * ex), py - (ay + along * ey)
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=True)
+def support_margin(points, active, cx, cy, order, hull):  # type: ignore[no-untyped-def]
+    """Signed distance of ``(cx, cy)`` to the hull of ``points[i]`` where ``active[i]``.
+
+    ``order`` and ``hull`` are integer scratch arrays of ``2 P + 1`` entries.
+    """
+    count = 0
+    for i in range(points.shape[0]):
+        if active[i]:
+            order[count] = i
+            count += 1
+    if count == 0:
+        return -np.inf
+    for i in range(1, count):  # insertion sort by (x, y): P is small
+        item = order[i]
+        j = i - 1
+        while j >= 0 and (
+            points[order[j], 0] > points[item, 0]
+            or (points[order[j], 0] == points[item, 0] and points[order[j], 1] > points[item, 1])
+        ):
+            order[j + 1] = order[j]
+            j -= 1
+        order[j + 1] = item
+    size = 0
+    for i in range(count):  # lower hull
+        p = order[i]
+        while size >= 2 and (
+            _cross(
+                points[hull[size - 2], 0],
+                points[hull[size - 2], 1],
+                points[hull[size - 1], 0],
+                points[hull[size - 1], 1],
+                points[p, 0],
+                points[p, 1],
+            )
+            <= 0.0
+        ):
+            size -= 1
+        hull[size] = p
+        size += 1
+    lower = size + 1
+    for i in range(count - 2, -1, -1):  # upper hull
+        p = order[i]
+        while size >= lower and (
+            _cross(
+                points[hull[size - 2], 0],
+                points[hull[size - 2], 1],
+                points[hull[size - 1], 0],
+                points[hull[size - 1], 1],
+                points[p, 0],
+                points[p, 1],
+            )
+            <= 0.0
+        ):
+            size -= 1
+        hull[size] = p
+        size += 1
+    vertices = max(size - 1, 1)  # the last vertex repeats the first
+    if vertices == 1:
+        dx, dy = points[hull[0], 0] - cx, points[hull[0], 1] - cy
+        return -math.sqrt(dx * dx + dy * dy)
+    twice_area = 0.0
+    scale = 0.0
+    inner = np.inf
+    outer = np.inf
+    inside = True
+    for e in range(vertices):
+        a, b = hull[e], hull[(e + 1) % vertices]
+        ax, ay, bx, by = points[a, 0], points[a, 1], points[b, 0], points[b, 1]
+        twice_area += ax * by - ay * bx
+        ex, ey = bx - ax, by - ay
+        length_squared = ex * ex + ey * ey
+        scale = max(scale, length_squared)
+        length = math.sqrt(length_squared)
+        left = (ex * (cy - ay) - ey * (cx - ax)) / (length if length > 0.0 else 1.0)
+        if left < 0.0:
+            inside = False
+        inner = min(inner, left)
+        outer = min(outer, _point_segment(cx, cy, ax, ay, bx, by))
+    solid = twice_area > 1e-12 * max(scale, 1e-300)
+    if solid and inside:
+        return inner
+    return -outer
+
+
+@njit(cache=True)
+def _point_to_segment(point, start, edge, length_squared):  # type: ignore[no-untyped-def]
+    dimension = point.shape[0]
+    dot = 0.0
+    for k in range(dimension):
+        dot += (point[k] - start[k]) * edge[k]
+    along = min(max(dot / length_squared, 0.0), 1.0)
+    total = 0.0
+    for k in range(dimension):
+        gap = point[k] - (start[k] + along * edge[k])
+        total += gap * gap
+    return math.sqrt(total)
+
+
+@njit(cache=True)
+def segment_distance(a0, a1, b0, b1, d1, d2):  # type: ignore[no-untyped-def]
+    """Least distance between segments ``a0 -> a1`` and ``b0 -> b1`` (``d1``, ``d2`` are
+    scratch vectors of the dimension): Ericson's clamped closest points, and the four
+    end-to-segment distances for (nearly) parallel segments."""
+    dimension = a0.shape[0]
+    a = e = f = c = b = 0.0
+    for k in range(dimension):
+        d1[k] = a1[k] - a0[k]
+        d2[k] = b1[k] - b0[k]
+        r = a0[k] - b0[k]
+        a += d1[k] * d1[k]
+        e += d2[k] * d2[k]
+        f += d2[k] * r
+        c += d1[k] * r
+        b += d1[k] * d2[k]
+    tiny = 1e-300
+    a_point, e_point = a <= tiny, e <= tiny
+    safe_a = 1.0 if a_point else a
+    safe_e = 1.0 if e_point else e
+    denominator = a * e - b * b
+    s = 0.0
+    if denominator > 1e-12 * max(a * e, tiny):
+        s = min(max((b * f - c * e) / (denominator if denominator > 0 else 1.0), 0.0), 1.0)
+    t = (b * s + f) / safe_e
+    if t < 0.0:
+        s = min(max(-c / safe_a, 0.0), 1.0)
+    elif t > 1.0:
+        s = min(max((b - c) / safe_a, 0.0), 1.0)
+    t = min(max(t, 0.0), 1.0)
+    if a_point:
+        t = min(max(f / safe_e, 0.0), 1.0)
+        s = 0.0
+    if e_point:
+        if not a_point:
+            s = min(max(-c / safe_a, 0.0), 1.0)
+        t = 0.0
+    total = 0.0
+    for k in range(dimension):
+        gap = (a0[k] + s * d1[k]) - (b0[k] + t * d2[k])
+        total += gap * gap
+    closest = math.sqrt(total)
+    closest = min(closest, _point_to_segment(a0, b0, d2, safe_e))
+    closest = min(closest, _point_to_segment(a1, b0, d2, safe_e))
+    closest = min(closest, _point_to_segment(b0, a0, d1, safe_a))
+    return min(closest, _point_to_segment(b1, a0, d1, safe_a))

@@ -1,0 +1,178 @@
+r"""Small dense linear algebra for the compiled kernels, written for the sizes at hand.
+
+Every routine works in arrays the caller allocated (no allocation in the hot loop), on
+the active rows packed first (``count`` of them), and mirrors a numpy reference of the
+library:
+
+- :func:`gram_cholesky`: :math:`\tilde A^T \tilde A` of the active rows, its Cholesky
+  factor and :math:`\det(\tilde A^T \tilde A)` (eq. (12); numpy: ``np.linalg.det``);
+- :func:`smallest_largest_eigenvalues`: cyclic Jacobi rotations, for the singularity
+  criterion of :meth:`hybridkit.PseudoInverseController.singular` (numpy: ``eigvalsh``);
+- :func:`pseudo_inverse_apply`: :math:`\tilde B^\dagger` applied to a right-hand side
+  through the Cholesky factor of :math:`\tilde B \tilde B^T`, with the conditioning check
+  and the SVD fallback of ``PseudoInverseController._apply_inverse_batch``;
+- :func:`cholesky_solve`: forward and back substitution.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+WELL_CONDITIONED = 1e-8
+"""The same threshold as :data:`hybridkit.pseudo_inverse.WELL_CONDITIONED`."""
+
+
+@njit(cache=True)
+def cholesky_in_place(G, n):  # type: ignore[no-untyped-def]
+    """Factor ``G[:n, :n] = L L^T`` into its lower triangle; return False if not positive
+    definite. The squared pivots are ``L[i, i] ** 2``."""
+    for j in range(n):
+        total = G[j, j]
+        for k in range(j):
+            total -= G[j, k] * G[j, k]
+        if not total > 0.0:
+            return False
+        pivot = math.sqrt(total)
+        G[j, j] = pivot
+        for i in range(j + 1, n):
+            value = G[i, j]
+            for k in range(j):
+                value -= G[i, k] * G[j, k]
+            G[i, j] = value / pivot
+    return True
+
+
+@njit(cache=True)
+def cholesky_solve(L, n, x):  # type: ignore[no-untyped-def]
+    """Solve ``L L^T y = x`` in place (``x`` of length ``n``)."""
+    for i in range(n):
+        value = x[i]
+        for k in range(i):
+            value -= L[i, k] * x[k]
+        x[i] = value / L[i, i]
+    for i in range(n - 1, -1, -1):
+        value = x[i]
+        for k in range(i + 1, n):
+            value -= L[k, i] * x[k]
+        x[i] = value / L[i, i]
+
+
+@njit(cache=True)
+def gram_cholesky(At, count, G, L):  # type: ignore[no-untyped-def]
+    """``G = At^T At`` over the first ``count`` rows of ``At`` (the active rows), ``L`` its
+    Cholesky factor.
+
+    Returns ``(det, factored)``: ``det`` from the pivots when ``G`` is positive definite,
+    else ``np.linalg.det(G)`` (zero or negative from rounding).
+    """
+    n = At.shape[1]
+    for i in range(n):
+        for j in range(i + 1):
+            total = 0.0
+            for r in range(count):
+                total += At[r, i] * At[r, j]
+            G[i, j] = total
+            G[j, i] = total
+            L[i, j] = total
+            L[j, i] = total
+    if cholesky_in_place(L, n):
+        det = 1.0
+        for i in range(n):
+            det *= L[i, i] * L[i, i]
+        return det, True
+    return np.linalg.det(G), False
+
+
+@njit(cache=True)
+def smallest_largest_eigenvalues(G, work):  # type: ignore[no-untyped-def]
+    """Least and greatest eigenvalue of the symmetric ``G`` by cyclic Jacobi rotations
+    (``work`` is an ``n x n`` scratch array)."""
+    n = G.shape[0]
+    for i in range(n):
+        for j in range(n):
+            work[i, j] = G[i, j]
+    for _ in range(60):
+        off = 0.0
+        scale = 0.0
+        for i in range(n):
+            scale += work[i, i] * work[i, i]
+            for j in range(i + 1, n):
+                off += work[i, j] * work[i, j]
+        if off <= 1e-36 * scale or off == 0.0:
+            break
+        for p in range(n - 1):
+            for r in range(p + 1, n):
+                apr = work[p, r]
+                if apr == 0.0:
+                    continue
+                theta = (work[r, r] - work[p, p]) / (2.0 * apr)
+                t = 1.0 / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):
+                    akp, akr = work[k, p], work[k, r]
+                    work[k, p] = c * akp - s * akr
+                    work[k, r] = s * akp + c * akr
+                for k in range(n):
+                    apk, ark = work[p, k], work[r, k]
+                    work[p, k] = c * apk - s * ark
+                    work[r, k] = s * apk + c * ark
+    least = work[0, 0]
+    greatest = work[0, 0]
+    for i in range(1, n):
+        least = min(least, work[i, i])
+        greatest = max(greatest, work[i, i])
+    return least, greatest
+
+
+@njit(cache=True)
+def pseudo_inverse_apply(Bt, count, right, rcond, G, result, unit, column):  # type: ignore[no-untyped-def]
+    r""":math:`\tilde B^\dagger` of the first ``count`` rows of ``Bt`` (the active rows)
+    applied to the first ``count`` entries of ``right`` into ``result`` ``(n_phi,)``;
+    ``G`` ``(m, m)``, ``unit`` (booleans, ``m``) and ``column`` (``m``) are scratch.
+
+    Through ``B~^T (B~ B~^T)^{-1}`` when every Cholesky pivot of the Gram matrix (a unit
+    pivot for a zero row) exceeds ``WELL_CONDITIONED`` times its largest diagonal entry,
+    else by the SVD pseudo-inverse (``np.linalg.pinv``), as the numpy path does.
+    """
+    n_phi = Bt.shape[1]
+    largest = 0.0
+    for i in range(count):
+        for j in range(i + 1):
+            total = 0.0
+            for c in range(n_phi):
+                total += Bt[i, c] * Bt[j, c]
+            G[i, j] = total
+            G[j, i] = total
+        largest = max(largest, G[i, i])
+    for i in range(count):
+        unit[i] = G[i, i] == 0.0
+        if unit[i]:
+            G[i, i] = 1.0
+    well = cholesky_in_place(G, count)
+    if well:
+        for i in range(count):
+            if not unit[i] and not G[i, i] * G[i, i] > WELL_CONDITIONED * largest:
+                well = False
+                break
+    if well:
+        for i in range(count):
+            column[i] = right[i]
+        cholesky_solve(G, count, column)
+        for j in range(n_phi):
+            total = 0.0
+            for i in range(count):
+                total += Bt[i, j] * column[i]
+            result[j] = total
+        return
+    inverse = np.linalg.pinv(np.ascontiguousarray(Bt[:count]), rcond)
+    for j in range(n_phi):
+        total = 0.0
+        for i in range(count):
+            total += inverse[j, i] * right[i]
+        result[j] = total

@@ -1,0 +1,96 @@
+"""Generated kernel modules on disk, imported once per process.
+
+numba caches compiled code only for functions that live in a file, so each generated
+module (:mod:`hybridkit.kernels.module_source`) is written to
+``<cache directory>/kernels/k_<key>.py`` (the compiled-model cache's directory,
+:func:`hybridkit.symbolic.default_cache_directory`) and imported from there; numba keeps
+its machine code beside it in ``__pycache__``. The key hashes the module text, numba's
+version and the hand-written kernels it imports, so a process that finds the file and
+numba's cache compiles nothing. A file whose text differs from what its key names
+(damaged, edited) is reported by a :class:`~hybridkit.errors.CacheIntegrityWarning`
+and rewritten. Where the directory cannot be written, a temporary one serves the
+process (compiled once per process).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+from types import ModuleType
+
+from hybridkit.errors import CacheIntegrityWarning
+from hybridkit.kernels.module_source import helpers_fingerprint
+from hybridkit.symbolic.cache import default_cache_directory
+
+_LOADED: dict[str, ModuleType] = {}
+_FALLBACK: list[Path] = []
+
+
+def kernel_key(source: str) -> str:
+    """The key naming the module of ``source``."""
+    import numba
+
+    text = f"numba {numba.__version__}\nhelpers {helpers_fingerprint()}\n{source}"
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def kernel_directory() -> Path:
+    """Where generated kernel modules are written."""
+    return default_cache_directory() / "kernels"
+
+
+def _fallback_directory() -> Path:
+    if not _FALLBACK:
+        _FALLBACK.append(Path(tempfile.mkdtemp(prefix="hybridkit-kernels-")))
+    return _FALLBACK[0]
+
+
+def _written(directory: Path, key: str, source: str) -> Path:
+    """The module file of ``source`` in ``directory``, written if missing or damaged."""
+    path = directory / f"k_{key}.py"
+    try:
+        existing = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        existing = None
+    except (OSError, UnicodeDecodeError):
+        existing = ""
+    if existing == source:
+        return path
+    if existing is not None:
+        warnings.warn(
+            f"compiled-kernel cache file {path}: its content does not match its key; rewriting it",
+            CacheIntegrityWarning,
+            stacklevel=4,
+        )
+    directory.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=directory, suffix=".tmp")
+    with os.fdopen(handle, "w", encoding="utf-8") as stream:
+        stream.write(source)
+    os.replace(temporary, path)
+    return path
+
+
+def load_kernel_module(source: str) -> ModuleType:
+    """The imported module of ``source`` (from this process's memory, else from disk)."""
+    key = kernel_key(source)
+    module = _LOADED.get(key)
+    if module is not None:
+        return module
+    try:
+        path = _written(kernel_directory(), key, source)
+    except OSError:
+        path = _written(_fallback_directory(), key, source)
+    name = f"hybridkit_kernel_{key}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:  # pragma: no cover - a .py path always has one
+        raise ImportError(f"cannot import the generated kernel module {path}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    _LOADED[key] = module
+    return module

@@ -1,0 +1,287 @@
+r"""The batch prediction of eq. (13) in compiled code: the same answers as numpy's.
+
+:func:`compiled_predict_batch` is :func:`hybridkit.prediction.predict_batch` without
+trajectories, run by the generated module of the system's :class:`KernelPlan`. What
+depends on Python objects is evaluated here once per decision, on the sample grid and
+its RK4 midpoints: the closed form of eq. (7) :math:`\hat w(t)`, the tracking input
+:math:`v(t) = \dot w_d(t) - K(\hat w(t) - w_d(t))` of eq. (5) (the same for every
+candidate), the predicted cost parameters, and the rows each candidate has on at each
+stage (:class:`~hybridkit.prediction._RowTimeline`). The kernel then predicts each
+candidate alone, with the early exits of the numpy path in the same order, so both
+report the same violations at the same samples.
+
+Candidates are shared among numba's threads (``prange``) from
+:data:`PARALLEL_FROM` candidates on, from the main thread only: numba's default
+threading layer does not run two parallel regions at once, and a decision taken in a
+worker thread (:class:`~hybridkit.AheadOfTimeScheduler`) would start a second.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import warnings
+from collections.abc import Sequence
+from types import ModuleType
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hybridkit.errors import PredictionDivergedWarning
+from hybridkit.guards.base import GuardViolation
+from hybridkit.kernels import module_source as codes
+from hybridkit.kernels.loading import load_kernel_module
+from hybridkit.kernels.plan import KernelPlan, kernel_plan
+from hybridkit.modes import Mode
+from hybridkit.system import HybridSystem
+from hybridkit.validation import FloatArray
+
+if TYPE_CHECKING:
+    from hybridkit.prediction import Prediction, PredictionSettings
+
+PARALLEL_FROM = 64
+"""Fewest candidates shared among threads; fewer run serially (a parallel region costs
+tens of microseconds to start)."""
+
+_MODULES: dict[tuple[str, str], ModuleType] = {}
+
+
+def kernel_module(system: HybridSystem, plan: KernelPlan) -> ModuleType:
+    """The compiled module of ``plan`` (generated, written and imported on first use)."""
+    memo = (system.model.key, plan.structure)
+    module = _MODULES.get(memo)
+    if module is None:
+        _choose_threading_layer()
+        module = load_kernel_module(codes.module_source(plan, system.model))
+        _MODULES[memo] = module
+    return module
+
+
+def _choose_threading_layer() -> None:
+    """numba's default picks GNU OpenMP where it finds it, which aborts a process forked
+    after a parallel region ran ("fork() called from a process already using GNU
+    OpenMP"), as an :class:`~hybridkit.AheadOfTimeScheduler`'s worker is. The built-in
+    work queue survives a fork; it runs one parallel region at a time, which the
+    main-thread rule ensures. ``NUMBA_THREADING_LAYER`` still decides when set."""
+    import numba
+
+    if "NUMBA_THREADING_LAYER" not in os.environ:
+        numba.config.THREADING_LAYER = "workqueue"
+
+
+def compiled_predict_batch(
+    system: HybridSystem,
+    q0: FloatArray,
+    t0: float,
+    modes: Sequence[Mode],
+    settings: PredictionSettings,
+    bound: float,
+    source: Mode | None,
+) -> tuple[Prediction, ...] | str:
+    """The predictions of ``modes`` (as :func:`hybridkit.predict_batch` without
+    trajectories), or why this system has no compiled form."""
+    from hybridkit.prediction import (
+        DIVERGED,
+        NON_FINITE_COST,
+        RK4_STABILITY_LIMIT,
+        SINGULAR,
+        Prediction,
+        _RowTimeline,
+        _sample_times,
+    )
+
+    cost = system.cost.predicted(t0, settings.policy)
+    plan = kernel_plan(system, cost)
+    if isinstance(plan, str):
+        return plan
+    module = kernel_module(system, plan)
+    modes = tuple(modes)
+    model = system.model
+    n_w = model.n_w
+    masks = np.zeros((len(modes), model.n_constraints))
+    for i, mode in enumerate(modes):
+        masks[i, list(mode.rows)] = 1.0
+    timeline = _RowTimeline(system, modes, masks, t0, source)
+    steps = settings.steps
+    grid = _sample_times(t0, settings.horizon / steps, steps, timeline.times)
+    steps = grid.size - 1
+    steps_h = np.diff(grid)
+    times = np.empty(2 * steps + 1)
+    times[0::2] = grid
+    times[1::2] = grid[:-1] + steps_h / 2
+    stage_w, stage_v = _tracking(system, q0, t0, times)
+    stage_p = _parameters(plan, times)
+    stacks = np.ascontiguousarray(np.stack(timeline.stacks))
+    mask_index = np.zeros((steps + 1, 3), dtype=np.int64)
+    if timeline.times.size:
+        for j in range(steps + 1):
+            t = float(grid[j])
+            mask_index[j, 0] = np.searchsorted(timeline.times, t + 1e-12, side="right")
+            if j < steps:
+                for column, stage_t in ((1, t + steps_h[j] / 2), (2, float(grid[j + 1]))):
+                    where = np.searchsorted(timeline.times, stage_t - 1e-12, side="left")
+                    mask_index[j, column] = where
+    count = len(modes)
+    integral = np.zeros(count)
+    status = np.zeros(count, dtype=np.int64)
+    guard = np.full(count, -1, dtype=np.int64)
+    margin = np.zeros(count)
+    step = np.zeros(count, dtype=np.int64)
+    parallel = count >= PARALLEL_FROM and threading.current_thread() is threading.main_thread()
+    run = module.predict_parallel if parallel else module.predict_serial
+    run(
+        np.ascontiguousarray(q0[n_w:], dtype=float),
+        stage_w,
+        stage_v,
+        stage_p,
+        mask_index,
+        stacks,
+        steps_h,
+        float(bound),
+        plan.constants,
+        plan.k_n,
+        plan.rcond,
+        integral,
+        status,
+        guard,
+        margin,
+        step,
+    )
+    predictions = []
+    empty, no_states = np.zeros(0), np.zeros((0, model.n_q))
+    for index, mode in enumerate(modes):
+        code, j = int(status[index]), int(step[index])
+        violation = None
+        t = float(grid[j])
+        where = f"prediction of {mode}, sample {j}"
+        if code == codes.STATUS_GUARD:
+            name = system.flow_guards[int(guard[index])].name
+            violation = GuardViolation(name, float(margin[index]), t, where)
+        elif code == codes.STATUS_SINGULAR:
+            violation = GuardViolation(SINGULAR, float(margin[index]), t, where)
+        elif code == codes.STATUS_NON_FINITE:
+            violation = GuardViolation(NON_FINITE_COST, float(margin[index]), t, where)
+        elif code == codes.STATUS_DIVERGED:
+            stiffness = float(margin[index])
+            warnings.warn(
+                f"the prediction of {mode} from t = {t0:.6g} s diverged at step {j} "
+                f"(t = {t:.6g} s): RK4 stiffness estimate |h lambda| = {stiffness:.3g} > "
+                f"{RK4_STABILITY_LIMIT}; it is not ranked (shorten the prediction step "
+                f"h = {steps_h[j]:.3g} s, or lower the gains)",
+                PredictionDivergedWarning,
+                stacklevel=5,  # as the numpy path's: the predictor's caller's caller
+            )
+            violation = GuardViolation(DIVERGED, stiffness, t, f"prediction of {mode}, step {j}")
+        predictions.append(
+            Prediction(
+                mode,
+                float(integral[index]),
+                violation,
+                code == codes.STATUS_COMPLETED,
+                empty,
+                no_states,
+                empty,
+            )
+        )
+    return tuple(predictions)
+
+
+def _tracking(
+    system: HybridSystem, q0: FloatArray, t0: float, times: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    r""":math:`\hat w(t)` of eq. (7) and :math:`v(t) = \dot w_d - K(\hat w - w_d)` at
+    ``times``, each ``(len(times), n_w)``."""
+    reference, controller = system.reference, system.controller
+    n_w = system.model.n_w
+    desired = np.array([reference.value(float(t)) for t in times]).reshape(-1, n_w)
+    rates = np.array([reference.rate(float(t)) for t in times]).reshape(-1, n_w)
+    error0 = q0[:n_w] - desired[0]
+    gain = controller._gain
+    if isinstance(gain, float):
+        decay = np.exp(-gain * (times - t0))
+        errors = decay[:, None] * error0[None, :]
+        feedback = gain * errors
+    else:
+        errors = np.array([controller.error_transition(float(t) - t0) @ error0 for t in times])
+        feedback = errors @ np.asarray(gain).T
+    w_hat = np.ascontiguousarray(desired + errors)
+    return w_hat, np.ascontiguousarray(rates - feedback)
+
+
+def _parameters(plan: KernelPlan, times: FloatArray) -> FloatArray:
+    """The expression terms' predicted parameters at ``times``, concatenated."""
+    result = np.zeros((times.size, plan.parameter_count))
+    offset = 0
+    for parameter_source in plan.parameter_sources:
+        if parameter_source is None:
+            continue
+        values = np.array([parameter_source.at(float(t)) for t in times])
+        result[:, offset : offset + values.shape[1]] = values
+        offset += values.shape[1]
+    return result
+
+
+def warm_up(system: HybridSystem) -> str:
+    """Load (and, on a cold cache, compile) ``system``'s kernels now, by running each
+    entry point once on a dummy input, so that no later call waits for the compiler.
+
+    A robot run calls it before its clock starts. Returns ``""``, or why the system has
+    no compiled form (then nothing is compiled and the numpy path will run).
+    """
+    from hybridkit.kernels import numba_available
+
+    if system.backend == "numpy":
+        return "the system's backend is numpy"
+    if not numba_available():
+        return "numba is not installed"
+    plan = kernel_plan(system, system.cost.predicted(0.0, "frozen"))
+    if isinstance(plan, str):
+        return plan
+    module = kernel_module(system, plan)
+    model = system.model
+    n_w, n_q, rows = model.n_w, model.n_q, model.n_constraints
+    outputs = (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64))
+    arguments = (
+        np.zeros(model.n_phi),
+        np.zeros((3, n_w)),
+        np.zeros((3, n_w)),
+        np.zeros((3, plan.parameter_count)),
+        np.zeros((2, 3), dtype=np.int64),
+        np.ones((1, 1, rows)),
+        np.full(1, 0.1),
+        np.inf,
+        plan.constants,
+        plan.k_n,
+        plan.rcond,
+        outputs[0],
+        outputs[1],
+        outputs[2],
+        np.zeros(1),
+        np.zeros(1, dtype=np.int64),
+    )
+    with np.errstate(all="ignore"):
+        module.predict_serial(*arguments)
+        module.predict_parallel(*arguments)
+        module.closed_loop_rate(
+            np.zeros(n_q),
+            np.ones(rows),
+            np.zeros(n_w),
+            np.zeros(plan.parameter_count),
+            plan.constants,
+            plan.k_n,
+            plan.rcond,
+            np.zeros(n_q),
+            np.zeros(n_q),
+            np.zeros(3),
+        )
+    return ""
+
+
+def predicts_compiled(system: HybridSystem) -> bool:
+    """Whether ``system``'s predictions of eq. (13) run compiled (its backend allows it,
+    numba imports and every part has a compiled form)."""
+    from hybridkit.kernels import numba_available
+
+    if system.backend == "numpy" or not numba_available():
+        return False
+    return not isinstance(kernel_plan(system, system.cost), str)

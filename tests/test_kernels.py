@@ -1,0 +1,383 @@
+"""The compiled path (hybridkit.kernels) against the numpy reference it mirrors."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import sys
+import textwrap
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from models import TRAIN_START, train_space, train_system
+
+from hybridkit import (
+    DampedPseudoInverseController,
+    DeterminantGuard,
+    FlowGuard,
+    PredictionSettings,
+    PrunedExactScheduler,
+    predict_batch,
+)
+from hybridkit.errors import CacheIntegrityWarning, ParameterError, PredictionDivergedWarning
+from hybridkit.geometry import segment_pair_distances
+from hybridkit.kernels import geometry, linear_algebra
+from hybridkit.kernels.closed_loop import CompiledClosedLoop
+from hybridkit.kernels.loading import kernel_directory, kernel_key, load_kernel_module
+from hybridkit.scheduling.decision import DecisionContext
+from hybridkit.support_polygon import support_margin
+
+
+def same_predictions(system, q0, t0, modes, settings_, source=None):
+    """Predict with both backends; assert the same outcome for every candidate, and the
+    same divergence warnings."""
+    outcomes = []
+    for backend in ("numpy", "numba"):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", PredictionDivergedWarning)
+            predictions = predict_batch(
+                dataclasses.replace(system, backend=backend),
+                q0,
+                t0,
+                modes,
+                settings_,
+                source=source,
+            )
+        outcomes.append((predictions, [str(w.message) for w in caught]))
+    (reference, expected_warnings), (compiled, found_warnings) = outcomes
+    assert sorted(found_warnings) == sorted(expected_warnings)  # numpy warns step by step
+    for expected, found in zip(reference, compiled, strict=True):
+        assert found.mode == expected.mode
+        assert found.completed == expected.completed, expected.mode
+        if expected.violation is None:
+            assert found.violation is None, (expected.mode, found.violation)
+        else:
+            assert found.violation is not None, (expected.mode, expected.violation)
+            assert found.violation.guard == expected.violation.guard
+            assert found.violation.where == expected.violation.where
+            assert found.violation.time == expected.violation.time
+        if expected.feasible:
+            assert found.integral == pytest.approx(expected.integral, rel=1e-9, abs=1e-12)
+    return reference
+
+
+# --- the snake, where every compiled guard and cost term is used ----------------------
+
+
+def snake(name: str, links: int = 6, **controller):
+    import tomllib
+
+    from hybridkit_snake import build_experiment, parse_scenario
+    from hybridkit_snake.cli import bundled_scenario
+
+    data = tomllib.loads(bundled_scenario(name).read_text())
+    if links != 6:
+        data["robot"]["links"] = links
+        data["initial"]["joints"] = [float(-0.5 * np.sin(0.9 * k + 0.3)) for k in range(links - 1)]
+    data["controller"].update(controller)
+    return build_experiment(parse_scenario(data))
+
+
+@pytest.fixture(scope="module")
+def constrained():
+    """The default scene with joint limits, self-collision and the joint barrier."""
+    return snake("paper", joint_barrier=0.01)
+
+
+@pytest.fixture(scope="module")
+def constrained_8():
+    return snake("paper", links=8, joint_barrier=0.01)
+
+
+def test_the_paper_run_takes_the_same_decisions_compiled(tmp_path):
+    """The paper's controller (section 4) for 20 s: each decision, from the state the
+    numpy run reached, is the same compiled, with the same predicted costs."""
+    experiment = snake("paper-original")
+    system = experiment.system
+    numpy_system = dataclasses.replace(system, backend="numpy")
+    settings_ = experiment.scheduler("optimal").settings
+    from hybridkit import SimulationSettings, simulate
+
+    run = simulate(
+        numpy_system,
+        PrunedExactScheduler(settings_, cost_is_nonnegative=True),
+        experiment.q0,
+        experiment.initial_mode,
+        SimulationSettings(duration=20.0, switch_period=2.0, dt=0.1),
+    )
+    assert len(run.decisions) == 10
+    compiled = PrunedExactScheduler(settings_, cost_is_nonnegative=True)
+    rng = np.random.default_rng(0)
+    for record in run.decisions:
+        index = int(np.searchsorted(run.times, record.time))
+        source = experiment.robot.modes.mode(record.from_mode)
+        context = DecisionContext(run.q[index], record.time, source, source)
+        decision = compiled.decide(system, context, rng)
+        assert decision.chosen.number == record.to_mode
+        assert decision.chosen_cost == pytest.approx(record.cost, rel=1e-9)
+        same_predictions(
+            system, run.q[index], record.time, system.graph.successors(source), settings_, source
+        )
+
+
+joints_6 = st.lists(st.floats(-1.3, 1.3), min_size=5, max_size=5)
+joints_8 = st.lists(st.floats(-1.1, 1.1), min_size=7, max_size=7)
+heads = st.tuples(st.floats(-0.3, 0.3), st.floats(-0.2, 0.2), st.floats(-0.6, 0.6))
+
+
+@settings(
+    max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(joints=joints_6, head=heads, t0=st.floats(0.0, 100.0), start=st.integers(1, 16))
+def test_random_states_give_the_same_predictions_at_6_links(constrained, joints, head, t0, start):
+    system = constrained.system
+    q0 = constrained.robot.configuration(list(head), joints)
+    source = constrained.robot.modes.mode(start)
+    settings_ = constrained.scheduler("optimal").settings
+    same_predictions(system, q0, t0, system.graph.successors(source), settings_, source)
+
+
+@settings(
+    max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(joints=joints_8, head=heads, t0=st.floats(0.0, 100.0))
+def test_random_states_give_the_same_predictions_at_8_links(constrained_8, joints, head, t0):
+    system = constrained_8.system
+    q0 = constrained_8.robot.configuration(list(head), joints)
+    source = constrained_8.robot.modes.mode(1)
+    settings_ = constrained_8.scheduler("optimal").settings
+    same_predictions(system, q0, t0, system.graph.successors(source), settings_, source)
+
+
+def test_predictions_through_a_lagging_transition_are_the_same_compiled():
+    """The pitch-servo plant: rows change inside the horizon (mask timelines)."""
+    experiment = snake("paper-lagging")
+    system = experiment.system
+    source = experiment.robot.modes.mode(1)
+    settings_ = experiment.scheduler("optimal").settings
+    predictions = same_predictions(
+        system, experiment.q0, 3.0, system.graph.successors(source), settings_, source
+    )
+    assert sum(p.feasible for p in predictions) >= 2
+
+
+def test_the_compiled_closed_loop_gives_u_and_w_rate_to_1e_9(constrained):
+    system = dataclasses.replace(constrained.system, backend="numpy")
+    loop = CompiledClosedLoop.of(system)
+    assert isinstance(loop, CompiledClosedLoop)
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(40):
+        joints = rng.uniform(-1.2, 1.2, 5)
+        q = constrained.robot.configuration([0.1, -0.05, 0.3], list(joints))
+        mode = constrained.robot.modes.mode(int(rng.integers(1, 17)))
+        t = float(rng.uniform(0, 100))
+        fast, value = loop.evaluate(q, t, mode)
+        try:
+            reference = system.evaluate(q, t, mode)
+        except Exception:  # a singular mode: the compiled loop must refuse it too
+            assert fast is None
+            continue
+        assert fast is not None
+        np.testing.assert_allclose(fast[3:], reference.control.u, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(fast[:3], reference.w_rate, rtol=0, atol=1e-9)
+        assert value == pytest.approx(reference.cost, rel=1e-12)
+        checked += 1
+    assert checked >= 20
+
+
+# --- a second model: fallbacks and errors ---------------------------------------------
+
+
+class Ceiling(FlowGuard):
+    """A guard with no compiled form: the theta of the tractor below a bound."""
+
+    name = "theta below 1"
+
+    def margin(self, kinematics, t):
+        return 1.0 - float(kinematics.q[2])
+
+
+def test_auto_falls_back_to_numpy_and_numba_names_what_has_no_compiled_form(train_model):
+    modes = tuple(train_space())
+    q0 = np.array(TRAIN_START)
+    settings_ = PredictionSettings(1.0, 0.1)
+    for system, part in (
+        (train_system(train_model, flow_guards=[Ceiling()]), "Ceiling"),
+        (
+            dataclasses.replace(
+                train_system(train_model), controller=DampedPseudoInverseController(1.0, -0.1)
+            ),
+            "DampedPseudoInverseController",
+        ),
+    ):
+        automatic = predict_batch(system, q0, 0.0, modes, settings_)
+        reference = predict_batch(
+            dataclasses.replace(system, backend="numpy"), q0, 0.0, modes, settings_
+        )
+        assert [p.integral for p in automatic] == [p.integral for p in reference]
+        with pytest.raises(ParameterError, match=part):
+            predict_batch(dataclasses.replace(system, backend="numba"), q0, 0.0, modes, settings_)
+
+
+def test_the_trailer_train_predicts_the_same_compiled(train_model):
+    system = train_system(train_model, flow_guards=[DeterminantGuard(0.05)])
+    same_predictions(
+        system, np.array(TRAIN_START), 0.0, tuple(train_space()), PredictionSettings(2.0, 0.1)
+    )
+
+
+def test_an_unknown_backend_is_refused(train_model):
+    with pytest.raises(Exception, match="backend = 'fast'"):
+        dataclasses.replace(train_system(train_model), backend="fast")
+
+
+# --- the kernels' building blocks ------------------------------------------------------
+
+points_2d = st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1)), min_size=1, max_size=9)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    points=points_2d,
+    centre=st.tuples(st.floats(-1.2, 1.2), st.floats(-1.2, 1.2)),
+    line=st.booleans(),
+)
+def test_the_compiled_support_margin_is_qhulls(points, centre, line):
+    contacts = np.array(points, dtype=float)
+    if line:  # collinear sets: a polygon of no area
+        contacts[:, 1] = 0.3 * contacts[:, 0]
+    expected = support_margin(np.array(centre), contacts)
+    order = np.zeros(2 * len(points) + 2, dtype=np.int64)
+    hull = np.zeros_like(order)
+    found = geometry.support_margin(
+        contacts, np.ones(len(points), dtype=np.bool_), centre[0], centre[1], order, hull
+    )
+    assert found == pytest.approx(expected, abs=1e-9)
+
+
+segments = st.lists(st.floats(-1, 1), min_size=12, max_size=12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(values=segments, parallel=st.booleans())
+def test_the_compiled_segment_distance_is_the_numpy_one(values, parallel):
+    a0, a1, b0, b1 = (np.array(values[i : i + 3]) for i in range(0, 12, 3))
+    if parallel:
+        b1 = b0 + 0.7 * (a1 - a0)
+    expected = segment_pair_distances(a0[None], a1[None], b0[None], b1[None])[0]
+    found = geometry.segment_distance(a0, a1, b0, b1, np.zeros(3), np.zeros(3))
+    assert found == pytest.approx(expected, abs=1e-12)
+
+
+@pytest.mark.parametrize("rank_deficient", [False, True])
+def test_the_compiled_pseudo_inverse_is_numpys(rank_deficient):
+    """B~^+ of the active rows (packed first) against np.linalg.pinv; a rank-deficient
+    B~ takes the SVD fallback."""
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        count = int(rng.integers(1, 7))
+        B = np.zeros((6, 5))
+        B[:count] = rng.normal(size=(count, 5))
+        if rank_deficient and count >= 2:
+            B[1] = B[0]  # two equal rows: B B^T singular, so the SVD fallback
+        right = rng.normal(size=6)
+        result = np.zeros(5)
+        linear_algebra.pseudo_inverse_apply(
+            B,
+            count,
+            right,
+            1e-10,
+            np.zeros((6, 6)),
+            result,
+            np.zeros(6, dtype=np.bool_),
+            np.zeros(6),
+        )
+        expected = np.linalg.pinv(B[:count], rcond=1e-10) @ right[:count]
+        np.testing.assert_allclose(result, expected, atol=1e-9)
+
+
+def test_jacobi_eigenvalues_are_eigvalsh():
+    rng = np.random.default_rng(4)
+    for size in (2, 3, 5):
+        M = rng.normal(size=(size, size))
+        G = M @ M.T
+        least, greatest = linear_algebra.smallest_largest_eigenvalues(G, np.zeros((size, size)))
+        expected = np.linalg.eigvalsh(G)
+        assert least == pytest.approx(expected[0], rel=1e-10, abs=1e-13)
+        assert greatest == pytest.approx(expected[-1], rel=1e-12)
+
+
+# --- the on-disk cache -------------------------------------------------------------------
+
+
+def test_a_damaged_kernel_file_is_reported_and_rewritten(tmp_path, monkeypatch):
+    monkeypatch.setenv("HYBRIDKIT_CACHE_DIR", str(tmp_path))
+    source = "from numba import njit\n\n@njit(cache=True)\ndef twice(x):\n    return 2.0 * x\n"
+    path = kernel_directory() / f"k_{kernel_key(source)}.py"
+    path.parent.mkdir(parents=True)
+    path.write_text("garbage = 1\n")
+    with pytest.warns(CacheIntegrityWarning, match=path.name):
+        module = load_kernel_module(source)
+    assert module.twice(1.5) == 3.0
+    assert path.read_text() == source
+
+
+WARM_START = textwrap.dedent(
+    """
+    import json, sys, time
+    started = time.perf_counter()
+    import numpy as np
+    from hybridkit_snake import build_experiment, parse_scenario
+    from hybridkit_snake.cli import bundled_scenario
+    import tomllib
+    from hybridkit.kernels.prediction import _MODULES
+    from hybridkit.scheduling.decision import DecisionContext
+    text = bundled_scenario("paper-original").read_text()
+    experiment = build_experiment(parse_scenario(tomllib.loads(text)))
+    mode = experiment.initial_mode
+    context = DecisionContext(experiment.q0, 0.0, mode, mode)
+    scheduler = experiment.scheduler("optimal")
+    decision = scheduler.decide(experiment.system, context, np.random.default_rng(0))
+    (module,) = _MODULES.values()
+    stats = [module.predict_serial.stats, module._candidate.stats]
+    print(json.dumps({
+        "chosen": decision.chosen.number,
+        "hits": sum(sum(s.cache_hits.values()) for s in stats),
+        "misses": sum(sum(s.cache_misses.values()) for s in stats),
+        "seconds": time.perf_counter() - started,
+    }))
+    """
+)
+
+
+def test_a_process_with_warm_caches_compiles_nothing(tmp_path):
+    """The first process compiles the snake's kernels into the cache; the second loads
+    them (numba cache hits, no misses) and takes the same first decision."""
+    environment = {**os.environ, "HYBRIDKIT_CACHE_DIR": str(tmp_path)}
+    import json
+
+    runs = [
+        json.loads(
+            subprocess.run(
+                [sys.executable, "-c", WARM_START],
+                env=environment,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            .stdout.strip()
+            .splitlines()[-1]
+        )
+        for _ in range(2)
+    ]
+    assert runs[0]["misses"] > 0
+    assert runs[1]["misses"] == 0
+    assert runs[1]["hits"] > 0
+    assert runs[1]["chosen"] == runs[0]["chosen"]
+    assert any(Path(tmp_path, "kernels").glob("k_*.py"))
