@@ -34,6 +34,7 @@ from hybridkit.guards import (
 from hybridkit.hybrid_loop import Channel, Plant, Recorder, run_hybrid_loop
 from hybridkit.kinematics import ModeKinematics, evaluate_mode
 from hybridkit.lazy_mode_graph import LazyModeGraph
+from hybridkit.live_parameters import LiveParameters
 from hybridkit.mcap_log import McapRunWriter
 from hybridkit.mode_graph import ModeGraph, SwitchGraph, Transition
 from hybridkit.modes import Mode, ModeSpace, modes_within_changes
@@ -142,6 +143,7 @@ __all__ = [
     "LazyModeGraph",
     "LinearMotion",
     "LinearReference",
+    "LiveParameters",
     "LocalSearchScheduler",
     "LoopEvaluation",
     "McapRunWriter",

@@ -175,6 +175,11 @@ class PoseError(HardwareError):
     """The head pose is stale or not finite, so the loop cannot close."""
 
 
+class MeasurementError(HardwareError):
+    """A live measurement (an obstacle from motion capture) is missing, stale or not
+    finite, so the controller cannot use it."""
+
+
 class StopRequestedError(HardwareError):
     """The process was asked to stop (Ctrl-C, SIGTERM, SIGHUP)."""
 

@@ -48,7 +48,8 @@ class ExpressionCost(Cost):
                     "parameters: give a ParameterSource that supplies them"
                 )
             return
-        size = np.asarray(self.parameters.at(0.0)).shape
+        declared = getattr(self.parameters, "size", None)  # a live source: no value yet
+        size = (declared,) if isinstance(declared, int) else np.shape(self.parameters.at(0.0))
         if size != (self.function.n_parameters,):
             raise DimensionError(
                 f"parameters of {self.function.name!r}", f"({self.function.n_parameters},)", size

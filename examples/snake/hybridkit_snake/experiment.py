@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from hybridkit import (
+    Channel,
     CommonSupportGuard,
     CompilationCache,
     Cost,
@@ -32,6 +33,7 @@ from hybridkit import (
     Mode,
     ModeGraph,
     ModeScheduler,
+    ParameterSource,
     PredictionSettings,
     PrunedExactScheduler,
     PseudoInverseController,
@@ -106,6 +108,18 @@ class Experiment:
     def clearance(self) -> Clearance:
         """Distance measures between this robot and this obstacle."""
         return Clearance(self.robot, self.obstacle)
+
+    def channels(self) -> dict[str, Channel]:
+        """What every run records beside the state: the obstacle's distances and centre
+        (as measured, on a robot with a live obstacle) and the self-clearance."""
+        clearance = self.clearance
+        return {
+            "d_min": clearance.center_distance,
+            "clearance": clearance.clearance,
+            "self_clearance": SelfClearance(self.robot),
+            "x_ob": ObstacleCoordinate(self.obstacle, 0),
+            "y_ob": ObstacleCoordinate(self.obstacle, 1),
+        }
 
     def scheduler(self, strategy: Strategy | None = None) -> ModeScheduler:
         """The scheduler of ``strategy`` (the scenario's if None)."""
@@ -225,13 +239,25 @@ DEFAULT_BARRIER_LIMIT = 2.618
 """The barrier's range [rad] when the scenario sets no joint limit (150 deg)."""
 
 
-def build_experiment(scenario: Scenario, cache: CompilationCache | None = None) -> Experiment:
-    """Assemble the robot, cost, guards, controller and mode graph of ``scenario``."""
+def build_experiment(
+    scenario: Scenario,
+    cache: CompilationCache | None = None,
+    obstacle_source: ParameterSource | None = None,
+) -> Experiment:
+    """Assemble the robot, cost, guards, controller and mode graph of ``scenario``.
+
+    ``obstacle_source`` replaces the scenario's scripted obstacle path by a measured one
+    (section 5's motion capture, :class:`hybridkit.LiveParameters`): eq. (9), the
+    predictions of eq. (13) and the collision stop all read it.
+    """
     r, c = scenario.robot, scenario.controller
     robot = SnakeRobot(r.links, r.geometry, cache=cache)
-    obstacle = MovingObstacle(
-        scenario.obstacle.start, scenario.obstacle.velocity, scenario.obstacle.radius
-    )
+    if obstacle_source is None:
+        obstacle = MovingObstacle(
+            scenario.obstacle.start, scenario.obstacle.velocity, scenario.obstacle.radius
+        )
+    else:
+        obstacle = MovingObstacle.measured(obstacle_source, scenario.obstacle.radius)
     switch_guards = [CommonSupportGuard(robot.model)]
     graph: SwitchGraph
     if robot.modes.count <= STORED_GRAPH_MODES:
@@ -291,7 +317,6 @@ def run_experiment(
     chosen: Strategy = strategy or experiment.scenario.simulation.strategy
     experiment.check_start(chosen)
     simulation, controller = experiment.scenario.simulation, experiment.scenario.controller
-    clearance = experiment.clearance
     started = time.perf_counter()
     result = simulate(
         experiment.system,
@@ -299,13 +324,7 @@ def run_experiment(
         experiment.q0,
         experiment.initial_mode,
         SimulationSettings(simulation.duration, simulation.dt, controller.switch_period),
-        channels={
-            "d_min": clearance.center_distance,
-            "clearance": clearance.clearance,
-            "self_clearance": SelfClearance(experiment.robot),
-            "x_ob": ObstacleCoordinate(experiment.obstacle, 0),
-            "y_ob": ObstacleCoordinate(experiment.obstacle, 1),
-        },
+        channels=experiment.channels(),
         seed=simulation.seed,
         progress=progress,
         on_error="stop",

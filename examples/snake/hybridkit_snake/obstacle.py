@@ -18,6 +18,7 @@ from hybridkit import (
     FlowGuard,
     LinearMotion,
     ModeKinematics,
+    ParameterSource,
     as_vector,
     positive_float,
     segment_distances,
@@ -27,9 +28,16 @@ from hybridkit_snake.robot import SnakeRobot
 
 @dataclass(frozen=True, init=False)
 class MovingObstacle:
-    """A disc of ``radius`` [m] centred at ``start + velocity * t`` [m]."""
+    """A disc of ``radius`` [m] centred at ``start + velocity * t`` [m], or wherever a
+    live source measures it (:meth:`measured`).
 
-    motion: LinearMotion
+    Attributes:
+        motion: The centre over time: a :class:`hybridkit.LinearMotion` (the scenario's
+            script), or a live source (:class:`hybridkit.LiveParameters`, section 5).
+        radius: The disc's radius [m].
+    """
+
+    motion: ParameterSource
     radius: float
 
     def __init__(self, start: ArrayLike, velocity: ArrayLike, radius: float) -> None:
@@ -41,6 +49,14 @@ class MovingObstacle:
             ),
         )
         object.__setattr__(self, "radius", positive_float("obstacle radius", radius))
+
+    @classmethod
+    def measured(cls, source: ParameterSource, radius: float) -> MovingObstacle:
+        """The obstacle where ``source`` measures its centre (two values, x and y)."""
+        obstacle = cls.__new__(cls)
+        object.__setattr__(obstacle, "motion", source)
+        object.__setattr__(obstacle, "radius", positive_float("obstacle radius", radius))
+        return obstacle
 
     def center(self, t: float) -> FloatArray:
         """The centre at time ``t``."""

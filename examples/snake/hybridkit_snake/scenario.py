@@ -158,6 +158,7 @@ class SimulationSection:
 
 
 PoseKind = Literal["odometry", "mocap"]
+ObstacleKind = Literal["scripted", "mocap"]
 
 
 @dataclass(frozen=True)
@@ -191,6 +192,9 @@ class HardwareSection:
     mocap_server: str
     mocap_local: str
     mocap_up_axis: Literal["y", "z"]
+    obstacle: ObstacleKind = "scripted"
+    mocap_obstacle_body: int = 2
+    max_obstacle_age: float = 0.1
 
     @property
     def servo_ids(self) -> tuple[int, ...]:
@@ -423,6 +427,9 @@ _HARDWARE_KEYS = {
     "mocap_server",
     "mocap_local",
     "mocap_up_axis",
+    "obstacle",
+    "mocap_obstacle_body",
+    "max_obstacle_age",
 }
 
 
@@ -476,6 +483,9 @@ def hardware_section(raw: Mapping[str, Any], links: int) -> HardwareSection:
         mocap_server=str(table.choice_text("mocap_server", "127.0.0.1")),
         mocap_local=str(table.choice_text("mocap_local", "127.0.0.1")),
         mocap_up_axis=table.choice("mocap_up_axis", ("y", "z"), "y"),
+        obstacle=table.choice("obstacle", ("scripted", "mocap"), "scripted"),
+        mocap_obstacle_body=table.integer("mocap_obstacle_body", default=2, minimum=0),
+        max_obstacle_age=table.positive("max_obstacle_age", 0.1),
     )
 
 

@@ -310,3 +310,22 @@ def test_goals_beyond_the_joint_limits_are_clamped_with_one_warning_each(caplog)
     last = sync_writes[-1]  # yaw goals at the limits, both sides
     for limit in (0.3, -0.3):
         assert MX64_PROTOCOL_1.radians_to_steps(limit).to_bytes(2, "little") in last
+
+
+def test_no_home_reaches_the_run(tmp_path, monkeypatch):
+    """--no-home was parsed but not passed on (session 4): the run must get homing=None,
+    and the default homing without it."""
+    from hybridkit_snake.hardware import cli as hardware_cli
+    from hybridkit_snake.hardware.run import DEFAULT_HOMING
+
+    seen = []
+
+    def recording(*arguments, homing, **keywords):
+        seen.append(homing)
+        return run_hardware(*arguments, homing=homing, **keywords)
+
+    monkeypatch.setattr(hardware_cli, "run_hardware", recording)
+    arguments = ["hardware", "paper", "--dry-run", "--duration", "0.05"]
+    assert main([*arguments, "--out", str(tmp_path / "homed")]) == 0
+    assert main([*arguments, "--no-home", "--out", str(tmp_path / "not-homed")]) == 0
+    assert seen == [DEFAULT_HOMING, None]

@@ -3,26 +3,35 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
 import signal
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from typing import Any
 
-from hybridkit import OdometryPoseSource, PoseSource, RealTimeRun
+from hybridkit import LiveParameters, OdometryPoseSource, PoseSource, RealTimeRun
 from hybridkit.errors import HardwareError
 from hybridkit_snake.arguments import output_folder, positive_seconds, prepare_output, scenario_path
 from hybridkit_snake.experiment import Experiment, build_experiment
 from hybridkit_snake.hardware.dry_run import DryRunBus
 from hybridkit_snake.hardware.emulated_body import EmulatedBody
 from hybridkit_snake.hardware.emulator import FaultPlan, ServoBusEmulator
-from hybridkit_snake.hardware.motion_capture import MotionCapturePoseSource
+from hybridkit_snake.hardware.mocap_stream import (
+    MotionCaptureStreamClient,
+    MotionCaptureStreamServer,
+)
+from hybridkit_snake.hardware.motion_capture import (
+    MotionCaptureObstacle,
+    MotionCapturePoseSource,
+)
 from hybridkit_snake.hardware.mx64 import mx64
-from hybridkit_snake.hardware.run import run_hardware, write_hardware_outputs
+from hybridkit_snake.hardware.run import DEFAULT_HOMING, run_hardware, write_hardware_outputs
 from hybridkit_snake.hardware.servo_bus import Bus, ServoBus
-from hybridkit_snake.scenario import Scenario, load_scenario
+from hybridkit_snake.scenario import HardwareSection, Scenario, load_scenario
 
 
 def _with_hardware(scenario: Scenario, **changes: Any) -> Scenario:
@@ -52,19 +61,86 @@ def _initial_positions(experiment: Experiment) -> dict[int, int]:
     return positions
 
 
-def pose_source(experiment: Experiment) -> PoseSource:
-    """The scenario's pose source: odometry from the start pose, or motion capture."""
-    hardware = experiment.scenario.hardware_or_default
+def motion_capture_client(hardware: HardwareSection, stream: int | None) -> Any:
+    """The NatNet client of ``hardware`` (``natnet``), or the emulator's stream on UDP
+    port ``stream``."""
+    if stream is not None:
+        return MotionCaptureStreamClient(stream)
+    try:
+        import natnet
+    except ImportError as error:
+        raise HardwareError(
+            "motion capture needs the natnet package: pip install 'hybridkit-snake[mocap]'"
+        ) from error
+    return natnet.NatNetClient(
+        server_ip_address=hardware.mocap_server,
+        local_ip_address=hardware.mocap_local,
+        use_multicast=False,
+    )
+
+
+@dataclass
+class Sensors:
+    """What a hardware run measures besides the servos: the head pose, and the obstacle
+    when it is live (``[hardware] obstacle = "mocap"``).
+
+    Attributes:
+        pose: The head's pose source.
+        obstacle: The live obstacle the experiment reads, or None (scripted).
+        client: The motion-capture client, when one is used (stopped by :meth:`stop`).
+    """
+
+    pose: PoseSource
+    obstacle: LiveParameters | None = None
+    client: Any = None
+
+    def wait_for_obstacle(self, timeout: float = 2.0, poll: float = 0.01) -> None:
+        """Return once the obstacle has been measured.
+
+        Raises:
+            HardwareError: if no measurement arrives within ``timeout`` seconds (before
+                any servo moves).
+        """
+        if self.obstacle is None:
+            return
+        deadline = time.monotonic() + timeout
+        while self.obstacle.received == 0:
+            if time.monotonic() > deadline:
+                raise HardwareError(
+                    f"no measurement of the obstacle within {timeout:.1f} s: is its rigid "
+                    "body streamed?"
+                )
+            time.sleep(poll)
+
+    def stop(self) -> None:
+        """Stop the motion-capture client."""
+        if self.client is not None:
+            self.client.shutdown()
+
+
+def sensors(scenario: Scenario, robot_start: Any, model: Any, stream: int | None = None) -> Sensors:
+    """The scenario's pose source (odometry from the start pose, or motion capture) and,
+    with ``obstacle = "mocap"``, the live obstacle, on one motion-capture client."""
+    hardware = scenario.hardware_or_default
+    uses_mocap = hardware.pose == "mocap" or hardware.obstacle == "mocap"
+    client = motion_capture_client(hardware, stream) if uses_mocap else None
+    pose: PoseSource
     if hardware.pose == "mocap":
-        source = MotionCapturePoseSource(
-            hardware.mocap_rigid_body,
-            hardware.mocap_server,
-            hardware.mocap_local,
-            hardware.mocap_up_axis,
+        pose = MotionCapturePoseSource(
+            hardware.mocap_rigid_body, up_axis=hardware.mocap_up_axis, client=client
         )
-        source.start()
-        return source
-    return OdometryPoseSource(experiment.robot.model, experiment.q0[:3])
+    else:
+        pose = OdometryPoseSource(model, robot_start)
+    obstacle = None
+    if hardware.obstacle == "mocap":
+        obstacle = LiveParameters("obstacle", 2, hardware.max_obstacle_age)
+        MotionCaptureObstacle(
+            obstacle, hardware.mocap_obstacle_body, client, hardware.mocap_up_axis
+        )
+    if client is not None:
+        client.connect()
+        client.run_async()
+    return Sensors(pose, obstacle, client)
 
 
 def hardware_command(arguments: argparse.Namespace) -> int:
@@ -75,21 +151,36 @@ def hardware_command(arguments: argparse.Namespace) -> int:
     hardware = scenario.hardware_or_default
     if not arguments.dry_run and hardware.port is None:
         raise HardwareError("no port: give --port (or hardware.port), or --dry-run")
-    experiment = build_experiment(scenario)
-    model = mx64(hardware.protocol)
-    bus: Bus
-    if arguments.dry_run:
-        bus = DryRunBus(model, print, _initial_positions(experiment))
-    else:
-        bus = ServoBus(str(hardware.port), model, hardware.baudrate, hardware.retries)
-    duration = scenario.simulation.duration if arguments.duration is None else arguments.duration
+    scripted = build_experiment(scenario)
+    measured = sensors(scenario, scripted.q0[:3], scripted.robot.model, arguments.mocap_stream)
     try:
-        run = run_hardware(experiment, bus, pose_source(experiment), duration, log=out / "run.mcap")
-    except HardwareError as error:
-        if isinstance(error.run, RealTimeRun):
-            write_hardware_outputs(error.run, experiment, out)
-        print(f"hybridkit-snake: robot stopped: {error.reason}", file=sys.stderr)
-        return 1
+        measured.wait_for_obstacle()
+        experiment = (
+            scripted
+            if measured.obstacle is None
+            else build_experiment(scenario, obstacle_source=measured.obstacle)
+        )
+        model = mx64(hardware.protocol)
+        bus: Bus
+        if arguments.dry_run:
+            bus = DryRunBus(model, print, _initial_positions(experiment))
+        else:
+            bus = ServoBus(str(hardware.port), model, hardware.baudrate, hardware.retries)
+        duration = (
+            scenario.simulation.duration if arguments.duration is None else arguments.duration
+        )
+        homing = None if arguments.no_home else DEFAULT_HOMING
+        try:
+            run = run_hardware(
+                experiment, bus, measured.pose, duration, log=out / "run.mcap", homing=homing
+            )
+        except HardwareError as error:
+            if isinstance(error.run, RealTimeRun):
+                write_hardware_outputs(error.run, experiment, out)
+            print(f"hybridkit-snake: robot stopped: {error.reason}", file=sys.stderr)
+            return 1
+    finally:
+        measured.stop()
     summary = write_hardware_outputs(run, experiment, out)
     print(
         f"hardware: {summary['cycles']} cycles at {summary['achieved_rate_hz']:.1f} Hz "
@@ -115,7 +206,17 @@ def emulate_command(arguments: argparse.Namespace) -> int:
         emulator.servos[servo_id].set("goal_position", steps)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    with emulator:
+    stream: contextlib.AbstractContextManager[object] = contextlib.nullcontext()
+    if arguments.mocap_stream is not None:
+        stream = MotionCaptureStreamServer(
+            arguments.mocap_stream,
+            {
+                hardware.mocap_rigid_body: lambda: body.pose()[0],
+                hardware.mocap_obstacle_body: scripted_obstacle(experiment, emulator),
+            },
+            up_axis=hardware.mocap_up_axis,
+        )
+    with emulator, stream:
         print(emulator.port, flush=True)
         print(
             f"emulating {len(hardware.servo_ids)} {model.name} servos (protocol "
@@ -142,6 +243,21 @@ def emulate_command(arguments: argparse.Namespace) -> int:
     return 0
 
 
+def scripted_obstacle(experiment: Experiment, emulator: ServoBusEmulator) -> Any:
+    """The scenario's obstacle path, held at its start until the servos' torque first
+    comes on (the run's clock starts about then), for a fake motion-capture stream."""
+    started: list[float] = []
+
+    def position() -> Any:
+        if not started:
+            if not any(servo.get("torque_enable") for servo in emulator.servos.values()):
+                return experiment.obstacle.center(0.0)
+            started.append(time.monotonic())
+        return experiment.obstacle.center(time.monotonic() - started[0])
+
+    return position
+
+
 def add_commands(commands: Any) -> None:
     """Register ``hardware`` and ``emulate`` on the ``hybridkit-snake`` parser."""
     hardware = commands.add_parser(
@@ -161,6 +277,12 @@ def add_commands(commands: Any) -> None:
     hardware.add_argument(
         "--dry-run", action="store_true", help="no port: print the packets it would send"
     )
+    hardware.add_argument(
+        "--mocap-stream",
+        type=int,
+        metavar="PORT",
+        help="read motion capture (pose and/or obstacle) from `emulate --mocap-stream PORT`",
+    )
     hardware.add_argument("--out", type=output_folder, required=True, help="output directory")
     hardware.set_defaults(handler=hardware_command)
 
@@ -173,4 +295,10 @@ def add_commands(commands: Any) -> None:
         "--faults", help="e.g. drop=0.05,corrupt=0.01,overload=3@2000,silent=4@5000"
     )
     emulate.add_argument("--report", type=float, help="print the body's pose every S seconds")
+    emulate.add_argument(
+        "--mocap-stream",
+        type=int,
+        metavar="PORT",
+        help="also stream the head and the scripted obstacle as motion capture to UDP PORT",
+    )
     emulate.set_defaults(handler=emulate_command)

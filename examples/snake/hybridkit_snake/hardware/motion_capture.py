@@ -1,8 +1,13 @@
-"""The head pose from OptiTrack motion capture (section 5), through the ``natnet`` client.
+"""The head pose and the obstacle from OptiTrack motion capture (section 5), through the
+``natnet`` client.
 
 :class:`MotionCapturePoseSource` is a :class:`hybridkit.PoseSource`: the latest pose of one
 rigid body of a NatNet stream (extra ``hybridkit-snake[mocap]``), projected to the
-ground plane by :func:`planar_pose`.
+ground plane by :func:`planar_pose`. :class:`MotionCaptureObstacle` feeds another rigid
+body's position into a :class:`hybridkit.LiveParameters`, the obstacle the controller
+avoids. Both take any client with NatNet's interface (``connect``, ``run_async``,
+``shutdown``, ``on_data_frame_received_event.handlers``), such as the emulator's stream
+(:mod:`hybridkit_snake.hardware.mocap_stream`).
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hybridkit import FloatArray, Mode, PoseSample
+from hybridkit import FloatArray, LiveParameters, Mode, PoseSample
 from hybridkit.errors import HardwareError, PoseError
 
 
@@ -101,3 +106,45 @@ class MotionCapturePoseSource:
         if latest is None:
             raise PoseError(f"no motion-capture frame with rigid body {self.rigid_body} yet")
         return latest
+
+
+def planar_position(
+    position: tuple[float, float, float], up_axis: Literal["y", "z"] = "y"
+) -> FloatArray:
+    """``(x, y)`` in the ground plane of a motion-capture position (see :func:`planar_pose`)."""
+    x, y, z = position
+    return np.array([x, y] if up_axis == "z" else [x, -z])
+
+
+class MotionCaptureObstacle:
+    """The obstacle's centre from one rigid body of a NatNet stream (section 5).
+
+    Each frame that tracks the body pushes its ground-plane position into ``live`` (a
+    :class:`hybridkit.LiveParameters`, which the cost, the predictions and the collision
+    stop read); a frame that does not track it pushes nothing, so a lost body becomes a
+    stale measurement and stops the robot.
+
+    Args:
+        live: Where the measurements go.
+        rigid_body: The obstacle's streaming id.
+        up_axis: The capture volume's vertical axis.
+        client: The NatNet client (shared with the head's
+            :class:`MotionCapturePoseSource`).
+    """
+
+    def __init__(
+        self,
+        live: LiveParameters,
+        rigid_body: int,
+        client: Any,
+        up_axis: Literal["y", "z"] = "y",
+    ) -> None:
+        self.live = live
+        self.rigid_body = rigid_body
+        self.up_axis = up_axis
+        client.on_data_frame_received_event.handlers.append(self._on_frame)
+
+    def _on_frame(self, frame: Any) -> None:
+        for body in frame.rigid_bodies:
+            if body.id_num == self.rigid_body and body.tracking_valid is not False:
+                self.live.push(planar_position(tuple(body.pos), self.up_axis))

@@ -23,6 +23,7 @@ import numpy as np
 
 from hybridkit import (
     AheadOfTimeScheduler,
+    LiveParameters,
     McapRunWriter,
     ModeScheduler,
     PoseSource,
@@ -101,8 +102,13 @@ def run_hardware(
     scheduler: ModeScheduler = experiment.scheduler()
     if ahead and scenario.simulation.strategy == "optimal":
         controller = scenario.controller
+        # a live obstacle is fed in this process: the worker must share it (a thread)
+        live = isinstance(experiment.obstacle.motion, LiveParameters)
         scheduler = AheadOfTimeScheduler(
-            scheduler, controller.switch_period, controller.prediction_step, "process"
+            scheduler,
+            controller.switch_period,
+            controller.prediction_step,
+            "thread" if live else "process",
         )
     try:
         run = run_realtime(
@@ -112,6 +118,7 @@ def run_hardware(
             pose_source,
             experiment.initial_mode,
             settings,
+            channels=experiment.channels(),
             seed=scenario.simulation.seed,
             clock=clock,
             sleep=sleep,

@@ -1,0 +1,188 @@
+"""Section 5's obstacle measured live: LiveParameters, the fake motion-capture stream, and
+the hardware loop on the emulated bus seeing it (a stale stream, NaN, a collision)."""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+import tomllib
+
+import numpy as np
+import pytest
+from hybridkit_snake import build_experiment, parse_scenario
+from hybridkit_snake.cli import bundled_scenario
+from hybridkit_snake.hardware import ServoBus, ServoBusEmulator
+from hybridkit_snake.hardware.cli import sensors
+from hybridkit_snake.hardware.emulated_body import EmulatedBody
+from hybridkit_snake.hardware.mocap_stream import (
+    MotionCaptureStreamServer,
+    _spatial,
+)
+from hybridkit_snake.hardware.motion_capture import planar_pose, planar_position
+from hybridkit_snake.hardware.mx64 import MX64_PROTOCOL_1
+from hybridkit_snake.hardware.run import run_hardware
+
+from hybridkit import CompilationCache, LiveParameters, SimulatedPoseSource
+from hybridkit.errors import DimensionError, HardwareError, MeasurementError
+
+
+class ManualClock:
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_live_parameters_fit_the_velocity_and_refuse_stale_or_non_finite_data():
+    clock = ManualClock()
+    live = LiveParameters("obstacle", 2, max_age=0.05, window=0.2, clock=clock)
+    with pytest.raises(MeasurementError, match="no measurement of the obstacle"):
+        live.at(0.0)
+    velocity = np.array([0.3, -0.12])
+    for k in range(30):  # 100 Hz; the fit keeps the last 0.2 s
+        clock.now = 100.0 + 0.01 * k
+        live.push(np.array([1.0, 2.0]) + velocity * (clock.now - 100.0))
+    np.testing.assert_allclose(live.at(5.0), [1.0 + 0.3 * 0.29, 2.0 - 0.12 * 0.29])
+    np.testing.assert_allclose(live.rate(5.0), velocity, atol=1e-9)
+    clock.now += 0.06
+    with pytest.raises(MeasurementError, match=r"0\.060 s old \(at most 0\.050 s"):
+        live.at(5.0)
+    live.push([math.nan, 1.0])
+    with pytest.raises(MeasurementError, match=r"\[nan, 1.0\] \(not finite\)"):
+        live.rate(5.0)
+    with pytest.raises(DimensionError, match="measurement of obstacle"):
+        live.push([1.0, 2.0, 3.0])
+
+
+@pytest.mark.parametrize("up_axis", ["y", "z"])
+def test_the_fake_stream_inverts_the_ground_plane_projection(up_axis):
+    for pose in ([0.3, -1.2, 2.5], [-0.4, 0.7, -3.0]):
+        position, rotation = _spatial(pose, up_axis)
+        np.testing.assert_allclose(planar_pose(tuple(position), tuple(rotation), up_axis), pose)
+        np.testing.assert_allclose(planar_position(tuple(position), up_axis), pose[:2])
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def live_scenario(**hardware):
+    data = tomllib.loads(bundled_scenario("paper").read_text())
+    data["simulation"]["strategy"] = "optimal"
+    data["hardware"] = {"obstacle": "mocap", "pose": "odometry", **hardware}
+    return parse_scenario(data)
+
+
+def run_with_stream(scenario, obstacle, duration, **faults):
+    """The section 5 loop: emulated servos, the head from the emulated body, the obstacle
+    from ``obstacle(t)`` through the fake motion-capture stream."""
+    scripted = build_experiment(scenario, CompilationCache(None))
+    hardware = scenario.hardware_or_default
+    body = EmulatedBody(scripted.robot, hardware, scripted.q0[:3])
+    port = free_port()
+    started = time.monotonic()
+    bodies = {
+        hardware.mocap_rigid_body: lambda: body.pose()[0],
+        hardware.mocap_obstacle_body: lambda: obstacle(time.monotonic() - started),
+    }
+    server = MotionCaptureStreamServer(
+        port,
+        bodies,
+        up_axis=hardware.mocap_up_axis,
+        nan_body=hardware.mocap_obstacle_body,
+        **faults,
+    )
+    measured = sensors(scenario, scripted.q0[:3], scripted.robot.model, port)
+    with server:
+        try:
+            measured.wait_for_obstacle()
+            experiment = build_experiment(
+                scenario, CompilationCache(None), obstacle_source=measured.obstacle
+            )
+            with ServoBusEmulator(MX64_PROTOCOL_1, hardware.servo_ids, observer=body) as emulator:
+                for angle, servo_id in zip(experiment.q0[3:], hardware.yaw_ids, strict=True):
+                    emulator.servos[servo_id].position = float(
+                        emulator.model.radians_to_steps(angle)
+                    )
+                bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
+                try:
+                    run = run_hardware(
+                        experiment, bus, SimulatedPoseSource(body.pose), duration, homing=None
+                    )
+                    error = None
+                except HardwareError as raised:
+                    run, error = raised.run, raised
+                torque = {s.get("torque_enable") for s in emulator.servos.values()}
+        finally:
+            measured.stop()
+    return experiment, run, error, torque, started
+
+
+def test_the_loop_avoids_the_obstacle_as_measured():
+    scenario = live_scenario()
+    script = build_experiment(scenario, CompilationCache(None)).obstacle
+    _, run, error, torque, _ = run_with_stream(scenario, lambda t: script.center(t), 4.0)
+    assert error is None, error
+    assert torque == {0}
+    channels = run.result.channels
+    measured = np.column_stack([channels["x_ob"], channels["y_ob"]])
+    # the telemetry records the stream's obstacle: a point of the scripted line at the
+    # stream's clock, which runs a constant offset ahead of the run's
+    velocity = np.asarray(scenario.obstacle.velocity)
+    relative = measured - script.center(0.0)
+    stream_time = relative @ velocity / (velocity @ velocity)
+    off_line = relative - np.outer(stream_time, velocity)
+    assert np.abs(off_line).max() < 1e-9
+    lag = stream_time - run.result.times
+    assert lag.min() > 0.0
+    assert np.ptp(lag) < 0.05  # a frame (8 ms) plus a cycle, and scheduling jitter
+    assert np.ptp(stream_time) > 3.0  # it moved, as the script moves it, over the run
+    assert len(run.result.decisions) >= 2  # optimal switching, with the measured obstacle
+
+
+def test_a_stream_that_stops_stops_the_robot_with_torque_off():
+    scenario = live_scenario(max_obstacle_age=0.1)
+    script = build_experiment(scenario, CompilationCache(None)).obstacle
+    _, run, error, torque, _ = run_with_stream(
+        scenario, lambda t: script.center(t), 6.0, stop_after=1.5
+    )
+    assert isinstance(error, HardwareError)  # the loop's stop, naming the measurement
+    assert "latest measurement of the obstacle is" in error.reason
+    assert "(at most 0.100 s allowed)" in error.reason
+    assert torque == {0}
+    assert run.stopped_by == error.reason
+    # the stream ended 1.5 s after it started (before the run did): a stop 0.1 s later
+    assert 0.3 < run.result.times[-1] < 1.5 + 0.1 + 0.05
+
+
+def test_a_non_finite_obstacle_stops_the_robot():
+    scenario = live_scenario()
+    script = build_experiment(scenario, CompilationCache(None)).obstacle
+    _, run, error, torque, _ = run_with_stream(
+        scenario, lambda t: script.center(t), 6.0, nan_after=1.0
+    )
+    assert isinstance(error, HardwareError)
+    assert "the obstacle was measured as [nan, nan] (not finite)" in error.reason
+    assert run.stopped_by == error.reason
+    assert torque == {0}
+
+
+def test_an_obstacle_moved_onto_the_robot_is_a_collision_stop():
+    scenario = live_scenario()
+    experiment = build_experiment(scenario, CompilationCache(None))
+    head = experiment.q0[:2]
+    start = experiment.obstacle.center(0.0)
+
+    def pushed_by_hand(t):  # from the script's start to the head within 2 s
+        fraction = min(t / 2.0, 1.0)
+        return start + fraction * (head - start)
+
+    _, run, error, torque, _ = run_with_stream(scenario, pushed_by_hand, 6.0)
+    assert error is not None
+    assert "collision" in error.reason, error.reason
+    assert torque == {0}
+    assert run.result.channels["clearance"][-1] <= 0.0
