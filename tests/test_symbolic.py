@@ -316,3 +316,45 @@ def test_det_scales_as_documented_in_modelling_md():
     assert base > 0.01
     assert evaluate_mode(_chain(2.0, 0.2), q, mode).det == pytest.approx(2.0**6 * base, rel=1e-12)
     assert evaluate_mode(_chain(1.0, 0.4), q, mode).det == pytest.approx(2.0**2 * base, rel=1e-12)
+
+
+def test_symengine_derivatives_are_sympys():
+    """hybridkit.symbolic.differentiation hands diff to symengine; the values must be
+    sympy's, for the functions declarations use (and sympy's own when it is missing)."""
+    import builtins
+
+    import sympy as sp
+
+    from hybridkit.symbolic import differentiation
+
+    x, y, z = sp.symbols("x y z", real=True)
+    expressions = [
+        sp.sin(x + y) * sp.cos(2 * z) - 0.176 * sp.sin(x),
+        1 / sp.sqrt((x - 0.3) ** 2 + (y + sp.cos(z)) ** 2),
+        sp.Abs(x - y) + sp.atan2(y, x) + sp.exp(-z) * sp.Rational(1, 3),
+        sp.Integer(4),
+    ]
+    found = differentiation.jacobian(expressions, (x, y, z))
+    point = {x: 0.41, y: -0.73, z: 1.9}
+    for expression, row in zip(expressions, found, strict=True):
+        for symbol, derivative in zip((x, y, z), row, strict=True):
+            assert derivative.free_symbols <= {x, y, z}  # the same symbols, assumptions kept
+            expected = float(sp.diff(expression, symbol).evalf(subs=point))
+            assert float(sp.sympify(derivative).evalf(subs=point)) == pytest.approx(
+                expected, rel=1e-12, abs=1e-15
+            )
+    assert differentiation.differentiator().startswith("symengine ")
+    real_import = builtins.__import__
+
+    def without_symengine(name, *arguments, **keywords):
+        if name == "symengine":
+            raise ImportError("symengine hidden by the test")
+        return real_import(name, *arguments, **keywords)
+
+    builtins.__import__ = without_symengine
+    try:
+        assert differentiation.differentiator() == "sympy"
+        plain = differentiation.jacobian(expressions[:1], (x, y, z))
+    finally:
+        builtins.__import__ = real_import
+    assert plain == [[sp.diff(expressions[0], s) for s in (x, y, z)]]

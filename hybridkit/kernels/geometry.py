@@ -23,6 +23,22 @@ def _cross(ox, oy, ax, ay, bx, by):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
+def _wrap(points, hull, size, p, floor):  # type: ignore[no-untyped-def]
+    """One step of the monotone chain: drop the hull's last vertices while they do not
+    turn left towards ``p`` (keeping at least ``floor``), then append ``p``."""
+    while size >= floor:
+        a, b = hull[size - 2], hull[size - 1]
+        turn = _cross(
+            points[a, 0], points[a, 1], points[b, 0], points[b, 1], points[p, 0], points[p, 1]
+        )
+        if turn > 0.0:
+            break
+        size -= 1
+    hull[size] = p
+    return size + 1
+
+
+@njit(cache=True)
 def _point_segment(px, py, ax, ay, bx, by):  # type: ignore[no-untyped-def]
     ex, ey = bx - ax, by - ay
     length = ex * ex + ey * ey
@@ -58,38 +74,10 @@ def support_margin(points, active, cx, cy, order, hull):  # type: ignore[no-unty
         order[j + 1] = item
     size = 0
     for i in range(count):  # lower hull
-        p = order[i]
-        while size >= 2 and (
-            _cross(
-                points[hull[size - 2], 0],
-                points[hull[size - 2], 1],
-                points[hull[size - 1], 0],
-                points[hull[size - 1], 1],
-                points[p, 0],
-                points[p, 1],
-            )
-            <= 0.0
-        ):
-            size -= 1
-        hull[size] = p
-        size += 1
+        size = _wrap(points, hull, size, order[i], 2)
     lower = size + 1
     for i in range(count - 2, -1, -1):  # upper hull
-        p = order[i]
-        while size >= lower and (
-            _cross(
-                points[hull[size - 2], 0],
-                points[hull[size - 2], 1],
-                points[hull[size - 1], 0],
-                points[hull[size - 1], 1],
-                points[p, 0],
-                points[p, 1],
-            )
-            <= 0.0
-        ):
-            size -= 1
-        hull[size] = p
-        size += 1
+        size = _wrap(points, hull, size, order[i], lower)
     vertices = max(size - 1, 1)  # the last vertex repeats the first
     if vertices == 1:
         dx, dy = points[hull[0], 0] - cx, points[hull[0], 1] - cy

@@ -212,27 +212,38 @@ def _control(At, Bt, count, v, gradient, k_n, rcond, right, Gm, unit, packed, u)
 
 
 @njit(cache=True)
+def _workspace():
+    \"\"\"The scratch arrays of one evaluation of eqs. (2) and (5), allocated once per
+    candidate (or per closed-loop call).\"\"\"
+    return (
+        np.zeros((ROWS, N_W)),
+        np.zeros((ROWS, N_PHI)),
+        np.zeros((ROWS, N_W, N_Q)),
+        np.zeros((ROWS, N_W)),
+        np.zeros((ROWS, N_PHI)),
+        np.zeros(ROWS, dtype=np.int64),
+        np.zeros((N_W, N_W)),
+        np.zeros((N_W, N_W)),
+        np.zeros((N_W, N_W)),
+        np.zeros((ROWS, ROWS)),
+        np.zeros(ROWS, dtype=np.bool_),
+        np.zeros(ROWS),
+        np.zeros(ROWS),
+        np.zeros(N_Q),
+        np.zeros(N_W),
+    )
+
+
+@njit(cache=True)
 def _candidate(
     c, phi0, stage_w, stage_v, stage_p, mask_index, masks, steps_h, bound, constants, k_n,
     rcond, integral_out, status_out, guard_out, margin_out, step_out,
 ):
     \"\"\"Candidate ``c``'s prediction of eq. (13), its outcome written at index ``c``.\"\"\"
-    A = np.zeros((ROWS, N_W))
-    B = np.zeros((ROWS, N_PHI))
-    dA = np.zeros((ROWS, N_W, N_Q))
-    At = np.zeros((ROWS, N_W))
-    Bt = np.zeros((ROWS, N_PHI))
-    active_rows = np.zeros(ROWS, dtype=np.int64)
-    G = np.zeros((N_W, N_W))
-    L = np.zeros((N_W, N_W))
-    work = np.zeros((N_W, N_W))
-    Gm = np.zeros((ROWS, ROWS))
-    unit = np.zeros(ROWS, dtype=np.bool_)
-    packed = np.zeros(ROWS)
-    right = np.zeros(ROWS)
+    A, B, dA, At, Bt, active_rows, G, L, work, Gm, unit, packed, right, scratch, column = (
+        _workspace()
+    )
     gradient = np.zeros(N_Q)
-    scratch = np.zeros(N_Q)
-    column = np.zeros(N_W)
     support = np.zeros((max(N_POINTS, 1), DIMENSION))
     centre = np.zeros(DIMENSION)
     active = np.zeros(max(N_POINTS, 1), dtype=np.bool_)
@@ -366,21 +377,9 @@ def closed_loop_rate(q, mask, v, p, constants, k_n, rcond, q_rate, gradient, inf
     \"\"\"Eqs. (5) and (3) in the mode of ``mask`` at ``q``: ``q_rate = (w', u)`` with ``w'``
     the least-squares solution of ``A~ w' = B~ u``, and the cost's gradient; ``info``
     gets ``(det, singular, factored)``. Returns the cost ``V``.\"\"\"
-    A = np.zeros((ROWS, N_W))
-    B = np.zeros((ROWS, N_PHI))
-    dA = np.zeros((ROWS, N_W, N_Q))
-    At = np.zeros((ROWS, N_W))
-    Bt = np.zeros((ROWS, N_PHI))
-    active_rows = np.zeros(ROWS, dtype=np.int64)
-    G = np.zeros((N_W, N_W))
-    L = np.zeros((N_W, N_W))
-    work = np.zeros((N_W, N_W))
-    Gm = np.zeros((ROWS, ROWS))
-    unit = np.zeros(ROWS, dtype=np.bool_)
-    packed = np.zeros(ROWS)
-    right = np.zeros(ROWS)
-    scratch = np.zeros(N_Q)
-    column = np.zeros(N_W)
+    A, B, dA, At, Bt, active_rows, G, L, work, Gm, unit, packed, right, scratch, column = (
+        _workspace()
+    )
     u = np.zeros(N_PHI)
     count, det, factored = _evaluate(q, mask, active_rows, A, B, dA, At, Bt, G, L)
     info[0] = det

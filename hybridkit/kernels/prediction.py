@@ -66,7 +66,7 @@ def _choose_threading_layer() -> None:
     import numba
 
     if "NUMBA_THREADING_LAYER" not in os.environ:
-        numba.config.THREADING_LAYER = "workqueue"
+        numba.config.THREADING_LAYER = "workqueue"  # type: ignore[attr-defined]
 
 
 def compiled_predict_batch(

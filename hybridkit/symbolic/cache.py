@@ -27,6 +27,7 @@ from types import MappingProxyType
 import sympy
 
 from hybridkit.errors import CacheIntegrityWarning
+from hybridkit.symbolic.differentiation import differentiator
 
 CODEGEN_VERSION = "4"
 CHECKSUM_PREFIX = "# hybridkit-module sha256="
@@ -44,7 +45,10 @@ def recipe_checksum(recipe_name: str, key: str) -> str:
 
 def cache_key(declaration: str) -> str:
     """The hex digest naming the generated module of ``declaration``."""
-    text = f"hybridkit-codegen {CODEGEN_VERSION}\nsympy {sympy.__version__}\n{declaration}"
+    text = (
+        f"hybridkit-codegen {CODEGEN_VERSION}\nsympy {sympy.__version__}\n"
+        f"derivatives {differentiator()}\n{declaration}"
+    )
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 

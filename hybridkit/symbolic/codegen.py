@@ -165,9 +165,7 @@ def generate_c_function(
         arguments, [out for _, out in outputs]
     )
     printer = _CPrinter()
-    used = set().union(
-        *(e.free_symbols for _, e in replacements), *(e.free_symbols for e in reduced)
-    )
+    used = _used_symbols(replacements, reduced)
     parameters = [f"const double {name}[{max(len(symbols), 1)}]" for name, symbols in arguments]
     returned = outputs[0][0] if returns_first_scalar else None
     for name, out in outputs:
@@ -199,6 +197,15 @@ def generate_c_function(
         lines.append(f"    return {printer.doprint(by_key.get((0, ()), sp.Integer(0)))};")
     lines.append("}")
     return prototype + ";", "\n".join(lines) + "\n"
+
+
+def _used_symbols(
+    replacements: list[tuple[sp.Symbol, sp.Expr]], reduced: list[sp.Expr]
+) -> set[sp.Symbol]:
+    """Every symbol the eliminated expressions read."""
+    return set().union(
+        *(e.free_symbols for _, e in replacements), *(e.free_symbols for e in reduced)
+    )
 
 
 def _size(shape: tuple[int, ...]) -> int:
@@ -282,9 +289,7 @@ def _print_kernel(
     arrays = [k for k, out in enumerate(outputs) if out.shape != ()]
     parameters = [name for name, _ in arguments] + [f"_out{k}" for k in arrays]
     lines = [f"def {function_name}({', '.join(parameters)}):"]
-    used = set().union(
-        *(e.free_symbols for _, e in replacements), *(e.free_symbols for e in reduced)
-    )
+    used = _used_symbols(replacements, reduced)
     for name, symbols in arguments:
         for i in range(len(symbols)):
             if sp.Symbol(f"{name}_{i}") in used:

@@ -17,6 +17,7 @@ import sympy as sp
 from hybridkit.errors import ModelDefinitionError
 from hybridkit.symbolic.cache import CompilationCache, cache_key, load_namespace
 from hybridkit.symbolic.codegen import MODULE_HEADER, Output, generate_function
+from hybridkit.symbolic.differentiation import jacobian
 from hybridkit.validation import FloatArray
 
 
@@ -56,7 +57,7 @@ def compile_scalar_function(
     key = cache_key(declaration)
     source = store.get(key)
     if source is None:
-        gradient = [sp.diff(expression, s) for s in q]
+        gradient = jacobian([expression], q)[0]
         arguments = [("q", q), ("p", parameters)]
         outputs = [Output.scalar(expression), Output.from_array(gradient)]
         functions = [

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike
 from hybridkit.errors import DimensionError, ModelDefinitionError, NonFiniteValueError
 from hybridkit.symbolic.cache import CompilationCache, cache_key, load_namespace
 from hybridkit.symbolic.codegen import MODULE_HEADER, Flavour, Output, generate_function
+from hybridkit.symbolic.differentiation import jacobian
 from hybridkit.validation import FloatArray, as_vector
 
 if TYPE_CHECKING:
@@ -63,14 +64,15 @@ def generate_model_source(model: KinematicModel) -> str:
     ]  # starts, then ends: (2 S, dimension)
     ends_matrix = sp.Matrix(ends) if ends else sp.zeros(0, dimension)
     segments_out = Output.from_array(ends_matrix)
-    jacobian = {
-        (i, k, v): sp.diff(x, symbol)
-        for i, row in enumerate(ends)
-        for k, x in enumerate(row)
-        for v, symbol in enumerate(model.q)
+    indices = [(i, k) for i, row in enumerate(ends) for k in range(len(row))]
+    derivatives = jacobian([ends[i][k] for i, k in indices], model.q)
+    ends_jacobian = {
+        (i, k, v): row[v]
+        for (i, k), row in zip(indices, derivatives, strict=True)
+        for v in range(len(model.q))
     }
     segment_jacobian_out = Output(
-        (len(ends), dimension, len(model.q)), {k: d for k, d in jacobian.items() if d != 0}
+        (len(ends), dimension, len(model.q)), {k: d for k, d in ends_jacobian.items() if d != 0}
     )
     functions = {
         "matrices": [A, B],

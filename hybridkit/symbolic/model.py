@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 import sympy as sp
 
 from hybridkit.errors import ModelDefinitionError
+from hybridkit.symbolic.differentiation import jacobian
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -340,8 +341,9 @@ class KinematicModel:
         rows = [c.coefficients for c in self.constraints]
         A = sp.Matrix([list(row[:n_w]) for row in rows])
         B = -sp.Matrix([list(row[n_w:]) for row in rows])
-        dA_dq = sp.derive_by_array(A, self.q)  # shape (n_q, m, n_w)
-        dA_dq = sp.permutedims(dA_dq, (1, 2, 0))
+        m = A.shape[0]
+        derivatives = jacobian(list(A), self.q)  # row-major entries of A, by q
+        dA_dq = sp.Array(derivatives, (m, n_w, len(self.q)))
         return SymbolicConstraints(A=A, B=B, dA_dq=dA_dq)
 
     def simplified(self) -> SymbolicConstraints:

@@ -80,7 +80,7 @@ def test_a_signal_to_the_hardware_process_ends_in_torque_off_and_outputs(name, t
         assert torque(emulator) == {0}  # the torque off reached every servo on the bus
     finally:
         emulator.stop()
-    assert child.returncode == 1
+    assert child.returncode == 1, error  # the child's stderr says why if not
     assert f"robot stopped: stopped by {name}" in error
     summary = json.loads((out / "summary.json").read_text())
     assert summary["stopped_by"] == f"stopped by {name}"
