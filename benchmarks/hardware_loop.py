@@ -4,7 +4,8 @@
 snake's hardware loop on the servo-bus emulator (100 Hz, optimal switching, the paper
 scene for 6 links and ``long-10``'s start for 10), once deciding at each switching
 instant inside the loop (``ahead=False``) and once one period ahead in a worker process
-(the default). It prints, per case, the cycle time's median, 99th percentile and
+(the default), each with decisions on the numpy path and compiled (``backend`` "numpy"
+and "auto", the default). It prints, per case, the cycle time's median, 99th percentile and
 maximum [ms], the longest cycle at a switching instant (the first cycle of each
 interval after the first), the longest after the first cycle (which waits for the first
 decision, taken before the robot moves), and the late decisions. Measured in one
@@ -14,6 +15,7 @@ process; no test asserts a time.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import tomllib
 
@@ -33,8 +35,9 @@ def experiment(links: int):
     return build_experiment(parse_scenario(tomllib.loads(bundled_scenario(name).read_text())))
 
 
-def measure(links: int, duration: float, ahead: bool) -> dict[str, object]:
+def measure(links: int, duration: float, ahead: bool, backend: str) -> dict[str, object]:
     chosen = experiment(links)
+    chosen = dataclasses.replace(chosen, system=dataclasses.replace(chosen.system, backend=backend))
     hardware = chosen.scenario.hardware_or_default
     body = EmulatedBody(chosen.robot, hardware, chosen.q0[:3])
     with ServoBusEmulator(MX64_PROTOCOL_1, hardware.servo_ids, observer=body) as emulator:
@@ -47,6 +50,7 @@ def measure(links: int, duration: float, ahead: bool) -> dict[str, object]:
     return {
         "links": links,
         "ahead": ahead,
+        "backend": backend,
         "cycles": int(cycles.size),
         "cycle_ms_p50": float(np.percentile(cycles, 50)),
         "cycle_ms_p99": float(np.percentile(cycles, 99)),
@@ -67,7 +71,10 @@ def main() -> None:
     arguments = parser.parse_args()
     CompilationCache.default()  # models come from the cache, as on a robot
     rows = [
-        measure(n, arguments.duration, ahead) for n in arguments.links for ahead in (False, True)
+        measure(n, arguments.duration, ahead, backend)
+        for n in arguments.links
+        for backend in ("numpy", "auto")
+        for ahead in (False, True)
     ]
     if arguments.json:
         print(json.dumps(rows, indent=2))

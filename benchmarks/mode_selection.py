@@ -3,13 +3,19 @@
 Sections:
 
 - ``decision``: exhaustive (reference) against pruned exact search on the decisions of a
-  scenario run, with their agreement;
+  scenario run, each compiled (the default backend) and on the numpy path (``*_numpy_ms``),
+  with ``compiled_ms`` / ``numpy_ms`` the faster exact search of each path and their
+  agreement (all four choose the same mode);
 - ``local_search``: the local graph search (the scenario's ``local_changes`` and
   ``local_random``) on the decisions of its own run, with its cost gap against the
   pruned exact search on the same states where that is measured (n <= 12);
-- ``control_step_us``: one evaluation of eq. (5) with the eq. (9) gradient;
+- ``control_step_us``: one evaluation of eq. (5) with the eq. (9) gradient (``us``,
+  numpy) and the compiled closed loop (``compiled_us``);
 - ``scenario_realtime_factor``: simulated seconds per wall second of the default paper
-  scenario with optimal switching;
+  scenario with optimal switching (``_numpy``: on the numpy path; ``same_run``: both
+  took the same decisions);
+- ``jit_compile_s``, ``cached_start_s``: numba compiling the kernels in a new process on
+  an empty cache, and a new process on the warm cache from launch to its first decision;
 - ``derivation_s``: symbolic derivation and compilation of A, B and the cost gradient,
   cold (empty cache) and warm (from the disk cache);
 - ``peak_rss_mb``.
@@ -20,9 +26,13 @@ Usage: ``python benchmarks/mode_selection.py [--json] [--decisions 3]``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import os
 import resource
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 import tomllib
@@ -34,6 +44,7 @@ from hybridkit_snake.cost import inverse_distance_function
 from hybridkit_snake.robot import SnakeRobot
 
 from hybridkit import CompilationCache, DecisionContext, PrunedExactScheduler
+from hybridkit.kernels.closed_loop import CompiledClosedLoop
 
 SCENARIO = "paper-original"
 """The bundled scenario measured: the paper's controller (``--scenario paper`` measures
@@ -62,32 +73,53 @@ def median_time(call, repeats: int) -> float:
 
 
 def decision(links: int, decisions: int) -> dict[str, object]:
+    """Exhaustive and pruned exact search, compiled (the default backend) and numpy (the
+    reference), on the same decision states of one run."""
     experiment = build_experiment(scenario(links, 2.0 * decisions, "exhaustive"))
     exhaustive = experiment.scheduler("optimal")
     pruned = PrunedExactScheduler(exhaustive.settings, cost_is_nonnegative=True)
     if links > 10:  # the exhaustive reference is too slow to drive a run: pruned does
         experiment = build_experiment(scenario(links, 2.0 * decisions, "pruned"))
     run = run_experiment(experiment, "optimal")
+    compiled_system = experiment.system
+    numpy_system = dataclasses.replace(compiled_system, backend="numpy")
     indices = np.searchsorted(run.result.times, [d.time for d in run.result.decisions])
-    exhaustive_s, pruned_s, same = [], [], 0
+    seconds: dict[str, list[float]] = {
+        "exhaustive": [],
+        "pruned": [],
+        "exhaustive_numpy": [],
+        "pruned_numpy": [],
+    }
+    same = 0
     for record, index in zip(run.result.decisions, indices, strict=True):
         mode = experiment.robot.modes.mode(record.from_mode)
         context = DecisionContext(run.result.q[index], record.time, mode, mode)
-        started = time.perf_counter()
-        reference = exhaustive.decide(experiment.system, context, np.random.default_rng(0))
-        exhaustive_s.append(time.perf_counter() - started)
-        started = time.perf_counter()
-        found = pruned.decide(experiment.system, context, np.random.default_rng(0))
-        pruned_s.append(time.perf_counter() - started)
-        same += found.chosen == reference.chosen
-    exhaustive_ms = 1e3 * statistics.median(exhaustive_s)
-    pruned_ms = 1e3 * statistics.median(pruned_s)
+        chosen = set()
+        for name, scheduler, system in (
+            ("exhaustive", exhaustive, compiled_system),
+            ("pruned", pruned, compiled_system),
+            ("exhaustive_numpy", exhaustive, numpy_system),
+            ("pruned_numpy", pruned, numpy_system),
+        ):
+            scheduler.decide(system, context, np.random.default_rng(0))  # warm, then time
+            started = time.perf_counter()
+            found = scheduler.decide(system, context, np.random.default_rng(0))
+            seconds[name].append(time.perf_counter() - started)
+            chosen.add(found.chosen)
+        same += len(chosen) == 1
+    ms = {name: 1e3 * statistics.median(values) for name, values in seconds.items()}
+    compiled_ms = min(ms["exhaustive"], ms["pruned"])
+    numpy_ms = min(ms["exhaustive_numpy"], ms["pruned_numpy"])
     return {
         "links": links,
         "candidates": experiment.robot.modes.count,
-        "exhaustive_ms": exhaustive_ms,
-        "pruned_ms": pruned_ms,
-        "speedup": exhaustive_ms / pruned_ms,
+        "exhaustive_ms": ms["exhaustive"],
+        "pruned_ms": ms["pruned"],
+        "exhaustive_numpy_ms": ms["exhaustive_numpy"],
+        "pruned_numpy_ms": ms["pruned_numpy"],
+        "compiled_ms": compiled_ms,
+        "numpy_ms": numpy_ms,
+        "speedup": numpy_ms / compiled_ms,
         "agreement": same / len(indices),
     }
 
@@ -98,14 +130,19 @@ def local_search(links: int, decisions: int, changes: int) -> dict[str, object]:
     run = run_experiment(experiment, "optimal")
     exact = PrunedExactScheduler(local.settings, cost_is_nonnegative=True) if links <= 12 else None
     system = experiment.system
+    numpy_system = dataclasses.replace(system, backend="numpy")
     indices = np.searchsorted(run.result.times, [d.time for d in run.result.decisions])
-    seconds, gaps, candidates = [], [], []
+    seconds, numpy_seconds, gaps, candidates = [], [], [], []
     for step, (record, index) in enumerate(zip(run.result.decisions, indices, strict=True)):
         mode = experiment.robot.modes.mode(record.from_mode)
         context = DecisionContext(run.result.q[index], record.time, mode, mode, step)
+        local.decide(system, context, np.random.default_rng(step))  # warm, then time
         started = time.perf_counter()
         found = local.decide(system, context, np.random.default_rng(step))
         seconds.append(time.perf_counter() - started)
+        started = time.perf_counter()
+        local.decide(numpy_system, context, np.random.default_rng(step))
+        numpy_seconds.append(time.perf_counter() - started)
         candidates.append(len(found.candidates))
         if exact is not None and not found.fallback:
             best = exact.decide(system, context, np.random.default_rng(step))
@@ -115,16 +152,33 @@ def local_search(links: int, decisions: int, changes: int) -> dict[str, object]:
         "changes": changes,
         "candidates": statistics.median(candidates),
         "ms": 1e3 * statistics.median(seconds),
+        "numpy_ms": 1e3 * statistics.median(numpy_seconds),
         "cost_gap_mean": statistics.mean(gaps) if gaps else None,
     }
 
 
 def control_step(links: int) -> dict[str, object]:
+    """Eq. (5) and the plant's w': the numpy evaluation (``us``, the full
+    LoopEvaluation) and the compiled closed loop an ODE plant calls (``compiled_us``)."""
     experiment = build_experiment(scenario(links, 2.0, "local"))  # no listing of 5e8 modes
     system, q, mode = experiment.system, experiment.q0, experiment.robot.modes.mode(1)
     system.evaluate(q, 0.0, mode)
-    seconds = median_time(lambda: system.evaluate(q, 0.0, mode), 2000 if links <= 10 else 500)
-    return {"links": links, "us": 1e6 * seconds}
+    repeats = 2000 if links <= 10 else 500
+    seconds = median_time(lambda: system.evaluate(q, 0.0, mode), repeats)
+    loop = CompiledClosedLoop.of(system)
+    if isinstance(loop, str):
+        raise SystemExit(f"no compiled closed loop at n = {links}: {loop}")
+    reference = system.evaluate(q, 0.0, mode).q_rate
+    fast = loop.q_rate(q, 0.0, mode)
+    if fast is None:
+        raise SystemExit(f"the compiled closed loop refused the start at n = {links}")
+    compiled = median_time(lambda: loop.q_rate(q, 0.0, mode), 20 * repeats)
+    return {
+        "links": links,
+        "us": 1e6 * seconds,
+        "compiled_us": 1e6 * compiled,
+        "max_difference": float(np.abs(fast - reference).max()),
+    }
 
 
 def derivation(links: int) -> dict[str, object]:
@@ -138,6 +192,57 @@ def derivation(links: int) -> dict[str, object]:
         inverse_distance_function(robot, CompilationCache(directory))
         warm = time.perf_counter() - started
     return {"links": links, "cold_s": cold, "warm_s": warm}
+
+
+FIRST_DECISION = r"""
+import json, sys, time
+started = time.perf_counter()
+import tomllib
+import numpy as np
+from hybridkit_snake import build_experiment, parse_scenario
+from hybridkit_snake.cli import bundled_scenario
+from hybridkit import DecisionContext
+from hybridkit.kernels.prediction import warm_up
+built = time.perf_counter()
+experiment = build_experiment(
+    parse_scenario(tomllib.loads(bundled_scenario(sys.argv[1]).read_text()))
+)
+derived = time.perf_counter()
+warm_up(experiment.system)
+compiled = time.perf_counter()
+mode = experiment.initial_mode
+context = DecisionContext(experiment.q0, 0.0, mode, mode)
+experiment.scheduler("optimal").decide(experiment.system, context, np.random.default_rng(0))
+decided = time.perf_counter()
+print(json.dumps({"imports_s": built - started, "model_s": derived - built,
+                  "jit_s": compiled - derived, "decision_s": decided - compiled}))
+"""
+
+
+def process_start(name: str) -> dict[str, float]:
+    """A new process on an empty cache (``jit_compile_s``: numba compiling the kernels),
+    then another on the warm cache (``cached_start_s``: from launch to the first
+    decision, interpreter start-up and imports included)."""
+    with tempfile.TemporaryDirectory() as directory:
+        environment = {**os.environ, "HYBRIDKIT_CACHE_DIR": directory}
+        reports = []
+        for _ in range(2):
+            started = time.perf_counter()
+            output = subprocess.run(
+                [sys.executable, "-c", FIRST_DECISION, name],
+                env=environment,
+                capture_output=True,
+                text=True,
+                check=True,
+            ).stdout
+            reports.append((time.perf_counter() - started, json.loads(output.splitlines()[-1])))
+    (_, cold), (warm_wall, warm) = reports
+    return {
+        "jit_compile_s": cold["jit_s"],
+        "cached_start_s": warm_wall,
+        "cached_jit_load_s": warm["jit_s"],
+        "cached_first_decision_s": warm["decision_s"],
+    }
 
 
 def main() -> None:
@@ -159,8 +264,18 @@ def main() -> None:
         "control_step_us": [control_step(n) for n in (6, 10, 20, 30)],
     }
     experiment = build_experiment(scenario(6, 120.0))
+    run_experiment(experiment, "optimal")  # compile or load the kernels first
     run = run_experiment(experiment, "optimal")
     report["scenario_realtime_factor"] = run.result.times[-1] / run.wall_time_s
+    numpy_experiment = dataclasses.replace(
+        experiment, system=dataclasses.replace(experiment.system, backend="numpy")
+    )
+    numpy_run = run_experiment(numpy_experiment, "optimal")
+    report["scenario_realtime_factor_numpy"] = numpy_run.result.times[-1] / numpy_run.wall_time_s
+    report["same_run"] = bool(
+        [d.to_mode for d in run.result.decisions] == [d.to_mode for d in numpy_run.result.decisions]
+    )
+    report.update(process_start(SCENARIO))
     report["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     if arguments.json:
         print(json.dumps(report, indent=2))

@@ -44,6 +44,14 @@ PARALLEL_FROM = 64
 tens of microseconds to start)."""
 
 _MODULES: dict[tuple[str, str], ModuleType] = {}
+_SERIAL: list[bool] = [False]
+
+
+def predict_serially(serial: bool = True) -> None:
+    """Keep this process's compiled predictions on one thread: a worker deciding beside
+    a robot's control loop (:class:`~hybridkit.AheadOfTimeScheduler`) must leave the
+    loop its core."""
+    _SERIAL[0] = serial
 
 
 def kernel_module(system: HybridSystem, plan: KernelPlan) -> ModuleType:
@@ -127,7 +135,11 @@ def compiled_predict_batch(
     guard = np.full(count, -1, dtype=np.int64)
     margin = np.zeros(count)
     step = np.zeros(count, dtype=np.int64)
-    parallel = count >= PARALLEL_FROM and threading.current_thread() is threading.main_thread()
+    parallel = (
+        count >= PARALLEL_FROM
+        and not _SERIAL[0]
+        and threading.current_thread() is threading.main_thread()
+    )
     run = module.predict_parallel if parallel else module.predict_serial
     run(
         np.ascontiguousarray(q0[n_w:], dtype=float),

@@ -31,7 +31,7 @@ from typing import Any, Literal
 import numpy as np
 
 from hybridkit.errors import ParameterError
-from hybridkit.kernels.prediction import warm_up
+from hybridkit.kernels.prediction import predict_serially, warm_up
 from hybridkit.prediction import PredictionSettings, predict
 from hybridkit.scheduling.decision import (
     Decision,
@@ -50,6 +50,7 @@ def _install(
     system: HybridSystem, inner: ModeScheduler, settings: PredictionSettings, process: bool
 ) -> None:
     if process:  # the loop's process handles stop signals; a worker just ends with it
+        predict_serially()  # and leaves the loop's core to the loop
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if hasattr(signal, "SIGHUP"):
