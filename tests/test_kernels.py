@@ -48,7 +48,8 @@ def same_predictions(system, q0, t0, modes, settings_, source=None):
                 settings_,
                 source=source,
             )
-        outcomes.append((predictions, [str(w.message) for w in caught]))
+        diverged = [str(w.message) for w in caught if w.category is PredictionDivergedWarning]
+        outcomes.append((predictions, diverged))
     (reference, expected_warnings), (compiled, found_warnings) = outcomes
     assert sorted(found_warnings) == sorted(expected_warnings)  # numpy warns step by step
     for expected, found in zip(reference, compiled, strict=True):
