@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import tomllib
 
 import numpy as np
@@ -26,6 +25,7 @@ from hybridkit_snake.hardware import ServoBus, ServoBusEmulator
 from hybridkit_snake.hardware.emulated_body import EmulatedBody
 from hybridkit_snake.hardware.mx64 import MX64_PROTOCOL_1
 from hybridkit_snake.hardware.run import run_hardware
+from report import print_rows
 
 from hybridkit import CompilationCache, SimulatedPoseSource
 
@@ -76,15 +76,7 @@ def main() -> None:
         for backend in ("numpy", "auto")
         for ahead in (False, True)
     ]
-    if arguments.json:
-        print(json.dumps(rows, indent=2))
-        return
-    for row in rows:
-        print(
-            ", ".join(
-                f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()
-            )
-        )
+    print_rows(rows, arguments.json)
 
 
 if __name__ == "__main__":

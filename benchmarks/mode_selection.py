@@ -42,6 +42,7 @@ from hybridkit_snake import build_experiment, parse_scenario, run_experiment
 from hybridkit_snake.cli import bundled_scenario
 from hybridkit_snake.cost import inverse_distance_function
 from hybridkit_snake.robot import SnakeRobot
+from report import row_text
 
 from hybridkit import CompilationCache, DecisionContext, PrunedExactScheduler
 from hybridkit.kernels.closed_loop import CompiledClosedLoop
@@ -284,15 +285,9 @@ def main() -> None:
         if isinstance(value, list):
             print(key)
             for row in value:
-                print(
-                    "  "
-                    + ", ".join(
-                        f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
-                        for k, v in row.items()
-                    )
-                )
+                print("  " + row_text(row))
         else:
-            print(f"{key} {value:.4g}")
+            print(row_text({key: value}))
 
 
 if __name__ == "__main__":

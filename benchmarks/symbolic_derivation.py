@@ -19,13 +19,13 @@ Usage: ``python benchmarks/symbolic_derivation.py [--links 6 10 20] [--json]``.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 
 import numpy as np
 import sympy as sp
 from hybridkit_snake.robot import SnakeGeometry, build_model
+from report import print_rows
 
 from hybridkit import CompilationCache
 from hybridkit.symbolic.compiled_model import compile_model
@@ -113,15 +113,7 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     arguments = parser.parse_args()
     rows = [measure(n, arguments.repeats) for n in arguments.links]
-    if arguments.json:
-        print(json.dumps(rows, indent=2))
-        return
-    for row in rows:
-        print(
-            ", ".join(
-                f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()
-            )
-        )
+    print_rows(rows, arguments.json)
 
 
 if __name__ == "__main__":

@@ -47,7 +47,6 @@ import numpy as np
 from hybridkit.batch_kinematics import BatchKinematics, evaluate_batch, row_masks, select
 from hybridkit.errors import ParameterError, PredictionDivergedWarning
 from hybridkit.guards.base import GuardViolation
-from hybridkit.kernels import numba_available
 from hybridkit.modes import Mode
 from hybridkit.parameter_sources import PredictionPolicy, check_policy
 from hybridkit.system import HybridSystem
@@ -197,14 +196,19 @@ class _RowTimeline:
                 stack[i, sorted(active)] = 1.0
             self.stacks.append(stack)
 
-    def at(self, t: float, starting: bool = True) -> FloatArray:
-        """The masks in force at ``t``: from ``t`` on if ``starting`` (a sample, the start
-        of a step), else up to ``t`` (an RK4 stage inside or at the end of a step)."""
+    def index(self, t: float, starting: bool = True) -> int:
+        """Which of :attr:`stacks` is in force at ``t``: from ``t`` on if ``starting`` (a
+        sample, the start of a step), else up to ``t`` (an RK4 stage inside or at the end
+        of a step)."""
         if self.times.size == 0:
-            return self.stacks[0]
+            return 0
         if starting:
-            return self.stacks[int(np.searchsorted(self.times, t + 1e-12, side="right"))]
-        return self.stacks[int(np.searchsorted(self.times, t - 1e-12, side="left"))]
+            return int(np.searchsorted(self.times, t + 1e-12, side="right"))
+        return int(np.searchsorted(self.times, t - 1e-12, side="left"))
+
+    def at(self, t: float, starting: bool = True) -> FloatArray:
+        """The masks in force at ``t`` (see :meth:`index`)."""
+        return self.stacks[self.index(t, starting)]
 
 
 class _Trajectories:
@@ -372,14 +376,7 @@ def predict_batch(
         phi[alive] = np.where(diverged[:, None], current, advanced)
         if diverged.any():
             for row in np.flatnonzero(diverged):
-                warnings.warn(
-                    f"the prediction of {modes[alive[row]]} from t = {t0:.6g} s diverged at "
-                    f"step {j} (t = {t:.6g} s): RK4 stiffness estimate |h lambda| = "
-                    f"{stiffness[row]:.3g} > {RK4_STABILITY_LIMIT}; it is not ranked "
-                    f"(shorten the prediction step h = {h:.3g} s, or lower the gains)",
-                    PredictionDivergedWarning,
-                    stacklevel=3,
-                )
+                warn_diverged(modes[alive[row]], t0, j, t, float(stiffness[row]), h, 4)
             batch, alive = reject(batch, alive, ~diverged, DIVERGED, stiffness, t, f"step {j}")
             if alive.size == 0:
                 break
@@ -400,6 +397,21 @@ def predict_batch(
     return tuple(predictions)
 
 
+def warn_diverged(
+    mode: Mode, t0: float, step: int, t: float, stiffness: float, h: float, stacklevel: int
+) -> None:
+    """Say that ``mode``'s prediction diverged at ``step``, so it is not ranked (both the
+    numpy and the compiled path; ``stacklevel`` points at the predictor's caller's caller)."""
+    warnings.warn(
+        f"the prediction of {mode} from t = {t0:.6g} s diverged at step {step} "
+        f"(t = {t:.6g} s): RK4 stiffness estimate |h lambda| = {stiffness:.3g} > "
+        f"{RK4_STABILITY_LIMIT}; it is not ranked (shorten the prediction step "
+        f"h = {h:.3g} s, or lower the gains)",
+        PredictionDivergedWarning,
+        stacklevel=stacklevel,
+    )
+
+
 def _compiled(
     system: HybridSystem,
     q0: FloatArray,
@@ -411,8 +423,6 @@ def _compiled(
 ) -> tuple[Prediction, ...] | str:
     """The compiled predictions, or why there are none (numba missing, a part with no
     compiled form)."""
-    if not numba_available():
-        return "numba is not installed"
     from hybridkit.kernels.prediction import compiled_predict_batch
 
     return compiled_predict_batch(system, q0, t0, modes, settings, bound, source)

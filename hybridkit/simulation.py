@@ -229,12 +229,10 @@ class OdePlant:
     def _compiled_loop(self, system: HybridSystem) -> CompiledClosedLoop | None:
         """The system's compiled closed loop where its backend allows one."""
         if id(system) not in self._compiled:
-            found = None if system.backend == "numpy" else CompiledClosedLoop.of(system)
-            if isinstance(found, str):
-                if system.backend == "numba":
-                    raise ParameterError(f"backend = 'numba' cannot compile this system: {found}")
-                found = None
-            self._compiled[id(system)] = found
+            found = CompiledClosedLoop.of(system)
+            if isinstance(found, str) and system.backend == "numba":
+                raise ParameterError(f"backend = 'numba' cannot compile this system: {found}")
+            self._compiled[id(system)] = None if isinstance(found, str) else found
         return self._compiled[id(system)]
 
     def state(self, t: float) -> tuple[float, FloatArray]:

@@ -24,7 +24,13 @@ from hybridkit import (
     PrunedExactScheduler,
     predict_batch,
 )
-from hybridkit.errors import CacheIntegrityWarning, ParameterError, PredictionDivergedWarning
+from hybridkit.errors import (
+    CacheIntegrityWarning,
+    ParameterError,
+    PredictionDivergedWarning,
+    SingularConfigurationError,
+    SystemDefinitionError,
+)
 from hybridkit.geometry import segment_pair_distances
 from hybridkit.kernels import geometry, linear_algebra
 from hybridkit.kernels.closed_loop import CompiledClosedLoop
@@ -168,8 +174,9 @@ def test_predictions_through_a_lagging_transition_are_the_same_compiled():
 
 
 def test_the_compiled_closed_loop_gives_u_and_w_rate_to_1e_9(constrained):
-    system = dataclasses.replace(constrained.system, backend="numpy")
-    loop = CompiledClosedLoop.of(system)
+    system = dataclasses.replace(constrained.system, backend="numpy")  # the reference
+    loop = CompiledClosedLoop.of(constrained.system)
+    assert CompiledClosedLoop.of(system) == "the system's backend is numpy"
     assert isinstance(loop, CompiledClosedLoop)
     rng = np.random.default_rng(5)
     checked = 0
@@ -181,7 +188,7 @@ def test_the_compiled_closed_loop_gives_u_and_w_rate_to_1e_9(constrained):
         fast, value = loop.evaluate(q, t, mode)
         try:
             reference = system.evaluate(q, t, mode)
-        except Exception:  # a singular mode: the compiled loop must refuse it too
+        except SingularConfigurationError:  # the compiled loop must refuse it too
             assert fast is None
             continue
         assert fast is not None
@@ -234,7 +241,7 @@ def test_the_trailer_train_predicts_the_same_compiled(train_model):
 
 
 def test_an_unknown_backend_is_refused(train_model):
-    with pytest.raises(Exception, match="backend = 'fast'"):
+    with pytest.raises(SystemDefinitionError, match="backend = 'fast', expected one of"):
         dataclasses.replace(train_system(train_model), backend="fast")
 
 

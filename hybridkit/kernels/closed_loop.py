@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybridkit.kernels.plan import KernelPlan, kernel_plan
+from hybridkit.batch_kinematics import row_masks
+from hybridkit.kernels.plan import KernelPlan, compiled_plan
 from hybridkit.kernels.prediction import kernel_module
 from hybridkit.modes import Mode
 from hybridkit.system import HybridSystem
@@ -35,11 +36,7 @@ class CompiledClosedLoop:
     @classmethod
     def of(cls, system: HybridSystem) -> CompiledClosedLoop | str:
         """The compiled closed loop of ``system``, or why it has none."""
-        from hybridkit.kernels import numba_available
-
-        if not numba_available():
-            return "numba is not installed"
-        plan = kernel_plan(system, system.cost)
+        plan = compiled_plan(system, system.cost)
         if isinstance(plan, str):
             return plan
         return cls(system, plan)
@@ -53,19 +50,12 @@ class CompiledClosedLoop:
         """``((w', u), V)``; ``(None, V)`` where ``A~`` is singular."""
         mask = self._masks.get(mode)
         if mask is None:
-            mask = np.zeros(self.system.model.n_constraints)
-            mask[list(mode.rows)] = 1.0
-            self._masks[mode] = mask
+            mask = self._masks[mode] = row_masks([mode], self.system.model.n_constraints)[0]
         reference, n_w = self.system.reference, self.system.model.n_w
         error = q[:n_w] - reference.value(t)
         feedback = self._gain * error if isinstance(self._gain, float) else self._gain @ error
         v = reference.rate(t) - feedback
-        offset = 0
-        for source in self.plan.parameter_sources:
-            if source is not None:
-                values = source.at(t)
-                self._parameters[offset : offset + values.size] = values
-                offset += values.size
+        self.plan.parameters_at(t, self._parameters)
         q_rate = np.empty(self.system.model.n_q)
         value = self._module.closed_loop_rate(
             q,

@@ -89,6 +89,17 @@ class KernelPlan:
     k_n: float
     rcond: float
 
+    def parameters_at(self, t: float, out: FloatArray | None = None) -> FloatArray:
+        """The expression terms' parameters at ``t``, concatenated (into ``out``)."""
+        result = np.zeros(self.parameter_count) if out is None else out
+        offset = 0
+        for source in self.parameter_sources:
+            if source is not None:
+                values = np.asarray(source.at(t), dtype=float)
+                result[offset : offset + values.size] = values
+                offset += values.size
+        return result
+
     @property
     def structure(self) -> str:
         """A text naming everything the generated code depends on."""
@@ -155,6 +166,18 @@ def _guard_terms(system: HybridSystem, builder: _Builder) -> list[Term] | str:
         else:
             return f"the flow guard {kind.__name__} ({guard.name!r}) has no compiled form"
     return terms
+
+
+def compiled_plan(system: HybridSystem, cost: Cost) -> KernelPlan | str:
+    """:func:`kernel_plan`, after the system's backend and numba allow one at all: the
+    one check every compiled entry point makes."""
+    from hybridkit.kernels import numba_available
+
+    if system.backend == "numpy":
+        return "the system's backend is numpy"
+    if not numba_available():
+        return "numba is not installed"
+    return kernel_plan(system, cost)
 
 
 def kernel_plan(system: HybridSystem, cost: Cost) -> KernelPlan | str:

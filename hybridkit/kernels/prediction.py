@@ -20,18 +20,17 @@ from __future__ import annotations
 
 import os
 import threading
-import warnings
 from collections.abc import Sequence
 from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybridkit.errors import PredictionDivergedWarning
+from hybridkit.batch_kinematics import row_masks
 from hybridkit.guards.base import GuardViolation
 from hybridkit.kernels import module_source as codes
 from hybridkit.kernels.loading import load_kernel_module
-from hybridkit.kernels.plan import KernelPlan, kernel_plan
+from hybridkit.kernels.plan import KernelPlan, compiled_plan
 from hybridkit.modes import Mode
 from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray
@@ -91,24 +90,21 @@ def compiled_predict_batch(
     from hybridkit.prediction import (
         DIVERGED,
         NON_FINITE_COST,
-        RK4_STABILITY_LIMIT,
         SINGULAR,
         Prediction,
         _RowTimeline,
         _sample_times,
+        warn_diverged,
     )
 
-    cost = system.cost.predicted(t0, settings.policy)
-    plan = kernel_plan(system, cost)
+    plan = compiled_plan(system, system.cost.predicted(t0, settings.policy))
     if isinstance(plan, str):
         return plan
     module = kernel_module(system, plan)
     modes = tuple(modes)
     model = system.model
     n_w = model.n_w
-    masks = np.zeros((len(modes), model.n_constraints))
-    for i, mode in enumerate(modes):
-        masks[i, list(mode.rows)] = 1.0
+    masks = row_masks(modes, model.n_constraints)
     timeline = _RowTimeline(system, modes, masks, t0, source)
     steps = settings.steps
     grid = _sample_times(t0, settings.horizon / steps, steps, timeline.times)
@@ -120,15 +116,13 @@ def compiled_predict_batch(
     stage_w, stage_v = _tracking(system, q0, t0, times)
     stage_p = _parameters(plan, times)
     stacks = np.ascontiguousarray(np.stack(timeline.stacks))
-    mask_index = np.zeros((steps + 1, 3), dtype=np.int64)
+    mask_index = np.zeros((steps + 1, 3), dtype=np.int64)  # sample, midpoints, end
     if timeline.times.size:
         for j in range(steps + 1):
-            t = float(grid[j])
-            mask_index[j, 0] = np.searchsorted(timeline.times, t + 1e-12, side="right")
+            mask_index[j, 0] = timeline.index(float(grid[j]))
             if j < steps:
-                for column, stage_t in ((1, t + steps_h[j] / 2), (2, float(grid[j + 1]))):
-                    where = np.searchsorted(timeline.times, stage_t - 1e-12, side="left")
-                    mask_index[j, column] = where
+                mask_index[j, 1] = timeline.index(float(times[2 * j + 1]), starting=False)
+                mask_index[j, 2] = timeline.index(float(grid[j + 1]), starting=False)
     count = len(modes)
     integral = np.zeros(count)
     status = np.zeros(count, dtype=np.int64)
@@ -175,14 +169,7 @@ def compiled_predict_batch(
             violation = GuardViolation(NON_FINITE_COST, float(margin[index]), t, where)
         elif code == codes.STATUS_DIVERGED:
             stiffness = float(margin[index])
-            warnings.warn(
-                f"the prediction of {mode} from t = {t0:.6g} s diverged at step {j} "
-                f"(t = {t:.6g} s): RK4 stiffness estimate |h lambda| = {stiffness:.3g} > "
-                f"{RK4_STABILITY_LIMIT}; it is not ranked (shorten the prediction step "
-                f"h = {steps_h[j]:.3g} s, or lower the gains)",
-                PredictionDivergedWarning,
-                stacklevel=5,  # as the numpy path's: the predictor's caller's caller
-            )
+            warn_diverged(mode, t0, j, t, stiffness, float(steps_h[j]), 6)
             violation = GuardViolation(DIVERGED, stiffness, t, f"prediction of {mode}, step {j}")
         predictions.append(
             Prediction(
@@ -221,15 +208,10 @@ def _tracking(
 
 
 def _parameters(plan: KernelPlan, times: FloatArray) -> FloatArray:
-    """The expression terms' predicted parameters at ``times``, concatenated."""
+    """The expression terms' predicted parameters at ``times``, ``(len(times), n_p)``."""
     result = np.zeros((times.size, plan.parameter_count))
-    offset = 0
-    for parameter_source in plan.parameter_sources:
-        if parameter_source is None:
-            continue
-        values = np.array([parameter_source.at(float(t)) for t in times])
-        result[:, offset : offset + values.shape[1]] = values
-        offset += values.shape[1]
+    for row, t in zip(result, times, strict=True):
+        plan.parameters_at(float(t), row)
     return result
 
 
@@ -240,13 +222,7 @@ def warm_up(system: HybridSystem) -> str:
     A robot run calls it before its clock starts. Returns ``""``, or why the system has
     no compiled form (then nothing is compiled and the numpy path will run).
     """
-    from hybridkit.kernels import numba_available
-
-    if system.backend == "numpy":
-        return "the system's backend is numpy"
-    if not numba_available():
-        return "numba is not installed"
-    plan = kernel_plan(system, system.cost.predicted(0.0, "frozen"))
+    plan = compiled_plan(system, system.cost.predicted(0.0, "frozen"))
     if isinstance(plan, str):
         return plan
     module = kernel_module(system, plan)
@@ -292,8 +268,4 @@ def warm_up(system: HybridSystem) -> str:
 def predicts_compiled(system: HybridSystem) -> bool:
     """Whether ``system``'s predictions of eq. (13) run compiled (its backend allows it,
     numba imports and every part has a compiled form)."""
-    from hybridkit.kernels import numba_available
-
-    if system.backend == "numpy" or not numba_available():
-        return False
-    return not isinstance(kernel_plan(system, system.cost), str)
+    return not isinstance(compiled_plan(system, system.cost), str)

@@ -13,7 +13,14 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from hybridkit import LiveParameters, OdometryPoseSource, PoseSource, RealTimeRun
+from hybridkit import (
+    CompiledModel,
+    FloatArray,
+    LiveParameters,
+    OdometryPoseSource,
+    PoseSource,
+    RealTimeRun,
+)
 from hybridkit.errors import HardwareError
 from hybridkit_snake.arguments import output_folder, positive_seconds, prepare_output, scenario_path
 from hybridkit_snake.experiment import Experiment, build_experiment
@@ -118,9 +125,12 @@ class Sensors:
             self.client.shutdown()
 
 
-def sensors(scenario: Scenario, robot_start: Any, model: Any, stream: int | None = None) -> Sensors:
-    """The scenario's pose source (odometry from the start pose, or motion capture) and,
-    with ``obstacle = "mocap"``, the live obstacle, on one motion-capture client."""
+def sensors(
+    scenario: Scenario, head_start: FloatArray, model: CompiledModel, stream: int | None = None
+) -> Sensors:
+    """The scenario's pose source (odometry of ``model`` from ``head_start``, or motion
+    capture) and, with ``obstacle = "mocap"``, the live obstacle, on one motion-capture
+    client (``stream``: the emulator's UDP port instead of NatNet)."""
     hardware = scenario.hardware_or_default
     uses_mocap = hardware.pose == "mocap" or hardware.obstacle == "mocap"
     client = motion_capture_client(hardware, stream) if uses_mocap else None
@@ -130,7 +140,7 @@ def sensors(scenario: Scenario, robot_start: Any, model: Any, stream: int | None
             hardware.mocap_rigid_body, up_axis=hardware.mocap_up_axis, client=client
         )
     else:
-        pose = OdometryPoseSource(model, robot_start)
+        pose = OdometryPoseSource(model, head_start)
     obstacle = None
     if hardware.obstacle == "mocap":
         obstacle = LiveParameters("obstacle", 2, hardware.max_obstacle_age)
