@@ -42,6 +42,17 @@ def positive_seconds(text: str) -> float:
     return value
 
 
+def udp_port(text: str) -> int:
+    """``--mocap-stream``: a UDP port number, 1 to 65535 (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a UDP port from 1 to 65535, got {text!r}")
+    return value
+
+
 def output_folder(text: str) -> Path:
     """``--out``: a non-empty path (argparse type); :func:`prepare_output` checks it."""
     if not text.strip():

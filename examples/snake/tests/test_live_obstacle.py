@@ -190,3 +190,13 @@ def test_an_obstacle_moved_onto_the_robot_is_a_collision_stop():
     assert "collision" in error.reason, error.reason
     assert torque == {0}
     assert run.result.channels["clearance"][-1] <= 0.0
+
+
+@pytest.mark.parametrize("port", ["70000", "0", "nine"])
+def test_a_stream_port_out_of_range_is_refused_by_name(port, capsys, tmp_path):
+    from hybridkit_snake.cli import main
+
+    with pytest.raises(SystemExit) as ended:
+        main(["hardware", "paper", "--dry-run", "--mocap-stream", port, "--out", str(tmp_path)])
+    assert ended.value.code == 2
+    assert f"expected a UDP port from 1 to 65535, got '{port}'" in capsys.readouterr().err

@@ -22,7 +22,13 @@ from hybridkit import (
     RealTimeRun,
 )
 from hybridkit.errors import HardwareError
-from hybridkit_snake.arguments import output_folder, positive_seconds, prepare_output, scenario_path
+from hybridkit_snake.arguments import (
+    output_folder,
+    positive_seconds,
+    prepare_output,
+    scenario_path,
+    udp_port,
+)
 from hybridkit_snake.experiment import Experiment, build_experiment
 from hybridkit_snake.hardware.dry_run import DryRunBus
 from hybridkit_snake.hardware.emulated_body import EmulatedBody
@@ -289,7 +295,7 @@ def add_commands(commands: Any) -> None:
     )
     hardware.add_argument(
         "--mocap-stream",
-        type=int,
+        type=udp_port,
         metavar="PORT",
         help="read motion capture (pose and/or obstacle) from `emulate --mocap-stream PORT`",
     )
@@ -307,7 +313,7 @@ def add_commands(commands: Any) -> None:
     emulate.add_argument("--report", type=float, help="print the body's pose every S seconds")
     emulate.add_argument(
         "--mocap-stream",
-        type=int,
+        type=udp_port,
         metavar="PORT",
         help="also stream the head and the scripted obstacle as motion capture to UDP PORT",
     )
