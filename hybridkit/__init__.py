@@ -68,6 +68,8 @@ from hybridkit.scheduling import (
     RandomScheduler,
 )
 from hybridkit.simulation import OdePlant, SimulationSettings, simulate
+from hybridkit.stop_signals import StopSignals
+from hybridkit.stop_signals import in_force as stop_signals_in_force
 from hybridkit.support_polygon import support_margin
 from hybridkit.sweep import (
     SweepProgress,
@@ -175,6 +177,7 @@ __all__ = [
     "SimulatedPoseSource",
     "SimulationResult",
     "SimulationSettings",
+    "StopSignals",
     "SumCost",
     "SupportPolygonGuard",
     "SweepProgress",
@@ -212,6 +215,7 @@ __all__ = [
     "simulate",
     "source_hash",
     "spawn_seeds",
+    "stop_signals_in_force",
     "support_margin",
     "sweep_grid",
     "write_csv",

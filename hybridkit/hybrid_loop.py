@@ -24,6 +24,7 @@ from typing import Literal, Protocol
 
 import numpy as np
 
+from hybridkit import stop_signals
 from hybridkit.errors import HybridkitError, ParameterError, RunInterrupted
 from hybridkit.modes import Mode
 from hybridkit.result import DecisionRecord, SimulationResult
@@ -106,34 +107,38 @@ class Recorder:
         """
         kinematics = evaluation.kinematics
         q = kinematics.q
-        self.times.append(t)
-        self.q.append(q)
-        self.u.append(evaluation.control.u if u is None else u)
-        self.modes.append(kinematics.mode.number)
-        self.det.append(kinematics.det)
-        self.sigma_min.append(kinematics.sigma_min)
-        self.cost.append(evaluation.cost)
-        for guard in self.system.flow_guards:
-            self.margins[guard.name].append(guard.margin(kinematics, t))
-        for name, channel in self.channels.items():
-            self.extra[name].append(channel(q, t))
-        for name, value in (extra or {}).items():
-            self.extra.setdefault(name, [np.nan] * (len(self.times) - 1)).append(float(value))
-        for values in self.extra.values():
-            if len(values) < len(self.times):
-                values.append(np.nan)
-        if self.sink is not None:
-            self.sink.sample(
-                t,
-                q,
-                self.u[-1],
-                self.modes[-1],
-                self.det[-1],
-                self.sigma_min[-1],
-                self.cost[-1],
-                {name: values[-1] for name, values in self.margins.items()},
-                {name: values[-1] for name, values in self.extra.items()},
-            )
+        applied = evaluation.control.u if u is None else u
+        margins = {g.name: g.margin(kinematics, t) for g in self.system.flow_guards}
+        values = {name: channel(q, t) for name, channel in self.channels.items()}
+        values.update({name: float(value) for name, value in (extra or {}).items()})
+        with stop_signals.deferred():  # a sample is recorded whole or not at all
+            count = len(self.times)
+            for name in values:
+                self.extra.setdefault(name, [np.nan] * count)
+            for name, column in self.extra.items():
+                column.append(values.get(name, np.nan))
+            for name, margin in margins.items():
+                self.margins[name].append(margin)
+            self.q.append(q)
+            self.u.append(applied)
+            self.modes.append(kinematics.mode.number)
+            self.det.append(kinematics.det)
+            self.sigma_min.append(kinematics.sigma_min)
+            self.cost.append(evaluation.cost)
+            self.times.append(t)  # last: a sample counts once its time is in
+            if self.sink is not None:
+                channels = {name: column[-1] for name, column in self.extra.items()}
+                self.sink.sample(
+                    t,
+                    q,
+                    applied,
+                    kinematics.mode.number,
+                    kinematics.det,
+                    kinematics.sigma_min,
+                    evaluation.cost,
+                    margins,
+                    channels,
+                )
 
     def decision(self, record: DecisionRecord) -> None:
         """Record one decision."""
@@ -144,19 +149,19 @@ class Recorder:
     def result(self, seed: int, stopped_by: str) -> SimulationResult:
         """The :class:`~hybridkit.result.SimulationResult` of what was recorded."""
         model = self.system.model
-        count = len(self.times)
+        count = len(self.times)  # a sample cut short by Ctrl-C has no time: it is left out
         return SimulationResult(
             model.w_names,
             model.phi_names,
             np.array(self.times, dtype=float),
-            np.array(self.q, dtype=float).reshape(count, model.n_q),
-            np.array(self.u, dtype=float).reshape(count, model.n_phi),
-            np.array(self.modes, dtype=int),
-            np.array(self.det, dtype=float),
-            np.array(self.sigma_min, dtype=float),
-            np.array(self.cost, dtype=float),
-            {name: np.array(values, dtype=float) for name, values in self.margins.items()},
-            {name: np.array(values, dtype=float) for name, values in self.extra.items()},
+            np.array(self.q[:count], dtype=float).reshape(count, model.n_q),
+            np.array(self.u[:count], dtype=float).reshape(count, model.n_phi),
+            np.array(self.modes[:count], dtype=int),
+            np.array(self.det[:count], dtype=float),
+            np.array(self.sigma_min[:count], dtype=float),
+            np.array(self.cost[:count], dtype=float),
+            {name: np.array(v[:count], dtype=float) for name, v in self.margins.items()},
+            {name: np.array(v[:count], dtype=float) for name, v in self.extra.items()},
             tuple(self.decisions),
             seed,
             stopped_by,

@@ -20,17 +20,14 @@ kept in the :class:`RealTimeRun`, returned or carried by the error raised.
 
 from __future__ import annotations
 
-import signal
-import threading
 import time
-from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from types import FrameType
 from typing import Protocol
 
 import numpy as np
 
+from hybridkit import stop_signals
 from hybridkit.errors import HardwareError, HybridkitError, ParameterError, StopRequestedError
 from hybridkit.hybrid_loop import (
     Channel,
@@ -44,6 +41,7 @@ from hybridkit.modes import Mode
 from hybridkit.pose_sources import PoseSource, checked_pose
 from hybridkit.result import SimulationResult
 from hybridkit.scheduling.decision import ModeScheduler
+from hybridkit.stop_signals import StopSignals
 from hybridkit.switching import SwitchingController
 from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray, positive_float
@@ -216,43 +214,6 @@ class RealTimePlant:
         return cycles / max(self.clock() - self.started, 1e-9)
 
 
-class _StopRequests:
-    """SIGTERM and SIGHUP raise :class:`StopRequestedError` while the robot runs; once
-    :meth:`stopping` is called, they (and Ctrl-C) are held off, so nothing interrupts
-    the safe stop itself."""
-
-    def __init__(self) -> None:
-        self._stopping = False
-
-    def __call__(self, number: int, frame: FrameType | None) -> None:
-        if not self._stopping:
-            raise StopRequestedError(f"stopped by {signal.Signals(number).name}")
-
-    def stopping(self) -> None:
-        self._stopping = True
-        if threading.current_thread() is threading.main_thread():
-            signal.signal(signal.SIGINT, self)
-
-
-@contextmanager
-def _stop_requests() -> Iterator[_StopRequests]:
-    """Install :class:`_StopRequests` (the main thread only can take signals)."""
-    requests = _StopRequests()
-    if threading.current_thread() is not threading.main_thread():
-        yield requests
-        return
-    names = [name for name in ("SIGTERM", "SIGHUP", "SIGINT") if hasattr(signal, name)]
-    previous = {name: signal.getsignal(getattr(signal, name)) for name in names}
-    for name in names:
-        if name != "SIGINT":
-            signal.signal(getattr(signal, name), requests)
-    try:
-        yield requests
-    finally:
-        for name, handler in previous.items():
-            signal.signal(getattr(signal, name), handler)
-
-
 def run_realtime(
     system: HybridSystem,
     scheduler: ModeScheduler,
@@ -282,35 +243,11 @@ def run_realtime(
     """
     recorder = Recorder(system, channels, sink)
     plant = RealTimePlant(actuators, pose_source, settings, clock, sleep)
-    stopped_by = ""
-    stop_requested = False
-    with _stop_requests() as requests:
-        try:
-            warm_up(system)  # compile or load the kernels before anything moves
-            plant.start(initial_mode)
-            stopped_by = run_hybrid_loop(
-                system,
-                scheduler,
-                plant,
-                initial_mode,
-                settings.duration,
-                settings.switch_period,
-                recorder,
-                np.random.default_rng(seed),
-            )
-        except KeyboardInterrupt:
-            stopped_by, stop_requested = "stopped by Ctrl-C", True
-        except StopRequestedError as error:
-            stopped_by, stop_requested = error.reason, True
-        except HardwareError as error:
-            stopped_by = error.reason
-        except HybridkitError as error:
-            stopped_by = str(error)
-        except Exception as error:  # a bus library's own exception: stop safely all the same
-            stopped_by = f"{type(error).__name__}: {error}"
-        finally:
-            requests.stopping()
-            problems = tuple(actuators.stop())
+    with stop_signals.in_force() as signals:
+        stopped_by, stop_requested = _run_until_stopped(
+            system, scheduler, plant, initial_mode, settings, recorder, seed, signals
+        )
+        problems = tuple(actuators.stop())  # stopping: no signal interrupts it
     run = RealTimeRun(
         recorder.result(seed, stopped_by),
         plant.achieved_rate(len(recorder)),
@@ -322,3 +259,55 @@ def run_realtime(
     if stopped_by:
         raise HardwareError(stopped_by, run)
     return run
+
+
+def _run_until_stopped(
+    system: HybridSystem,
+    scheduler: ModeScheduler,
+    plant: RealTimePlant,
+    initial_mode: Mode,
+    settings: RealTimeSettings,
+    recorder: Recorder,
+    seed: int,
+    signals: StopSignals,
+) -> tuple[str, bool]:
+    """Run the loop until it ends; return why ("" for its whole duration) and whether a
+    stop was requested. Never raises: whatever ends the run, the first reason is kept, and
+    the loop repeats until ``signals`` is stopping, so a signal landing while the first
+    ending is handled cannot escape before the robot is stopped."""
+    outcome: tuple[str, bool] | None = None
+    while True:
+        try:
+            if outcome is None:
+                warm_up(system)  # compile or load the kernels before anything moves
+                plant.start(initial_mode)
+                ended = run_hybrid_loop(
+                    system,
+                    scheduler,
+                    plant,
+                    initial_mode,
+                    settings.duration,
+                    settings.switch_period,
+                    recorder,
+                    np.random.default_rng(seed),
+                )
+                outcome = (ended, False)
+            signals.stopping()
+            return outcome
+        except BaseException as error:  # a bus library's own exception: stop all the same
+            completed = outcome == ("", False)
+            if outcome is None or (completed and isinstance(error, StopRequestedError)):
+                outcome = _ending(error)
+
+
+def _ending(error: BaseException) -> tuple[str, bool]:
+    """Why ``error`` ended a run, and whether it was a stop request."""
+    if isinstance(error, KeyboardInterrupt):
+        return "stopped by Ctrl-C", True
+    if isinstance(error, StopRequestedError):
+        return error.reason, True
+    if isinstance(error, HardwareError):
+        return error.reason, False
+    if isinstance(error, HybridkitError):
+        return str(error), False
+    return f"{type(error).__name__}: {error}", False

@@ -16,13 +16,19 @@ instant.
   (:attr:`AheadOfTimeScheduler.late`).
 
 The worker holds its own copy of the system and the wrapped scheduler (sent once,
-pickled), so the decision runs beside the loop, not in it. Close the scheduler
+pickled), so the decision runs beside the loop, not in it. A worker process dies with
+the loop's process, however that ends (SIGKILL included: :func:`die_with_parent`), and
+ignores Ctrl-C, which the loop's process handles. Close the scheduler
 (:meth:`AheadOfTimeScheduler.close`, or use it as a context manager) to stop the worker.
 """
 
 from __future__ import annotations
 
+import ctypes
+import os
 import signal
+import sys
+import threading
 import time
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import replace
@@ -30,6 +36,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from hybridkit import stop_signals
 from hybridkit.errors import ParameterError
 from hybridkit.kernels.prediction import predict_serially, warm_up
 from hybridkit.prediction import PredictionSettings, predict
@@ -45,18 +52,54 @@ WorkerKind = Literal["process", "thread"]
 
 _WORKER: dict[str, Any] = {}
 
+_PR_SET_PDEATHSIG = 1
+"""``prctl`` option: the signal this process gets when its parent dies (Linux)."""
+
 
 def _install(
-    system: HybridSystem, inner: ModeScheduler, settings: PredictionSettings, process: bool
+    system: HybridSystem,
+    inner: ModeScheduler,
+    settings: PredictionSettings,
+    parent: int | None,
 ) -> None:
-    if process:  # the loop's process handles stop signals; a worker just ends with it
-        predict_serially()  # and leaves the loop's core to the loop
+    if parent is not None:  # a worker process: it ends with the loop's process
+        stop_signals.forget_in_child()
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the loop's process
         if hasattr(signal, "SIGHUP"):
             signal.signal(signal.SIGHUP, signal.SIG_DFL)
+        die_with_parent(parent)
+        predict_serially()  # and leaves the loop's core to the loop
     _WORKER.update(system=system, inner=inner, settings=settings)
     warm_up(system)
+
+
+def die_with_parent(parent: int) -> None:
+    """End this process when ``parent`` ends, however it ends (SIGKILL included).
+
+    On Linux the kernel sends SIGKILL on the parent's death (``prctl(PR_SET_PDEATHSIG)``);
+    elsewhere a daemon thread checks every 0.2 s that the parent is still the parent. A
+    parent that died before this call is caught by the same check, at once.
+    """
+    if os.getppid() != parent:
+        os._exit(1)
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
+            if os.getppid() != parent:  # died between the check and the prctl
+                os._exit(1)
+            return
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.2)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _ready() -> None:
+    """The worker's first task: it is up, its kernels loaded (the initializer ran)."""
 
 
 def predicted_context(
@@ -111,11 +154,24 @@ class AheadOfTimeScheduler:
         self._executor: Executor | None = None
         self._pending: Future[Decision] | None = None
 
+    def start(self, system: HybridSystem) -> None:
+        """Start the worker now and wait until it is ready (its kernels loaded).
+
+        :meth:`decide` starts it when it has not been started; a robot run starts it
+        before opening its ports, so that a worker process, which is a fork of this one,
+        holds none of them. A stop signal during the fork is raised once the fork is done.
+        """
+        self._start(system).submit(_ready).result()
+
     def _start(self, system: HybridSystem) -> Executor:
         if self._executor is None:
-            arguments = (system, self.inner, self.settings, self.worker == "process")
-            if self.worker == "process":
-                self._executor = ProcessPoolExecutor(1, initializer=_install, initargs=arguments)
+            process = self.worker == "process"
+            arguments = (system, self.inner, self.settings, os.getpid() if process else None)
+            if process:
+                executor = ProcessPoolExecutor(1, initializer=_install, initargs=arguments)
+                with stop_signals.deferred():  # the first submit forks the worker
+                    self._executor = executor
+                    executor.submit(_ready)
             else:
                 _install(*arguments)
                 self._executor = ThreadPoolExecutor(1)

@@ -3,11 +3,14 @@ before anything runs. Hardware cases run on the emulated bus; signals go to a re
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import signal
 import subprocess
 import sys
 import threading
+import time
 import tomllib
 from collections import Counter
 from pathlib import Path
@@ -80,7 +83,7 @@ def test_a_signal_to_the_hardware_process_ends_in_torque_off_and_outputs(name, t
         assert torque(emulator) == {0}  # the torque off reached every servo on the bus
     finally:
         emulator.stop()
-    assert child.returncode == 1, error  # the child's stderr says why if not
+    assert child.returncode == 128 + getattr(signal, name), error  # stderr says why if not
     assert f"robot stopped: stopped by {name}" in error
     summary = json.loads((out / "summary.json").read_text())
     assert summary["stopped_by"] == f"stopped by {name}"
@@ -97,6 +100,71 @@ def test_a_signal_to_the_hardware_process_ends_in_torque_off_and_outputs(name, t
         counts = Counter(channel.topic for _, channel, _ in reader.iter_messages())
     samples = {f"/hybridkit/{t}": summary["cycles"] for t in SAMPLE_TOPICS}
     assert dict(counts) == {**samples, "/hybridkit/decisions": len(log.decisions)}
+
+
+def worker_of(child: subprocess.Popen[str]):
+    """The ahead-of-time worker process of a hardware child (psutil)."""
+    import psutil
+
+    workers = [p for p in psutil.Process(child.pid).children() if "python" in p.name()]
+    return workers[0] if workers else None
+
+
+def open_paths(pid: int) -> set[str]:
+    """Where each of a process's file descriptors leads."""
+    folder = Path(f"/proc/{pid}/fd")
+    paths = set()
+    for fd in folder.iterdir():
+        with contextlib.suppress(OSError):
+            paths.add(os.readlink(fd))
+    return paths
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.4, 1.2, 2.5, "torque"])
+@pytest.mark.parametrize("name", ["SIGTERM", "SIGINT"])
+def test_a_stop_signal_at_any_instant_ends_in_torque_off_and_its_status(name, delay, tmp_path):
+    """From process start to the loop: during imports, building the scenario, forking the
+    worker, homing, the run. Before the command's handlers exist (imports) the default
+    action ends the process, with the same status, before any servo was touched."""
+    emulator = start_emulator()
+    out = tmp_path / "out"
+    number = getattr(signal, name)
+    try:
+        child = hardware_child(emulator.port, out, subprocess.PIPE)
+        if delay == "torque":
+            assert wait_for(lambda: torque(emulator) == {1}, 60)
+        else:
+            time.sleep(delay)
+        touched = emulator.instructions > 0
+        child.send_signal(number)
+        _, error = child.communicate(timeout=60)
+        assert torque(emulator) == {0}, error
+    finally:
+        emulator.stop()
+    if child.returncode == -number:  # killed by the default action: still importing
+        assert not touched
+        assert not out.exists()
+        return
+    assert child.returncode == 128 + number, error
+    reason = "stopped by Ctrl-C" if name == "SIGINT" else f"stopped by {name}"
+    assert f"robot stopped: {reason}" in error
+    assert json.loads((out / "summary.json").read_text())["stopped_by"] == reason
+
+
+def test_the_worker_holds_no_servo_port_and_dies_with_a_killed_parent(tmp_path):
+    emulator = start_emulator()
+    try:
+        child = hardware_child(emulator.port, tmp_path / "out", subprocess.DEVNULL)
+        assert wait_for(lambda: torque(emulator) == {1} and emulator.instructions > 300, 60)
+        worker = worker_of(child)
+        assert worker is not None
+        assert emulator.port not in open_paths(worker.pid)  # forked before the port opened
+        assert emulator.port in open_paths(child.pid)
+        child.kill()
+        child.wait(timeout=20)
+        worker.wait(timeout=30)  # psutil.TimeoutExpired if it outlived its parent
+    finally:
+        emulator.stop()
 
 
 def test_a_hardware_process_killed_outright_keeps_its_log_to_the_last_cycle(tmp_path):

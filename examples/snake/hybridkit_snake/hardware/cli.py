@@ -11,17 +11,21 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from hybridkit import (
+    AheadOfTimeScheduler,
     CompiledModel,
     FloatArray,
     LiveParameters,
+    ModeScheduler,
     OdometryPoseSource,
     PoseSource,
     RealTimeRun,
+    StopSignals,
 )
-from hybridkit.errors import HardwareError
+from hybridkit.errors import HardwareError, StopRequestedError
 from hybridkit_snake.arguments import (
     output_folder,
     positive_seconds,
@@ -42,7 +46,14 @@ from hybridkit_snake.hardware.motion_capture import (
     MotionCapturePoseSource,
 )
 from hybridkit_snake.hardware.mx64 import mx64
-from hybridkit_snake.hardware.run import DEFAULT_HOMING, run_hardware, write_hardware_outputs
+from hybridkit_snake.hardware.run import (
+    DEFAULT_HOMING,
+    hardware_scheduler,
+    not_started,
+    run_hardware,
+    write_hardware_outputs,
+    write_not_started_summary,
+)
 from hybridkit_snake.hardware.servo_bus import Bus, ServoBus
 from hybridkit_snake.scenario import HardwareSection, Scenario, load_scenario
 
@@ -160,22 +171,46 @@ def sensors(
 
 
 def hardware_command(arguments: argparse.Namespace) -> int:
+    """``hybridkit-snake hardware``: 0 after the whole duration, 1 when the robot was
+    stopped (a fault, a stop guard), ``128 + n`` after signal ``n`` (130 for Ctrl-C, 143
+    for SIGTERM); torque is off and the files are written in every case."""
     out = prepare_output(arguments.out)  # before the first servo moves
-    scenario = load_scenario(scenario_path(arguments.scenario))
-    protocol = None if arguments.protocol is None else int(float(arguments.protocol))
-    scenario = _with_hardware(scenario, port=arguments.port, protocol=protocol)
-    hardware = scenario.hardware_or_default
-    if not arguments.dry_run and hardware.port is None:
-        raise HardwareError("no port: give --port (or hardware.port), or --dry-run")
-    scripted = build_experiment(scenario)
-    measured = sensors(scenario, scripted.q0[:3], scripted.robot.model, arguments.mocap_stream)
+    with StopSignals() as signals:  # from here on a signal ends in torque off and files
+        status = _hardware(arguments, out)
+    if signals.received is not None:
+        if signals.ignored:
+            print(
+                f"hybridkit-snake: {signals.ignored} more stop signal(s) arrived while the "
+                "robot was stopping; the files were written all the same",
+                file=sys.stderr,
+            )
+        return 128 + signals.received
+    return status
+
+
+def _hardware(arguments: argparse.Namespace, out: Path) -> int:
+    experiment: Experiment | None = None
+    scheduler: ModeScheduler | None = None
+    measured: Sensors | None = None
     try:
-        measured.wait_for_obstacle()
-        experiment = (
-            scripted
-            if measured.obstacle is None
-            else build_experiment(scenario, obstacle_source=measured.obstacle)
+        scenario = load_scenario(scenario_path(arguments.scenario))
+        protocol = None if arguments.protocol is None else int(float(arguments.protocol))
+        scenario = _with_hardware(scenario, port=arguments.port, protocol=protocol)
+        hardware = scenario.hardware_or_default
+        if not arguments.dry_run and hardware.port is None:
+            raise HardwareError("no port: give --port (or hardware.port), or --dry-run")
+        experiment = build_experiment(scenario)
+        if hardware.obstacle != "mocap":  # a worker process, forked before any port opens
+            scheduler = hardware_scheduler(experiment)
+            if isinstance(scheduler, AheadOfTimeScheduler):
+                scheduler.start(experiment.system)
+        measured = sensors(
+            scenario, experiment.q0[:3], experiment.robot.model, arguments.mocap_stream
         )
+        measured.wait_for_obstacle()
+        if measured.obstacle is not None:
+            experiment = build_experiment(scenario, obstacle_source=measured.obstacle)
+            scheduler = hardware_scheduler(experiment)  # a thread: it shares the obstacle
         model = mx64(hardware.protocol)
         bus: Bus
         if arguments.dry_run:
@@ -186,17 +221,26 @@ def hardware_command(arguments: argparse.Namespace) -> int:
             scenario.simulation.duration if arguments.duration is None else arguments.duration
         )
         homing = None if arguments.no_home else DEFAULT_HOMING
-        try:
-            run = run_hardware(
-                experiment, bus, measured.pose, duration, log=out / "run.mcap", homing=homing
-            )
-        except HardwareError as error:
-            if isinstance(error.run, RealTimeRun):
-                write_hardware_outputs(error.run, experiment, out)
-            print(f"hybridkit-snake: robot stopped: {error.reason}", file=sys.stderr)
-            return 1
+        run = run_hardware(
+            experiment,
+            bus,
+            measured.pose,
+            duration,
+            log=out / "run.mcap",
+            homing=homing,
+            scheduler=scheduler,
+        )
+    except StopRequestedError as error:
+        return _stopped(error, experiment, out)
+    except HardwareError as error:
+        if not isinstance(error.run, RealTimeRun):
+            raise
+        return _stopped(error, experiment, out)
     finally:
-        measured.stop()
+        if isinstance(scheduler, AheadOfTimeScheduler):
+            scheduler.close()
+        if measured is not None:
+            measured.stop()
     summary = write_hardware_outputs(run, experiment, out)
     print(
         f"hardware: {summary['cycles']} cycles at {summary['achieved_rate_hz']:.1f} Hz "
@@ -204,6 +248,19 @@ def hardware_command(arguments: argparse.Namespace) -> int:
         f"{summary['final_tracking_error']:.2g}, {summary['switches']} switches; torque off"
     )
     return 0
+
+
+def _stopped(error: HardwareError, experiment: Experiment | None, out: Path) -> int:
+    """Write what a stopped run gathered (an empty run if it had not started) and say why."""
+    run = error.run
+    if isinstance(run, RealTimeRun) and experiment is not None:
+        write_hardware_outputs(run, experiment, out)
+    elif experiment is not None:
+        write_hardware_outputs(not_started(experiment, error.reason), experiment, out)
+    else:
+        write_not_started_summary(out / "summary.json", error.reason)
+    print(f"hybridkit-snake: robot stopped: {error.reason}", file=sys.stderr)
+    return 1
 
 
 def emulate_command(arguments: argparse.Namespace) -> int:

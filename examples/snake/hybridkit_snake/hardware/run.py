@@ -29,7 +29,9 @@ from hybridkit import (
     PoseSource,
     RealTimeRun,
     RealTimeSettings,
+    Recorder,
     run_realtime,
+    stop_signals_in_force,
     write_csv,
 )
 from hybridkit.errors import HardwareError
@@ -53,6 +55,7 @@ def run_hardware(
     log: Path | None = None,
     homing: HomingSettings | None = DEFAULT_HOMING,
     ahead: bool = True,
+    scheduler: ModeScheduler | None = None,
 ) -> RealTimeRun:
     """Run ``experiment`` on ``bus`` for ``duration`` seconds (see the module docstring).
 
@@ -62,7 +65,9 @@ def run_hardware(
     switching period ahead in a worker process (:class:`hybridkit.AheadOfTimeScheduler`),
     so the servo cycle never waits for one. With ``log``, every cycle is written to that
     MCAP file as it happens (:class:`hybridkit.McapRunWriter`), so a crash keeps the log
-    to the last cycle.
+    to the last cycle. ``scheduler`` is one made (and started) by :func:`hardware_scheduler`
+    before the bus was opened; without it, that scheduler is made here. It is closed at
+    the end either way.
 
     Raises:
         HardwareError: (or ``StopRequestedError``) when the run ends early, with the run
@@ -99,10 +104,43 @@ def run_hardware(
         if log is not None
         else None
     )
+    if scheduler is None:
+        scheduler = hardware_scheduler(experiment, ahead)
+    with stop_signals_in_force():  # the log's end is written whatever arrives meanwhile
+        try:
+            run = run_realtime(
+                system,
+                scheduler,
+                actuators,
+                pose_source,
+                experiment.initial_mode,
+                settings,
+                channels=experiment.channels(),
+                seed=scenario.simulation.seed,
+                clock=clock,
+                sleep=sleep,
+                sink=sink,
+            )
+        except HardwareError as error:  # StopRequestedError too: the log says why
+            if sink is not None:
+                sink.finish(error.reason)
+            raise
+        finally:
+            if isinstance(scheduler, AheadOfTimeScheduler):
+                scheduler.close()
+        if sink is not None:
+            sink.finish(run.stopped_by)
+    return run
+
+
+def hardware_scheduler(experiment: Experiment, ahead: bool = True) -> ModeScheduler:
+    """The scheduler of a hardware run: the experiment's, and with ``ahead`` and the
+    optimal strategy its decisions computed one switching period ahead
+    (:class:`hybridkit.AheadOfTimeScheduler`) in a worker process, or in a thread when the
+    obstacle is measured live in this process."""
     scheduler: ModeScheduler = experiment.scheduler()
-    if ahead and scenario.simulation.strategy == "optimal":
-        controller = scenario.controller
-        # a live obstacle is fed in this process: the worker must share it (a thread)
+    if ahead and experiment.scenario.simulation.strategy == "optimal":
+        controller = experiment.scenario.controller
         live = isinstance(experiment.obstacle.motion, LiveParameters)
         scheduler = AheadOfTimeScheduler(
             scheduler,
@@ -110,30 +148,7 @@ def run_hardware(
             controller.prediction_step,
             "thread" if live else "process",
         )
-    try:
-        run = run_realtime(
-            system,
-            scheduler,
-            actuators,
-            pose_source,
-            experiment.initial_mode,
-            settings,
-            channels=experiment.channels(),
-            seed=scenario.simulation.seed,
-            clock=clock,
-            sleep=sleep,
-            sink=sink,
-        )
-    except HardwareError as error:  # StopRequestedError too: the log says why
-        if sink is not None:
-            sink.finish(error.reason)
-        raise
-    finally:
-        if isinstance(scheduler, AheadOfTimeScheduler):
-            scheduler.close()
-    if sink is not None:
-        sink.finish(run.stopped_by)
-    return run
+    return scheduler
 
 
 HARDWARE_SUMMARY_KEYS = (
@@ -181,6 +196,19 @@ def hardware_summary(run: RealTimeRun, experiment: Experiment) -> dict[str, Any]
         "stopped_by": run.stopped_by,
         "torque_off_problems": list(run.stop_problems),
     }
+
+
+def not_started(experiment: Experiment, reason: str) -> RealTimeRun:
+    """The run of a robot stopped before its loop began: no cycle, ``reason`` recorded."""
+    seed = experiment.scenario.simulation.seed
+    return RealTimeRun(Recorder(experiment.system).result(seed, reason), 0.0, 0, ())
+
+
+def write_not_started_summary(path: Path, reason: str) -> None:
+    """``summary.json`` of a run stopped before its scenario was even built."""
+    summary: dict[str, Any] = dict.fromkeys(HARDWARE_SUMMARY_KEYS)
+    summary.update(cycles=0, stopped_by=reason, torque_off_problems=[])
+    path.write_text(json.dumps(summary, indent=2) + "\n")
 
 
 def write_hardware_outputs(run: RealTimeRun, experiment: Experiment, out: Path) -> dict[str, Any]:

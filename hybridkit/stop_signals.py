@@ -1,0 +1,160 @@
+r"""Stop signals that always stop a robot: Ctrl-C, SIGTERM and SIGHUP as one stop request.
+
+A Python signal handler runs in the main thread between two bytecodes, wherever that
+thread is: half-way through recording a sample, inside the at-fork callbacks of a
+worker's fork (where Python prints and drops whatever a handler raises), or while a
+stopped run's files are being written. :class:`StopSignals` makes every one of those
+instants safe:
+
+- *armed* (once installed), a signal raises :class:`~hybridkit.errors.StopRequestedError`
+  in the main thread, so a loop, a decision or homing ends at once; the handler turns
+  to *stopping* before it raises, so a second signal cannot interrupt the first one's
+  safe stop;
+- inside :func:`deferred` (recording a sample, forking a worker) a signal is only noted,
+  and raised when the section ends;
+- *stopping* (after :meth:`StopSignals.stopping`), every signal is noted and ignored:
+  turning the torque off and writing the run's files finish whatever arrives.
+
+:attr:`StopSignals.exit_status` is the shell's convention, ``128 + signal number``
+(130 for Ctrl-C, 143 for SIGTERM, 129 for SIGHUP). Signals can only be handled in the
+main thread; installed elsewhere, :class:`StopSignals` does nothing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from types import FrameType
+from typing import Any
+
+from hybridkit.errors import StopRequestedError
+
+STOP_SIGNALS: tuple[str, ...] = tuple(
+    name for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+"""The signals that ask a run to stop (those this platform has)."""
+
+_ACTIVE: list[StopSignals] = []
+
+
+def signal_reason(number: int) -> str:
+    """``"stopped by Ctrl-C"`` for SIGINT, else ``"stopped by SIGTERM"`` and so on."""
+    if number == signal.SIGINT:
+        return "stopped by Ctrl-C"
+    return f"stopped by {signal.Signals(number).name}"
+
+
+class StopSignals:
+    """The process's stop signals as a stop request (see the module doc).
+
+    Use it as a context manager around everything a robot run does, from before the
+    first port opens until its files are written::
+
+        with StopSignals() as stop:
+            ...  # a signal here raises StopRequestedError
+        status = stop.exit_status  # 128 + the signal's number, or None
+
+    Attributes:
+        received: The number of the first signal received, or None.
+        ignored: How many signals arrived while stopping (noted, not acted on).
+    """
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self.ignored = 0
+        self._stopping = False
+        self._depth = 0
+        self._pending = False
+        self._previous: dict[int, Callable[[int, FrameType | None], Any] | int | None] = {}
+
+    @property
+    def installed(self) -> bool:
+        """Whether the handlers are in place (the main thread only can install them)."""
+        return bool(self._previous)
+
+    @property
+    def exit_status(self) -> int | None:
+        """``128 + signal number`` of the first signal received, or None."""
+        return None if self.received is None else 128 + self.received
+
+    @property
+    def reason(self) -> str:
+        """Why the process was asked to stop ("" if it was not)."""
+        return "" if self.received is None else signal_reason(self.received)
+
+    def __enter__(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            for name in STOP_SIGNALS:
+                number = getattr(signal, name)
+                self._previous[number] = signal.getsignal(number)
+                signal.signal(number, self._handle)
+        _ACTIVE.append(self)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        with contextlib.suppress(ValueError):
+            _ACTIVE.remove(self)
+        for number, handler in self._previous.items():
+            signal.signal(number, handler if handler is not None else signal.SIG_DFL)
+        self._previous.clear()
+
+    def _handle(self, number: int, frame: FrameType | None) -> None:
+        if self._stopping:
+            self.ignored += 1
+            return
+        if self.received is None:
+            self.received = number
+        if self._depth > 0:
+            self._pending = True
+            return
+        self._stopping = True
+        raise StopRequestedError(signal_reason(number))
+
+    def stopping(self) -> None:
+        """From now on signals are noted and ignored: the safe stop has begun."""
+        self._stopping = True
+
+    @contextlib.contextmanager
+    def deferred(self) -> Iterator[None]:
+        """A section no signal interrupts; one that arrived inside is raised at its end."""
+        self._depth += 1
+        try:
+            yield
+        finally:
+            self._depth -= 1
+        if self._depth == 0 and self._pending:
+            self._pending = False
+            if not self._stopping and self.received is not None:
+                self._stopping = True
+                raise StopRequestedError(signal_reason(self.received))
+
+
+def active() -> StopSignals | None:
+    """The innermost :class:`StopSignals` in force, or None."""
+    return _ACTIVE[-1] if _ACTIVE else None
+
+
+@contextlib.contextmanager
+def in_force() -> Iterator[StopSignals]:
+    """The :class:`StopSignals` in force, or a new one installed for the block: a run
+    started inside a program's own stop handling shares it (and its exit status)."""
+    signals = active()
+    if signals is not None:
+        yield signals
+        return
+    with StopSignals() as signals:
+        yield signals
+
+
+def deferred() -> contextlib.AbstractContextManager[None]:
+    """:meth:`StopSignals.deferred` of the one in force (nothing to defer without one)."""
+    signals = active()
+    return signals.deferred() if signals is not None else contextlib.nullcontext()
+
+
+def forget_in_child() -> None:
+    """In a forked worker: drop the parent's stop handling, whose handlers would raise
+    the parent's stop request in a process that has no robot to stop."""
+    _ACTIVE.clear()
