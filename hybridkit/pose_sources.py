@@ -31,10 +31,15 @@ from hybridkit.validation import FloatArray
 
 @dataclass(frozen=True)
 class PoseSample:
-    """A pose and the time it was taken (on the caller's clock) [s]."""
+    """A pose and the time it was taken (on the caller's clock) [s].
+
+    ``note`` says why no newer pose has come, if the source knows (a tracker that lost
+    the body); :func:`checked_pose` adds it to the message of a stale pose.
+    """
 
     w: FloatArray
     time: float
+    note: str = ""
 
 
 class PoseSource(Protocol):
@@ -60,8 +65,10 @@ def checked_pose(
         raise PoseError(f"{name} gave a non-finite pose {w.tolist()} at t = {t:.3f} s")
     age = t - sample.time
     if age > max_age:
+        since = f"; since then: {sample.note}" if sample.note else ""
         raise PoseError(
-            f"{name}'s pose is {age:.3f} s old at t = {t:.3f} s (at most {max_age:.3f} s allowed)"
+            f"{name}'s pose is {age:.3f} s old at t = {t:.3f} s (at most {max_age:.3f} s "
+            f"allowed){since}"
         )
     return w
 

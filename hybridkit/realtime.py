@@ -86,6 +86,11 @@ class RealTimeSettings:
         rate: Control cycles per second [Hz].
         velocity_limit: ``|u|`` is clipped to this [rad/s].
         max_pose_age: A pose older than this stops the robot [s].
+        angles: Which entries of ``w`` are angles [rad]. A pose source measures them
+            in some range of length ``2 pi`` (a tracker's ``atan2`` in ``(-pi, pi]``);
+            the loop unwraps each measurement to the value nearest the previous one,
+            and the first to the value nearest the reference ``w_d(0)``, so that eq. (5)
+            sees the error the robot has, not a multiple of ``2 pi``.
     """
 
     duration: float
@@ -93,10 +98,17 @@ class RealTimeSettings:
     rate: float = 100.0
     velocity_limit: float = 2.0
     max_pose_age: float = 0.1
+    angles: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("duration", "switch_period", "rate", "velocity_limit", "max_pose_age"):
             positive_float(name, getattr(self, name))
+        object.__setattr__(self, "angles", tuple(self.angles))
+        for index in self.angles:
+            if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or index < 0:
+                raise ParameterError(
+                    f"angles = {self.angles!r}: expected indices of w (integers >= 0)"
+                )
 
     @property
     def period(self) -> float:
@@ -152,17 +164,24 @@ class RealTimePlant:
         self._measured: tuple[float, FloatArray] | None = None
         self._mode: Mode | None = None
         self._controller: SwitchingController | None = None
+        self._previous_w: FloatArray | None = None
 
-    def start(self, mode: Mode) -> None:
-        """Enable the actuators; time starts now, in ``mode``."""
+    def start(self, mode: Mode, w_start: FloatArray | None = None) -> None:
+        """Enable the actuators; time starts now, in ``mode``. ``w_start`` (the
+        reference ``w_d(0)``) is what the first measurement's angles are unwrapped
+        against (:attr:`RealTimeSettings.angles`)."""
         self.goals = np.asarray(self.actuators.start(), dtype=float)
         self._mode = mode
+        self._previous_w = None if w_start is None else np.asarray(w_start, dtype=float)
         self.started = self.clock()
 
     def _measure(self, mode: Mode) -> tuple[float, FloatArray]:
         now = self.clock()
         phi = np.asarray(self.actuators.read(), dtype=float)
         w = checked_pose(self.pose_source, now, phi, mode, self.settings.max_pose_age)
+        if self.settings.angles:
+            w = unwrap_angles(w, self._previous_w, self.settings.angles)
+            self._previous_w = w
         return now, np.concatenate([w, phi])
 
     def state(self, t: float) -> tuple[float, FloatArray]:
@@ -261,6 +280,28 @@ def run_realtime(
     return run
 
 
+def unwrap_angles(
+    w: FloatArray, previous: FloatArray | None, angles: tuple[int, ...]
+) -> FloatArray:
+    """``w`` with each entry of ``angles`` moved by a multiple of ``2 pi`` to the value
+    nearest ``previous`` (unchanged without one).
+
+    Raises:
+        ParameterError: if an index of ``angles`` is not an entry of ``w``.
+    """
+    if previous is None:
+        return w
+    if max(angles) >= w.size:
+        raise ParameterError(
+            f"angles = {angles!r} names entry {max(angles)} of w, which has {w.size} entries"
+        )
+    result = w.copy()
+    index = list(angles)
+    turns = np.round((previous[index] - w[index]) / (2 * np.pi))
+    result[index] = w[index] + 2 * np.pi * turns
+    return result
+
+
 def _run_until_stopped(
     system: HybridSystem,
     scheduler: ModeScheduler,
@@ -280,7 +321,7 @@ def _run_until_stopped(
         try:
             if outcome is None:
                 warm_up(system)  # compile or load the kernels before anything moves
-                plant.start(initial_mode)
+                plant.start(initial_mode, system.reference.value(0.0))
                 ended = run_hybrid_loop(
                     system,
                     scheduler,

@@ -3,6 +3,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import numpy as np
 import pytest
 from models import TRAIN_START, train_space, train_system
@@ -10,7 +13,9 @@ from models import TRAIN_START, train_space, train_system
 from hybridkit import (
     DeterminantGuard,
     FixedScheduler,
+    LinearReference,
     OdometryPoseSource,
+    PoseSample,
     RandomScheduler,
     RealTimeSettings,
     SimulationSettings,
@@ -23,6 +28,7 @@ from hybridkit.errors import (
     ParameterError,
     StopRequestedError,
 )
+from hybridkit.realtime import unwrap_angles
 
 
 class Clock:
@@ -154,3 +160,67 @@ def test_a_stop_guard_stops_the_robot(train_model):
 def test_durations_that_cannot_finish_are_refused(duration):
     with pytest.raises((ParameterError, NonFiniteValueError), match="duration"):
         RealTimeSettings(duration, 1.0)
+
+
+class WrappingPoseSource:
+    """Odometry whose heading comes back as a tracker's ``atan2`` would, plus a whole
+    number of turns that changes every cycle: the same pose, another representative."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.reads = 0
+
+    def read(self, t, phi, mode):
+        sample = self.inner.read(t, phi, mode)
+        w = sample.w.copy()
+        self.reads += 1
+        w[2] = math.atan2(math.sin(w[2]), math.cos(w[2])) + 2 * math.pi * (self.reads % 3 - 1)
+        return PoseSample(w, sample.time)
+
+
+@pytest.mark.parametrize("heading", [0.0, math.pi - 0.02])
+def test_measured_angles_are_unwrapped_against_the_previous_pose(train_model, heading):
+    """The train heading near pi, as the snake's paper start (3.24 rad against pi): with
+    ``angles`` the loop sees the continuous heading, and runs as on clean odometry."""
+    clean, wrapped = [], []
+    for pose_kind, runs in (("clean", clean), ("wrapped", wrapped)):
+        system = train_system(train_model)
+        start = np.array([0.0, 0.0, heading])
+        system = dataclasses.replace(system, reference=LinearReference(start, [0.01, 0.0, 0.0]))
+        q0 = np.concatenate([start + np.array([0.03, -0.02, 0.04]), TRAIN_START[3:]])
+        actuators = IdealActuators(q0[3:])
+        clock = Clock()
+        pose = OdometryPoseSource(system.model, q0[:3])
+        source = pose if pose_kind == "clean" else WrappingPoseSource(pose)
+        mode = train_space().mode(2)
+        settings = RealTimeSettings(1.0, 1.0, rate=256.0, velocity_limit=10.0, angles=(2,))
+        runs.append(
+            run_realtime(
+                system,
+                FixedScheduler(mode),
+                actuators,
+                source,
+                mode,
+                settings,
+                clock=clock,
+                sleep=clock.sleep,
+            )
+        )
+    np.testing.assert_allclose(wrapped[0].result.q, clean[0].result.q, atol=1e-9)
+    headings = wrapped[0].result.w[:, 2]
+    assert np.abs(np.diff(headings)).max() < 1e-3  # continuous, no jump of 2 pi
+    assert headings[0] == pytest.approx(heading + 0.04)  # the start nearest w_d(0)
+
+
+def test_unwrapping_picks_the_nearest_turn_and_refuses_a_missing_entry():
+    w = np.array([1.0, 2.0, -3.04])
+    np.testing.assert_allclose(
+        unwrap_angles(w, np.array([0.0, 0.0, np.pi]), (2,)), [1.0, 2.0, -3.04 + 2 * np.pi]
+    )
+    np.testing.assert_allclose(
+        unwrap_angles(w, np.array([0.0, 0.0, -7.0]), (2,)), [1.0, 2.0, -3.04 - 2 * np.pi]
+    )
+    with pytest.raises(ParameterError, match="names entry 3 of w, which has 3 entries"):
+        unwrap_angles(w, w, (3,))
+    with pytest.raises(ParameterError, match="expected indices of w"):
+        RealTimeSettings(1.0, 1.0, angles=(-1,))

@@ -81,6 +81,7 @@ def run_hardware(
         hardware.rate,
         hardware.velocity_limit,
         hardware.max_pose_age,
+        angles=(2,),  # theta_h: a tracker measures it in (-pi, pi]
     )
     system = experiment.system
     actuators = SnakeServoActuators(
