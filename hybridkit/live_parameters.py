@@ -61,7 +61,15 @@ class LiveParameters:
         self.clock = clock
         self._lock = threading.Lock()
         self._samples: deque[tuple[float, FloatArray]] = deque()
+        self._note = ""
         self.received = 0
+
+    def report(self, problem: str) -> None:
+        """Say why no measurement came (a tracker lost the body, a frame out of order);
+        a stale measurement's error adds the latest such report, and the next
+        measurement clears it."""
+        with self._lock:
+            self._note = problem
 
     def push(self, values: ArrayLike, stamp: float | None = None) -> None:
         """Add a measurement taken at ``stamp`` on :attr:`clock` (now if None)."""
@@ -71,6 +79,7 @@ class LiveParameters:
         when = self.clock() if stamp is None else float(stamp)
         with self._lock:
             self._samples.append((when, vector))
+            self._note = ""
             while self._samples and self._samples[0][0] < when - self.window:
                 self._samples.popleft()
             self.received += 1
@@ -78,8 +87,10 @@ class LiveParameters:
     def _checked(self) -> list[tuple[float, FloatArray]]:
         with self._lock:
             samples = list(self._samples)
+            note = self._note
+        since = f"; since then: {note}" if note else ""
         if not samples:
-            raise MeasurementError(f"no measurement of the {self.name} has arrived")
+            raise MeasurementError(f"no measurement of the {self.name} has arrived{since}")
         stamp, latest = samples[-1]
         if not np.all(np.isfinite(latest)):
             raise MeasurementError(
@@ -89,7 +100,7 @@ class LiveParameters:
         if age > self.max_age:
             raise MeasurementError(
                 f"the latest measurement of the {self.name} is {age:.3f} s old (at most "
-                f"{self.max_age:.3f} s allowed)"
+                f"{self.max_age:.3f} s allowed){since}"
             )
         return samples
 

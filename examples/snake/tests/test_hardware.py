@@ -95,7 +95,10 @@ def test_odometry_reconstructs_the_simulated_head_pose():
 
 
 class FakeFrame:
+    numbers = iter(range(1, 1_000_000))
+
     def __init__(self, bodies):
+        self.prefix = type("Prefix", (), {"frame_number": next(FakeFrame.numbers)})()
         self.rigid_bodies = bodies
 
 

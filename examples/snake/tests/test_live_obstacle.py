@@ -17,6 +17,7 @@ from hybridkit_snake.hardware.cli import sensors
 from hybridkit_snake.hardware.emulated_body import EmulatedBody
 from hybridkit_snake.hardware.mocap_stream import (
     MotionCaptureStreamServer,
+    StreamFaults,
     _spatial,
 )
 from hybridkit_snake.hardware.motion_capture import planar_pose, planar_position
@@ -77,27 +78,42 @@ def live_scenario(**hardware):
     return parse_scenario(data)
 
 
-def run_with_stream(scenario, obstacle, duration, **faults):
+class CountingPose:
+    """The emulated body's head as the loop reads it, counting the loop's cycles (one
+    reading each), so that stream faults are timed by the loop's progress."""
+
+    def __init__(self, body) -> None:
+        self.body = body
+        self.cycles = 0
+
+    def __call__(self):
+        self.cycles += 1
+        return self.body.pose()
+
+
+def run_with_stream(scenario, obstacle, duration, measured_pose=False, **faults):
     """The section 5 loop: emulated servos, the head from the emulated body, the obstacle
-    from ``obstacle(t)`` through the fake motion-capture stream."""
+    from ``obstacle(t)`` through the fake motion-capture stream, its faults conditions
+    on ``pose.cycles``, the loop's cycle count (``faults`` maps a fault to a cycle)."""
     scripted = build_experiment(scenario, CompilationCache(None))
     hardware = scenario.hardware_or_default
     body = EmulatedBody(scripted.robot, hardware, scripted.q0[:3])
+    pose = CountingPose(body)
     port = free_port()
     started = time.monotonic()
     bodies = {
         hardware.mocap_rigid_body: lambda: body.pose()[0],
         hardware.mocap_obstacle_body: lambda: obstacle(time.monotonic() - started),
     }
+    conditions = {
+        name: (lambda cycle=cycle: pose.cycles >= cycle) for name, cycle in faults.items()
+    }
+    stream_faults = StreamFaults(body=hardware.mocap_obstacle_body, **conditions)
     server = MotionCaptureStreamServer(
-        port,
-        bodies,
-        up_axis=hardware.mocap_up_axis,
-        nan_body=hardware.mocap_obstacle_body,
-        **faults,
+        port, bodies, up_axis=hardware.mocap_up_axis, faults=stream_faults
     )
-    measured = sensors(scenario, scripted.q0[:3], scripted.robot.model, port)
     with server:
+        measured = sensors(scenario, scripted.q0[:3], scripted.robot.model, port)
         try:
             measured.wait_for_obstacle()
             experiment = build_experiment(
@@ -110,9 +126,8 @@ def run_with_stream(scenario, obstacle, duration, **faults):
                     )
                 bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
                 try:
-                    run = run_hardware(
-                        experiment, bus, SimulatedPoseSource(body.pose), duration, homing=None
-                    )
+                    source = measured.pose if measured_pose else SimulatedPoseSource(pose)
+                    run = run_hardware(experiment, bus, source, duration, homing=None)
                     error = None
                 except HardwareError as raised:
                     run, error = raised.run, raised
@@ -136,7 +151,7 @@ def test_the_loop_avoids_the_obstacle_as_measured():
     relative = measured - script.center(0.0)
     stream_time = relative @ velocity / (velocity @ velocity)
     off_line = relative - np.outer(stream_time, velocity)
-    assert np.abs(off_line).max() < 1e-9
+    assert np.abs(off_line).max() < 1e-6  # NatNet sends float32: 0.6 m to 6e-8 m
     lag = stream_time - run.result.times
     assert lag.min() > 0.0
     # the stream's clock runs at the run's (slope 1), a constant offset apart, give or
@@ -148,31 +163,44 @@ def test_the_loop_avoids_the_obstacle_as_measured():
     assert len(run.result.decisions) >= 2  # optimal switching, with the measured obstacle
 
 
-def test_a_stream_that_stops_stops_the_robot_with_torque_off():
+@pytest.mark.parametrize(
+    ("fault", "why"),
+    [
+        ("stop", ""),
+        ("untracked", "; since then: rigid body 2 not tracked in frame"),
+        ("backwards", "(out of order,"),
+    ],
+)
+def test_a_stream_that_goes_stale_stops_the_robot_with_torque_off_and_says_why(fault, why):
+    """The stream stops, or marks the obstacle untracked, or sends frames out of order,
+    from the loop's 50th cycle: the robot stops once the last measurement is 0.1 s old."""
     scenario = live_scenario(max_obstacle_age=0.1)
     script = build_experiment(scenario, CompilationCache(None)).obstacle
     _, run, error, torque, _ = run_with_stream(
-        scenario, lambda t: script.center(t), 6.0, stop_after=1.5
+        scenario, lambda t: script.center(t), 6.0, **{fault: 50}
     )
     assert isinstance(error, HardwareError)  # the loop's stop, naming the measurement
     assert "latest measurement of the obstacle is" in error.reason
     assert "(at most 0.100 s allowed)" in error.reason
+    assert why in error.reason
     assert torque == {0}
     assert run.stopped_by == error.reason
-    # the stream ended 1.5 s after it started (before the run did): a stop 0.1 s later
-    assert 0.3 < run.result.times[-1] < 1.5 + 0.1 + 0.05
+    # the fault began at cycle 50 (the 49th sample, the first read served a decision):
+    # the stop came once 0.1 s had passed, give or take a frame and a cycle
+    times = run.result.times
+    assert times.size > 49
+    assert 0.1 - 0.01 < times[-1] - times[48] < 0.1 + 0.3
 
 
 def test_a_non_finite_obstacle_stops_the_robot():
     scenario = live_scenario()
     script = build_experiment(scenario, CompilationCache(None)).obstacle
-    _, run, error, torque, _ = run_with_stream(
-        scenario, lambda t: script.center(t), 6.0, nan_after=1.0
-    )
+    _, run, error, torque, _ = run_with_stream(scenario, lambda t: script.center(t), 6.0, nan=50)
     assert isinstance(error, HardwareError)
     assert "the obstacle was measured as [nan, nan] (not finite)" in error.reason
     assert run.stopped_by == error.reason
     assert torque == {0}
+    assert run.result.times.size >= 49
 
 
 def test_an_obstacle_moved_onto_the_robot_is_a_collision_stop():
@@ -200,3 +228,80 @@ def test_a_stream_port_out_of_range_is_refused_by_name(port, capsys, tmp_path):
         main(["hardware", "paper", "--dry-run", "--mocap-stream", port, "--out", str(tmp_path)])
     assert ended.value.code == 2
     assert f"expected a UDP port from 1 to 65535, got '{port}'" in capsys.readouterr().err
+
+
+def test_the_paper_start_runs_with_the_head_measured_by_motion_capture():
+    """The paper's start heading is 3.24 rad against a desired pi; the tracker's atan2
+    measures -3.04. Unwrapped against w_d(0), the run tracks as with odometry."""
+    scenario = live_scenario(pose="mocap")
+    script = build_experiment(scenario, CompilationCache(None)).obstacle
+    experiment, run, error, torque, _ = run_with_stream(
+        scenario, lambda t: script.center(t), 4.0, measured_pose=True
+    )
+    assert error is None, error
+    assert torque == {0}
+    headings = run.result.w[:, 2]
+    assert headings[0] == pytest.approx(3.24, abs=0.1)  # near the start, not -3.04
+    assert np.abs(np.diff(headings)).max() < 0.05
+    errors = experiment.system.tracking_errors(run.result.times, run.result.w)
+    assert errors[-1] < 0.5 * errors[0]  # e' = -K e: exp(-4) ideally, slower on servos
+
+
+def test_a_malformed_datagram_is_dropped_and_counted_and_the_receiver_lives():
+    from hybridkit_snake.hardware.motion_capture import natnet_client
+    from hybridkit_snake.hardware.natnet_packets import (
+        NAT_FRAMEOFDATA,
+        RigidBodyState,
+        frame_of_data,
+        message,
+    )
+
+    port = free_port()
+    frames = []
+    server = MotionCaptureStreamServer(port, {1: lambda: (0.1, 0.2, 0.3)}, rate=200.0)
+    good = frame_of_data(7, [RigidBodyState(1, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))], 0.0)
+    bad = [
+        good[: len(good) // 2],  # truncated
+        message(NAT_FRAMEOFDATA, b"\xff" * 40),  # garbage: absurd counts
+        message(NAT_FRAMEOFDATA, good[4:10]),  # cut inside the prefix
+        b"\x07\x00",  # a header cut short
+    ]
+    with server:
+        client = natnet_client("127.0.0.1", "127.0.0.1", port)
+        client.on_data_frame_received_event.handlers.append(frames.append)
+        client.connect()
+        client.run_async()
+        try:
+            assert wait_for_count(frames, 5)
+            for datagram in bad:
+                server.send_raw(datagram)
+            before = len(frames)
+            assert wait_for_count(frames, before + 20)  # still receiving
+            dropped = client.dropped
+        finally:
+            client.shutdown()
+    assert dropped == len(bad)
+    assert "error" in client.last_drop.lower()
+    assert {body.id_num for frame in frames for body in frame.rigid_bodies} == {1}
+
+
+def wait_for_count(items, count, seconds=20.0):
+    deadline = time.monotonic() + seconds
+    while len(items) < count:
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
+def test_a_mocap_stream_for_a_scenario_that_measures_nothing_is_refused(capsys, tmp_path):
+    from hybridkit_snake.cli import main
+
+    status = main(
+        ["hardware", "paper", "--dry-run", "--mocap-stream", "9870", "--out", str(tmp_path / "o")]
+    )
+    assert status == 2
+    error = capsys.readouterr().err
+    assert 'set [hardware] obstacle = "mocap"' in error
+    assert "paper-live" in error
+    assert not (tmp_path / "o").exists()

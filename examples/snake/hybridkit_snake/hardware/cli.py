@@ -24,26 +24,22 @@ from hybridkit import (
     PoseSource,
     RealTimeRun,
     StopSignals,
-)
-from hybridkit.errors import HardwareError, StopRequestedError
-from hybridkit_snake.arguments import (
     output_folder,
     positive_seconds,
     prepare_output,
-    scenario_path,
     udp_port,
 )
+from hybridkit.errors import ConfigurationError, HardwareError, StopRequestedError
+from hybridkit_snake.arguments import scenario_path
 from hybridkit_snake.experiment import Experiment, build_experiment
 from hybridkit_snake.hardware.dry_run import DryRunBus
 from hybridkit_snake.hardware.emulated_body import EmulatedBody
 from hybridkit_snake.hardware.emulator import FaultPlan, ServoBusEmulator
-from hybridkit_snake.hardware.mocap_stream import (
-    MotionCaptureStreamClient,
-    MotionCaptureStreamServer,
-)
+from hybridkit_snake.hardware.mocap_stream import MotionCaptureStreamServer
 from hybridkit_snake.hardware.motion_capture import (
     MotionCaptureObstacle,
     MotionCapturePoseSource,
+    natnet_client,
 )
 from hybridkit_snake.hardware.mx64 import mx64
 from hybridkit_snake.hardware.run import (
@@ -86,21 +82,11 @@ def _initial_positions(experiment: Experiment) -> dict[int, int]:
 
 
 def motion_capture_client(hardware: HardwareSection, stream: int | None) -> Any:
-    """The NatNet client of ``hardware`` (``natnet``), or the emulator's stream on UDP
-    port ``stream``."""
+    """The NatNet client of ``hardware``'s Motive, or of the emulator's fake stream on
+    ``127.0.0.1:stream``."""
     if stream is not None:
-        return MotionCaptureStreamClient(stream)
-    try:
-        import natnet
-    except ImportError as error:
-        raise HardwareError(
-            "motion capture needs the natnet package: pip install 'hybridkit-snake[mocap]'"
-        ) from error
-    return natnet.NatNetClient(
-        server_ip_address=hardware.mocap_server,
-        local_ip_address=hardware.mocap_local,
-        use_multicast=False,
-    )
+        return natnet_client("127.0.0.1", "127.0.0.1", stream)
+    return natnet_client(hardware.mocap_server, hardware.mocap_local)
 
 
 @dataclass
@@ -174,9 +160,22 @@ def hardware_command(arguments: argparse.Namespace) -> int:
     """``hybridkit-snake hardware``: 0 after the whole duration, 1 when the robot was
     stopped (a fault, a stop guard), ``128 + n`` after signal ``n`` (130 for Ctrl-C, 143
     for SIGTERM); torque is off and the files are written in every case."""
+    scenario = load_scenario(scenario_path(arguments.scenario))
+    protocol = None if arguments.protocol is None else int(float(arguments.protocol))
+    scenario = _with_hardware(scenario, port=arguments.port, protocol=protocol)
+    hardware = scenario.hardware_or_default
+    if arguments.mocap_stream is not None and "mocap" not in (hardware.pose, hardware.obstacle):
+        raise ConfigurationError(
+            "hardware.obstacle",
+            f"--mocap-stream {arguments.mocap_stream} was given but {arguments.scenario!r} "
+            'measures nothing by motion capture: set [hardware] obstacle = "mocap" (and '
+            'pose = "mocap" for the head), or run the bundled paper-live',
+        )
+    if not arguments.dry_run and hardware.port is None:
+        raise HardwareError("no port: give --port (or hardware.port), or --dry-run")
     out = prepare_output(arguments.out)  # before the first servo moves
     with StopSignals() as signals:  # from here on a signal ends in torque off and files
-        status = _hardware(arguments, out)
+        status = _hardware(arguments, scenario, out)
     if signals.received is not None:
         if signals.ignored:
             print(
@@ -188,17 +187,12 @@ def hardware_command(arguments: argparse.Namespace) -> int:
     return status
 
 
-def _hardware(arguments: argparse.Namespace, out: Path) -> int:
+def _hardware(arguments: argparse.Namespace, scenario: Scenario, out: Path) -> int:
+    hardware = scenario.hardware_or_default
     experiment: Experiment | None = None
     scheduler: ModeScheduler | None = None
     measured: Sensors | None = None
     try:
-        scenario = load_scenario(scenario_path(arguments.scenario))
-        protocol = None if arguments.protocol is None else int(float(arguments.protocol))
-        scenario = _with_hardware(scenario, port=arguments.port, protocol=protocol)
-        hardware = scenario.hardware_or_default
-        if not arguments.dry_run and hardware.port is None:
-            raise HardwareError("no port: give --port (or hardware.port), or --dry-run")
         experiment = build_experiment(scenario)
         if hardware.obstacle != "mocap":  # a worker process, forked before any port opens
             scheduler = hardware_scheduler(experiment)
@@ -354,7 +348,8 @@ def add_commands(commands: Any) -> None:
         "--mocap-stream",
         type=udp_port,
         metavar="PORT",
-        help="read motion capture (pose and/or obstacle) from `emulate --mocap-stream PORT`",
+        help="read motion capture (pose and/or obstacle) over NatNet from "
+        "`emulate --mocap-stream PORT` on 127.0.0.1",
     )
     hardware.add_argument("--out", type=output_folder, required=True, help="output directory")
     hardware.set_defaults(handler=hardware_command)
@@ -372,6 +367,7 @@ def add_commands(commands: Any) -> None:
         "--mocap-stream",
         type=udp_port,
         metavar="PORT",
-        help="also stream the head and the scripted obstacle as motion capture to UDP PORT",
+        help="also serve the head and the scripted obstacle as a NatNet stream (a fake "
+        "Motive) on UDP PORT of 127.0.0.1",
     )
     emulate.set_defaults(handler=emulate_command)

@@ -1,37 +1,48 @@
-"""A fake motion-capture stream, so that section 5's whole loop runs without a robot.
+"""A fake motion-capture system, so that section 5's whole loop runs without a robot.
 
-:class:`MotionCaptureStreamServer` sends frames of rigid bodies (each a callable giving
-its ground-plane pose) as JSON datagrams over UDP at a capture rate, as Motive streams
-NatNet frames; ``hybridkit-snake emulate --mocap-stream PORT`` serves the emulated
-body's head and the scenario's scripted obstacle. :class:`MotionCaptureStreamClient`
-receives them with the interface of ``natnet.NatNetClient`` that
-:class:`~hybridkit_snake.hardware.motion_capture.MotionCapturePoseSource` and
-:class:`~hybridkit_snake.hardware.motion_capture.MotionCaptureObstacle` use
-(``connect``, ``run_async``, ``shutdown``, ``on_data_frame_received_event.handlers``),
-so ``hardware --mocap-stream PORT`` runs the same code as on the real capture system.
+:class:`MotionCaptureStreamServer` plays Motive's part of NatNet on ``127.0.0.1:port``
+(its command port): it answers a client's connect request with its server info and
+streams frames of data (:mod:`~hybridkit_snake.hardware.natnet_packets`, protocol 3.1)
+of rigid bodies, each a callable giving its ground-plane pose, at a capture rate, to
+every client that connected. ``hybridkit-snake emulate --mocap-stream PORT`` serves the
+emulated body's head and the scenario's scripted obstacle; ``hardware --mocap-stream
+PORT`` reads them through the ``natnet`` package's own client, so the parsing a real
+OptiTrack system feeds is the parsing that runs.
 
-Faults for tests: the stream stops after ``stop_after`` seconds (the measurements go
-stale), or a body is sent as NaN from ``nan_after`` seconds on.
+:class:`StreamFaults` makes it misbehave for tests, each fault from the moment its
+condition first holds (a condition on the loop's own progress, such as its cycle count,
+never on the wall clock): the stream stops, a body is sent as NaN, a body is not
+tracked, or frame numbers run backwards. :meth:`MotionCaptureStreamServer.send_raw`
+sends any bytes to the clients (a malformed datagram).
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import socket
+import struct
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 
 from hybridkit.errors import HardwareError
+from hybridkit_snake.hardware.natnet_packets import (
+    NAT_CONNECT,
+    NAT_KEEPALIVE,
+    RigidBodyState,
+    frame_of_data,
+    server_info,
+)
 
 BodyPose = Callable[[], "tuple[float, float] | tuple[float, float, float] | np.ndarray"]
 """A rigid body's ground-plane pose now: ``(x, y)`` or ``(x, y, theta)``."""
+
+Condition = Callable[[], bool]
 
 
 def _spatial(planar: Any, up_axis: Literal["y", "z"]) -> tuple[list[float], list[float]]:
@@ -46,17 +57,51 @@ def _spatial(planar: Any, up_axis: Literal["y", "z"]) -> tuple[list[float], list
     return [x, 0.0, -y], [0.0, half_sin, 0.0, half_cos]
 
 
+@dataclass(frozen=True)
+class StreamFaults:
+    """How the fake stream misbehaves; each condition is polled before every frame and a
+    fault lasts from the first frame where it holds.
+
+    Attributes:
+        stop: The stream stops (the measurements go stale).
+        nan: ``body`` is sent with a NaN position.
+        untracked: ``body`` is sent with ``tracking_valid`` false.
+        backwards: Frame numbers run backwards from then on (out of order).
+        body: The streaming id ``nan`` and ``untracked`` apply to.
+    """
+
+    stop: Condition | None = None
+    nan: Condition | None = None
+    untracked: Condition | None = None
+    backwards: Condition | None = None
+    body: int | None = None
+
+
+class _Latch:
+    """A condition that, once true, stays true."""
+
+    def __init__(self, condition: Condition | None) -> None:
+        self.condition = condition
+        self.fired = False
+
+    def __call__(self) -> bool:
+        if not self.fired and self.condition is not None:
+            self.fired = bool(self.condition())
+        return self.fired
+
+
 class MotionCaptureStreamServer:
-    """Streams rigid bodies to ``127.0.0.1:port`` (see the module doc).
+    """Streams rigid bodies as NatNet from ``127.0.0.1:port`` (see the module doc).
 
     Args:
-        port: The receiver's UDP port.
+        port: The command port clients connect to.
         bodies: Streaming id -> the body's pose now.
         rate: Frames per second (Motive's default is 120).
         up_axis: The capture volume's vertical axis.
-        stop_after: Stop sending after this many seconds (None: never).
-        nan_after: Send body ``nan_body`` as NaN from this many seconds on (None: never).
-        nan_body: The id ``nan_after`` applies to.
+        faults: How to misbehave (none by default).
+
+    Raises:
+        HardwareError: if the port cannot be bound.
     """
 
     def __init__(
@@ -65,21 +110,34 @@ class MotionCaptureStreamServer:
         bodies: Mapping[int, BodyPose],
         rate: float = 120.0,
         up_axis: Literal["y", "z"] = "y",
-        stop_after: float | None = None,
-        nan_after: float | None = None,
-        nan_body: int | None = None,
+        faults: StreamFaults | None = None,
     ) -> None:
         self.address = ("127.0.0.1", int(port))
         self.bodies = dict(bodies)
         self.period = 1.0 / rate
         self.up_axis = up_axis
-        self.stop_after, self.nan_after, self.nan_body = stop_after, nan_after, nan_body
+        self.faults = faults or StreamFaults()
+        self._stop_fault = _Latch(self.faults.stop)
+        self._nan = _Latch(self.faults.nan)
+        self._untracked = _Latch(self.faults.untracked)
+        self._backwards = _Latch(self.faults.backwards)
         self.frames = 0
+        self.clients: set[tuple[str, int]] = set()
         self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._socket.bind(self.address)
+        except OSError as error:
+            self._socket.close()
+            raise HardwareError(
+                f"cannot serve the motion-capture stream on UDP port {port}: {error}"
+            ) from error
+        self._socket.setblocking(False)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="mocap-stream", daemon=True)
+        self._started = time.monotonic()
 
     def __enter__(self) -> MotionCaptureStreamServer:
+        self._started = time.monotonic()
         self._thread.start()
         return self
 
@@ -88,126 +146,54 @@ class MotionCaptureStreamServer:
         self._thread.join()
         self._socket.close()
 
-    def _frame(self, elapsed: float) -> bytes:
+    def send_raw(self, data: bytes) -> None:
+        """Send ``data`` as one datagram to every connected client."""
+        for client in list(self.clients):
+            with contextlib.suppress(OSError):
+                self._socket.sendto(data, client)
+
+    def _answer_requests(self) -> None:
+        while True:
+            try:
+                data, client = self._socket.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            if len(data) < 4:
+                continue
+            request = struct.unpack_from("<H", data)[0]
+            if request == NAT_CONNECT:
+                self.clients.add(client)
+                with contextlib.suppress(OSError):
+                    self._socket.sendto(server_info(), client)
+            elif request == NAT_KEEPALIVE:
+                self.clients.add(client)
+
+    def _frame(self) -> bytes:
         bodies = []
         for number, pose in self.bodies.items():
             planar: Any = pose()
-            if self.nan_after is not None and elapsed >= self.nan_after and number == self.nan_body:
-                planar = [math.nan, math.nan, 0.0]
+            valid = True
+            if number == self.faults.body:
+                if self._nan():
+                    planar = [math.nan, math.nan, 0.0]
+                if self._untracked():
+                    valid = False
             position, rotation = _spatial(planar, self.up_axis)
-            bodies.append({"id": number, "pos": position, "rot": rotation, "valid": True})
-        return json.dumps({"frame": self.frames, "bodies": bodies}).encode()
+            bodies.append(RigidBodyState(number, tuple(position), tuple(rotation), valid))  # type: ignore[arg-type]
+        number = self.frames if not self._backwards() else max(0, 1_000_000 - self.frames)
+        return frame_of_data(number, bodies, time.monotonic() - self._started)
 
     def _run(self) -> None:
-        started = time.monotonic()
-        next_frame = started
+        next_frame = time.monotonic()
         while not self._stop.is_set():
-            elapsed = time.monotonic() - started
-            if self.stop_after is not None and elapsed >= self.stop_after:
-                return
-            with contextlib.suppress(OSError):  # nobody listening: a capture system streams on
-                self._socket.sendto(self._frame(elapsed), self.address)
-            self.frames += 1
+            self._answer_requests()
+            if self._stop_fault():
+                self._stop.wait(self.period)
+                continue
+            if self.clients:
+                self.send_raw(self._frame())
+                self.frames += 1
             next_frame += self.period
             self._stop.wait(max(0.0, next_frame - time.monotonic()))
-
-
-@dataclass(frozen=True)
-class StreamedRigidBody:
-    """One rigid body of a frame, with NatNet's attribute names."""
-
-    id_num: int
-    pos: tuple[float, float, float]
-    rot: tuple[float, float, float, float]
-    tracking_valid: bool
-
-
-@dataclass(frozen=True)
-class StreamedFrame:
-    """One frame: its number and rigid bodies."""
-
-    frame_number: int
-    rigid_bodies: tuple[StreamedRigidBody, ...]
-
-
-@dataclass
-class _Event:
-    handlers: list[Callable[[StreamedFrame], None]] = field(default_factory=list)
-
-
-class MotionCaptureStreamClient:
-    """Receives a :class:`MotionCaptureStreamServer`'s frames on ``127.0.0.1:port`` with
-    the interface of ``natnet.NatNetClient`` (see the module doc)."""
-
-    def __init__(self, port: int) -> None:
-        self.port = int(port)
-        self.on_data_frame_received_event = _Event()
-        self._socket: socket.socket | None = None
-        self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
-        self.received = 0
-
-    def connect(self) -> None:
-        """Bind the port.
-
-        Raises:
-            HardwareError: if the port cannot be bound (in use, not allowed).
-        """
-        if self._socket is not None:
-            return
-        receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            receiver.bind(("127.0.0.1", self.port))
-        except OSError as error:
-            receiver.close()
-            raise HardwareError(
-                f"cannot receive the motion-capture stream on UDP port {self.port}: {error}"
-            ) from error
-        receiver.settimeout(0.05)
-        self._socket = receiver
-
-    def run_async(self) -> None:
-        """Receive frames in a thread, calling every handler for each."""
-        self.connect()
-        if self._thread is None:
-            self._thread = threading.Thread(target=self._run, name="mocap-client", daemon=True)
-            self._thread.start()
-
-    def shutdown(self) -> None:
-        """Stop receiving and release the port."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join()
-            self._thread = None
-        if self._socket is not None:
-            self._socket.close()
-            self._socket = None
-
-    def _run(self) -> None:
-        receiver = self._socket
-        while receiver is not None and not self._stop.is_set():
-            try:
-                data = receiver.recv(65536)
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            try:
-                message = json.loads(data)
-                frame = StreamedFrame(
-                    int(message["frame"]),
-                    tuple(
-                        StreamedRigidBody(
-                            int(body["id"]),
-                            tuple(float(v) for v in body["pos"]),  # type: ignore[arg-type]
-                            tuple(float(v) for v in body["rot"]),  # type: ignore[arg-type]
-                            bool(body["valid"]),
-                        )
-                        for body in message["bodies"]
-                    ),
-                )
-            except (ValueError, KeyError, TypeError):
-                continue  # a damaged datagram is dropped, as a lost one would be
-            self.received += 1
-            for handler in list(self.on_data_frame_received_event.handlers):
-                handler(frame)

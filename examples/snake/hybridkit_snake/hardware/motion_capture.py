@@ -5,9 +5,15 @@
 rigid body of a NatNet stream (extra ``hybridkit-snake[mocap]``), projected to the
 ground plane by :func:`planar_pose`. :class:`MotionCaptureObstacle` feeds another rigid
 body's position into a :class:`hybridkit.LiveParameters`, the obstacle the controller
-avoids. Both take any client with NatNet's interface (``connect``, ``run_async``,
-``shutdown``, ``on_data_frame_received_event.handlers``), such as the emulator's stream
-(:mod:`hybridkit_snake.hardware.mocap_stream`).
+avoids. Both take a client with NatNet's interface (``connect``, ``run_async``, ``shutdown``,
+``on_data_frame_received_event.handlers``): :func:`natnet_client` makes one that survives
+malformed datagrams (:mod:`~hybridkit_snake.hardware.natnet_client`), for Motive or for
+the emulator's stream (:mod:`~hybridkit_snake.hardware.mocap_stream`).
+
+Each follows its body through the frames (:class:`TrackedBody`): a frame that does not
+carry it, that says it is not tracked, or that arrives after a later frame (out of
+order) gives no measurement, and the reason is kept, so that the stale measurement
+which stops the robot says why it is stale.
 """
 
 from __future__ import annotations
@@ -42,6 +48,59 @@ def planar_pose(
     return np.array([x, -z, math.atan2(2 * (qw * qy + qx * qz), 1 - 2 * (qx * qx + qy * qy))])
 
 
+def natnet_client(server: str, local: str, command_port: int = 1510) -> Any:
+    """A :class:`~hybridkit_snake.hardware.natnet_client.CheckedNatNetClient`.
+
+    Raises:
+        HardwareError: if the ``natnet`` package is missing.
+    """
+    try:
+        from hybridkit_snake.hardware.natnet_client import CheckedNatNetClient
+    except ImportError as error:
+        raise HardwareError(
+            "motion capture needs the natnet package: pip install 'hybridkit-snake[mocap]'"
+        ) from error
+    return CheckedNatNetClient(server, local, command_port)
+
+
+class TrackedBody:
+    """One rigid body followed through a stream's frames (see the module doc).
+
+    Attributes:
+        rigid_body: Its streaming id.
+        problem: Why the latest frame gave no pose ("" if it gave one).
+        out_of_order: Frames dropped for arriving after a later one.
+    """
+
+    def __init__(self, rigid_body: int) -> None:
+        self.rigid_body = rigid_body
+        self.problem = ""
+        self.out_of_order = 0
+        self._last_frame: int | None = None
+
+    def find(self, frame: Any) -> Any:
+        """The body in ``frame`` (a NatNet data frame) if it is tracked there, else None
+        (and :attr:`problem` says why)."""
+        number = int(frame.prefix.frame_number)
+        if self._last_frame is not None and number <= self._last_frame:
+            self.out_of_order += 1
+            self.problem = (
+                f"frame {number} arrived after frame {self._last_frame} (out of order, "
+                f"{self.out_of_order} dropped)"
+            )
+            return None
+        self._last_frame = number
+        for body in frame.rigid_bodies:
+            if body.id_num == self.rigid_body:
+                if body.tracking_valid is False:
+                    self.problem = f"rigid body {self.rigid_body} not tracked in frame {number}"
+                    return None
+                self.problem = ""
+                return body
+        self.problem = f"rigid body {self.rigid_body} missing from frame {number}"
+        return None
+
+
 class MotionCapturePoseSource:
     """The latest pose of one rigid body from an OptiTrack NatNet stream.
 
@@ -67,16 +126,9 @@ class MotionCapturePoseSource:
         client: Any = None,
     ) -> None:
         if client is None:
-            try:
-                import natnet
-            except ImportError as error:
-                raise HardwareError(
-                    "motion capture needs the natnet package: pip install 'hybridkit-snake[mocap]'"
-                ) from error
-            client = natnet.NatNetClient(
-                server_ip_address=server, local_ip_address=local, use_multicast=False
-            )
+            client = natnet_client(server, local)
         self.rigid_body = rigid_body
+        self.tracked = TrackedBody(rigid_body)
         self.up_axis = up_axis
         self._clock = clock
         self._client = client
@@ -94,18 +146,22 @@ class MotionCapturePoseSource:
         self._client.shutdown()
 
     def _on_frame(self, frame: Any) -> None:
-        for body in frame.rigid_bodies:
-            if body.id_num == self.rigid_body and body.tracking_valid is not False:
-                pose = planar_pose(tuple(body.pos), tuple(body.rot), self.up_axis)
-                with self._lock:
-                    self._latest = PoseSample(pose, self._clock())
+        body = self.tracked.find(frame)
+        if body is not None:
+            pose = planar_pose(tuple(body.pos), tuple(body.rot), self.up_axis)
+            with self._lock:
+                self._latest = PoseSample(pose, self._clock())
 
     def read(self, t: float, phi: FloatArray, mode: Mode) -> PoseSample:
         with self._lock:
             latest = self._latest
+        problem = self.tracked.problem
         if latest is None:
-            raise PoseError(f"no motion-capture frame with rigid body {self.rigid_body} yet")
-        return latest
+            detail = f": {problem}" if problem else ""
+            raise PoseError(
+                f"no motion-capture frame with rigid body {self.rigid_body} yet{detail}"
+            )
+        return PoseSample(latest.w, latest.time, problem)
 
 
 def planar_position(
@@ -142,9 +198,12 @@ class MotionCaptureObstacle:
         self.live = live
         self.rigid_body = rigid_body
         self.up_axis = up_axis
+        self.tracked = TrackedBody(rigid_body)
         client.on_data_frame_received_event.handlers.append(self._on_frame)
 
     def _on_frame(self, frame: Any) -> None:
-        for body in frame.rigid_bodies:
-            if body.id_num == self.rigid_body and body.tracking_valid is not False:
-                self.live.push(planar_position(tuple(body.pos), self.up_axis))
+        body = self.tracked.find(frame)
+        if body is None:
+            self.live.report(self.tracked.problem)
+        else:
+            self.live.push(planar_position(tuple(body.pos), self.up_axis))
