@@ -338,7 +338,10 @@ def test_a_damaged_kernel_file_is_reported_and_rewritten(tmp_path, monkeypatch):
 
 WARM_START = textwrap.dedent(
     """
-    import json, sys, time
+    import json, sys, time, warnings
+    warnings.simplefilter("always")
+    caught = warnings.catch_warnings(record=True)
+    notes = caught.__enter__()
     started = time.perf_counter()
     import numpy as np
     from hybridkit_snake import build_experiment, parse_scenario
@@ -359,33 +362,59 @@ WARM_START = textwrap.dedent(
         "hits": sum(sum(s.cache_hits.values()) for s in stats),
         "misses": sum(sum(s.cache_misses.values()) for s in stats),
         "seconds": time.perf_counter() - started,
+        "cache_warnings": [str(w.message) for w in notes if "numba cache" in str(w.message)],
     }))
     """
 )
 
 
-def test_a_process_with_warm_caches_compiles_nothing(tmp_path):
+def damage(path: Path, how: int) -> None:
+    """Four ways a cache file breaks: cut in half, emptied, garbage, a stray digit."""
+    data = path.read_bytes()
+    if how == 0:
+        path.write_bytes(data[: len(data) // 2])
+    elif how == 1:
+        path.write_bytes(b"")
+    elif how == 2:
+        path.write_bytes(bytes(range(256)) * 4)
+    else:
+        path.write_bytes(b"\x80\x05K" + b"9" * 40)
+
+
+def test_a_process_with_warm_caches_compiles_nothing_and_damaged_ones_are_repaired(tmp_path):
     """The first process compiles the snake's kernels into the cache; the second loads
-    them (numba cache hits, no misses) and takes the same first decision."""
+    them (numba cache hits, no misses) and takes the same first decision. Then every
+    numba cache file of the kernels is damaged: the third process removes them with one
+    warning, compiles again and decides the same; the fourth loads warm again."""
     environment = {**os.environ, "HYBRIDKIT_CACHE_DIR": str(tmp_path)}
     import json
 
-    runs = [
-        json.loads(
-            subprocess.run(
-                [sys.executable, "-c", WARM_START],
-                env=environment,
-                capture_output=True,
-                text=True,
-                check=True,
-            )
-            .stdout.strip()
-            .splitlines()[-1]
+    def run() -> dict:
+        completed = subprocess.run(
+            [sys.executable, "-c", WARM_START],
+            env=environment,
+            capture_output=True,
+            text=True,
+            check=False,
         )
-        for _ in range(2)
-    ]
+        assert completed.returncode == 0, completed.stderr[-3000:]
+        return json.loads(completed.stdout.strip().splitlines()[-1])
+
+    runs = [run(), run()]
     assert runs[0]["misses"] > 0
     assert runs[1]["misses"] == 0
     assert runs[1]["hits"] > 0
     assert runs[1]["chosen"] == runs[0]["chosen"]
     assert any(Path(tmp_path, "kernels").glob("k_*.py"))
+    cached = sorted(Path(tmp_path, "kernels").rglob("k_*.nb[ic]"))
+    assert cached
+    for how, path in enumerate(cached):
+        damage(path, how % 4)
+    repaired, warm = run(), run()
+    assert repaired["chosen"] == runs[0]["chosen"]
+    assert len(repaired["cache_warnings"]) == 1  # said once, naming the files
+    assert "could not be read were removed" in repaired["cache_warnings"][0]
+    assert repaired["misses"] > 0
+    assert warm["cache_warnings"] == []
+    assert warm["misses"] == 0
+    assert warm["chosen"] == runs[0]["chosen"]

@@ -29,6 +29,7 @@ import numpy as np
 from hybridkit.batch_kinematics import row_masks
 from hybridkit.guards.base import GuardViolation
 from hybridkit.kernels import module_source as codes
+from hybridkit.kernels import numba_cache
 from hybridkit.kernels.loading import load_kernel_module
 from hybridkit.kernels.plan import KernelPlan, compiled_plan
 from hybridkit.modes import Mode
@@ -60,6 +61,15 @@ def kernel_module(system: HybridSystem, plan: KernelPlan) -> ModuleType:
     if module is None:
         _choose_threading_layer()
         module = load_kernel_module(codes.module_source(plan, system.model))
+        from hybridkit.kernels import geometry, linear_algebra
+
+        numba_cache.repair(
+            [
+                *numba_cache.dispatchers(module),
+                *numba_cache.dispatchers(geometry),
+                *numba_cache.dispatchers(linear_algebra),
+            ]
+        )
         _MODULES[memo] = module
     return module
 
