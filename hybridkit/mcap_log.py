@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
@@ -47,6 +48,9 @@ SAMPLE_TOPICS = ("pose", "joints", "inputs", "mode", "det", "margins", "channels
 DECISIONS = "decisions"
 FORMAT = "hybridkit-mcap 1"
 TRUNCATED = "the log ended before the run did (no hybridkit.end record): the process died?"
+
+MAX_RECORD_BYTES = 1 << 28
+"""The longest record read (256 MiB): a damaged length field is refused, not allocated."""
 
 _NON_FINITE = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
 
@@ -109,7 +113,7 @@ class McapRunWriter:
 
         self.path = Path(path)
         self.stream: IO[bytes] = self.path.open("wb")
-        self.writer = Writer(self.stream, use_chunking=False)
+        self.writer = Writer(self.stream, use_chunking=False, enable_data_crcs=True)
         self.writer.start(profile="", library=FORMAT)
         self.channels: dict[str, int] = {}
         schemas = {
@@ -236,26 +240,50 @@ def _records(
     path: Path,
 ) -> tuple[dict[str, dict[str, str]], list[tuple[str, dict[str, Any]]], bool]:
     """Metadata by name, ``(topic, message)`` in file order, and whether the file ended
-    properly; a file cut short is read up to its last whole record."""
-    from mcap.exceptions import McapError
+    properly; a file cut short is read up to its last whole record.
+
+    Raises:
+        ResultFormatError: for a file whose data CRC does not match (changed after it was
+            written), that is not MCAP, or whose records cannot be decoded.
+    """
+    from mcap.exceptions import EndOfFile, InvalidMagic, McapError
     from mcap.records import Channel, Message, Metadata
-    from mcap.stream_reader import StreamReader
+    from mcap.stream_reader import CRCValidationError, StreamReader
 
     metadata: dict[str, dict[str, str]] = {}
     messages: list[tuple[str, dict[str, Any]]] = []
     topics: dict[int, str] = {}
     complete = True
     with path.open("rb") as stream:
+        reader = StreamReader(
+            stream, skip_magic=False, validate_crcs=True, record_size_limit=MAX_RECORD_BYTES
+        )
         try:
-            for record in StreamReader(stream, skip_magic=False).records:
+            for record in reader.records:
                 if isinstance(record, Channel):
                     topics[record.id] = record.topic
                 elif isinstance(record, Message):
+                    if record.channel_id not in topics:
+                        raise ResultFormatError(
+                            f"{path}: a message on channel {record.channel_id}, which was "
+                            "never declared: not a hybridkit log"
+                        )
                     messages.append((topics[record.channel_id], _decode(json.loads(record.data))))
                 elif isinstance(record, Metadata):
                     metadata[record.name] = dict(record.metadata)
-        except (McapError, EOFError):
-            complete = False
+        except CRCValidationError as error:
+            raise ResultFormatError(
+                f"{path}: its data CRC is {error.actual:#010x} where the file says "
+                f"{error.expected:#010x}: it was changed after it was written"
+            ) from None
+        except InvalidMagic as error:
+            raise ResultFormatError(f"{path}: cannot be read as MCAP: {error}") from None
+        except (EndOfFile, struct.error):
+            complete = False  # cut short: everything up to the last whole record is kept
+        except (McapError, ValueError, RecursionError) as error:  # garbage, bad JSON
+            raise ResultFormatError(
+                f"{path}: damaged at byte {stream.tell()}: {type(error).__name__}: {error}"
+            ) from None
     return metadata, messages, complete
 
 
@@ -265,13 +293,33 @@ def read_mcap(path: Path | str) -> SimulationResult:
     Raises:
         ResultFormatError: for a file that is not a hybridkit MCAP log.
     """
-    from hybridkit.result import DecisionRecord, SimulationResult
 
     path = Path(path)
     try:
         metadata, messages, complete = _records(path)
+    except ResultFormatError:
+        raise
     except (OSError, ValueError) as error:
         raise ResultFormatError(f"{path}: cannot be read as MCAP: {error}") from error
+    try:
+        return _result_of(path, metadata, messages, complete)
+    except ResultFormatError:
+        raise
+    except (KeyError, ValueError, TypeError, AttributeError) as error:
+        raise ResultFormatError(
+            f"{path}: its hybridkit records do not decode ({type(error).__name__}: {error}): "
+            "damaged or not written by hybridkit"
+        ) from None
+
+
+def _result_of(
+    path: Path,
+    metadata: dict[str, dict[str, str]],
+    messages: list[tuple[str, dict[str, Any]]],
+    complete: bool,
+) -> SimulationResult:
+    from hybridkit.result import DecisionRecord, SimulationResult
+
     run = metadata.get("hybridkit.run")
     if run is None or run.get("format") != FORMAT:
         raise ResultFormatError(

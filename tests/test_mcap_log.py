@@ -89,3 +89,58 @@ def test_other_files_are_refused(tmp_path):
     path.write_bytes(b"not an mcap file at all")
     with pytest.raises(ResultFormatError, match=r"not a hybridkit log|cannot be read"):
         SimulationResult.from_mcap(path)
+
+
+def read_or_refusal(path):
+    """The log at ``path`` and "", or None and the ResultFormatError's message."""
+    try:
+        return SimulationResult.from_mcap(path), ""
+    except ResultFormatError as error:
+        return None, str(error)
+
+
+def test_a_log_cut_at_any_byte_reads_up_to_its_last_whole_sample_or_is_refused(result, tmp_path):
+    whole = result.to_mcap(tmp_path / "run.mcap").read_bytes()
+    first_sample = whole.index(b'{"t": 0.0')
+    cut = tmp_path / "cut.mcap"
+    read = 0
+    for end in range(0, len(whole), 37):
+        cut.write_bytes(whole[:end])
+        back, refusal = read_or_refusal(cut)
+        if back is None:  # cut before the run's metadata was whole: not a log yet
+            assert str(cut) in refusal
+            assert end < first_sample
+            continue
+        read += 1
+        count = back.times.size
+        if back.stopped_by != TRUNCATED:  # cut after the end record: every sample is there
+            assert count == result.times.size
+            assert back.stopped_by == result.stopped_by
+        np.testing.assert_array_equal(back.q, result.q[:count])  # whole samples, exact
+        np.testing.assert_array_equal(back.times, result.times[:count])
+    assert read > 0
+
+
+def test_a_changed_digit_garbage_and_bad_metadata_are_refused_by_name(result, tmp_path):
+    path = result.to_mcap(tmp_path / "run.mcap")
+    whole = path.read_bytes()
+    joints = json.dumps(
+        {"t": 0.0, **dict(zip(result.phi_names, result.q[0, 3:].tolist(), strict=True))}
+    )
+    last = max(i for i, c in enumerate(joints) if c in "23456789")  # phi_4's, at t = 0
+    digit = whole.index(joints.encode()) + last
+    changed = bytearray(whole)
+    changed[digit] = ord("1") if changed[digit] != ord("1") else ord("2")
+    tampered = tmp_path / "tampered.mcap"
+    tampered.write_bytes(bytes(changed))
+    with pytest.raises(ResultFormatError, match=r"tampered.mcap: its data CRC .* changed after"):
+        SimulationResult.from_mcap(tampered)
+    garbage = tmp_path / "garbage.mcap"
+    garbage.write_bytes(whole[:200] + bytes(range(256)) * 8 + whole[200:])
+    with pytest.raises(ResultFormatError, match=r"garbage\.mcap"):
+        SimulationResult.from_mcap(garbage)
+    bad = tmp_path / "bad-metadata.mcap"
+    names = json.dumps(list(result.w_names)).encode()
+    bad.write_bytes(whole.replace(names, b"[" + b" " * (len(names) - 1), 1))
+    with pytest.raises(ResultFormatError, match=r"bad-metadata\.mcap"):
+        SimulationResult.from_mcap(bad)
