@@ -9,6 +9,7 @@ Everything a robot package needs is importable from here (and the exceptions fro
 """
 
 from hybridkit.batch_kinematics import BatchKinematics
+from hybridkit.command_line import output_folder, positive_seconds, prepare_output, udp_port
 from hybridkit.costs import (
     Cost,
     ExpressionCost,
@@ -201,10 +202,13 @@ __all__ = [
     "modes_within_changes",
     "non_negative_float",
     "odometry_increment",
+    "output_folder",
     "pair_clearances",
     "positive_float",
+    "positive_seconds",
     "predict",
     "predict_batch",
+    "prepare_output",
     "read_csv",
     "read_sweep",
     "run_hybrid_loop",
@@ -218,5 +222,6 @@ __all__ = [
     "stop_signals_in_force",
     "support_margin",
     "sweep_grid",
+    "udp_port",
     "write_csv",
 ]

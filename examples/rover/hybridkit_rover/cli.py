@@ -8,9 +8,16 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from hybridkit.errors import HybridkitError
-from hybridkit_rover.experiment import RoverRun, build_experiment, run_scenario, summarize
-from hybridkit_rover.scenario import STRATEGIES, bundled_scenario, load_scenario
+from hybridkit import SimulationResult, output_folder, prepare_output
+from hybridkit.errors import HybridkitError, RunInterrupted
+from hybridkit_rover.experiment import (
+    RoverExperiment,
+    RoverRun,
+    build_experiment,
+    run_scenario,
+    summarize,
+)
+from hybridkit_rover.scenario import STRATEGIES, Strategy, bundled_scenario, load_scenario
 
 
 def _scenario_path(text: str) -> Path:
@@ -36,8 +43,14 @@ def write_run(run: RoverRun, out: Path) -> dict[str, object]:
     return summary
 
 
+INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT), the partial outputs written."""
+
+
 def _line(summary: dict[str, object]) -> str:
     ending = f"; stopped: {summary['stopped_by']}" if summary["stopped_by"] else ""
+    if summary["duration"] is None:  # no sample: nothing to measure
+        return f"{summary['strategy']}: no sample{ending}"
     return (
         f"{summary['strategy']}: {summary['duration']:.1f} s, {summary['distance']:.2f} m, "
         f"{summary['switches']} switches, |phi| up to {summary['max_abs_joint_angle_deg']:.1f} deg"
@@ -45,23 +58,39 @@ def _line(summary: dict[str, object]) -> str:
     )
 
 
+def _run(experiment: RoverExperiment, strategy: Strategy | None) -> tuple[RoverRun, bool]:
+    """The run, and whether Ctrl-C cut it short (then it holds what was recorded)."""
+    try:
+        return run_scenario(experiment, strategy), False
+    except RunInterrupted as interrupted:
+        if not isinstance(interrupted.result, SimulationResult):
+            raise
+        chosen: Strategy = strategy or experiment.scenario.strategy
+        return RoverRun(experiment, chosen, interrupted.result, float("nan")), True
+
+
 def simulate_command(arguments: argparse.Namespace) -> int:
     scenario = load_scenario(_scenario_path(arguments.scenario))
-    run = run_scenario(build_experiment(scenario), arguments.strategy)
-    print(_line(write_run(run, arguments.out)))
-    return 0
+    out = prepare_output(arguments.out)  # before the run: a bad --out costs nothing
+    run, interrupted = _run(build_experiment(scenario), arguments.strategy)
+    print(_line(write_run(run, out)))
+    return INTERRUPTED if interrupted else 0
 
 
 def compare_command(arguments: argparse.Namespace) -> int:
     scenario = load_scenario(_scenario_path(arguments.scenario))
+    out = prepare_output(arguments.out)
     experiment = build_experiment(scenario)
     rows = []
     for strategy in STRATEGIES:
-        summary = write_run(run_scenario(experiment, strategy), arguments.out / strategy)
+        run, interrupted = _run(experiment, strategy)
+        summary = write_run(run, out / strategy)
         rows.append(summary)
         print(_line(summary))
-    (arguments.out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
-    return 0
+        if interrupted:
+            break
+    (out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
+    return INTERRUPTED if interrupted else 0
 
 
 def parser() -> argparse.ArgumentParser:
@@ -71,11 +100,11 @@ def parser() -> argparse.ArgumentParser:
     simulate = commands.add_parser("simulate", help="simulate a scenario, write its outputs")
     simulate.add_argument("scenario", nargs="?", default="walk", help="a path or `walk`")
     simulate.add_argument("--strategy", choices=STRATEGIES)
-    simulate.add_argument("--out", type=Path, required=True)
+    simulate.add_argument("--out", type=output_folder, required=True, help="output folder")
     simulate.set_defaults(handler=simulate_command)
     compare = commands.add_parser("compare", help="fixed, random and optimal switching")
     compare.add_argument("scenario", nargs="?", default="walk")
-    compare.add_argument("--out", type=Path, required=True)
+    compare.add_argument("--out", type=output_folder, required=True, help="output folder")
     compare.set_defaults(handler=compare_command)
     return main
 

@@ -112,3 +112,81 @@ def test_the_command_writes_every_output(tmp_path):
     assert summary["duration"] == pytest.approx(3.0)
     assert SimulationResult.from_mcap(out / "run.mcap").times.size == 31
     assert main(["simulate", str(tmp_path / "missing.toml"), "--out", str(out)]) == 2
+
+
+def short_walk_file(tmp_path, duration=6.0):
+    data = tomllib.loads(bundled_scenario("walk").read_text())
+    data["simulation"]["duration"] = duration
+    lines = []
+    for table, values in data.items():
+        lines.append(f"[{table}]")
+        lines.extend(f"{name} = {json.dumps(value)}" for name, value in values.items())
+    path = tmp_path / "walk.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_ctrl_c_mid_run_writes_what_it_has_and_exits_130(tmp_path, monkeypatch, capsys):
+    """Ctrl-C at the third switching instant: the finished intervals are written."""
+    from hybridkit import FixedScheduler
+
+    calls = []
+    original = FixedScheduler.decide
+
+    def interrupting(self, system, context, rng):
+        calls.append(context.t)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return original(self, system, context, rng)
+
+    monkeypatch.setattr(FixedScheduler, "decide", interrupting)
+    out = tmp_path / "out"
+    status = main(
+        ["simulate", str(short_walk_file(tmp_path)), "--strategy", "fixed", "--out", str(out)]
+    )
+    assert status == 130
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stopped_by"].startswith("interrupted by Ctrl-C at t = ")
+    back = SimulationResult.load_csv(out / "trajectory.csv")
+    assert back.times.size > 0
+    assert back.times[-1] == pytest.approx(summary["duration"])
+    assert back.times[-1] < calls[2]  # the two finished intervals only
+    assert "interrupted by Ctrl-C" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("out", "message"), [("", "expected a folder path"), ("FILE", "is a file")]
+)
+def test_a_bad_output_folder_is_refused_before_the_run(out, message, tmp_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    target = str(blocker) if out == "FILE" else out
+    try:
+        status = main(["simulate", "walk", "--out", target])
+    except SystemExit as exit:  # argparse's refusal of the empty path
+        status = exit.code
+    assert status == 2
+    assert message in capsys.readouterr().err
+
+
+def test_a_run_with_no_sample_prints_why(tmp_path, monkeypatch, capsys):
+    from hybridkit import FixedScheduler
+    from hybridkit.errors import NoFeasibleModeError
+
+    def refusing(self, system, context, rng):
+        raise NoFeasibleModeError(context.t, context.current, {})
+
+    monkeypatch.setattr(FixedScheduler, "decide", refusing)
+    status = main(
+        [
+            "simulate",
+            str(short_walk_file(tmp_path)),
+            "--strategy",
+            "fixed",
+            "--out",
+            str(tmp_path / "o"),
+        ]
+    )
+    assert status == 0
+    line = capsys.readouterr().out
+    assert "fixed: no sample; stopped: NoFeasibleModeError" in line

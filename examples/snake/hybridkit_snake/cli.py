@@ -12,15 +12,17 @@ from typing import Any
 
 from tqdm import tqdm
 
-from hybridkit import EXPORT_FORMATS, ExportedFunction, SimulationResult, write_csv
-from hybridkit.errors import ConfigurationError, HybridkitError, RunInterrupted
-from hybridkit_snake.arguments import (
-    bundled_scenario,
+from hybridkit import (
+    EXPORT_FORMATS,
+    ExportedFunction,
+    SimulationResult,
     output_folder,
     positive_seconds,
     prepare_output,
-    scenario_path,
+    write_csv,
 )
+from hybridkit.errors import ConfigurationError, HybridkitError, RunInterrupted
+from hybridkit_snake.arguments import bundled_scenario, scenario_path
 from hybridkit_snake.controllers import controller_variants
 from hybridkit_snake.cost import inverse_distance
 from hybridkit_snake.experiment import Experiment, SnakeRun, build_experiment, run_experiment
@@ -165,9 +167,16 @@ def modes_command(arguments: argparse.Namespace) -> int:
     return 0
 
 
+MAX_MODEL_LINKS = 30
+"""The longest snake ``model`` derives: the derivation grows about as n^3 (10 s at n = 20,
+docs/performance.md), and the largest bundled scenario has 30 links."""
+
+
 def model_command(arguments: argparse.Namespace) -> int:
-    if arguments.links < 3:
-        raise ConfigurationError("--links", f"must be >= 3, got {arguments.links}")
+    if not 3 <= arguments.links <= MAX_MODEL_LINKS:
+        raise ConfigurationError(
+            "--links", f"must be from 3 to {MAX_MODEL_LINKS}, got {arguments.links}"
+        )
     out = prepare_output(arguments.out)
     geometry = SnakeGeometry()
     model = build_model(arguments.links, geometry)
@@ -240,7 +249,9 @@ def parser() -> argparse.ArgumentParser:
         "model",
         help="export A(q), B(q), dA/dq and eq. (9)'s obstacle term: LaTeX, Markdown, C, Python",
     )
-    model.add_argument("--links", type=int, required=True, help="number of links, >= 3")
+    model.add_argument(
+        "--links", type=int, required=True, help=f"number of links, 3 to {MAX_MODEL_LINKS}"
+    )
     model.add_argument("--format", choices=EXPORT_FORMATS, required=True)
     model.add_argument("--out", type=output_folder, required=True, help="output directory")
     model.set_defaults(handler=model_command)

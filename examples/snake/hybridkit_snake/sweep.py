@@ -21,9 +21,8 @@ from typing import Any
 
 from tqdm import tqdm
 
-from hybridkit import SweepProgress, local_client, run_sweep
+from hybridkit import SweepProgress, local_client, output_folder, prepare_output, run_sweep
 from hybridkit.errors import ConfigurationError
-from hybridkit_snake.arguments import output_folder, prepare_output
 from hybridkit_snake.experiment import build_experiment, run_experiment
 from hybridkit_snake.scenario import Scenario, parse_scenario
 from hybridkit_snake.summary import summarize

@@ -96,9 +96,12 @@ def test_the_model_command_writes_each_format(format, tmp_path, capsys):
     assert "wheel_2" in text.replace(r"\_", "_")
 
 
-def test_a_two_link_snake_is_refused(tmp_path, capsys):
-    assert main(["model", "--links", "2", "--format", "c", "--out", str(tmp_path)]) == 2
-    assert "--links: must be >= 3, got 2" in capsys.readouterr().err
+@pytest.mark.parametrize("links", ["2", "31", "1000000"])
+def test_a_snake_too_short_or_too_long_to_derive_is_refused(links, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["model", "--links", links, "--format", "c", "--out", str(out)]) == 2
+    assert f"--links: must be from 3 to 30, got {links}" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_the_docs_c_program_compiles_and_prints_the_models_numbers(tmp_path, monkeypatch):
