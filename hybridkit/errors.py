@@ -184,6 +184,11 @@ class StopRequestedError(HardwareError):
     """The process was asked to stop (Ctrl-C, SIGTERM, SIGHUP)."""
 
 
+class SweepDatasetError(HybridkitError, OSError):
+    """A sweep's folder belongs to another sweep, is being written by one, or cannot be
+    written (the rows written before are kept)."""
+
+
 class SystemDefinitionError(DefinitionError):
     """A :class:`~hybridkit.system.HybridSystem` is incomplete or inconsistent."""
 
@@ -216,6 +221,10 @@ class HybridkitWarning(UserWarning):
 class CacheIntegrityWarning(HybridkitWarning):
     """A compiled-model cache file failed its checksum (or could not be read); it is
     regenerated."""
+
+
+class SweepDataWarning(HybridkitWarning):
+    """A file of a sweep's folder is not a readable row of its run and was left out."""
 
 
 class PredictionDivergedWarning(HybridkitWarning):

@@ -12,27 +12,45 @@ folder, written under a temporary name and renamed. So:
 - seeds come from one :class:`numpy.random.SeedSequence` (:func:`spawn_seeds`), so the
   table is the same whatever the number of workers or their order.
 
-Every row has ``run_id``, the run's parameters (as named), ``seed``, ``status``
-(``"ok"``/``"failed"``), ``error`` and ``wall_s``, then what the function returned.
+Every row has ``run_id``, ``run_key`` (a hash of the run's parameters and seed), the
+run's parameters (as named), ``seed``, ``status`` (``"ok"``/``"failed"``), ``error`` and
+``wall_s``, then what the function returned. A run counts as done only if its file holds
+a readable row of that run id *and* that key, so a resumed sweep whose runs changed does
+them again. The folder remembers which sweep made it (``identity``, in
+``sweep.json``): another sweep is refused unless told to start over, and a lock keeps two
+sweeps from writing one folder at once. A run that kills its worker, returns a value a
+table cannot hold or a reserved column name is a failed row too.
+
 :func:`local_client` starts a ``LocalCluster`` of single-threaded worker processes whose
 BLAS uses one thread each, as a sweep wants.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import json
 import math
 import os
+import tempfile
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+import warnings
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hybridkit.errors import ParameterError
+from hybridkit.errors import ParameterError, SweepDatasetError, SweepDataWarning
 
 Row = dict[str, Any]
+
+RESERVED = ("run_id", "run_key", "seed", "status", "error", "wall_s")
+"""Columns every row has; a run function may not return them."""
+
+MANIFEST = "sweep.json"
+LOCK = ".lock"
 RunFunction = Callable[[Mapping[str, Any], int], Mapping[str, Any]]
 
 ONE_BLAS_THREAD = dict.fromkeys(("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"), "1")
@@ -65,50 +83,209 @@ def spawn_seeds(master: int, count: int) -> list[int]:
     ]
 
 
+def run_key(run: SweepRun) -> str:
+    """A hash of ``run``'s parameters and seed: what its row was computed from."""
+    text = json.dumps([_jsonable(run.parameters), int(run.seed)], sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _base_row(run: SweepRun) -> Row:
+    return {"run_id": run.run_id, "run_key": run_key(run), **run.parameters, "seed": run.seed}
+
+
+def failed_row(run: SweepRun, error: str, wall_s: float = math.nan) -> Row:
+    """The row of a run that did not finish (``error`` says why)."""
+    return {**_base_row(run), "status": "failed", "error": error, "wall_s": wall_s}
+
+
 def execute(function: RunFunction, run: SweepRun) -> Row:
-    """``function(run.parameters, run.seed)`` as a row; an exception becomes a failed row."""
+    """``function(run.parameters, run.seed)`` as a row; an exception, a reserved column or a
+    value no table can hold becomes a failed row."""
     started = time.perf_counter()
-    row: Row = {"run_id": run.run_id, **run.parameters, "seed": run.seed}
     try:
         result = dict(function(run.parameters, run.seed))
     except Exception as error:  # a failed run is data, not the end of the sweep
-        row.update(status="failed", error=f"{type(error).__name__}: {error}")
-    else:
-        row.update(status="ok", error="")
-        row.update(result)
+        return failed_row(run, f"{type(error).__name__}: {error}", time.perf_counter() - started)
+    problem = _unstorable(result, run.parameters)
+    if problem:
+        return failed_row(run, problem, time.perf_counter() - started)
+    row = {**_base_row(run), "status": "ok", "error": "", **result}
     row["wall_s"] = time.perf_counter() - started
     return row
 
 
-def completed_runs(dataset: Path) -> set[str]:
-    """The run ids that already have their file in ``dataset``."""
+def _storable(value: Any) -> bool:
+    if value is None or isinstance(value, (bool, int, float, str, np.bool_, np.integer)):
+        return True
+    if isinstance(value, np.floating):
+        return True
+    if isinstance(value, (list, tuple)):
+        return all(_storable(v) and not isinstance(v, (list, tuple)) for v in value)
+    return False
+
+
+def _unstorable(result: Mapping[str, Any], parameters: Mapping[str, Any]) -> str:
+    """Why ``result`` cannot be a row ("" if it can)."""
+    clashes = sorted(k for k in result if k in RESERVED or k in parameters)
+    if clashes:
+        return (
+            f"the run returned {clashes}, which are the sweep's own columns "
+            f"({', '.join(RESERVED)} and the parameters); rename them"
+        )
+    for key, value in result.items():
+        if not isinstance(key, str):
+            return f"the run returned a key {key!r}; expected text"
+        if not _storable(value):
+            return (
+                f"the run returned {key} = {value!r} ({type(value).__name__}), which a table "
+                "cannot hold: expected a number, text, a bool, None or a list of them"
+            )
+    return ""
+
+
+def _stored_row(path: Path) -> Row | None:
+    """The one row of ``path``, or None if the file is not one readable row of its run."""
+    import pyarrow.parquet as pq
+
+    try:
+        rows = pq.read_table(path).to_pylist()
+    except Exception:
+        return None
+    if len(rows) != 1 or str(rows[0].get("run_id")) != path.stem:
+        return None  # several rows, or another run's file copied over this name
+    row: Row = rows[0]
+    return row
+
+
+def completed_runs(dataset: Path) -> dict[str, str]:
+    """``run_id -> run_key`` of the runs whose file in ``dataset`` is whole and theirs."""
     if not dataset.is_dir():
-        return set()
-    return {path.stem for path in dataset.glob("*.parquet")}
+        return {}
+    done = {}
+    for path in dataset.glob("*.parquet"):
+        row = _stored_row(path)
+        if row is not None:
+            done[path.stem] = str(row.get("run_key"))
+    return done
 
 
 def write_row(dataset: Path, row: Row) -> Path:
-    """One row as ``dataset/<run_id>.parquet``, written atomically."""
+    """One row as ``dataset/<run_id>.parquet``, written atomically (a temporary name of
+    its own, then renamed).
+
+    Raises:
+        SweepDatasetError: if it cannot be written (a full disk, no permission); the
+            rows written before are kept.
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    dataset.mkdir(parents=True, exist_ok=True)
     path = dataset / f"{row['run_id']}.parquet"
-    temporary = dataset / f".{row['run_id']}.parquet.tmp"
-    pq.write_table(pa.Table.from_pylist([_plain(row)]), temporary)
-    os.replace(temporary, path)
+    try:
+        dataset.mkdir(parents=True, exist_ok=True)
+        handle, temporary = tempfile.mkstemp(
+            dir=dataset, prefix=f".{row['run_id']}.", suffix=".tmp"
+        )
+        os.close(handle)
+        try:
+            pq.write_table(pa.Table.from_pylist([_plain(row)]), temporary)
+            os.replace(temporary, path)
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(temporary)
+    except OSError as error:
+        raise SweepDatasetError(
+            f"cannot write {path}: {error.strerror or error}; every run written before is "
+            "kept: make room and run the same sweep again to do the rest"
+        ) from error
     return path
 
 
 def read_sweep(dataset: Path | str) -> list[Row]:
-    """Every row of a sweep dataset, sorted by ``run_id``."""
-    import pyarrow.parquet as pq
-
+    """Every row of a sweep dataset, sorted by ``run_id``. A file that is not one
+    readable row of its run (truncated, garbage, another run's copied over it) is left
+    out, with one :class:`~hybridkit.errors.SweepDataWarning` naming them."""
     folder = Path(dataset)
     rows: list[Row] = []
+    skipped = []
     for path in sorted(folder.glob("*.parquet")):
-        rows.extend(pq.read_table(path).to_pylist())
+        row = _stored_row(path)
+        if row is None:
+            skipped.append(path.name)
+        else:
+            rows.append(row)
+    if skipped:
+        warnings.warn(
+            f"{folder}: {len(skipped)} file(s) are not a readable row of their run and are "
+            f"left out (the sweep redoes them): {', '.join(skipped[:5])}",
+            SweepDataWarning,
+            stacklevel=2,
+        )
     return sorted(rows, key=lambda row: str(row["run_id"]))
+
+
+@contextlib.contextmanager
+def dataset_lock(folder: Path) -> Iterator[None]:
+    """Hold ``folder``'s lock for the block; another sweep holding it is refused.
+
+    Raises:
+        SweepDatasetError: if another process holds it.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: no lock
+        yield
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    with (folder / LOCK).open("a+") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise SweepDatasetError(
+                f"{folder} is being written by another sweep right now; wait for it or "
+                "choose another folder"
+            ) from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def claim_dataset(folder: Path, identity: str, restart: bool) -> None:
+    """Make ``folder`` this sweep's: record ``identity``, or check the one recorded.
+
+    Raises:
+        SweepDatasetError: if another sweep made the folder and ``restart`` is false.
+    """
+    manifest = folder / MANIFEST
+    recorded = None
+    if manifest.is_file():
+        try:
+            recorded = json.loads(manifest.read_text()).get("identity")
+        except (OSError, ValueError, AttributeError):
+            recorded = "(unreadable)"
+    has_rows = any(folder.glob("*.parquet"))
+    if restart:
+        for path in folder.glob("*.parquet"):
+            path.unlink()
+    elif has_rows and recorded != identity:
+        made_by = "another sweep" if recorded is not None else "a sweep that recorded no identity"
+        raise SweepDatasetError(
+            f"{folder} holds the runs of {made_by} ({recorded!r}; this one is {identity!r}): "
+            "choose another folder, or start over (which deletes those runs)"
+        )
+    folder.mkdir(parents=True, exist_ok=True)
+    manifest.write_text(json.dumps({"identity": identity}) + "\n")
 
 
 def run_sweep(
@@ -117,6 +294,8 @@ def run_sweep(
     dataset: Path | str,
     client: Any,
     progress: Callable[[SweepProgress], None] | None = None,
+    identity: str = "",
+    restart: bool = False,
 ) -> SweepProgress:
     """Run every run not yet in ``dataset`` on ``client``; write each as it finishes.
 
@@ -126,30 +305,41 @@ def run_sweep(
         dataset: The folder of one Parquet file per finished run.
         client: A ``distributed.Client`` (local or connected to a cluster).
         progress: Called after each finished run.
+        identity: What makes this sweep itself (a hash of its specification); a folder
+            made by a sweep of another identity is refused.
+        restart: Delete the folder's runs first and start over.
 
     Raises:
         ParameterError: if two runs share an id.
+        SweepDatasetError: if the folder belongs to another sweep, is being written by
+            one, or cannot be written.
     """
     ids = [run.run_id for run in runs]
     if len(set(ids)) != len(ids):
         repeated = sorted({i for i in ids if ids.count(i) > 1})
         raise ParameterError(f"run ids must be unique; repeated: {repeated[:5]}")
     folder = Path(dataset)
-    done = completed_runs(folder)
-    todo = [run for run in runs if run.run_id not in done]
-    state = SweepProgress(0, 0, len(runs), len(runs) - len(todo))
-    if not todo:
-        return state
-    from distributed import as_completed
+    with dataset_lock(folder):
+        claim_dataset(folder, identity, restart)
+        done = completed_runs(folder)
+        todo = [run for run in runs if done.get(run.run_id) != run_key(run)]
+        state = SweepProgress(0, 0, len(runs), len(runs) - len(todo))
+        if not todo:
+            return state
+        from distributed import as_completed
 
-    futures = client.map(execute, [function] * len(todo), todo, pure=False)
-    for future in as_completed(futures):  # type: ignore[no-untyped-call]
-        row = future.result()
-        write_row(folder, row)
-        failed = state.failed + (row["status"] != "ok")
-        state = SweepProgress(state.done + 1, failed, state.total, state.skipped)
-        if progress is not None:
-            progress(state)
+        futures = client.map(execute, [function] * len(todo), todo, pure=False)
+        of = {future.key: run for future, run in zip(futures, todo, strict=True)}
+        for future in as_completed(futures):  # type: ignore[no-untyped-call]
+            try:
+                row = future.result()
+            except Exception as error:  # the worker died under the run (KilledWorker ...)
+                row = failed_row(of[future.key], f"{type(error).__name__}: {error}")
+            write_row(folder, row)
+            failed = state.failed + (row["status"] != "ok")
+            state = SweepProgress(state.done + 1, failed, state.total, state.skipped)
+            if progress is not None:
+                progress(state)
     return state
 
 

@@ -63,12 +63,10 @@ def sweep_command(arguments: argparse.Namespace) -> int:
     out = prepare_output(arguments.out)
     spec = load_sweep_spec(arguments.spec)
     runs = spec.sweep_runs()
-    warm_cache(spec)
     if arguments.scheduler:
-        from distributed import Client
-
-        client = Client(arguments.scheduler)  # type: ignore[no-untyped-call]
+        client = scheduler_client(arguments.scheduler)
     else:
+        warm_cache(spec)
         client = local_client(arguments.workers or os.cpu_count() or 1)
     bar = tqdm(total=len(runs), unit="run", desc="sweep", file=sys.stderr)
 
@@ -79,7 +77,13 @@ def sweep_command(arguments: argparse.Namespace) -> int:
 
     try:
         state = run_sweep(
-            SnakeSweepRun(spec.base, spec.scenario_name), runs, out / "runs.parquet", client, update
+            SnakeSweepRun(spec.base, spec.scenario_name),
+            runs,
+            out / "runs.parquet",
+            client,
+            update,
+            identity=spec.identity,
+            restart=arguments.restart,
         )
     except KeyboardInterrupt:
         print(
@@ -90,7 +94,7 @@ def sweep_command(arguments: argparse.Namespace) -> int:
         return INTERRUPTED
     finally:
         bar.close()
-        client.close()  # type: ignore[no-untyped-call]
+        client.close()
     from hybridkit_snake.sweep_report import write_report
 
     report = write_report(out)
@@ -99,6 +103,40 @@ def sweep_command(arguments: argparse.Namespace) -> int:
         f"report in {report}"
     )
     return 0
+
+
+SCHEDULER_TIMEOUT = 10.0
+"""Seconds to reach an existing Dask scheduler before giving up."""
+
+
+def scheduler_client(address: str) -> Any:
+    """A ``distributed.Client`` of the scheduler at ``address`` (``tcp://HOST:PORT``).
+
+    Raises:
+        ConfigurationError: naming ``--scheduler``, for an address that is not one or a
+            scheduler that does not answer within :data:`SCHEDULER_TIMEOUT` seconds.
+    """
+    from distributed import Client
+    from distributed.comm.addressing import parse_address
+
+    try:
+        _, location = parse_address(address, strict=True)
+        host, _, port = location.rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise ValueError("expected HOST:PORT after the protocol")
+    except ValueError as error:
+        raise ConfigurationError(
+            "--scheduler",
+            f"{address!r} is not a scheduler address such as tcp://HOST:8786 ({error})",
+        ) from None
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT)  # type: ignore[no-untyped-call]
+    except (OSError, TimeoutError) as error:
+        raise ConfigurationError(
+            "--scheduler",
+            f"no Dask scheduler answered at {address!r} within {SCHEDULER_TIMEOUT:.0f} s "
+            f"({type(error).__name__}): is `dask scheduler` running there?",
+        ) from None
 
 
 def sweep_report_command(arguments: argparse.Namespace) -> int:
@@ -133,6 +171,11 @@ def add_commands(commands: Any) -> None:
     sweep.add_argument("--out", type=output_folder, required=True, help="output directory")
     sweep.add_argument("--workers", type=int, help="local worker processes (the core count)")
     sweep.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT")
+    sweep.add_argument(
+        "--restart",
+        action="store_true",
+        help="start over in --out: delete the runs a sweep left there (another spec's too)",
+    )
     sweep.set_defaults(handler=sweep_command)
     report = commands.add_parser("sweep-report", help="rebuild a sweep's report.md and figures")
     report.add_argument("folder", type=output_folder, help="the sweep's --out directory")

@@ -17,23 +17,23 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import binomtest
 
 from hybridkit import read_sweep
 from hybridkit_snake.summary import SUMMARY_KEYS
 
-BOOKKEEPING = ("run_id", "strategy", "seed", "status", "error", "wall_s")
-Z_95 = 1.959963984540054  # the standard normal's 97.5 % quantile
+BOOKKEEPING = ("run_id", "run_key", "strategy", "seed", "status", "error", "wall_s")
 
 
-def wilson_interval(successes: int, count: int, z: float = Z_95) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion (``(0, 1)`` for no trial)."""
+def wilson_interval(successes: int, count: int) -> tuple[float, float]:
+    """The 95 % Wilson score interval of a binomial proportion (scipy's ``binomtest``;
+    ``(0, 1)`` for no trial), clipped to ``[0, 1]``."""
     if count == 0:
         return 0.0, 1.0
+    interval = binomtest(successes, count).proportion_ci(confidence_level=0.95, method="wilson")
+    low, high = float(interval.low), float(interval.high)
     p = successes / count
-    denominator = 1 + z * z / count
-    centre = (p + z * z / (2 * count)) / denominator
-    half = z * math.sqrt(p * (1 - p) / count + z * z / (4 * count * count)) / denominator
-    return max(0.0, centre - half), min(1.0, centre + half)
+    return max(0.0, min(low, p)), min(1.0, max(high, p))
 
 
 def succeeded(row: dict[str, Any]) -> bool:

@@ -25,6 +25,8 @@ a bad distribution or an out-of-range value is refused naming the key.
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
 import math
 import tomllib
 from collections.abc import Mapping
@@ -53,6 +55,22 @@ class SweepSpec:
     strategies: tuple[Strategy, ...]
     grid: Mapping[str, list[Any]]
     draws: Mapping[str, tuple[str, Any]]
+
+    @property
+    def identity(self) -> str:
+        """A hash of everything that decides the runs' rows: the base scenario, the
+        strategies, the grid, the draws, the number of runs and the master seed."""
+        content = {
+            "base": self.base,
+            "scenario": self.scenario_name,
+            "runs": self.runs,
+            "seed": self.seed,
+            "strategies": list(self.strategies),
+            "grid": self.grid,
+            "draws": {key: [kind, list(argument)] for key, (kind, argument) in self.draws.items()},
+        }
+        text = json.dumps(content, sort_keys=True, default=str)
+        return "sweep-" + hashlib.sha256(text.encode()).hexdigest()[:16]
 
     @property
     def varied(self) -> tuple[str, ...]:
@@ -180,6 +198,7 @@ def parse_sweep_spec(data: Mapping[str, Any], folder: Path = Path(".")) -> Sweep
             raise ConfigurationError(
                 where, "expected a scenario key TABLE.KEY (strategy and seed come from [sweep])"
             )
+        _check_vector_key(where, key, base)
         if isinstance(value, list):
             if not value:
                 raise ConfigurationError(where, "a grid needs at least one value")
@@ -191,6 +210,25 @@ def parse_sweep_spec(data: Mapping[str, Any], folder: Path = Path(".")) -> Sweep
                 where, f"expected a list (a grid) or a table (a draw), got {value!r}"
             )
     return SweepSpec(base, Path(name).stem, runs, seed, tuple(strategies), grid_values, draws)
+
+
+def _check_vector_key(where: str, key: str, base: Mapping[str, Any]) -> None:
+    """``TABLE.KEY.INDEX`` must name an entry of a vector the base scenario has."""
+    parts = key.split(".")
+    if len(parts) == 2:
+        return
+    if len(parts) != 3:
+        raise ConfigurationError(where, "expected TABLE.KEY or TABLE.KEY.INDEX")
+    table, name, index = parts
+    vector = base.get(table, {}).get(name) if isinstance(base.get(table), Mapping) else None
+    if not isinstance(vector, list):
+        what = "missing from the scenario" if vector is None else f"{vector!r}, not a vector"
+        raise ConfigurationError(where, f"{table}.{name} is {what}: no entry {index!r} to vary")
+    if not index.isdigit() or not int(index) < len(vector):
+        raise ConfigurationError(
+            where,
+            f"expected an index of {table}.{name} from 0 to {len(vector) - 1}, got {index!r}",
+        )
 
 
 def _distribution(where: str, table: Mapping[str, Any]) -> tuple[str, Any]:

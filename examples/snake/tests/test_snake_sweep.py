@@ -4,7 +4,9 @@ run is a row; a bad spec is refused by name."""
 
 from __future__ import annotations
 
+import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -12,6 +14,7 @@ from pathlib import Path
 
 import pytest
 from hybridkit_snake.cli import main
+from hybridkit_snake.sweep_report import wilson_interval
 from hybridkit_snake.sweep_spec import load_sweep_spec
 from polling import wait_for
 
@@ -215,3 +218,76 @@ def test_worker_counts_are_checked_before_anything_runs(tmp_path, capsys):
     assert main([*command, "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert "--workers: is for a local cluster" in capsys.readouterr().err
     assert not (tmp_path / "a").exists()
+
+
+@pytest.mark.parametrize(
+    ("key", "message"),
+    [
+        ("obstacle.start.2", r"expected an index of obstacle\.start from 0 to 1, got '2'"),
+        ("obstacle.start.x", r"expected an index of obstacle\.start from 0 to 1, got 'x'"),
+        ("obstacle.start.-1", r"expected an index of obstacle\.start from 0 to 1, got '-1'"),
+        ("obstacle.radius.0", r"obstacle\.radius is 0\.03, not a vector"),
+        ("obstacle.start.0.1", r"expected TABLE\.KEY or TABLE\.KEY\.INDEX"),
+    ],
+)
+def test_a_vector_index_that_names_no_entry_is_refused(key, message, tmp_path):
+    spec = write_spec(tmp_path, f'[sweep]\nscenario = "paper"\n\n[vary]\n"{key}" = [0.1]\n')
+    with pytest.raises(ConfigurationError, match=rf"vary\.{re.escape(key)}: {message}"):
+        load_sweep_spec(spec)
+
+
+def test_a_folder_of_another_spec_is_refused_unless_restarted(tmp_path, capsys):
+    one = """
+[sweep]
+scenario = "paper"
+seed = 3
+strategies = ["fixed"]
+
+[vary]
+"obstacle.radius" = [RADIUS]
+"simulation.duration" = [1.0]
+"""
+    out = str(tmp_path / "out")
+    first = write_spec(tmp_path, one.replace("RADIUS", "0.01"))
+    assert main(["sweep", str(first), "--out", out, "--workers", "1"]) == 0
+    capsys.readouterr()
+    other = write_spec(tmp_path, one.replace("RADIUS", "0.25"))
+    assert main(["sweep", str(other), "--out", out, "--workers", "1"]) == 2
+    assert "holds the runs of another sweep" in capsys.readouterr().err
+    assert {row["obstacle.radius"] for row in table(tmp_path / "out")} == {0.01}
+    assert main(["sweep", str(other), "--out", out, "--workers", "1", "--restart"]) == 0
+    assert {row["obstacle.radius"] for row in table(tmp_path / "out")} == {0.25}
+
+
+@pytest.mark.parametrize(
+    ("address", "message"),
+    [
+        ("nowhere", "is not a scheduler address such as tcp://HOST:8786"),
+        ("tcp://127.0.0.1:99999", "is not a scheduler address"),
+        ("tcp://127.0.0.1:9", "no Dask scheduler answered at 'tcp://127.0.0.1:9' within 10 s"),
+    ],
+)
+def test_a_scheduler_that_is_not_one_is_refused_by_name(address, message, tmp_path, capsys):
+    spec = write_spec(tmp_path, SMALL)
+    status = main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--scheduler", address])
+    assert status == 2
+    error = capsys.readouterr().err
+    assert f"--scheduler: '{address}' " in error or f"answered at '{address}'" in error
+    assert message in error
+    assert not (tmp_path / "o" / "runs.parquet").exists()
+
+
+def wilson_closed_form(successes, count, z=1.959963984540054):
+    p = successes / count
+    centre = (p + z * z / (2 * count)) / (1 + z * z / count)
+    half = z * math.sqrt(p * (1 - p) / count + z * z / (4 * count**2)) / (1 + z * z / count)
+    return centre - half, centre + half
+
+
+@pytest.mark.parametrize(("successes", "count"), [(0, 10), (10, 10), (3, 10), (1, 1), (37, 60)])
+def test_the_wilson_interval_holds_its_proportion_inside_0_1(successes, count):
+    low, high = wilson_interval(successes, count)
+    expected = wilson_closed_form(successes, count)
+    assert low == pytest.approx(max(expected[0], 0.0), abs=1e-12)
+    assert high == pytest.approx(min(expected[1], 1.0), abs=1e-12)
+    assert 0.0 <= low <= successes / count <= high <= 1.0
