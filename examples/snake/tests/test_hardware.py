@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 import tomllib
 
 import numpy as np
@@ -172,16 +173,39 @@ def start_at_q0(emulator, experiment):
         servo.position = float(emulator.model.radians_to_steps(angle))
 
 
+class LoopClock:
+    """The loop's own time: it moves only when the loop sleeps, so servos, body and loop
+    see the same seconds however busy the machine is (a cycle's work takes none)."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += max(seconds, 0.0)
+        time.sleep(0.0005)  # let the emulator's thread answer
+
+
 @pytest.mark.parametrize("protocol", [1, 2])
 def test_closed_loop_through_adapter_and_emulator_tracks_and_lifts_by_table_1(protocol):
     experiment = emulated_experiment(protocol=float(protocol))
     hardware = experiment.scenario.hardware_or_default
     model = mx64(protocol)
-    body = EmulatedBody(experiment.robot, hardware, experiment.q0[:3])
-    with ServoBusEmulator(model, hardware.servo_ids, observer=body) as emulator:
+    clock = LoopClock()
+    body = EmulatedBody(experiment.robot, hardware, experiment.q0[:3], clock=clock)
+    with ServoBusEmulator(model, hardware.servo_ids, observer=body, time_source=clock) as emulator:
         start_at_q0(emulator, experiment)
         bus = ServoBus(emulator.port, model)
-        run = run_hardware(experiment, bus, SimulatedPoseSource(body.pose), 6.5)
+        run = run_hardware(
+            experiment,
+            bus,
+            SimulatedPoseSource(body.pose),
+            6.5,
+            clock=clock,
+            sleep=clock.sleep,
+        )
         assert all(s.get("torque_enable") == 0 for s in emulator.servos.values())
     result = run.result
     errors = experiment.system.tracking_errors(result.times, result.w)
@@ -190,6 +214,7 @@ def test_closed_loop_through_adapter_and_emulator_tracks_and_lifts_by_table_1(pr
         f"protocol {protocol}.0: |w - w_d| {errors[0]:.4f} at t = 0, {errors[-1]:.5f} at "
         f"t = {times[-1]:.2f} s; {run.achieved_rate_hz:.1f} Hz; {len(result.decisions)} decisions"
     )
+    assert run.achieved_rate_hz == pytest.approx(100.0, rel=0.02)  # on the loop's clock
     assert errors[-1] < 0.05 * errors[0]  # e = exp(-K t) e(0) ideally: 0.0015 e(0) at 6.5 s
     modes = result.modes
     used = sorted({int(m) for m in modes})
@@ -224,7 +249,9 @@ def test_every_fault_ends_in_torque_off_and_a_clear_error(faults, message, tmp_p
         start_at_q0(emulator, experiment)
         bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
         with pytest.raises(HardwareError, match=message) as raised:
-            run_hardware(experiment, bus, SimulatedPoseSource(body.pose), 5.0)
+            # no homing: the servos start at q0, so instruction N falls in the loop's
+            # cycles whatever the machine's speed (homing's length is wall-clock)
+            run_hardware(experiment, bus, SimulatedPoseSource(body.pose), 5.0, homing=None)
         torque = {i: s.get("torque_enable") for i, s in emulator.servos.items()}
     assert set(torque.values()) == {0}
     run = raised.value.run
