@@ -17,7 +17,7 @@ import csv
 import hashlib
 import io
 import os
-import tempfile
+import secrets
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -72,8 +72,13 @@ def write_csv(
 
 
 def write_text_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to a temporary file beside ``path``, then rename it over ``path``."""
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    """Write ``text`` to a temporary file beside ``path``, then rename it over ``path``.
+
+    The file gets the permissions any new file gets (``0666`` less the umask), as
+    ``open(path, "w")`` would give it, not ``mkstemp``'s ``0600``.
+    """
+    temporary = path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
+    handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(handle, "w", newline="") as stream:
             stream.write(text)

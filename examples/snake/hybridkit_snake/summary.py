@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from hybridkit import SimulationResult, write_csv
+from hybridkit import SimulationResult
 from hybridkit_snake.experiment import Experiment, SnakeRun
 
 CONTACT_TOLERANCE = 1e-12  # [m]: a collision event is located to about this, from either side
@@ -184,21 +184,13 @@ def trajectory_columns(result: SimulationResult) -> dict[str, Any]:
 
 
 def write_trajectory(run: SnakeRun, path: Path) -> None:
-    """Write ``trajectory.csv``.
+    """Write ``trajectory.csv``: :meth:`hybridkit.SimulationResult.save_csv`, which
+    :meth:`~hybridkit.SimulationResult.load_csv` reads back (and ``pandas.read_csv(path,
+    comment="#")``), with its decisions beside it in ``trajectory.decisions.csv``.
 
-    Columns: t, x_h, y_h, theta_h, phi_*, u_*, mode, det, d_min, V, x_ob, y_ob,
-    physical_mode (the wheels the plant has down), lateral_slip [m/s], self_clearance [m].
+    Columns: t, x_h, y_h, theta_h, phi_*, u_*, mode, det, sigma_min, V, a ``margin:``
+    column per flow guard and a ``channel:`` column per recorded quantity (``d_min``,
+    ``clearance``, ``x_ob``, ``y_ob``, ``self_clearance``, ``physical_mode``,
+    ``lateral_slip`` [m/s] ...).
     """
-    result = run.result
-    columns = trajectory_columns(result)
-    columns.update(
-        d_min=result.channels["d_min"],
-        V=result.cost,
-        x_ob=result.channels["x_ob"],
-        y_ob=result.channels["y_ob"],
-        # plant quantities: absent from a run stopped before its first sample
-        physical_mode=result.channels.get("physical_mode", result.modes).astype(int),
-        lateral_slip=result.channels.get("lateral_slip", np.full(result.times.size, np.nan)),
-        self_clearance=result.channels["self_clearance"],
-    )
-    write_csv(path, columns)
+    run.result.save_csv(path)

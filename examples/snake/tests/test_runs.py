@@ -97,14 +97,23 @@ def test_cli_simulate_writes_every_file(tmp_path, capsys):
     assert list(summary) == list(SUMMARY_KEYS)
     assert summary["duration"] == pytest.approx(4.0)
     with (tmp_path / "trajectory.csv").open() as stream:
-        header = next(csv.reader(stream))
-    assert header == (
+        header = next(csv.reader(line for line in stream if not line.startswith("#")))
+    assert header[: 4 + 5 + 5 + 4] == (
         ["t", "x_h", "y_h", "theta_h"]
         + [f"phi_{i}" for i in range(1, 6)]
         + [f"u_{i}" for i in range(1, 6)]
-        + ["mode", "det", "d_min", "V", "x_ob", "y_ob"]
-        + ["physical_mode", "lateral_slip", "self_clearance"]
+        + ["mode", "det", "sigma_min", "V"]
     )
+    channels = {name for name in header if name.startswith("channel:")}
+    assert channels >= {
+        f"channel:{name}"
+        for name in ("d_min", "x_ob", "y_ob", "physical_mode", "lateral_slip", "self_clearance")
+    }
+    back = SimulationResult.load_csv(tmp_path / "trajectory.csv")  # one format, the library's
+    assert back.times.size == 41
+    np.testing.assert_array_equal(back.q, SimulationResult.from_mcap(tmp_path / "run.mcap").q)
+    modes = {path.name: path.stat().st_mode & 0o777 for path in tmp_path.iterdir()}
+    assert modes["trajectory.csv"] == modes["summary.json"]  # not mkstemp's 0600
     assert "optimal: no collision" in capsys.readouterr().out
     log = SimulationResult.from_mcap(tmp_path / "run.mcap")
     assert log.times.size == 41  # 0 .. 4 s every 0.1 s

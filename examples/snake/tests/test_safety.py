@@ -89,7 +89,7 @@ def test_a_signal_to_the_hardware_process_ends_in_torque_off_and_outputs(name, t
     assert summary["stopped_by"] == f"stopped by {name}"
     assert summary["torque_off_problems"] == []
     assert summary["cycles"] > 10
-    rows = (out / "telemetry.csv").read_text().count("\n") - 1
+    rows = (out / "telemetry.csv").read_text().count("\n") - 3  # comment, integrity, header
     assert rows == summary["cycles"]
     log = SimulationResult.from_mcap(out / "run.mcap")  # written as the run went
     assert log.times.size == summary["cycles"]
@@ -220,7 +220,7 @@ def test_an_emulator_killed_mid_run_still_leaves_every_output(tmp_path, capsys):
     assert summary["cycles"] > 5
     # the bus is gone: torque off was tried on every servo and each failure is listed
     assert len(summary["torque_off_problems"]) >= 10
-    assert (tmp_path / "telemetry.csv").read_text().count("\n") - 1 == summary["cycles"]
+    assert (tmp_path / "telemetry.csv").read_text().count("\n") - 3 == summary["cycles"]
 
 
 def test_an_unwritable_output_folder_is_refused_before_any_servo_moves(tmp_path, capsys):
@@ -303,7 +303,7 @@ def test_ctrl_c_in_simulate_writes_what_it_has(tmp_path, monkeypatch, capsys):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["stopped_by"] == "interrupted by Ctrl-C at t = 5.9 s"
     assert summary["duration"] == 5.9
-    assert (tmp_path / "trajectory.csv").read_text().count("\n") == 1 + 60
+    assert SimulationResult.load_csv(tmp_path / "trajectory.csv").times.size == 60
     assert "interrupted by Ctrl-C" in capsys.readouterr().err
 
 

@@ -213,19 +213,26 @@ def write_not_started_summary(path: Path, reason: str) -> None:
 
 
 def write_hardware_outputs(run: RealTimeRun, experiment: Experiment, out: Path) -> dict[str, Any]:
-    """``trajectory.csv`` (as ``simulate`` writes, less the obstacle columns),
-    ``telemetry.csv`` (everything per cycle) and ``summary.json``; return the summary."""
+    """``trajectory.csv`` (the result, as ``simulate`` writes it:
+    :meth:`hybridkit.SimulationResult.save_csv`), ``telemetry.csv`` (the first columns of
+    the trajectory, every telemetry channel and ``decision_late``, one row per cycle) and
+    ``summary.json``; return the summary."""
     out.mkdir(parents=True, exist_ok=True)
     result = run.result
+    result.save_csv(out / "trajectory.csv")
     columns = trajectory_columns(result)
-    write_csv(out / "trajectory.csv", columns)
     late = np.zeros(result.times.size, dtype=int)
     for decision in result.decisions:  # the intervals a late decision left in the old mode
         if decision.late:
             late[result.times >= decision.time] = 1
         else:
             late[result.times >= decision.time] = 0
-    write_csv(out / "telemetry.csv", {**columns, **result.channels, "decision_late": late})
+    write_csv(
+        out / "telemetry.csv",
+        {**columns, **result.channels, "decision_late": late},
+        "hybridkit-snake telemetry: one row per control cycle",
+        integrity=True,
+    )
     summary = {key: hardware_summary(run, experiment)[key] for key in HARDWARE_SUMMARY_KEYS}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
