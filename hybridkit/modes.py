@@ -175,6 +175,12 @@ class ModeSpace:
             UnknownModeError: naming ``what`` and the space, e.g. for a mode of another robot.
         """
         if not self.includes(mode):
+            if isinstance(mode, int) and not isinstance(mode, bool):
+                raise UnknownModeError(
+                    mode,
+                    f"{what}: a Mode, not a number; pass modes.mode({mode}) (this space has "
+                    f"modes 1..{self.count})",
+                )
             raise UnknownModeError(mode, f"{what}: a mode of this space, {self._description()}")
         return mode
 

@@ -51,7 +51,7 @@ from hybridkit.modes import Mode
 from hybridkit.parameter_sources import PredictionPolicy, check_policy
 from hybridkit.system import HybridSystem
 from hybridkit.transitions import RowTransitions
-from hybridkit.validation import FloatArray, positive_float
+from hybridkit.validation import FloatArray, positive_float, user_stacklevel
 
 RK4_STABILITY_LIMIT = 2.785
 """Where the classical RK4 method's stability region meets the negative real axis,
@@ -376,7 +376,7 @@ def predict_batch(
         phi[alive] = np.where(diverged[:, None], current, advanced)
         if diverged.any():
             for row in np.flatnonzero(diverged):
-                warn_diverged(modes[alive[row]], t0, j, t, float(stiffness[row]), h, 4)
+                warn_diverged(modes[alive[row]], t0, j, t, float(stiffness[row]), h)
             batch, alive = reject(batch, alive, ~diverged, DIVERGED, stiffness, t, f"step {j}")
             if alive.size == 0:
                 break
@@ -397,18 +397,16 @@ def predict_batch(
     return tuple(predictions)
 
 
-def warn_diverged(
-    mode: Mode, t0: float, step: int, t: float, stiffness: float, h: float, stacklevel: int
-) -> None:
+def warn_diverged(mode: Mode, t0: float, step: int, t: float, stiffness: float, h: float) -> None:
     """Say that ``mode``'s prediction diverged at ``step``, so it is not ranked (both the
-    numpy and the compiled path; ``stacklevel`` points at the predictor's caller's caller)."""
+    numpy and the compiled path; the warning points at the user's call, outside hybridkit)."""
     warnings.warn(
         f"the prediction of {mode} from t = {t0:.6g} s diverged at step {step} "
         f"(t = {t:.6g} s): RK4 stiffness estimate |h lambda| = {stiffness:.3g} > "
         f"{RK4_STABILITY_LIMIT}; it is not ranked (shorten the prediction step "
         f"h = {h:.3g} s, or lower the gains)",
         PredictionDivergedWarning,
-        stacklevel=stacklevel,
+        stacklevel=user_stacklevel(),
     )
 
 

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from hybridkit.errors import ParameterError, SweepDatasetError, SweepDataWarning
+from hybridkit.validation import user_stacklevel
 
 Row = dict[str, Any]
 
@@ -229,7 +230,7 @@ def read_sweep(dataset: Path | str) -> list[Row]:
             f"{folder}: {len(skipped)} file(s) are not a readable row of their run and are "
             f"left out (the sweep redoes them): {', '.join(skipped[:5])}",
             SweepDataWarning,
-            stacklevel=2,
+            stacklevel=user_stacklevel(),
         )
     return sorted(rows, key=lambda row: str(row["run_id"]))
 

@@ -7,6 +7,8 @@ instead of a traceback from deep inside numpy.
 from __future__ import annotations
 
 import math
+import os
+import sys
 from typing import Any
 
 import numpy as np
@@ -69,3 +71,18 @@ def non_negative_float(name: str, value: float) -> float:
     if number < 0.0:
         raise ParameterError(f"{name} must be >= 0, got {value!r}")
     return number
+
+
+def user_stacklevel() -> int:
+    """The ``stacklevel`` for :func:`warnings.warn` that points at the first frame outside
+    hybridkit: the user's call (``simulate(...)``), not a module of the library. Call it
+    from the function that warns."""
+    package = os.path.dirname(os.path.abspath(__file__))
+    frame = sys._getframe(1)
+    level = 1
+    while frame.f_back is not None and os.path.abspath(frame.f_code.co_filename).startswith(
+        package
+    ):
+        frame = frame.f_back
+        level += 1
+    return level

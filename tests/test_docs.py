@@ -23,6 +23,6 @@ def test_every_python_block_runs(page, tmp_path, monkeypatch):
     """A page's blocks run in order in one namespace, as a reader runs them (the
     tutorial builds on its earlier blocks)."""
     monkeypatch.chdir(tmp_path)
-    namespace: dict[str, object] = {}
+    namespace: dict[str, object] = {"__name__": "__main__"}  # as a reader's script runs
     for number, block in enumerate(BLOCKS[page]):
         exec(compile(block, f"<{page} block {number}>", "exec"), namespace)

@@ -232,10 +232,11 @@ def test_a_diverging_prediction_is_reported_and_not_ranked(train_model):
     assert prediction.violation.where.endswith("step 0")
     assert prediction.violation.margin == pytest.approx(h * lam, rel=0.05)
     assert not prediction.feasible
-    with pytest.warns(PredictionDivergedWarning):
+    with pytest.warns(PredictionDivergedWarning) as caught:
         decision = ExhaustiveScheduler(PredictionSettings(1.0, h)).decide(
             stiff, DecisionContext(q0, 0.0, mode, mode), np.random.default_rng(0)
         )
+    assert {record.filename for record in caught} == {__file__}  # the user's call, not ours
     assert mode not in decision.costs
     assert decision.rejections[mode].guard == "prediction diverged"
 
@@ -326,3 +327,25 @@ def test_one_base_catches_every_definition_problem(train_model):
         empty.validate()
     with pytest.raises(DefinitionError, match=r"^the hybrid system has 1 problem\(s\):"):
         dataclasses.replace(train_system(train_model), modes=ModeSpace(9, min_active=3))
+
+
+def test_a_fixed_mode_may_be_a_number_and_a_mode_of_another_kind_says_what_to_pass(train_model):
+    system = train_system(train_model)
+    context = DecisionContext(
+        np.array(TRAIN_START), 0.0, system.modes.mode(1), system.modes.mode(1)
+    )
+    by_number = FixedScheduler(3).decide(system, context, np.random.default_rng(0))
+    assert by_number.chosen == system.modes.mode(3)
+    with pytest.raises(
+        UnknownModeError, match=r"pass modes\.mode\(2\) \(this space has modes 1\.\.5\)"
+    ):
+        system.require_mode(2)  # type: ignore[arg-type]
+    with pytest.raises(UnknownModeError, match=r"a mode number in 1\.\.5"):
+        FixedScheduler(9).decide(system, context, np.random.default_rng(0))
+
+
+def test_a_compiled_model_points_to_the_declaration_to_export(train_model):
+    with pytest.raises(
+        ParameterError, match=r"export the declaration instead, KinematicModel\.export"
+    ):
+        train_model.export("c", "out")

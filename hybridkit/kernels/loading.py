@@ -26,6 +26,7 @@ from types import ModuleType
 from hybridkit.errors import CacheIntegrityWarning
 from hybridkit.kernels.module_source import helpers_fingerprint
 from hybridkit.symbolic.cache import default_cache_directory
+from hybridkit.validation import user_stacklevel
 
 _LOADED: dict[str, ModuleType] = {}
 _FALLBACK: list[Path] = []
@@ -65,7 +66,7 @@ def _written(directory: Path, key: str, source: str) -> Path:
         warnings.warn(
             f"compiled-kernel cache file {path}: its content does not match its key; rewriting it",
             CacheIntegrityWarning,
-            stacklevel=4,
+            stacklevel=user_stacklevel(),
         )
     directory.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(dir=directory, suffix=".tmp")

@@ -21,6 +21,7 @@ from types import ModuleType
 from typing import Any
 
 from hybridkit.errors import CacheIntegrityWarning
+from hybridkit.validation import user_stacklevel
 
 _CHECKED: set[str] = set()
 
@@ -79,6 +80,6 @@ def repair(functions: Iterable[Any]) -> list[Path]:
             f"numba cache files that could not be read were removed and are compiled "
             f"again: {names}",
             CacheIntegrityWarning,
-            stacklevel=3,
+            stacklevel=user_stacklevel(),
         )
     return removed

@@ -179,7 +179,7 @@ def compiled_predict_batch(
             violation = GuardViolation(NON_FINITE_COST, float(margin[index]), t, where)
         elif code == codes.STATUS_DIVERGED:
             stiffness = float(margin[index])
-            warn_diverged(mode, t0, j, t, stiffness, float(steps_h[j]), 6)
+            warn_diverged(mode, t0, j, t, stiffness, float(steps_h[j]))
             violation = GuardViolation(DIVERGED, stiffness, t, f"prediction of {mode}, step {j}")
         predictions.append(
             Prediction(

@@ -13,9 +13,14 @@ from hybridkit.system import HybridSystem
 
 @dataclass(frozen=True)
 class FixedScheduler:
-    """Always ``mode``, whatever the state; checks no guard."""
+    """Always ``mode``, whatever the state; checks no guard.
 
-    mode: Mode
+    Args:
+        mode: A mode of the system, or its number in the system's mode space (``1`` is
+            ``system.modes.mode(1)``).
+    """
+
+    mode: Mode | int
 
     def decide(
         self, system: HybridSystem, context: DecisionContext, rng: np.random.Generator
@@ -23,7 +28,10 @@ class FixedScheduler:
         """``self.mode``.
 
         Raises:
-            UnknownModeError: if ``mode`` is not a mode of ``system``.
+            UnknownModeError: if ``mode`` is not a mode (or mode number) of ``system``.
         """
-        system.require_mode(self.mode, "FixedScheduler.mode")
-        return Decision(context.t, context.current, self.mode, (self.mode,))
+        if isinstance(self.mode, Mode):
+            chosen = system.require_mode(self.mode, "FixedScheduler.mode")
+        else:
+            chosen = system.modes.mode(self.mode)
+        return Decision(context.t, context.current, chosen, (chosen,))

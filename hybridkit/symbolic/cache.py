@@ -28,6 +28,7 @@ import sympy
 
 from hybridkit.errors import CacheIntegrityWarning
 from hybridkit.symbolic.differentiation import differentiator
+from hybridkit.validation import user_stacklevel
 
 CODEGEN_VERSION = "4"
 CHECKSUM_PREFIX = "# hybridkit-module sha256="
@@ -134,7 +135,7 @@ class CompilationCache:
             warnings.warn(
                 f"compiled-model cache file {path}: {why}; regenerating it",
                 CacheIntegrityWarning,
-                stacklevel=3,
+                stacklevel=user_stacklevel(),
             )
 
     def get_recipe(self, recipe: str) -> dict[str, object] | None:

@@ -18,7 +18,12 @@ import numpy as np
 import sympy as sp
 from numpy.typing import ArrayLike
 
-from hybridkit.errors import DimensionError, ModelDefinitionError, NonFiniteValueError
+from hybridkit.errors import (
+    DimensionError,
+    ModelDefinitionError,
+    NonFiniteValueError,
+    ParameterError,
+)
 from hybridkit.symbolic.cache import CompilationCache, cache_key, load_namespace
 from hybridkit.symbolic.codegen import MODULE_HEADER, Flavour, Output, generate_function
 from hybridkit.symbolic.differentiation import jacobian
@@ -238,6 +243,19 @@ class CompiledModel:
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (CompiledModel, (self.source, self.key))
+
+    def export(self, *arguments: object, **keywords: object) -> None:
+        """A compiled model holds numeric code only; the symbolic declaration exports.
+
+        Raises:
+            ParameterError: always, saying to call ``KinematicModel.export`` (the model
+                before ``compile()``).
+        """
+        raise ParameterError(
+            f"CompiledModel {self.name!r} holds the generated numeric code only: export the "
+            "declaration instead, KinematicModel.export(format, folder) (the model before "
+            ".compile()), or hybridkit.export_model"
+        )
 
     def __repr__(self) -> str:
         return (
