@@ -227,5 +227,10 @@ class SweepDataWarning(HybridkitWarning):
     """A file of a sweep's folder is not a readable row of its run and was left out."""
 
 
+class TrackingResidualWarning(HybridkitWarning):
+    """Eq. (5) cannot make ``w`` follow ``w_d`` exactly: ``A~ v`` is not in the range of
+    ``B~`` (a constraint row without an actuated coordinate, say)."""
+
+
 class PredictionDivergedWarning(HybridkitWarning):
     """A candidate's fixed-step prediction of eq. (13) diverged; it was not ranked."""

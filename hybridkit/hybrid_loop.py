@@ -19,20 +19,33 @@ the plant has it, so whatever ends a run, the recorder holds everything gathered
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Mapping
 from typing import Literal, Protocol
 
 import numpy as np
 
 from hybridkit import stop_signals
-from hybridkit.errors import HybridkitError, ParameterError, RunInterrupted
+from hybridkit.errors import (
+    HybridkitError,
+    ParameterError,
+    RunInterrupted,
+    TrackingResidualWarning,
+)
 from hybridkit.modes import Mode
 from hybridkit.result import DecisionRecord, SimulationResult
 from hybridkit.scheduling.decision import DecisionContext, ModeScheduler
 from hybridkit.system import HybridSystem, LoopEvaluation
-from hybridkit.validation import FloatArray
+from hybridkit.validation import FloatArray, user_stacklevel
 
 OnError = Literal["raise", "stop"]
+
+TRACKING_RESIDUAL = "tracking_residual"
+"""The channel every run records: eq. (5)'s ``|B~ u - A~ v|`` at each sample."""
+
+TRACKING_TOLERANCE = 1e-6
+"""A residual above this (in the units of ``A~ w'``, m/s for a no-slip row) is reported
+once per run with a :class:`~hybridkit.errors.TrackingResidualWarning`."""
 
 
 class Channel(Protocol):
@@ -89,6 +102,7 @@ class Recorder:
         self.margins: dict[str, list[float]] = {g.name: [] for g in system.flow_guards}
         self.extra: dict[str, list[float]] = {name: [] for name in self.channels}
         self.decisions: list[DecisionRecord] = []
+        self._residual_reported = False
 
     def __len__(self) -> int:
         return len(self.times)
@@ -111,6 +125,18 @@ class Recorder:
         margins = {g.name: g.margin(kinematics, t) for g in self.system.flow_guards}
         values = {name: channel(q, t) for name, channel in self.channels.items()}
         values.update({name: float(value) for name, value in (extra or {}).items()})
+        residual = evaluation.control.residual
+        values[TRACKING_RESIDUAL] = residual
+        if residual > TRACKING_TOLERANCE and not self._residual_reported:
+            self._residual_reported = True
+            warnings.warn(
+                f"eq. (5) cannot track w_d exactly in {kinematics.mode} at t = {t:.6g} s: "
+                f"|B~ u - A~ v| = {residual:.3g} > {TRACKING_TOLERANCE:g} (A~ v is not in the "
+                f"range of B~); the run goes on, recording it as channel "
+                f"{TRACKING_RESIDUAL!r} (said once per run)",
+                TrackingResidualWarning,
+                stacklevel=user_stacklevel(),
+            )
         with stop_signals.deferred():  # a sample is recorded whole or not at all
             count = len(self.times)
             for name in values:

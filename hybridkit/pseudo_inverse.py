@@ -43,6 +43,9 @@ class ControlStep:
         null_space: The second term of eq. (5).
         det: ``det(A~^T A~)``.
         sigma_min: Smallest singular value of ``A~``.
+        residual: ``|B~ u - A~ v|`` with ``v = w'_d - K (w - w_d)``: how far eq. (5)'s
+            least-squares answer misses the reference (0 up to rounding when ``A~ v`` is in
+            the range of ``B~``; then the closed loop is eq. (7)).
     """
 
     u: FloatArray
@@ -50,6 +53,7 @@ class ControlStep:
     null_space: FloatArray
     det: float
     sigma_min: float
+    residual: float = 0.0
 
 
 def _gain_matrix(K: float | ArrayLike) -> FloatArray | float:
@@ -120,14 +124,21 @@ class PseudoInverseController:
         """
         self._check_singular(kinematics)
         A, B = kinematics.A_tilde, kinematics.B_tilde
-        error = w - w_d
-        feedback = self._gain * error if isinstance(self._gain, float) else self._gain @ error
+        task = A @ self.tracking_velocity(w, w_d, w_d_rate)
         B_inverse = self._inverse(B)
-        tracking = B_inverse @ (A @ (w_d_rate - feedback))
+        tracking = B_inverse @ task
         null_space = self.k_n * (eta - B_inverse @ (B @ eta))
-        return ControlStep(
-            tracking + null_space, tracking, null_space, kinematics.det, kinematics.sigma_min
-        )
+        u = tracking + null_space
+        residual = float(np.linalg.norm(B @ u - task))
+        return ControlStep(u, tracking, null_space, kinematics.det, kinematics.sigma_min, residual)
+
+    def tracking_velocity(self, w: FloatArray, w_d: FloatArray, w_d_rate: FloatArray) -> FloatArray:
+        """``v = w'_d - K (w - w_d)``, the velocity eq. (5) asks of ``w``; eq. (7) is
+        ``w' = v`` when it can be met. Rows of ``(N, n_w)`` arrays are ``N`` instants."""
+        error = w - w_d
+        feedback = self._gain * error if isinstance(self._gain, float) else error @ self._gain.T
+        result: FloatArray = w_d_rate - feedback
+        return result
 
     def compute_batch(
         self,
@@ -143,9 +154,7 @@ class PseudoInverseController:
 
         Checks no singularity: the caller's flow guards do (eq. (12)).
         """
-        error = w - w_d
-        feedback = self._gain * error if isinstance(self._gain, float) else self._gain @ error
-        task = A_tilde @ (w_d_rate - feedback)  # (M, m)
+        task = A_tilde @ self.tracking_velocity(w, w_d, w_d_rate)  # (M, m)
         right = np.stack([task, (B_tilde @ eta[:, :, None])[:, :, 0]], axis=2)  # (M, m, 2)
         solved = self._apply_inverse_batch(B_tilde, right)  # B~^+ [task, B~ eta]
         result: FloatArray = solved[:, :, 0] + self.k_n * (eta - solved[:, :, 1])

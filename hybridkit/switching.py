@@ -130,8 +130,13 @@ class SwitchingController:
             tracking = (1.0 - s) * tracking + s * evaluation.control.tracking
             null_space = (1.0 - s) * null_space + s * evaluation.control.null_space
         u = tracking + null_space
-        control = ControlStep(
-            u, tracking, null_space, evaluation.control.det, evaluation.control.sigma_min
+        control = ControlStep(  # the residual of the rows being blended into
+            u,
+            tracking,
+            null_space,
+            evaluation.control.det,
+            evaluation.control.sigma_min,
+            evaluation.control.residual,
         )
         return replace(evaluation, control=control, w_rate=plant_rate(evaluation.kinematics, u))
 

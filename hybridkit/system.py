@@ -24,13 +24,14 @@ results record margins by name.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from hybridkit.costs.base import Cost
-from hybridkit.errors import SystemDefinitionError
+from hybridkit.errors import SystemDefinitionError, TrackingResidualWarning
 from hybridkit.guards.base import FlowGuard, SwitchGuard
 from hybridkit.kernels import BACKENDS, Backend
 from hybridkit.kinematics import ModeKinematics, evaluate_mode
@@ -40,7 +41,7 @@ from hybridkit.pseudo_inverse import ControlStep, PseudoInverseController
 from hybridkit.reference import Reference
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.transitions import InstantTransition, TransitionModel
-from hybridkit.validation import FloatArray
+from hybridkit.validation import FloatArray, user_stacklevel
 
 
 @dataclass(frozen=True)
@@ -132,6 +133,28 @@ class HybridSystem:
         problems = self._problems()
         if problems:
             raise SystemDefinitionError(problems)
+        unactuated = self.unactuated_rows
+        if unactuated:
+            warnings.warn(
+                f"constraint row(s) {list(unactuated)} of model {self.model.name!r} have no "
+                "actuated coordinate (their B row is zero at every configuration tried): in a "
+                "mode with them, eq. (5) tracks w_d exactly only where A~ w'_d obeys them; "
+                "runs record the miss as channel 'tracking_residual'",
+                TrackingResidualWarning,
+                stacklevel=user_stacklevel(),
+            )
+
+    @property
+    def unactuated_rows(self) -> tuple[str, ...]:
+        """The constraint rows whose ``B`` row is zero: no actuated coordinate moves them,
+        so they constrain ``w'`` alone (a tractor's own rear axle). Found numerically, at
+        three seeded random configurations."""
+        rng = np.random.default_rng(0)
+        zero = np.ones(self.model.n_constraints, dtype=bool)
+        for _ in range(3):
+            _, B = self.model.unchecked.matrices(rng.uniform(-1.0, 1.0, self.model.n_q))
+            zero &= np.all(np.asarray(B) == 0.0, axis=1)
+        return tuple(name for name, z in zip(self.model.constraint_names, zero, strict=True) if z)
 
     def _problems(self) -> list[str]:
         problems: list[str] = []

@@ -28,7 +28,6 @@ class CompiledClosedLoop:
         self.plan = plan
         self._module = kernel_module(system, plan)
         self._masks: dict[Mode, FloatArray] = {}
-        self._gain = system.controller._gain
         self._parameters = np.zeros(plan.parameter_count)
         self._gradient = np.zeros(system.model.n_q)
         self._info = np.zeros(3)
@@ -52,9 +51,7 @@ class CompiledClosedLoop:
         if mask is None:
             mask = self._masks[mode] = row_masks([mode], self.system.model.n_constraints)[0]
         reference, n_w = self.system.reference, self.system.model.n_w
-        error = q[:n_w] - reference.value(t)
-        feedback = self._gain * error if isinstance(self._gain, float) else self._gain @ error
-        v = reference.rate(t) - feedback
+        v = self.system.controller.tracking_velocity(q[:n_w], reference.value(t), reference.rate(t))
         self.plan.parameters_at(t, self._parameters)
         q_rate = np.empty(self.system.model.n_q)
         value = self._module.closed_loop_rate(

@@ -205,16 +205,10 @@ def _tracking(
     desired = np.array([reference.value(float(t)) for t in times]).reshape(-1, n_w)
     rates = np.array([reference.rate(float(t)) for t in times]).reshape(-1, n_w)
     error0 = q0[:n_w] - desired[0]
-    gain = controller._gain
-    if isinstance(gain, float):
-        decay = np.exp(-gain * (times - t0))
-        errors = decay[:, None] * error0[None, :]
-        feedback = gain * errors
-    else:
-        errors = np.array([controller.error_transition(float(t) - t0) @ error0 for t in times])
-        feedback = errors @ np.asarray(gain).T
-    w_hat = np.ascontiguousarray(desired + errors)
-    return w_hat, np.ascontiguousarray(rates - feedback)
+    decays = [controller.error_transition(float(t) - t0) for t in times]
+    errors = np.array([d * error0 if d.ndim == 0 else d @ error0 for d in decays])
+    w_hat = np.ascontiguousarray(desired + errors.reshape(-1, n_w))
+    return w_hat, np.ascontiguousarray(controller.tracking_velocity(w_hat, desired, rates))
 
 
 def _parameters(plan: KernelPlan, times: FloatArray) -> FloatArray:
