@@ -20,7 +20,12 @@ from hybridkit.costs import (
     ZeroCost,
 )
 from hybridkit.csv_io import read_csv, write_csv
-from hybridkit.geometry import segment_distances, segment_pair_distances
+from hybridkit.geometry import (
+    box_corners,
+    convex_clearances,
+    segment_distances,
+    segment_pair_distances,
+)
 from hybridkit.guards import (
     CommonSupportGuard,
     DeterminantGuard,
@@ -191,10 +196,12 @@ __all__ = [
     "ZeroCost",
     "__version__",
     "as_vector",
+    "box_corners",
     "checked_pose",
     "compile_recipe",
     "compile_scalar_function",
     "compile_scalar_recipe",
+    "convex_clearances",
     "evaluate_mode",
     "export_model",
     "finite_float",

@@ -87,3 +87,65 @@ def _point_segment(
     gap = point - (start + along[..., None] * edge)
     result: FloatArray = np.sqrt(np.einsum("...i,...i->...", gap, gap))
     return result
+
+
+def box_corners(
+    starts: FloatArray, ends: FloatArray, half_widths: FloatArray | float
+) -> FloatArray:
+    """The corners ``(..., 4, 2)``, in order around, of planar boxes: the segment
+    ``start -> end`` (the box's length) widened by ``half_width`` on each side, with flat
+    ends (a capsule has round ones). ``starts``, ``ends`` are ``(..., 2)``, ``half_widths``
+    broadcasts against ``(...)``."""
+    edge = ends - starts
+    length = np.sqrt(np.einsum("...i,...i->...", edge, edge))
+    along = edge / np.where(length > 0, length, 1.0)[..., None]
+    side = np.stack([-along[..., 1], along[..., 0]], axis=-1) * np.asarray(half_widths)[..., None]
+    result: FloatArray = np.stack([starts - side, ends - side, ends + side, starts + side], axis=-2)
+    return result
+
+
+def convex_clearances(first: FloatArray, second: FloatArray) -> FloatArray:
+    """Signed clearance [m] between planar convex polygons (vertices in order around,
+    ``(..., k, 2)``; a segment is two vertices, a point one vertex repeated).
+
+    Positive: their distance (the least vertex-to-edge distance, exact for disjoint
+    convex polygons). Negative or zero: they overlap, by the least translation that
+    separates them (the separating-axis theorem's smallest overlap). The result is
+    ``(...)``.
+    """
+    distance = np.minimum(
+        _vertex_edge_distances(first, second), _vertex_edge_distances(second, first)
+    )
+    separation = np.maximum(_axis_separation(first, second), _axis_separation(second, first))
+    result: FloatArray = np.where(separation > 0.0, distance, np.minimum(separation, 0.0))
+    return result
+
+
+def _vertex_edge_distances(points: FloatArray, polygon: FloatArray) -> FloatArray:
+    """Least distance from any vertex of ``points`` to any edge of ``polygon``."""
+    starts = polygon
+    edges = np.roll(polygon, -1, axis=-2) - polygon  # (..., k, 2)
+    lengths = np.einsum("...i,...i->...", edges, edges)
+    safe = np.where(lengths > 0, lengths, 1.0)
+    offsets = points[..., :, None, :] - starts[..., None, :, :]  # (..., p, k, 2)
+    along = np.clip(np.einsum("...pki,...ki->...pk", offsets, edges) / safe[..., None, :], 0, 1)
+    gaps = offsets - along[..., None] * edges[..., None, :, :]
+    result: FloatArray = np.sqrt(np.einsum("...i,...i->...", gaps, gaps)).min(axis=(-2, -1))
+    return result
+
+
+def _axis_separation(polygon: FloatArray, other: FloatArray) -> FloatArray:
+    """The largest gap between the shadows of the two shapes on ``polygon``'s edge
+    normals (negative where every shadow overlaps); ``-inf`` for a point."""
+    edges = np.roll(polygon, -1, axis=-2) - polygon
+    normals = np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
+    lengths = np.sqrt(np.einsum("...i,...i->...", normals, normals))
+    valid = lengths > 1e-15
+    normals = normals / np.where(valid, lengths, 1.0)[..., None]
+    own = np.einsum("...pi,...ki->...kp", polygon, normals)  # (..., k axes, p points)
+    theirs = np.einsum("...pi,...ki->...kp", other, normals)
+    gaps = np.maximum(
+        theirs.min(axis=-1) - own.max(axis=-1), own.min(axis=-1) - theirs.max(axis=-1)
+    )
+    result: FloatArray = np.where(valid, gaps, -np.inf).max(axis=-1)
+    return result

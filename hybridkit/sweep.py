@@ -137,11 +137,17 @@ def _storable(value: Any) -> bool:
 
 def _unstorable(result: Mapping[str, Any], parameters: Mapping[str, Any]) -> str:
     """Why ``result`` cannot be a row ("" if it can)."""
-    clashes = sorted(k for k in result if k in RESERVED or k in parameters)
+    clashes = sorted(k for k in result if k in RESERVED)
     if clashes:
         return (
             f"the run returned {clashes}, which are the sweep's own columns "
-            f"({', '.join(RESERVED)} and the parameters); rename them"
+            f"({', '.join(RESERVED)}); rename them"
+        )
+    changed = sorted(k for k in result if k in parameters and result[k] != parameters[k])
+    if changed:
+        return (
+            f"the run returned {changed} with other values than its parameters "
+            f"({', '.join(f'{k} = {result[k]!r}, not {parameters[k]!r}' for k in changed)})"
         )
     for key, value in result.items():
         if not isinstance(key, str):

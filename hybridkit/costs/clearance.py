@@ -3,12 +3,13 @@ r"""An obstacle term on surface clearance: the obstacle's and the bodies' sizes 
 .. math::  V = w \sum_b \frac{1}{c_b}, \qquad
            c_b = \operatorname{dist}(o(t), S_b(q)) - r_b - r_{ob},
 
-over the model's collision bodies (capsules: a segment :math:`S_b` widened by
-:math:`r_b`) and an obstacle disc (or ball) of radius :math:`r_{ob}` centred at
-:math:`o(t)`, a run-time parameter. Eq. (9)'s :math:`a\sum_i 1/d_i` measures between
-centres, so a larger obstacle is no more repelling than a point; here the cost is
-infinite where a body touches the obstacle. The gradient is exact: with :math:`p^*` the
-point of :math:`S_b` nearest :math:`o` at parameter :math:`s^*`,
+over the model's capsule bodies (a segment :math:`S_b` widened by :math:`r_b`; boxes,
+such as wheels, are left to the guards) and an obstacle disc (or ball) of radius
+:math:`r_{ob}` centred at :math:`o(t)`, a run-time parameter. Eq. (9)'s
+:math:`a\sum_i 1/d_i` measures between centres, so a larger obstacle is no more
+repelling than a point; here the cost is infinite where a body touches the obstacle.
+The gradient is exact: with :math:`p^*` the point of :math:`S_b` nearest :math:`o` at
+parameter :math:`s^*`,
 :math:`\partial c_b/\partial q = -n^T((1 - s^*) J_{start} + s^* J_{end})` with
 :math:`n = (o - p^*)/|o - p^*|` (the envelope theorem), the Jacobians generated from the
 symbolic model. Where a body touches (:math:`c_b \le 0`) ``V`` is infinite with a zero
@@ -17,7 +18,7 @@ gradient.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -49,6 +50,7 @@ class ObstacleClearanceCost(Cost):
     obstacle: ParameterSource
     obstacle_radius: float
     weight: float = 1.0
+    _capsules: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not self.model.collision_body_names:
@@ -61,9 +63,11 @@ class ObstacleClearanceCost(Cost):
         shape = np.shape(self.obstacle.at(0.0))
         if shape != (self.model.dimension,):
             raise DimensionError("obstacle centre", f"({self.model.dimension},)", shape)
+        capsules = np.array([k == "capsule" for k in self.model.collision_shapes], dtype=bool)
+        object.__setattr__(self, "_capsules", capsules)
 
     def clearances(self, q: FloatArray, t: float) -> FloatArray:
-        """``c_b`` of every body at ``q``, ``(S,)`` [m]."""
+        """``c_b`` of every body at ``q``, ``(S,)`` [m] (a box's as if it were a capsule)."""
         ends = self.model.unchecked.collision_ends(q)
         return self._clearances(ends, self.obstacle.at(t))[0]
 
@@ -89,6 +93,7 @@ class ObstacleClearanceCost(Cost):
     ) -> tuple[FloatArray, FloatArray]:
         count = len(self.model.collision_body_names)
         clearance, s, normal = self._clearances(ends, centre)
+        clearance = np.where(self._capsules, clearance, np.inf)  # boxes do not count
         clear = np.asarray(clearance > 0.0)
         safe = np.where(clear, clearance, 1.0)
         values = np.where(clear.all(axis=-1), self.weight * np.sum(1.0 / safe, axis=-1), np.inf)

@@ -1,14 +1,19 @@
 """Self-collision: the model's capsule bodies kept apart, as a flow guard.
 
 A model declares collision bodies, segments between points of ``q`` widened by a
-radius (:meth:`~hybridkit.symbolic.model.KinematicModel.add_collision_body`), and which
-pairs may touch (:meth:`~hybridkit.symbolic.model.KinematicModel.allow_contact`). The
-margin is the least surface clearance [m] over the other pairs,
+radius with round ends (capsules, discs) or flat ones (planar boxes: a wheel seen from
+above) (:meth:`~hybridkit.symbolic.model.KinematicModel.add_collision_body`), which
+pairs may touch (:meth:`~hybridkit.symbolic.model.KinematicModel.allow_contact`) and
+which bodies outside the all-pairs rule to check against each other
+(:meth:`~hybridkit.symbolic.model.KinematicModel.check_pair`). The margin is the least
+surface clearance [m] over the pairs checked,
 
-.. math::  \\min_{(i, j)} \\; d(S_i, S_j) - r_i - r_j ,
+.. math::  \\min_{(i, j)} \\; d(C_i, C_j) - r_i - r_j ,
 
-with :math:`d` the least distance between the two segments
-(:func:`hybridkit.geometry.segment_pair_distances`): negative once two bodies overlap.
+with :math:`C` a capsule's centre segment (radius :math:`r`) or a box's rectangle
+(radius 0) and :math:`d` their signed distance: between two segments
+:func:`hybridkit.geometry.segment_pair_distances`; with a box
+:func:`hybridkit.geometry.convex_clearances`, negative by the depth of an overlap.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ import numpy as np
 
 from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.errors import ModelDefinitionError
-from hybridkit.geometry import segment_pair_distances
+from hybridkit.geometry import box_corners, convex_clearances, segment_pair_distances
 from hybridkit.guards.base import FlowGuard
 from hybridkit.kinematics import ModeKinematics
 from hybridkit.symbolic.compiled_model import CompiledModel
@@ -35,14 +40,38 @@ def pair_clearances(model: CompiledModel, ends: FloatArray) -> FloatArray:
     count = len(model.collision_body_names)
     starts, finishes = ends[..., :count, :], ends[..., count:, :]
     first, second = model.collision_pairs[:, 0], model.collision_pairs[:, 1]
-    distances = segment_pair_distances(
-        starts[..., first, :],
-        finishes[..., first, :],
-        starts[..., second, :],
-        finishes[..., second, :],
-    )
     radii = model.collision_radii
-    result: FloatArray = distances - radii[first] - radii[second]
+    boxes = np.array([shape == "box" for shape in model.collision_shapes], dtype=bool)
+    boxed = boxes[first] | boxes[second]  # pairs with a box: polygons, planar
+    round_first, round_second = first[~boxed], second[~boxed]
+    result: FloatArray = np.empty((*ends.shape[:-2], first.size))
+    result[..., ~boxed] = (
+        segment_pair_distances(
+            starts[..., round_first, :],
+            finishes[..., round_first, :],
+            starts[..., round_second, :],
+            finishes[..., round_second, :],
+        )
+        - radii[round_first]
+        - radii[round_second]
+    )
+    if boxed.any():
+        cores = _cores(starts, finishes, radii, boxes)  # (..., S, 4, 2)
+        core_radii = np.where(boxes, 0.0, radii)
+        flat_first, flat_second = first[boxed], second[boxed]
+        gaps = convex_clearances(cores[..., flat_first, :, :], cores[..., flat_second, :, :])
+        result[..., boxed] = gaps - core_radii[flat_first] - core_radii[flat_second]
+    return result
+
+
+def _cores(
+    starts: FloatArray, ends: FloatArray, radii: FloatArray, boxes: np.ndarray
+) -> FloatArray:
+    """Each body's core as four planar vertices: a box's corners, a capsule's segment
+    (its two ends, each twice)."""
+    corners = box_corners(starts, ends, radii)
+    segments = np.stack([starts, ends, ends, starts], axis=-2)
+    result: FloatArray = np.where(boxes[:, None, None], corners, segments)
     return result
 
 

@@ -166,3 +166,83 @@ def segment_distance(a0, a1, b0, b1, d1, d2):  # type: ignore[no-untyped-def]
     closest = min(closest, _point_to_segment(a1, b0, d2, safe_e))
     closest = min(closest, _point_to_segment(b0, a0, d1, safe_a))
     return min(closest, _point_to_segment(b1, a0, d1, safe_a))
+
+
+@njit(cache=True)
+def _body_core(ends, n_bodies, body, radius, box, out):  # type: ignore[no-untyped-def]
+    """Body ``body``'s core into ``out`` ``(4, 2)``, as
+    :func:`hybridkit.guards.self_collision.pair_clearances` builds it: a box's corners, a
+    capsule's segment (each end twice)."""
+    sx, sy = ends[body, 0], ends[body, 1]
+    ex, ey = ends[n_bodies + body, 0], ends[n_bodies + body, 1]
+    if not box:
+        out[0, 0], out[0, 1], out[1, 0], out[1, 1] = sx, sy, ex, ey
+        out[2, 0], out[2, 1], out[3, 0], out[3, 1] = ex, ey, sx, sy
+        return
+    dx, dy = ex - sx, ey - sy
+    length = math.sqrt(dx * dx + dy * dy)
+    scale = radius / length if length > 0.0 else 0.0
+    px, py = -dy * scale, dx * scale
+    out[0, 0], out[0, 1], out[1, 0], out[1, 1] = sx - px, sy - py, ex - px, ey - py
+    out[2, 0], out[2, 1], out[3, 0], out[3, 1] = ex + px, ey + py, sx + px, sy + py
+
+
+@njit(cache=True)
+def _vertex_edge_distance(points, polygon):  # type: ignore[no-untyped-def]
+    least = np.inf
+    k = polygon.shape[0]
+    for p in range(points.shape[0]):
+        for e in range(k):
+            f = (e + 1) % k
+            least = min(
+                least,
+                _point_segment(
+                    points[p, 0],
+                    points[p, 1],
+                    polygon[e, 0],
+                    polygon[e, 1],
+                    polygon[f, 0],
+                    polygon[f, 1],
+                ),
+            )
+    return least
+
+
+@njit(cache=True)
+def _axis_separation(polygon, other):  # type: ignore[no-untyped-def]
+    best = -np.inf
+    k = polygon.shape[0]
+    for e in range(k):
+        f = (e + 1) % k
+        nx, ny = -(polygon[f, 1] - polygon[e, 1]), polygon[f, 0] - polygon[e, 0]
+        length = math.sqrt(nx * nx + ny * ny)
+        if not length > 1e-15:
+            continue
+        nx, ny = nx / length, ny / length
+        own_low, own_high, low, high = np.inf, -np.inf, np.inf, -np.inf
+        for p in range(k):
+            value = polygon[p, 0] * nx + polygon[p, 1] * ny
+            own_low, own_high = min(own_low, value), max(own_high, value)
+        for p in range(other.shape[0]):
+            value = other[p, 0] * nx + other[p, 1] * ny
+            low, high = min(low, value), max(high, value)
+        best = max(best, max(low - own_high, own_low - high))
+    return best
+
+
+@njit(cache=True)
+def convex_clearance(first, second):  # type: ignore[no-untyped-def]
+    """:func:`hybridkit.geometry.convex_clearances` of two polygons ``(k, 2)``."""
+    distance = min(_vertex_edge_distance(first, second), _vertex_edge_distance(second, first))
+    separation = max(_axis_separation(first, second), _axis_separation(second, first))
+    return distance if separation > 0.0 else min(separation, 0.0)
+
+
+@njit(cache=True)
+def body_pair_clearance(ends, n_bodies, i, j, radius_i, radius_j, box_i, box_j, cores):  # type: ignore[no-untyped-def]
+    """Surface clearance of bodies ``i`` and ``j`` when one is a box (``cores`` is a
+    ``(2, 4, 2)`` scratch array)."""
+    _body_core(ends, n_bodies, i, radius_i, box_i, cores[0])
+    _body_core(ends, n_bodies, j, radius_j, box_j, cores[1])
+    gap = convex_clearance(cores[0], cores[1])
+    return gap - (0.0 if box_i else radius_i) - (0.0 if box_j else radius_j)

@@ -37,7 +37,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from hybridkit.kernels.geometry import segment_distance, support_margin
+from hybridkit.kernels.geometry import body_pair_clearance, segment_distance, support_margin
 from hybridkit.kernels.linear_algebra import (
     cholesky_solve,
     gram_cholesky,
@@ -55,6 +55,7 @@ DIMENSION = {dimension}
 SUPPORT_ROWS = np.array({support_rows!r}, dtype=np.int64)
 PAIRS = np.array({pairs!r}, dtype=np.int64).reshape(-1, 2)
 RADII = np.array({radii!r}, dtype=np.float64)
+BOXES = np.array({boxes!r}, dtype=np.bool_)
 NEEDS_DERIVATIVE = {needs}
 RK4_STABILITY_LIMIT = 2.785
 
@@ -133,8 +134,15 @@ _GUARD = {
     margin = np.inf
     for k in range(PAIRS.shape[0]):
         i, j = PAIRS[k, 0], PAIRS[k, 1]
-        gap = segment_distance(ends[i], ends[N_BODIES + i], ends[j], ends[N_BODIES + j], d1, d2)
-        margin = min(margin, gap - RADII[i] - RADII[j])
+        if BOXES[i] or BOXES[j]:
+            gap = body_pair_clearance(
+                ends, N_BODIES, i, j, RADII[i], RADII[j], BOXES[i], BOXES[j], cores
+            )
+        else:
+            gap = segment_distance(
+                ends[i], ends[N_BODIES + i], ends[j], ends[N_BODIES + j], d1, d2
+            ) - RADII[i] - RADII[j]
+        margin = min(margin, gap)
 """,
 }
 
@@ -150,7 +158,7 @@ def _cost(q, At, count, active_rows, det, factored, L, dA, p, constants, gradien
 
 
 @njit(cache=True)
-def _guards(q, det, mask, constants, support, centre, active, order, hull, ends, d1, d2):
+def _guards(q, det, mask, constants, support, centre, active, order, hull, ends, d1, d2, cores):
     \"\"\"Index and margin of the first flow guard that fails (-1 if none).\"\"\"
 {guards}
     return -1, 0.0
@@ -252,6 +260,7 @@ def _candidate(
     ends = np.zeros((max(2 * N_BODIES, 1), DIMENSION))
     d1 = np.zeros(DIMENSION)
     d2 = np.zeros(DIMENSION)
+    cores = np.zeros((2, 4, 2))
     q = np.zeros(N_Q)
     phi = phi0.copy()
     trial = np.zeros(N_PHI)
@@ -271,7 +280,7 @@ def _candidate(
             q[N_W + i] = phi[i]
         count, det, factored = _evaluate(q, mask, active_rows, A, B, dA, At, Bt, G, L)
         index, margin = _guards(
-            q, det, mask, constants, support, centre, active, order, hull, ends, d1, d2
+            q, det, mask, constants, support, centre, active, order, hull, ends, d1, d2, cores
         )
         integral_out[c] = integral
         step_out[c] = j
@@ -432,6 +441,7 @@ def module_source(plan: KernelPlan, model: CompiledModel) -> str:
             support_rows=[int(r) for r in model.support_point_rows],
             pairs=[int(v) for v in np.ravel(model.collision_pairs)],
             radii=[float(r) for r in model.collision_radii],
+            boxes=[shape == "box" for shape in model.collision_shapes],
             needs=plan.needs_derivative,
         )
     ]

@@ -51,6 +51,7 @@ def generate_model_source(model: KinematicModel) -> str:
         "has_bodies": bool(model.bodies),
         "collision_body_names": [c.name for c in model.collision_bodies],
         "collision_radii": [c.radius for c in model.collision_bodies],
+        "collision_shapes": [c.shape for c in model.collision_bodies],
         "collision_pairs": [list(pair) for pair in model.collision_pairs()],
     }
     parts = [MODULE_HEADER, f"METADATA = {metadata!r}\n\n"]
@@ -212,8 +213,9 @@ class CompiledModel:
         constraint_names: One per row of ``A`` and ``B``.
         point_names: The named points, in order.
         support_point_rows: For each support point, the constraint row it belongs to.
-        collision_body_names: The capsule bodies, in order.
-        collision_radii: Their radii [m], ``(S,)``.
+        collision_body_names: The collision bodies, in order.
+        collision_radii: Their radii [m] (a box's half width), ``(S,)``.
+        collision_shapes: ``"capsule"`` or ``"box"`` for each.
         collision_pairs: The index pairs ``(P, 2)`` that may not touch.
     """
 
@@ -233,6 +235,8 @@ class CompiledModel:
         self.collision_body_names: tuple[str, ...] = tuple(metadata["collision_body_names"])
         self.collision_radii = np.asarray(metadata["collision_radii"], dtype=float)
         self.collision_pairs = np.asarray(metadata["collision_pairs"], dtype=int).reshape(-1, 2)
+        shapes = metadata.get("collision_shapes", ["capsule"] * len(self.collision_body_names))
+        self.collision_shapes: tuple[str, ...] = tuple(shapes)
         functions: dict[str, Any] = {
             name: namespace[name] for name in GeneratedFunctions.__dataclass_fields__
         }

@@ -73,12 +73,18 @@ class BodyDeclaration:
 
 @dataclass(frozen=True)
 class CollisionBodyDeclaration:
-    """A capsule: the segment ``start -> end`` [m] widened by ``radius`` [m]."""
+    """A collision body: the segment ``start -> end`` [m] widened by ``radius`` [m],
+    with round ends (``shape = "capsule"``; a disc when the ends coincide) or flat ones
+    (``"box"``, planar models: a wheel seen from above). ``paired`` bodies are kept
+    apart from every other paired body; the others only from those named by
+    :meth:`KinematicModel.check_pair`."""
 
     name: str
     start: SymbolicPoint
     end: SymbolicPoint
     radius: float
+    shape: str = "capsule"
+    paired: bool = True
 
 
 @dataclass(frozen=True)
@@ -119,6 +125,7 @@ class KinematicModel:
         self.points: dict[str, SymbolicPoint] = {}
         self.collision_bodies: list[CollisionBodyDeclaration] = []
         self.allowed_contacts: list[tuple[str, str]] = []
+        self.checked_pairs: list[tuple[str, str]] = []
         self._late_problems: list[str] = []
 
     @property
@@ -183,12 +190,28 @@ class KinematicModel:
         self.points[name] = tuple(sp.sympify(x) for x in point)
 
     def add_collision_body(
-        self, name: str, start: Sequence[sp.Expr], end: Sequence[sp.Expr], radius: float
+        self,
+        name: str,
+        start: Sequence[sp.Expr],
+        end: Sequence[sp.Expr],
+        radius: float,
+        shape: str = "capsule",
+        paired: bool = True,
     ) -> None:
-        """Add a capsule body: the segment ``start -> end`` widened by ``radius`` [m].
+        """Add a collision body: the segment ``start -> end`` widened by ``radius`` [m].
 
-        Every pair of collision bodies must stay apart (the self-collision guard) unless
-        :meth:`allow_contact` exempts it.
+        Args:
+            name: Unique among the bodies.
+            start: One end of the body's centre line.
+            end: The other (the same point for a disc).
+            radius: How far the body reaches from its centre line [m] (a box's half
+                width).
+            shape: ``"capsule"`` (round ends; any dimension) or ``"box"`` (flat ends;
+                planar models only).
+            paired: Keep it apart from every other paired body (the self-collision
+                guard) unless :meth:`allow_contact` exempts the pair; with False, only
+                from the bodies :meth:`check_pair` names (a wheel against its
+                neighbour's wheels).
         """
         self.collision_bodies.append(
             CollisionBodyDeclaration(
@@ -196,8 +219,15 @@ class KinematicModel:
                 tuple(sp.sympify(x) for x in start),
                 tuple(sp.sympify(x) for x in end),
                 float(radius),
+                shape,
+                bool(paired),
             )
         )
+
+    def check_pair(self, first: str, second: str) -> None:
+        """Keep the collision bodies ``first`` and ``second`` apart, whether or not they
+        are paired with everything (the wheels of adjacent links)."""
+        self.checked_pairs.append((first, second))
 
     def allow_contact(self, first: str, second: str) -> None:
         """Exempt the collision bodies ``first`` and ``second`` from the self-collision
@@ -205,20 +235,28 @@ class KinematicModel:
         self.allowed_contacts.append((first, second))
 
     def collision_pairs(self) -> tuple[tuple[int, int], ...]:
-        """The index pairs ``(i, j)``, ``i < j``, of collision bodies that may not touch."""
+        """The index pairs ``(i, j)``, ``i < j``, of collision bodies that may not touch:
+        every two paired bodies not exempted by :meth:`allow_contact`, then the pairs
+        :meth:`check_pair` names."""
         index = {body.name: i for i, body in enumerate(self.collision_bodies)}
         allowed = {
             frozenset((index[a], index[b]))
             for a, b in self.allowed_contacts
             if a in index and b in index
         }
-        count = len(self.collision_bodies)
-        return tuple(
+        paired = [i for i, body in enumerate(self.collision_bodies) if body.paired]
+        pairs = [
             (i, j)
-            for i in range(count)
-            for j in range(i + 1, count)
+            for k, i in enumerate(paired)
+            for j in paired[k + 1 :]
             if frozenset((i, j)) not in allowed
-        )
+        ]
+        for a, b in self.checked_pairs:
+            if a in index and b in index and index[a] != index[b]:
+                pair = (min(index[a], index[b]), max(index[a], index[b]))
+                if pair not in pairs:
+                    pairs.append(pair)
+        return tuple(pairs)
 
     def validate(self) -> None:
         """Check the whole declaration and report every problem at once.
@@ -314,6 +352,16 @@ class KinematicModel:
                     f"but end has {len(body.end)}"
                 )
             dimensions.update({len(body.start), len(body.end)})
+            if body.shape not in ("capsule", "box"):
+                problems.append(
+                    f"collision body {body.name!r} has shape {body.shape!r}, expected "
+                    "'capsule' or 'box'"
+                )
+            elif body.shape == "box" and len(body.start) != 2:
+                problems.append(
+                    f"collision body {body.name!r} is a box in {len(body.start)} dimensions; "
+                    "boxes are planar (2 coordinates)"
+                )
             if not (body.radius >= 0 and body.radius < float("inf")):
                 problems.append(
                     f"collision body {body.name!r} has radius {body.radius!r}, expected a "
@@ -325,13 +373,17 @@ class KinematicModel:
                     f"collision body {body.name!r} uses {sorted(map(str, free))}, "
                     "not coordinates of q"
                 )
-        for first, second in self.allowed_contacts:
-            unknown = [n for n in (first, second) if n not in names]
-            if unknown:
-                problems.append(
-                    f"allow_contact({first!r}, {second!r}) names {unknown}, which are not "
-                    f"collision bodies (declared: {names})"
-                )
+        for method, pairs in (
+            ("allow_contact", self.allowed_contacts),
+            ("check_pair", self.checked_pairs),
+        ):
+            for first, second in pairs:
+                unknown = [n for n in (first, second) if n not in names]
+                if unknown:
+                    problems.append(
+                        f"{method}({first!r}, {second!r}) names {unknown}, which are not "
+                        f"collision bodies (declared: {names})"
+                    )
         return problems
 
     def derive(self) -> SymbolicConstraints:
@@ -394,9 +446,16 @@ class KinematicModel:
             parts.append(
                 f"collision body {capsule.name}: {sp.srepr(capsule.start)} "
                 f"{sp.srepr(capsule.end)} {capsule.radius!r}"
+                + (
+                    ""
+                    if capsule.shape == "capsule" and capsule.paired
+                    else f" {capsule.shape} paired={capsule.paired}"
+                )
             )
         for first, second in self.allowed_contacts:
             parts.append(f"allowed contact {first} {second}")
+        for first, second in self.checked_pairs:
+            parts.append(f"checked pair {first} {second}")
         return "\n".join(parts)
 
     def compile(self, cache: CompilationCache | None = None) -> CompiledModel:

@@ -73,7 +73,17 @@ class SelfClearance:
     robot: SnakeRobot
 
     def __call__(self, q: FloatArray, t: float) -> float:
-        return float(self.robot.self_clearances(q).min())
+        return float(self.robot.link_clearances(q).min())
+
+
+@dataclass(frozen=True)
+class WheelClearance:
+    """Channel: the least clearance [m] between the wheels of adjacent links."""
+
+    robot: SnakeRobot
+
+    def __call__(self, q: FloatArray, t: float) -> float:
+        return float(self.robot.wheel_clearances(q).min())
 
 
 @dataclass(frozen=True)
@@ -117,6 +127,7 @@ class Experiment:
             "d_min": clearance.center_distance,
             "clearance": clearance.clearance,
             "self_clearance": SelfClearance(self.robot),
+            "wheel_clearance": WheelClearance(self.robot),
             "x_ob": ObstacleCoordinate(self.obstacle, 0),
             "y_ob": ObstacleCoordinate(self.obstacle, 1),
         }

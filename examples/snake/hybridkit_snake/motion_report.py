@@ -6,8 +6,9 @@ prediction, then against the obstacle's speed and its radius. Two criteria:
 
 - the **paper's**: the run lasted its duration with no obstacle collision and nothing
   stopped it (:func:`hybridkit_snake.sweep_report.succeeded`);
-- a **robot's**: also no self-collision and every ``|phi_i|`` within the hardware's
-  150 deg (:data:`hybridkit_snake.scenario.DEFAULT_JOINT_LIMIT`).
+- a **robot's**: also no self-collision and every ``|phi_i|`` within
+  the default limit (:data:`hybridkit_snake.scenario.DEFAULT_JOINT_LIMIT`, where the
+  wheels of adjacent links touch, less 5 deg).
 """
 
 from __future__ import annotations

@@ -1,9 +1,11 @@
 """The moving obstacle of section 4 and the robot's clearance from it.
 
 The obstacle is a disc moving at constant velocity. It collides with the robot when it
-touches a link's body: the segment between the link's joints, widened by ``l_w`` on
-each side. ``clearance`` is that distance (negative in contact); the paper's
-:math:`d_{min} = \\min_i d_i` is measured from the link centres instead.
+touches a link's body (the segment between the link's joints, widened by ``l_w`` on each
+side) or a wheel (its box seen from above, whose outer face is ``l_w + wheel_width / 2``
+from the link's centre line). ``clearance`` is the least such gap (negative in
+contact); the paper's :math:`d_{min} = \\min_i d_i` is measured from the link centres
+instead.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from hybridkit import (
     ModeKinematics,
     ParameterSource,
     as_vector,
+    convex_clearances,
     positive_float,
     segment_distances,
 )
@@ -71,10 +74,14 @@ class Clearance:
     obstacle: MovingObstacle
 
     def clearance(self, q: FloatArray, t: float) -> float:
-        """Gap between the obstacle disc and the nearest widened link (negative in contact)."""
+        """Gap between the obstacle disc and the nearest widened link or wheel (negative
+        in contact)."""
+        centre = self.obstacle.center(t)
         joints = self.robot.joint_positions(q)
-        distances = segment_distances(self.obstacle.center(t), joints[:-1], joints[1:])
-        return float(distances.min() - self.robot.l_w - self.obstacle.radius)
+        links = segment_distances(centre, joints[:-1], joints[1:]).min() - self.robot.l_w
+        boxes = self.robot.wheel_boxes(q)
+        wheels = convex_clearances(boxes, np.broadcast_to(centre, (len(boxes), 1, 2))).min()
+        return float(min(links, wheels) - self.obstacle.radius)
 
     def center_distance(self, q: FloatArray, t: float) -> float:
         """The paper's ``d_min``: least distance from a link centre to the obstacle centre."""

@@ -14,7 +14,10 @@ Conventions (also in ``docs/snake.md``):
   axle centre :math:`a_i`, one row of eq. (1) per wheeled link; ``A`` is
   :math:`(n-1)\times 3`, ``B`` is :math:`(n-1)\times(n-1)`;
 - collision bodies: link :math:`i`'s body is the segment :math:`P_i P_{i+1}` widened by
-  :math:`l_w` (half the wheel track); links sharing a joint may touch;
+  :math:`l_w` (half the wheel track); links sharing a joint may touch; each wheel is a
+  box seen from above (its diameter along :math:`e_i`, ``wheel_width`` across, centred
+  at :math:`\pm l_w` on the axle), kept apart from the wheels of the adjacent links, which
+  touch first when a joint bends far (:func:`wheel_contact_bend`);
 - modes (eq. (4)): the sets of grounded links among 2..n with at least three grounded,
   numbered by :class:`hybridkit.ModeSpace` (more grounded first, then lexicographic), so
   mode 1 has links 2..n grounded.
@@ -22,6 +25,7 @@ Conventions (also in ``docs/snake.md``):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,7 +39,9 @@ from hybridkit import (
     KinematicModel,
     Mode,
     ModeSpace,
+    box_corners,
     compile_recipe,
+    convex_clearances,
     evaluate_mode,
     pair_clearances,
     positive_float,
@@ -46,18 +52,30 @@ from hybridkit.errors import ParameterError
 MIN_GROUNDED = 3
 
 
+JOINT_LIMIT_MARGIN = math.radians(5.0)
+"""How far short of the bend at which adjacent wheels touch the default joint limit stops."""
+
+
 @dataclass(frozen=True)
 class SnakeGeometry:
-    """Link dimensions [m]; the defaults are the paper's robot (section 5), and the only
-    place they are written."""
+    """Link and wheel dimensions [m]; the defaults are the paper's robot (section 5), and
+    the only place they are written.
+
+    ``wheel_diameter`` is the paper's 0.058 m. The paper does not give the wheels'
+    thickness: ``wheel_width`` = 0.010 m is our assumption (a narrow rubber wheel of that
+    diameter). Adjacent links' inner wheels then touch at a bend of 101.7 deg (96.1 deg at
+    20 mm, 107.8 deg for infinitely thin wheels).
+    """
 
     l_f: float = 0.088
     l_b: float = 0.088
     l_g: float = 0.088
     l_w: float = 0.043
+    wheel_diameter: float = 0.058
+    wheel_width: float = 0.010
 
     def __post_init__(self) -> None:
-        for name in ("l_f", "l_b", "l_g", "l_w"):
+        for name in ("l_f", "l_b", "l_g", "l_w", "wheel_diameter", "wheel_width"):
             positive_float(name, getattr(self, name))
 
     @property
@@ -112,9 +130,65 @@ def build_model(n_links: int, geometry: SnakeGeometry) -> KinematicModel:
         model.add_collision_body(f"link_{i}", list(joint), list(following), width)
         if i > 1:
             model.allow_contact(f"link_{i - 1}", f"link_{i}")
+            radius = sp.Float(geometry.wheel_diameter / 2)
+            for side, sign in (("left", 1), ("right", -1)):
+                centre = axle + sign * sp.Float(geometry.l_w) * normal
+                model.add_collision_body(
+                    f"wheel_{i}_{side}",
+                    list(centre - radius * e),
+                    list(centre + radius * e),
+                    geometry.wheel_width / 2,
+                    shape="box",
+                    paired=False,
+                )
+        if i > 2:
+            for before in ("left", "right"):
+                for after in ("left", "right"):
+                    model.check_pair(f"wheel_{i - 1}_{before}", f"wheel_{i}_{after}")
         joint = following
     model.add_point(f"joint_{n_links + 1}", list(joint))
     return model
+
+
+def wheel_contact_bend(geometry: SnakeGeometry) -> float:
+    """The bend [rad] of a joint between two wheeled links at which their wheels first
+    touch (the inner ones), found by bisection on the wheel boxes' clearance."""
+
+    def clearance(bend: float) -> float:
+        e1, n1 = np.array([1.0, 0.0]), np.array([0.0, 1.0])
+        e2 = np.array([math.cos(bend), math.sin(bend)])
+        n2 = np.array([-math.sin(bend), math.cos(bend)])
+        axles = (-geometry.l_b * e1, geometry.l_f * e2)  # the joint at the origin
+        radius, half = geometry.wheel_diameter / 2, geometry.wheel_width / 2
+        boxes = [
+            [
+                box_corners(
+                    a + s * geometry.l_w * n - radius * e,
+                    a + s * geometry.l_w * n + radius * e,
+                    half,
+                )
+                for s in (1.0, -1.0)
+            ]
+            for a, e, n in ((axles[0], e1, n1), (axles[1], e2, n2))
+        ]
+        return min(float(convex_clearances(p, q)) for p in boxes[0] for q in boxes[1])
+
+    low, high = 0.0, math.pi
+    if clearance(high) > 0.0:
+        return math.pi
+    for _ in range(60):
+        middle = 0.5 * (low + high)
+        if clearance(middle) > 0.0:
+            low = middle
+        else:
+            high = middle
+    return low
+
+
+def default_joint_limit(geometry: SnakeGeometry) -> float:
+    """The yaw joints' default limit [rad]: :func:`wheel_contact_bend` less
+    :data:`JOINT_LIMIT_MARGIN` (96.7 deg for the paper's robot)."""
+    return wheel_contact_bend(geometry) - JOINT_LIMIT_MARGIN
 
 
 def model_recipe(n_links: int, geometry: SnakeGeometry) -> str:
@@ -214,11 +288,40 @@ class SnakeRobot:
         return points[np.isin(self.model.support_point_rows, mode.rows)]
 
     def self_clearances(self, q: FloatArray) -> FloatArray:
-        """Clearance [m] between the widened bodies of every pair of non-adjacent links,
-        in the order of ``model.collision_pairs`` (negative where they overlap)."""
+        """Clearance [m] of every checked pair (the widened bodies of non-adjacent links,
+        then the wheels of adjacent links), in the order of ``model.collision_pairs``
+        (negative where they overlap)."""
         return pair_clearances(
             self.model, self.model.unchecked.collision_ends(self.model.check_q(q))
         )
+
+    @property
+    def wheel_pairs(self) -> np.ndarray:
+        """Which of ``model.collision_pairs`` are two wheels (of adjacent links)."""
+        names = self.model.collision_body_names
+        return np.array(
+            [names[i].startswith("wheel_") for i, _ in self.model.collision_pairs], dtype=bool
+        )
+
+    def wheel_boxes(self, q: FloatArray) -> FloatArray:
+        """The corners of every wheel seen from above, ``(2 (n - 1), 4, 2)`` [m]: links
+        2..n, left wheel then right."""
+        ends = self.model.unchecked.collision_ends(self.model.check_q(q))
+        count = len(self.model.collision_body_names)
+        wheels = [i for i, k in enumerate(self.model.collision_shapes) if k == "box"]
+        return box_corners(
+            ends[wheels], ends[[count + i for i in wheels]], self.geometry.wheel_width / 2
+        )
+
+    def link_clearances(self, q: FloatArray) -> FloatArray:
+        """:meth:`self_clearances` of the link bodies alone (non-adjacent links)."""
+        result: FloatArray = self.self_clearances(q)[~self.wheel_pairs]
+        return result
+
+    def wheel_clearances(self, q: FloatArray) -> FloatArray:
+        """:meth:`self_clearances` of the wheels alone (adjacent links' wheels)."""
+        result: FloatArray = self.self_clearances(q)[self.wheel_pairs]
+        return result
 
     def center_of_gravity(self, q: FloatArray) -> FloatArray:
         """Whole-body centre of gravity [m] (equal link masses)."""

@@ -30,7 +30,7 @@ from typing import Any, Literal, get_args
 
 from hybridkit import PredictionPolicy
 from hybridkit.errors import ConfigurationError
-from hybridkit_snake.robot import SnakeGeometry
+from hybridkit_snake.robot import SnakeGeometry, default_joint_limit
 
 PREDICTION_POLICIES: tuple[PredictionPolicy, ...] = get_args(PredictionPolicy)
 
@@ -44,15 +44,19 @@ TransitionKind = Literal["instant", "pitch_servo"]
 Infeasible = Literal["stop", "keep"]
 INFEASIBLE: tuple[Infeasible, ...] = ("stop", "keep")
 
-DEFAULT_JOINT_LIMIT = math.radians(150.0)
+DEFAULT_JOINT_LIMIT = default_joint_limit(SnakeGeometry())
+"""The paper robot's default yaw limit [rad]: where adjacent wheels touch, less 5 deg
+(:func:`hybridkit_snake.robot.default_joint_limit`, 96.7 deg); a scenario with other
+dimensions derives its own."""
 """The yaw joints' limit [rad], the hardware's (``[hardware] yaw_limit``)."""
 
 
 @dataclass(frozen=True)
 class RobotSection:
-    """``[robot]``: number of links, dimensions [m] (``l_f``, ``l_b``, ``l_g``, ``l_w``),
-    the yaw joints' limit [rad] (None: unlimited, the paper) and whether the widened
-    bodies of non-adjacent links must stay apart."""
+    """``[robot]``: number of links, dimensions [m] (``l_f``, ``l_b``, ``l_g``, ``l_w``,
+    ``wheel_diameter``, ``wheel_width``), the yaw joints' limit [rad] (None: unlimited,
+    the paper; by default where adjacent wheels touch, less 5 deg) and whether bodies
+    (non-adjacent links, adjacent links' wheels) must stay apart."""
 
     links: int
     geometry: SnakeGeometry = dataclasses.field(default_factory=SnakeGeometry)
@@ -291,12 +295,13 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
         "robot", data["robot"], {"links", "joint_limit", "self_collision", *dimensions}
     )
     links = robot_table.integer("links", minimum=4)
+    geometry = SnakeGeometry(
+        **{key: robot_table.positive(key, default) for key, default in dimensions.items()}
+    )
     robot = RobotSection(
         links,
-        SnakeGeometry(
-            **{key: robot_table.positive(key, default) for key, default in dimensions.items()}
-        ),
-        _joint_limit(robot_table),
+        geometry,
+        _joint_limit(robot_table, geometry),
         robot_table.boolean("self_collision", True),
     )
     initial_table = _Table("initial", data["initial"], {"head", "joints", "mode"})
@@ -375,11 +380,12 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     )
 
 
-def _joint_limit(table: _Table) -> float | None:
-    value = table.raw.get("joint_limit", DEFAULT_JOINT_LIMIT)
+def _joint_limit(table: _Table, geometry: SnakeGeometry) -> float | None:
+    default = default_joint_limit(geometry)
+    value = table.raw.get("joint_limit", default)
     if value is False:
         return None
-    limit = table.number("joint_limit", DEFAULT_JOINT_LIMIT)
+    limit = table.number("joint_limit", default)
     if not 0.0 < limit <= math.pi:
         raise ConfigurationError(
             "robot.joint_limit",

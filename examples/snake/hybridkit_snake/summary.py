@@ -29,6 +29,7 @@ SUMMARY_KEYS = (
     "decision_time_ms_median",
     "self_collided",
     "min_self_clearance",
+    "min_wheel_clearance",
     "max_abs_joint_angle",
     "max_lateral_slip",
     "peak_joint_acceleration",
@@ -137,8 +138,11 @@ def switch_tracking_statistics(experiment: Experiment, result: SimulationResult)
 def motion_statistics(result: SimulationResult) -> dict[str, Any]:
     """What a robot would feel of a run.
 
-    - ``self_collided``, ``min_self_clearance``: whether and how near the widened bodies
-      of two non-adjacent links came together [m] (the ``self_clearance`` channel);
+    - ``self_collided``: whether two bodies touched, links or wheels;
+    - ``min_self_clearance``: how near the widened bodies of two non-adjacent links came
+      [m] (the ``self_clearance`` channel);
+    - ``min_wheel_clearance``: how near the wheels of two adjacent links came [m] (the
+      ``wheel_clearance`` channel: their boxes seen from above, negative overlapping);
     - ``max_abs_joint_angle``: the largest ``|phi_i|`` [rad];
     - ``max_lateral_slip``: the largest sideways speed of a grounded axle [m/s], the
       violation of its no-slip row (zero when the controller uses the rows the plant
@@ -147,6 +151,7 @@ def motion_statistics(result: SimulationResult) -> dict[str, Any]:
       samples [rad/s^2]: a jump of ``u`` at a switch reads as jump / dt.
     """
     clearance = result.channels["self_clearance"]
+    wheels = result.channels["wheel_clearance"]
     rates = (
         np.abs(np.diff(result.u, axis=0)) / np.diff(result.times)[:, None]
         if result.times.size > 1
@@ -154,8 +159,9 @@ def motion_statistics(result: SimulationResult) -> dict[str, Any]:
     )
     slip = result.channels.get("lateral_slip", np.full(result.times.size, np.nan))
     return {
-        "self_collided": bool(np.any(clearance <= CONTACT_TOLERANCE)),
+        "self_collided": bool(np.any(np.minimum(clearance, wheels) <= CONTACT_TOLERANCE)),
         "min_self_clearance": float(clearance.min()),
+        "min_wheel_clearance": float(wheels.min()),
         "max_abs_joint_angle": float(np.abs(result.phi).max()),
         "max_lateral_slip": _finite_or_none(
             float(np.nanmax(slip)) if np.any(np.isfinite(slip)) else np.nan

@@ -100,10 +100,20 @@ def run_with_stream(scenario, obstacle, duration, measured_pose=False, **faults)
     body = EmulatedBody(scripted.robot, hardware, scripted.q0[:3])
     pose = CountingPose(body)
     port = free_port()
-    started = time.monotonic()
+    origin: list[float] = []
+
+    def obstacle_now():
+        """``obstacle`` on a clock 1 s ahead of the loop's, held at its start until the
+        loop's first cycle (however long building and compiling took)."""
+        if pose.cycles == 0:
+            return obstacle(0.0)
+        if not origin:
+            origin.append(time.monotonic() - 1.0)
+        return obstacle(time.monotonic() - origin[0])
+
     bodies = {
         hardware.mocap_rigid_body: lambda: body.pose()[0],
-        hardware.mocap_obstacle_body: lambda: obstacle(time.monotonic() - started),
+        hardware.mocap_obstacle_body: obstacle_now,
     }
     conditions = {
         name: (lambda cycle=cycle: pose.cycles >= cycle) for name, cycle in faults.items()
@@ -134,7 +144,7 @@ def run_with_stream(scenario, obstacle, duration, measured_pose=False, **faults)
                 torque = {s.get("torque_enable") for s in emulator.servos.values()}
         finally:
             measured.stop()
-    return experiment, run, error, torque, started
+    return experiment, run, error, torque, origin
 
 
 def test_the_loop_avoids_the_obstacle_as_measured():
@@ -241,8 +251,8 @@ def test_the_paper_start_runs_with_the_head_measured_by_motion_capture():
     assert error is None, error
     assert torque == {0}
     headings = run.result.w[:, 2]
-    assert headings[0] == pytest.approx(3.24, abs=0.1)  # near the start, not -3.04
-    assert np.abs(np.diff(headings)).max() < 0.05
+    assert abs(headings[0] - np.pi) < 0.5  # the turn nearest w_d(0) = pi, not -3.04
+    assert np.abs(np.diff(headings)).max() < 0.5  # no turn of 2 pi between cycles
     errors = experiment.system.tracking_errors(run.result.times, run.result.w)
     assert errors[-1] < 0.5 * errors[0]  # e' = -K e: exp(-4) ideally, slower on servos
 

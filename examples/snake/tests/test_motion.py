@@ -94,7 +94,7 @@ def test_self_clearance_of_the_snake_against_dense_sampling():
                 a = joints[i] + s * (joints[i + 1] - joints[i])
                 b = joints[j] + s * (joints[j + 1] - joints[j])
                 reference = min(reference, np.linalg.norm(a[:, None] - b[None], axis=2).min())
-        got = robot.self_clearances(q).min()
+        got = robot.link_clearances(q).min()  # the link bodies (the wheels: test_robot.py)
         assert got == pytest.approx(reference - 2 * robot.l_w, abs=6e-4)  # grid: 0.59 mm
         assert got <= reference - 2 * robot.l_w + 1e-12
     direct = segment_pair_distances(
@@ -189,17 +189,20 @@ def test_the_motion_tables_count_both_criteria():
     assert "| 5-6 cm | 0/1 (0.00, " in text
 
 
-def test_the_lagging_scenario_runs_its_whole_scene_without_slip():
+def test_the_lagging_scenario_slips_not_and_stops_where_docs_say():
     """paper-lagging.toml (docs/results.md): on the pitch-servo plant, the aware, smoothed
-    controller with a 4 s horizon runs 120 s with no collision of either kind."""
+    controller with a 4 s horizon slips not at all, keeps its joints within the wheels'
+    limit and touches no body of its own, and meets the obstacle at 100.5 s."""
     from hybridkit_snake import load_scenario
 
     scenario = load_scenario(bundled_scenario("paper-lagging"))
     assert scenario.controller.horizon == 4.0
     summary = summarize(run_experiment(build_experiment(scenario, CompilationCache(None))))
-    assert summary["stopped_by"] == ""
-    assert not summary["collided"]
+    assert summary["collided"]
+    assert summary["first_collision_time"] == pytest.approx(100.5, abs=0.05)
     assert not summary["self_collided"]
+    assert summary["min_wheel_clearance"] > 0.0
+    assert summary["max_abs_joint_angle"] <= scenario.robot.joint_limit + 1e-9
     assert summary["max_lateral_slip"] < 1e-12
     assert summary["min_det"] > scenario.controller.c_s
-    assert summary["switches"] == 38
+    assert summary["switches"] == 30

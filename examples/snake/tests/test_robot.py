@@ -7,10 +7,15 @@ from math import comb
 import numpy as np
 import pytest
 from hybridkit_snake import SnakeRobot
-from hybridkit_snake.robot import SnakeGeometry, snake_mode_space
+from hybridkit_snake.robot import (
+    SnakeGeometry,
+    default_joint_limit,
+    snake_mode_space,
+    wheel_contact_bend,
+)
 from reference import constraint_matrices, forward_kinematics
 
-from hybridkit import CommonSupportGuard, SupportPolygonGuard, evaluate_mode
+from hybridkit import CommonSupportGuard, CompilationCache, SupportPolygonGuard, evaluate_mode
 from hybridkit.errors import ParameterError
 
 
@@ -115,3 +120,68 @@ def test_bad_robots_are_refused():
         SnakeRobot(3)
     with pytest.raises(ParameterError, match=r"l_w must be > 0, got -0\.01"):
         SnakeRobot(6, SnakeGeometry(l_w=-0.01))
+
+
+def wheel_rectangles(robot, q):
+    """Each wheel as a rectangle from the paper's layout directly: axle at l_f along the
+    link, centres at +-l_w on its normal, the diameter along the link."""
+    geometry = robot.geometry
+    theta = q[2] + np.concatenate([[0.0], np.cumsum(q[3:])])
+    joints = robot.joint_positions(q)
+    rectangles = []
+    for i in range(1, robot.n_links):  # links 2..n
+        e = np.array([np.cos(theta[i]), np.sin(theta[i])])
+        n = np.array([-e[1], e[0]])
+        axle = joints[i] + geometry.l_f * e
+        for sign in (1.0, -1.0):
+            c = axle + sign * geometry.l_w * n
+            r, h = geometry.wheel_diameter / 2, geometry.wheel_width / 2
+            rectangles.append(
+                np.array(
+                    [c - r * e - h * n, c + r * e - h * n, c + r * e + h * n, c - r * e + h * n]
+                )
+            )
+    return rectangles
+
+
+def sampled_overlap(first, second, count=200):
+    """Whether two rectangles overlap, from points sampled inside the first."""
+    s, t = np.meshgrid(np.linspace(0, 1, count), np.linspace(0, 1, 8))
+    a, b, _, d = first
+    points = a + s.reshape(-1, 1) * (b - a) + t.reshape(-1, 1) * (d - a)
+    edges = np.roll(second, -1, axis=0) - second
+    cross = edges[None, :, 0] * (points[:, None, 1] - second[None, :, 1]) - edges[None, :, 1] * (
+        points[:, None, 0] - second[None, :, 0]
+    )
+    return bool(np.any(np.all(cross > 0, axis=1) | np.all(cross < 0, axis=1)))
+
+
+def test_adjacent_wheels_touch_at_the_bend_the_default_limit_stays_short_of():
+    robot = SnakeRobot(6, cache=CompilationCache(None))
+    bend = wheel_contact_bend(robot.geometry)
+    assert np.degrees(bend) == pytest.approx(101.74, abs=0.01)  # 10 mm wheels
+    assert default_joint_limit(robot.geometry) == pytest.approx(bend - np.radians(5.0))
+    for angle, touching in ((bend - 0.01, False), (bend + 0.03, True)):
+        q = np.array([0.0, 0.0, 0.0, 0.0, angle, 0.0, 0.0, 0.0])  # phi_2: links 2 and 3
+        rectangles = wheel_rectangles(robot, q)
+        independent = any(
+            sampled_overlap(a, b) or sampled_overlap(b, a)
+            for a in rectangles[0:2]
+            for b in rectangles[2:4]
+        )
+        assert independent == touching
+        assert (robot.wheel_clearances(q).min() < 0.0) == touching
+        np.testing.assert_allclose(robot.wheel_boxes(q), np.array(rectangles), atol=1e-12)
+    assert robot.link_clearances(np.zeros(8)).size == 10  # non-adjacent link pairs of 6
+    assert robot.wheel_clearances(np.zeros(8)).size == 4 * 4  # four wheel pairs per joint
+
+
+def test_the_obstacle_clearance_reaches_the_wheels_outer_face():
+    from hybridkit_snake.obstacle import Clearance, MovingObstacle
+
+    robot = SnakeRobot(6, cache=CompilationCache(None))
+    q = np.zeros(8)
+    axle = robot.joint_positions(q)[2] + np.array([robot.geometry.l_f, 0.0])  # link 3
+    outer = robot.geometry.l_w + robot.geometry.wheel_width / 2
+    obstacle = MovingObstacle(axle + np.array([0.0, outer + 0.02 + 0.001]), [0.0, 0.0], 0.02)
+    assert Clearance(robot, obstacle).clearance(q, 0.0) == pytest.approx(0.001)  # not 0.006

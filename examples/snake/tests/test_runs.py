@@ -207,20 +207,22 @@ def test_the_paper_run_keeps_the_numbers_in_results_md():
 
 
 def test_the_constrained_paper_run_keeps_the_numbers_in_results_md():
-    """docs/results.md's constrained run: the defaults (joint limits 150 deg, no
-    self-collision) on paper.toml, the whole 120 s."""
+    """docs/results.md's constrained run: the defaults (joint limits where adjacent wheels
+    touch, less 5 deg; the link bodies and adjacent wheels kept apart) on paper.toml:
+    within the body's limits, then the obstacle at 109.0 s."""
     scenario = load_scenario(bundled_scenario("paper"))
     run = run_experiment(build_experiment(scenario, CompilationCache(None)), "optimal")
     summary = summarize(run)
-    assert summary["stopped_by"] == ""
-    assert summary["duration"] == 120.0
-    assert not summary["collided"]
+    assert summary["collided"]
+    assert summary["first_collision_time"] == pytest.approx(109.0, abs=0.05)
     assert not summary["self_collided"]
-    assert summary["min_det"] == pytest.approx(0.0571, abs=5e-5)  # > c_s = 0.05
-    assert summary["min_clearance"] == pytest.approx(0.0057, abs=5e-5)
-    assert summary["min_self_clearance"] == pytest.approx(0.0641, abs=5e-5)
-    assert np.degrees(summary["max_abs_joint_angle"]) == pytest.approx(121.5, abs=0.1)
-    assert summary["switches"] == 31
+    assert summary["min_det"] == pytest.approx(0.0526, abs=5e-5)  # > c_s = 0.05
+    assert summary["min_self_clearance"] == pytest.approx(0.0890, abs=5e-5)
+    assert summary["min_wheel_clearance"] == pytest.approx(0.0074, abs=5e-5)
+    assert np.degrees(summary["max_abs_joint_angle"]) == pytest.approx(96.2, abs=0.1)
+    assert summary["max_abs_joint_angle"] <= scenario.robot.joint_limit
+    assert summary["switches"] == 29
+    assert summary["modes_used"] == [1, 3, 4, 5, 9, 12]
 
 
 def test_the_fixed_run_collides_when_results_md_says():

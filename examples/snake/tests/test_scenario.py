@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 import tomllib
 
 import numpy as np
@@ -124,7 +125,8 @@ def test_bad_values_name_their_key(path, value, message):
 
 def test_motion_keys_and_their_defaults():
     scenario = load_scenario(bundled_scenario("paper"))
-    assert scenario.robot.joint_limit == pytest.approx(2.618, abs=1e-3)  # 150 deg
+    assert math.degrees(scenario.robot.joint_limit) == pytest.approx(96.74, abs=0.01)  # wheels
+    assert scenario.robot.geometry.wheel_width == 0.010
     assert scenario.robot.self_collision is True
     assert scenario.plant.transition == "instant"
     c = scenario.controller

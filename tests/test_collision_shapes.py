@@ -1,0 +1,141 @@
+"""Collision bodies as boxes as well as capsules: the polygon clearance against a
+brute-force reference, the compiled form against numpy, and the declarations checked."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+from models import memory_cache
+
+from hybridkit import KinematicModel, SelfCollisionGuard, box_corners, convex_clearances
+from hybridkit.errors import ModelDefinitionError
+from hybridkit.guards.self_collision import pair_clearances
+
+
+def inside(point, corners):
+    """Whether ``point`` lies in the convex polygon ``corners`` (either orientation)."""
+    edges = np.roll(corners, -1, axis=0) - corners
+    cross = edges[:, 0] * (point[1] - corners[:, 1]) - edges[:, 1] * (point[0] - corners[:, 0])
+    return bool(np.all(cross >= 0) or np.all(cross <= 0))
+
+
+def brute_force(first, second, count=120):
+    """Distance of two rectangles from dense samples of their outlines, negative if a
+    sample of either lies inside the other (a lower bound on the overlap's sign)."""
+
+    def outline(corners):
+        t = np.linspace(0.0, 1.0, count, endpoint=False)
+        nxt = np.roll(corners, -1, axis=0)
+        return np.concatenate([a + t[:, None] * (b - a) for a, b in zip(corners, nxt, strict=True)])
+
+    p, q = outline(first), outline(second)
+    overlap = any(inside(x, second) for x in p) or any(inside(x, first) for x in q)
+    gap = np.linalg.norm(p[:, None, :] - q[None, :, :], axis=2).min()
+    return overlap, gap
+
+
+def random_box(rng):
+    start = rng.uniform(-1.0, 1.0, 2)
+    end = start + rng.normal(0.0, 0.6, 2)
+    return box_corners(start, end, rng.uniform(0.02, 0.3))
+
+
+def test_box_clearances_match_dense_sampling():
+    rng = np.random.default_rng(7)
+    seen = {True: 0, False: 0}
+    for _ in range(150):
+        a, b = random_box(rng), random_box(rng)
+        clearance = float(convex_clearances(a, b))
+        overlap, gap = brute_force(a, b)
+        assert (clearance <= 0.0) == overlap
+        if not overlap:
+            assert clearance == pytest.approx(gap, abs=0.02)  # the samples' resolution
+            assert clearance <= gap + 1e-12  # exact distance: never above a sampled one
+        seen[overlap] += 1
+    assert min(seen.values()) > 20  # both cases exercised
+
+
+def test_overlap_depth_is_the_least_separating_translation():
+    a = box_corners(np.array([0.0, 0.0]), np.array([1.0, 0.0]), 0.5)
+    b = box_corners(np.array([0.7, 0.9]), np.array([1.7, 0.9]), 0.5)  # 0.1 deep in y
+    assert float(convex_clearances(a, b)) == pytest.approx(-0.1)
+    moved = b - np.array([0.0, -0.1 - 1e-9])  # moved out by that much: just clear
+    assert float(convex_clearances(a, moved)) == pytest.approx(0.0, abs=1e-8)
+
+
+def planar_model(shape_second="box"):
+    x, y, theta = sp.symbols("x y theta")
+    (a,) = sp.symbols("a", seq=True)
+    model = KinematicModel("two-boxes", w=(x, y, theta), phi=(a,))
+    model.add_no_slip_constraint("axle", (x, y), (-sp.sin(theta), sp.cos(theta)))
+    model.add_no_slip_constraint("second", (x + sp.cos(a), y), (0, 1))
+    model.add_no_slip_constraint("third", (x, y + sp.sin(a)), (1, 0))
+    model.add_collision_body(
+        "left", (x, y), (x + 0.4 * sp.cos(theta), y + 0.4 * sp.sin(theta)), 0.05, shape="box"
+    )
+    model.add_collision_body(
+        "right",
+        (x + 0.3, y + 0.2 * sp.sin(a)),
+        (x + 0.3, y + 0.2 * sp.sin(a) + 0.3),
+        0.04,
+        shape=shape_second,
+    )
+    model.add_collision_body("stick", (x - 0.5, y - 0.5), (x - 0.5, y + 0.5), 0.02, paired=False)
+    return model
+
+
+def test_pairs_boxes_and_unpaired_bodies_declare_what_they_say():
+    model = planar_model()
+    model.check_pair("stick", "left")
+    compiled = model.compile(memory_cache())
+    assert compiled.collision_shapes == ("box", "box", "capsule")
+    assert compiled.collision_pairs.tolist() == [[0, 1], [0, 2]]  # the stick: only as named
+    q = np.array([0.0, 0.0, 0.3, 0.4])
+    ends = compiled.unchecked.collision_ends(q)
+    clearances = pair_clearances(compiled, ends)
+    first = box_corners(ends[0], ends[3], 0.05)
+    second = box_corners(ends[1], ends[4], 0.04)
+    stick = np.stack([ends[2], ends[5]])
+    assert clearances[0] == pytest.approx(float(convex_clearances(first, second)))
+    assert clearances[1] == pytest.approx(float(convex_clearances(first, stick)) - 0.02)
+    guard = SelfCollisionGuard(compiled)
+    assert guard.clearances(q) == pytest.approx(clearances)
+
+
+def test_bad_shapes_are_refused_by_name():
+    x, y, theta = sp.symbols("x y theta")
+    (a,) = sp.symbols("a", seq=True)
+    model = KinematicModel("bad", w=(x, y, theta), phi=(a,))
+    model.add_no_slip_constraint("axle", (x, y), (-sp.sin(theta), sp.cos(theta)))
+    model.add_collision_body("round", (x, y), (x, y + 1), 0.1, shape="sphere")
+    model.add_collision_body("tall", (x, y, 0), (x, y, 1), 0.1, shape="box")
+    model.check_pair("round", "ghost")
+    with pytest.raises(ModelDefinitionError) as raised:
+        model.compile(memory_cache())
+    message = str(raised.value)
+    assert "'round' has shape 'sphere', expected 'capsule' or 'box'" in message
+    assert "'tall' is a box in 3 dimensions; boxes are planar" in message
+    assert "check_pair('round', 'ghost') names ['ghost']" in message
+
+
+def test_the_compiled_box_clearance_is_numpy_s():
+    from hybridkit.kernels.geometry import body_pair_clearance
+
+    rng = np.random.default_rng(3)
+    cores = np.zeros((2, 4, 2))
+    for _ in range(200):
+        ends = rng.uniform(-1.0, 1.0, (4, 2))  # two bodies: starts, then ends
+        radii = rng.uniform(0.01, 0.3, 2)
+        box_i, box_j = bool(rng.integers(2)), True
+        compiled = body_pair_clearance(ends, 2, 0, 1, radii[0], radii[1], box_i, box_j, cores)
+        shapes = ("box" if box_i else "capsule", "box")
+
+        class Model:  # what pair_clearances reads of a compiled model
+            collision_body_names = ("a", "b")
+            collision_pairs = np.array([[0, 1]])
+            collision_radii = radii
+            collision_shapes = shapes
+
+        expected = pair_clearances(Model, ends)[0]  # type: ignore[arg-type]
+        assert compiled == pytest.approx(expected, abs=1e-12)
