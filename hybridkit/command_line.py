@@ -2,7 +2,7 @@
 
 ``--duration`` is a finite positive number of seconds, a UDP port is 1 to 65535, and
 ``--out`` is a folder proven writable (:func:`prepare_output`) before any work, or any
-servo, starts. A robot package's command line (``hybridkit-snake``, ``hybridkit-rover``)
+motor, starts. A robot package's command line (``hybridkit-snake``, ``hybridkit-rover``)
 uses them so that every command refuses the same inputs with the same words.
 """
 
