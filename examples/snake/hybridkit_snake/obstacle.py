@@ -22,7 +22,6 @@ from hybridkit import (
     ModeKinematics,
     ParameterSource,
     as_vector,
-    convex_clearances,
     positive_float,
     segment_distances,
 )
@@ -79,9 +78,32 @@ class Clearance:
         centre = self.obstacle.center(t)
         joints = self.robot.joint_positions(q)
         links = segment_distances(centre, joints[:-1], joints[1:]).min() - self.robot.l_w
-        boxes = self.robot.wheel_boxes(q)
-        wheels = convex_clearances(boxes, np.broadcast_to(centre, (len(boxes), 1, 2))).min()
-        return float(min(links, wheels) - self.obstacle.radius)
+        return float(min(links, self.wheel_clearance(centre, joints)) - self.obstacle.radius)
+
+    def wheel_clearance(self, point: FloatArray, joints: FloatArray) -> float:
+        """The least signed distance [m] from ``point`` to a wheel's box (negative
+        inside), in each box's own frame: ``|max(|local| - half extents, 0)|`` outside,
+        the largest ``|local| - half extent`` inside (the wheels of links 2..n, from the
+        joints: the axle ``l_f`` along the link, the centres ``+-l_w`` on its normal)."""
+        geometry = self.robot.geometry
+        edges = joints[2:] - joints[1:-1]  # links 2..n
+        along = edges / np.linalg.norm(edges, axis=1)[:, None]
+        normal = np.column_stack([-along[:, 1], along[:, 0]])
+        axles = joints[1:-1] + geometry.l_f * along
+        offset = point - axles  # (n - 1, 2), then per wheel side
+        x = np.abs(np.einsum("ij,ij->i", offset, along))
+        y = np.einsum("ij,ij->i", offset, normal)
+        half = np.array([geometry.wheel_diameter / 2, geometry.wheel_width / 2])
+        local = np.stack(
+            [
+                np.column_stack([x, np.abs(y - geometry.l_w)]),
+                np.column_stack([x, np.abs(y + geometry.l_w)]),
+            ]
+        )  # (2 sides, n - 1, 2)
+        outside = np.maximum(local - half, 0.0)
+        distance = np.sqrt(np.einsum("...i,...i->...", outside, outside))
+        inside = (local - half).max(axis=-1)
+        return float(np.where(inside > 0.0, distance, inside).min())
 
     def center_distance(self, q: FloatArray, t: float) -> float:
         """The paper's ``d_min``: least distance from a link centre to the obstacle centre."""

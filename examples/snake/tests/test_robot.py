@@ -185,3 +185,20 @@ def test_the_obstacle_clearance_reaches_the_wheels_outer_face():
     outer = robot.geometry.l_w + robot.geometry.wheel_width / 2
     obstacle = MovingObstacle(axle + np.array([0.0, outer + 0.02 + 0.001]), [0.0, 0.0], 0.02)
     assert Clearance(robot, obstacle).clearance(q, 0.0) == pytest.approx(0.001)  # not 0.006
+
+
+def test_the_wheel_clearance_in_closed_form_is_the_polygon_one():
+    from hybridkit_snake.obstacle import Clearance, MovingObstacle
+
+    from hybridkit import convex_clearances
+
+    robot = SnakeRobot(6, cache=CompilationCache(None))
+    clearance = Clearance(robot, MovingObstacle([0.0, 0.0], [0.0, 0.0], 0.02))
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        q = robot.configuration(rng.normal(0.0, 0.2, 3), rng.uniform(-1.5, 1.5, 5))
+        point = rng.normal(0.0, 0.3, 2)
+        boxes = robot.wheel_boxes(q)
+        expected = convex_clearances(boxes, np.broadcast_to(point, (len(boxes), 1, 2))).min()
+        got = clearance.wheel_clearance(point, robot.joint_positions(q))
+        assert got == pytest.approx(float(expected), abs=1e-12)
