@@ -31,15 +31,19 @@ from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray
 
 
-def pair_clearances(model: CompiledModel, ends: FloatArray) -> FloatArray:
-    """Surface clearance [m] of every pair in ``model.collision_pairs``.
+def pair_clearances(
+    model: CompiledModel, ends: FloatArray, pairs: np.ndarray | None = None
+) -> FloatArray:
+    """Surface clearance [m] of every pair in ``model.collision_pairs`` (or of those
+    where the boolean mask ``pairs`` is true).
 
     ``ends`` is ``collision_ends`` of one configuration ``(2 S, dimension)`` or of ``M``
     configurations ``(M, 2 S, dimension)``; the result is ``(P,)`` or ``(M, P)``.
     """
     count = len(model.collision_body_names)
     starts, finishes = ends[..., :count, :], ends[..., count:, :]
-    first, second = model.collision_pairs[:, 0], model.collision_pairs[:, 1]
+    chosen = model.collision_pairs if pairs is None else model.collision_pairs[pairs]
+    first, second = chosen[:, 0], chosen[:, 1]
     radii = model.collision_radii
     boxes = np.array([shape == "box" for shape in model.collision_shapes], dtype=bool)
     boxed = boxes[first] | boxes[second]  # pairs with a box: polygons, planar

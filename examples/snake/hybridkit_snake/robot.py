@@ -211,6 +211,7 @@ class SnakeRobot:
     cache: CompilationCache | None = field(default=None, compare=False, repr=False)
     model: CompiledModel = field(init=False, repr=False, compare=False)
     modes: ModeSpace = field(init=False, repr=False)
+    _wheel_pairs: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if isinstance(self.n_links, bool) or not isinstance(self.n_links, int) or self.n_links < 4:
@@ -226,6 +227,9 @@ class SnakeRobot:
         object.__setattr__(self, "model", model)
         space = snake_mode_space(self.n_links)
         object.__setattr__(self, "modes", space)
+        names = model.collision_body_names
+        wheels = [names[i].startswith("wheel_") for i, _ in model.collision_pairs]
+        object.__setattr__(self, "_wheel_pairs", np.array(wheels, dtype=bool))
 
     def __getstate__(self) -> dict[str, object]:
         state = dict(self.__dict__)
@@ -298,10 +302,7 @@ class SnakeRobot:
     @property
     def wheel_pairs(self) -> np.ndarray:
         """Which of ``model.collision_pairs`` are two wheels (of adjacent links)."""
-        names = self.model.collision_body_names
-        return np.array(
-            [names[i].startswith("wheel_") for i, _ in self.model.collision_pairs], dtype=bool
-        )
+        return self._wheel_pairs.copy()
 
     def wheel_boxes(self, q: FloatArray) -> FloatArray:
         """The corners of every wheel seen from above, ``(2 (n - 1), 4, 2)`` [m]: links
@@ -315,13 +316,13 @@ class SnakeRobot:
 
     def link_clearances(self, q: FloatArray) -> FloatArray:
         """:meth:`self_clearances` of the link bodies alone (non-adjacent links)."""
-        result: FloatArray = self.self_clearances(q)[~self.wheel_pairs]
-        return result
+        ends = self.model.unchecked.collision_ends(self.model.check_q(q))
+        return pair_clearances(self.model, ends, ~self._wheel_pairs)
 
     def wheel_clearances(self, q: FloatArray) -> FloatArray:
         """:meth:`self_clearances` of the wheels alone (adjacent links' wheels)."""
-        result: FloatArray = self.self_clearances(q)[self.wheel_pairs]
-        return result
+        ends = self.model.unchecked.collision_ends(self.model.check_q(q))
+        return pair_clearances(self.model, ends, self._wheel_pairs)
 
     def center_of_gravity(self, q: FloatArray) -> FloatArray:
         """Whole-body centre of gravity [m] (equal link masses)."""

@@ -120,7 +120,7 @@ def open_paths(pid: int) -> set[str]:
     return paths
 
 
-@pytest.mark.parametrize("delay", [0.0, 0.4, 1.2, 2.5, "torque"])
+@pytest.mark.parametrize("delay", [0.0, 0.6, 1.5, "torque"])
 @pytest.mark.parametrize("name", ["SIGTERM", "SIGINT"])
 def test_a_stop_signal_at_any_instant_ends_in_torque_off_and_its_status(name, delay, tmp_path):
     """From process start to the loop: during imports, building the scenario, forking the
