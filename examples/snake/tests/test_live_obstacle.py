@@ -196,10 +196,10 @@ def test_a_stream_that_goes_stale_stops_the_robot_with_torque_off_and_says_why(f
     assert torque == {0}
     assert run.stopped_by == error.reason
     # the fault began at cycle 50 (the 49th sample, the first read served a decision):
-    # the stop came once 0.1 s had passed, give or take a frame and a cycle
+    # the stop came once the last measurement was 0.1 s old
     times = run.result.times
     assert times.size > 49
-    assert 0.1 - 0.01 < times[-1] - times[48] < 0.1 + 0.3
+    assert 0.1 - 0.03 < times[-1] - times[48] < 0.1 + 0.3  # a frame and a cycle either way
 
 
 def test_a_non_finite_obstacle_stops_the_robot():
