@@ -70,11 +70,6 @@ class StopSignals:
         self._previous: dict[int, Callable[[int, FrameType | None], Any] | int | None] = {}
 
     @property
-    def installed(self) -> bool:
-        """Whether the handlers are in place (the main thread only can install them)."""
-        return bool(self._previous)
-
-    @property
     def exit_status(self) -> int | None:
         """``128 + signal number`` of the first signal received, or None."""
         return None if self.received is None else 128 + self.received

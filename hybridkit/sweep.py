@@ -126,10 +126,8 @@ def execute(function: RunFunction, run: SweepRun) -> Row:
 
 
 def _storable(value: Any) -> bool:
-    if value is None or isinstance(value, (bool, int, float, str, np.bool_, np.integer)):
-        return True
-    if isinstance(value, np.floating):
-        return True
+    if value is None or isinstance(value, (bool, int, float, str, np.bool_, np.number)):
+        return not isinstance(value, np.complexfloating)
     if isinstance(value, (list, tuple)):
         return all(_storable(v) and not isinstance(v, (list, tuple)) for v in value)
     return False

@@ -299,11 +299,6 @@ class SnakeRobot:
             self.model, self.model.unchecked.collision_ends(self.model.check_q(q))
         )
 
-    @property
-    def wheel_pairs(self) -> np.ndarray:
-        """Which of ``model.collision_pairs`` are two wheels (of adjacent links)."""
-        return self._wheel_pairs.copy()
-
     def wheel_boxes(self, q: FloatArray) -> FloatArray:
         """The corners of every wheel seen from above, ``(2 (n - 1), 4, 2)`` [m]: links
         2..n, left wheel then right."""
