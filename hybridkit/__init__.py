@@ -8,8 +8,21 @@ Everything a robot package needs is importable from here (and the exceptions fro
 :mod:`hybridkit.errors`); the submodules are the implementation.
 """
 
-from hybridkit.batch_kinematics import BatchKinematics
+from hybridkit.backend import predict, predict_batch
 from hybridkit.command_line import output_folder, positive_seconds, prepare_output, udp_port
+from hybridkit.control.pseudo_inverse import (
+    ControlStep,
+    DampedPseudoInverseController,
+    PseudoInverseController,
+)
+from hybridkit.control.reference import LinearReference, Reference
+from hybridkit.control.switching import SwitchingController
+from hybridkit.control.transitions import (
+    FixedTransition,
+    InstantTransition,
+    RowTransitions,
+    TransitionModel,
+)
 from hybridkit.costs import (
     Cost,
     ExpressionCost,
@@ -19,13 +32,7 @@ from hybridkit.costs import (
     SumCost,
     ZeroCost,
 )
-from hybridkit.csv_io import read_csv, write_csv
-from hybridkit.geometry import (
-    box_corners,
-    convex_clearances,
-    segment_distances,
-    segment_pair_distances,
-)
+from hybridkit.costs.parameters import LinearMotion, ParameterSource, PredictionPolicy
 from hybridkit.guards import (
     CommonSupportGuard,
     DeterminantGuard,
@@ -37,15 +44,35 @@ from hybridkit.guards import (
     SwitchGuard,
     pair_clearances,
 )
-from hybridkit.hybrid_loop import Channel, Plant, Recorder, run_hybrid_loop
-from hybridkit.kinematics import ModeKinematics, evaluate_mode
-from hybridkit.lazy_mode_graph import LazyModeGraph
-from hybridkit.live_parameters import LiveParameters
-from hybridkit.mcap_log import McapRunWriter
-from hybridkit.mode_graph import ModeGraph, SwitchGraph, Transition
-from hybridkit.modes import Mode, ModeSpace, modes_within_changes
-from hybridkit.parameter_sources import LinearMotion, ParameterSource, PredictionPolicy
-from hybridkit.pose_sources import (
+from hybridkit.kinematics.batch import BatchKinematics
+from hybridkit.kinematics.geometry import (
+    box_corners,
+    convex_clearances,
+    segment_distances,
+    segment_pair_distances,
+)
+from hybridkit.kinematics.mode import ModeKinematics, evaluate_mode
+from hybridkit.kinematics.support_polygon import support_margin
+from hybridkit.modes.graph import ModeGraph, SwitchGraph, Transition
+from hybridkit.modes.lazy_graph import LazyModeGraph
+from hybridkit.modes.space import Mode, ModeSpace, modes_within_changes
+from hybridkit.prediction.outcome import Prediction
+from hybridkit.prediction.settings import PredictionSettings
+from hybridkit.records.csv_io import read_csv, write_csv
+from hybridkit.records.mcap_log import McapRunWriter
+from hybridkit.records.result import DecisionRecord, SimulationResult
+from hybridkit.records.sweep import (
+    SweepProgress,
+    SweepRun,
+    local_client,
+    read_sweep,
+    run_sweep,
+    spawn_seeds,
+)
+from hybridkit.records.sweep import grid as sweep_grid
+from hybridkit.running.hybrid_loop import Channel, Plant, Recorder, run_hybrid_loop
+from hybridkit.running.live_parameters import LiveParameters
+from hybridkit.running.pose_sources import (
     OdometryPoseSource,
     PoseSample,
     PoseSource,
@@ -53,15 +80,16 @@ from hybridkit.pose_sources import (
     checked_pose,
     odometry_increment,
 )
-from hybridkit.prediction import Prediction, PredictionSettings, predict, predict_batch
-from hybridkit.pseudo_inverse import (
-    ControlStep,
-    DampedPseudoInverseController,
-    PseudoInverseController,
+from hybridkit.running.realtime import (
+    Actuators,
+    RealTimePlant,
+    RealTimeRun,
+    RealTimeSettings,
+    run_realtime,
 )
-from hybridkit.realtime import Actuators, RealTimePlant, RealTimeRun, RealTimeSettings, run_realtime
-from hybridkit.reference import LinearReference, Reference
-from hybridkit.result import DecisionRecord, SimulationResult
+from hybridkit.running.simulation import OdePlant, SimulationSettings, simulate
+from hybridkit.running.stop_signals import StopSignals
+from hybridkit.running.stop_signals import in_force as stop_signals_in_force
 from hybridkit.scheduling import (
     AheadOfTimeScheduler,
     Decision,
@@ -73,20 +101,6 @@ from hybridkit.scheduling import (
     PrunedExactScheduler,
     RandomScheduler,
 )
-from hybridkit.simulation import OdePlant, SimulationSettings, simulate
-from hybridkit.stop_signals import StopSignals
-from hybridkit.stop_signals import in_force as stop_signals_in_force
-from hybridkit.support_polygon import support_margin
-from hybridkit.sweep import (
-    SweepProgress,
-    SweepRun,
-    local_client,
-    read_sweep,
-    run_sweep,
-    spawn_seeds,
-)
-from hybridkit.sweep import grid as sweep_grid
-from hybridkit.switching import SwitchingController
 from hybridkit.symbolic import (
     EXPORT_FORMATS,
     CompilationCache,
@@ -101,12 +115,6 @@ from hybridkit.symbolic import (
     source_hash,
 )
 from hybridkit.system import HybridSystem, LoopEvaluation
-from hybridkit.transitions import (
-    FixedTransition,
-    InstantTransition,
-    RowTransitions,
-    TransitionModel,
-)
 from hybridkit.validation import (
     FloatArray,
     as_vector,

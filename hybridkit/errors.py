@@ -102,7 +102,7 @@ class NoFeasibleModeError(HybridkitError, RuntimeError):
 
     Attributes:
         time: The switching instant [s].
-        current: The mode in force (a :class:`~hybridkit.modes.Mode`).
+        current: The mode in force (a :class:`~hybridkit.modes.space.Mode`).
         violations: Each candidate mode and the
             :class:`~hybridkit.guards.GuardViolation` that rejected it.
     """
@@ -162,7 +162,7 @@ class HardwareError(HybridkitError, RuntimeError):
     Attributes:
         reason: One line saying why, suitable as the last line a user sees.
         run: What the real-time loop recorded up to the stop (a
-            :class:`~hybridkit.realtime.RealTimeRun`), or None when the loop never ran.
+            :class:`~hybridkit.running.realtime.RealTimeRun`), or None when the loop never ran.
     """
 
     def __init__(self, reason: str, run: object = None) -> None:
@@ -204,7 +204,7 @@ class RunInterrupted(KeyboardInterrupt):
 
     Attributes:
         reason: ``"interrupted by Ctrl-C at t = ... s"``.
-        result: The :class:`~hybridkit.result.SimulationResult` so far (its
+        result: The :class:`~hybridkit.records.result.SimulationResult` so far (its
             ``stopped_by`` is ``reason``), or None where the loop has none to give.
     """
 

@@ -1,18 +1,18 @@
 r"""The switched system of eq. (3) as one validated value: :class:`HybridSystem`.
 
 A :class:`HybridSystem` holds everything that defines the problem, so that algorithms
-(the schedulers of eq. (13), :func:`~hybridkit.simulation.simulate`, the real-time loop)
+(the schedulers of eq. (13), :func:`~hybridkit.running.simulation.simulate`, the real-time loop)
 take one value instead of the same lists threaded through several calls:
 
-- the compiled model of eq. (1) and the :class:`~hybridkit.modes.ModeSpace` of eq. (2);
+- the compiled model of eq. (1) and the :class:`~hybridkit.modes.space.ModeSpace` of eq. (2);
 - the mode graph (the allowed switches, with the switch guards of eq. (10) on them);
 - the flow guards of eqs. (11), (12), checked along every prediction of eq. (13);
 - the stop guards, which end a run where their margin crosses zero (a collision);
 - the controller of eq. (5), the cost :math:`V` and the reference :math:`w_d`;
 - how the controller takes a switch: the mode transitions it assumes (instant, the
-  paper's assumption, unless a :class:`~hybridkit.transitions.TransitionModel` says how
+  paper's assumption, unless a :class:`~hybridkit.control.transitions.TransitionModel` says how
   long rows take to come on and go off) and the time over which it blends ``u``
-  (:mod:`hybridkit.switching`).
+  (:mod:`hybridkit.control.switching`).
 
 It also evaluates the closed loop of one mode: for a configuration, a time and a mode,
 the input ``u`` of eq. (5) and the plant's response ``w'`` from ``A~ w' = B~ u``.
@@ -30,17 +30,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hybridkit.control.pseudo_inverse import ControlStep, PseudoInverseController
+from hybridkit.control.reference import Reference
+from hybridkit.control.transitions import InstantTransition, TransitionModel
 from hybridkit.costs.base import Cost
 from hybridkit.errors import SystemDefinitionError, TrackingResidualWarning
 from hybridkit.guards.base import FlowGuard, SwitchGuard
 from hybridkit.kernels import BACKENDS, Backend
-from hybridkit.kinematics import ModeKinematics, evaluate_mode
-from hybridkit.mode_graph import SwitchGraph
-from hybridkit.modes import Mode, ModeSpace
-from hybridkit.pseudo_inverse import ControlStep, PseudoInverseController
-from hybridkit.reference import Reference
+from hybridkit.kinematics.mode import ModeKinematics, evaluate_mode
+from hybridkit.modes.graph import SwitchGraph
+from hybridkit.modes.space import Mode, ModeSpace
 from hybridkit.symbolic.compiled_model import CompiledModel
-from hybridkit.transitions import InstantTransition, TransitionModel
 from hybridkit.validation import FloatArray, user_stacklevel
 
 
@@ -96,7 +96,7 @@ class HybridSystem:
             configuration).
         transitions: The mode transitions the controller and the predictions of eq. (13)
             assume: instant (the paper) by default; with a model whose rows take time, the
-            controller is transition-aware (:mod:`hybridkit.switching`).
+            controller is transition-aware (:mod:`hybridkit.control.switching`).
         smoothing: Seconds over which ``u`` is blended across each change of the
             controller's rows; 0 (the paper) switches at once.
         backend: Where the predictions of eq. (13) and the control step run:

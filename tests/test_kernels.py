@@ -31,12 +31,12 @@ from hybridkit.errors import (
     SingularConfigurationError,
     SystemDefinitionError,
 )
-from hybridkit.geometry import segment_pair_distances
 from hybridkit.kernels import geometry, linear_algebra
 from hybridkit.kernels.closed_loop import CompiledClosedLoop
 from hybridkit.kernels.loading import kernel_directory, kernel_key, load_kernel_module
+from hybridkit.kinematics.geometry import segment_pair_distances
+from hybridkit.kinematics.support_polygon import support_margin
 from hybridkit.scheduling.decision import DecisionContext
-from hybridkit.support_polygon import support_margin
 
 
 def same_predictions(system, q0, t0, modes, settings_, source=None):

@@ -18,7 +18,7 @@ from hybridkit import (
     simulate,
 )
 from hybridkit.errors import ResultFormatError
-from hybridkit.mcap_log import TRUNCATED, McapRunWriter
+from hybridkit.records.mcap_log import TRUNCATED, McapRunWriter
 
 
 @pytest.fixture(scope="module")

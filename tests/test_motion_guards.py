@@ -23,8 +23,8 @@ from hybridkit import (
     segment_pair_distances,
     simulate,
 )
-from hybridkit.batch_kinematics import evaluate_batch, row_masks
 from hybridkit.errors import DimensionError, ModelDefinitionError, ParameterError
+from hybridkit.kinematics.batch import evaluate_batch, row_masks
 
 
 @pytest.fixture(scope="module")

@@ -20,8 +20,8 @@ from hybridkit import (
     SupportPolygonGuard,
     evaluate_mode,
 )
-from hybridkit.batch_kinematics import evaluate_batch, row_masks
 from hybridkit.errors import SystemDefinitionError
+from hybridkit.kinematics.batch import evaluate_batch, row_masks
 
 
 def schedulers(train_model, c_s, **system):

@@ -28,7 +28,7 @@ from hybridkit.errors import (
     ParameterError,
     StopRequestedError,
 )
-from hybridkit.realtime import unwrap_angles
+from hybridkit.running.realtime import unwrap_angles
 
 
 class Clock:

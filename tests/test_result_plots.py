@@ -12,7 +12,7 @@ from models import TRAIN_START, train_system
 
 from hybridkit import DeterminantGuard, RandomScheduler, SimulationSettings, simulate
 from hybridkit.errors import ParameterError
-from hybridkit.result_plots import switch_instants
+from hybridkit.records.plots import switch_instants
 
 
 def test_every_panel_plots_the_result(train_model):

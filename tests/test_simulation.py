@@ -22,13 +22,13 @@ from hybridkit import (
     SupportPolygonGuard,
     simulate,
 )
-from hybridkit import simulation as simulation_module
 from hybridkit.errors import (
     IntegrationError,
     NonFiniteStateError,
     ParameterError,
     ResultFormatError,
 )
+from hybridkit.running import simulation as simulation_module
 
 
 @dataclass(frozen=True)

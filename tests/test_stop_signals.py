@@ -24,8 +24,8 @@ from hybridkit import (
     stop_signals_in_force,
 )
 from hybridkit.errors import StopRequestedError
-from hybridkit.hybrid_loop import Recorder
-from hybridkit.stop_signals import deferred
+from hybridkit.running.hybrid_loop import Recorder
+from hybridkit.running.stop_signals import deferred
 
 
 def signal_self(name: str) -> None:

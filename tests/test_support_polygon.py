@@ -44,7 +44,7 @@ from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from hypothesis.extra.numpy import arrays  # noqa: E402
 
-from hybridkit.support_polygon import support_margins_batch  # noqa: E402
+from hybridkit.kinematics.support_polygon import support_margins_batch  # noqa: E402
 
 
 @settings(max_examples=300, deadline=None)
@@ -69,7 +69,7 @@ def test_batched_margins_on_the_square():
     np.testing.assert_allclose(found, [1.0, -np.sqrt(2.0), 0.0], atol=1e-12)
 
 
-from hybridkit.support_polygon import support_margins_by_directions  # noqa: E402
+from hybridkit.kinematics.support_polygon import support_margins_by_directions  # noqa: E402
 
 
 @settings(max_examples=200, deadline=None)

@@ -9,7 +9,7 @@ import pytest
 
 from hybridkit import SweepRun, read_sweep, run_sweep, spawn_seeds, sweep_grid
 from hybridkit.errors import ParameterError, SweepDatasetError, SweepDataWarning
-from hybridkit.sweep import dataset_lock, execute
+from hybridkit.records.sweep import dataset_lock, execute
 
 
 def area(parameters, seed):

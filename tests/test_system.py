@@ -36,7 +36,6 @@ from hybridkit import (
     predict,
     simulate,
 )
-from hybridkit.batch_kinematics import evaluate_batch, row_masks
 from hybridkit.errors import (
     DefinitionError,
     ModelDefinitionError,
@@ -45,7 +44,9 @@ from hybridkit.errors import (
     SystemDefinitionError,
     UnknownModeError,
 )
-from hybridkit.prediction import RK4_STABILITY_LIMIT, closed_form_w
+from hybridkit.kinematics.batch import evaluate_batch, row_masks
+from hybridkit.prediction.settings import RK4_STABILITY_LIMIT
+from hybridkit.prediction.timeline import closed_form_w
 
 
 class ScalarOnly(Cost):

@@ -17,10 +17,10 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from hybridkit.batch_kinematics import BatchKinematics
+from hybridkit.costs.parameters import PredictionPolicy
 from hybridkit.errors import SingularConfigurationError
-from hybridkit.kinematics import ModeKinematics
-from hybridkit.parameter_sources import PredictionPolicy
+from hybridkit.kinematics.batch import BatchKinematics
+from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.validation import FloatArray
 
 

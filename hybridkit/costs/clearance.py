@@ -22,11 +22,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.costs.base import Cost
+from hybridkit.costs.parameters import ParameterSource, PredictionPolicy, predicted_source
 from hybridkit.errors import DimensionError, ModelDefinitionError, ParameterError
-from hybridkit.kinematics import ModeKinematics
-from hybridkit.parameter_sources import ParameterSource, PredictionPolicy, predicted_source
+from hybridkit.kinematics.batch import BatchKinematics
+from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray, finite_float, non_negative_float
 

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.costs.base import Cost
 from hybridkit.errors import ParameterError, SingularConfigurationError
-from hybridkit.kinematics import ModeKinematics
+from hybridkit.kinematics.batch import BatchKinematics
+from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.validation import FloatArray, non_negative_float
 
 

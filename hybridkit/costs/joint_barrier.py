@@ -16,11 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.costs.base import Cost
 from hybridkit.errors import ParameterError
 from hybridkit.guards.joint_limits import JointLimitGuard
-from hybridkit.kinematics import ModeKinematics
+from hybridkit.kinematics.batch import BatchKinematics
+from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.validation import FloatArray, finite_float
 
 

@@ -7,11 +7,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.costs.base import Cost
+from hybridkit.costs.parameters import PredictionPolicy
 from hybridkit.errors import ParameterError
-from hybridkit.kinematics import ModeKinematics
-from hybridkit.parameter_sources import PredictionPolicy
+from hybridkit.kinematics.batch import BatchKinematics
+from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.validation import FloatArray
 
 

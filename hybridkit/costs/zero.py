@@ -6,9 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.costs.base import Cost
-from hybridkit.kinematics import ModeKinematics
+from hybridkit.kinematics.batch import BatchKinematics
+from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.validation import FloatArray
 
 

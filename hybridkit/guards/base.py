@@ -22,9 +22,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from hybridkit.batch_kinematics import BatchKinematics
-from hybridkit.kinematics import ModeKinematics
-from hybridkit.modes import Mode
+from hybridkit.kinematics.batch import BatchKinematics
+from hybridkit.kinematics.mode import ModeKinematics
+from hybridkit.modes.space import Mode
 from hybridkit.validation import FloatArray
 
 

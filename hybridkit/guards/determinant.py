@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.guards.base import FlowGuard
-from hybridkit.kinematics import ModeKinematics
+from hybridkit.kinematics.batch import BatchKinematics
+from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.validation import FloatArray, positive_float
 
 

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.errors import DimensionError, ParameterError
 from hybridkit.guards.base import FlowGuard
-from hybridkit.kinematics import ModeKinematics
+from hybridkit.kinematics.batch import BatchKinematics
+from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray
 

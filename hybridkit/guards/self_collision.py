@@ -12,8 +12,8 @@ surface clearance [m] over the pairs checked,
 
 with :math:`C` a capsule's centre segment (radius :math:`r`) or a box's rectangle
 (radius 0) and :math:`d` their signed distance: between two segments
-:func:`hybridkit.geometry.segment_pair_distances`; with a box
-:func:`hybridkit.geometry.convex_clearances`, negative by the depth of an overlap.
+:func:`hybridkit.kinematics.geometry.segment_pair_distances`; with a box
+:func:`hybridkit.kinematics.geometry.convex_clearances`, negative by the depth of an overlap.
 """
 
 from __future__ import annotations
@@ -22,11 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.errors import ModelDefinitionError
-from hybridkit.geometry import box_corners, convex_clearances, segment_pair_distances
 from hybridkit.guards.base import FlowGuard
-from hybridkit.kinematics import ModeKinematics
+from hybridkit.kinematics.batch import BatchKinematics
+from hybridkit.kinematics.geometry import box_corners, convex_clearances, segment_pair_distances
+from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray
 

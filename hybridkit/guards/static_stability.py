@@ -2,7 +2,7 @@ r"""Eqs. (10) and (11): static stability, the centre of gravity in the support p
 
 The support polygon :math:`P(q; c)` is the convex hull of the support points of the
 grounded rows :math:`c`; the margin is the signed distance [m] from the centre of gravity
-to its boundary (:mod:`hybridkit.support_polygon`).
+to its boundary (:mod:`hybridkit.kinematics.support_polygon`).
 
 - :class:`CommonSupportGuard`, eq. (10): at :math:`t_k`, in the polygon of the rows
   grounded before *and* after the switch, :math:`c(t_k) \cap c(t_{k-1})`;
@@ -15,11 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridkit.batch_kinematics import BatchKinematics
 from hybridkit.guards.base import FlowGuard, SwitchGuard
-from hybridkit.kinematics import ModeKinematics
-from hybridkit.modes import Mode
-from hybridkit.support_polygon import support_margin, support_margins_batch
+from hybridkit.kinematics.batch import BatchKinematics
+from hybridkit.kinematics.mode import ModeKinematics
+from hybridkit.kinematics.support_polygon import support_margin, support_margins_batch
+from hybridkit.modes.space import Mode
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray
 

@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybridkit.batch_kinematics import row_masks
 from hybridkit.kernels.plan import KernelPlan, compiled_plan
 from hybridkit.kernels.prediction import kernel_module
-from hybridkit.modes import Mode
+from hybridkit.kinematics.batch import row_masks
+from hybridkit.modes.space import Mode
 from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray
 

@@ -2,11 +2,11 @@
 
 - :func:`support_margin`: the signed distance of the centre of gravity to the support
   polygon (eqs. (10), (11)) by Andrew's monotone chain hull, with the conventions of
-  :func:`hybridkit.support_polygon.support_margin` (positive inside; a polygon of no
+  :func:`hybridkit.kinematics.support_polygon.support_margin` (positive inside; a polygon of no
   area is a segment or a point, whose margin is minus the distance to it; no contact
   gives ``-inf``);
 - :func:`segment_distance`: the least distance between two segments, as
-  :func:`hybridkit.geometry.segment_pair_distances` computes it.
+  :func:`hybridkit.kinematics.geometry.segment_pair_distances` computes it.
 """
 
 from __future__ import annotations
@@ -232,7 +232,7 @@ def _axis_separation(polygon, other):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def convex_clearance(first, second):  # type: ignore[no-untyped-def]
-    """:func:`hybridkit.geometry.convex_clearances` of two polygons ``(k, 2)``."""
+    """:func:`hybridkit.kinematics.geometry.convex_clearances` of two polygons ``(k, 2)``."""
     distance = min(_vertex_edge_distance(first, second), _vertex_edge_distance(second, first))
     separation = max(_axis_separation(first, second), _axis_separation(second, first))
     return distance if separation > 0.0 else min(separation, 0.0)

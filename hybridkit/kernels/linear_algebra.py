@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 WELL_CONDITIONED = 1e-8
-"""The same threshold as :data:`hybridkit.pseudo_inverse.WELL_CONDITIONED`."""
+"""The same threshold as :data:`hybridkit.control.pseudo_inverse.WELL_CONDITIONED`."""
 
 
 @njit(cache=True)

@@ -8,7 +8,7 @@ The module holds, each compiled by numba with ``cache=True``:
 - ``_guards``: the flow guards in order; the index and margin of the first that fails;
 - ``_candidate``: one candidate's whole prediction of eq. (13) (see
   :mod:`hybridkit.kernels.prediction` for its inputs), with the early exits of
-  :func:`hybridkit.prediction.predict_batch` in the same order;
+  :func:`hybridkit.backend.predict_batch` in the same order;
 - ``predict_serial`` and ``predict_parallel`` (``prange`` over candidates);
 - ``closed_loop_rate``: eqs. (5) and (3) in one mode at one configuration.
 

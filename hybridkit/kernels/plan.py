@@ -22,18 +22,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybridkit.control.pseudo_inverse import PseudoInverseController
 from hybridkit.costs.base import Cost
 from hybridkit.costs.expression import ExpressionCost
 from hybridkit.costs.inverse_determinant import InverseDeterminantCost
 from hybridkit.costs.joint_barrier import JointLimitBarrierCost
+from hybridkit.costs.parameters import ParameterSource
 from hybridkit.costs.sum import SumCost
 from hybridkit.costs.zero import ZeroCost
 from hybridkit.guards.determinant import DeterminantGuard
 from hybridkit.guards.joint_limits import JointLimitGuard
 from hybridkit.guards.self_collision import SelfCollisionGuard
 from hybridkit.guards.static_stability import SupportPolygonGuard
-from hybridkit.parameter_sources import ParameterSource
-from hybridkit.pseudo_inverse import PseudoInverseController
 from hybridkit.symbolic.compiled_function import CompiledScalarFunction
 from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray

@@ -1,12 +1,12 @@
 r"""The batch prediction of eq. (13) in compiled code: the same answers as numpy's.
 
-:func:`compiled_predict_batch` is :func:`hybridkit.prediction.predict_batch` without
+:func:`compiled_predict_batch` is :func:`hybridkit.backend.predict_batch` without
 trajectories, run by the generated module of the system's :class:`KernelPlan`. What
 depends on Python objects is evaluated here once per decision, on the sample grid and
 its RK4 midpoints: the closed form of eq. (7) :math:`\hat w(t)`, the tracking input
 :math:`v(t) = \dot w_d(t) - K(\hat w(t) - w_d(t))` of eq. (5) (the same for every
 candidate), the predicted cost parameters, and the rows each candidate has on at each
-stage (:class:`~hybridkit.prediction._RowTimeline`). The kernel then predicts each
+stage (:class:`~hybridkit.prediction.timeline.RowTimeline`). The kernel then predicts each
 candidate alone, with the early exits of the numpy path in the same order, so both
 report the same violations at the same samples.
 
@@ -22,22 +22,27 @@ import os
 import threading
 from collections.abc import Sequence
 from types import ModuleType
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybridkit.batch_kinematics import row_masks
 from hybridkit.guards.base import GuardViolation
 from hybridkit.kernels import module_source as codes
 from hybridkit.kernels import numba_cache
 from hybridkit.kernels.loading import load_kernel_module
 from hybridkit.kernels.plan import KernelPlan, compiled_plan
-from hybridkit.modes import Mode
+from hybridkit.kinematics.batch import row_masks
+from hybridkit.modes.space import Mode
+from hybridkit.prediction.outcome import (
+    DIVERGED,
+    NON_FINITE_COST,
+    SINGULAR,
+    Prediction,
+    warn_diverged,
+)
+from hybridkit.prediction.settings import PredictionSettings
+from hybridkit.prediction.timeline import RowTimeline, sample_times
 from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray
-
-if TYPE_CHECKING:
-    from hybridkit.prediction import Prediction, PredictionSettings
 
 PARALLEL_FROM = 64
 """Fewest candidates shared among threads; fewer run serially (a parallel region costs
@@ -97,16 +102,6 @@ def compiled_predict_batch(
 ) -> tuple[Prediction, ...] | str:
     """The predictions of ``modes`` (as :func:`hybridkit.predict_batch` without
     trajectories), or why this system has no compiled form."""
-    from hybridkit.prediction import (
-        DIVERGED,
-        NON_FINITE_COST,
-        SINGULAR,
-        Prediction,
-        _RowTimeline,
-        _sample_times,
-        warn_diverged,
-    )
-
     plan = compiled_plan(system, system.cost.predicted(t0, settings.policy))
     if isinstance(plan, str):
         return plan
@@ -115,9 +110,9 @@ def compiled_predict_batch(
     model = system.model
     n_w = model.n_w
     masks = row_masks(modes, model.n_constraints)
-    timeline = _RowTimeline(system, modes, masks, t0, source)
+    timeline = RowTimeline(system, modes, masks, t0, source)
     steps = settings.steps
-    grid = _sample_times(t0, settings.horizon / steps, steps, timeline.times)
+    grid = sample_times(t0, settings.horizon / steps, steps, timeline.times)
     steps = grid.size - 1
     steps_h = np.diff(grid)
     times = np.empty(2 * steps + 1)

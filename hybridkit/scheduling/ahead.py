@@ -8,7 +8,7 @@ instant.
 - the first decision, at :math:`t_0`, is made at once (the robot has not moved yet);
 - each decision for :math:`t_{k+1}` starts as soon as :math:`\sigma_k` is known, in a
   worker process (or thread): the state at :math:`t_{k+1}` is predicted from
-  :math:`q(t_k)` in :math:`\sigma_k` (:func:`hybridkit.prediction.predict`, eq. (7) and
+  :math:`q(t_k)` in :math:`\sigma_k` (:func:`hybridkit.backend.predict`, eq. (7) and
   RK4 over :math:`\Delta T`), and the wrapped scheduler decides from there;
 - at :math:`t_{k+1}` the loop takes that decision if it is ready, and if the switch
   guards (eq. (10)) hold on the state measured then; otherwise it keeps the current
@@ -36,10 +36,11 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hybridkit import stop_signals
+from hybridkit.backend import predict
 from hybridkit.errors import ParameterError
 from hybridkit.kernels.prediction import predict_serially, warm_up
-from hybridkit.prediction import PredictionSettings, predict
+from hybridkit.prediction.settings import PredictionSettings
+from hybridkit.running import stop_signals
 from hybridkit.scheduling.decision import (
     Decision,
     DecisionContext,

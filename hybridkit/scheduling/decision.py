@@ -19,9 +19,9 @@ import numpy as np
 
 from hybridkit.errors import NoFeasibleModeError
 from hybridkit.guards.base import GuardViolation, SwitchGuard
-from hybridkit.kinematics import evaluate_mode
-from hybridkit.mode_graph import Transition
-from hybridkit.modes import Mode
+from hybridkit.kinematics.mode import evaluate_mode
+from hybridkit.modes.graph import Transition
+from hybridkit.modes.space import Mode
 from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray
 

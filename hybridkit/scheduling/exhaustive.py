@@ -7,7 +7,7 @@ r"""The finite-horizon mode search of eq. (13), by full enumeration: the referen
 
 Each successor of the current mode in the system's mode graph is checked against its
 switch guards (eq. (10)) at :math:`t_k`; those that pass are all predicted, together
-(:func:`hybridkit.prediction.predict_batch`: no pruning, no bound), with the flow guards
+(:func:`hybridkit.backend.predict_batch`: no pruning, no bound), with the flow guards
 (eqs. (11), (12)) checked along each prediction. The feasible candidate with the least
 integral wins; ties go to the lower mode number. It is the reference of the pruned and
 local searches' logic; the batched prediction itself is checked against single-mode
@@ -26,9 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybridkit.backend import predict_batch
 from hybridkit.guards.base import GuardViolation
-from hybridkit.modes import Mode
-from hybridkit.prediction import PredictionSettings, predict_batch
+from hybridkit.modes.space import Mode
+from hybridkit.prediction.settings import PredictionSettings
 from hybridkit.scheduling.decision import (
     Decision,
     DecisionContext,

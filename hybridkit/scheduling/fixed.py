@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridkit.modes import Mode
+from hybridkit.modes.space import Mode
 from hybridkit.scheduling.decision import Decision, DecisionContext
 from hybridkit.system import HybridSystem
 

@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hybridkit.errors import ParameterError
-from hybridkit.mode_graph import SwitchGraph
-from hybridkit.modes import Mode, ModeSpace, modes_within_changes
-from hybridkit.prediction import PredictionSettings
+from hybridkit.modes.graph import SwitchGraph
+from hybridkit.modes.space import Mode, ModeSpace, modes_within_changes
+from hybridkit.prediction.settings import PredictionSettings
 from hybridkit.scheduling.decision import Decision, DecisionContext
 from hybridkit.scheduling.pruned import PrunedExactScheduler
 from hybridkit.system import HybridSystem

@@ -11,7 +11,7 @@ means:
    once a set fails such a guard, every candidate whose rows (for eq. (10), whose common
    rows) are a subset of it is rejected without being evaluated.
 2. **Batched prediction.** The survivors are predicted together
-   (:func:`hybridkit.prediction.predict_batch`): one numpy evaluation of ``A``, ``B``,
+   (:func:`hybridkit.backend.predict_batch`): one numpy evaluation of ``A``, ``B``,
    ``dA/dq``, the cost gradient and eq. (5) per RK4 stage for all of them; a candidate
    leaves the batch at its first violated flow guard.
 
@@ -43,12 +43,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybridkit.backend import predict_batch
 from hybridkit.guards.base import GuardViolation, SwitchGuard
 from hybridkit.kernels.prediction import predicts_compiled
-from hybridkit.kinematics import evaluate_mode
-from hybridkit.mode_graph import Transition
-from hybridkit.modes import Mode
-from hybridkit.prediction import Prediction, PredictionSettings, predict_batch
+from hybridkit.kinematics.mode import evaluate_mode
+from hybridkit.modes.graph import Transition
+from hybridkit.modes.space import Mode
+from hybridkit.prediction.outcome import Prediction
+from hybridkit.prediction.settings import PredictionSettings
 from hybridkit.scheduling.decision import (
     Decision,
     DecisionContext,

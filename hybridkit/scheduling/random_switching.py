@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybridkit.guards.base import GuardViolation
-from hybridkit.modes import Mode
+from hybridkit.modes.space import Mode
 from hybridkit.scheduling.decision import (
     Decision,
     DecisionContext,

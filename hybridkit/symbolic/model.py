@@ -43,7 +43,7 @@ if TYPE_CHECKING:
 SymbolicPoint = tuple[sp.Expr, ...]
 
 RESERVED_COLUMNS = ("t", "mode", "det", "sigma_min", "V")
-"""Column names of a :class:`~hybridkit.result.SimulationResult` table that no coordinate
+"""Column names of a :class:`~hybridkit.records.result.SimulationResult` table that no coordinate
 may take (nor ``u_1``, ``u_2`` ..., ``margin:*`` and ``channel:*``)."""
 
 

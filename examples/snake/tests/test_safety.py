@@ -27,7 +27,7 @@ from polling import wait_for
 
 from hybridkit import CompilationCache, SimulationResult
 from hybridkit.errors import ConfigurationError, ParameterError
-from hybridkit.mcap_log import SAMPLE_TOPICS, TRUNCATED
+from hybridkit.records.mcap_log import SAMPLE_TOPICS, TRUNCATED
 
 PAPER = bundled_scenario("paper")
 

@@ -1,6 +1,6 @@
 r"""The snake's servos as :class:`hybridkit.Actuators`: yaw joints and Table 1 lifting.
 
-Each control cycle the real-time loop of :mod:`hybridkit.realtime` calls
+Each control cycle the real-time loop of :mod:`hybridkit.running.realtime` calls
 
 - :meth:`SnakeServoActuators.read`: every servo's present values in one bulk (P1) or
   sync (P2) read; the yaw angles :math:`\phi` and pitch angles :math:`\psi`, each

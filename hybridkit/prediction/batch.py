@@ -1,4 +1,4 @@
-r"""Predicting candidate modes over the horizon of eq. (13), many at once.
+r"""The numpy reference: predicting candidate modes over the horizon of eq. (13), many at once.
 
 Over :math:`[t_k, t_k + \Delta T]` the controlled coordinates follow the closed-form
 solution of eq. (7), :math:`\hat w(t) = w_d(t) + e^{-K(t-t_k)}(w(t_k) - w_d(t_k))`, and
@@ -10,7 +10,7 @@ checked (eqs. (11), (12)), then the controller's singularity criterion; the inte
 :math:`V` (trapezoidal rule) is the objective of eq. (13).
 
 :func:`predict_batch` predicts ``M`` candidates together: lifted rows are masked
-(:mod:`hybridkit.batch_kinematics`), so each RK4 stage is one numpy evaluation for all of
+(:mod:`hybridkit.kinematics.batch`), so each RK4 stage is one numpy evaluation for all of
 them. A candidate leaves the batch
 
 - at its first violated flow guard, or where ``A~`` is singular (a
@@ -24,7 +24,7 @@ them. A candidate leaves the batch
   on the negative real axis, 2.785; a non-finite state diverges too;
 - once its partial integral exceeds ``bound`` (valid as a bound for non-negative costs).
 
-When the system's transitions take time (:mod:`hybridkit.transitions`) and the mode in
+When the system's transitions take time (:mod:`hybridkit.control.transitions`) and the mode in
 force before the switch is given (``source``), each candidate is predicted with the rows
 that are on at each instant: the source's rows until they change, as the transition
 model says, then the candidate's. The instants of those changes are added to the fixed
@@ -32,183 +32,32 @@ grid, so no RK4 step straddles one. The blend of a smoothed controller
 (``system.smoothing``) is not predicted: it lasts a fraction of the horizon, and both
 its laws give the same ``w'``.
 
-:func:`predict` is a batch of one that keeps its trajectory.
+:func:`hybridkit.predict` is a batch of one that keeps its trajectory;
+:func:`hybridkit.predict_batch` runs this reference or the compiled kernels
+(:mod:`hybridkit.backend`).
 """
 
 from __future__ import annotations
 
 import math
-import warnings
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 
 import numpy as np
 
-from hybridkit.batch_kinematics import BatchKinematics, evaluate_batch, row_masks, select
-from hybridkit.errors import ParameterError, PredictionDivergedWarning
 from hybridkit.guards.base import GuardViolation
-from hybridkit.modes import Mode
-from hybridkit.parameter_sources import PredictionPolicy, check_policy
+from hybridkit.kinematics.batch import BatchKinematics, evaluate_batch, row_masks, select
+from hybridkit.modes.space import Mode
+from hybridkit.prediction.outcome import (
+    DIVERGED,
+    NON_FINITE_COST,
+    SINGULAR,
+    Prediction,
+    warn_diverged,
+)
+from hybridkit.prediction.settings import RK4_STABILITY_LIMIT, PredictionSettings
+from hybridkit.prediction.timeline import RowTimeline, closed_form_w, sample_times
 from hybridkit.system import HybridSystem
-from hybridkit.transitions import RowTransitions
-from hybridkit.validation import FloatArray, positive_float, user_stacklevel
-
-RK4_STABILITY_LIMIT = 2.785
-"""Where the classical RK4 method's stability region meets the negative real axis,
-``|h lambda|`` (Hairer & Wanner, *Solving ODEs II*, section IV.2)."""
-
-MAX_PREDICTION_STEPS = 100_000
-"""Most fixed steps one prediction may take (``horizon / step``)."""
-
-SINGULAR = "singular configuration"
-DIVERGED = "prediction diverged"
-NON_FINITE_COST = "non-finite cost V"
-
-
-@dataclass(frozen=True)
-class PredictionSettings:
-    """How a candidate is predicted.
-
-    Args:
-        horizon: Length of the prediction, the paper's switching period ``Delta T`` [s].
-        step: Integration step [s]; rounded down so that it divides the horizon.
-        policy: How time-varying cost parameters are predicted (``"frozen"`` or
-            ``"constant_velocity"``).
-
-    Raises:
-        ParameterError: for a non-positive horizon or step, a step longer than the
-            horizon, or more than :data:`MAX_PREDICTION_STEPS` steps.
-    """
-
-    horizon: float
-    step: float = 0.1
-    policy: PredictionPolicy = "frozen"
-
-    def __post_init__(self) -> None:
-        positive_float("horizon", self.horizon)
-        positive_float("step", self.step)
-        check_policy(self.policy)
-        if self.step > self.horizon:
-            raise ParameterError(
-                f"step = {self.step!r} s is longer than horizon = {self.horizon!r} s: the "
-                "prediction would be one step of the whole horizon"
-            )
-        if self.horizon / self.step > MAX_PREDICTION_STEPS:
-            raise ParameterError(
-                f"horizon = {self.horizon!r} s in steps of {self.step!r} s takes "
-                f"{self.horizon / self.step:.3g} steps; expected at most {MAX_PREDICTION_STEPS}"
-            )
-
-    @property
-    def steps(self) -> int:
-        """Number of integration steps over the horizon."""
-        return max(1, math.ceil(self.horizon / self.step - 1e-9))
-
-
-@dataclass(frozen=True)
-class Prediction:
-    """The prediction of one candidate mode.
-
-    Attributes:
-        mode: The candidate.
-        integral: The trapezoidal integral of ``V`` over the samples reached.
-        violation: Why the candidate left the batch (a flow guard, a singular
-            configuration, divergence), or None.
-        completed: Whether the whole horizon was predicted.
-        times: Sample times reached, ``(J,)`` (empty unless trajectories were kept).
-        q: Predicted configurations, ``(J, n_q)`` (likewise).
-        costs: ``V`` at each sample that got one (likewise).
-    """
-
-    mode: Mode
-    integral: float
-    violation: GuardViolation | None
-    completed: bool
-    times: FloatArray
-    q: FloatArray
-    costs: FloatArray
-
-    @property
-    def feasible(self) -> bool:
-        """Completed with no violation."""
-        return self.completed and self.violation is None
-
-    @property
-    def bounded(self) -> bool:
-        """Cut short by the bound: neither completed nor rejected."""
-        return not self.completed and self.violation is None
-
-
-def closed_form_w(system: HybridSystem, q0: FloatArray, t0: float) -> Callable[[float], FloatArray]:
-    """Eq. (7) solved: ``w^(t) = w_d(t) + exp(-K (t - t0)) (w(t0) - w_d(t0))``."""
-    n_w = system.model.n_w
-    error0 = q0[:n_w] - system.reference.value(t0)
-
-    def w_hat(t: float) -> FloatArray:
-        decay = system.controller.error_transition(t - t0)
-        result: FloatArray = system.reference.value(t) + (
-            decay * error0 if decay.ndim == 0 else decay @ error0
-        )
-        return result
-
-    return w_hat
-
-
-def predict(
-    system: HybridSystem,
-    q0: FloatArray,
-    t0: float,
-    mode: Mode,
-    settings: PredictionSettings,
-    bound: float = math.inf,
-    source: Mode | None = None,
-) -> Prediction:
-    """Predict ``mode`` alone from ``(q0, t0)``, keeping its trajectory (see the module doc)."""
-    return predict_batch(
-        system, q0, t0, (mode,), settings, bound, keep_trajectories=True, source=source
-    )[0]
-
-
-class _RowTimeline:
-    """Each candidate's active rows over the horizon, as masks ``(M, m)`` by instant."""
-
-    def __init__(
-        self,
-        system: HybridSystem,
-        modes: tuple[Mode, ...],
-        masks: FloatArray,
-        t0: float,
-        source: Mode | None,
-    ) -> None:
-        self.times: FloatArray = np.zeros(0)
-        self.stacks = [masks]
-        if source is None or system.transitions.is_instant(system.modes.n_rows):
-            return
-        start = RowTransitions.settled(source.active)
-        timelines = [start.command(m.active, t0, system.transitions) for m in modes]
-        times = sorted({c.time for rt in timelines for c in rt.pending if c.time > t0})
-        self.times = np.array(times)
-        self.stacks = []
-        for instant in [t0, *times]:
-            rows = [rt.at(instant) for rt in timelines]
-            stack = np.zeros_like(masks)
-            for i, active in enumerate(rows):
-                stack[i, sorted(active)] = 1.0
-            self.stacks.append(stack)
-
-    def index(self, t: float, starting: bool = True) -> int:
-        """Which of :attr:`stacks` is in force at ``t``: from ``t`` on if ``starting`` (a
-        sample, the start of a step), else up to ``t`` (an RK4 stage inside or at the end
-        of a step)."""
-        if self.times.size == 0:
-            return 0
-        if starting:
-            return int(np.searchsorted(self.times, t + 1e-12, side="right"))
-        return int(np.searchsorted(self.times, t - 1e-12, side="left"))
-
-    def at(self, t: float, starting: bool = True) -> FloatArray:
-        """The masks in force at ``t`` (see :meth:`index`)."""
-        return self.stacks[self.index(t, starting)]
+from hybridkit.validation import FloatArray
 
 
 class _Trajectories:
@@ -236,7 +85,7 @@ class _Trajectories:
         return np.array(self.times[index]), states, np.array(self.costs[index])
 
 
-def predict_batch(
+def predict_batch_numpy(
     system: HybridSystem,
     q0: FloatArray,
     t0: float,
@@ -251,20 +100,9 @@ def predict_batch(
     ``source`` is the mode in force before the switch; with it, a system whose
     transitions take time predicts each candidate through its transition.
 
-    Returns one :class:`Prediction` per mode, in order. Without trajectories the
-    compiled path runs where ``system.backend`` allows (:mod:`hybridkit.kernels`).
-
-    Raises:
-        ParameterError: with ``system.backend == "numba"`` when numba is missing or a part of the
-            system has no compiled form (the message names it).
+    Returns one :class:`~hybridkit.prediction.outcome.Prediction` per mode, in order.
     """
     modes = tuple(modes)
-    if not keep_trajectories and system.backend != "numpy" and modes:
-        compiled = _compiled(system, q0, t0, modes, settings, bound, source)
-        if not isinstance(compiled, str):
-            return compiled
-        if system.backend == "numba":
-            raise ParameterError(f"backend = 'numba' cannot compile this system: {compiled}")
     count = len(modes)
     model, controller, reference = system.model, system.controller, system.reference
     n_w = model.n_w
@@ -274,8 +112,8 @@ def predict_batch(
     h = settings.horizon / steps
     w_hat = closed_form_w(system, q0, t0)
     masks = row_masks(modes, model.n_constraints)
-    timeline = _RowTimeline(system, modes, masks, t0, source)
-    grid = _sample_times(t0, h, steps, timeline.times)
+    timeline = RowTimeline(system, modes, masks, t0, source)
+    grid = sample_times(t0, h, steps, timeline.times)
     steps = grid.size - 1
     phi = np.tile(q0[n_w:], (count, 1))
     integral = np.zeros(count)
@@ -395,48 +233,6 @@ def predict_batch(
             )
         )
     return tuple(predictions)
-
-
-def warn_diverged(mode: Mode, t0: float, step: int, t: float, stiffness: float, h: float) -> None:
-    """Say that ``mode``'s prediction diverged at ``step``, so it is not ranked (both the
-    numpy and the compiled path; the warning points at the user's call, outside hybridkit)."""
-    warnings.warn(
-        f"the prediction of {mode} from t = {t0:.6g} s diverged at step {step} "
-        f"(t = {t:.6g} s): RK4 stiffness estimate |h lambda| = {stiffness:.3g} > "
-        f"{RK4_STABILITY_LIMIT}; it is not ranked (shorten the prediction step "
-        f"h = {h:.3g} s, or lower the gains)",
-        PredictionDivergedWarning,
-        stacklevel=user_stacklevel(),
-    )
-
-
-def _compiled(
-    system: HybridSystem,
-    q0: FloatArray,
-    t0: float,
-    modes: tuple[Mode, ...],
-    settings: PredictionSettings,
-    bound: float,
-    source: Mode | None,
-) -> tuple[Prediction, ...] | str:
-    """The compiled predictions, or why there are none (numba missing, a part with no
-    compiled form)."""
-    from hybridkit.kernels.prediction import compiled_predict_batch
-
-    return compiled_predict_batch(system, q0, t0, modes, settings, bound, source)
-
-
-def _sample_times(t0: float, h: float, steps: int, changes: FloatArray) -> FloatArray:
-    """The fixed grid ``t0 + j h``, with the instants where a candidate's rows change
-    added, so that no RK4 step straddles a change."""
-    grid = t0 + h * np.arange(steps + 1)
-    inside = changes[(changes > grid[0] + 1e-9) & (changes < grid[-1] - 1e-9)]
-    fresh = (
-        inside[np.abs(inside[:, None] - grid[None, :]).min(axis=1) > 1e-9]
-        if inside.size
-        else inside
-    )
-    return np.sort(np.concatenate([grid, fresh])) if fresh.size else grid
 
 
 def _stiffness(k1: FloatArray, k2: FloatArray, k3: FloatArray) -> FloatArray:

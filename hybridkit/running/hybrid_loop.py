@@ -5,11 +5,11 @@ the scheduler for :math:`\sigma_k`, and the plant to flow in that mode until
 :math:`t_{k+1}`; the plant hands every sample to a :class:`Recorder`. The plant is what
 differs between a simulation and a robot:
 
-- :class:`~hybridkit.simulation.OdePlant` integrates :math:`\dot q = (\dot w, u)` with
-  ``solve_ivp`` (:func:`~hybridkit.simulation.simulate`);
-- :class:`~hybridkit.realtime.RealTimePlant` reads measured joints and a pose source and
-  writes joint goals through an :class:`~hybridkit.realtime.Actuators` interface, at a
-  fixed rate (:func:`~hybridkit.realtime.run_realtime`).
+- :class:`~hybridkit.running.simulation.OdePlant` integrates :math:`\dot q = (\dot w, u)` with
+  ``solve_ivp`` (:func:`~hybridkit.running.simulation.simulate`);
+- :class:`~hybridkit.running.realtime.RealTimePlant` reads measured joints and a pose source and
+  writes joint goals through an :class:`~hybridkit.running.realtime.Actuators` interface, at a
+  fixed rate (:func:`~hybridkit.running.realtime.run_realtime`).
 
 A plant's flow may end the run early (a stop guard of the system reached zero) by
 returning the reason; a :class:`~hybridkit.errors.HybridkitError` ends it as
@@ -25,15 +25,15 @@ from typing import Literal, Protocol
 
 import numpy as np
 
-from hybridkit import stop_signals
 from hybridkit.errors import (
     HybridkitError,
     ParameterError,
     RunInterrupted,
     TrackingResidualWarning,
 )
-from hybridkit.modes import Mode
-from hybridkit.result import DecisionRecord, SimulationResult
+from hybridkit.modes.space import Mode
+from hybridkit.records.result import DecisionRecord, SimulationResult
+from hybridkit.running import stop_signals
 from hybridkit.scheduling.decision import DecisionContext, ModeScheduler
 from hybridkit.system import HybridSystem, LoopEvaluation
 from hybridkit.validation import FloatArray, user_stacklevel
@@ -80,7 +80,7 @@ class Recorder:
         system: The system run; its flow guards' margins are recorded by name.
         channels: Extra quantities to record, by name.
         sink: Also receives every sample and decision as it is recorded (a
-            :class:`~hybridkit.mcap_log.McapRunWriter` streaming a robot's log).
+            :class:`~hybridkit.records.mcap_log.McapRunWriter` streaming a robot's log).
     """
 
     def __init__(
@@ -173,7 +173,7 @@ class Recorder:
             self.sink.decision(record)
 
     def result(self, seed: int, stopped_by: str) -> SimulationResult:
-        """The :class:`~hybridkit.result.SimulationResult` of what was recorded."""
+        """The :class:`~hybridkit.records.result.SimulationResult` of what was recorded."""
         model = self.system.model
         count = len(self.times)  # a sample cut short by Ctrl-C has no time: it is left out
         return SimulationResult(

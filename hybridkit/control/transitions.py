@@ -10,7 +10,7 @@ come **on** (a wheel put down: its no-slip row holds once the wheel is down) and
 :class:`RowTransitions` is the state that follows the commands: the rows on now and the
 changes under way, each with the instant it completes. A plant holds one for its
 physical rows; a transition-aware controller holds one for the rows it believes active
-(:mod:`hybridkit.switching`).
+(:mod:`hybridkit.control.switching`).
 
 - :class:`InstantTransition`: the paper's assumption, every change at the command;
 - :class:`FixedTransition`: fixed delays on and off. The off delay may not be shorter than

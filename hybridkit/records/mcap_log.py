@@ -13,7 +13,7 @@ topic                    message
 ``/hybridkit/det``       ``t``, ``det(A~^T A~)``, ``sigma_min`` and the cost ``V``
 ``/hybridkit/margins``   ``t`` and every flow guard's margin by name
 ``/hybridkit/channels``  ``t`` and every extra channel by name (the obstacle, ...)
-``/hybridkit/decisions`` one :class:`~hybridkit.result.DecisionRecord` per switch
+``/hybridkit/decisions`` one :class:`~hybridkit.records.result.DecisionRecord` per switch
 ======================== ============================================================
 
 A metadata record ``hybridkit.run`` holds the coordinate, guard and channel names and
@@ -41,7 +41,7 @@ import numpy as np
 from hybridkit.errors import ResultFormatError
 
 if TYPE_CHECKING:
-    from hybridkit.result import DecisionRecord, SimulationResult
+    from hybridkit.records.result import DecisionRecord, SimulationResult
 
 PREFIX = "/hybridkit/"
 SAMPLE_TOPICS = ("pose", "joints", "inputs", "mode", "det", "margins", "channels")
@@ -288,7 +288,7 @@ def _records(
 
 
 def read_mcap(path: Path | str) -> SimulationResult:
-    """The :class:`~hybridkit.result.SimulationResult` written to ``path``.
+    """The :class:`~hybridkit.records.result.SimulationResult` written to ``path``.
 
     Raises:
         ResultFormatError: for a file that is not a hybridkit MCAP log.
@@ -318,7 +318,7 @@ def _result_of(
     messages: list[tuple[str, dict[str, Any]]],
     complete: bool,
 ) -> SimulationResult:
-    from hybridkit.result import DecisionRecord, SimulationResult
+    from hybridkit.records.result import DecisionRecord, SimulationResult
 
     run = metadata.get("hybridkit.run")
     if run is None or run.get("format") != FORMAT:

@@ -1,4 +1,4 @@
-r"""Simulating the hybrid loop of eq. (3): the loop of :mod:`hybridkit.hybrid_loop` with
+r"""Simulating the hybrid loop of eq. (3): the loop of :mod:`hybridkit.running.hybrid_loop` with
 an integrated plant.
 
 Over :math:`[t_k, t_{k+1})` the :class:`OdePlant` integrates :math:`\dot q = (\dot w, u)`
@@ -25,9 +25,15 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 
+from hybridkit.control.switching import SwitchingController, mode_of_rows, row_residuals
+from hybridkit.control.transitions import RowTransitions, TransitionModel
 from hybridkit.errors import IntegrationError, NonFiniteStateError, ParameterError, RunInterrupted
 from hybridkit.guards.base import FlowGuard
-from hybridkit.hybrid_loop import (
+from hybridkit.kernels.closed_loop import CompiledClosedLoop
+from hybridkit.kinematics.mode import ModeKinematics, evaluate_mode
+from hybridkit.modes.space import Mode
+from hybridkit.records.result import SimulationResult
+from hybridkit.running.hybrid_loop import (
     Channel,
     OnError,
     Recorder,
@@ -35,14 +41,8 @@ from hybridkit.hybrid_loop import (
     stop_guard_reason,
     switching_times,
 )
-from hybridkit.kernels.closed_loop import CompiledClosedLoop
-from hybridkit.kinematics import ModeKinematics, evaluate_mode
-from hybridkit.modes import Mode
-from hybridkit.result import SimulationResult
 from hybridkit.scheduling.decision import ModeScheduler
-from hybridkit.switching import SwitchingController, mode_of_rows, row_residuals
 from hybridkit.system import HybridSystem, LoopEvaluation, plant_rate
-from hybridkit.transitions import RowTransitions, TransitionModel
 from hybridkit.validation import FloatArray, as_vector, positive_float
 
 IntegrationMethod = Literal["RK45", "DOP853", "Radau", "BDF", "LSODA"]

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from hybridkit.geometry import segment_distances
+from hybridkit.kinematics.geometry import segment_distances
 from hybridkit.validation import FloatArray
 
 

@@ -1,11 +1,11 @@
-r"""Running the hybrid loop on a robot: the loop of :mod:`hybridkit.hybrid_loop` with a
+r"""Running the hybrid loop on a robot: the loop of :mod:`hybridkit.running.hybrid_loop` with a
 measured plant.
 
 Each control cycle (``RealTimeSettings.rate``) of :class:`RealTimePlant`:
 
 1. read the actuated coordinates :math:`\phi` (:meth:`Actuators.read`);
 2. the controlled coordinates :math:`w` from a pose source
-   (:func:`~hybridkit.pose_sources.checked_pose`: stale or non-finite stops the robot);
+   (:func:`~hybridkit.running.pose_sources.checked_pose`: stale or non-finite stops the robot);
 3. at each switching instant the scheduler picks the mode (eq. (13));
 4. :math:`u` of eq. (5) in that mode, limited to ``velocity_limit``, integrated into the
    joint goals, which :meth:`Actuators.command` sends (the robot package also realises
@@ -27,22 +27,22 @@ from typing import Protocol
 
 import numpy as np
 
-from hybridkit import stop_signals
+from hybridkit.control.switching import SwitchingController
 from hybridkit.errors import HardwareError, HybridkitError, ParameterError, StopRequestedError
-from hybridkit.hybrid_loop import (
+from hybridkit.kernels.prediction import warm_up
+from hybridkit.modes.space import Mode
+from hybridkit.records.result import SimulationResult
+from hybridkit.running import stop_signals
+from hybridkit.running.hybrid_loop import (
     Channel,
     Recorder,
     RecordSink,
     run_hybrid_loop,
     stop_guard_reason,
 )
-from hybridkit.kernels.prediction import warm_up
-from hybridkit.modes import Mode
-from hybridkit.pose_sources import PoseSource, checked_pose
-from hybridkit.result import SimulationResult
+from hybridkit.running.pose_sources import PoseSource, checked_pose
+from hybridkit.running.stop_signals import StopSignals
 from hybridkit.scheduling.decision import ModeScheduler
-from hybridkit.stop_signals import StopSignals
-from hybridkit.switching import SwitchingController
 from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray, positive_float
 
@@ -198,7 +198,7 @@ class RealTimePlant:
         """Control cycles in ``mode`` until ``t_end``; "" or the stop guard that fired.
 
         Eq. (5) follows the system's transition model and smoothing
-        (:class:`~hybridkit.switching.SwitchingController`); the robot's own rows follow
+        (:class:`~hybridkit.control.switching.SwitchingController`); the robot's own rows follow
         the actuators.
         """
         if self._controller is None:
@@ -249,7 +249,7 @@ def run_realtime(
     """Run ``system`` on the robot behind ``actuators`` (see the module docstring).
 
     ``sink`` receives every sample and decision as it is recorded (an
-    :class:`~hybridkit.mcap_log.McapRunWriter`, so a crash keeps the log to the last
+    :class:`~hybridkit.records.mcap_log.McapRunWriter`, so a crash keeps the log to the last
     cycle).
 
     Returns the run when it lasts its duration.

@@ -1,4 +1,4 @@
-"""Time plots of any :class:`~hybridkit.result.SimulationResult`, for any robot.
+"""Time plots of any :class:`~hybridkit.records.result.SimulationResult`, for any robot.
 
 One figure, one panel per quantity over time: the controlled coordinates ``w`` (with
 ``w_d`` when the reference is given), the actuated ones ``phi``, the inputs ``u``,
@@ -19,8 +19,8 @@ from hybridkit.errors import ParameterError
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from hybridkit.reference import Reference
-    from hybridkit.result import SimulationResult
+    from hybridkit.control.reference import Reference
+    from hybridkit.records.result import SimulationResult
 
 
 def switch_instants(result: SimulationResult) -> list[float]:

@@ -1,9 +1,9 @@
 """A mode graph that stores no edges: switches follow from a rule over a mode space.
 
-:class:`~hybridkit.mode_graph.ModeGraph` stores every switch in networkx, which a
+:class:`~hybridkit.modes.graph.ModeGraph` stores every switch in networkx, which a
 12-link snake's 1981 modes (4 million switches) already make impractical. A
-:class:`LazyModeGraph` answers the same questions (:class:`~hybridkit.mode_graph.SwitchGraph`)
-from the :class:`~hybridkit.modes.ModeSpace` and a rule: every mode may switch to every
+:class:`LazyModeGraph` answers the same questions (:class:`~hybridkit.modes.graph.SwitchGraph`)
+from the :class:`~hybridkit.modes.space.ModeSpace` and a rule: every mode may switch to every
 other, or only to modes within ``changes`` lifted or grounded rows. Every switch has the
 same guards. Listing successors is refused above ``max_successors`` modes; a local
 search (:class:`~hybridkit.scheduling.local.LocalSearchScheduler`) asks :meth:`allows`
@@ -18,8 +18,8 @@ from math import comb
 
 from hybridkit.errors import ParameterError, UnknownModeError
 from hybridkit.guards.base import SwitchGuard
-from hybridkit.mode_graph import Transition
-from hybridkit.modes import Mode, ModeSpace, modes_within_changes
+from hybridkit.modes.graph import Transition
+from hybridkit.modes.space import Mode, ModeSpace, modes_within_changes
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from typing import Protocol
 import numpy as np
 
 from hybridkit.errors import PoseError
-from hybridkit.modes import Mode
+from hybridkit.modes.space import Mode
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray
 

@@ -2,13 +2,13 @@
 
 Behind a small interface of our own (:meth:`ModeGraph.modes`,
 :meth:`ModeGraph.successors`, :meth:`ModeGraph.guard`, :meth:`ModeGraph.transitions`)
-sits a :class:`networkx.DiGraph` whose nodes are :class:`~hybridkit.modes.Mode` values
+sits a :class:`networkx.DiGraph` whose nodes are :class:`~hybridkit.modes.space.Mode` values
 and whose edges carry the switch guards. Staying in a mode is a self-loop, so the
 current mode is always one of its own successors. Graphs export to Graphviz dot and
 Mermaid text.
 
 Schedulers only need the :class:`SwitchGraph` protocol, which
-:class:`~hybridkit.lazy_mode_graph.LazyModeGraph` also implements without storing any
+:class:`~hybridkit.modes.lazy_graph.LazyModeGraph` also implements without storing any
 edge (for spaces too large to list, such as a 30-link snake's).
 """
 
@@ -22,7 +22,7 @@ import networkx as nx
 
 from hybridkit.errors import ParameterError, UnknownModeError
 from hybridkit.guards.base import SwitchGuard
-from hybridkit.modes import Mode, ModeSpace, modes_within_changes
+from hybridkit.modes.space import Mode, ModeSpace, modes_within_changes
 
 
 @dataclass(frozen=True)

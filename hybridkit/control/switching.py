@@ -6,7 +6,7 @@ The paper switches eq. (5) from :math:`\tilde A_{\sigma_{k-1}}` to
 :class:`~hybridkit.system.HybridSystem`:
 
 - **transition-aware** (``system.transitions`` not instant): the controller follows the
-  rows it knows to be physically on (:class:`~hybridkit.transitions.RowTransitions`
+  rows it knows to be physically on (:class:`~hybridkit.control.transitions.RowTransitions`
   under the system's transition model): a row being switched off counts until it is
   off, a row being switched on once it is on;
 - **smoothed** (``system.smoothing = tau > 0``): each change of the controller's rows
@@ -27,10 +27,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from hybridkit.modes import Mode
-from hybridkit.pseudo_inverse import ControlStep
+from hybridkit.control.pseudo_inverse import ControlStep
+from hybridkit.control.transitions import RowTransitions
+from hybridkit.modes.space import Mode
 from hybridkit.system import HybridSystem, LoopEvaluation, plant_rate
-from hybridkit.transitions import RowTransitions
 from hybridkit.validation import FloatArray
 
 

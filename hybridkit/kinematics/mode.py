@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridkit.modes import Mode
+from hybridkit.modes.space import Mode
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray
 

@@ -14,8 +14,8 @@ from functools import cached_property
 
 import numpy as np
 
-from hybridkit.kinematics import ModeKinematics
-from hybridkit.modes import Mode
+from hybridkit.kinematics.mode import ModeKinematics
+from hybridkit.modes.space import Mode
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray
 

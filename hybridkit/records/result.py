@@ -19,16 +19,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hybridkit.csv_io import read_csv, write_csv
 from hybridkit.errors import ResultFormatError
 from hybridkit.guards.base import GuardViolation
+from hybridkit.records.csv_io import read_csv, write_csv
 from hybridkit.scheduling.decision import Decision
 from hybridkit.validation import FloatArray
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from hybridkit.reference import Reference
+    from hybridkit.control.reference import Reference
 
 FORMAT = "hybridkit-result 1"
 
@@ -175,25 +175,25 @@ class SimulationResult:
         return self.q[:, len(self.w_names) :]
 
     def to_mcap(self, path: Path | str) -> Path:
-        """Write the run as an MCAP log (:mod:`hybridkit.mcap_log`): one JSON-schema
+        """Write the run as an MCAP log (:mod:`hybridkit.records.mcap_log`): one JSON-schema
         channel per quantity, for Foxglove and other robotics tools; lossless."""
-        from hybridkit.mcap_log import write_mcap
+        from hybridkit.records.mcap_log import write_mcap
 
         return write_mcap(self, path)
 
     @classmethod
     def from_mcap(cls, path: Path | str) -> SimulationResult:
         """Read a run written by :meth:`to_mcap` or streamed by a
-        :class:`~hybridkit.mcap_log.McapRunWriter` (also one cut short by a crash)."""
-        from hybridkit.mcap_log import read_mcap
+        :class:`~hybridkit.records.mcap_log.McapRunWriter` (also one cut short by a crash)."""
+        from hybridkit.records.mcap_log import read_mcap
 
         return read_mcap(path)
 
     def plot(self, reference: Reference | None = None, title: str = "") -> Figure:
         """Time plots of ``w`` (and ``w_d`` from ``reference``), ``phi``, ``u``, ``det``,
-        the guard margins and the mode, switches marked (:mod:`hybridkit.result_plots`;
+        the guard margins and the mode, switches marked (:mod:`hybridkit.records.plots`;
         needs matplotlib, the ``plot`` extra)."""
-        from hybridkit.result_plots import plot_result
+        from hybridkit.records.plots import plot_result
 
         return plot_result(self, reference, title)
 

@@ -25,7 +25,7 @@ import scipy.linalg
 from numpy.typing import ArrayLike
 
 from hybridkit.errors import DimensionError, ParameterError, SingularConfigurationError
-from hybridkit.kinematics import ModeKinematics
+from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.validation import FloatArray, finite_float, positive_float
 
 WELL_CONDITIONED = 1e-8

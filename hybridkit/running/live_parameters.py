@@ -2,7 +2,7 @@ r"""Cost parameters measured live, as section 5 measured its obstacle.
 
 The paper's experiment moved the obstacle by hand and measured it with the same
 motion-capture system as the head. :class:`LiveParameters` is a
-:class:`~hybridkit.parameter_sources.ParameterSource` fed by such measurements as they
+:class:`~hybridkit.costs.parameters.ParameterSource` fed by such measurements as they
 arrive (:meth:`LiveParameters.push`, from a receiving thread):
 
 - :meth:`LiveParameters.at` is the latest measurement, the position eq. (9) uses;
