@@ -45,7 +45,7 @@ from hybridkit_snake.robot import SnakeRobot
 from report import row_text
 
 from hybridkit import CompilationCache, DecisionContext, PrunedExactScheduler
-from hybridkit.kernels.closed_loop import CompiledClosedLoop
+from hybridkit.backend import closed_loop
 
 SCENARIO = "paper-original"
 """The bundled scenario measured: the paper's controller (``--scenario paper`` measures
@@ -166,9 +166,9 @@ def control_step(links: int) -> dict[str, object]:
     system.evaluate(q, 0.0, mode)
     repeats = 2000 if links <= 10 else 500
     seconds = median_time(lambda: system.evaluate(q, 0.0, mode), repeats)
-    loop = CompiledClosedLoop.of(system)
-    if isinstance(loop, str):
-        raise SystemExit(f"no compiled closed loop at n = {links}: {loop}")
+    loop = closed_loop(system)
+    if loop is None:
+        raise SystemExit(f"no compiled closed loop at n = {links}: {system.backend_report()}")
     reference = system.evaluate(q, 0.0, mode).q_rate
     fast = loop.q_rate(q, 0.0, mode)
     if fast is None:
@@ -203,7 +203,7 @@ import numpy as np
 from hybridkit_snake import build_experiment, parse_scenario
 from hybridkit_snake.cli import bundled_scenario
 from hybridkit import DecisionContext
-from hybridkit.kernels.prediction import warm_up
+from hybridkit.backend import warm_up
 built = time.perf_counter()
 experiment = build_experiment(
     parse_scenario(tomllib.loads(bundled_scenario(sys.argv[1]).read_text()))

@@ -10,6 +10,7 @@ Everything a robot package needs is importable from here (and the exceptions fro
 
 from hybridkit.backend import predict, predict_batch
 from hybridkit.command_line import output_folder, positive_seconds, prepare_output, udp_port
+from hybridkit.compiled import CompiledController, CompiledTerm, kernel
 from hybridkit.control.pseudo_inverse import (
     ControlStep,
     DampedPseudoInverseController,
@@ -59,8 +60,9 @@ from hybridkit.modes.space import Mode, ModeSpace, modes_within_changes
 from hybridkit.prediction.outcome import Prediction
 from hybridkit.prediction.settings import PredictionSettings
 from hybridkit.records.csv_io import read_csv, write_csv
+from hybridkit.records.decision_record import DecisionRecord
 from hybridkit.records.mcap_log import McapRunWriter
-from hybridkit.records.result import DecisionRecord, SimulationResult
+from hybridkit.records.result import SimulationResult
 from hybridkit.records.sweep import (
     SweepProgress,
     SweepRun,
@@ -88,8 +90,6 @@ from hybridkit.running.realtime import (
     run_realtime,
 )
 from hybridkit.running.simulation import OdePlant, SimulationSettings, simulate
-from hybridkit.running.stop_signals import StopSignals
-from hybridkit.running.stop_signals import in_force as stop_signals_in_force
 from hybridkit.scheduling import (
     AheadOfTimeScheduler,
     Decision,
@@ -101,6 +101,8 @@ from hybridkit.scheduling import (
     PrunedExactScheduler,
     RandomScheduler,
 )
+from hybridkit.stop_signals import StopSignals
+from hybridkit.stop_signals import in_force as stop_signals_in_force
 from hybridkit.symbolic import (
     EXPORT_FORMATS,
     CompilationCache,
@@ -114,7 +116,7 @@ from hybridkit.symbolic import (
     export_model,
     source_hash,
 )
-from hybridkit.system import HybridSystem, LoopEvaluation
+from hybridkit.system import BackendReport, HybridSystem, LoopEvaluation
 from hybridkit.validation import (
     FloatArray,
     as_vector,
@@ -129,12 +131,15 @@ __all__ = [
     "EXPORT_FORMATS",
     "Actuators",
     "AheadOfTimeScheduler",
+    "BackendReport",
     "BatchKinematics",
     "Channel",
     "CommonSupportGuard",
     "CompilationCache",
+    "CompiledController",
     "CompiledModel",
     "CompiledScalarFunction",
+    "CompiledTerm",
     "ControlStep",
     "Cost",
     "DampedPseudoInverseController",
@@ -213,6 +218,7 @@ __all__ = [
     "evaluate_mode",
     "export_model",
     "finite_float",
+    "kernel",
     "local_client",
     "modes_within_changes",
     "non_negative_float",

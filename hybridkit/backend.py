@@ -1,8 +1,10 @@
 """Where each prediction of eq. (13) and each closed-loop evaluation runs: numpy or compiled.
 
-The one place that chooses between the numpy reference (:mod:`hybridkit.prediction`) and
-the compiled kernels (:mod:`hybridkit.kernels`); the schedulers and the running layer call
-these functions and never the kernels.
+The one place that acts on a system's backend: :meth:`hybridkit.HybridSystem.backend_report`
+resolves it (once per system, from every part's compiled form), and these functions run
+the numpy reference (:mod:`hybridkit.prediction`) or the compiled kernels
+(:mod:`hybridkit.kernels`) accordingly. The schedulers and the running layer call them,
+never the kernels.
 """
 
 from __future__ import annotations
@@ -11,13 +13,37 @@ import math
 from collections.abc import Sequence
 
 from hybridkit.errors import ParameterError
-from hybridkit.kernels.prediction import compiled_predict_batch
+from hybridkit.kernels import prediction as compiled_prediction
+from hybridkit.kernels.closed_loop import CompiledClosedLoop
 from hybridkit.modes.space import Mode
 from hybridkit.prediction.batch import predict_batch_numpy
 from hybridkit.prediction.outcome import Prediction
 from hybridkit.prediction.settings import PredictionSettings
 from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray
+
+__all__ = [
+    "CompiledClosedLoop",
+    "closed_loop",
+    "predict",
+    "predict_batch",
+    "predict_serially",
+    "runs_compiled",
+    "warm_up",
+]
+
+
+def runs_compiled(system: HybridSystem) -> bool:
+    """Whether ``system``'s predictions and closed loop run compiled.
+
+    Raises:
+        ParameterError: for ``backend = "numba"`` when the system cannot be compiled (the
+            message names why, as :meth:`~hybridkit.HybridSystem.backend_report` does).
+    """
+    report = system.backend_report()
+    if report.requested == "numba" and report.backend != "numba":
+        raise ParameterError(f"backend = 'numba' cannot compile this system: {report.reason}")
+    return report.backend == "numba"
 
 
 def predict_batch(
@@ -35,7 +61,7 @@ def predict_batch(
 
     ``source`` is the mode in force before the switch; with it, a system whose
     transitions take time predicts each candidate through its transition. Without
-    trajectories the compiled path runs where ``system.backend`` allows.
+    trajectories the compiled path runs where the system's backend report says numba.
 
     Returns one :class:`~hybridkit.prediction.outcome.Prediction` per mode, in order.
 
@@ -44,12 +70,10 @@ def predict_batch(
             system has no compiled form (the message names it).
     """
     modes = tuple(modes)
-    if not keep_trajectories and system.backend != "numpy" and modes:
-        compiled = compiled_predict_batch(system, q0, t0, modes, settings, bound, source)
-        if not isinstance(compiled, str):
-            return compiled
-        if system.backend == "numba":
-            raise ParameterError(f"backend = 'numba' cannot compile this system: {compiled}")
+    if not keep_trajectories and modes and runs_compiled(system):
+        return compiled_prediction.compiled_predict_batch(
+            system, q0, t0, modes, settings, bound, source
+        )
     return predict_batch_numpy(system, q0, t0, modes, settings, bound, keep_trajectories, source)
 
 
@@ -66,3 +90,23 @@ def predict(
     return predict_batch(
         system, q0, t0, (mode,), settings, bound, keep_trajectories=True, source=source
     )[0]
+
+
+def closed_loop(system: HybridSystem) -> CompiledClosedLoop | None:
+    """``system``'s compiled closed loop, or None where the numpy path runs."""
+    return CompiledClosedLoop.of(system) if runs_compiled(system) else None
+
+
+def warm_up(system: HybridSystem) -> None:
+    """Load (and, on a cold cache, compile) ``system``'s kernels now, so that no later
+    call waits for the compiler; nothing where the numpy path runs. A robot run calls it
+    before its clock starts."""
+    if runs_compiled(system):
+        compiled_prediction.warm_up(system)
+
+
+def predict_serially(serial: bool = True) -> None:
+    """Keep this process's compiled predictions on one thread: a worker deciding beside
+    a robot's control loop (:class:`~hybridkit.AheadOfTimeScheduler`) must leave the
+    loop its core."""
+    compiled_prediction.predict_serially(serial)

@@ -15,7 +15,9 @@ take one value instead of the same lists threaded through several calls:
   (:mod:`hybridkit.control.switching`).
 
 It also evaluates the closed loop of one mode: for a configuration, a time and a mode,
-the input ``u`` of eq. (5) and the plant's response ``w'`` from ``A~ w' = B~ u``.
+the input ``u`` of eq. (5) and the plant's response ``w'`` from ``A~ w' = B~ u``
+(:func:`plant_rate`, compiled as :func:`plant_rate_kernel`), and says which backend runs
+its predictions and why (:meth:`HybridSystem.backend_report`).
 
 Every problem with the parts is reported at once, by
 :class:`~hybridkit.errors.SystemDefinitionError`; guard names must be unique, since
@@ -24,24 +26,39 @@ results record margins by name.
 
 from __future__ import annotations
 
+import importlib.util
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Literal
 
 import numpy as np
 
-from hybridkit.control.pseudo_inverse import ControlStep, PseudoInverseController
+from hybridkit.compiled.forms import CompiledController, NoCompiledForm, own_form
+from hybridkit.compiled.linear_algebra import cholesky_solve
+from hybridkit.compiled.marker import kernel
+from hybridkit.control.pseudo_inverse import (
+    CONTROLLER_METHODS,
+    ControlStep,
+    PseudoInverseController,
+)
 from hybridkit.control.reference import Reference
 from hybridkit.control.transitions import InstantTransition, TransitionModel
-from hybridkit.costs.base import Cost
+from hybridkit.costs.base import Cost, compiled_terms_of
 from hybridkit.errors import SystemDefinitionError, TrackingResidualWarning
-from hybridkit.guards.base import FlowGuard, SwitchGuard
-from hybridkit.kernels import BACKENDS, Backend
+from hybridkit.guards.base import FlowGuard, SwitchGuard, compiled_form_of
 from hybridkit.kinematics.mode import ModeKinematics, evaluate_mode
 from hybridkit.modes.graph import SwitchGraph
 from hybridkit.modes.space import Mode, ModeSpace
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray, user_stacklevel
+
+Backend = Literal["auto", "numba", "numpy"]
+"""Where a system's predictions of eq. (13) and its closed loop run
+(:attr:`HybridSystem.backend`)."""
+
+BACKENDS: tuple[Backend, ...] = ("auto", "numba", "numpy")
 
 
 @dataclass(frozen=True)
@@ -79,6 +96,58 @@ def plant_rate(kinematics: ModeKinematics, u: FloatArray) -> FloatArray:
     return solution
 
 
+@kernel
+def plant_rate_kernel(
+    At: FloatArray,
+    Bt: FloatArray,
+    count: int,
+    u: FloatArray,
+    L: FloatArray,
+    factored: bool,
+    column: FloatArray,
+    q_rate: FloatArray,
+) -> None:
+    """:func:`plant_rate` compiled: ``q_rate = (w', u)`` with ``w' = (A~^T A~)^{-1} A~^T B~
+    u`` through the Cholesky factor ``L`` of ``A~^T A~``; ``w'`` is NaN where ``L`` is not
+    ``factored`` (the caller takes the numpy path there)."""
+    n_w, n_phi = At.shape[1], Bt.shape[1]
+    if factored:
+        for c in range(n_w):
+            total = 0.0
+            for r in range(count):
+                moved = 0.0
+                for k in range(n_phi):
+                    moved += Bt[r, k] * u[k]
+                total += At[r, c] * moved
+            column[c] = total
+        cholesky_solve(L, n_w, column)
+    for c in range(n_w):
+        q_rate[c] = column[c] if factored else np.nan
+    for k in range(n_phi):
+        q_rate[n_w + k] = u[k]
+
+
+@dataclass(frozen=True)
+class BackendReport:
+    """Which backend runs a system's predictions of eq. (13) and its closed loop, and why.
+
+    Attributes:
+        requested: The system's :attr:`HybridSystem.backend`.
+        backend: ``"numba"`` (compiled) or ``"numpy"``.
+        reason: Why numpy runs (the part with no compiled form, numba missing, the
+            backend asked); empty when compiled.
+    """
+
+    requested: Backend
+    backend: Literal["numba", "numpy"]
+    reason: str = ""
+
+    def __str__(self) -> str:
+        if self.backend == "numba":
+            return f"numba (compiled; backend = {self.requested!r})"
+        return f"numpy (backend = {self.requested!r}): {self.reason}"
+
+
 @dataclass(frozen=True)
 class HybridSystem:
     """A switched kinematic constraint system under eq. (5) control (see the module doc).
@@ -102,7 +171,8 @@ class HybridSystem:
         backend: Where the predictions of eq. (13) and the control step run:
             ``"auto"`` (compiled where every part has a compiled form, else numpy),
             ``"numba"`` (compiled, or an error naming the part that has none) or
-            ``"numpy"`` (the reference implementation); see :mod:`hybridkit.kernels`.
+            ``"numpy"`` (the reference implementation); :meth:`backend_report` says which
+            runs and why.
 
     Raises:
         SystemDefinitionError: listing every problem found.
@@ -215,6 +285,38 @@ class HybridSystem:
                     "each guard needs its own name (results record margins by name)"
                 )
         return problems
+
+    def backend_report(self) -> BackendReport:
+        """Which backend runs this system's predictions and closed loop, and why (resolved
+        once per system: every part is asked for its compiled form)."""
+        return self._backend_report
+
+    @cached_property
+    def _backend_report(self) -> BackendReport:
+        def numpy(reason: str) -> BackendReport:
+            return BackendReport(self.backend, "numpy", reason)
+
+        if self.backend == "numpy":
+            return numpy("the system's backend is numpy")
+        if importlib.util.find_spec("numba") is None:
+            return numpy("numba is not installed")
+        if not self.model.kernel_source:
+            return numpy(f"the model {self.model.name!r} was compiled without kernels")
+        try:
+            self.compiled_controller()
+            compiled_terms_of(self.cost)
+            for guard in self.flow_guards:
+                compiled_form_of(guard)
+        except NoCompiledForm as missing:
+            return numpy(missing.reason)
+        return BackendReport(self.backend, "numba")
+
+    def compiled_controller(self) -> CompiledController:
+        """The controller's compiled form, or :class:`~hybridkit.compiled.forms.NoCompiledForm`."""
+        form: CompiledController = own_form(
+            self.controller, "compiled_form", CONTROLLER_METHODS, "controller"
+        )
+        return form
 
     @property
     def instant_switching(self) -> bool:

@@ -17,6 +17,8 @@ from numpy.typing import ArrayLike, NDArray
 from hybridkit.errors import DimensionError, NonFiniteValueError, ParameterError
 
 FloatArray = NDArray[np.floating[Any]]
+IntArray = NDArray[np.integer[Any]]
+BoolArray = NDArray[np.bool_]
 
 
 def as_vector(name: str, value: ArrayLike, size: int | None = None) -> FloatArray:

@@ -120,7 +120,10 @@ def test_bad_shapes_are_refused_by_name():
 
 
 def test_the_compiled_box_clearance_is_numpy_s():
-    from hybridkit.kernels.geometry import body_pair_clearance
+    from hybridkit.compiled.geometry import body_pair_clearance as plain
+    from hybridkit.kernels.compile import compiled as jit
+
+    body_pair_clearance = jit(plain)
 
     rng = np.random.default_rng(3)
     cores = np.zeros((2, 4, 2))

@@ -24,6 +24,8 @@ from hybridkit import (
     PrunedExactScheduler,
     predict_batch,
 )
+from hybridkit.backend import closed_loop
+from hybridkit.compiled import geometry, linear_algebra
 from hybridkit.errors import (
     CacheIntegrityWarning,
     ParameterError,
@@ -31,8 +33,8 @@ from hybridkit.errors import (
     SingularConfigurationError,
     SystemDefinitionError,
 )
-from hybridkit.kernels import geometry, linear_algebra
 from hybridkit.kernels.closed_loop import CompiledClosedLoop
+from hybridkit.kernels.compile import compiled
 from hybridkit.kernels.loading import kernel_directory, kernel_key, load_kernel_module
 from hybridkit.kinematics.geometry import segment_pair_distances
 from hybridkit.kinematics.support_polygon import support_margin
@@ -175,8 +177,8 @@ def test_predictions_through_a_lagging_transition_are_the_same_compiled():
 
 def test_the_compiled_closed_loop_gives_u_and_w_rate_to_1e_9(constrained):
     system = dataclasses.replace(constrained.system, backend="numpy")  # the reference
-    loop = CompiledClosedLoop.of(constrained.system)
-    assert CompiledClosedLoop.of(system) == "the system's backend is numpy"
+    loop = closed_loop(constrained.system)
+    assert closed_loop(system) is None
     assert isinstance(loop, CompiledClosedLoop)
     rng = np.random.default_rng(5)
     checked = 0
@@ -263,7 +265,7 @@ def test_the_compiled_support_margin_is_qhulls(points, centre, line):
     expected = support_margin(np.array(centre), contacts)
     order = np.zeros(2 * len(points) + 2, dtype=np.int64)
     hull = np.zeros_like(order)
-    found = geometry.support_margin(
+    found = compiled(geometry.support_margin)(
         contacts, np.ones(len(points), dtype=np.bool_), centre[0], centre[1], order, hull
     )
     assert found == pytest.approx(expected, abs=1e-9)
@@ -279,7 +281,7 @@ def test_the_compiled_segment_distance_is_the_numpy_one(values, parallel):
     if parallel:
         b1 = b0 + 0.7 * (a1 - a0)
     expected = segment_pair_distances(a0[None], a1[None], b0[None], b1[None])[0]
-    found = geometry.segment_distance(a0, a1, b0, b1, np.zeros(3), np.zeros(3))
+    found = compiled(geometry.segment_distance)(a0, a1, b0, b1, np.zeros(3), np.zeros(3))
     assert found == pytest.approx(expected, abs=1e-12)
 
 
@@ -296,7 +298,7 @@ def test_the_compiled_pseudo_inverse_is_numpys(rank_deficient):
             B[1] = B[0]  # two equal rows: B B^T singular, so the SVD fallback
         right = rng.normal(size=6)
         result = np.zeros(5)
-        linear_algebra.pseudo_inverse_apply(
+        compiled(linear_algebra.pseudo_inverse_apply)(
             B,
             count,
             right,
@@ -315,7 +317,8 @@ def test_jacobi_eigenvalues_are_eigvalsh():
     for size in (2, 3, 5):
         M = rng.normal(size=(size, size))
         G = M @ M.T
-        least, greatest = linear_algebra.smallest_largest_eigenvalues(G, np.zeros((size, size)))
+        eigenvalues = compiled(linear_algebra.smallest_largest_eigenvalues)
+        least, greatest = eigenvalues(G, np.zeros((size, size)))
         expected = np.linalg.eigvalsh(G)
         assert least == pytest.approx(expected[0], rel=1e-10, abs=1e-13)
         assert greatest == pytest.approx(expected[-1], rel=1e-12)
@@ -327,11 +330,11 @@ def test_jacobi_eigenvalues_are_eigvalsh():
 def test_a_damaged_kernel_file_is_reported_and_rewritten(tmp_path, monkeypatch):
     monkeypatch.setenv("HYBRIDKIT_CACHE_DIR", str(tmp_path))
     source = "from numba import njit\n\n@njit(cache=True)\ndef twice(x):\n    return 2.0 * x\n"
-    path = kernel_directory() / f"k_{kernel_key(source)}.py"
+    path = kernel_directory() / f"k_{kernel_key(source, {})}.py"
     path.parent.mkdir(parents=True)
     path.write_text("garbage = 1\n")
     with pytest.warns(CacheIntegrityWarning, match=path.name):
-        module = load_kernel_module(source)
+        module = load_kernel_module(source, {})
     assert module.twice(1.5) == 3.0
     assert path.read_text() == source
 

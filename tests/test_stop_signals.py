@@ -25,7 +25,7 @@ from hybridkit import (
 )
 from hybridkit.errors import StopRequestedError
 from hybridkit.running.hybrid_loop import Recorder
-from hybridkit.running.stop_signals import deferred
+from hybridkit.stop_signals import deferred
 
 
 def signal_self(name: str) -> None:

@@ -18,15 +18,19 @@ reports, rather than refuses, a singular ``A~``; it must be chosen explicitly.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike
 
+from hybridkit.compiled.forms import CompiledController
+from hybridkit.compiled.linear_algebra import pseudo_inverse_apply, smallest_largest_eigenvalues
+from hybridkit.compiled.marker import kernel
 from hybridkit.errors import DimensionError, ParameterError, SingularConfigurationError
 from hybridkit.kinematics.mode import ModeKinematics
-from hybridkit.validation import FloatArray, finite_float, positive_float
+from hybridkit.validation import BoolArray, FloatArray, finite_float, positive_float
 
 WELL_CONDITIONED = 1e-8
 """Batched eq. (5) solves through the Gram matrix when every Cholesky pivot of
@@ -208,6 +212,13 @@ class PseudoInverseController:
         result: np.ndarray = np.asarray(sigma_min) <= self.rcond * np.maximum(sigma_max, 1e-300)
         return result
 
+    def compiled_form(self) -> CompiledController | None:
+        """Eq. (5) and the singularity criterion in compiled form (:func:`control_kernel`,
+        :func:`singular_kernel`)."""
+        return CompiledController(
+            control_kernel, singular_kernel, float(self.k_n), float(self.rcond)
+        )
+
     def _check_singular(self, kinematics: ModeKinematics) -> None:
         if self.singular(np.array(kinematics.sigma_min), np.array(kinematics.sigma_max)):
             raise SingularConfigurationError(kinematics.mode, kinematics.det, kinematics.sigma_min)
@@ -226,6 +237,10 @@ class DampedPseudoInverseController(PseudoInverseController):
     """
 
     damping: float = 1e-3
+
+    def compiled_form(self) -> CompiledController | None:
+        """None: the damped law has no compiled form (its predictions run in numpy)."""
+        return None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -247,3 +262,65 @@ class DampedPseudoInverseController(PseudoInverseController):
     def singular(self, sigma_min: FloatArray, sigma_max: FloatArray) -> np.ndarray:
         """Never: the damped law stays bounded at a singular ``A~`` (it reports it)."""
         return np.zeros(np.shape(sigma_min), dtype=bool)
+
+
+CONTROLLER_METHODS = (
+    "compute",
+    "compute_batch",
+    "tracking_velocity",
+    "singular",
+    "_inverse",
+    "_apply_inverse_batch",
+)
+"""The methods whose maths a controller's compiled form reproduces."""
+
+
+@kernel
+def singular_kernel(count: int, det: float, G: FloatArray, rcond: float, work: FloatArray) -> bool:
+    """The compiled criterion of :meth:`PseudoInverseController.singular`:
+    ``sigma_min(A~) <= rcond sigma_max(A~)``, from ``G = A~^T A~`` of ``count`` rows."""
+    n_w = G.shape[0]
+    if count < n_w:
+        return True
+    trace = 0.0
+    for i in range(n_w):
+        trace += G[i, i]
+    # lambda_min >= det / lambda_max^(n - 1) >= det / trace^(n - 1): clear of the criterion
+    if det > 0.0 and det / trace ** (n_w - 1) > 4.0 * rcond * rcond * trace:
+        return False
+    least, greatest = smallest_largest_eigenvalues(G, work)
+    sigma_min = math.sqrt(max(least, 0.0))
+    sigma_max = math.sqrt(max(greatest, 0.0))
+    singular: bool = sigma_min <= rcond * max(sigma_max, 1e-300)
+    return singular
+
+
+@kernel
+def control_kernel(
+    At: FloatArray,
+    Bt: FloatArray,
+    count: int,
+    v: FloatArray,
+    gradient: FloatArray,
+    k_n: float,
+    rcond: float,
+    right: FloatArray,
+    G: FloatArray,
+    unit: BoolArray,
+    packed: FloatArray,
+    u: FloatArray,
+) -> None:
+    """Eq. (5) compiled, ``u = B~^+ A~ v + k_n (eta - B~^+ B~ eta) = k_n eta + B~^+ (A~ v -
+    k_n B~ eta)`` (one solve), with ``eta`` the phi-part of the gradient and ``v`` the
+    tracking input (:meth:`PseudoInverseController.tracking_velocity`)."""
+    n_w, n_phi = At.shape[1], Bt.shape[1]
+    for r in range(count):
+        total = 0.0
+        for c in range(n_w):
+            total += At[r, c] * v[c]
+        for c in range(n_phi):
+            total -= k_n * Bt[r, c] * gradient[n_w + c]
+        right[r] = total
+    pseudo_inverse_apply(Bt, count, right, rcond, G, u, unit, packed)
+    for i in range(n_phi):
+        u[i] += k_n * gradient[n_w + i]

@@ -8,7 +8,9 @@ configuration; the base class supplies the rest:
   for ``M`` candidates at once (a loop over the scalar method; a cost overrides it with a
   vectorised form where speed matters);
 - :meth:`Cost.predicted` (the cost itself: no time-varying parameters);
-- :attr:`Cost.needs_derivative` (False: the gradient does not read ``dA~/dq``).
+- :attr:`Cost.needs_derivative` (False: the gradient does not read ``dA~/dq``);
+- :meth:`Cost.compiled_terms` (None: no compiled form, the numpy path runs). A cost with
+  a compiled form returns its kernel and constants (:mod:`hybridkit.compiled.forms`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from hybridkit.compiled.forms import CompiledTerm, own_form
 from hybridkit.costs.parameters import PredictionPolicy
 from hybridkit.errors import SingularConfigurationError
 from hybridkit.kinematics.batch import BatchKinematics
@@ -61,9 +64,29 @@ class Cost(ABC):
                 values[index], gradients[index] = np.inf, 0.0
         return values, gradients
 
+    def compiled_terms(self) -> tuple[CompiledTerm, ...] | None:
+        """This cost in compiled form: one :class:`~hybridkit.compiled.CompiledTerm` per
+        term (none for a cost that adds nothing), or None where it has no compiled form.
+
+        The compiled form must compute what :meth:`value_and_gradient` computes; the
+        kernels' tests hold the library's own terms to 1e-9 of it.
+        """
+        return None
+
     def predicted(self, t_now: float, policy: PredictionPolicy) -> Cost:
         """This cost with its time-varying parameters predicted from ``t_now`` on.
 
         Itself, for a cost without time-varying parameters.
         """
         return self
+
+
+COST_METHODS = ("value_and_gradient", "value_and_gradient_batch", "value", "needs_derivative")
+"""The methods whose maths a cost's compiled form reproduces."""
+
+
+def compiled_terms_of(cost: Cost) -> tuple[CompiledTerm, ...]:
+    """``cost.compiled_terms()``, or :class:`~hybridkit.compiled.forms.NoCompiledForm`
+    naming the cost (see :func:`~hybridkit.compiled.forms.own_form`)."""
+    terms: tuple[CompiledTerm, ...] = own_form(cost, "compiled_terms", COST_METHODS, "cost term")
+    return terms

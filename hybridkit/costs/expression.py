@@ -3,7 +3,8 @@ r"""A cost term given as a compiled sympy expression :math:`f(q, p(t))`.
 The obstacle term of eq. (9), :math:`a\sum_i 1/d_i`, is one: the link centres are
 expressions of :math:`q`, the obstacle centre is the run-time parameter vector :math:`p`.
 :func:`hybridkit.symbolic.compile_scalar_function` differentiates it symbolically, so the
-gradient :math:`\eta` of eq. (5) is exact.
+gradient :math:`\eta` of eq. (5) is exact. Its compiled form is the expression's own
+generated kernel (``function.kernel_source``), weighted by the glue.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybridkit.compiled.forms import CompiledTerm, NoCompiledForm
 from hybridkit.costs.base import Cost
 from hybridkit.costs.parameters import ParameterSource, PredictionPolicy, predicted_source
 from hybridkit.errors import DimensionError, ParameterError
@@ -54,6 +56,22 @@ class ExpressionCost(Cost):
             raise DimensionError(
                 f"parameters of {self.function.name!r}", f"({self.function.n_parameters},)", size
             )
+
+    def compiled_terms(self) -> tuple[CompiledTerm, ...]:
+        """The generated expression, ``constants = [weight]``, with its parameter source.
+
+        Raises:
+            NoCompiledForm: when the function was compiled without a kernel.
+        """
+        if not self.function.kernel_source:
+            raise NoCompiledForm(
+                f"the expression {self.function.name!r} was compiled without a kernel"
+            )
+        return (
+            CompiledTerm(
+                None, np.array([self.weight]), expression=self.function, parameters=self.parameters
+            ),
+        )
 
     def _at(self, t: float) -> FloatArray:
         return _NO_PARAMETERS if self.parameters is None else self.parameters.at(t)

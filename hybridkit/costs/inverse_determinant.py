@@ -4,6 +4,10 @@ Its gradient comes from Jacobi's formula,
 :math:`\partial \det M/\partial q_k = \det M \,\mathrm{tr}(M^{-1}\partial M/\partial q_k)`
 with :math:`M = \tilde A^T \tilde A` and
 :math:`\partial M/\partial q_k = 2\,\mathrm{sym}(\tilde A^T \partial\tilde A/\partial q_k)`.
+
+:func:`inverse_determinant_kernel` is its compiled form: the same formula, with
+:math:`M^{-1}\tilde A^T` from the Cholesky factor of :math:`M` the candidate loop
+already holds.
 """
 
 from __future__ import annotations
@@ -12,11 +16,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybridkit.compiled.forms import CompiledTerm
+from hybridkit.compiled.linear_algebra import cholesky_solve
+from hybridkit.compiled.marker import kernel
 from hybridkit.costs.base import Cost
 from hybridkit.errors import ParameterError, SingularConfigurationError
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.mode import ModeKinematics
-from hybridkit.validation import FloatArray, non_negative_float
+from hybridkit.validation import FloatArray, IntArray, non_negative_float
 
 
 @dataclass(frozen=True)
@@ -36,6 +43,10 @@ class InverseDeterminantCost(Cost):
     def needs_derivative(self) -> bool:
         """True: the gradient needs ``dA~/dq``."""
         return True
+
+    def compiled_terms(self) -> tuple[CompiledTerm, ...]:
+        """:func:`inverse_determinant_kernel` with ``constants = [weight]``."""
+        return (CompiledTerm(inverse_determinant_kernel, np.array([self.weight])),)
 
     def value(self, kinematics: ModeKinematics, t: float) -> float:
         """``weight / det(A~^T A~)`` (infinite at a singular configuration)."""
@@ -78,3 +89,41 @@ class InverseDeterminantCost(Cost):
         values = np.where(regular, self.weight / np.where(regular, batch.det, 1.0), np.inf)
         gradients = np.where(regular[:, None], -values[:, None] * trace, 0.0)
         return values, gradients
+
+
+@kernel
+def inverse_determinant_kernel(
+    q: FloatArray,
+    p: FloatArray,
+    constants: FloatArray,
+    count: int,
+    active_rows: IntArray,
+    At: FloatArray,
+    det: float,
+    factored: bool,
+    L: FloatArray,
+    dA: FloatArray,
+    gradient: FloatArray,
+    work: FloatArray,
+) -> float:
+    """The compiled form (:mod:`hybridkit.compiled.forms`, cost term): ``constants =
+    [weight]``; infinite where ``M`` is not positive definite (gradient untouched)."""
+    if not (factored and det > 0.0):
+        return np.inf
+    n_q, n_w = q.shape[0], At.shape[1]
+    term: float = constants[0] / det
+    trace = work[:n_q]  # tr(M^-1 A^T dA_k) / 1, accumulated row by row
+    column = work[n_q : n_q + n_w]
+    for k in range(n_q):
+        trace[k] = 0.0
+    for r in range(count):
+        for w in range(n_w):
+            column[w] = At[r, w]
+        cholesky_solve(L, n_w, column)
+        row = active_rows[r]
+        for w in range(n_w):
+            for k in range(n_q):
+                trace[k] += column[w] * dA[row, w, k]
+    for k in range(n_q):
+        gradient[k] -= term * 2.0 * trace[k]
+    return term

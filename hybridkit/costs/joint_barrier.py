@@ -7,7 +7,7 @@ zero with every joint at the centre of its range, positive elsewhere inside, and
 infinite at a limit. As a null-space term of eq. (5) (with :math:`k_n < 0`) it turns the
 joints back from their limits before the joint-limit guard has to refuse a mode.
 Outside the range ``V`` is infinite with a zero gradient: a prediction reaching there is
-rejected as a non-finite cost.
+rejected as a non-finite cost. :func:`joint_barrier_kernel` is its compiled form.
 """
 
 from __future__ import annotations
@@ -16,12 +16,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybridkit.compiled.forms import CompiledTerm
+from hybridkit.compiled.marker import kernel
 from hybridkit.costs.base import Cost
 from hybridkit.errors import ParameterError
 from hybridkit.guards.joint_limits import JointLimitGuard
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.mode import ModeKinematics
-from hybridkit.validation import FloatArray, finite_float
+from hybridkit.validation import FloatArray, IntArray, finite_float
 
 
 @dataclass(frozen=True)
@@ -44,6 +46,11 @@ class JointLimitBarrierCost(Cost):
             raise ParameterError("a joint-range barrier needs finite lower and upper limits")
         if not finite_float("weight", self.weight) > 0.0:
             raise ParameterError(f"weight must be > 0, got {self.weight!r}")
+
+    def compiled_terms(self) -> tuple[CompiledTerm, ...]:
+        """:func:`joint_barrier_kernel` with ``constants = [weight, lower..., upper...]``."""
+        constants = np.concatenate([[self.weight], self.limits.lower, self.limits.upper])
+        return (CompiledTerm(joint_barrier_kernel, constants),)
 
     def _terms(self, phi: FloatArray) -> tuple[FloatArray, FloatArray]:
         low, high = self.limits.lower, self.limits.upper
@@ -73,3 +80,42 @@ class JointLimitBarrierCost(Cost):
         gradients = np.zeros(batch.q.shape)
         gradients[:, n_w:] = gradient
         return values, gradients
+
+
+@kernel
+def joint_barrier_kernel(
+    q: FloatArray,
+    p: FloatArray,
+    constants: FloatArray,
+    count: int,
+    active_rows: IntArray,
+    At: FloatArray,
+    det: float,
+    factored: bool,
+    L: FloatArray,
+    dA: FloatArray,
+    gradient: FloatArray,
+    work: FloatArray,
+) -> float:
+    """The compiled form (:mod:`hybridkit.compiled.forms`, cost term): ``constants =
+    [weight, lower (n_phi), upper (n_phi)]``; infinite outside the range (gradient
+    untouched)."""
+    weight = constants[0]
+    n_phi = (constants.shape[0] - 1) // 2
+    n_w = q.shape[0] - n_phi
+    total = 0.0
+    for i in range(n_phi):
+        low, high = constants[1 + i], constants[1 + n_phi + i]
+        above, below = q[n_w + i] - low, high - q[n_w + i]
+        if not (above > 0.0 and below > 0.0):
+            return np.inf
+        half = (high - low) / 2.0
+        total += half * half / (above * below) - 1.0
+    for i in range(n_phi):
+        low, high = constants[1 + i], constants[1 + n_phi + i]
+        above, below = q[n_w + i] - low, high - q[n_w + i]
+        half = (high - low) / 2.0
+        product = above * below
+        gradient[n_w + i] += weight * (-(half * half) * (below - above) / (product * product))
+    value: float = weight * total
+    return value

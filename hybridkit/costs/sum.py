@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridkit.costs.base import Cost
+from hybridkit.compiled.forms import CompiledTerm
+from hybridkit.costs.base import Cost, compiled_terms_of
 from hybridkit.costs.parameters import PredictionPolicy
 from hybridkit.errors import ParameterError
 from hybridkit.kinematics.batch import BatchKinematics
@@ -63,6 +64,11 @@ class SumCost(Cost):
             values = values + term_values
             gradients = gradients + term_gradients
         return values, gradients
+
+    def compiled_terms(self) -> tuple[CompiledTerm, ...]:
+        """Every term's compiled terms, in order (raises
+        :class:`~hybridkit.compiled.forms.NoCompiledForm` naming a term without one)."""
+        return tuple(form for term in self.terms for form in compiled_terms_of(term))
 
     def predicted(self, t_now: float, policy: PredictionPolicy) -> SumCost:
         """The sum of the terms' predictions."""

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybridkit.compiled.forms import CompiledTerm
 from hybridkit.costs.base import Cost
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.mode import ModeKinematics
@@ -15,6 +16,10 @@ from hybridkit.validation import FloatArray
 @dataclass(frozen=True)
 class ZeroCost(Cost):
     """``V = 0``."""
+
+    def compiled_terms(self) -> tuple[CompiledTerm, ...]:
+        """Nothing to add: no terms."""
+        return ()
 
     def value_and_gradient(self, kinematics: ModeKinematics, t: float) -> tuple[float, FloatArray]:
         """``(0, 0)``."""

@@ -11,7 +11,10 @@ record margins by name) and defines ``margin``; a flow guard inherits ``margin_b
 (a loop over ``margin``) and may override it with a vectorised form (a switch guard
 likewise, over the targets of one source), and ``explain``
 (nothing) and may say which part of the robot holds the least margin: a run a stop guard
-ends reports it (``"links 3 and 5"``, ``"phi_2 at its lower limit"``).
+ends reports it (``"links 3 and 5"``, ``"phi_2 at its lower limit"``). A flow guard with
+a compiled form returns it from ``compiled_form`` (:mod:`hybridkit.compiled.forms`); the
+predictions of eq. (13) then run compiled. Switch guards are checked once per decision,
+in numpy, and have none.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from hybridkit.compiled.forms import CompiledTerm, own_form
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.modes.space import Mode
@@ -92,3 +96,19 @@ class FlowGuard(ABC):
     def explain(self, kinematics: ModeKinematics, t: float) -> str:
         """Where the margin is least, for a person ("links 3 and 5"); "" if nothing to add."""
         return ""
+
+    def compiled_form(self) -> CompiledTerm | None:
+        """This guard in compiled form (its kernel returns :meth:`margin`), or None where it
+        has none (the predictions then run in numpy)."""
+        return None
+
+
+FLOW_GUARD_METHODS = ("margin", "margin_batch")
+"""The methods whose maths a flow guard's compiled form reproduces."""
+
+
+def compiled_form_of(guard: FlowGuard) -> CompiledTerm:
+    """``guard.compiled_form()``, or :class:`~hybridkit.compiled.forms.NoCompiledForm`
+    naming the guard (see :func:`~hybridkit.compiled.forms.own_form`)."""
+    form: CompiledTerm = own_form(guard, "compiled_form", FLOW_GUARD_METHODS, "flow guard")
+    return form

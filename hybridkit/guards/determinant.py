@@ -4,10 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from hybridkit.compiled.forms import CompiledTerm
+from hybridkit.compiled.marker import kernel
 from hybridkit.guards.base import FlowGuard
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.mode import ModeKinematics
-from hybridkit.validation import FloatArray, positive_float
+from hybridkit.validation import BoolArray, FloatArray, IntArray, positive_float
 
 
 @dataclass(frozen=True)
@@ -38,3 +42,25 @@ class DeterminantGuard(FlowGuard):
         """Margins of ``M`` candidates."""
         result: FloatArray = batch.det - self.c_s
         return result
+
+    def compiled_form(self) -> CompiledTerm:
+        """:func:`determinant_kernel` with ``constants = [c_s]``."""
+        return CompiledTerm(determinant_kernel, np.array([self.c_s]))
+
+
+@kernel
+def determinant_kernel(
+    q: FloatArray,
+    det: float,
+    mask: FloatArray,
+    constants: FloatArray,
+    support: FloatArray,
+    centre: FloatArray,
+    ends: FloatArray,
+    work: FloatArray,
+    indices: IntArray,
+    flags: BoolArray,
+) -> float:
+    """The compiled form (:mod:`hybridkit.compiled.forms`, flow guard): ``det - c_s``."""
+    margin: float = det - constants[0]
+    return margin

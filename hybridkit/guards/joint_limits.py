@@ -15,12 +15,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hybridkit.compiled.forms import CompiledTerm
+from hybridkit.compiled.marker import kernel
 from hybridkit.errors import DimensionError, ParameterError
 from hybridkit.guards.base import FlowGuard
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.symbolic.compiled_model import CompiledModel
-from hybridkit.validation import FloatArray
+from hybridkit.validation import BoolArray, FloatArray, IntArray
 
 
 def _bounds(name: str, value: ArrayLike, count: int) -> FloatArray:
@@ -99,6 +101,10 @@ class JointLimitGuard(FlowGuard):
         result: FloatArray = self.margins(batch.q[:, self.n_w :]).min(axis=1)
         return result
 
+    def compiled_form(self) -> CompiledTerm:
+        """:func:`joint_limits_kernel` with ``constants = [lower..., upper...]``."""
+        return CompiledTerm(joint_limits_kernel, np.concatenate([self.lower, self.upper]))
+
     def explain(self, kinematics: ModeKinematics, t: float) -> str:
         """The coordinate nearest its limit, with its value and that limit."""
         phi = kinematics.q[self.n_w :]
@@ -110,3 +116,27 @@ class JointLimitGuard(FlowGuard):
             f"{self.phi_names[i]} = {phi[i]:.4g} ({math.degrees(phi[i]):.1f} deg) at its "
             f"{side} limit {limit:.4g} ({math.degrees(limit):.1f} deg)"
         )
+
+
+@kernel
+def joint_limits_kernel(
+    q: FloatArray,
+    det: float,
+    mask: FloatArray,
+    constants: FloatArray,
+    support: FloatArray,
+    centre: FloatArray,
+    ends: FloatArray,
+    work: FloatArray,
+    indices: IntArray,
+    flags: BoolArray,
+) -> float:
+    """The compiled form (:mod:`hybridkit.compiled.forms`, flow guard): ``constants =
+    [lower (n_phi), upper (n_phi)]``; the least margin of any coordinate."""
+    n_phi = constants.shape[0] // 2
+    n_w = q.shape[0] - n_phi
+    margin = np.inf
+    for i in range(n_phi):
+        low, high = constants[i], constants[n_phi + i]
+        margin = min(margin, q[n_w + i] - low, high - q[n_w + i])
+    return margin

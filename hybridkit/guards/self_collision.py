@@ -22,13 +22,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybridkit.compiled.forms import CompiledTerm
+from hybridkit.compiled.geometry import body_pair_clearance, segment_distance
+from hybridkit.compiled.marker import kernel
 from hybridkit.errors import ModelDefinitionError
 from hybridkit.guards.base import FlowGuard
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.geometry import box_corners, convex_clearances, segment_pair_distances
 from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.symbolic.compiled_model import CompiledModel
-from hybridkit.validation import FloatArray
+from hybridkit.validation import BoolArray, FloatArray, IntArray
 
 
 def pair_clearances(
@@ -121,6 +124,21 @@ class SelfCollisionGuard(FlowGuard):
         result: FloatArray = pair_clearances(self.model, ends).min(axis=1)
         return result
 
+    def compiled_form(self) -> CompiledTerm:
+        """:func:`self_collision_kernel` with ``constants = [K, N, pairs (2 K), radii (N),
+        boxes (N, 1 for a box)]`` for the model's ``K`` checked pairs of ``N`` bodies."""
+        model = self.model
+        boxes = [1.0 if shape == "box" else 0.0 for shape in model.collision_shapes]
+        constants = np.concatenate(
+            [
+                [len(model.collision_pairs), len(model.collision_body_names)],
+                np.ravel(model.collision_pairs),
+                model.collision_radii,
+                boxes,
+            ]
+        )
+        return CompiledTerm(self_collision_kernel, constants, needs_bodies=True)
+
     def explain(self, kinematics: ModeKinematics, t: float) -> str:
         """The pair with the least clearance."""
         clearances = self.clearances(kinematics.q)
@@ -128,3 +146,41 @@ class SelfCollisionGuard(FlowGuard):
         i, j = self.model.collision_pairs[k]
         names = self.model.collision_body_names
         return f"{names[i]} and {names[j]}, clearance {clearances[k]:.4g} m"
+
+
+@kernel
+def self_collision_kernel(
+    q: FloatArray,
+    det: float,
+    mask: FloatArray,
+    constants: FloatArray,
+    support: FloatArray,
+    centre: FloatArray,
+    ends: FloatArray,
+    work: FloatArray,
+    indices: IntArray,
+    flags: BoolArray,
+) -> float:
+    """The compiled form (:mod:`hybridkit.compiled.forms`, flow guard): the least
+    clearance of the checked pairs (constants as :meth:`SelfCollisionGuard.compiled_form`
+    lays them out), from ``ends`` ``(2 N, d)``."""
+    pairs, bodies = int(constants[0]), int(constants[1])
+    radii, boxes = 2 + 2 * pairs, 2 + 2 * pairs + bodies
+    dimension = ends.shape[1]
+    d1, d2 = work[:dimension], work[dimension : 2 * dimension]
+    cores = work[2 * dimension : 2 * dimension + 16].reshape((2, 4, 2))
+    margin = np.inf
+    for k in range(pairs):
+        i, j = int(constants[2 + 2 * k]), int(constants[3 + 2 * k])
+        radius_i, radius_j = constants[radii + i], constants[radii + j]
+        box_i, box_j = constants[boxes + i] > 0.5, constants[boxes + j] > 0.5
+        if box_i or box_j:
+            gap = body_pair_clearance(ends, bodies, i, j, radius_i, radius_j, box_i, box_j, cores)
+        else:
+            gap = (
+                segment_distance(ends[i], ends[bodies + i], ends[j], ends[bodies + j], d1, d2)
+                - radius_i
+                - radius_j
+            )
+        margin = min(margin, gap)
+    return margin

@@ -15,13 +15,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybridkit.compiled.forms import CompiledTerm
+from hybridkit.compiled.geometry import support_margin as support_margin_kernel
+from hybridkit.compiled.marker import kernel
 from hybridkit.guards.base import FlowGuard, SwitchGuard
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.kinematics.support_polygon import support_margin, support_margins_batch
 from hybridkit.modes.space import Mode
 from hybridkit.symbolic.compiled_model import CompiledModel
-from hybridkit.validation import FloatArray
+from hybridkit.validation import BoolArray, FloatArray, IntArray
 
 
 @dataclass(frozen=True)
@@ -44,6 +47,39 @@ class SupportPolygonGuard(FlowGuard):
         centres = self.model.unchecked.center_of_gravity_batch(batch.q.T)
         active = batch.masks[:, self.model.support_point_rows] > 0.5
         return support_margins_batch(points, active, centres)
+
+    def compiled_form(self) -> CompiledTerm:
+        """:func:`support_polygon_kernel` with ``constants`` = the row of each support
+        point (:attr:`~hybridkit.symbolic.compiled_model.CompiledModel.support_point_rows`)."""
+        rows = np.asarray(self.model.support_point_rows, dtype=float)
+        return CompiledTerm(support_polygon_kernel, rows, needs_support=True)
+
+
+@kernel
+def support_polygon_kernel(
+    q: FloatArray,
+    det: float,
+    mask: FloatArray,
+    constants: FloatArray,
+    support: FloatArray,
+    centre: FloatArray,
+    ends: FloatArray,
+    work: FloatArray,
+    indices: IntArray,
+    flags: BoolArray,
+) -> float:
+    """The compiled form (:mod:`hybridkit.compiled.forms`, flow guard) of eq. (11):
+    ``constants`` are the support points' rows; a point supports where its row is on."""
+    points = constants.shape[0]
+    active = flags[:points]
+    for i in range(points):
+        active[i] = mask[int(constants[i])] > 0.5
+    order = indices[: 2 * points + 2]
+    hull = indices[2 * points + 2 : 4 * points + 4]
+    margin: float = support_margin_kernel(
+        support[:points], active, centre[0], centre[1], order, hull
+    )
+    return margin
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybridkit.kernels.plan import KernelPlan, compiled_plan
+from hybridkit.kernels.plan import KernelPlan, kernel_plan
 from hybridkit.kernels.prediction import kernel_module
 from hybridkit.kinematics.batch import row_masks
 from hybridkit.modes.space import Mode
@@ -33,12 +33,9 @@ class CompiledClosedLoop:
         self._info = np.zeros(3)
 
     @classmethod
-    def of(cls, system: HybridSystem) -> CompiledClosedLoop | str:
-        """The compiled closed loop of ``system``, or why it has none."""
-        plan = compiled_plan(system, system.cost)
-        if isinstance(plan, str):
-            return plan
-        return cls(system, plan)
+    def of(cls, system: HybridSystem) -> CompiledClosedLoop:
+        """The compiled closed loop of ``system`` (whose backend report says numba)."""
+        return cls(system, kernel_plan(system, system.cost))
 
     def q_rate(self, q: FloatArray, t: float, mode: Mode) -> FloatArray | None:
         """``(w', u)`` at ``(q, t)`` in ``mode``, or None where ``A~`` is singular."""

@@ -1,15 +1,16 @@
 """Generated kernel modules on disk, imported once per process.
 
 numba caches compiled code only for functions that live in a file, so each generated
-module (:mod:`hybridkit.kernels.module_source`) is written to
-``<cache directory>/kernels/k_<key>.py`` (the compiled-model cache's directory,
+module (:mod:`hybridkit.kernels.module_source`) is written to ``<cache
+directory>/kernels/k_<key>.py`` (the compiled-model cache's directory,
 :func:`hybridkit.symbolic.default_cache_directory`) and imported from there; numba keeps
-its machine code beside it in ``__pycache__``. The key hashes the module text, numba's
-version and the hand-written kernels it imports, so a process that finds the file and
-numba's cache compiles nothing. A file whose text differs from what its key names
-(damaged, edited) is reported by a :class:`~hybridkit.errors.CacheIntegrityWarning`
-and rewritten. Where the directory cannot be written, a temporary one serves the
-process (compiled once per process).
+its machine code beside it in ``__pycache__``. The kernels the text calls are compiled
+(:func:`hybridkit.kernels.compile.compiled`) and put in the module before it runs. The
+key hashes the module text, numba's version and the source of those kernels (their
+callees included), so a process that finds the file and numba's cache compiles nothing.
+A file whose text differs from what its key names (damaged, edited) is reported by a
+:class:`~hybridkit.errors.CacheIntegrityWarning` and rewritten. Where the directory
+cannot be written, a temporary one serves the process (compiled once per process).
 """
 
 from __future__ import annotations
@@ -20,11 +21,13 @@ import os
 import sys
 import tempfile
 import warnings
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 from hybridkit.errors import CacheIntegrityWarning
-from hybridkit.kernels.module_source import helpers_fingerprint
+from hybridkit.kernels.compile import compiled, sources_fingerprint
 from hybridkit.symbolic.cache import default_cache_directory
 from hybridkit.validation import user_stacklevel
 
@@ -32,11 +35,12 @@ _LOADED: dict[str, ModuleType] = {}
 _FALLBACK: list[Path] = []
 
 
-def kernel_key(source: str) -> str:
-    """The key naming the module of ``source``."""
+def kernel_key(source: str, kernels: Mapping[str, Callable[..., Any]]) -> str:
+    """The key naming the module of ``source`` calling ``kernels``."""
     import numba
 
-    text = f"numba {numba.__version__}\nhelpers {helpers_fingerprint()}\n{source}"
+    called = sources_fingerprint(kernels[name] for name in sorted(kernels))
+    text = f"numba {numba.__version__}\nkernels {called}\n{source}"
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
@@ -76,9 +80,10 @@ def _written(directory: Path, key: str, source: str) -> Path:
     return path
 
 
-def load_kernel_module(source: str) -> ModuleType:
-    """The imported module of ``source`` (from this process's memory, else from disk)."""
-    key = kernel_key(source)
+def load_kernel_module(source: str, kernels: Mapping[str, Callable[..., Any]]) -> ModuleType:
+    """The imported module of ``source``, with ``kernels`` compiled and put in it under
+    their names (from this process's memory, else from disk)."""
+    key = kernel_key(source, kernels)
     module = _LOADED.get(key)
     if module is not None:
         return module
@@ -91,6 +96,8 @@ def load_kernel_module(source: str) -> ModuleType:
     if spec is None or spec.loader is None:  # pragma: no cover - a .py path always has one
         raise ImportError(f"cannot import the generated kernel module {path}")
     module = importlib.util.module_from_spec(spec)
+    for called, function in kernels.items():
+        setattr(module, called, compiled(function))
     sys.modules[name] = module
     spec.loader.exec_module(module)
     _LOADED[key] = module

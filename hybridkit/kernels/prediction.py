@@ -26,10 +26,12 @@ from types import ModuleType
 import numpy as np
 
 from hybridkit.guards.base import GuardViolation
+from hybridkit.kernels import compile as compiling
 from hybridkit.kernels import module_source as codes
 from hybridkit.kernels import numba_cache
 from hybridkit.kernels.loading import load_kernel_module
-from hybridkit.kernels.plan import KernelPlan, compiled_plan
+from hybridkit.kernels.module_source import CandidateInputs
+from hybridkit.kernels.plan import KernelPlan, kernel_plan
 from hybridkit.kinematics.batch import row_masks
 from hybridkit.modes.space import Mode
 from hybridkit.prediction.outcome import (
@@ -48,6 +50,7 @@ PARALLEL_FROM = 64
 """Fewest candidates shared among threads; fewer run serially (a parallel region costs
 tens of microseconds to start)."""
 
+
 _MODULES: dict[tuple[str, str], ModuleType] = {}
 _SERIAL: list[bool] = [False]
 
@@ -65,16 +68,8 @@ def kernel_module(system: HybridSystem, plan: KernelPlan) -> ModuleType:
     module = _MODULES.get(memo)
     if module is None:
         _choose_threading_layer()
-        module = load_kernel_module(codes.module_source(plan, system.model))
-        from hybridkit.kernels import geometry, linear_algebra
-
-        numba_cache.repair(
-            [
-                *numba_cache.dispatchers(module),
-                *numba_cache.dispatchers(geometry),
-                *numba_cache.dispatchers(linear_algebra),
-            ]
-        )
+        module = load_kernel_module(codes.module_source(plan, system.model), codes.injected(plan))
+        numba_cache.repair([*numba_cache.dispatchers(module), *compiling.dispatchers()])
         _MODULES[memo] = module
     return module
 
@@ -99,12 +94,10 @@ def compiled_predict_batch(
     settings: PredictionSettings,
     bound: float,
     source: Mode | None,
-) -> tuple[Prediction, ...] | str:
+) -> tuple[Prediction, ...]:
     """The predictions of ``modes`` (as :func:`hybridkit.predict_batch` without
-    trajectories), or why this system has no compiled form."""
-    plan = compiled_plan(system, system.cost.predicted(t0, settings.policy))
-    if isinstance(plan, str):
-        return plan
+    trajectories), for a system whose backend report says numba."""
+    plan = kernel_plan(system, system.cost.predicted(t0, settings.policy))
     module = kernel_module(system, plan)
     modes = tuple(modes)
     model = system.model
@@ -129,35 +122,18 @@ def compiled_predict_batch(
                 mask_index[j, 1] = timeline.index(float(times[2 * j + 1]), starting=False)
                 mask_index[j, 2] = timeline.index(float(grid[j + 1]), starting=False)
     count = len(modes)
-    integral = np.zeros(count)
-    status = np.zeros(count, dtype=np.int64)
-    guard = np.full(count, -1, dtype=np.int64)
-    margin = np.zeros(count)
-    step = np.zeros(count, dtype=np.int64)
+    inputs = CandidateInputs.allocated(
+        plan, q0[n_w:], (stage_w, stage_v, stage_p), mask_index, stacks, steps_h, bound
+    )
     parallel = (
         count >= PARALLEL_FROM
         and not _SERIAL[0]
         and threading.current_thread() is threading.main_thread()
     )
     run = module.predict_parallel if parallel else module.predict_serial
-    run(
-        np.ascontiguousarray(q0[n_w:], dtype=float),
-        stage_w,
-        stage_v,
-        stage_p,
-        mask_index,
-        stacks,
-        steps_h,
-        float(bound),
-        plan.constants,
-        plan.k_n,
-        plan.rcond,
-        integral,
-        status,
-        guard,
-        margin,
-        step,
-    )
+    run(*inputs)
+    status, step, guard = inputs.status_out, inputs.step_out, inputs.guard_out
+    margin = inputs.margin_out
     predictions = []
     empty, no_states = np.zeros(0), np.zeros((0, model.n_q))
     for index, mode in enumerate(modes):
@@ -179,7 +155,7 @@ def compiled_predict_batch(
         predictions.append(
             Prediction(
                 mode,
-                float(integral[index]),
+                float(inputs.integral_out[index]),
                 violation,
                 code == codes.STATUS_COMPLETED,
                 empty,
@@ -214,41 +190,24 @@ def _parameters(plan: KernelPlan, times: FloatArray) -> FloatArray:
     return result
 
 
-def warm_up(system: HybridSystem) -> str:
+def warm_up(system: HybridSystem) -> None:
     """Load (and, on a cold cache, compile) ``system``'s kernels now, by running each
-    entry point once on a dummy input, so that no later call waits for the compiler.
-
-    A robot run calls it before its clock starts. Returns ``""``, or why the system has
-    no compiled form (then nothing is compiled and the numpy path will run).
+    entry point once on a dummy input, so that no later call waits for the compiler
+    (for a system whose backend report says numba).
     """
-    plan = compiled_plan(system, system.cost.predicted(0.0, "frozen"))
-    if isinstance(plan, str):
-        return plan
+    plan = kernel_plan(system, system.cost.predicted(0.0, "frozen"))
     module = kernel_module(system, plan)
     model = system.model
     n_w, n_q, rows = model.n_w, model.n_q, model.n_constraints
-    outputs = (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64))
-    arguments = (
-        np.zeros(model.n_phi),
-        np.zeros((3, n_w)),
-        np.zeros((3, n_w)),
-        np.zeros((3, plan.parameter_count)),
-        np.zeros((2, 3), dtype=np.int64),
-        np.ones((1, 1, rows)),
-        np.full(1, 0.1),
-        np.inf,
-        plan.constants,
-        plan.k_n,
-        plan.rcond,
-        outputs[0],
-        outputs[1],
-        outputs[2],
-        np.zeros(1),
-        np.zeros(1, dtype=np.int64),
-    )
+    stages = (np.zeros((3, n_w)), np.zeros((3, n_w)), np.zeros((3, plan.parameter_count)))
+    index = np.zeros((2, 3), dtype=np.int64)
+    masks = np.ones((1, 1, rows))
     with np.errstate(all="ignore"):
-        module.predict_serial(*arguments)
-        module.predict_parallel(*arguments)
+        for run in (module.predict_serial, module.predict_parallel):
+            inputs = CandidateInputs.allocated(
+                plan, np.zeros(model.n_phi), stages, index, masks, np.full(1, 0.1), np.inf
+            )
+            run(*inputs)
         module.closed_loop_rate(
             np.zeros(n_q),
             np.ones(rows),
@@ -261,10 +220,3 @@ def warm_up(system: HybridSystem) -> str:
             np.zeros(n_q),
             np.zeros(3),
         )
-    return ""
-
-
-def predicts_compiled(system: HybridSystem) -> bool:
-    """Whether ``system``'s predictions of eq. (13) run compiled (its backend allows it,
-    numba imports and every part has a compiled form)."""
-    return not isinstance(compiled_plan(system, system.cost), str)

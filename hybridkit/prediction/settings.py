@@ -5,13 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from hybridkit.compiled.integration import RK4_STABILITY_LIMIT
 from hybridkit.costs.parameters import PredictionPolicy, check_policy
 from hybridkit.errors import ParameterError
 from hybridkit.validation import positive_float
-
-RK4_STABILITY_LIMIT = 2.785
-"""Where the classical RK4 method's stability region meets the negative real axis,
-``|h lambda|`` (Hairer & Wanner, *Solving ODEs II*, section IV.2)."""
 
 MAX_PREDICTION_STEPS = 100_000
 """Most fixed steps one prediction may take (``horizon / step``)."""
@@ -55,3 +52,6 @@ class PredictionSettings:
     def steps(self) -> int:
         """Number of integration steps over the horizon."""
         return max(1, math.ceil(self.horizon / self.step - 1e-9))
+
+
+__all__ = ["MAX_PREDICTION_STEPS", "RK4_STABILITY_LIMIT", "PredictionSettings"]

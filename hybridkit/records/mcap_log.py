@@ -39,9 +39,10 @@ from typing import IO, TYPE_CHECKING, Any
 import numpy as np
 
 from hybridkit.errors import ResultFormatError
+from hybridkit.records.decision_record import DecisionRecord
 
 if TYPE_CHECKING:
-    from hybridkit.records.result import DecisionRecord, SimulationResult
+    from hybridkit.records.result import SimulationResult
 
 PREFIX = "/hybridkit/"
 SAMPLE_TOPICS = ("pose", "joints", "inputs", "mode", "det", "margins", "channels")
@@ -287,8 +288,10 @@ def _records(
     return metadata, messages, complete
 
 
-def read_mcap(path: Path | str) -> SimulationResult:
-    """The :class:`~hybridkit.records.result.SimulationResult` written to ``path``.
+def read_mcap(path: Path | str) -> dict[str, Any]:
+    """The fields of the :class:`~hybridkit.records.result.SimulationResult` written to
+    ``path``, by name (:meth:`~hybridkit.records.result.SimulationResult.from_mcap`
+    builds the result).
 
     Raises:
         ResultFormatError: for a file that is not a hybridkit MCAP log.
@@ -317,9 +320,7 @@ def _result_of(
     metadata: dict[str, dict[str, str]],
     messages: list[tuple[str, dict[str, Any]]],
     complete: bool,
-) -> SimulationResult:
-    from hybridkit.records.result import DecisionRecord, SimulationResult
-
+) -> dict[str, Any]:
     run = metadata.get("hybridkit.run")
     if run is None or run.get("format") != FORMAT:
         raise ResultFormatError(
@@ -351,22 +352,24 @@ def _result_of(
     )
     if not complete and "hybridkit.end" not in metadata:
         stopped_by = TRUNCATED
-    return SimulationResult(
-        w_names,
-        phi_names,
-        np.array([m["t"] for m in rows["pose"]], dtype=float),
-        q,
-        u,
-        np.array([m["mode"] for m in rows["mode"]], dtype=int),
-        np.array([m["det"] for m in rows["det"]], dtype=float),
-        np.array([m["sigma_min"] for m in rows["det"]], dtype=float),
-        np.array([m["V"] for m in rows["det"]], dtype=float),
-        {g: np.array([m[g] for m in rows["margins"]], dtype=float) for g in guards},
-        {
+    return {
+        "w_names": w_names,
+        "phi_names": phi_names,
+        "times": np.array([m["t"] for m in rows["pose"]], dtype=float),
+        "q": q,
+        "u": u,
+        "modes": np.array([m["mode"] for m in rows["mode"]], dtype=int),
+        "det": np.array([m["det"] for m in rows["det"]], dtype=float),
+        "sigma_min": np.array([m["sigma_min"] for m in rows["det"]], dtype=float),
+        "cost": np.array([m["V"] for m in rows["det"]], dtype=float),
+        "guard_margins": {
+            g: np.array([m[g] for m in rows["margins"]], dtype=float) for g in guards
+        },
+        "channels": {
             c: np.array([m.get(c, math.nan) for m in rows["channels"]], dtype=float)
             for c in channels
         },
-        tuple(DecisionRecord.from_json(m) for m in by_topic[DECISIONS]),
-        int(run["seed"]),
-        stopped_by,
-    )
+        "decisions": tuple(DecisionRecord.from_json(m) for m in by_topic[DECISIONS]),
+        "seed": int(run["seed"]),
+        "stopped_by": stopped_by,
+    }

@@ -25,6 +25,7 @@ from typing import Literal, Protocol
 
 import numpy as np
 
+from hybridkit import stop_signals
 from hybridkit.errors import (
     HybridkitError,
     ParameterError,
@@ -32,8 +33,8 @@ from hybridkit.errors import (
     TrackingResidualWarning,
 )
 from hybridkit.modes.space import Mode
-from hybridkit.records.result import DecisionRecord, SimulationResult
-from hybridkit.running import stop_signals
+from hybridkit.records.decision_record import DecisionRecord
+from hybridkit.records.result import SimulationResult
 from hybridkit.scheduling.decision import DecisionContext, ModeScheduler
 from hybridkit.system import HybridSystem, LoopEvaluation
 from hybridkit.validation import FloatArray, user_stacklevel

@@ -27,12 +27,12 @@ from typing import Protocol
 
 import numpy as np
 
+from hybridkit import stop_signals
+from hybridkit.backend import warm_up
 from hybridkit.control.switching import SwitchingController
 from hybridkit.errors import HardwareError, HybridkitError, ParameterError, StopRequestedError
-from hybridkit.kernels.prediction import warm_up
 from hybridkit.modes.space import Mode
 from hybridkit.records.result import SimulationResult
-from hybridkit.running import stop_signals
 from hybridkit.running.hybrid_loop import (
     Channel,
     Recorder,
@@ -41,8 +41,8 @@ from hybridkit.running.hybrid_loop import (
     stop_guard_reason,
 )
 from hybridkit.running.pose_sources import PoseSource, checked_pose
-from hybridkit.running.stop_signals import StopSignals
 from hybridkit.scheduling.decision import ModeScheduler
+from hybridkit.stop_signals import StopSignals
 from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray, positive_float
 

@@ -25,11 +25,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 
+from hybridkit.backend import CompiledClosedLoop, closed_loop
 from hybridkit.control.switching import SwitchingController, mode_of_rows, row_residuals
 from hybridkit.control.transitions import RowTransitions, TransitionModel
 from hybridkit.errors import IntegrationError, NonFiniteStateError, ParameterError, RunInterrupted
 from hybridkit.guards.base import FlowGuard
-from hybridkit.kernels.closed_loop import CompiledClosedLoop
 from hybridkit.kinematics.mode import ModeKinematics, evaluate_mode
 from hybridkit.modes.space import Mode
 from hybridkit.records.result import SimulationResult
@@ -229,10 +229,7 @@ class OdePlant:
     def _compiled_loop(self, system: HybridSystem) -> CompiledClosedLoop | None:
         """The system's compiled closed loop where its backend allows one."""
         if id(system) not in self._compiled:
-            found = CompiledClosedLoop.of(system)
-            if isinstance(found, str) and system.backend == "numba":
-                raise ParameterError(f"backend = 'numba' cannot compile this system: {found}")
-            self._compiled[id(system)] = None if isinstance(found, str) else found
+            self._compiled[id(system)] = closed_loop(system)
         return self._compiled[id(system)]
 
     def state(self, t: float) -> tuple[float, FloatArray]:

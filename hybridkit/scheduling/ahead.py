@@ -36,11 +36,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hybridkit.backend import predict
+from hybridkit import stop_signals
+from hybridkit.backend import predict, predict_serially, warm_up
 from hybridkit.errors import ParameterError
-from hybridkit.kernels.prediction import predict_serially, warm_up
 from hybridkit.prediction.settings import PredictionSettings
-from hybridkit.running import stop_signals
 from hybridkit.scheduling.decision import (
     Decision,
     DecisionContext,

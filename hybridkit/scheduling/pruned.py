@@ -45,7 +45,6 @@ import numpy as np
 
 from hybridkit.backend import predict_batch
 from hybridkit.guards.base import GuardViolation, SwitchGuard
-from hybridkit.kernels.prediction import predicts_compiled
 from hybridkit.kinematics.mode import evaluate_mode
 from hybridkit.modes.graph import Transition
 from hybridkit.modes.space import Mode
@@ -139,7 +138,7 @@ class PrunedExactScheduler:
         t_k, so only the switch guards are screened; its prediction checks the flow
         guards from sample 0.
         """
-        if predicts_compiled(system):
+        if system.backend_report().backend == "numba":
             # a compiled prediction that fails at sample 0 costs a microsecond: screening
             # the flow guards first, in Python, would cost more than it saves
             rejections.update(switch_violations(system, context, candidates))

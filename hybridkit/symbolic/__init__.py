@@ -17,8 +17,9 @@ from hybridkit.symbolic.compiled_function import (
     compile_scalar_recipe,
 )
 from hybridkit.symbolic.compiled_model import CompiledModel, compile_model, compile_recipe
+from hybridkit.symbolic.constraints import SymbolicConstraints
 from hybridkit.symbolic.export import EXPORT_FORMATS, ExportedFunction, export_model
-from hybridkit.symbolic.model import KinematicModel, SymbolicConstraints
+from hybridkit.symbolic.model import KinematicModel
 
 __all__ = [
     "EXPORT_FORMATS",

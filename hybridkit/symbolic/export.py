@@ -155,7 +155,7 @@ def _c_files(
     functions: Sequence[ExportedFunction],
     stem: str,
 ) -> tuple[str, str]:
-    from hybridkit.symbolic.model import SymbolicConstraints
+    from hybridkit.symbolic.constraints import SymbolicConstraints
 
     if not isinstance(derived, SymbolicConstraints):  # pragma: no cover - derive's type
         raise ModelDefinitionError([f"cannot export {model.name!r}"])

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 import sympy as sp
 
 from hybridkit.errors import ModelDefinitionError
+from hybridkit.symbolic.constraints import SymbolicConstraints
 from hybridkit.symbolic.differentiation import jacobian
 
 if TYPE_CHECKING:
@@ -85,21 +86,6 @@ class CollisionBodyDeclaration:
     radius: float
     shape: str = "capsule"
     paired: bool = True
-
-
-@dataclass(frozen=True)
-class SymbolicConstraints:
-    """The symbolic matrices of eq. (1): ``A(q) w' = B(q) phi'``.
-
-    Attributes:
-        A: ``m x len(w)`` matrix.
-        B: ``m x len(phi)`` matrix.
-        dA_dq: ``m x len(w) x len(q)`` array, ``dA_dq[i, j, k] = d A[i, j] / d q[k]``.
-    """
-
-    A: sp.Matrix
-    B: sp.Matrix
-    dA_dq: sp.Array
 
 
 class KinematicModel:

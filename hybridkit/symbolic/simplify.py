@@ -30,7 +30,7 @@ from collections.abc import Sequence
 import sympy as sp
 from sympy.simplify.fu import TR5, TR10i
 
-from hybridkit.symbolic.model import SymbolicConstraints
+from hybridkit.symbolic.constraints import SymbolicConstraints
 
 
 def compact(expression: sp.Expr) -> sp.Expr:

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import sympy as sp
 
-from hybridkit.symbolic.model import SymbolicConstraints
+from hybridkit.symbolic.constraints import SymbolicConstraints
 
 
 def rate_symbol(symbol: sp.Symbol) -> sp.Symbol:

@@ -14,16 +14,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from hybridkit.compiled.marker import kernel
+from hybridkit.validation import BoolArray, FloatArray, IntArray
 
 
-@njit(cache=True)
-def _cross(ox, oy, ax, ay, bx, by):  # type: ignore[no-untyped-def]
+@kernel
+def _cross(ox: float, oy: float, ax: float, ay: float, bx: float, by: float) -> float:
     return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
 
 
-@njit(cache=True)
-def _wrap(points, hull, size, p, floor):  # type: ignore[no-untyped-def]
+@kernel
+def _wrap(points: FloatArray, hull: IntArray, size: int, p: int, floor: int) -> int:
     """One step of the monotone chain: drop the hull's last vertices while they do not
     turn left towards ``p`` (keeping at least ``floor``), then append ``p``."""
     while size >= floor:
@@ -38,8 +40,8 @@ def _wrap(points, hull, size, p, floor):  # type: ignore[no-untyped-def]
     return size + 1
 
 
-@njit(cache=True)
-def _point_segment(px, py, ax, ay, bx, by):  # type: ignore[no-untyped-def]
+@kernel
+def _point_segment(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
     ex, ey = bx - ax, by - ay
     length = ex * ex + ey * ey
     along = 0.0
@@ -49,8 +51,10 @@ def _point_segment(px, py, ax, ay, bx, by):  # type: ignore[no-untyped-def]
     return math.sqrt(dx * dx + dy * dy)
 
 
-@njit(cache=True)
-def support_margin(points, active, cx, cy, order, hull):  # type: ignore[no-untyped-def]
+@kernel
+def support_margin(
+    points: FloatArray, active: BoolArray, cx: float, cy: float, order: IntArray, hull: IntArray
+) -> float:
     """Signed distance of ``(cx, cy)`` to the hull of ``points[i]`` where ``active[i]``.
 
     ``order`` and ``hull`` are integer scratch arrays of ``2 P + 1`` entries.
@@ -106,8 +110,10 @@ def support_margin(points, active, cx, cy, order, hull):  # type: ignore[no-unty
     return -outer
 
 
-@njit(cache=True)
-def _point_to_segment(point, start, edge, length_squared):  # type: ignore[no-untyped-def]
+@kernel
+def _point_to_segment(
+    point: FloatArray, start: FloatArray, edge: FloatArray, length_squared: float
+) -> float:
     dimension = point.shape[0]
     dot = 0.0
     for k in range(dimension):
@@ -120,8 +126,10 @@ def _point_to_segment(point, start, edge, length_squared):  # type: ignore[no-un
     return math.sqrt(total)
 
 
-@njit(cache=True)
-def segment_distance(a0, a1, b0, b1, d1, d2):  # type: ignore[no-untyped-def]
+@kernel
+def segment_distance(
+    a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: FloatArray, d1: FloatArray, d2: FloatArray
+) -> float:
     """Least distance between segments ``a0 -> a1`` and ``b0 -> b1`` (``d1``, ``d2`` are
     scratch vectors of the dimension): Ericson's clamped closest points, and the four
     end-to-segment distances for (nearly) parallel segments."""
@@ -168,8 +176,10 @@ def segment_distance(a0, a1, b0, b1, d1, d2):  # type: ignore[no-untyped-def]
     return min(closest, _point_to_segment(b1, a0, d1, safe_a))
 
 
-@njit(cache=True)
-def _body_core(ends, n_bodies, body, radius, box, out):  # type: ignore[no-untyped-def]
+@kernel
+def _body_core(
+    ends: FloatArray, n_bodies: int, body: int, radius: float, box: bool, out: FloatArray
+) -> None:
     """Body ``body``'s core into ``out`` ``(4, 2)``, as
     :func:`hybridkit.guards.self_collision.pair_clearances` builds it: a box's corners, a
     capsule's segment (each end twice)."""
@@ -187,8 +197,8 @@ def _body_core(ends, n_bodies, body, radius, box, out):  # type: ignore[no-untyp
     out[2, 0], out[2, 1], out[3, 0], out[3, 1] = ex + px, ey + py, sx + px, sy + py
 
 
-@njit(cache=True)
-def _vertex_edge_distance(points, polygon):  # type: ignore[no-untyped-def]
+@kernel
+def _vertex_edge_distance(points: FloatArray, polygon: FloatArray) -> float:
     least = np.inf
     k = polygon.shape[0]
     for p in range(points.shape[0]):
@@ -208,8 +218,8 @@ def _vertex_edge_distance(points, polygon):  # type: ignore[no-untyped-def]
     return least
 
 
-@njit(cache=True)
-def _axis_separation(polygon, other):  # type: ignore[no-untyped-def]
+@kernel
+def _axis_separation(polygon: FloatArray, other: FloatArray) -> float:
     best = -np.inf
     k = polygon.shape[0]
     for e in range(k):
@@ -230,16 +240,26 @@ def _axis_separation(polygon, other):  # type: ignore[no-untyped-def]
     return best
 
 
-@njit(cache=True)
-def convex_clearance(first, second):  # type: ignore[no-untyped-def]
+@kernel
+def convex_clearance(first: FloatArray, second: FloatArray) -> float:
     """:func:`hybridkit.kinematics.geometry.convex_clearances` of two polygons ``(k, 2)``."""
     distance = min(_vertex_edge_distance(first, second), _vertex_edge_distance(second, first))
     separation = max(_axis_separation(first, second), _axis_separation(second, first))
     return distance if separation > 0.0 else min(separation, 0.0)
 
 
-@njit(cache=True)
-def body_pair_clearance(ends, n_bodies, i, j, radius_i, radius_j, box_i, box_j, cores):  # type: ignore[no-untyped-def]
+@kernel
+def body_pair_clearance(
+    ends: FloatArray,
+    n_bodies: int,
+    i: int,
+    j: int,
+    radius_i: float,
+    radius_j: float,
+    box_i: bool,
+    box_j: bool,
+    cores: FloatArray,
+) -> float:
     """Surface clearance of bodies ``i`` and ``j`` when one is a box (``cores`` is a
     ``(2, 4, 2)`` scratch array)."""
     _body_core(ends, n_bodies, i, radius_i, box_i, cores[0])

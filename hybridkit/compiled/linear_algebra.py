@@ -19,14 +19,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from hybridkit.compiled.marker import kernel
+from hybridkit.validation import BoolArray, FloatArray, IntArray
 
 WELL_CONDITIONED = 1e-8
 """The same threshold as :data:`hybridkit.control.pseudo_inverse.WELL_CONDITIONED`."""
 
 
-@njit(cache=True)
-def cholesky_in_place(G, n):  # type: ignore[no-untyped-def]
+@kernel
+def cholesky_in_place(G: FloatArray, n: int) -> bool:
     """Factor ``G[:n, :n] = L L^T`` into its lower triangle; return False if not positive
     definite. The squared pivots are ``L[i, i] ** 2``."""
     for j in range(n):
@@ -45,8 +47,8 @@ def cholesky_in_place(G, n):  # type: ignore[no-untyped-def]
     return True
 
 
-@njit(cache=True)
-def cholesky_solve(L, n, x):  # type: ignore[no-untyped-def]
+@kernel
+def cholesky_solve(L: FloatArray, n: int, x: FloatArray) -> None:
     """Solve ``L L^T y = x`` in place (``x`` of length ``n``)."""
     for i in range(n):
         value = x[i]
@@ -60,8 +62,8 @@ def cholesky_solve(L, n, x):  # type: ignore[no-untyped-def]
         x[i] = value / L[i, i]
 
 
-@njit(cache=True)
-def gram_cholesky(At, count, G, L):  # type: ignore[no-untyped-def]
+@kernel
+def gram_cholesky(At: FloatArray, count: int, G: FloatArray, L: FloatArray) -> tuple[float, bool]:
     """``G = At^T At`` over the first ``count`` rows of ``At`` (the active rows), ``L`` its
     Cholesky factor.
 
@@ -86,8 +88,8 @@ def gram_cholesky(At, count, G, L):  # type: ignore[no-untyped-def]
     return np.linalg.det(G), False
 
 
-@njit(cache=True)
-def smallest_largest_eigenvalues(G, work):  # type: ignore[no-untyped-def]
+@kernel
+def smallest_largest_eigenvalues(G: FloatArray, work: FloatArray) -> tuple[float, float]:
     """Least and greatest eigenvalue of the symmetric ``G`` by cyclic Jacobi rotations
     (``work`` is an ``n x n`` scratch array)."""
     n = G.shape[0]
@@ -130,8 +132,17 @@ def smallest_largest_eigenvalues(G, work):  # type: ignore[no-untyped-def]
     return least, greatest
 
 
-@njit(cache=True)
-def pseudo_inverse_apply(Bt, count, right, rcond, G, result, unit, column):  # type: ignore[no-untyped-def]
+@kernel
+def pseudo_inverse_apply(
+    Bt: FloatArray,
+    count: int,
+    right: FloatArray,
+    rcond: float,
+    G: FloatArray,
+    result: FloatArray,
+    unit: BoolArray,
+    column: FloatArray,
+) -> None:
     r""":math:`\tilde B^\dagger` of the first ``count`` rows of ``Bt`` (the active rows)
     applied to the first ``count`` entries of ``right`` into ``result`` ``(n_phi,)``;
     ``G`` ``(m, m)``, ``unit`` (booleans, ``m``) and ``column`` (``m``) are scratch.
@@ -176,3 +187,26 @@ def pseudo_inverse_apply(Bt, count, right, rcond, G, result, unit, column):  # t
         for i in range(count):
             total += inverse[j, i] * right[i]
         result[j] = total
+
+
+@kernel
+def pack_rows(
+    mask: FloatArray,
+    A: FloatArray,
+    B: FloatArray,
+    At: FloatArray,
+    Bt: FloatArray,
+    active_rows: IntArray,
+) -> int:
+    """Eq. (2)'s active rows: the rows of ``A``, ``B`` where ``mask > 0.5`` packed first
+    into ``At``, ``Bt``, their indices into ``active_rows``; returns their count."""
+    count = 0
+    for r in range(mask.shape[0]):
+        if mask[r] > 0.5:
+            active_rows[count] = r
+            for c in range(A.shape[1]):
+                At[count, c] = A[r, c]
+            for c in range(B.shape[1]):
+                Bt[count, c] = B[r, c]
+            count += 1
+    return count

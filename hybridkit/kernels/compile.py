@@ -1,0 +1,106 @@
+"""Compiling marked functions with numba, and fingerprinting what was compiled.
+
+:func:`compiled` turns a function marked by :func:`hybridkit.compiled.kernel` into a numba
+dispatcher (``nopython``, ``cache=True``). The marked functions it calls by a module-level
+name are compiled first and put in its place, so a kernel written as plain Python calls
+compiled code once compiled, and plain Python before. numba caches each one beside its
+own source file (or in numba's user-wide cache where that folder cannot be written).
+
+numba's cache does not see a change in a callee's file, so a generated module's key
+includes :func:`sources_fingerprint` of every function it calls, its callees included.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import types
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+from hybridkit.compiled.marker import is_kernel
+from hybridkit.errors import ParameterError
+
+_COMPILED: dict[Callable[..., Any], Any] = {}
+
+
+def _callees(function: Callable[..., Any]) -> Iterator[tuple[str, Callable[..., Any]]]:
+    """The marked functions ``function`` names at module level (in its code and in the
+    code objects nested in it)."""
+    code = getattr(function, "__code__", None)
+    if code is None:
+        return
+    stack, names = [code], set()
+    while stack:
+        current = stack.pop()
+        names.update(current.co_names)
+        stack.extend(c for c in current.co_consts if isinstance(c, types.CodeType))
+    scope = function.__globals__
+    for name in sorted(names):
+        value = scope.get(name)
+        if value is not function and callable(value) and is_kernel(value):
+            yield name, value
+
+
+def closure(functions: Iterable[Callable[..., Any]]) -> list[Callable[..., Any]]:
+    """``functions`` and every marked function they call, each once, callees first."""
+    ordered: list[Callable[..., Any]] = []
+    seen: set[int] = set()
+
+    def visit(function: Callable[..., Any], path: tuple[str, ...]) -> None:
+        if id(function) in seen:
+            return
+        name = getattr(function, "__qualname__", repr(function))
+        if name in path:
+            raise ParameterError(f"kernel {name} calls itself through {' -> '.join(path)}")
+        for _, callee in _callees(function):
+            visit(callee, (*path, name))
+        seen.add(id(function))
+        ordered.append(function)
+
+    for function in functions:
+        visit(function, ())
+    return ordered
+
+
+def compiled(function: Callable[..., Any]) -> Any:
+    """The numba dispatcher of the marked ``function`` (built once per process)."""
+    found = _COMPILED.get(function)
+    if found is not None:
+        return found
+    if not is_kernel(function):
+        name = getattr(function, "__qualname__", repr(function))
+        raise ParameterError(
+            f"{name} is not marked as a kernel (decorate it with hybridkit.kernel)"
+        )
+    import numba
+
+    scope = dict(function.__globals__)
+    for name, callee in _callees(function):
+        scope[name] = compiled(callee)
+    copy = types.FunctionType(
+        function.__code__, scope, function.__name__, function.__defaults__, function.__closure__
+    )
+    copy.__qualname__ = function.__qualname__
+    copy.__module__ = function.__module__
+    copy.__doc__ = function.__doc__
+    dispatcher = numba.njit(cache=True)(copy)
+    _COMPILED[function] = dispatcher
+    return dispatcher
+
+
+def dispatchers() -> list[Any]:
+    """Every dispatcher :func:`compiled` built in this process."""
+    return list(_COMPILED.values())
+
+
+def sources_fingerprint(functions: Iterable[Callable[..., Any]]) -> str:
+    """A hash of the source of ``functions`` and of everything they call."""
+    digest = hashlib.sha256()
+    for function in closure(functions):
+        digest.update(f"{function.__module__}.{function.__qualname__}\n".encode())
+        try:
+            digest.update(inspect.getsource(function).encode())
+        except (OSError, TypeError):  # no source to read: its code is the next best thing
+            digest.update(function.__code__.co_code)
+    return digest.hexdigest()[:16]

@@ -1,0 +1,210 @@
+"""A term's compiled form, written once beside its numpy form (issue 22): a user's own
+cost with a compiled form runs compiled like the library's, and agrees with its numpy
+form; a term without one, or a subclass that changed the maths under an inherited form,
+is named by the backend report."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from models import TRAIN_START, train_space, train_system
+
+from hybridkit import (
+    CompiledTerm,
+    Cost,
+    DeterminantGuard,
+    FlowGuard,
+    InverseDeterminantCost,
+    JointLimitBarrierCost,
+    JointLimitGuard,
+    PredictionSettings,
+    SumCost,
+    kernel,
+    predict_batch,
+)
+from hybridkit.backend import closed_loop
+from hybridkit.errors import ParameterError
+
+
+@kernel
+def joint_centring_kernel(
+    q, p, constants, count, active_rows, At, det, factored, L, dA, gradient, work
+):
+    """``w sum_i (phi_i - c_i)^2``: ``constants = [w, c_1, ..., c_nphi]``."""
+    weight = constants[0]
+    n_phi = constants.shape[0] - 1
+    n_w = q.shape[0] - n_phi
+    total = 0.0
+    for i in range(n_phi):
+        offset = q[n_w + i] - constants[1 + i]
+        total += offset * offset
+        gradient[n_w + i] += 2.0 * weight * offset
+    return weight * total
+
+
+@dataclass(frozen=True)
+class JointCentringCost(Cost):
+    """A user's quadratic cost pulling the joints towards ``centre``, in numpy and compiled."""
+
+    centre: tuple[float, ...]
+    weight: float = 0.5
+
+    def value_and_gradient(self, kinematics, t):
+        n_w = kinematics.q.size - len(self.centre)
+        offset = kinematics.q[n_w:] - np.array(self.centre)
+        gradient = np.zeros(kinematics.q.size)
+        gradient[n_w:] = 2.0 * self.weight * offset
+        return float(self.weight * offset @ offset), gradient
+
+    def compiled_terms(self):
+        return (CompiledTerm(joint_centring_kernel, np.array([self.weight, *self.centre])),)
+
+
+class PlainCentringCost(JointCentringCost):
+    """The same cost with its compiled form forgotten: the numpy path must run."""
+
+    def compiled_terms(self):
+        return None
+
+
+class ScaledCentringCost(JointCentringCost):
+    """Changes the numpy maths but inherits the compiled form: it must not compile."""
+
+    def value_and_gradient(self, kinematics, t):
+        value, gradient = super().value_and_gradient(kinematics, t)
+        return 2.0 * value, 2.0 * gradient
+
+
+CENTRE = (0.2, -0.3, 0.25, -0.1)
+
+
+@pytest.fixture(scope="module")
+def centring_system(train_model):
+    base = train_system(train_model, flow_guards=[DeterminantGuard(0.05)])
+    return dataclasses.replace(
+        base, cost=SumCost([base.cost, JointCentringCost(CENTRE, weight=0.5)])
+    )
+
+
+def test_a_users_cost_with_a_compiled_form_runs_compiled(centring_system):
+    report = centring_system.backend_report()
+    assert report.backend == "numba", str(report)
+    assert str(report) == "numba (compiled; backend = 'auto')"
+
+
+def test_a_users_compiled_cost_predicts_what_its_numpy_form_does(centring_system):
+    modes = tuple(train_space())
+    q0 = np.array(TRAIN_START)
+    settings = PredictionSettings(2.0, 0.1)
+    numpy = predict_batch(
+        dataclasses.replace(centring_system, backend="numpy"), q0, 0.0, modes, settings
+    )
+    compiled = predict_batch(centring_system, q0, 0.0, modes, settings)
+    assert sum(p.feasible for p in numpy) >= 3
+    for expected, found in zip(numpy, compiled, strict=True):
+        assert found.feasible == expected.feasible, expected.mode
+        if expected.feasible:
+            assert found.integral == pytest.approx(expected.integral, rel=1e-9, abs=1e-12)
+    # the centring term matters: without it the integrals differ by more than 1e-9
+    without = dataclasses.replace(centring_system, cost=centring_system.cost.terms[0])
+    other = predict_batch(without, q0, 0.0, modes, settings)
+    assert max(abs(a.integral - b.integral) for a, b in zip(other, compiled, strict=True)) > 1e-3
+
+
+def test_a_users_compiled_cost_steers_the_closed_loop_as_its_numpy_form(centring_system):
+    loop = closed_loop(centring_system)
+    assert loop is not None
+    reference = dataclasses.replace(centring_system, backend="numpy")
+    rng = np.random.default_rng(7)
+    checked = 0
+    for _ in range(30):
+        q = np.array(TRAIN_START) + rng.uniform(-0.2, 0.2, 7)
+        mode = tuple(train_space())[int(rng.integers(0, 4))]
+        t = float(rng.uniform(0.0, 5.0))
+        fast, value = loop.evaluate(q, t, mode)
+        if fast is None:
+            continue
+        expected = reference.evaluate(q, t, mode)
+        np.testing.assert_allclose(fast[3:], expected.control.u, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(fast[:3], expected.w_rate, rtol=0, atol=1e-9)
+        assert value == pytest.approx(expected.cost, rel=1e-12)
+        checked += 1
+    assert checked >= 20
+
+
+def test_the_kernel_runs_as_plain_python_and_equals_the_numpy_form(centring_system):
+    """The compiled form is ordinary Python until numba compiles it: callable as is."""
+    from hybridkit import evaluate_mode
+
+    cost = JointCentringCost(CENTRE, weight=0.5)
+    model = centring_system.model
+    q = np.array(TRAIN_START)
+    kinematics = evaluate_mode(model, q, next(iter(train_space())))
+    gradient = np.zeros(q.size)
+    (form,) = cost.compiled_terms()
+    value = form.kernel(q, np.zeros(0), form.constants, 0, None, None, 0.0, False, None, None,
+                        gradient, np.zeros(20))  # fmt: skip
+    expected_value, expected_gradient = cost.value_and_gradient(kinematics, 0.0)
+    assert value == pytest.approx(expected_value, rel=1e-15)
+    np.testing.assert_allclose(gradient, expected_gradient, rtol=1e-15)
+
+
+class Ceiling(FlowGuard):
+    name = "theta below 1"
+
+    def margin(self, kinematics, t):
+        return 1.0 - float(kinematics.q[2])
+
+
+@pytest.mark.parametrize(
+    ("change", "reason"),
+    [
+        (
+            lambda s: {"cost": PlainCentringCost(CENTRE)},
+            "the cost term PlainCentringCost has no compiled form",
+        ),
+        (
+            lambda s: {"cost": ScaledCentringCost(CENTRE)},
+            "the cost term ScaledCentringCost overrides value_and_gradient but inherits "
+            "JointCentringCost.compiled_terms; define its own compiled_terms",
+        ),
+        (
+            lambda s: {"flow_guards": (Ceiling(),)},
+            "the flow guard Ceiling ('theta below 1') has no compiled form",
+        ),
+        (lambda s: {"backend": "numpy"}, "the system's backend is numpy"),
+    ],
+    ids=["no form", "stale inherited form", "guard", "numpy"],
+)
+def test_the_backend_report_names_what_runs_in_numpy(centring_system, change, reason):
+    system = dataclasses.replace(centring_system, **change(centring_system))
+    report = system.backend_report()
+    assert report.backend == "numpy"
+    assert report.reason == reason
+    if report.requested == "auto":
+        with pytest.raises(ParameterError, match=reason.split(" (")[0][:40]):
+            predict_batch(
+                dataclasses.replace(system, backend="numba"),
+                np.array(TRAIN_START),
+                0.0,
+                tuple(train_space()),
+                PredictionSettings(1.0, 0.1),
+            )
+
+
+def test_the_librarys_terms_offer_their_compiled_forms(train_model):
+    limits = JointLimitGuard(train_model, 1.2)
+    forms = SumCost(
+        [InverseDeterminantCost(0.1), JointLimitBarrierCost(limits, 0.01)]
+    ).compiled_terms()
+    assert [f.kernel.__name__ for f in forms] == [
+        "inverse_determinant_kernel",
+        "joint_barrier_kernel",
+    ]
+    np.testing.assert_array_equal(forms[1].constants, [0.01, *limits.lower, *limits.upper])
+    assert limits.compiled_form().kernel.__name__ == "joint_limits_kernel"
+    with pytest.raises(ParameterError, match="is not marked"):
+        CompiledTerm(lambda q: 0.0)
