@@ -11,6 +11,14 @@ Everything a robot package needs is importable from here (and the exceptions fro
 from hybridkit.backend import predict, predict_batch
 from hybridkit.command_line import output_folder, positive_seconds, prepare_output, udp_port
 from hybridkit.compiled import CompiledController, CompiledTerm, kernel
+from hybridkit.configuration import (
+    Setting,
+    check_setting,
+    read_table,
+    setting,
+    settings_of,
+    settings_table,
+)
 from hybridkit.control.pseudo_inverse import (
     ControlStep,
     DampedPseudoInverseController,
@@ -58,7 +66,7 @@ from hybridkit.modes.graph import ModeGraph, SwitchGraph, Transition
 from hybridkit.modes.lazy_graph import LazyModeGraph
 from hybridkit.modes.space import Mode, ModeSpace, modes_within_changes
 from hybridkit.prediction.outcome import Prediction
-from hybridkit.prediction.settings import PredictionSettings
+from hybridkit.prediction.settings import MAX_PREDICTION_STEPS, PredictionSettings
 from hybridkit.records.csv_io import read_csv, write_csv
 from hybridkit.records.decision_record import DecisionRecord
 from hybridkit.records.mcap_log import McapRunWriter
@@ -89,7 +97,7 @@ from hybridkit.running.realtime import (
     RealTimeSettings,
     run_realtime,
 )
-from hybridkit.running.simulation import OdePlant, SimulationSettings, simulate
+from hybridkit.running.simulation import MAX_SAMPLES, OdePlant, SimulationSettings, simulate
 from hybridkit.scheduling import (
     AheadOfTimeScheduler,
     Decision,
@@ -129,6 +137,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "EXPORT_FORMATS",
+    "MAX_PREDICTION_STEPS",
+    "MAX_SAMPLES",
     "Actuators",
     "AheadOfTimeScheduler",
     "BackendReport",
@@ -193,6 +203,7 @@ __all__ = [
     "Reference",
     "RowTransitions",
     "SelfCollisionGuard",
+    "Setting",
     "SimulatedPoseSource",
     "SimulationResult",
     "SimulationSettings",
@@ -210,6 +221,7 @@ __all__ = [
     "__version__",
     "as_vector",
     "box_corners",
+    "check_setting",
     "checked_pose",
     "compile_recipe",
     "compile_scalar_function",
@@ -232,11 +244,15 @@ __all__ = [
     "prepare_output",
     "read_csv",
     "read_sweep",
+    "read_table",
     "run_hybrid_loop",
     "run_realtime",
     "run_sweep",
     "segment_distances",
     "segment_pair_distances",
+    "setting",
+    "settings_of",
+    "settings_table",
     "simulate",
     "source_hash",
     "spawn_seeds",

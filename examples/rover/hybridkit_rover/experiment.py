@@ -61,11 +61,11 @@ class RoverExperiment:
         """The scheduler of ``strategy`` (the scenario's if None)."""
         chosen = strategy or self.scenario.strategy
         if chosen == "fixed":
-            return FixedScheduler(self.rover.modes.mode(self.scenario.simulation["fixed_mode"]))
+            return FixedScheduler(self.rover.modes.mode(self.scenario.simulation.fixed_mode))
         if chosen == "random":
             return RandomScheduler()
         c = self.scenario.controller
-        return ExhaustiveScheduler(PredictionSettings(c["switch_period"], c["prediction_step"]))
+        return ExhaustiveScheduler(PredictionSettings(c.switch_period, c.prediction_step))
 
 
 def build_experiment(
@@ -73,32 +73,32 @@ def build_experiment(
 ) -> RoverExperiment:
     """Assemble the rover and its :class:`hybridkit.HybridSystem` (see the module doc)."""
     r, c = scenario.robot, scenario.controller
-    rover = Rover(RoverGeometry(leg_length=r["leg_length"], leg_radius=r["leg_radius"]), cache)
+    rover = Rover(RoverGeometry(leg_length=r.leg_length, leg_radius=r.leg_radius), cache)
     model = rover.model
     for table, key in (("initial", "mode"), ("simulation", "fixed_mode")):
-        number = getattr(scenario, table)[key]
+        number = getattr(getattr(scenario, table), key)
         if not 1 <= number <= rover.modes.count:
             raise ConfigurationError(
                 f"{table}.{key}", f"mode {number} is out of range 1..{rover.modes.count}"
             )
-    limit = math.radians(r["joint_limit_deg"])
+    limit = math.radians(r.joint_limit_deg)
     limits = JointLimitGuard(model, limit, name="joint limits")
-    pose = np.array(scenario.initial["pose"], dtype=float)
+    pose = np.array(scenario.initial.pose, dtype=float)
     system = HybridSystem(
         model,
         rover.modes,
         ModeGraph.complete(rover.modes, [CommonSupportGuard(model)], name="rover"),
-        PseudoInverseController(c["K"], c["k_n"]),
-        SumCost([InverseDeterminantCost(c["b"]), JointLimitBarrierCost(limits, c["barrier"])]),
-        LinearReference(pose, scenario.desired["rate"]),
-        flow_guards=(DeterminantGuard(c["c_s"]), SupportPolygonGuard(model), limits),
+        PseudoInverseController(c.K, c.k_n),
+        SumCost([InverseDeterminantCost(c.b), JointLimitBarrierCost(limits, c.barrier)]),
+        LinearReference(pose, scenario.desired.rate),
+        flow_guards=(DeterminantGuard(c.c_s), SupportPolygonGuard(model), limits),
         stop_guards=(
             JointLimitGuard(model, limit, name="joint limit reached"),
-            DeterminantGuard(scenario.simulation["singular_det"], name="near-singular"),
+            DeterminantGuard(scenario.simulation.singular_det, name="near-singular"),
         ),
     )
-    q0 = model.check_q(np.concatenate([pose, scenario.initial["joints"]]))
-    return RoverExperiment(scenario, rover, system, q0, rover.modes.mode(scenario.initial["mode"]))
+    q0 = model.check_q(np.concatenate([pose, scenario.initial.joints]))
+    return RoverExperiment(scenario, rover, system, q0, rover.modes.mode(scenario.initial.mode))
 
 
 @dataclass(frozen=True)
@@ -121,8 +121,8 @@ def run_scenario(experiment: RoverExperiment, strategy: Strategy | None = None) 
         experiment.scheduler(chosen),
         experiment.q0,
         experiment.initial_mode,
-        SimulationSettings(s["duration"], s["dt"], c["switch_period"]),
-        seed=s["seed"],
+        SimulationSettings(s.duration, s.dt, c.switch_period),
+        seed=s.seed,
         on_error="stop",
     )
     return RoverRun(experiment, chosen, result, time.perf_counter() - started)

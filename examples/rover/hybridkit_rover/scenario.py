@@ -15,134 +15,134 @@ key, a value of the wrong type or out of range is refused with a
 
 from __future__ import annotations
 
-import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from hybridkit import read_table, setting, settings_table
 from hybridkit.errors import ConfigurationError
 
 Strategy = Literal["fixed", "random", "optimal"]
 STRATEGIES: tuple[Strategy, ...] = ("fixed", "random", "optimal")
 
-_SCHEMA: dict[str, dict[str, Any]] = {
-    "robot": {"leg_length": 0.15, "leg_radius": 0.02, "joint_limit_deg": 50.0},
-    "initial": {"pose": [0.0, 0.0, 0.0], "joints": [0.0] * 6, "mode": 1},
-    "desired": {"rate": [0.02, 0.0, 0.0]},
-    "controller": {
-        "K": 1.0,
-        "k_n": -2.0,
-        "b": 0.01,
-        "barrier": 1.0,
-        "c_s": 1e-4,
-        "switch_period": 0.5,
-        "prediction_step": 0.05,
-    },
-    "simulation": {
-        "duration": 60.0,
-        "dt": 0.1,
-        "strategy": "optimal",
-        "fixed_mode": 1,
-        "seed": 0,
-        "singular_det": 1e-6,
-    },
+LEGS = 6
+"""The rover's legs, one yaw joint each."""
+
+
+@dataclass(frozen=True)
+class RobotSection:
+    """``[robot]``: the legs and their yaw joints' limit."""
+
+    leg_length: float = setting(0.15, help="hip to wheel", above=0.0, unit="m")
+    leg_radius: float = setting(0.02, help="leg body radius", above=0.0, unit="m")
+    joint_limit_deg: float = setting(
+        50.0, help="yaw joint limit", above=0.0, maximum=180.0, unit="deg"
+    )
+
+
+@dataclass(frozen=True)
+class InitialSection:
+    """``[initial]``: the start."""
+
+    pose: tuple[float, float, float] = setting(
+        (0.0, 0.0, 0.0), help="`w(0) = (x, y, theta)`", kind="vector", length=3,
+        unit="m, m, rad",
+    )  # fmt: skip
+    joints: tuple[float, ...] = setting(
+        (0.0,) * LEGS, help="`phi(0)`, one per leg", kind="vector", length=LEGS, unit="rad"
+    )
+    mode: int = setting(1, help="the mode in force before the first decision", kind="integer",
+                        minimum=1)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class DesiredSection:
+    """``[desired]``: ``w_d(t) = pose(0) + rate t``."""
+
+    rate: tuple[float, float, float] = setting(
+        (0.02, 0.0, 0.0), help="`w'_d`", kind="vector", length=3, unit="m/s, m/s, rad/s"
+    )
+
+
+@dataclass(frozen=True)
+class ControllerSection:
+    """``[controller]``: eq. (5)'s gains, the cost's weights, ``c_s``, ``Delta T``."""
+
+    K: float = setting(1.0, help="feedback gain of eq. (5)", above=0.0, unit="1/s")
+    k_n: float = setting(-2.0, help="null-space gain of eq. (5), < 0 (decreases `V`)")
+    b: float = setting(0.01, help="singularity weight", above=0.0)
+    barrier: float = setting(1.0, help="joint-range barrier weight", above=0.0)
+    c_s: float = setting(1e-4, help="threshold of eq. (12)", above=0.0)
+    switch_period: float = setting(0.5, help="`Delta T`", above=0.0, unit="s")
+    prediction_step: float = setting(
+        0.05, help="RK4 step of the prediction, <= `switch_period`", above=0.0, unit="s"
+    )
+
+
+@dataclass(frozen=True)
+class SimulationSection:
+    """``[simulation]``: the run."""
+
+    duration: float = setting(60.0, help="simulated time", above=0.0, unit="s")
+    dt: float = setting(0.1, help="sampling period", above=0.0, unit="s")
+    strategy: Strategy = setting(
+        "optimal", help="how modes are chosen", kind="choice", choices=STRATEGIES
+    )
+    fixed_mode: int = setting(1, help="mode of the fixed strategy", kind="integer", minimum=1)
+    seed: int = setting(0, help="seed of the random strategy", kind="integer", minimum=0)
+    singular_det: float = setting(
+        1e-6, help="`det(A~^T A~)` at which a run ends as near-singular", above=0.0
+    )
+
+
+SECTIONS: dict[str, type[Any]] = {
+    "robot": RobotSection,
+    "initial": InitialSection,
+    "desired": DesiredSection,
+    "controller": ControllerSection,
+    "simulation": SimulationSection,
 }
-_POSITIVE = {
-    "leg_length",
-    "leg_radius",
-    "joint_limit_deg",
-    "K",
-    "b",
-    "barrier",
-    "c_s",
-    "switch_period",
-    "prediction_step",
-    "duration",
-    "dt",
-    "singular_det",
-}
+"""Each table of a rover scenario and the section that declares its keys."""
 
 
 @dataclass(frozen=True)
 class RoverScenario:
-    """A validated scenario: one attribute per table, each a key -> value mapping."""
+    """A validated scenario: one section per table."""
 
-    robot: Mapping[str, Any]
-    initial: Mapping[str, Any]
-    desired: Mapping[str, Any]
-    controller: Mapping[str, Any]
-    simulation: Mapping[str, Any]
+    robot: RobotSection
+    initial: InitialSection
+    desired: DesiredSection
+    controller: ControllerSection
+    simulation: SimulationSection
     name: str = "scenario"
 
     @property
     def strategy(self) -> Strategy:
         """The simulation's strategy."""
-        value: Strategy = self.simulation["strategy"]
-        return value
-
-
-def _value(where: str, value: Any, default: Any) -> Any:
-    if isinstance(default, list):
-        if not isinstance(value, list) or len(value) != len(default):
-            raise ConfigurationError(
-                where, f"must be a list of {len(default)} numbers, got {value!r}"
-            )
-        return [_value(where, v, 0.0) for v in value]
-    if isinstance(default, str):
-        if value not in STRATEGIES:
-            raise ConfigurationError(where, f"must be one of {list(STRATEGIES)}, got {value!r}")
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise ConfigurationError(where, f"must be an integer >= 0, got {value!r}")
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigurationError(where, f"must be a finite number, got {value!r}")
-    return float(value)
+        return self.simulation.strategy
 
 
 def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> RoverScenario:
     """Validate a scenario read into nested mappings (see the module doc)."""
-    unknown = sorted(set(data) - set(_SCHEMA))
+    unknown = sorted(set(data) - set(SECTIONS))
     if unknown:
-        raise ConfigurationError(unknown[0], f"unknown table; expected one of {list(_SCHEMA)}")
-    tables: dict[str, dict[str, Any]] = {}
-    for table, defaults in _SCHEMA.items():
-        raw = data.get(table, {})
-        if not isinstance(raw, Mapping):
-            raise ConfigurationError(table, "must be a table")
-        extra = sorted(set(raw) - set(defaults))
-        if extra:
-            raise ConfigurationError(
-                f"{table}.{extra[0]}", f"unknown key; expected one of {sorted(defaults)}"
-            )
-        values = {}
-        for key, default in defaults.items():
-            where = f"{table}.{key}"
-            value = _value(where, raw.get(key, default), default)
-            if key in _POSITIVE and not value > 0:
-                raise ConfigurationError(where, f"must be > 0, got {value!r}")
-            values[key] = value
-        tables[table] = values
-    k_n = tables["controller"]["k_n"]
-    if k_n >= 0:
+        raise ConfigurationError(unknown[0], f"unknown table; expected one of {list(SECTIONS)}")
+    tables = {
+        table: read_table(section, data.get(table, {}), table)
+        for table, section in SECTIONS.items()
+    }
+    controller = tables["controller"]
+    if controller.k_n >= 0:
         raise ConfigurationError(
-            "controller.k_n", f"must be < 0 (the null-space term then decreases V), got {k_n}"
+            "controller.k_n",
+            f"must be < 0 (the null-space term then decreases V), got {controller.k_n}",
         )
-    if tables["controller"]["prediction_step"] > tables["controller"]["switch_period"]:
+    if controller.prediction_step > controller.switch_period:
         raise ConfigurationError(
             "controller.prediction_step", "must not exceed controller.switch_period"
         )
-    if tables["robot"]["joint_limit_deg"] > 180.0:
-        raise ConfigurationError("robot.joint_limit_deg", "must be at most 180")
-    for key in ("mode", "fixed_mode"):
-        table = "initial" if key == "mode" else "simulation"
-        if tables[table][key] < 1:
-            raise ConfigurationError(
-                f"{table}.{key}", f"must be a mode number >= 1, got {tables[table][key]}"
-            )
     return RoverScenario(**tables, name=name)
 
 
@@ -161,3 +161,9 @@ def load_scenario(path: Path | str) -> RoverScenario:
 def bundled_scenario(name: str) -> Path:
     """The path of a scenario shipped with the package (``walk``)."""
     return Path(__file__).parent / "scenarios" / f"{name}.toml"
+
+
+def keys_markdown() -> str:
+    """The Markdown tables of every scenario key (docs/rover.md:
+    ``docs/snippets/rover-scenario-keys.md``)."""
+    return "\n".join(settings_table(section, name) for name, section in SECTIONS.items())

@@ -67,7 +67,7 @@ def test_a_fixed_mode_reaches_a_joint_limit_and_optimal_switching_walks_on(exper
     assert optimal["distance"] == pytest.approx(0.4, abs=1e-6)  # 2 cm/s for 20 s
     assert optimal["max_abs_joint_angle_deg"] < 30.0
     assert optimal["switches"] >= 30
-    assert optimal["min_det"] > experiment.scenario.controller["c_s"]
+    assert optimal["min_det"] > experiment.scenario.controller.c_s
     assert tuple(optimal) == SUMMARY_KEYS
 
 

@@ -45,6 +45,7 @@ from hybridkit import (
     evaluate_mode,
     pair_clearances,
     positive_float,
+    setting,
     source_hash,
 )
 from hybridkit.errors import ParameterError
@@ -67,12 +68,16 @@ class SnakeGeometry:
     20 mm, 107.8 deg for infinitely thin wheels).
     """
 
-    l_f: float = 0.088
-    l_b: float = 0.088
-    l_g: float = 0.088
-    l_w: float = 0.043
-    wheel_diameter: float = 0.058
-    wheel_width: float = 0.010
+    l_f: float = setting(0.088, help="joint to axle, forward", above=0.0, unit="m")
+    l_b: float = setting(0.088, help="axle to the next joint, backward", above=0.0, unit="m")
+    l_g: float = setting(0.088, help="joint to the link's centre of gravity", above=0.0, unit="m")
+    l_w: float = setting(
+        0.043, help="half the axle: centre line to each wheel", above=0.0, unit="m"
+    )
+    wheel_diameter: float = setting(0.058, help="wheel diameter (the paper's)", above=0.0, unit="m")
+    wheel_width: float = setting(
+        0.010, help="wheel thickness (our assumption: the paper gives none)", above=0.0, unit="m"
+    )
 
     def __post_init__(self) -> None:
         for name in ("l_f", "l_b", "l_g", "l_w", "wheel_diameter", "wheel_width"):

@@ -28,9 +28,19 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal, get_args
 
-from hybridkit import PredictionPolicy
+from hybridkit import (
+    MAX_PREDICTION_STEPS,
+    MAX_SAMPLES,
+    PredictionPolicy,
+    Setting,
+    check_setting,
+    read_table,
+    setting,
+    settings_of,
+    settings_table,
+)
 from hybridkit.errors import ConfigurationError
-from hybridkit_snake.robot import SnakeGeometry, default_joint_limit
+from hybridkit_snake.robot import SnakeGeometry, default_joint_limit, snake_mode_space
 
 PREDICTION_POLICIES: tuple[PredictionPolicy, ...] = get_args(PredictionPolicy)
 
@@ -53,152 +63,271 @@ dimensions derives its own."""
 
 @dataclass(frozen=True)
 class RobotSection:
-    """``[robot]``: number of links, dimensions [m] (``l_f``, ``l_b``, ``l_g``, ``l_w``,
-    ``wheel_diameter``, ``wheel_width``), the yaw joints' limit [rad] (None: unlimited,
-    the paper; by default where adjacent wheels touch, less 5 deg) and whether bodies
-    (non-adjacent links, adjacent links' wheels) must stay apart."""
+    """``[robot]``: number of links, their dimensions (:class:`SnakeGeometry`, keys of the
+    same table), the yaw joints' limit and whether bodies must stay apart."""
 
-    links: int
+    links: int = setting(help="number of links", kind="integer", minimum=4)
     geometry: SnakeGeometry = dataclasses.field(default_factory=SnakeGeometry)
-    joint_limit: float | None = DEFAULT_JOINT_LIMIT
-    self_collision: bool = True
+    joint_limit: float | None = setting(
+        DEFAULT_JOINT_LIMIT,
+        help="yaw joint limit, in (0, pi], or `false` for none (the paper)",
+        unit="rad",
+        above=0.0,
+        maximum=math.pi,
+        default_text="where adjacent wheels touch, less 5 deg (1.688, 96.7 deg)",
+    )
+    self_collision: bool = setting(
+        True,
+        help="keep non-adjacent links and adjacent links' wheels apart",
+        kind="boolean",
+    )
 
 
 @dataclass(frozen=True)
 class PlantSection:
-    """``[plant]``: how the simulated robot's wheels follow a commanded mode.
+    """``[plant]``: how the simulated robot's wheels follow a commanded mode."""
 
-    ``transition``: ``"instant"`` (the paper's assumption), ``"pitch_servo"`` (the pitch
-    joints under Table 1 and eq. (14) with the ``[hardware]`` gains: 0.918 s at K_P = 4,
-    K_I = 0.1) or a duration in seconds.
-    """
-
-    transition: TransitionKind | float = "instant"
+    transition: TransitionKind | float = setting(
+        "instant",
+        help='`"instant"` (the paper), `"pitch_servo"` (Table 1 and eq. (14) with the '
+        "`[hardware]` gains: 0.918 s at K_P = 4, K_I = 0.1) or seconds in "
+        "`[0, switch_period)`",
+        kind="choice",
+        choices=("instant", "pitch_servo"),
+        default_text='`"instant"`',
+    )
 
 
 @dataclass(frozen=True)
 class InitialSection:
     """``[initial]``: head pose ``w(0)``, joint angles ``phi(0)`` [rad], initial mode."""
 
-    head: tuple[float, float, float]
-    joints: tuple[float, ...]
-    mode: int = 1
+    head: tuple[float, float, float] = setting(
+        help="`w(0) = (x_h, y_h, theta_h)`", kind="vector", length=3, unit="m, m, rad"
+    )
+    joints: tuple[float, ...] = setting(
+        help="`phi(0)`", kind="vector", length="links - 1", unit="rad"
+    )
+    mode: int = setting(1, help="the mode in force before the first decision", kind="integer")
 
 
 @dataclass(frozen=True)
 class DesiredSection:
     """``[desired]``: ``w_d(t) = start + rate t``."""
 
-    start: tuple[float, float, float]
-    rate: tuple[float, float, float]
+    start: tuple[float, float, float] = setting(
+        help="`w_d(0)`", kind="vector", length=3, unit="m, m, rad"
+    )
+    rate: tuple[float, float, float] = setting(
+        help="`w'_d`", kind="vector", length=3, unit="m/s, m/s, rad/s"
+    )
 
 
 @dataclass(frozen=True)
 class ObstacleSection:
     """``[obstacle]``: centre ``start + velocity t`` [m], radius [m]."""
 
-    start: tuple[float, float]
-    velocity: tuple[float, float]
-    radius: float
+    start: tuple[float, float] = setting(help="centre at t = 0", kind="vector", length=2, unit="m")
+    velocity: tuple[float, float] = setting(
+        help="velocity of the centre", kind="vector", length=2, unit="m/s"
+    )
+    radius: float = setting(help="radius", above=0.0, unit="m")
 
 
 @dataclass(frozen=True)
 class ControllerSection:
-    """``[controller]``: gains of eq. (5), weights of eq. (9), ``c_s`` of eq. (12), ``Delta T``.
+    """``[controller]``: gains of eq. (5), weights of eq. (9), ``c_s`` of eq. (12), ``Delta
+    T``, how eq. (13) is searched and predicted (each key's meaning in :func:`setting`'s
+    ``help``, tabled in docs/snake.md)."""
 
-    ``search`` is how the optimal strategy solves eq. (13): ``"exhaustive"`` (the
-    reference), ``"pruned"`` (the same minimiser, faster) or ``"local"`` (modes within
-    ``local_changes`` toggled wheels plus ``local_random`` seeded random modes, for long
-    snakes).
-
-    ``transition_aware``: eq. (5) and the predictions use the wheels the plant has down
-    (as ``[plant] transition`` says) rather than the commanded mode; ``smoothing``: seconds
-    over which ``u`` is blended across each change (0: the paper's jump);
-    ``obstacle_term``: ``"center"`` (eq. (9), link centres to the obstacle centre) or
-    ``"surface"`` (``a sum 1/clearance`` over the widened links and the obstacle disc);
-    ``joint_barrier``: the weight of the joint-range barrier term (0: off);
-    ``infeasible``: what the optimal strategy does when no mode is admissible over the
-    horizon: ``"stop"`` the run there, naming every candidate's violated guard, or
-    ``"keep"`` the current mode while its guards hold at ``t_k`` (the behaviour before
-    issue 11, kept by ``paper-original.toml``); ``horizon``: the prediction horizon of
-    eq. (13) [s], the switching period if None (the paper). With wheels that take time to
-    switch, a horizon of two periods lets a switch pay off after its transition.
-    """
-
-    K: float
-    k_n: float
-    a: float
-    b: float
-    c_s: float
-    switch_period: float
-    prediction_step: float = 0.1
-    prediction: PredictionPolicy = "frozen"
-    search: Search = "pruned"
-    local_changes: int = 2
-    local_random: int = 4
-    transition_aware: bool = True
-    smoothing: float = 0.0
-    obstacle_term: ObstacleTerm = "center"
-    joint_barrier: float = 0.0
-    infeasible: Infeasible = "stop"
-    horizon: float | None = None
+    K: float = setting(help="feedback gain of eq. (5)", above=0.0, unit="1/s")
+    k_n: float = setting(help="null-space gain of eq. (5) (negative decreases `V`)")
+    a: float = setting(help="obstacle weight of eq. (9)", above=0.0)
+    b: float = setting(help="singularity weight of eq. (9)", above=0.0)
+    c_s: float = setting(help="threshold of eq. (12)", above=0.0)
+    switch_period: float = setting(help="`Delta T`", above=0.0, unit="s")
+    prediction_step: float = setting(0.1, help="RK4 step of the prediction", above=0.0, unit="s")
+    prediction: PredictionPolicy = setting(
+        "frozen",
+        help="how the obstacle is predicted over the horizon",
+        kind="choice",
+        choices=PREDICTION_POLICIES,
+    )
+    search: Search = setting(
+        "pruned",
+        help="how the optimal strategy solves eq. (13): the exhaustive reference, the same "
+        "minimiser pruned, or a local search (long snakes)",
+        kind="choice",
+        choices=SEARCHES,
+    )
+    local_changes: int = setting(
+        2, help="local search radius `k` (toggled wheels)", kind="integer", minimum=1
+    )
+    local_random: int = setting(
+        4, help="random modes added per local decision", kind="integer", minimum=0
+    )
+    transition_aware: bool = setting(
+        True,
+        help="eq. (5) and eq. (13) follow the wheels the plant has down",
+        kind="boolean",
+    )
+    smoothing: float = setting(0.0, help="blend time of `u` across a switch", minimum=0.0, unit="s")
+    obstacle_term: ObstacleTerm = setting(
+        "center",
+        help="eq. (9)'s link centres to the obstacle centre, or `a sum 1/clearance` over "
+        "the bodies' surfaces",
+        kind="choice",
+        choices=OBSTACLE_TERMS,
+    )
+    joint_barrier: float = setting(
+        0.0, help="weight of the joint-range barrier (0: off)", minimum=0.0
+    )
+    infeasible: Infeasible = setting(
+        "stop",
+        help="when no mode is admissible: stop the run naming every candidate's violated "
+        "guard, or keep the current mode while its guards hold",
+        kind="choice",
+        choices=INFEASIBLE,
+    )
+    horizon: float | None = setting(
+        None,
+        help="prediction horizon of eq. (13), >= `prediction_step`",
+        above=0.0,
+        unit="s",
+        default_text="`switch_period`",
+    )
 
 
 @dataclass(frozen=True)
 class SimulationSection:
-    """``[simulation]``: duration and sampling [s], strategy, fixed mode, seed.
+    """``[simulation]``: duration and sampling [s], strategy, fixed mode, seed, and the
+    near-singular threshold that ends a run (the eq. (9) gradient grows as ``1/det^2``)."""
 
-    ``singular_det``: the run ends as near-singular once ``det(A~^T A~)`` in the mode in
-    force falls to this value (the eq. (9) gradient grows as ``1/det^2`` and the closed
-    loop turns stiff).
-    """
-
-    duration: float
-    dt: float
-    strategy: Strategy = "optimal"
-    fixed_mode: int = 1
-    seed: int = 0
-    singular_det: float = 1e-3
+    duration: float = setting(help="simulated time", above=0.0, unit="s")
+    dt: float = setting(help="sampling period", above=0.0, unit="s")
+    strategy: Strategy = setting(
+        "optimal", help="how modes are chosen", kind="choice", choices=STRATEGIES
+    )
+    fixed_mode: int = setting(1, help="mode of the fixed strategy, in `1..N_m`", kind="integer")
+    seed: int = setting(0, help="seed of the random strategy", kind="integer", minimum=0)
+    singular_det: float = setting(
+        1e-3, help="`det(A~^T A~)` at which a run ends as near-singular", above=0.0
+    )
 
 
 PoseKind = Literal["odometry", "mocap"]
 ObstacleKind = Literal["scripted", "mocap"]
 
 
+def _ones(context: Mapping[str, Any]) -> tuple[float, ...]:
+    return (1.0,) * int(context["links - 1"])
+
+
+def _zeros(context: Mapping[str, Any]) -> tuple[float, ...]:
+    return (0.0,) * int(context["links - 1"])
+
+
+def _yaw_ids(context: Mapping[str, Any]) -> tuple[int, ...]:
+    return tuple(range(1, context["links - 1"] + 1))
+
+
+def _pitch_ids(context: Mapping[str, Any]) -> tuple[int, ...]:
+    joints = context["links - 1"]
+    return tuple(range(joints + 1, 2 * joints + 1))
+
+
 @dataclass(frozen=True)
 class HardwareSection:
-    """``[hardware]``: the servo bus and the section 5 lifting (defaults for any n).
+    """``[hardware]``: the servo bus, the section 5 lifting and the motion capture
+    (defaults for any number of links). Servo ``yaw_ids[i]`` drives joint ``phi_{i+1}``,
+    ``pitch_ids[i]`` the pitch joint of link ``i + 2``; a joint angle is ``sign * (servo
+    angle - offset)`` [rad]."""
 
-    Servo ``yaw_ids[i]`` drives joint ``phi_{i+1}``, ``pitch_ids[i]`` the pitch joint of
-    link ``i + 2``. A joint angle is ``sign * (servo angle - offset)`` [rad].
-    """
-
-    port: str | None
-    baudrate: int
-    protocol: int
-    yaw_ids: tuple[int, ...]
-    pitch_ids: tuple[int, ...]
-    yaw_signs: tuple[float, ...]
-    yaw_offsets: tuple[float, ...]
-    pitch_signs: tuple[float, ...]
-    pitch_offsets: tuple[float, ...]
-    yaw_limit: float
-    pitch_limit: float
-    velocity_limit: float
-    rate: float
-    alpha: float
-    K_P: float
-    K_I: float
-    pose: PoseKind
-    max_pose_age: float
-    retries: int
-    mocap_rigid_body: int
-    mocap_server: str
-    mocap_local: str
-    mocap_up_axis: Literal["y", "z"]
-    obstacle: ObstacleKind = "scripted"
-    mocap_obstacle_body: int = 2
-    max_obstacle_age: float = 0.1
+    port: str | None = setting(None, help="serial device of the servo bus", kind="text")
+    baudrate: int = setting(1_000_000, help="bit rate", kind="integer", minimum=9600)
+    protocol: int = setting(1, help="Dynamixel protocol", kind="choice", choices=(1, 2))
+    yaw_ids: tuple[int, ...] = setting(
+        help="servo id of each yaw joint `phi_1..`",
+        kind="ids",
+        length="links - 1",
+        minimum=0,
+        maximum=252,
+        default_from=_yaw_ids,
+        default_text="`1..n-1`",
+    )
+    pitch_ids: tuple[int, ...] = setting(
+        help="servo id of each pitch joint, links `2..n`",
+        kind="ids",
+        length="links - 1",
+        minimum=0,
+        maximum=252,
+        default_from=_pitch_ids,
+        default_text="`n..2n-2`",
+    )
+    yaw_signs: tuple[float, ...] = setting(
+        help="1 or -1 per yaw servo", kind="vector", length="links - 1", default_from=_ones,
+        default_text="1 each",
+    )  # fmt: skip
+    yaw_offsets: tuple[float, ...] = setting(
+        help="yaw servo angle at joint angle 0", kind="vector", length="links - 1", unit="rad",
+        default_from=_zeros, default_text="0 each",
+    )  # fmt: skip
+    pitch_signs: tuple[float, ...] = setting(
+        help="1 or -1 per pitch servo", kind="vector", length="links - 1", default_from=_ones,
+        default_text="1 each",
+    )  # fmt: skip
+    pitch_offsets: tuple[float, ...] = setting(
+        help="pitch servo angle at joint angle 0", kind="vector", length="links - 1", unit="rad",
+        default_from=_zeros, default_text="0 each",
+    )  # fmt: skip
+    yaw_limit: float = setting(
+        math.radians(150.0), help="`abs(yaw angle)` at most", above=0.0, unit="rad",
+        default_text="150 deg",
+    )  # fmt: skip
+    pitch_limit: float = setting(
+        math.radians(30.0), help="`abs(pitch angle)` at most", above=0.0, unit="rad",
+        default_text="30 deg",
+    )  # fmt: skip
+    velocity_limit: float = setting(
+        2.0,
+        help="`abs(u)` at most, and the servos' speed limit (never sent as 0: on P1, 0 "
+        "means maximum speed)",
+        above=0.0,
+        unit="rad/s",
+    )
+    rate: float = setting(100.0, help="control rate", above=0.0, unit="Hz")
+    alpha: float = setting(
+        math.pi / 120, help="Table 1's step of the pitch angle", above=0.0, unit="rad",
+        default_text="pi/120",
+    )  # fmt: skip
+    K_P: float = setting(4.0, help="eq. (14)'s proportional gain", above=0.0)
+    K_I: float = setting(0.1, help="eq. (14)'s integral gain", above=0.0)
+    pose: PoseKind = setting(
+        "odometry", help="where the head pose comes from", kind="choice",
+        choices=("odometry", "mocap"),
+    )  # fmt: skip
+    max_pose_age: float = setting(0.1, help="staleness limit of the pose", above=0.0, unit="s")
+    retries: int = setting(3, help="attempts per servo read", kind="integer", minimum=1)
+    mocap_rigid_body: int = setting(
+        1, help="the head's NatNet rigid body id", kind="integer", minimum=0
+    )
+    mocap_server: str = setting("127.0.0.1", help="NatNet server address", kind="text")
+    mocap_local: str = setting("127.0.0.1", help="local address to receive on", kind="text")
+    mocap_up_axis: Literal["y", "z"] = setting(
+        "y", help="the capture's vertical axis", kind="choice", choices=("y", "z")
+    )
+    obstacle: ObstacleKind = setting(
+        "scripted",
+        help="the obstacle: the scenario's path, or measured by motion capture",
+        kind="choice",
+        choices=("scripted", "mocap"),
+    )
+    mocap_obstacle_body: int = setting(
+        2, help="the obstacle's rigid body id", kind="integer", minimum=0
+    )
+    max_obstacle_age: float = setting(
+        0.1, help="staleness limit of the obstacle", above=0.0, unit="s"
+    )
 
     @property
     def servo_ids(self) -> tuple[int, ...]:
@@ -250,7 +379,7 @@ class Scenario:
 
 def n_modes(links: int) -> int:
     """Eq. (4): the number of modes of an ``links``-link snake."""
-    return sum(math.comb(links - 1, j) for j in range(3, links))
+    return snake_mode_space(links).count
 
 
 def load_scenario(path: Path | str) -> Scenario:
@@ -275,10 +404,12 @@ def load_scenario(path: Path | str) -> Scenario:
 
 _TABLES = ("robot", "initial", "desired", "obstacle", "controller", "simulation")
 _OPTIONAL_TABLES = ("hardware", "plant")
+_DIMENSIONS = tuple(field.name for field in dataclasses.fields(SnakeGeometry))
 
 
 def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
-    """Validate a scenario already read into nested mappings."""
+    """Validate a scenario already read into nested mappings (each table against its
+    section's declared keys, :func:`hybridkit.read_table`; then the checks across keys)."""
     unknown = sorted(set(data) - set(_TABLES) - set(_OPTIONAL_TABLES))
     if unknown:
         raise ConfigurationError(
@@ -287,105 +418,47 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     for table in _TABLES:
         if table not in data:
             raise ConfigurationError(table, "table is missing")
-        if not isinstance(data[table], Mapping):
-            raise ConfigurationError(table, "must be a table")
-    defaults = SnakeGeometry()
-    dimensions = {f.name: float(getattr(defaults, f.name)) for f in dataclasses.fields(defaults)}
-    robot_table = _Table(
-        "robot", data["robot"], {"links", "joint_limit", "self_collision", *dimensions}
-    )
-    links = robot_table.integer("links", minimum=4)
-    geometry = SnakeGeometry(
-        **{key: robot_table.positive(key, default) for key, default in dimensions.items()}
-    )
-    robot = RobotSection(
-        links,
-        geometry,
-        _joint_limit(robot_table, geometry),
-        robot_table.boolean("self_collision", True),
-    )
-    initial_table = _Table("initial", data["initial"], {"head", "joints", "mode"})
-    initial = InitialSection(
-        _triple(initial_table.vector("head", 3)),
-        tuple(initial_table.vector("joints", links - 1)),
-        initial_table.integer("mode", default=1),
-    )
-    desired_table = _Table("desired", data["desired"], {"start", "rate"})
-    desired = DesiredSection(
-        _triple(desired_table.vector("start", 3)), _triple(desired_table.vector("rate", 3))
-    )
-    obstacle_table = _Table("obstacle", data["obstacle"], {"start", "velocity", "radius"})
-    start, velocity = obstacle_table.vector("start", 2), obstacle_table.vector("velocity", 2)
-    obstacle = ObstacleSection(
-        (start[0], start[1]), (velocity[0], velocity[1]), obstacle_table.positive("radius")
-    )
-    controller_table = _Table(
-        "controller",
-        data["controller"],
-        {
-            "K",
-            "k_n",
-            "a",
-            "b",
-            "c_s",
-            "switch_period",
-            "prediction_step",
-            "prediction",
-            "search",
-            "local_changes",
-            "local_random",
-            "transition_aware",
-            "smoothing",
-            "obstacle_term",
-            "joint_barrier",
-            "infeasible",
-            "horizon",
-        },
-    )
-    controller = ControllerSection(
-        K=controller_table.positive("K"),
-        k_n=controller_table.number("k_n"),
-        a=controller_table.positive("a"),
-        b=controller_table.positive("b"),
-        c_s=controller_table.positive("c_s"),
-        switch_period=controller_table.positive("switch_period"),
-        prediction_step=controller_table.positive("prediction_step", 0.1),
-        prediction=controller_table.choice("prediction", PREDICTION_POLICIES, "frozen"),
-        search=controller_table.choice("search", SEARCHES, "pruned"),
-        local_changes=controller_table.integer("local_changes", default=2, minimum=1),
-        local_random=controller_table.integer("local_random", default=4, minimum=0),
-        transition_aware=controller_table.boolean("transition_aware", True),
-        smoothing=controller_table.non_negative("smoothing", 0.0),
-        obstacle_term=controller_table.choice("obstacle_term", OBSTACLE_TERMS, "center"),
-        joint_barrier=controller_table.non_negative("joint_barrier", 0.0),
-        infeasible=controller_table.choice("infeasible", INFEASIBLE, "stop"),
-        horizon=(controller_table.positive("horizon") if "horizon" in data["controller"] else None),
-    )
+    robot = _robot(data["robot"])
+    context = {"links - 1": robot.links - 1}
+    initial = read_table(InitialSection, data["initial"], "initial", context)
+    desired = read_table(DesiredSection, data["desired"], "desired")
+    obstacle = read_table(ObstacleSection, data["obstacle"], "obstacle")
+    controller = read_table(ControllerSection, data["controller"], "controller")
     simulation = _simulation(data["simulation"])
-    _check_modes(links, initial.mode, simulation)
+    _check_modes(robot.links, initial.mode, simulation)
     _check_timing(controller, simulation)
-    _check_search(links, controller, simulation)
-    hardware = None
-    if "hardware" in data:
-        if not isinstance(data["hardware"], Mapping):
-            raise ConfigurationError("hardware", "must be a table")
-        hardware = hardware_section(data["hardware"], links)
-    plant = PlantSection()
-    if "plant" in data:
-        if not isinstance(data["plant"], Mapping):
-            raise ConfigurationError("plant", "must be a table")
-        plant = _plant(data["plant"], controller)
+    _check_search(robot.links, controller, simulation)
+    hardware = hardware_section(data["hardware"], robot.links) if "hardware" in data else None
+    plant = _plant(data["plant"], controller) if "plant" in data else PlantSection()
     return Scenario(
         robot, initial, desired, obstacle, controller, simulation, name, hardware, plant
     )
 
 
-def _joint_limit(table: _Table, geometry: SnakeGeometry) -> float | None:
-    default = default_joint_limit(geometry)
-    value = table.raw.get("joint_limit", default)
+def _robot(raw: object) -> RobotSection:
+    """``[robot]``: :class:`RobotSection`'s keys and :class:`SnakeGeometry`'s, one table."""
+    if not isinstance(raw, Mapping):
+        raise ConfigurationError("robot", "must be a table")
+    own = [key for key, _, _ in settings_of(RobotSection)]
+    unknown = sorted(set(raw) - set(own) - set(_DIMENSIONS))
+    if unknown:
+        raise ConfigurationError(
+            f"robot.{unknown[0]}", f"unknown key; expected one of {sorted([*own, *_DIMENSIONS])}"
+        )
+    geometry = read_table(
+        SnakeGeometry, {k: v for k, v in raw.items() if k in _DIMENSIONS}, "robot"
+    )
+    rest = {k: v for k, v in raw.items() if k in own and k != "joint_limit"}
+    section = read_table(RobotSection, rest, "robot", geometry=geometry)
+    return replace(section, joint_limit=_joint_limit(raw, geometry))
+
+
+def _joint_limit(raw: Mapping[str, Any], geometry: SnakeGeometry) -> float | None:
+    value = raw.get("joint_limit", default_joint_limit(geometry))
     if value is False:
         return None
-    limit = table.number("joint_limit", default)
+    # the range is checked below, with the message that also names `false`
+    limit = float(check_setting("robot.joint_limit", value, Setting("", "number"), {}))
     if not 0.0 < limit <= math.pi:
         raise ConfigurationError(
             "robot.joint_limit",
@@ -394,12 +467,14 @@ def _joint_limit(table: _Table, geometry: SnakeGeometry) -> float | None:
     return limit
 
 
-def _plant(raw: Mapping[str, Any], controller: ControllerSection) -> PlantSection:
-    table = _Table("plant", raw, {"transition"})
+def _plant(raw: object, controller: ControllerSection) -> PlantSection:
+    if not isinstance(raw, Mapping):
+        raise ConfigurationError("plant", "must be a table")
     value = raw.get("transition", "instant")
-    if isinstance(value, str):
-        return PlantSection(table.choice("transition", ("instant", "pitch_servo"), "instant"))
-    seconds = table.number("transition")
+    if isinstance(value, str) or "transition" not in raw:
+        return read_table(PlantSection, raw, "plant")
+    read_table(PlantSection, {k: v for k, v in raw.items() if k != "transition"}, "plant")
+    seconds = float(check_setting("plant.transition", value, Setting("", "number"), {}))
     if not 0.0 <= seconds < controller.switch_period:
         raise ConfigurationError(
             "plant.transition",
@@ -409,116 +484,29 @@ def _plant(raw: Mapping[str, Any], controller: ControllerSection) -> PlantSectio
     return PlantSection(seconds)
 
 
-_HARDWARE_KEYS = {
-    "port",
-    "baudrate",
-    "protocol",
-    "yaw_ids",
-    "pitch_ids",
-    "yaw_signs",
-    "yaw_offsets",
-    "pitch_signs",
-    "pitch_offsets",
-    "yaw_limit",
-    "pitch_limit",
-    "velocity_limit",
-    "rate",
-    "alpha",
-    "K_P",
-    "K_I",
-    "pose",
-    "max_pose_age",
-    "retries",
-    "mocap_rigid_body",
-    "mocap_server",
-    "mocap_local",
-    "mocap_up_axis",
-    "obstacle",
-    "mocap_obstacle_body",
-    "max_obstacle_age",
-}
-
-
-def hardware_section(raw: Mapping[str, Any], links: int) -> HardwareSection:
-    """Validate a ``[hardware]`` table for a ``links``-link snake (defaults filled in).
-
-    Defaults: yaw servos 1..n-1, pitch servos n..2n-2, signs +1, offsets 0, Protocol 1.0
-    at 1 Mbps, 100 Hz, alpha = pi/120, K_P = 4, K_I = 0.1 (section 5), odometry.
-    """
-    table = _Table("hardware", raw, _HARDWARE_KEYS)
-    joints = links - 1
-    port = raw.get("port")
-    if port is not None and (not isinstance(port, str) or not port):
-        raise ConfigurationError("hardware.port", f"must be a device path, got {port!r}")
-    protocol = table.number("protocol", 1.0)
-    if protocol not in (1.0, 2.0):
-        raise ConfigurationError("hardware.protocol", f"must be 1.0 or 2.0, got {protocol!r}")
-    yaw_ids = table.ids("yaw_ids", joints, range(1, joints + 1))
-    pitch_ids = table.ids("pitch_ids", joints, range(joints + 1, 2 * joints + 1))
-    repeated = sorted(set(yaw_ids) & set(pitch_ids))
+def hardware_section(raw: object, links: int) -> HardwareSection:
+    """Validate a ``[hardware]`` table for a ``links``-link snake (defaults filled in:
+    yaw servos 1..n-1, pitch servos n..2n-2, signs +1, offsets 0, Protocol 1.0 at 1 Mbps,
+    100 Hz, alpha = pi/120, K_P = 4, K_I = 0.1 (section 5), odometry)."""
+    section = read_table(HardwareSection, raw, "hardware", {"links - 1": links - 1})
+    repeated = sorted(set(section.yaw_ids) & set(section.pitch_ids))
     if repeated:
         raise ConfigurationError("hardware.pitch_ids", f"servo ids {repeated} are also yaw servos")
-    signs = {}
     for key in ("yaw_signs", "pitch_signs"):
-        values = table.vector(key, joints, [1.0] * joints)
+        values = getattr(section, key)
         if any(v not in (1.0, -1.0) for v in values):
-            raise ConfigurationError(f"hardware.{key}", f"must hold 1 or -1, got {values}")
-        signs[key] = tuple(values)
-    pose = table.choice("pose", ("odometry", "mocap"), "odometry")
-    return HardwareSection(
-        port=port,
-        baudrate=table.integer("baudrate", default=1_000_000, minimum=9600),
-        protocol=int(protocol),
-        yaw_ids=yaw_ids,
-        pitch_ids=pitch_ids,
-        yaw_signs=signs["yaw_signs"],
-        yaw_offsets=tuple(table.vector("yaw_offsets", joints, [0.0] * joints)),
-        pitch_signs=signs["pitch_signs"],
-        pitch_offsets=tuple(table.vector("pitch_offsets", joints, [0.0] * joints)),
-        yaw_limit=table.positive("yaw_limit", math.radians(150.0)),
-        pitch_limit=table.positive("pitch_limit", math.radians(30.0)),
-        velocity_limit=table.positive("velocity_limit", 2.0),
-        rate=table.positive("rate", 100.0),
-        alpha=table.positive("alpha", math.pi / 120),
-        K_P=table.positive("K_P", 4.0),
-        K_I=table.positive("K_I", 0.1),
-        pose=pose,
-        max_pose_age=table.positive("max_pose_age", 0.1),
-        retries=table.integer("retries", default=3, minimum=1),
-        mocap_rigid_body=table.integer("mocap_rigid_body", default=1, minimum=0),
-        mocap_server=str(table.choice_text("mocap_server", "127.0.0.1")),
-        mocap_local=str(table.choice_text("mocap_local", "127.0.0.1")),
-        mocap_up_axis=table.choice("mocap_up_axis", ("y", "z"), "y"),
-        obstacle=table.choice("obstacle", ("scripted", "mocap"), "scripted"),
-        mocap_obstacle_body=table.integer("mocap_obstacle_body", default=2, minimum=0),
-        max_obstacle_age=table.positive("max_obstacle_age", 0.1),
-    )
+            raise ConfigurationError(f"hardware.{key}", f"must hold 1 or -1, got {list(values)}")
+    return replace(section, protocol=int(section.protocol))
 
 
-def _simulation(raw: Mapping[str, Any]) -> SimulationSection:
-    table = _Table(
-        "simulation", raw, {"duration", "dt", "strategy", "fixed_mode", "seed", "singular_det"}
-    )
-    duration, dt = table.positive("duration"), table.positive("dt")
-    if dt > duration:
+def _simulation(raw: object) -> SimulationSection:
+    simulation = read_table(SimulationSection, raw, "simulation")
+    if simulation.dt > simulation.duration:
         raise ConfigurationError(
-            "simulation.dt", f"{dt} s is longer than simulation.duration = {duration} s"
+            "simulation.dt",
+            f"{simulation.dt} s is longer than simulation.duration = {simulation.duration} s",
         )
-    return SimulationSection(
-        duration,
-        dt,
-        table.choice("strategy", STRATEGIES, "optimal"),
-        table.integer("fixed_mode", default=1),
-        table.integer("seed", default=0, minimum=0),
-        table.positive("singular_det", 1e-3),
-    )
-
-
-MAX_SAMPLES = 10_000_000
-"""Most samples a run may record (``duration / dt``), as ``hybridkit.simulate`` allows."""
-
-MAX_PREDICTION_STEPS = 100_000
-"""Most RK4 steps one prediction may take (``switch_period / prediction_step``)."""
+    return simulation
 
 
 MAX_LISTED_MODES = 100_000
@@ -587,112 +575,27 @@ def _check_modes(links: int, initial_mode: int, simulation: SimulationSection) -
             )
 
 
-def _triple(values: list[float]) -> tuple[float, float, float]:
-    return (values[0], values[1], values[2])
+def keys_markdown() -> str:
+    """The Markdown tables of every scenario key, from the sections' declarations (the
+    tables of docs/snake.md: ``docs/snippets/snake-scenario-keys.md``)."""
+    tables = [
+        settings_table(RobotSection, "robot"),
+        settings_table(SnakeGeometry, "robot").split("\n", 2)[2],
+    ]
+    parts = ["".join(tables)]
+    for section, name in (
+        (InitialSection, "initial"),
+        (DesiredSection, "desired"),
+        (ObstacleSection, "obstacle"),
+        (ControllerSection, "controller"),
+        (PlantSection, "plant"),
+        (SimulationSection, "simulation"),
+    ):
+        parts.append(settings_table(section, name))
+    return "\n".join(parts)
 
 
-class _Table:
-    """Typed access to one table, remembering which keys were read."""
-
-    def __init__(self, name: str, raw: Mapping[str, Any], allowed: set[str]) -> None:
-        self.name = name
-        self.raw = raw
-        unknown = sorted(set(raw) - allowed)
-        if unknown:
-            raise ConfigurationError(
-                f"{name}.{unknown[0]}", f"unknown key; expected one of {sorted(allowed)}"
-            )
-
-    def _get(self, key: str, default: Any) -> Any:
-        if key in self.raw:
-            return self.raw[key]
-        if default is None:
-            raise ConfigurationError(f"{self.name}.{key}", "is missing")
-        return default
-
-    def number(self, key: str, default: float | None = None) -> float:
-        value = self._get(key, default)
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, (int, float))
-            or not math.isfinite(value)
-        ):
-            raise ConfigurationError(
-                f"{self.name}.{key}", f"must be a finite number, got {value!r}"
-            )
-        return float(value)
-
-    def positive(self, key: str, default: float | None = None) -> float:
-        value = self.number(key, default)
-        if value <= 0:
-            raise ConfigurationError(f"{self.name}.{key}", f"must be > 0, got {value!r}")
-        return value
-
-    def non_negative(self, key: str, default: float | None = None) -> float:
-        value = self.number(key, default)
-        if value < 0:
-            raise ConfigurationError(f"{self.name}.{key}", f"must be >= 0, got {value!r}")
-        return value
-
-    def boolean(self, key: str, default: bool) -> bool:
-        value = self._get(key, default)
-        if not isinstance(value, bool):
-            raise ConfigurationError(f"{self.name}.{key}", f"must be true or false, got {value!r}")
-        return value
-
-    def integer(self, key: str, default: int | None = None, minimum: int | None = None) -> int:
-        value = self._get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigurationError(f"{self.name}.{key}", f"must be an integer, got {value!r}")
-        if minimum is not None and value < minimum:
-            raise ConfigurationError(f"{self.name}.{key}", f"must be >= {minimum}, got {value}")
-        return value
-
-    def ids(self, key: str, length: int, default: range) -> tuple[int, ...]:
-        value = self._get(key, list(default))
-        if not isinstance(value, list) or len(value) != length:
-            got = f"{len(value)} values" if isinstance(value, list) else repr(value)
-            raise ConfigurationError(
-                f"{self.name}.{key}", f"must be a list of {length} servo ids, got {got}"
-            )
-        if any(isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 252 for v in value):
-            raise ConfigurationError(
-                f"{self.name}.{key}", f"must hold servo ids in 0..252, got {value}"
-            )
-        if len(set(value)) != len(value):
-            raise ConfigurationError(f"{self.name}.{key}", f"repeats a servo id: {value}")
-        return tuple(value)
-
-    def choice_text(self, key: str, default: str) -> str:
-        value = self._get(key, default)
-        if not isinstance(value, str) or not value:
-            raise ConfigurationError(
-                f"{self.name}.{key}", f"must be a non-empty string, got {value!r}"
-            )
-        return value
-
-    def vector(self, key: str, length: int, default: list[float] | None = None) -> list[float]:
-        value = self._get(key, default)
-        if not isinstance(value, list) or len(value) != length:
-            got = f"{len(value)} values" if isinstance(value, list) else repr(value)
-            raise ConfigurationError(
-                f"{self.name}.{key}", f"must be a list of {length} numbers, got {got}"
-            )
-        for item in value:
-            if (
-                isinstance(item, bool)
-                or not isinstance(item, (int, float))
-                or not math.isfinite(item)
-            ):
-                raise ConfigurationError(
-                    f"{self.name}.{key}", f"must hold finite numbers, got {item!r}"
-                )
-        return [float(v) for v in value]
-
-    def choice(self, key: str, choices: tuple[Any, ...], default: str) -> Any:
-        value = self._get(key, default)
-        if value not in choices:
-            raise ConfigurationError(
-                f"{self.name}.{key}", f"must be one of {list(choices)}, got {value!r}"
-            )
-        return value
+def hardware_keys_markdown() -> str:
+    """The Markdown table of the ``[hardware]`` keys (docs/snake.md:
+    ``docs/snippets/snake-hardware-keys.md``)."""
+    return settings_table(HardwareSection, "hardware")

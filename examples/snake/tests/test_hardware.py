@@ -143,9 +143,9 @@ def test_motion_capture_pose_and_staleness():
 def test_hardware_table_errors_name_the_key():
     data = tomllib.loads(bundled_scenario("paper").read_text())
     for table, message in (
-        ({"yaw_ids": [1, 2, 3]}, "hardware.yaw_ids: must be a list of 5 servo ids"),
+        ({"yaw_ids": [1, 2, 3]}, "hardware.yaw_ids: must be a list of 5 ids, got 3 values"),
         ({"pitch_ids": [1, 7, 8, 9, 10]}, "hardware.pitch_ids: servo ids \\[1\\] are also yaw"),
-        ({"protocol": 3.0}, "hardware.protocol: must be 1.0 or 2.0"),
+        ({"protocol": 3.0}, r"hardware.protocol: must be one of \[1, 2\], got 3.0"),
         ({"yaw_signs": [1, 1, 2, 1, 1]}, "hardware.yaw_signs: must hold 1 or -1"),
         ({"K_P": -4}, "hardware.K_P: must be > 0"),
         ({"rate_hz": 100}, "hardware.rate_hz: unknown key"),

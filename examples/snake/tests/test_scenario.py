@@ -171,3 +171,18 @@ def test_overrides_are_validated():
         ConfigurationError, match=r"simulation\.fixed_mode: mode 99 is out of range"
     ):
         scenario.with_overrides(fixed_mode=99)
+
+
+def test_the_docs_key_tables_are_generated_from_the_declarations():
+    """docs/snake.md and the rover's README include these files; regenerate them with
+    ``keys_markdown()`` when a key changes."""
+    from pathlib import Path
+
+    from hybridkit_rover.scenario import keys_markdown as rover_keys
+    from hybridkit_snake.scenario import hardware_keys_markdown, keys_markdown
+
+    snippets = Path(__file__).resolve().parents[3] / "docs" / "snippets"
+    assert (snippets / "snake-scenario-keys.md").read_text() == keys_markdown()
+    assert (snippets / "snake-hardware-keys.md").read_text() == hardware_keys_markdown()
+    assert (snippets / "rover-scenario-keys.md").read_text() == rover_keys()
+    assert "| `K` | feedback gain of eq. (5) [1/s] | a number, > 0 | required |" in keys_markdown()
