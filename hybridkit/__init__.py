@@ -9,7 +9,16 @@ Everything a robot package needs is importable from here (and the exceptions fro
 """
 
 from hybridkit.backend import predict, predict_batch
-from hybridkit.command_line import output_folder, positive_seconds, prepare_output, udp_port
+from hybridkit.command_line import (
+    add_command,
+    command_parser,
+    named_file,
+    output_folder,
+    positive_seconds,
+    prepare_output,
+    udp_port,
+    verbosity,
+)
 from hybridkit.compiled import CompiledController, CompiledTerm, kernel
 from hybridkit.configuration import (
     Setting,
@@ -219,10 +228,12 @@ __all__ = [
     "TransitionModel",
     "ZeroCost",
     "__version__",
+    "add_command",
     "as_vector",
     "box_corners",
     "check_setting",
     "checked_pose",
+    "command_parser",
     "compile_recipe",
     "compile_scalar_function",
     "compile_scalar_recipe",
@@ -233,6 +244,7 @@ __all__ = [
     "kernel",
     "local_client",
     "modes_within_changes",
+    "named_file",
     "non_negative_float",
     "odometry_increment",
     "output_folder",
@@ -260,5 +272,6 @@ __all__ = [
     "support_margin",
     "sweep_grid",
     "udp_port",
+    "verbosity",
     "write_csv",
 ]

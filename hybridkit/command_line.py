@@ -1,9 +1,16 @@
-"""Arguments every hybridkit command line checks up front, as argparse types.
+"""What every hybridkit command line shares: its conventions and its argument checks.
 
-``--duration`` is a finite positive number of seconds, a UDP port is 1 to 65535, and
-``--out`` is a folder proven writable (:func:`prepare_output`) before any work, or any
-motor, starts. A robot package's command line (``hybridkit-snake``, ``hybridkit-rover``)
-uses them so that every command refuses the same inputs with the same words.
+- :func:`command_parser` and :func:`add_command`: ``--version`` (the program's
+  distribution and hybridkit's), ``-q/--quiet`` and ``-v/--verbose`` (:func:`verbosity`),
+  and every option's help with its default shown;
+- argparse types checked up front: ``--duration`` is a finite positive number of
+  seconds, a UDP port is 1 to 65535, and ``--out`` is a folder proven writable
+  (:func:`prepare_output`) before any work, or any motor, starts;
+- :func:`named_file`: a file, or the name of one a package bundles, refused with the
+  names it bundles.
+
+A robot package's command line (``hybridkit-snake``, ``hybridkit-rover``) uses them so
+that every command behaves, and refuses the same inputs, with the same words.
 """
 
 from __future__ import annotations
@@ -11,7 +18,10 @@ from __future__ import annotations
 import argparse
 import math
 import tempfile
+from collections.abc import Callable, Iterable
+from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 from hybridkit.errors import ConfigurationError
 
@@ -62,3 +72,77 @@ def prepare_output(folder: Path) -> Path:
             "--out", f"cannot write into {folder}: {error.strerror or error}"
         ) from error
     return folder
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Defaults shown, but not the ``None`` of an option that has none."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def _version(distribution: str) -> str:
+    try:
+        own = metadata.version(distribution)
+    except metadata.PackageNotFoundError:  # pragma: no cover - run from a source tree
+        own = "unknown"
+    if distribution == "hybridkit":
+        return f"%(prog)s {own}"
+    try:
+        core = metadata.version("hybridkit")
+    except metadata.PackageNotFoundError:  # pragma: no cover
+        core = "unknown"
+    return f"%(prog)s {own} (hybridkit {core})"
+
+
+def command_parser(
+    prog: str, description: str | None, distribution: str
+) -> argparse.ArgumentParser:
+    """The top parser of a command line: ``--version`` of ``distribution``, ``-q`` and
+    ``-v``, defaults shown in every help."""
+    main = argparse.ArgumentParser(prog=prog, description=description, formatter_class=_Formatter)
+    main.add_argument("--version", action="version", version=_version(distribution))
+    loudness = main.add_mutually_exclusive_group()
+    loudness.add_argument(
+        "-q", "--quiet", action="store_true", help="print errors only: no progress, no summary"
+    )
+    loudness.add_argument(
+        "-v", "--verbose", action="store_true", help="also print what runs where and why"
+    )
+    return main
+
+
+def add_command(commands: Any, name: str, help: str) -> argparse.ArgumentParser:
+    """A subcommand of ``commands`` (``add_subparsers()``), its help showing defaults."""
+    parser: argparse.ArgumentParser = commands.add_parser(
+        name, help=help, description=help, formatter_class=_Formatter
+    )
+    return parser
+
+
+def verbosity(arguments: argparse.Namespace) -> int:
+    """-1 with ``--quiet``, 1 with ``--verbose``, else 0."""
+    if getattr(arguments, "quiet", False):
+        return -1
+    return 1 if getattr(arguments, "verbose", False) else 0
+
+
+def named_file(text: str, bundled: Callable[[str], Path], names: Iterable[str]) -> Path:
+    """A file, or the name of one a package bundles (``bundled(name)``; a folder of that
+    name does not hide it).
+
+    Raises:
+        ConfigurationError: when it is neither, naming the bundled files.
+    """
+    candidate = Path(text)
+    if candidate.is_file():
+        return candidate
+    if not candidate.suffix and bundled(text).is_file():
+        return bundled(text)
+    if candidate.exists():
+        raise ConfigurationError(text, "is a folder, expected a file or a bundled name")
+    raise ConfigurationError(
+        text, f"no such file, nor a bundled one; bundled: {', '.join(sorted(names))}"
+    )

@@ -184,6 +184,11 @@ class StopRequestedError(HardwareError):
     """The process was asked to stop (Ctrl-C, SIGTERM, SIGHUP)."""
 
 
+class MissingDependencyError(HybridkitError, ImportError):
+    """A feature needs a package its install left out (an extra): the message says which
+    and how to install it (``pip install 'hybridkit[sweep]'``)."""
+
+
 class SweepDatasetError(HybridkitError, OSError):
     """A sweep's folder belongs to another sweep, is being written by one, or cannot be
     written (the rows written before are kept)."""

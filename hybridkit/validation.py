@@ -6,15 +6,22 @@ instead of a traceback from deep inside numpy.
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
 import sys
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hybridkit.errors import DimensionError, NonFiniteValueError, ParameterError
+from hybridkit.errors import (
+    DimensionError,
+    MissingDependencyError,
+    NonFiniteValueError,
+    ParameterError,
+)
 
 FloatArray = NDArray[np.floating[Any]]
 IntArray = NDArray[np.integer[Any]]
@@ -88,3 +95,16 @@ def user_stacklevel() -> int:
         frame = frame.f_back
         level += 1
     return level
+
+
+def require_module(name: str, install: str, what: str = "this") -> ModuleType:
+    """The module ``name``, imported; or :class:`~hybridkit.errors.MissingDependencyError`
+    saying that ``what`` needs it and to ``pip install install`` (an extra, such as
+    ``"hybridkit[sweep]"``)."""
+    try:
+        return importlib.import_module(name)
+    except ImportError as error:
+        raise MissingDependencyError(
+            f"{what} needs the {name.split('.')[0]} package, which is not installed: "
+            f"pip install '{install}'"
+        ) from error

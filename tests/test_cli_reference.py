@@ -28,3 +28,49 @@ def test_every_command_and_option_is_documented(program, parser):
                 if option.startswith("--") and option != "--help" and f"`{option}" not in section:
                     missing.append(f"{name} {option}")
     assert missing == []
+
+
+def every_action(parser, path=()):
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, command in action.choices.items():
+                yield from every_action(command, (*path, name))
+        else:
+            yield path, action
+
+
+@pytest.mark.parametrize("parser", [snake_parser, rover_parser], ids=["snake", "rover"])
+def test_every_option_and_positional_has_help_and_shows_its_default(parser):
+    built = parser()
+    silent = [
+        f"{' '.join(path)} {action.dest}"
+        for path, action in every_action(built)
+        if not action.help and not isinstance(action, argparse._SubParsersAction)
+    ]
+    assert silent == []
+    top = {option for action in built._actions for option in action.option_strings}
+    assert {"--version", "-q", "--quiet", "-v", "--verbose"} <= top
+    for path, action in every_action(built):
+        if path == ("modes",) and action.dest == "limit":  # the snake's: a default shown
+            commands = next(a for a in built._actions if isinstance(a, argparse._SubParsersAction))
+            assert "(default: 1000)" in " ".join(commands.choices["modes"].format_help().split())
+
+
+@pytest.mark.parametrize(
+    ("main", "program", "core"),
+    [
+        ("hybridkit_snake.cli", "hybridkit-snake", True),
+        ("hybridkit_rover.cli", "hybridkit-rover", True),
+    ],
+)
+def test_version_names_the_program_and_hybridkit(main, program, core, capsys):
+    import importlib
+    from importlib import metadata
+
+    with pytest.raises(SystemExit) as done:
+        importlib.import_module(main).main(["--version"])
+    assert done.value.code == 0
+    out = capsys.readouterr().out.strip()
+    assert (
+        out == f"{program} {metadata.version(program)} (hybridkit {metadata.version('hybridkit')})"
+    )

@@ -246,3 +246,18 @@ def test_ctrl_c_in_a_simulation_keeps_every_finished_interval(train_model):
     assert result.times.size == 20  # intervals [0, 1) and [1, 2)
     assert result.stopped_by == "interrupted by Ctrl-C at t = 1.9 s"
     assert len(result.decisions) == 2
+
+
+def test_to_pandas_is_the_sample_table_and_pandas_reads_the_csv(saved):
+    """``SimulationResult.to_pandas()`` holds every sample column; ``pandas.read_csv`` with
+    ``comment="#"`` reads the file ``save_csv`` writes to the same values."""
+    import pandas
+
+    result, folder = saved
+    frame = result.to_pandas()
+    assert list(frame.columns) == list(result.sample_columns())
+    for name, values in result.sample_columns().items():
+        np.testing.assert_array_equal(frame[name].to_numpy(), values)
+    read = pandas.read_csv(folder / "run.csv", comment="#")
+    assert list(read.columns) == list(frame.columns)
+    np.testing.assert_array_equal(read["t"].to_numpy(), result.times)

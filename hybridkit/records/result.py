@@ -22,7 +22,7 @@ import numpy as np
 from hybridkit.errors import ResultFormatError
 from hybridkit.records.csv_io import read_csv, write_csv
 from hybridkit.records.decision_record import DecisionRecord
-from hybridkit.validation import FloatArray
+from hybridkit.validation import FloatArray, require_module
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -144,6 +144,12 @@ class SimulationResult:
         for name, values in self.channels.items():
             columns[f"channel:{name}"] = values
         return columns
+
+    def to_pandas(self) -> Any:
+        """The per-sample table (:meth:`sample_columns`) as a ``pandas.DataFrame``, one row
+        per sample (needs pandas, the ``pandas`` extra)."""
+        pandas = require_module("pandas", "hybridkit[pandas]", "SimulationResult.to_pandas")
+        return pandas.DataFrame(self.sample_columns())
 
     def save_csv(self, path: Path | str) -> None:
         """Write samples to ``path`` and decisions to ``<stem>.decisions.csv``."""

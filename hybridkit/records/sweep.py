@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from hybridkit.errors import ParameterError, SweepDatasetError, SweepDataWarning
-from hybridkit.validation import user_stacklevel
+from hybridkit.validation import require_module, user_stacklevel
 
 Row = dict[str, Any]
 
@@ -160,7 +160,7 @@ def _unstorable(result: Mapping[str, Any], parameters: Mapping[str, Any]) -> str
 
 def _stored_row(path: Path) -> Row | None:
     """The one row of ``path``, or None if the file is not one readable row of its run."""
-    import pyarrow.parquet as pq
+    pq = require_module("pyarrow.parquet", "hybridkit[sweep]", "a sweep dataset")
 
     try:
         rows = pq.read_table(path).to_pylist()
@@ -192,8 +192,8 @@ def write_row(dataset: Path, row: Row) -> Path:
         SweepDatasetError: if it cannot be written (a full disk, no permission); the
             rows written before are kept.
     """
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    pa = require_module("pyarrow", "hybridkit[sweep]", "a sweep dataset")
+    pq = require_module("pyarrow.parquet", "hybridkit[sweep]", "a sweep dataset")
 
     path = dataset / f"{row['run_id']}.parquet"
     try:
@@ -331,11 +331,11 @@ def run_sweep(
         state = SweepProgress(0, 0, len(runs), len(runs) - len(todo))
         if not todo:
             return state
-        from distributed import as_completed
+        as_completed = require_module("distributed", "hybridkit[sweep]", "a sweep").as_completed
 
         futures = client.map(execute, [function] * len(todo), todo, pure=False)
         of = {future.key: run for future, run in zip(futures, todo, strict=True)}
-        for future in as_completed(futures):  # type: ignore[no-untyped-call]
+        for future in as_completed(futures):
             try:
                 row = future.result()
             except Exception as error:  # the worker died under the run (KilledWorker ...)
@@ -353,16 +353,17 @@ def local_client(workers: int) -> Any:
     processes, each with one BLAS thread."""
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
-    from distributed import Client, LocalCluster
+    distributed = require_module("distributed", "hybridkit[sweep]", "a sweep")
+    Client, LocalCluster = distributed.Client, distributed.LocalCluster
 
-    cluster = LocalCluster(  # type: ignore[no-untyped-call]
+    cluster = LocalCluster(
         n_workers=workers,
         threads_per_worker=1,
         processes=True,
         dashboard_address=":0",  # a free port: sweeps side by side do not clash
         env=dict(ONE_BLAS_THREAD),
     )
-    return Client(cluster)  # type: ignore[no-untyped-call]
+    return Client(cluster)
 
 
 def _plain(row: Row) -> Row:

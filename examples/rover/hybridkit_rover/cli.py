@@ -8,7 +8,15 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from hybridkit import SimulationResult, output_folder, prepare_output
+from hybridkit import (
+    SimulationResult,
+    add_command,
+    command_parser,
+    named_file,
+    output_folder,
+    prepare_output,
+    verbosity,
+)
 from hybridkit.errors import HybridkitError, RunInterrupted
 from hybridkit_rover.experiment import (
     RoverExperiment,
@@ -21,8 +29,9 @@ from hybridkit_rover.scenario import STRATEGIES, Strategy, bundled_scenario, loa
 
 
 def _scenario_path(text: str) -> Path:
-    bundled = bundled_scenario(text)
-    return bundled if bundled.is_file() else Path(text)
+    """A scenario file, or a bundled scenario's name (refused listing the bundled ones)."""
+    folder = bundled_scenario("walk").parent
+    return named_file(text, bundled_scenario, [path.stem for path in folder.glob("*.toml")])
 
 
 def write_run(run: RoverRun, out: Path) -> dict[str, object]:
@@ -72,8 +81,13 @@ def _run(experiment: RoverExperiment, strategy: Strategy | None) -> tuple[RoverR
 def simulate_command(arguments: argparse.Namespace) -> int:
     scenario = load_scenario(_scenario_path(arguments.scenario))
     out = prepare_output(arguments.out)  # before the run: a bad --out costs nothing
-    run, interrupted = _run(build_experiment(scenario), arguments.strategy)
-    print(_line(write_run(run, out)))
+    experiment = build_experiment(scenario)
+    if verbosity(arguments) > 0:
+        print(f"backend: {experiment.system.backend_report()}")
+    run, interrupted = _run(experiment, arguments.strategy)
+    line = _line(write_run(run, out))
+    if verbosity(arguments) >= 0:
+        print(line)
     return INTERRUPTED if interrupted else 0
 
 
@@ -86,7 +100,8 @@ def compare_command(arguments: argparse.Namespace) -> int:
         run, interrupted = _run(experiment, strategy)
         summary = write_run(run, out / strategy)
         rows.append(summary)
-        print(_line(summary))
+        if verbosity(arguments) >= 0:
+            print(_line(summary))
         if interrupted:
             break
     (out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
@@ -95,15 +110,21 @@ def compare_command(arguments: argparse.Namespace) -> int:
 
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``hybridkit-rover``."""
-    main = argparse.ArgumentParser(prog="hybridkit-rover", description=__doc__)
+    main = command_parser("hybridkit-rover", __doc__, "hybridkit-rover")
     commands = main.add_subparsers(dest="command", required=True)
-    simulate = commands.add_parser("simulate", help="simulate a scenario, write its outputs")
-    simulate.add_argument("scenario", nargs="?", default="walk", help="a path or `walk`")
-    simulate.add_argument("--strategy", choices=STRATEGIES)
+    simulate = add_command(commands, "simulate", "simulate a scenario, write its outputs")
+    simulate.add_argument(
+        "scenario", nargs="?", default="walk", help="a scenario TOML file, or a bundled name"
+    )
+    simulate.add_argument(
+        "--strategy", choices=STRATEGIES, help="override the scenario's [simulation] strategy"
+    )
     simulate.add_argument("--out", type=output_folder, required=True, help="output folder")
     simulate.set_defaults(handler=simulate_command)
-    compare = commands.add_parser("compare", help="fixed, random and optimal switching")
-    compare.add_argument("scenario", nargs="?", default="walk")
+    compare = add_command(commands, "compare", "fixed, random and optimal switching")
+    compare.add_argument(
+        "scenario", nargs="?", default="walk", help="a scenario TOML file, or a bundled name"
+    )
     compare.add_argument("--out", type=output_folder, required=True, help="output folder")
     compare.set_defaults(handler=compare_command)
     return main

@@ -1,13 +1,15 @@
 """The ``hybridkit-snake`` scenario argument: a file or a bundled scenario's name.
 
-The arguments every command line shares (``--duration``, ``--out``, a UDP port) are
-:mod:`hybridkit.command_line`'s.
+The arguments and conventions every command line shares (``--duration``, ``--out``, a
+UDP port, ``--version``, ``-q``/``-v``) are :mod:`hybridkit.command_line`'s.
 """
 
 from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
+
+from hybridkit import named_file
 
 
 def bundled_scenario(name: str) -> Path:
@@ -16,11 +18,17 @@ def bundled_scenario(name: str) -> Path:
     return Path(str(resources.files("hybridkit_snake") / "scenarios" / f"{name}.toml"))
 
 
+def bundled_names() -> list[str]:
+    """The names of the bundled scenarios."""
+    folder = Path(str(resources.files("hybridkit_snake") / "scenarios"))
+    return sorted(path.stem for path in folder.glob("*.toml"))
+
+
 def scenario_path(path: str) -> Path:
-    """A scenario file, or a bundled scenario's name (a folder of that name does not hide it)."""
-    candidate = Path(path)
-    if candidate.is_file():
-        return candidate
-    if not candidate.suffix and bundled_scenario(path).exists():
-        return bundled_scenario(path)
-    return candidate
+    """A scenario file, or a bundled scenario's name (a folder of that name does not hide
+    it).
+
+    Raises:
+        ConfigurationError: for neither, listing the bundled scenarios.
+    """
+    return named_file(path, bundled_scenario, bundled_names())

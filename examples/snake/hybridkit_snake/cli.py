@@ -16,9 +16,12 @@ from hybridkit import (
     EXPORT_FORMATS,
     ExportedFunction,
     SimulationResult,
+    add_command,
+    command_parser,
     output_folder,
     positive_seconds,
     prepare_output,
+    verbosity,
     write_csv,
 )
 from hybridkit.errors import ConfigurationError, HybridkitError, RunInterrupted
@@ -41,8 +44,17 @@ INTERRUPTED = 130
 """Exit status after Ctrl-C (128 + SIGINT), partial outputs written."""
 
 
-def _progress_bar(duration: float, label: str) -> tuple[tqdm, Callable[[float, float], None]]:
-    bar = tqdm(total=round(duration, 3), unit="s", desc=label, file=sys.stderr, leave=False)
+def _progress_bar(
+    duration: float, label: str, loudness: int = 0
+) -> tuple[tqdm, Callable[[float, float], None]]:
+    bar = tqdm(
+        total=round(duration, 3),
+        unit="s",
+        desc=label,
+        file=sys.stderr,
+        leave=False,
+        disable=loudness < 0,
+    )
 
     def update(t: float, total: float) -> None:
         bar.update(round(t, 3) - bar.n)
@@ -50,10 +62,14 @@ def _progress_bar(duration: float, label: str) -> tuple[tqdm, Callable[[float, f
     return bar, update
 
 
-def _run(scenario: Scenario, strategy: Strategy | None, label: str) -> tuple[SnakeRun, bool]:
+def _run(
+    scenario: Scenario, strategy: Strategy | None, label: str, loudness: int = 0
+) -> tuple[SnakeRun, bool]:
     """The run, and whether Ctrl-C cut it short (then it holds what was recorded)."""
     experiment = build_experiment(scenario)
-    bar, update = _progress_bar(scenario.simulation.duration, label)
+    if loudness > 0:
+        print(f"{label}: backend {experiment.system.backend_report()}", file=sys.stderr)
+    bar, update = _progress_bar(scenario.simulation.duration, label, loudness)
     chosen: Strategy = strategy or scenario.simulation.strategy
     try:
         return run_experiment(experiment, chosen, update), False
@@ -100,9 +116,10 @@ def simulate_command(arguments: argparse.Namespace) -> int:
     scenario = scenario.with_overrides(
         arguments.strategy, arguments.fixed_mode, arguments.seed, arguments.duration
     )
-    run, interrupted = _run(scenario, None, scenario.simulation.strategy)
+    run, interrupted = _run(scenario, None, scenario.simulation.strategy, verbosity(arguments))
     summary = _write_run(run, out, arguments.animate and not interrupted)
-    print(_one_line(summary, run), file=sys.stderr if interrupted else sys.stdout)
+    if verbosity(arguments) >= 0 or interrupted:
+        print(_one_line(summary, run), file=sys.stderr if interrupted else sys.stdout)
     return INTERRUPTED if interrupted else 0
 
 
@@ -121,7 +138,7 @@ def compare_command(arguments: argparse.Namespace) -> int:
     interrupted = False
     for controller, plant, chosen, strategy in variants:
         label = f"{controller} / {plant}" if controller else str(strategy)
-        run, interrupted = _run(chosen, strategy, label)
+        run, interrupted = _run(chosen, strategy, label, verbosity(arguments))
         runs.append(run)
         summary = summarize(run)
         if controller:
@@ -147,7 +164,8 @@ def compare_command(arguments: argparse.Namespace) -> int:
     (out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
     for row, run in zip(rows, runs, strict=True):
         prefix = f"{row['controller']} / {row['plant']} " if arguments.controllers else ""
-        print(prefix + _one_line(row, run))
+        if verbosity(arguments) >= 0:
+            print(prefix + _one_line(row, run))
     return INTERRUPTED if interrupted else 0
 
 
@@ -205,54 +223,64 @@ def _one_line(summary: dict[str, object], run: SnakeRun) -> str:
     )
 
 
+SCENARIO_HELP = "a scenario TOML file, or the name of a bundled one (paper, paper-original ...)"
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``hybridkit-snake``."""
-    main = argparse.ArgumentParser(prog="hybridkit-snake", description=__doc__)
+    main = command_parser("hybridkit-snake", __doc__, "hybridkit-snake")
     commands = main.add_subparsers(dest="command", required=True)
 
-    simulate = commands.add_parser(
-        "simulate", help="simulate one scenario and write results and figures"
+    simulate = add_command(
+        commands, "simulate", "simulate one scenario and write results and figures"
+    )
+    simulate.add_argument("scenario", help=SCENARIO_HELP)
+    simulate.add_argument(
+        "--strategy", choices=STRATEGIES, help="override the scenario's [simulation] strategy"
     )
     simulate.add_argument(
-        "scenario", help="a scenario TOML file, or the name of a bundled one (paper)"
+        "--fixed-mode", type=int, help="override [simulation] fixed_mode (the fixed strategy's)"
     )
-    simulate.add_argument("--strategy", choices=STRATEGIES)
-    simulate.add_argument("--fixed-mode", type=int)
-    simulate.add_argument("--seed", type=int)
-    simulate.add_argument("--duration", type=positive_seconds)
+    simulate.add_argument("--seed", type=int, help="override [simulation] seed")
+    simulate.add_argument(
+        "--duration", type=positive_seconds, help="override [simulation] duration [s]"
+    )
     simulate.add_argument("--animate", action="store_true", help="also write motion.gif")
     simulate.add_argument("--out", type=output_folder, required=True, help="output directory")
     simulate.set_defaults(handler=simulate_command)
 
-    compare = commands.add_parser(
-        "compare", help="fixed, random and optimal switching on one scenario"
+    compare = add_command(
+        commands, "compare", "fixed, random and optimal switching on one scenario"
     )
-    compare.add_argument("scenario")
-    compare.add_argument("--duration", type=positive_seconds)
+    compare.add_argument("scenario", help=SCENARIO_HELP)
+    compare.add_argument(
+        "--duration", type=positive_seconds, help="override [simulation] duration [s]"
+    )
     compare.add_argument(
         "--controllers",
         action="store_true",
         help="the paper's controller against the scenario's, optimal switching, on the "
         "instant plant and on the lagging pitch-servo plant",
     )
-    compare.add_argument("--out", type=output_folder, required=True)
+    compare.add_argument("--out", type=output_folder, required=True, help="output directory")
     compare.set_defaults(handler=compare_command)
 
-    modes = commands.add_parser("modes", help="list the numbered modes of an n-link snake")
-    modes.add_argument("--links", type=int, required=True)
-    modes.add_argument(
-        "--limit", type=int, default=1000, help="list at most this many modes (default 1000)"
-    )
+    modes = add_command(commands, "modes", "list the numbered modes of an n-link snake")
+    modes.add_argument("--links", type=int, required=True, help="number of links, >= 4")
+    modes.add_argument("--limit", type=int, default=1000, help="list at most this many modes")
     modes.set_defaults(handler=modes_command)
 
-    model = commands.add_parser(
+    model = add_command(
+        commands,
         "model",
-        help="export A(q), B(q), dA/dq and eq. (9)'s obstacle term: LaTeX, Markdown, C, Python",
+        "export A(q), B(q), dA/dq and eq. (9)'s obstacle term: LaTeX, Markdown, C, Python",
     )
     model.add_argument(
         "--links", type=int, required=True, help=f"number of links, 3 to {MAX_MODEL_LINKS}"
     )
-    model.add_argument("--format", choices=EXPORT_FORMATS, required=True)
+    model.add_argument(
+        "--format", choices=EXPORT_FORMATS, required=True, help="what to write (one file each)"
+    )
     model.add_argument("--out", type=output_folder, required=True, help="output directory")
     model.set_defaults(handler=model_command)
 

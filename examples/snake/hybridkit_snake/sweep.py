@@ -21,7 +21,15 @@ from typing import Any
 
 from tqdm import tqdm
 
-from hybridkit import SweepProgress, local_client, output_folder, prepare_output, run_sweep
+from hybridkit import (
+    SweepProgress,
+    add_command,
+    local_client,
+    output_folder,
+    prepare_output,
+    run_sweep,
+    verbosity,
+)
 from hybridkit.errors import ConfigurationError
 from hybridkit_snake.experiment import build_experiment, run_experiment
 from hybridkit_snake.scenario import Scenario, parse_scenario
@@ -68,7 +76,11 @@ def sweep_command(arguments: argparse.Namespace) -> int:
     else:
         warm_cache(spec)
         client = local_client(arguments.workers or os.cpu_count() or 1)
-    bar = tqdm(total=len(runs), unit="run", desc="sweep", file=sys.stderr)
+    loudness = verbosity(arguments)
+    dashboard = getattr(client, "dashboard_link", None)
+    if loudness >= 0 and dashboard:
+        print(f"sweep: Dask dashboard at {dashboard}", file=sys.stderr)
+    bar = tqdm(total=len(runs), unit="run", desc="sweep", file=sys.stderr, disable=loudness < 0)
 
     def update(state: SweepProgress) -> None:
         bar.n = state.skipped + state.done
@@ -98,10 +110,11 @@ def sweep_command(arguments: argparse.Namespace) -> int:
     from hybridkit_snake.sweep_report import write_report
 
     report = write_report(out)
-    print(
-        f"sweep: {state.done} runs done ({state.failed} failed), {state.skipped} already there; "
-        f"report in {report}"
-    )
+    if loudness >= 0:
+        print(
+            f"sweep: {state.done} runs done ({state.failed} failed), {state.skipped} already "
+            f"there; report in {report}"
+        )
     return 0
 
 
@@ -166,7 +179,7 @@ def motion_report_command(arguments: argparse.Namespace) -> int:
 
 def add_commands(commands: Any) -> None:
     """Register ``sweep``, ``sweep-report`` and ``motion-report`` on the parser."""
-    sweep = commands.add_parser("sweep", help="run a scenario sweep on Dask (resumable)")
+    sweep = add_command(commands, "sweep", "run a scenario sweep on Dask (resumable)")
     sweep.add_argument("spec", help="a sweep TOML file")
     sweep.add_argument("--out", type=output_folder, required=True, help="output directory")
     sweep.add_argument("--workers", type=int, help="local worker processes (the core count)")
@@ -177,11 +190,11 @@ def add_commands(commands: Any) -> None:
         help="start over in --out: delete the runs a sweep left there (another spec's too)",
     )
     sweep.set_defaults(handler=sweep_command)
-    report = commands.add_parser("sweep-report", help="rebuild a sweep's report.md and figures")
+    report = add_command(commands, "sweep-report", "rebuild a sweep's report.md and figures")
     report.add_argument("folder", type=output_folder, help="the sweep's --out directory")
     report.set_defaults(handler=sweep_report_command)
-    motion = commands.add_parser(
-        "motion-report", help="success tables of motion sweeps, by controller, speed, radius"
+    motion = add_command(
+        commands, "motion-report", "success tables of motion sweeps, by controller, speed, radius"
     )
     motion.add_argument("sweeps", nargs="+", help="LABEL=DIR, one per sweep")
     motion.add_argument("--out", type=Path, required=True, help="the Markdown file to write")

@@ -165,7 +165,10 @@ def parse_sweep_spec(data: Mapping[str, Any], folder: Path = Path(".")) -> Sweep
     if not isinstance(name, str) or not name:
         raise ConfigurationError("sweep.scenario", f"must be a scenario name or path, got {name!r}")
     candidate = folder / name
-    file = candidate if candidate.is_file() else scenario_path(name)
+    try:
+        file = candidate if candidate.is_file() else scenario_path(name)
+    except ConfigurationError as error:
+        raise ConfigurationError("sweep.scenario", f"{name!r} cannot be read: {error}") from None
     try:
         base = tomllib.loads(file.read_bytes().decode("utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:

@@ -24,6 +24,7 @@ from hybridkit import (
     PoseSource,
     RealTimeRun,
     StopSignals,
+    add_command,
     output_folder,
     positive_seconds,
     prepare_output,
@@ -325,14 +326,17 @@ def scripted_obstacle(experiment: Experiment, emulator: ServoBusEmulator) -> Any
     return position
 
 
+SCENARIO_HELP = "a scenario TOML file, or the name of a bundled one (paper, paper-live ...)"
+
+
 def add_commands(commands: Any) -> None:
     """Register ``hardware`` and ``emulate`` on the ``hybridkit-snake`` parser."""
-    hardware = commands.add_parser(
-        "hardware", help="run the controller on Dynamixel servos (section 5)"
+    hardware = add_command(
+        commands, "hardware", "run the controller on Dynamixel servos (section 5)"
     )
-    hardware.add_argument("scenario")
-    hardware.add_argument("--port", help="serial device, e.g. /dev/ttyUSB0")
-    hardware.add_argument("--protocol", choices=["1.0", "2.0"])
+    hardware.add_argument("scenario", help=SCENARIO_HELP)
+    hardware.add_argument("--port", help="serial device, e.g. /dev/ttyUSB0 ([hardware] port)")
+    hardware.add_argument("--protocol", choices=["1.0", "2.0"], help="override [hardware] protocol")
     hardware.add_argument(
         "--duration", type=positive_seconds, help="seconds (the scenario's if omitted)"
     )
@@ -354,11 +358,11 @@ def add_commands(commands: Any) -> None:
     hardware.add_argument("--out", type=output_folder, required=True, help="output directory")
     hardware.set_defaults(handler=hardware_command)
 
-    emulate = commands.add_parser(
-        "emulate", help="emulate the robot's servo bus on a pseudo-terminal; prints its path"
+    emulate = add_command(
+        commands, "emulate", "emulate the robot's servo bus on a pseudo-terminal; prints its path"
     )
-    emulate.add_argument("scenario")
-    emulate.add_argument("--protocol", choices=["1.0", "2.0"])
+    emulate.add_argument("scenario", help=SCENARIO_HELP)
+    emulate.add_argument("--protocol", choices=["1.0", "2.0"], help="override [hardware] protocol")
     emulate.add_argument(
         "--faults", help="e.g. drop=0.05,corrupt=0.01,overload=3@2000,silent=4@5000"
     )

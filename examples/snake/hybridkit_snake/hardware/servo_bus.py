@@ -91,9 +91,10 @@ class Bus(Protocol):
 def _sdk() -> Any:
     try:
         import dynamixel_sdk
-    except ImportError as error:  # pragma: no cover - a declared dependency
+    except ImportError as error:  # the hardware extra left out
         raise HardwareError(
-            "dynamixel-sdk is not installed: pip install dynamixel-sdk (hybridkit-snake needs it)"
+            "the servo bus needs dynamixel-sdk, which is not installed: "
+            "pip install 'hybridkit-snake[hardware]'"
         ) from error
     return dynamixel_sdk
 
