@@ -8,7 +8,7 @@ Everything a robot package needs is importable from here (and the exceptions fro
 :mod:`hybridkit.errors`); the submodules are the implementation.
 """
 
-from hybridkit.backend import predict, predict_batch
+from hybridkit.backend import predict, predict_batch, warm_up
 from hybridkit.command_line import (
     add_command,
     command_parser,
@@ -273,5 +273,6 @@ __all__ = [
     "sweep_grid",
     "udp_port",
     "verbosity",
+    "warm_up",
     "write_csv",
 ]

@@ -10,7 +10,8 @@ never the kernels.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import threading
+from collections.abc import Callable, Sequence
 
 from hybridkit.errors import ParameterError
 from hybridkit.kernels import prediction as compiled_prediction
@@ -97,12 +98,29 @@ def closed_loop(system: HybridSystem) -> CompiledClosedLoop | None:
     return CompiledClosedLoop.of(system) if runs_compiled(system) else None
 
 
-def warm_up(system: HybridSystem) -> None:
+def warm_up(
+    system: HybridSystem, announce: Callable[[], None] | None = None, after: float = 1.0
+) -> None:
     """Load (and, on a cold cache, compile) ``system``'s kernels now, so that no later
     call waits for the compiler; nothing where the numpy path runs. A robot run calls it
-    before its clock starts."""
-    if runs_compiled(system):
+    before its clock starts, a command line before its progress bar.
+
+    ``announce`` is called (from a timer thread) if loading has not finished after
+    ``after`` seconds, which on this machine means numba is compiling: a command line
+    says so ("compiling kernels for this robot, once") instead of letting a simulation's
+    progress bar count the wait."""
+    if not runs_compiled(system):
+        return
+    timer = None
+    if announce is not None:
+        timer = threading.Timer(after, announce)
+        timer.daemon = True
+        timer.start()
+    try:
         compiled_prediction.warm_up(system)
+    finally:
+        if timer is not None:
+            timer.cancel()
 
 
 def predict_serially(serial: bool = True) -> None:

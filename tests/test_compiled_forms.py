@@ -208,3 +208,27 @@ def test_the_librarys_terms_offer_their_compiled_forms(train_model):
     assert limits.compiled_form().kernel.__name__ == "joint_limits_kernel"
     with pytest.raises(ParameterError, match="is not marked"):
         CompiledTerm(lambda q: 0.0)
+
+
+def test_warm_up_announces_a_compile_that_outlasts_its_delay(centring_system, monkeypatch):
+    """The announcement comes from a timer while loading goes on, and not at all from a
+    load that finishes first (a stub load that waits for it, then one that returns)."""
+    import threading
+
+    from hybridkit import backend, warm_up
+
+    announced = threading.Event()
+
+    def slow_load(system):
+        assert announced.wait(timeout=60.0)  # finishes only once announced
+
+    monkeypatch.setattr(backend.compiled_prediction, "warm_up", slow_load)
+    warm_up(centring_system, announced.set, after=0.0)
+    assert announced.is_set()
+    quiet = threading.Event()
+    monkeypatch.setattr(backend.compiled_prediction, "warm_up", lambda system: None)
+    warm_up(centring_system, quiet.set, after=30.0)  # cancelled long before it fires
+    assert not quiet.is_set()
+    numpy_system = dataclasses.replace(centring_system, backend="numpy")
+    warm_up(numpy_system, quiet.set, after=0.0)  # nothing to load: no timer at all
+    assert not quiet.is_set()

@@ -22,6 +22,7 @@ from hybridkit import (
     positive_seconds,
     prepare_output,
     verbosity,
+    warm_up,
     write_csv,
 )
 from hybridkit.errors import ConfigurationError, HybridkitError, RunInterrupted
@@ -62,6 +63,14 @@ def _progress_bar(
     return bar, update
 
 
+def _announce_compiling() -> None:
+    print(
+        "hybridkit-snake: compiling kernels for this robot (once; later runs load them) ...",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
 def _run(
     scenario: Scenario, strategy: Strategy | None, label: str, loudness: int = 0
 ) -> tuple[SnakeRun, bool]:
@@ -69,6 +78,7 @@ def _run(
     experiment = build_experiment(scenario)
     if loudness > 0:
         print(f"{label}: backend {experiment.system.backend_report()}", file=sys.stderr)
+    warm_up(experiment.system, None if loudness < 0 else _announce_compiling)
     bar, update = _progress_bar(scenario.simulation.duration, label, loudness)
     chosen: Strategy = strategy or scenario.simulation.strategy
     try:

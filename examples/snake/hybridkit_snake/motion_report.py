@@ -32,7 +32,8 @@ RADIUS_EDGES = (0.01, 0.02, 0.03, 0.04, 0.05, 0.06)
 
 
 def physically_succeeded(row: Mapping[str, Any]) -> bool:
-    """The paper's criterion, with no self-collision and ``|phi| <= 150 deg``."""
+    """The paper's criterion, with no self-collision (links or wheels) and every
+    ``|phi|`` within :data:`~hybridkit_snake.scenario.DEFAULT_JOINT_LIMIT`."""
     if not succeeded(dict(row)) or row.get("self_collided"):
         return False
     angle = row.get("max_abs_joint_angle")
