@@ -162,8 +162,12 @@ def test_the_loop_avoids_the_obstacle_as_measured():
     stream_time = relative @ velocity / (velocity @ velocity)
     off_line = relative - np.outer(stream_time, velocity)
     assert np.abs(off_line).max() < 1e-6  # NatNet sends float32: 0.6 m to 6e-8 m
+    # until the loop's first cycle the stream holds the script's start (stream time 0):
+    # at most the first sample can have read it; every later one reads ahead of the run
+    held = np.abs(stream_time) < 1e-6
+    assert not held[1:].any()
     lag = stream_time - run.result.times
-    assert lag.min() > 0.0
+    assert lag[~held].min() > 0.0
     # the stream's clock runs at the run's (slope 1), a constant offset apart, give or
     # take a frame (8 ms), a cycle (10 ms) and scheduling on a loaded machine
     slope, offset = np.polyfit(run.result.times, stream_time, 1)
