@@ -80,6 +80,7 @@ from hybridkit.records.csv_io import read_csv, write_csv
 from hybridkit.records.decision_record import DecisionRecord
 from hybridkit.records.mcap_log import McapRunWriter
 from hybridkit.records.result import SimulationResult
+from hybridkit.records.scene import Disc, RobotScene
 from hybridkit.records.sweep import (
     SweepProgress,
     SweepRun,
@@ -166,6 +167,7 @@ __all__ = [
     "DecisionContext",
     "DecisionRecord",
     "DeterminantGuard",
+    "Disc",
     "ExhaustiveScheduler",
     "ExportedFunction",
     "ExpressionCost",
@@ -210,6 +212,7 @@ __all__ = [
     "RealTimeSettings",
     "Recorder",
     "Reference",
+    "RobotScene",
     "RowTransitions",
     "SelfCollisionGuard",
     "Setting",

@@ -110,10 +110,12 @@ def test_bad_shapes_are_refused_by_name():
     model.add_no_slip_constraint("axle", (x, y), (-sp.sin(theta), sp.cos(theta)))
     model.add_collision_body("round", (x, y), (x, y + 1), 0.1, shape="sphere")
     model.add_collision_body("tall", (x, y, 0), (x, y, 1), 0.1, shape="box")
+    model.add_collision_body("wheel", (x, y), (x + 1, y), 0.1, contact="axel")
     model.check_pair("round", "ghost")
     with pytest.raises(ModelDefinitionError) as raised:
         model.compile(memory_cache())
     message = str(raised.value)
+    assert "'wheel' has contact='axel', which is not a constraint (declared: ['axle'])" in message
     assert "'round' has shape 'sphere', expected 'capsule' or 'box'" in message
     assert "'tall' is a box in 3 dimensions; boxes are planar" in message
     assert "check_pair('round', 'ghost') names ['ghost']" in message

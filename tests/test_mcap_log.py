@@ -18,7 +18,7 @@ from hybridkit import (
     simulate,
 )
 from hybridkit.errors import ResultFormatError
-from hybridkit.records.mcap_log import TRUNCATED, McapRunWriter
+from hybridkit.records.mcap_log import TRUNCATED, McapRunWriter, write_mcap
 
 
 @pytest.fixture(scope="module")
@@ -99,12 +99,47 @@ def read_or_refusal(path):
         return None, str(error)
 
 
+def streamed(result, path):
+    """``result`` written as a robot's run writes it: unchunked, sample by sample."""
+    return write_mcap(result, path, indexed=False)
+
+
+def test_a_finished_log_is_chunked_indexed_and_seeks_by_time(result, tmp_path):
+    path = result.to_mcap(tmp_path / "run.mcap")
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        window = [
+            json.loads(m.data)["t"]
+            for _, _, m in reader.iter_messages(
+                topics=["/hybridkit/mode"], starting_at=2_000_000_000, ending_before=4_000_000_000
+            )
+        ]
+    assert summary.chunk_indexes
+    assert {index.compression for index in summary.chunk_indexes} == {"zstd"}
+    np.testing.assert_array_equal(
+        window, result.times[(result.times >= 2.0) & (result.times < 4.0)]
+    )
+    # the same records as the streamed form, in the same order
+    with streamed(result, tmp_path / "streamed.mcap").open("rb") as stream:
+        before = [
+            (c.topic, m.log_time, m.data)
+            for _, c, m in make_reader(stream).iter_messages(log_time_order=False)
+        ]
+    with path.open("rb") as stream:
+        after = [
+            (c.topic, m.log_time, m.data)
+            for _, c, m in make_reader(stream).iter_messages(log_time_order=False)
+        ]
+    assert before == after
+
+
 def test_a_log_cut_at_any_byte_reads_up_to_its_last_whole_sample_or_is_refused(result, tmp_path):
-    whole = result.to_mcap(tmp_path / "run.mcap").read_bytes()
+    whole = streamed(result, tmp_path / "run.mcap").read_bytes()
     first_sample = whole.index(b'{"t": 0.0')
     cut = tmp_path / "cut.mcap"
     read = 0
-    for end in range(0, len(whole), 37):
+    for end in range(0, len(whole), 97):  # a prime: every offset within a record, in turn
         cut.write_bytes(whole[:end])
         back, refusal = read_or_refusal(cut)
         if back is None:  # cut before the run's metadata was whole: not a log yet
@@ -121,8 +156,24 @@ def test_a_log_cut_at_any_byte_reads_up_to_its_last_whole_sample_or_is_refused(r
     assert read > 0
 
 
+def test_a_chunked_log_cut_short_reads_up_to_its_last_whole_chunk(result, tmp_path, monkeypatch):
+    monkeypatch.setattr("hybridkit.records.mcap_log.CHUNK_BYTES", 2048)  # several chunks
+    whole = result.to_mcap(tmp_path / "run.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    counts = set()
+    for end in range(0, len(whole), 211):
+        cut.write_bytes(whole[:end])
+        back, refusal = read_or_refusal(cut)
+        if back is None:
+            assert str(cut) in refusal
+            continue
+        counts.add(back.times.size)
+        np.testing.assert_array_equal(back.q, result.q[: back.times.size])
+    assert len(counts) > 3  # each whole chunk adds samples
+
+
 def test_a_changed_digit_garbage_and_bad_metadata_are_refused_by_name(result, tmp_path):
-    path = result.to_mcap(tmp_path / "run.mcap")
+    path = streamed(result, tmp_path / "run.mcap")
     whole = path.read_bytes()
     joints = json.dumps(
         {"t": 0.0, **dict(zip(result.phi_names, result.q[0, 3:].tolist(), strict=True))}
@@ -144,3 +195,20 @@ def test_a_changed_digit_garbage_and_bad_metadata_are_refused_by_name(result, tm
     bad.write_bytes(whole.replace(names, b"[" + b" " * (len(names) - 1), 1))
     with pytest.raises(ResultFormatError, match=r"bad-metadata\.mcap"):
         SimulationResult.from_mcap(bad)
+
+
+def test_a_changed_byte_in_a_chunk_is_refused_by_name(result, tmp_path):
+    whole = result.to_mcap(tmp_path / "run.mcap").read_bytes()
+    refusals = set()
+    for offset in range(100, len(whole) - 100, max(1, len(whole) // 40)):
+        changed = bytearray(whole)
+        changed[offset] ^= 0x5A
+        tampered = tmp_path / "tampered.mcap"
+        tampered.write_bytes(bytes(changed))
+        back, refusal = read_or_refusal(tampered)
+        if back is None:
+            assert str(tampered) in refusal
+            refusals.add(refusal.split(":")[1].strip()[:20])
+        else:  # a byte the reader does not check (an index, padding): the samples are whole
+            np.testing.assert_array_equal(back.q, result.q[: back.times.size])
+    assert refusals

@@ -11,10 +11,28 @@ topic                    message
 ``/hybridkit/inputs``    ``t`` and ``u`` (one entry per actuated coordinate)
 ``/hybridkit/mode``      ``t`` and the mode number in force
 ``/hybridkit/det``       ``t``, ``det(A~^T A~)``, ``sigma_min`` and the cost ``V``
-``/hybridkit/margins``   ``t`` and every flow guard's margin by name
+``/hybridkit/margins``   ``t`` and every flow guard's margin by a plain field name
+                         (:func:`plain_field`: ``eq_12_det_a_t_a_c_s``)
 ``/hybridkit/channels``  ``t`` and every extra channel by name (the obstacle, ...)
 ``/hybridkit/decisions`` one :class:`~hybridkit.records.result.DecisionRecord` per switch
 ======================== ============================================================
+
+With a :class:`~hybridkit.records.scene.RobotScene`, what Foxglove's 3D panel draws,
+in Foxglove's own schemas (:mod:`hybridkit.records.foxglove`), at most
+``scene.rate`` times a second:
+
+======================== ============================================================
+``/tf``                  ``foxglove.FrameTransforms``: ``world`` -> base -> each body
+``/hybridkit/head``      ``foxglove.PoseInFrame``: the base frame in ``world``
+``/hybridkit/bodies``    ``foxglove.SceneUpdate``: the bodies in their frames, coloured
+                         by contact (when the mode changes, and once a second)
+``/hybridkit/discs``     ``foxglove.SceneUpdate``: the scene's discs (the obstacle)
+======================== ============================================================
+
+Times: a simulation's log times start at 0 (metadata ``hybridkit.clock`` says
+``"simulation"``); a run on a robot (``clock="wall"``) is stamped with wall-clock
+nanoseconds since the Unix epoch, the run's ``t = 0`` read at its first sample, so that
+it lines up with a camera or a rosbag (``hybridkit.clock`` gives the origin).
 
 A metadata record ``hybridkit.run`` holds the coordinate, guard and channel names and
 the seed; ``hybridkit.end`` holds ``stopped_by`` and is written when the run ends.
@@ -24,30 +42,45 @@ no number for.
 
 :class:`McapRunWriter` writes as a run goes, unchunked and flushed after every sample,
 so a process that dies keeps every sample written before; :func:`read_mcap` reads such
-a file too (then ``stopped_by`` says the log ended early).
+a file too (then ``stopped_by`` says the log ended early). When the run ends,
+:meth:`McapRunWriter.finish` rewrites the file chunked (zstd) and indexed, so that
+readers seek by time and topic, and replaces the streamed file with it atomically.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import re
 import struct
+import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
-from hybridkit.errors import ResultFormatError
+from hybridkit.errors import ParameterError, ResultFormatError
+from hybridkit.records import foxglove
 from hybridkit.records.decision_record import DecisionRecord
 
 if TYPE_CHECKING:
     from hybridkit.records.result import SimulationResult
+    from hybridkit.records.scene import RobotScene
 
 PREFIX = "/hybridkit/"
 SAMPLE_TOPICS = ("pose", "joints", "inputs", "mode", "det", "margins", "channels")
 DECISIONS = "decisions"
-FORMAT = "hybridkit-mcap 1"
+FORMAT = "hybridkit-mcap 2"
+READABLE_FORMATS = ("hybridkit-mcap 1", FORMAT)
+"""Format 1 (before 0.x's Foxglove topics) keyed the margins by the guards' names."""
+TRANSFORMS, HEAD = "/tf", PREFIX + "head"
+BODIES, DISCS = PREFIX + "bodies", PREFIX + "discs"
+BODIES_EVERY_S = 1.0
+"""The bodies are sent when the mode changes and at least this often [s]."""
+CLOCKS = ("simulation", "wall")
+CHUNK_BYTES = 1 << 18
 TRUNCATED = "the log ended before the run did (no hybridkit.end record): the process died?"
 
 MAX_RECORD_BYTES = 1 << 28
@@ -81,6 +114,23 @@ def _decode(value: Any) -> Any:
     return value
 
 
+def plain_field(name: str) -> str:
+    """A guard's name as a plain field name: lower case, every run of other characters
+    one underscore (``"eq. (12) det(A~^T A~) > c_s"`` -> ``"eq_12_det_a_t_a_c_s"``)."""
+    return re.sub(r"[^0-9a-z]+", "_", name.lower()).strip("_") or "guard"
+
+
+def plain_fields(names: Sequence[str]) -> list[str]:
+    """:func:`plain_field` of each name, a number appended where two would coincide."""
+    fields: list[str] = []
+    for name in names:
+        field, count = plain_field(name), 2
+        while field in fields:
+            field, count = f"{plain_field(name)}_{count}", count + 1
+        fields.append(field)
+    return fields
+
+
 def _number_schema(names: Sequence[str]) -> dict[str, Any]:
     number = {"oneOf": [{"type": "number"}, {"type": "object"}]}
     return {
@@ -99,6 +149,9 @@ class McapRunWriter:
         guard_names: The flow guards whose margins each sample carries.
         channel_names: The extra channels each sample carries.
         seed: The run's seed.
+        scene: What Foxglove draws of the robot (``/tf``, the head, the bodies), or None.
+        clock: ``"simulation"`` (log times from 0) or ``"wall"`` (wall-clock
+            nanoseconds, the origin read at the first sample).
     """
 
     def __init__(
@@ -109,9 +162,18 @@ class McapRunWriter:
         guard_names: Sequence[str],
         channel_names: Sequence[str],
         seed: int,
+        *,
+        scene: RobotScene | None = None,
+        clock: str = "simulation",
     ) -> None:
         from mcap.writer import Writer
 
+        if clock not in CLOCKS:
+            raise ParameterError(f"clock must be one of {CLOCKS}, got {clock!r}")
+        self.scene, self.clock = scene, clock
+        self.origin_ns: int | None = 0 if clock == "simulation" else None
+        self.next_scene_t = self.next_bodies_t = -math.inf
+        self.drawn_mode: int | None = None
         self.path = Path(path)
         self.stream: IO[bytes] = self.path.open("wb")
         self.writer = Writer(self.stream, use_chunking=False, enable_data_crcs=True)
@@ -126,18 +188,20 @@ class McapRunWriter:
                 "properties": {"t": {"type": "number"}, "mode": {"type": "integer"}},
             },
             "det": _number_schema(["det", "sigma_min", "V"]),
-            "margins": _number_schema(guard_names),
+            "margins": _number_schema(plain_fields(guard_names)),
             "channels": _number_schema(channel_names),
             DECISIONS: {"type": "object", "properties": {"time": {"type": "number"}}},
         }
         for topic, schema in schemas.items():
-            schema_id = self.writer.register_schema(
-                name=f"hybridkit.{topic}", encoding="jsonschema", data=json.dumps(schema).encode()
-            )
-            self.channels[topic] = self.writer.register_channel(
-                topic=PREFIX + topic, message_encoding="json", schema_id=schema_id
-            )
+            self._register(PREFIX + topic, f"hybridkit.{topic}", schema)
+        if scene is not None:
+            self._register(TRANSFORMS, foxglove.FRAME_TRANSFORMS)
+            self._register(HEAD, foxglove.POSE_IN_FRAME)
+            self._register(BODIES, foxglove.SCENE_UPDATE)
+            if scene.discs:
+                self._register(DISCS, foxglove.SCENE_UPDATE)
         self.w_names, self.phi_names = tuple(w_names), tuple(phi_names)
+        self.guard_fields = dict(zip(guard_names, plain_fields(guard_names), strict=True))
         self.writer.add_metadata(
             "hybridkit.run",
             {
@@ -145,19 +209,66 @@ class McapRunWriter:
                 "w_names": json.dumps(list(w_names)),
                 "phi_names": json.dumps(list(phi_names)),
                 "guard_names": json.dumps(list(guard_names)),
+                "guard_fields": json.dumps(plain_fields(guard_names)),
                 "channel_names": json.dumps(list(channel_names)),
                 "seed": str(int(seed)),
             },
         )
+        if clock == "simulation":
+            self.writer.add_metadata("hybridkit.clock", {"clock": clock, "origin_ns": "0"})
         self.stream.flush()
         self.finished = False
 
+    def _register(self, topic: str, name: str, schema: dict[str, Any] | None = None) -> None:
+        schema_id = self.writer.register_schema(
+            name=name,
+            encoding="jsonschema",
+            data=json.dumps(foxglove.SCHEMAS[name] if schema is None else schema).encode(),
+        )
+        self.channels[topic] = self.writer.register_channel(
+            topic=topic, message_encoding="json", schema_id=schema_id
+        )
+
+    def _stamp(self, t: float) -> int:
+        """The log time [ns] of run time ``t`` [s] (see the module doc)."""
+        if self.origin_ns is None:  # a robot's run: its t = 0 on the wall clock
+            self.origin_ns = time.time_ns() - round(t * 1e9)
+            self.writer.add_metadata(
+                "hybridkit.clock", {"clock": self.clock, "origin_ns": str(self.origin_ns)}
+            )
+        return max(0, self.origin_ns + round(t * 1e9))
+
     def _write(self, topic: str, t: float, message: Mapping[str, Any]) -> None:
-        stamp = max(0, round(t * 1e9))
+        stamp = self._stamp(t)
         data = json.dumps(_encode(message), allow_nan=False).encode()
         self.writer.add_message(
-            channel_id=self.channels[topic], log_time=stamp, publish_time=stamp, data=data
+            channel_id=self.channels[PREFIX + topic],
+            log_time=stamp,
+            publish_time=stamp,
+            data=data,
         )
+
+    def _write_scene(
+        self, t: float, q: np.ndarray, mode: int, channels: Mapping[str, float]
+    ) -> None:
+        scene = self.scene
+        if scene is None or t < self.next_scene_t:
+            return
+        self.next_scene_t = t + 1.0 / scene.rate
+        stamp = self._stamp(t)
+        messages = [(TRANSFORMS, scene.transforms(stamp, q)), (HEAD, scene.head_pose(stamp, q))]
+        if mode != self.drawn_mode or t >= self.next_bodies_t:
+            self.drawn_mode, self.next_bodies_t = mode, t + BODIES_EVERY_S
+            messages.append((BODIES, scene.bodies(stamp, q, mode)))
+        if scene.discs:
+            messages.append((DISCS, scene.discs_at(stamp, channels)))
+        for topic, message in messages:
+            self.writer.add_message(
+                channel_id=self.channels[topic],
+                log_time=stamp,
+                publish_time=stamp,
+                data=json.dumps(message, allow_nan=False).encode(),
+            )
 
     def sample(
         self,
@@ -181,8 +292,10 @@ class McapRunWriter:
         self._write(
             "det", t, {"t": t, "det": float(det), "sigma_min": float(sigma_min), "V": float(cost)}
         )
-        self._write("margins", t, {"t": t, **{k: float(v) for k, v in margins.items()}})
+        fields = self.guard_fields
+        self._write("margins", t, {"t": t, **{fields[k]: float(v) for k, v in margins.items()}})
         self._write("channels", t, {"t": t, **{k: float(v) for k, v in channels.items()}})
+        self._write_scene(t, np.asarray(q, dtype=float), int(mode), channels)
         self.stream.flush()
 
     def sample_of(self, result: SimulationResult, j: int) -> None:
@@ -204,18 +317,72 @@ class McapRunWriter:
         self._write(DECISIONS, record.time, record.to_json())
         self.stream.flush()
 
-    def finish(self, stopped_by: str) -> None:
-        """Write ``stopped_by`` and the summary, and close the file."""
+    def finish(self, stopped_by: str, indexed: bool = True) -> None:
+        """Write ``stopped_by`` and the summary, close the file and (with ``indexed``)
+        rewrite it chunked and indexed (:func:`write_indexed`)."""
         if self.finished:
             return
         self.writer.add_metadata("hybridkit.end", {"stopped_by": stopped_by})
         self.writer.finish()  # type: ignore[no-untyped-call]
         self.stream.close()
         self.finished = True
+        if indexed:
+            write_indexed(self.path)
 
 
-def write_mcap(result: SimulationResult, path: Path | str) -> Path:
-    """Write a finished ``result`` to ``path`` (see the module doc)."""
+def write_indexed(path: Path) -> None:
+    """Rewrite the MCAP file ``path`` chunked (zstd), with its chunk, message and
+    summary indexes, record for record, and put it in place of the original atomically
+    (a crash meanwhile leaves the original)."""
+    from mcap.records import Channel, Header, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+    from mcap.writer import Writer
+
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.indexing")
+    try:
+        with path.open("rb") as source, temporary.open("wb") as target:
+            writer = Writer(target, chunk_size=CHUNK_BYTES, enable_data_crcs=True)
+            schemas: dict[int, int] = {}
+            channels: dict[int, int] = {}
+            for record in StreamReader(source, record_size_limit=MAX_RECORD_BYTES).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = writer.register_schema(
+                        record.name, record.encoding, record.data
+                    )
+                elif isinstance(record, Channel):
+                    channels[record.id] = writer.register_channel(
+                        record.topic,
+                        record.message_encoding,
+                        schemas.get(record.schema_id, 0),
+                        dict(record.metadata),
+                    )
+                elif isinstance(record, Message):
+                    writer.add_message(
+                        channels[record.channel_id],
+                        record.log_time,
+                        record.data,
+                        record.publish_time,
+                        record.sequence,
+                    )
+                elif isinstance(record, Metadata):
+                    writer.add_metadata(record.name, dict(record.metadata))
+                elif isinstance(record, Header):
+                    writer.start(record.profile, record.library)
+            writer.finish()  # type: ignore[no-untyped-call]
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+
+
+def write_mcap(
+    result: SimulationResult,
+    path: Path | str,
+    scene: RobotScene | None = None,
+    indexed: bool = True,
+) -> Path:
+    """Write a finished ``result`` to ``path`` (see the module doc), with Foxglove's
+    view of it when ``scene`` is given; chunked and indexed, or with ``indexed=False``
+    as a robot's run streams it."""
     writer = McapRunWriter(
         path,
         result.w_names,
@@ -223,6 +390,7 @@ def write_mcap(result: SimulationResult, path: Path | str) -> Path:
         list(result.guard_margins),
         list(result.channels),
         result.seed,
+        scene=scene,
     )
     decisions = sorted(result.decisions, key=lambda d: d.time)
     next_decision = 0
@@ -233,8 +401,16 @@ def write_mcap(result: SimulationResult, path: Path | str) -> Path:
         writer.sample_of(result, j)
     for record in decisions[next_decision:]:
         writer.decision(record)
-    writer.finish(result.stopped_by)
+    writer.finish(result.stopped_by, indexed)
     return writer.path
+
+
+def _decompression_errors() -> tuple[type[Exception], ...]:
+    """What the chunk decompressors raise for damaged data (zstd; lz4 raises
+    RuntimeError)."""
+    import zstandard
+
+    return (zstandard.ZstdError, RuntimeError)
 
 
 def _records(
@@ -251,6 +427,12 @@ def _records(
     from mcap.records import Channel, Message, Metadata
     from mcap.stream_reader import CRCValidationError, StreamReader
 
+    damaged: tuple[type[Exception], ...] = (
+        McapError,
+        ValueError,
+        RecursionError,
+        *_decompression_errors(),
+    )
     metadata: dict[str, dict[str, str]] = {}
     messages: list[tuple[str, dict[str, Any]]] = []
     topics: dict[int, str] = {}
@@ -281,7 +463,7 @@ def _records(
             raise ResultFormatError(f"{path}: cannot be read as MCAP: {error}") from None
         except (EndOfFile, struct.error):
             complete = False  # cut short: everything up to the last whole record is kept
-        except (McapError, ValueError, RecursionError) as error:  # garbage, bad JSON
+        except damaged as error:  # garbage, bad JSON, a damaged chunk
             raise ResultFormatError(
                 f"{path}: damaged at byte {stream.tell()}: {type(error).__name__}: {error}"
             ) from None
@@ -322,13 +504,14 @@ def _result_of(
     complete: bool,
 ) -> dict[str, Any]:
     run = metadata.get("hybridkit.run")
-    if run is None or run.get("format") != FORMAT:
+    if run is None or run.get("format") not in READABLE_FORMATS:
         raise ResultFormatError(
             f"{path}: no hybridkit.run metadata of {FORMAT!r}: not a hybridkit log"
         )
     w_names = tuple(json.loads(run["w_names"]))
     phi_names = tuple(json.loads(run["phi_names"]))
     guards = list(json.loads(run["guard_names"]))
+    fields = list(json.loads(run["guard_fields"])) if "guard_fields" in run else guards
     channels = list(json.loads(run["channel_names"]))
     by_topic: dict[str, list[dict[str, Any]]] = {topic: [] for topic in (*SAMPLE_TOPICS, DECISIONS)}
     for topic, message in messages:
@@ -363,7 +546,8 @@ def _result_of(
         "sigma_min": np.array([m["sigma_min"] for m in rows["det"]], dtype=float),
         "cost": np.array([m["V"] for m in rows["det"]], dtype=float),
         "guard_margins": {
-            g: np.array([m[g] for m in rows["margins"]], dtype=float) for g in guards
+            g: np.array([m[f] for m in rows["margins"]], dtype=float)
+            for g, f in zip(guards, fields, strict=True)
         },
         "channels": {
             c: np.array([m.get(c, math.nan) for m in rows["channels"]], dtype=float)

@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from hybridkit.control.reference import Reference
+    from hybridkit.records.scene import RobotScene
 
 FORMAT = "hybridkit-result 1"
 
@@ -78,12 +79,13 @@ class SimulationResult:
         """The actuated coordinates, ``(N, n_phi)``."""
         return self.q[:, len(self.w_names) :]
 
-    def to_mcap(self, path: Path | str) -> Path:
+    def to_mcap(self, path: Path | str, scene: RobotScene | None = None) -> Path:
         """Write the run as an MCAP log (:mod:`hybridkit.records.mcap_log`): one JSON-schema
-        channel per quantity, for Foxglove and other robotics tools; lossless."""
+        channel per quantity, lossless, chunked and indexed; with ``scene``, also the
+        frames and bodies Foxglove's 3D panel draws."""
         from hybridkit.records.mcap_log import write_mcap
 
-        return write_mcap(self, path)
+        return write_mcap(self, path, scene)
 
     @classmethod
     def from_mcap(cls, path: Path | str) -> SimulationResult:

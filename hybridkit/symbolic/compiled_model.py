@@ -52,6 +52,10 @@ def generate_model_source(model: KinematicModel) -> str:
         "collision_body_names": [c.name for c in model.collision_bodies],
         "collision_radii": [c.radius for c in model.collision_bodies],
         "collision_shapes": [c.shape for c in model.collision_bodies],
+        "collision_contact_rows": [
+            -1 if c.contact is None else [k.name for k in model.constraints].index(c.contact)
+            for c in model.collision_bodies
+        ],
         "collision_pairs": [list(pair) for pair in model.collision_pairs()],
     }
     parts = [MODULE_HEADER, f"METADATA = {metadata!r}\n\n"]
@@ -216,6 +220,8 @@ class CompiledModel:
         collision_body_names: The collision bodies, in order.
         collision_radii: Their radii [m] (a box's half width), ``(S,)``.
         collision_shapes: ``"capsule"`` or ``"box"`` for each.
+        collision_contact_rows: For each, the constraint row whose activity means it
+            touches the ground, or -1.
         collision_pairs: The index pairs ``(P, 2)`` that may not touch.
     """
 
@@ -237,6 +243,8 @@ class CompiledModel:
         self.collision_pairs = np.asarray(metadata["collision_pairs"], dtype=int).reshape(-1, 2)
         shapes = metadata.get("collision_shapes", ["capsule"] * len(self.collision_body_names))
         self.collision_shapes: tuple[str, ...] = tuple(shapes)
+        contacts = metadata.get("collision_contact_rows", [-1] * len(self.collision_body_names))
+        self.collision_contact_rows = np.asarray(contacts, dtype=int)
         functions: dict[str, Any] = {
             name: namespace[name] for name in GeneratedFunctions.__dataclass_fields__
         }

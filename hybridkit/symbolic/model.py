@@ -78,7 +78,9 @@ class CollisionBodyDeclaration:
     with round ends (``shape = "capsule"``; a disc when the ends coincide) or flat ones
     (``"box"``, planar models: a wheel seen from above). ``paired`` bodies are kept
     apart from every other paired body; the others only from those named by
-    :meth:`KinematicModel.check_pair`."""
+    :meth:`KinematicModel.check_pair`. A body with a ``contact`` constraint (a wheel, a
+    foot) touches the ground while that constraint is active (drawn so by
+    :class:`~hybridkit.records.scene.RobotScene`)."""
 
     name: str
     start: SymbolicPoint
@@ -86,6 +88,7 @@ class CollisionBodyDeclaration:
     radius: float
     shape: str = "capsule"
     paired: bool = True
+    contact: str | None = None
 
 
 class KinematicModel:
@@ -183,6 +186,7 @@ class KinematicModel:
         radius: float,
         shape: str = "capsule",
         paired: bool = True,
+        contact: str | None = None,
     ) -> None:
         """Add a collision body: the segment ``start -> end`` widened by ``radius`` [m].
 
@@ -198,6 +202,8 @@ class KinematicModel:
                 guard) unless :meth:`allow_contact` exempts the pair; with False, only
                 from the bodies :meth:`check_pair` names (a wheel against its
                 neighbour's wheels).
+            contact: The constraint whose activity means this body touches the ground
+                (a wheel's no-slip constraint), or None.
         """
         self.collision_bodies.append(
             CollisionBodyDeclaration(
@@ -207,6 +213,7 @@ class KinematicModel:
                 float(radius),
                 shape,
                 bool(paired),
+                contact,
             )
         )
 
@@ -353,6 +360,12 @@ class KinematicModel:
                     f"collision body {body.name!r} has radius {body.radius!r}, expected a "
                     "finite number >= 0 [m]"
                 )
+            constraint_names = [c.name for c in self.constraints]
+            if body.contact is not None and body.contact not in constraint_names:
+                problems.append(
+                    f"collision body {body.name!r} has contact={body.contact!r}, which is not "
+                    f"a constraint (declared: {constraint_names})"
+                )
             free = set().union(*(x.free_symbols for x in body.start + body.end)) - symbols
             if free:
                 problems.append(
@@ -437,6 +450,7 @@ class KinematicModel:
                     if capsule.shape == "capsule" and capsule.paired
                     else f" {capsule.shape} paired={capsule.paired}"
                 )
+                + ("" if capsule.contact is None else f" contact={capsule.contact}")
             )
         for first, second in self.allowed_contacts:
             parts.append(f"allowed contact {first} {second}")

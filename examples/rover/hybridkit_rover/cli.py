@@ -42,7 +42,7 @@ def write_run(run: RoverRun, out: Path) -> dict[str, object]:
     summary = summarize(run)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     run.result.save_csv(out / "trajectory.csv")
-    run.result.to_mcap(out / "run.mcap")
+    run.result.to_mcap(out / "run.mcap", run.experiment.scene())
     if run.result.times.size:
         run.result.plot(run.experiment.system.reference, title=run.strategy).savefig(
             out / "time.png", dpi=100

@@ -36,6 +36,7 @@ from hybridkit import (
     PredictionSettings,
     PseudoInverseController,
     RandomScheduler,
+    RobotScene,
     SimulationResult,
     SimulationSettings,
     SumCost,
@@ -56,6 +57,11 @@ class RoverExperiment:
     system: HybridSystem
     q0: FloatArray
     initial_mode: Mode
+
+    def scene(self) -> RobotScene:
+        """What Foxglove's 3D panel draws: the chassis frame and each leg, green while
+        its wheel is down, grey while lifted."""
+        return RobotScene(self.rover.model, self.rover.modes, base_frame="chassis")
 
     def scheduler(self, strategy: Strategy | None = None) -> ModeScheduler:
         """The scheduler of ``strategy`` (the scenario's if None)."""

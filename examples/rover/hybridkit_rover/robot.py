@@ -94,7 +94,9 @@ def build_model(geometry: RoverGeometry) -> KinematicModel:
         normal = [-sp.sin(angle), sp.cos(angle)]
         model.add_no_slip_constraint(f"wheel_{i + 1}", list(wheel), normal, [list(wheel)])
         model.add_body(f"leg_{i + 1}", list((hip + wheel) / 2), geometry.leg_mass)
-        model.add_collision_body(f"leg_{i + 1}", list(hip), list(wheel), geometry.leg_radius)
+        model.add_collision_body(
+            f"leg_{i + 1}", list(hip), list(wheel), geometry.leg_radius, contact=f"wheel_{i + 1}"
+        )
         model.add_point(f"hip_{i + 1}", list(hip))
         model.add_point(f"wheel_{i + 1}", list(wheel))
     return model

@@ -101,7 +101,7 @@ def _write_run(run: SnakeRun, out: Path, animate: bool = False) -> dict[str, obj
 
     summary = write_summary(run, out / "summary.json")
     write_trajectory(run, out / "trajectory.csv")
-    run.result.to_mcap(out / "run.mcap")
+    run.result.to_mcap(out / "run.mcap", run.experiment.scene())
     if run.result.times.size:
         write_figures(run, out)
         if animate:

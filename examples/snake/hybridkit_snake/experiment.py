@@ -18,6 +18,7 @@ from hybridkit import (
     CompilationCache,
     Cost,
     DeterminantGuard,
+    Disc,
     ExhaustiveScheduler,
     FixedScheduler,
     FixedTransition,
@@ -38,6 +39,7 @@ from hybridkit import (
     PrunedExactScheduler,
     PseudoInverseController,
     RandomScheduler,
+    RobotScene,
     SelfCollisionGuard,
     SimulationResult,
     SimulationSettings,
@@ -131,6 +133,17 @@ class Experiment:
             "x_ob": ObstacleCoordinate(self.obstacle, 0),
             "y_ob": ObstacleCoordinate(self.obstacle, 1),
         }
+
+    def scene(self) -> RobotScene:
+        """What Foxglove's 3D panel draws of a run: the head's frame, every link and
+        wheel (green while grounded, grey while lifted) and the obstacle at its recorded
+        centre (the ``x_ob``, ``y_ob`` channels)."""
+        return RobotScene(
+            self.robot.model,
+            self.robot.modes,
+            base_frame="head",
+            discs=(Disc("obstacle", "x_ob", "y_ob", self.obstacle.radius),),
+        )
 
     def scheduler(self, strategy: Strategy | None = None) -> ModeScheduler:
         """The scheduler of ``strategy`` (the scenario's if None)."""

@@ -145,6 +145,7 @@ def build_model(n_links: int, geometry: SnakeGeometry) -> KinematicModel:
                     geometry.wheel_width / 2,
                     shape="box",
                     paired=False,
+                    contact=f"wheel_{i}",
                 )
         if i > 2:
             for before in ("left", "right"):

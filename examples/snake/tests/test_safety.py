@@ -85,6 +85,7 @@ def hardware_child(port: str, out: Path, stderr: int) -> subprocess.Popen[str]:
 def test_a_signal_to_the_hardware_process_ends_in_torque_off_and_outputs(name, tmp_path):
     emulator = start_emulator()
     out = tmp_path / "out"
+    started_ns = time.time_ns()
     try:
         child = hardware_child(emulator.port, out, subprocess.PIPE)
         # running: every servo's torque on, and the loop reading them cycle after cycle
@@ -109,8 +110,22 @@ def test_a_signal_to_the_hardware_process_ends_in_torque_off_and_outputs(name, t
     with (out / "run.mcap").open("rb") as stream:  # and mcap's own reader agrees
         reader = make_reader(stream)
         counts = Counter(channel.topic for _, channel, _ in reader.iter_messages())
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        stamps = [
+            (m.log_time, json.loads(m.data)["t"])
+            for _, _, m in reader.iter_messages(topics=["/hybridkit/pose"])
+        ]
     samples = {f"/hybridkit/{t}": summary["cycles"] for t in SAMPLE_TOPICS}
-    assert dict(counts) == {**samples, "/hybridkit/decisions": len(log.decisions)}
+    assert {t: counts[t] for t in samples} == samples
+    assert counts["/hybridkit/decisions"] == len(log.decisions)
+    # Foxglove's view at most 20 times a second of the run's time (the loop runs faster)
+    assert 0 < counts["/tf"] == counts["/hybridkit/head"] <= 20 * log.times[-1] + 1
+    assert counts["/hybridkit/bodies"] >= 1
+    # stamped with the wall clock: the run's t = 0 at metadata's origin, within the test
+    origin = int(metadata["hybridkit.clock"]["origin_ns"])
+    assert metadata["hybridkit.clock"]["clock"] == "wall"
+    assert started_ns < origin < time.time_ns()
+    assert all(stamp == origin + round(t * 1e9) for stamp, t in stamps)
 
 
 def worker_of(child: subprocess.Popen[str]):

@@ -101,6 +101,8 @@ def run_hardware(
             [guard.name for guard in system.flow_guards],
             [],
             scenario.simulation.seed,
+            scene=experiment.scene(),
+            clock="wall",
         )
         if log is not None
         else None
