@@ -17,12 +17,28 @@ nav:
       - Wheeled snake: snake.md
       - Wheel-legged rover: rover.md
   - Command line: cli.md
+  - Logs in Foxglove: logs.md
   - Results: results.md
   - Performance: performance.md
   - Safety: safety.md
   - Model export: model-export.md
-  - API reference: api.md
+  - API reference:
+      - api/index.md
+      - The model: api/model.md
+      - Control: api/control.md
+      - Costs and guards: api/costs-guards.md
+      - Prediction and scheduling: api/prediction.md
+      - Running: api/running.md
+      - Records: api/records.md
+      - Foundation: api/foundation.md
+      - Snake: api/snake.md
+      - Rover: api/rover.md
   - Changelog: changelog.md
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+hooks:
+  - tools/docs_hooks.py
 plugins:
   - search
   - mkdocstrings:
@@ -36,8 +52,20 @@ plugins:
             members_order: source
             show_signature_annotations: true
             separate_signature: true
+            show_submodules: false
+            show_symbol_type_heading: true
+            show_symbol_type_toc: true
+            heading_level: 2
+            merge_init_into_class: true
+            docstring_section_style: table
+            signature_crossrefs: true
+            filters: ["!^_"]
+            scoped_crossrefs: true
+            relative_crossrefs: true
 markdown_extensions:
   - admonition
+  - pymdownx.arithmatex:
+      generic: true
   - tables
   - toc:
       permalink: true

@@ -5,7 +5,7 @@ Tanaka & Matsuno, "Control of snake robots with switching constraints". See
 ``docs/architecture.md`` for which module implements which equation.
 
 Everything a robot package needs is importable from here (and the exceptions from
-:mod:`hybridkit.errors`); the submodules are the implementation.
+[`hybridkit.errors`][hybridkit.errors]); the submodules are the implementation.
 """
 
 from hybridkit.backend import predict, predict_batch, warm_up

@@ -1,9 +1,11 @@
 """Where each prediction of eq. (13) and each closed-loop evaluation runs: numpy or compiled.
 
-The one place that acts on a system's backend: :meth:`hybridkit.HybridSystem.backend_report`
+The one place that acts on a system's backend:
+[`hybridkit.HybridSystem.backend_report`][hybridkit.system.HybridSystem.backend_report]
 resolves it (once per system, from every part's compiled form), and these functions run
-the numpy reference (:mod:`hybridkit.prediction`) or the compiled kernels
-(:mod:`hybridkit.kernels`) accordingly. The schedulers and the running layer call them,
+the numpy reference ([`hybridkit.prediction`][hybridkit.prediction]) or the compiled kernels
+([`hybridkit.kernels`][hybridkit.kernels]) accordingly. The schedulers and the running layer call
+them,
 never the kernels.
 """
 
@@ -39,7 +41,8 @@ def runs_compiled(system: HybridSystem) -> bool:
 
     Raises:
         ParameterError: for ``backend = "numba"`` when the system cannot be compiled (the
-            message names why, as :meth:`~hybridkit.HybridSystem.backend_report` does).
+            message names why, as [`backend_report`][hybridkit.system.HybridSystem.backend_report]
+            does).
     """
     report = system.backend_report()
     if report.requested == "numba" and report.backend != "numba":
@@ -58,13 +61,13 @@ def predict_batch(
     source: Mode | None = None,
 ) -> tuple[Prediction, ...]:
     """Predict every mode of ``modes`` from ``(q0, t0)`` together
-    (:mod:`hybridkit.prediction.batch`).
+    ([`hybridkit.prediction.batch`][hybridkit.prediction.batch]).
 
     ``source`` is the mode in force before the switch; with it, a system whose
     transitions take time predicts each candidate through its transition. Without
     trajectories the compiled path runs where the system's backend report says numba.
 
-    Returns one :class:`~hybridkit.prediction.outcome.Prediction` per mode, in order.
+    Returns one [`Prediction`][hybridkit.prediction.outcome.Prediction] per mode, in order.
 
     Raises:
         ParameterError: with ``system.backend == "numba"`` when numba is missing or a part of the
@@ -87,7 +90,8 @@ def predict(
     bound: float = math.inf,
     source: Mode | None = None,
 ) -> Prediction:
-    """Predict ``mode`` alone from ``(q0, t0)``, keeping its trajectory (:func:`predict_batch`)."""
+    """Predict ``mode`` alone from ``(q0, t0)``, keeping its trajectory
+    ([`predict_batch`][hybridkit.backend.predict_batch])."""
     return predict_batch(
         system, q0, t0, (mode,), settings, bound, keep_trajectories=True, source=source
     )[0]
@@ -125,6 +129,7 @@ def warm_up(
 
 def predict_serially(serial: bool = True) -> None:
     """Keep this process's compiled predictions on one thread: a worker deciding beside
-    a robot's control loop (:class:`~hybridkit.AheadOfTimeScheduler`) must leave the
+    a robot's control loop
+    ([`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]) must leave the
     loop its core."""
     compiled_prediction.predict_serially(serial)

@@ -1,12 +1,15 @@
 """What every hybridkit command line shares: its conventions and its argument checks.
 
-- :func:`command_parser` and :func:`add_command`: ``--version`` (the program's
-  distribution and hybridkit's), ``-q/--quiet`` and ``-v/--verbose`` (:func:`verbosity`),
+- [`command_parser`][hybridkit.command_line.command_parser] and
+[`add_command`][hybridkit.command_line.add_command]: ``--version`` (the program's
+  distribution and hybridkit's), ``-q/--quiet`` and ``-v/--verbose``
+  ([`verbosity`][hybridkit.command_line.verbosity]),
   and every option's help with its default shown;
 - argparse types checked up front: ``--duration`` is a finite positive number of
   seconds, a UDP port is 1 to 65535, and ``--out`` is a folder proven writable
-  (:func:`prepare_output`) before any work, or any motor, starts;
-- :func:`named_file`: a file, or the name of one a package bundles, refused with the
+  ([`prepare_output`][hybridkit.command_line.prepare_output]) before any work, or any motor, starts;
+- [`named_file`][hybridkit.command_line.named_file]: a file, or the name of one a package bundles,
+refused with the
   names it bundles.
 
 A robot package's command line (``hybridkit-snake``, ``hybridkit-rover``) uses them so
@@ -49,7 +52,8 @@ def udp_port(text: str) -> int:
 
 
 def output_folder(text: str) -> Path:
-    """``--out``: a non-empty path (argparse type); :func:`prepare_output` checks it."""
+    """``--out``: a non-empty path (argparse type);
+    [`prepare_output`][hybridkit.command_line.prepare_output] checks it."""
     if not text.strip():
         raise argparse.ArgumentTypeError("expected a folder path, got an empty string")
     return Path(text)

@@ -1,17 +1,19 @@
 """Configuration tables declared once: each key's type, range, default and help together.
 
 A robot package declares each table of its scenario files as a frozen dataclass whose
-fields are made by :func:`setting`. From that one declaration:
+fields are made by [`setting`][hybridkit.configuration.setting]. From that one declaration:
 
-- :func:`read_table` checks a table read from TOML and builds the dataclass, refusing an
+- [`read_table`][hybridkit.configuration.read_table] checks a table read from TOML and builds the
+dataclass, refusing an
   unknown key, a missing one, a value of the wrong type, out of range or of the wrong
-  length with a :class:`~hybridkit.errors.ConfigurationError` that names the key
+  length with a [`ConfigurationError`][hybridkit.errors.ConfigurationError] that names the key
   (``"controller.K: must be > 0, got -1.0"``);
-- :func:`settings_table` writes the Markdown table of its keys for the docs, so the docs
+- [`settings_table`][hybridkit.configuration.settings_table] writes the Markdown table of its keys
+for the docs, so the docs
   cannot drift from the checks.
 
 Checks that involve several keys (a sampling period no longer than the duration) stay
-with the robot package, after :func:`read_table`.
+with the robot package, after [`read_table`][hybridkit.configuration.read_table].
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ _SETTING = "hybridkit.setting"
 
 @dataclass(frozen=True)
 class Setting:
-    """What one key accepts (see :func:`setting`)."""
+    """What one key accepts (see [`setting`][hybridkit.configuration.setting])."""
 
     help: str
     kind: Kind = "number"
@@ -95,8 +97,10 @@ def setting(
             numbers, a tuple) or ``"ids"`` (``length`` distinct integers in
             ``[minimum, maximum]``, a tuple).
         above: The value must be greater than this.
-        minimum, maximum: The value (an id's, for ``"ids"``) must be within these.
-        length: A vector's length, or the name of a value in :func:`read_table`'s
+        minimum: The value (an id's, for ``"ids"``) must be at least this.
+        maximum: The value (an id's, for ``"ids"``) must be at most this.
+        length: A vector's length, or the name of a value in
+            [`read_table`][hybridkit.configuration.read_table]'s
             ``context`` (``"links - 1"``), shown so in the docs.
         unit: Shown in the docs (``"m"``, ``"s"``, ``"rad"``).
         default_text: The default as the docs show it, when the value would not say it

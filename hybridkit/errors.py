@@ -1,6 +1,7 @@
 """The hybridkit exception hierarchy.
 
-Every exception raised on purpose by hybridkit derives from :class:`HybridkitError`
+Every exception raised on purpose by hybridkit derives from
+[`HybridkitError`][hybridkit.errors.HybridkitError]
 and, where one fits, from the matching builtin, so ``except ValueError`` keeps working
 for callers who do not know hybridkit. Each message names the offending value and
 what was expected.
@@ -102,9 +103,9 @@ class NoFeasibleModeError(HybridkitError, RuntimeError):
 
     Attributes:
         time: The switching instant [s].
-        current: The mode in force (a :class:`~hybridkit.modes.space.Mode`).
+        current: The mode in force (a [`Mode`][hybridkit.modes.space.Mode]).
         violations: Each candidate mode and the
-            :class:`~hybridkit.guards.GuardViolation` that rejected it.
+            [`GuardViolation`][hybridkit.guards.base.GuardViolation] that rejected it.
     """
 
     def __init__(
@@ -162,7 +163,8 @@ class HardwareError(HybridkitError, RuntimeError):
     Attributes:
         reason: One line saying why, suitable as the last line a user sees.
         run: What the real-time loop recorded up to the stop (a
-            :class:`~hybridkit.running.realtime.RealTimeRun`), or None when the loop never ran.
+            [`RealTimeRun`][hybridkit.running.realtime.RealTimeRun]), or None when the loop never
+            ran.
     """
 
     def __init__(self, reason: str, run: object = None) -> None:
@@ -195,7 +197,7 @@ class SweepDatasetError(HybridkitError, OSError):
 
 
 class SystemDefinitionError(DefinitionError):
-    """A :class:`~hybridkit.system.HybridSystem` is incomplete or inconsistent."""
+    """A [`HybridSystem`][hybridkit.system.HybridSystem] is incomplete or inconsistent."""
 
     subject = "hybrid system"
 
@@ -203,13 +205,14 @@ class SystemDefinitionError(DefinitionError):
 class RunInterrupted(KeyboardInterrupt):
     """Ctrl-C during a run, carrying what the run recorded up to then.
 
-    It is a :class:`KeyboardInterrupt`, deliberately outside :class:`HybridkitError`: a
+    It is a ``KeyboardInterrupt``, deliberately outside
+    [`HybridkitError`][hybridkit.errors.HybridkitError]: a
     script stops as Ctrl-C always stops it, and ``except Exception`` never swallows it,
     while a program that wants the partial run catches this class.
 
     Attributes:
         reason: ``"interrupted by Ctrl-C at t = ... s"``.
-        result: The :class:`~hybridkit.records.result.SimulationResult` so far (its
+        result: The [`SimulationResult`][hybridkit.records.result.SimulationResult] so far (its
             ``stopped_by`` is ``reason``), or None where the loop has none to give.
     """
 

@@ -1,26 +1,32 @@
-r"""The switched system of eq. (3) as one validated value: :class:`HybridSystem`.
+r"""The switched system of eq. (3) as one validated value:
+[`HybridSystem`][hybridkit.system.HybridSystem].
 
-A :class:`HybridSystem` holds everything that defines the problem, so that algorithms
-(the schedulers of eq. (13), :func:`~hybridkit.running.simulation.simulate`, the real-time loop)
+A [`HybridSystem`][hybridkit.system.HybridSystem] holds everything that defines the problem, so that
+algorithms
+(the schedulers of eq. (13), [`simulate`][hybridkit.running.simulation.simulate], the real-time
+loop)
 take one value instead of the same lists threaded through several calls:
 
-- the compiled model of eq. (1) and the :class:`~hybridkit.modes.space.ModeSpace` of eq. (2);
+- the compiled model of eq. (1) and the [`ModeSpace`][hybridkit.modes.space.ModeSpace] of eq. (2);
 - the mode graph (the allowed switches, with the switch guards of eq. (10) on them);
 - the flow guards of eqs. (11), (12), checked along every prediction of eq. (13);
 - the stop guards, which end a run where their margin crosses zero (a collision);
-- the controller of eq. (5), the cost :math:`V` and the reference :math:`w_d`;
+- the controller of eq. (5), the cost $V$ and the reference $w_d$;
 - how the controller takes a switch: the mode transitions it assumes (instant, the
-  paper's assumption, unless a :class:`~hybridkit.control.transitions.TransitionModel` says how
+  paper's assumption, unless a [`TransitionModel`][hybridkit.control.transitions.TransitionModel]
+  says how
   long rows take to come on and go off) and the time over which it blends ``u``
-  (:mod:`hybridkit.control.switching`).
+  ([`hybridkit.control.switching`][hybridkit.control.switching]).
 
 It also evaluates the closed loop of one mode: for a configuration, a time and a mode,
 the input ``u`` of eq. (5) and the plant's response ``w'`` from ``A~ w' = B~ u``
-(:func:`plant_rate`, compiled as :func:`plant_rate_kernel`), and says which backend runs
-its predictions and why (:meth:`HybridSystem.backend_report`).
+([`plant_rate`][hybridkit.system.plant_rate], compiled as
+[`plant_rate_kernel`][hybridkit.system.plant_rate_kernel]), and says which backend runs
+its predictions and why
+([`HybridSystem.backend_report`][hybridkit.system.HybridSystem.backend_report]).
 
 Every problem with the parts is reported at once, by
-:class:`~hybridkit.errors.SystemDefinitionError`; guard names must be unique, since
+[`SystemDefinitionError`][hybridkit.errors.SystemDefinitionError]; guard names must be unique, since
 results record margins by name.
 """
 
@@ -56,7 +62,7 @@ from hybridkit.validation import FloatArray, user_stacklevel
 
 Backend = Literal["auto", "numba", "numpy"]
 """Where a system's predictions of eq. (13) and its closed loop run
-(:attr:`HybridSystem.backend`)."""
+(``HybridSystem.backend``)."""
 
 BACKENDS: tuple[Backend, ...] = ("auto", "numba", "numpy")
 
@@ -107,7 +113,8 @@ def plant_rate_kernel(
     column: FloatArray,
     q_rate: FloatArray,
 ) -> None:
-    """:func:`plant_rate` compiled: ``q_rate = (w', u)`` with ``w' = (A~^T A~)^{-1} A~^T B~
+    """[`plant_rate`][hybridkit.system.plant_rate] compiled: ``q_rate = (w', u)`` with ``w' = (A~^T
+    A~)^{-1} A~^T B~
     u`` through the Cholesky factor ``L`` of ``A~^T A~``; ``w'`` is NaN where ``L`` is not
     ``factored`` (the caller takes the numpy path there)."""
     n_w, n_phi = At.shape[1], Bt.shape[1]
@@ -132,7 +139,7 @@ class BackendReport:
     """Which backend runs a system's predictions of eq. (13) and its closed loop, and why.
 
     Attributes:
-        requested: The system's :attr:`HybridSystem.backend`.
+        requested: The system's ``HybridSystem.backend``.
         backend: ``"numba"`` (compiled) or ``"numpy"``.
         reason: Why numpy runs (the part with no compiled form, numba missing, the
             backend asked); empty when compiled.
@@ -165,13 +172,15 @@ class HybridSystem:
             configuration).
         transitions: The mode transitions the controller and the predictions of eq. (13)
             assume: instant (the paper) by default; with a model whose rows take time, the
-            controller is transition-aware (:mod:`hybridkit.control.switching`).
+            controller is transition-aware
+            ([`hybridkit.control.switching`][hybridkit.control.switching]).
         smoothing: Seconds over which ``u`` is blended across each change of the
             controller's rows; 0 (the paper) switches at once.
         backend: Where the predictions of eq. (13) and the control step run:
             ``"auto"`` (compiled where every part has a compiled form, else numpy),
             ``"numba"`` (compiled, or an error naming the part that has none) or
-            ``"numpy"`` (the reference implementation); :meth:`backend_report` says which
+            ``"numpy"`` (the reference implementation);
+            [`backend_report`][hybridkit.system.HybridSystem.backend_report] says which
             runs and why.
 
     Raises:
@@ -312,7 +321,8 @@ class HybridSystem:
         return BackendReport(self.backend, "numba")
 
     def compiled_controller(self) -> CompiledController:
-        """The controller's compiled form, or :class:`~hybridkit.compiled.forms.NoCompiledForm`."""
+        """The controller's compiled form, or
+        [`NoCompiledForm`][hybridkit.compiled.forms.NoCompiledForm]."""
         form: CompiledController = own_form(
             self.controller, "compiled_form", CONTROLLER_METHODS, "controller"
         )
@@ -324,7 +334,8 @@ class HybridSystem:
         return self.smoothing == 0.0 and self.transitions.is_instant(self.modes.n_rows)
 
     def require_mode(self, mode: Mode, what: str = "mode") -> Mode:
-        """``mode`` if it belongs to :attr:`modes` (not another system's), else an error."""
+        """``mode`` if it belongs to ``modes`` (not another
+        system's), else an error."""
         return self.modes.require(mode, what)
 
     def kinematics(self, q: FloatArray, mode: Mode, cost: Cost | None = None) -> ModeKinematics:
@@ -348,7 +359,8 @@ class HybridSystem:
     def evaluate(
         self, q: FloatArray, t: float, mode: Mode, cost: Cost | None = None
     ) -> LoopEvaluation:
-        """:meth:`kinematics` then :meth:`control`."""
+        """[`kinematics`][hybridkit.system.HybridSystem.kinematics] then
+        [`control`][hybridkit.system.HybridSystem.control]."""
         return self.control(self.kinematics(q, mode, cost), t, cost)
 
     def tracking_errors(self, times: FloatArray, w: FloatArray) -> FloatArray:

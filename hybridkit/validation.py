@@ -1,6 +1,6 @@
 """Input checks shared by every module: shapes, finiteness, positivity.
 
-They turn bad input into :mod:`hybridkit.errors` exceptions that name the value,
+They turn bad input into [`hybridkit.errors`][hybridkit.errors] exceptions that name the value,
 instead of a traceback from deep inside numpy.
 """
 
@@ -83,7 +83,7 @@ def non_negative_float(name: str, value: float) -> float:
 
 
 def user_stacklevel() -> int:
-    """The ``stacklevel`` for :func:`warnings.warn` that points at the first frame outside
+    """The ``stacklevel`` for ``warnings.warn`` that points at the first frame outside
     hybridkit: the user's call (``simulate(...)``), not a module of the library. Call it
     from the function that warns."""
     package = os.path.dirname(os.path.abspath(__file__))
@@ -98,7 +98,8 @@ def user_stacklevel() -> int:
 
 
 def require_module(name: str, install: str, what: str = "this") -> ModuleType:
-    """The module ``name``, imported; or :class:`~hybridkit.errors.MissingDependencyError`
+    """The module ``name``, imported; or
+    [`MissingDependencyError`][hybridkit.errors.MissingDependencyError]
     saying that ``what`` needs it and to ``pip install install`` (an extra, such as
     ``"hybridkit[sweep]"``)."""
     try:

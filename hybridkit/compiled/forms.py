@@ -1,14 +1,17 @@
-r"""What a term hands the compiler: its kernel and its constants (:class:`CompiledTerm`).
+r"""What a term hands the compiler: its kernel and its constants
+([`CompiledTerm`][hybridkit.compiled.forms.CompiledTerm]).
 
 A cost, a flow guard or a controller offers its compiled form through one method, beside
 its numpy form (``Cost.compiled_terms``, ``FlowGuard.compiled_form``,
 ``PseudoInverseController.compiled_form``); None means it has none, and the numpy path
-runs (:meth:`hybridkit.HybridSystem.backend_report` names it). The kernels compose the
-forms of one system into one candidate loop (:mod:`hybridkit.kernels.module_source`);
+runs ([`hybridkit.HybridSystem.backend_report`][hybridkit.system.HybridSystem.backend_report] names
+it). The kernels compose the
+forms of one system into one candidate loop
+([`hybridkit.kernels.module_source`][hybridkit.kernels.module_source]);
 the constants are run-time arguments, so one compiled module serves every scene of the
 same structure.
 
-Each kernel is a function marked by :func:`~hybridkit.compiled.kernel`, with one of these
+Each kernel is a function marked by [`kernel`][hybridkit.compiled.marker.kernel], with one of these
 signatures (arrays are numpy ``float64`` unless said; ``n_w``, ``n_phi``, ``n_q`` as in
 the model):
 
@@ -18,7 +21,7 @@ gradient *added* into ``gradient`` ``(n_q,)``. ``p`` is the term's own slice of 
 predicted parameters, ``constants`` its own slice of the constants. The rest describe the
 mode at ``q`` (eq. (2)): ``count`` active rows, their indices ``active_rows`` (int64),
 ``A_tilde`` with the active rows packed first ``(m, n_w)``, ``det`` =
-:math:`\det(\tilde A^T\tilde A)`, ``factored`` whether ``L`` ``(n_w, n_w)`` holds its
+$\det(\tilde A^T\tilde A)$, ``factored`` whether ``L`` ``(n_w, n_w)`` holds its
 Cholesky factor, ``dA`` ``(m, n_w, n_q)`` the derivative of ``A`` (filled only when the
 cost's ``needs_derivative``). ``work`` is scratch of at least ``n_q + n_w`` entries.
 
@@ -50,7 +53,7 @@ from hybridkit.validation import FloatArray
 
 class GeneratedExpression(Protocol):
     """What the glue reads of a generated scalar expression
-    (:class:`~hybridkit.symbolic.compiled_function.CompiledScalarFunction`)."""
+    ([`CompiledScalarFunction`][hybridkit.symbolic.compiled_function.CompiledScalarFunction])."""
 
     @property
     def name(self) -> str: ...
@@ -64,7 +67,7 @@ class GeneratedExpression(Protocol):
 
 class ParameterValues(Protocol):
     """A source of an expression's parameters over time
-    (:class:`~hybridkit.costs.parameters.ParameterSource`)."""
+    ([`ParameterSource`][hybridkit.costs.parameters.ParameterSource])."""
 
     def at(self, t: float) -> Any: ...
 
@@ -137,7 +140,8 @@ class CompiledController:
 
 class NoCompiledForm(Exception):  # noqa: N818 - an answer, caught in one place
     """A term has no compiled form; ``reason`` names it (caught where the backend is
-    resolved, :meth:`hybridkit.HybridSystem.backend_report`)."""
+    resolved,
+    [`hybridkit.HybridSystem.backend_report`][hybridkit.system.HybridSystem.backend_report])."""
 
     def __init__(self, reason: str) -> None:
         super().__init__(reason)
@@ -145,7 +149,8 @@ class NoCompiledForm(Exception):  # noqa: N818 - an answer, caught in one place
 
 
 def own_form(term: object, form_method: str, numpy_methods: tuple[str, ...], kind: str) -> Any:
-    """``term.<form_method>()``, or :class:`NoCompiledForm` when it returns None, or when a
+    """``term.<form_method>()``, or [`NoCompiledForm`][hybridkit.compiled.forms.NoCompiledForm] when
+    it returns None, or when a
     subclass changed one of ``numpy_methods`` below the class that wrote the compiled
     form (the form would then compute something else than the numpy path)."""
     cls = type(term)

@@ -4,14 +4,20 @@ Every routine works in arrays the caller allocated (no allocation in the hot loo
 the active rows packed first (``count`` of them), and mirrors a numpy reference of the
 library:
 
-- :func:`gram_cholesky`: :math:`\tilde A^T \tilde A` of the active rows, its Cholesky
-  factor and :math:`\det(\tilde A^T \tilde A)` (eq. (12); numpy: ``np.linalg.det``);
-- :func:`smallest_largest_eigenvalues`: cyclic Jacobi rotations, for the singularity
-  criterion of :meth:`hybridkit.PseudoInverseController.singular` (numpy: ``eigvalsh``);
-- :func:`pseudo_inverse_apply`: :math:`\tilde B^\dagger` applied to a right-hand side
-  through the Cholesky factor of :math:`\tilde B \tilde B^T`, with the conditioning check
+- [`gram_cholesky`][hybridkit.compiled.linear_algebra.gram_cholesky]: $\tilde A^T \tilde A$ of the
+active rows, its Cholesky
+  factor and $\det(\tilde A^T \tilde A)$ (eq. (12); numpy: ``np.linalg.det``);
+- [`smallest_largest_eigenvalues`][hybridkit.compiled.linear_algebra.smallest_largest_eigenvalues]:
+cyclic Jacobi rotations, for the singularity
+  criterion of
+  [`singular`][hybridkit.control.pseudo_inverse.PseudoInverseController.singular] (numpy:
+  ``eigvalsh``);
+- [`pseudo_inverse_apply`][hybridkit.compiled.linear_algebra.pseudo_inverse_apply]: $\tilde
+B^\dagger$ applied to a right-hand side
+  through the Cholesky factor of $\tilde B \tilde B^T$, with the conditioning check
   and the SVD fallback of ``PseudoInverseController._apply_inverse_batch``;
-- :func:`cholesky_solve`: forward and back substitution.
+- [`cholesky_solve`][hybridkit.compiled.linear_algebra.cholesky_solve]: forward and back
+substitution.
 """
 
 from __future__ import annotations
@@ -24,7 +30,8 @@ from hybridkit.compiled.marker import kernel
 from hybridkit.validation import BoolArray, FloatArray, IntArray
 
 WELL_CONDITIONED = 1e-8
-"""The same threshold as :data:`hybridkit.control.pseudo_inverse.WELL_CONDITIONED`."""
+"""The same threshold as
+[`hybridkit.control.pseudo_inverse.WELL_CONDITIONED`][hybridkit.control.pseudo_inverse.WELL_CONDITIONED]."""
 
 
 @kernel
@@ -143,7 +150,7 @@ def pseudo_inverse_apply(
     unit: BoolArray,
     column: FloatArray,
 ) -> None:
-    r""":math:`\tilde B^\dagger` of the first ``count`` rows of ``Bt`` (the active rows)
+    r"""$\tilde B^\dagger$ of the first ``count`` rows of ``Bt`` (the active rows)
     applied to the first ``count`` entries of ``right`` into ``result`` ``(n_phi,)``;
     ``G`` ``(m, m)``, ``unit`` (booleans, ``m``) and ``column`` (``m``) are scratch.
 

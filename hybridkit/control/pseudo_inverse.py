@@ -1,18 +1,21 @@
 r"""The per-mode pseudo-inverse controller of eq. (5).
 
-.. math::
-
-    u = \tilde B^\dagger \tilde A\,\{\dot w_d - K (w - w_d)\}
-        + (I - \tilde B^\dagger \tilde B)\, k_n \eta, \qquad \eta = (\partial V/\partial\phi)^T
+$$
+u = \tilde B^\dagger \tilde A\,\{\dot w_d - K (w - w_d)\}
++ (I - \tilde B^\dagger \tilde B)\, k_n \eta, \qquad \eta = (\partial V/\partial\phi)^T
+$$
 
 With ``A~`` of full column rank the closed loop is eq. (7),
-:math:`\dot e = -K e` for :math:`e = w - w_d`, whatever the null-space term; with
-:math:`k_n < 0` the null-space term decreases :math:`V` (eq. (8)).
+$\dot e = -K e$ for $e = w - w_d$, whatever the null-space term; with
+$k_n < 0$ the null-space term decreases $V$ (eq. (8)).
 
-:class:`PseudoInverseController` is the plain law: it refuses a singular configuration
-(``A~`` losing column rank) with :class:`~hybridkit.errors.SingularConfigurationError`.
-:class:`DampedPseudoInverseController` replaces :math:`\tilde B^\dagger` by the damped
-(singularity-robust) inverse :math:`\tilde B^T(\tilde B\tilde B^T + \lambda^2 I)^{-1}` and
+[`PseudoInverseController`][hybridkit.control.pseudo_inverse.PseudoInverseController] is the plain
+law: it refuses a singular configuration
+(``A~`` losing column rank) with
+[`SingularConfigurationError`][hybridkit.errors.SingularConfigurationError].
+[`DampedPseudoInverseController`][hybridkit.control.pseudo_inverse.DampedPseudoInverseController]
+replaces $\tilde B^\dagger$ by the damped
+(singularity-robust) inverse $\tilde B^T(\tilde B\tilde B^T + \lambda^2 I)^{-1}$ and
 reports, rather than refuses, a singular ``A~``; it must be chosen explicitly.
 """
 
@@ -165,10 +168,10 @@ class PseudoInverseController:
         return result
 
     def _apply_inverse_batch(self, B: FloatArray, right: FloatArray) -> FloatArray:
-        r""":math:`\tilde B^\dagger` applied to ``right`` ``(M, m, k)``, for masked stacks.
+        r"""$\tilde B^\dagger$ applied to ``right`` ``(M, m, k)``, for masked stacks.
 
-        Where ``B~`` has full row rank, :math:`\tilde B^\dagger = \tilde B^T(\tilde B
-        \tilde B^T)^{-1}`; a masked (zero) row gets a unit pivot, so it contributes
+        Where ``B~`` has full row rank, $\tilde B^\dagger = \tilde B^T(\tilde B
+        \tilde B^T)^{-1}$; a masked (zero) row gets a unit pivot, so it contributes
         nothing. The Gram matrix squares the condition number, so stacks whose Cholesky
         pivots fall below ``WELL_CONDITIONED`` times the largest diagonal entry (and
         stacks that are not positive definite) use the SVD pseudo-inverse instead.
@@ -194,7 +197,8 @@ class PseudoInverseController:
         return result
 
     def null_space_projector(self, B_tilde: FloatArray) -> FloatArray:
-        """``I - B~^+ B~`` as used by :meth:`compute`."""
+        """``I - B~^+ B~`` as used by
+        [`compute`][hybridkit.control.pseudo_inverse.PseudoInverseController.compute]."""
         result: FloatArray = np.eye(B_tilde.shape[1]) - self._inverse(B_tilde) @ B_tilde
         return result
 
@@ -213,8 +217,9 @@ class PseudoInverseController:
         return result
 
     def compiled_form(self) -> CompiledController | None:
-        """Eq. (5) and the singularity criterion in compiled form (:func:`control_kernel`,
-        :func:`singular_kernel`)."""
+        """Eq. (5) and the singularity criterion in compiled form
+        ([`control_kernel`][hybridkit.control.pseudo_inverse.control_kernel],
+        [`singular_kernel`][hybridkit.control.pseudo_inverse.singular_kernel])."""
         return CompiledController(
             control_kernel, singular_kernel, float(self.k_n), float(self.rcond)
         )
@@ -277,7 +282,8 @@ CONTROLLER_METHODS = (
 
 @kernel
 def singular_kernel(count: int, det: float, G: FloatArray, rcond: float, work: FloatArray) -> bool:
-    """The compiled criterion of :meth:`PseudoInverseController.singular`:
+    """The compiled criterion of
+    [`PseudoInverseController.singular`][hybridkit.control.pseudo_inverse.PseudoInverseController.singular]:
     ``sigma_min(A~) <= rcond sigma_max(A~)``, from ``G = A~^T A~`` of ``count`` rows."""
     n_w = G.shape[0]
     if count < n_w:
@@ -312,7 +318,8 @@ def control_kernel(
 ) -> None:
     """Eq. (5) compiled, ``u = B~^+ A~ v + k_n (eta - B~^+ B~ eta) = k_n eta + B~^+ (A~ v -
     k_n B~ eta)`` (one solve), with ``eta`` the phi-part of the gradient and ``v`` the
-    tracking input (:meth:`PseudoInverseController.tracking_velocity`)."""
+    tracking input
+    ([`PseudoInverseController.tracking_velocity`][hybridkit.control.pseudo_inverse.PseudoInverseController.tracking_velocity])."""
     n_w, n_phi = At.shape[1], Bt.shape[1]
     for r in range(count):
         total = 0.0

@@ -1,4 +1,4 @@
-"""Desired trajectories :math:`w_d(t)` of the controlled coordinates (eqs. (5), (7))."""
+"""Desired trajectories $w_d(t)$ of the controlled coordinates (eqs. (5), (7))."""
 
 from __future__ import annotations
 

@@ -1,25 +1,28 @@
 r"""The controller's side of a switch: which rows eq. (5) uses when, and smooth inputs.
 
-The paper switches eq. (5) from :math:`\tilde A_{\sigma_{k-1}}` to
-:math:`\tilde A_{\sigma_k}` at :math:`t_k`, so :math:`u` jumps there. A
-:class:`SwitchingController` generalises this in two ways, both set on the
-:class:`~hybridkit.system.HybridSystem`:
+The paper switches eq. (5) from $\tilde A_{\sigma_{k-1}}$ to
+$\tilde A_{\sigma_k}$ at $t_k$, so $u$ jumps there. A
+[`SwitchingController`][hybridkit.control.switching.SwitchingController] generalises this in two
+ways, both set on the
+[`HybridSystem`][hybridkit.system.HybridSystem]:
 
 - **transition-aware** (``system.transitions`` not instant): the controller follows the
-  rows it knows to be physically on (:class:`~hybridkit.control.transitions.RowTransitions`
+  rows it knows to be physically on
+  ([`RowTransitions`][hybridkit.control.transitions.RowTransitions]
   under the system's transition model): a row being switched off counts until it is
   off, a row being switched on once it is on;
 - **smoothed** (``system.smoothing = tau > 0``): each change of the controller's rows
-  is blended over ``tau`` seconds, :math:`u = (1 - s)\,u_{old} + s\,u_{new}` with the
-  C1 ramp :math:`s = 3x^2 - 2x^3`, :math:`x = (t - t_c)/\tau`, so :math:`u` is
-  continuous. A row that will come on at a known instant :math:`T` joins the law from
-  :math:`T - \tau` (no earlier than its command), so its blend is complete when it
+  is blended over ``tau`` seconds, $u = (1 - s)\,u_{old} + s\,u_{new}$ with the
+  C1 ramp $s = 3x^2 - 2x^3$, $x = (t - t_c)/\tau$, so $u$ is
+  continuous. A row that will come on at a known instant $T$ joins the law from
+  $T - \tau$ (no earlier than its command), so its blend is complete when it
   starts to hold; a row going off leaves the law when it is off. While it is in the air
   a wheel's row constrains nothing physical, and both laws of a blend satisfy every row
   they share, so on a plant that follows the same transitions nothing slips.
 
 With instant transitions and no smoothing this is the paper's controller exactly: one
-stage per switch, evaluated as :meth:`HybridSystem.evaluate` in the commanded mode.
+stage per switch, evaluated as [`HybridSystem.evaluate`][hybridkit.system.HybridSystem.evaluate] in
+the commanded mode.
 """
 
 from __future__ import annotations
@@ -116,7 +119,8 @@ class SwitchingController:
 
     def evaluate(self, q: FloatArray, t: float) -> LoopEvaluation:
         """Eq. (5) at ``(q, t)``: the blended input, and the kinematics, cost and ``w'``
-        of the rows heading for (:meth:`mode_at`)."""
+        of the rows heading for
+        ([`mode_at`][hybridkit.control.switching.SwitchingController.mode_at])."""
         tau = self.system.smoothing
         started = [s for s in self.stages if s.start <= t]
         base = max((i for i, s in enumerate(started) if s.start + tau <= t), default=0)

@@ -1,9 +1,10 @@
-r"""A cost term given as a compiled sympy expression :math:`f(q, p(t))`.
+r"""A cost term given as a compiled sympy expression $f(q, p(t))$.
 
-The obstacle term of eq. (9), :math:`a\sum_i 1/d_i`, is one: the link centres are
-expressions of :math:`q`, the obstacle centre is the run-time parameter vector :math:`p`.
-:func:`hybridkit.symbolic.compile_scalar_function` differentiates it symbolically, so the
-gradient :math:`\eta` of eq. (5) is exact. Its compiled form is the expression's own
+The obstacle term of eq. (9), $a\sum_i 1/d_i$, is one: the link centres are
+expressions of $q$, the obstacle centre is the run-time parameter vector $p$.
+[`compile_scalar_function`][hybridkit.symbolic.compiled_function.compile_scalar_function]
+differentiates it symbolically, so the
+gradient $\eta$ of eq. (5) is exact. Its compiled form is the expression's own
 generated kernel (``function.kernel_source``), weighted by the glue.
 """
 
@@ -30,7 +31,8 @@ class ExpressionCost(Cost):
     """A compiled expression ``weight * f(q, p)``, ``p`` read from a parameter source.
 
     Args:
-        function: From :func:`hybridkit.symbolic.compile_scalar_function`.
+        function: From
+            [`hybridkit.symbolic.compile_scalar_function`][hybridkit.symbolic.compiled_function.compile_scalar_function].
         parameters: Supplies ``p(t)`` with ``function.n_parameters`` values; may be None
             when the function has no parameters.
         weight: A factor on value and gradient (so one compiled expression serves

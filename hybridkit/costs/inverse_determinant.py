@@ -1,12 +1,13 @@
-r"""The singularity term of eq. (9): :math:`b / \det(\tilde A^T \tilde A)`.
+r"""The singularity term of eq. (9): $b / \det(\tilde A^T \tilde A)$.
 
 Its gradient comes from Jacobi's formula,
-:math:`\partial \det M/\partial q_k = \det M \,\mathrm{tr}(M^{-1}\partial M/\partial q_k)`
-with :math:`M = \tilde A^T \tilde A` and
-:math:`\partial M/\partial q_k = 2\,\mathrm{sym}(\tilde A^T \partial\tilde A/\partial q_k)`.
+$\partial \det M/\partial q_k = \det M \,\mathrm{tr}(M^{-1}\partial M/\partial q_k)$
+with $M = \tilde A^T \tilde A$ and
+$\partial M/\partial q_k = 2\,\mathrm{sym}(\tilde A^T \partial\tilde A/\partial q_k)$.
 
-:func:`inverse_determinant_kernel` is its compiled form: the same formula, with
-:math:`M^{-1}\tilde A^T` from the Cholesky factor of :math:`M` the candidate loop
+[`inverse_determinant_kernel`][inverse_determinant_kernel] is
+its compiled form: the same formula, with
+$M^{-1}\tilde A^T$ from the Cholesky factor of $M$ the candidate loop
 already holds.
 """
 
@@ -45,7 +46,8 @@ class InverseDeterminantCost(Cost):
         return True
 
     def compiled_terms(self) -> tuple[CompiledTerm, ...]:
-        """:func:`inverse_determinant_kernel` with ``constants = [weight]``."""
+        """[`inverse_determinant_kernel`][inverse_determinant_kernel] with ``constants =
+        [weight]``."""
         return (CompiledTerm(inverse_determinant_kernel, np.array([self.weight])),)
 
     def value(self, kinematics: ModeKinematics, t: float) -> float:
@@ -106,7 +108,8 @@ def inverse_determinant_kernel(
     gradient: FloatArray,
     work: FloatArray,
 ) -> float:
-    """The compiled form (:mod:`hybridkit.compiled.forms`, cost term): ``constants =
+    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], cost term):
+    ``constants =
     [weight]``; infinite where ``M`` is not positive definite (gradient untouched)."""
     if not (factored and det > 0.0):
         return np.inf

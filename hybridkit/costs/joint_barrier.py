@@ -1,13 +1,16 @@
 r"""A joint-range barrier: a cost that grows without bound at the joint limits.
 
-.. math::  V = w \sum_i \left( \frac{c_i^2}{(u_i - \phi_i)(\phi_i - l_i)} - 1 \right),
-           \qquad c_i = \frac{u_i - l_i}{2},
+$$
+V = w \sum_i \left( \frac{c_i^2}{(u_i - \phi_i)(\phi_i - l_i)} - 1 \right),
+\qquad c_i = \frac{u_i - l_i}{2},
+$$
 
 zero with every joint at the centre of its range, positive elsewhere inside, and
-infinite at a limit. As a null-space term of eq. (5) (with :math:`k_n < 0`) it turns the
+infinite at a limit. As a null-space term of eq. (5) (with $k_n < 0$) it turns the
 joints back from their limits before the joint-limit guard has to refuse a mode.
 Outside the range ``V`` is infinite with a zero gradient: a prediction reaching there is
-rejected as a non-finite cost. :func:`joint_barrier_kernel` is its compiled form.
+rejected as a non-finite cost.
+[`joint_barrier_kernel`][hybridkit.costs.joint_barrier.joint_barrier_kernel] is its compiled form.
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ from hybridkit.validation import FloatArray, IntArray, finite_float
 
 @dataclass(frozen=True)
 class JointLimitBarrierCost(Cost):
-    """The barrier of the module doc over the bounds of a :class:`JointLimitGuard`.
+    """The barrier of the module doc over the bounds of a
+    [`JointLimitGuard`][hybridkit.guards.joint_limits.JointLimitGuard].
 
     Args:
         limits: The joint limits (finite on both sides).
@@ -48,7 +52,8 @@ class JointLimitBarrierCost(Cost):
             raise ParameterError(f"weight must be > 0, got {self.weight!r}")
 
     def compiled_terms(self) -> tuple[CompiledTerm, ...]:
-        """:func:`joint_barrier_kernel` with ``constants = [weight, lower..., upper...]``."""
+        """[`joint_barrier_kernel`][hybridkit.costs.joint_barrier.joint_barrier_kernel] with
+        ``constants = [weight, lower..., upper...]``."""
         constants = np.concatenate([[self.weight], self.limits.lower, self.limits.upper])
         return (CompiledTerm(joint_barrier_kernel, constants),)
 
@@ -97,7 +102,8 @@ def joint_barrier_kernel(
     gradient: FloatArray,
     work: FloatArray,
 ) -> float:
-    """The compiled form (:mod:`hybridkit.compiled.forms`, cost term): ``constants =
+    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], cost term):
+    ``constants =
     [weight, lower (n_phi), upper (n_phi)]``; infinite outside the range (gradient
     untouched)."""
     weight = constants[0]

@@ -21,7 +21,7 @@ class SumCost(Cost):
     """The sum of several cost terms.
 
     Raises:
-        ParameterError: if a term is not a :class:`~hybridkit.costs.base.Cost`.
+        ParameterError: if a term is not a [`Cost`][hybridkit.costs.base.Cost].
     """
 
     terms: tuple[Cost, ...]
@@ -67,7 +67,7 @@ class SumCost(Cost):
 
     def compiled_terms(self) -> tuple[CompiledTerm, ...]:
         """Every term's compiled terms, in order (raises
-        :class:`~hybridkit.compiled.forms.NoCompiledForm` naming a term without one)."""
+        [`NoCompiledForm`][hybridkit.compiled.forms.NoCompiledForm] naming a term without one)."""
         return tuple(form for term in self.terms for form in compiled_terms_of(term))
 
     def predicted(self, t_now: float, policy: PredictionPolicy) -> SumCost:

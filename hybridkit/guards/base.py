@@ -1,10 +1,12 @@
 """The base classes of guards, and the record of a violated one.
 
-- a :class:`SwitchGuard` is checked once, at a switching instant :math:`t_k`, on the
+- a [`SwitchGuard`][hybridkit.guards.base.SwitchGuard] is checked once, at a switching instant
+$t_k$, on the
   state and the ``(source, target)`` modes, like eq. (10);
-- a :class:`FlowGuard` is checked along a flow in one mode, like eqs. (11) and (12): at
+- a [`FlowGuard`][hybridkit.guards.base.FlowGuard] is checked along a flow in one mode, like eqs.
+(11) and (12): at
   every sample of a prediction of eq. (13), and, as a *stop guard* of a
-  :class:`~hybridkit.system.HybridSystem`, along a run.
+  [`HybridSystem`][hybridkit.system.HybridSystem], along a run.
 
 A guard subclasses one of them, gives itself a ``name`` (unique within a system: results
 record margins by name) and defines ``margin``; a flow guard inherits ``margin_batch``
@@ -12,7 +14,8 @@ record margins by name) and defines ``margin``; a flow guard inherits ``margin_b
 likewise, over the targets of one source), and ``explain``
 (nothing) and may say which part of the robot holds the least margin: a run a stop guard
 ends reports it (``"links 3 and 5"``, ``"phi_2 at its lower limit"``). A flow guard with
-a compiled form returns it from ``compiled_form`` (:mod:`hybridkit.compiled.forms`); the
+a compiled form returns it from ``compiled_form``
+([`hybridkit.compiled.forms`][hybridkit.compiled.forms]); the
 predictions of eq. (13) then run compiled. Switch guards are checked once per decision,
 in numpy, and have none.
 """
@@ -69,7 +72,8 @@ class SwitchGuard(ABC):
         self, q: FloatArray, t: float, source: Mode, targets: tuple[Mode, ...]
     ) -> FloatArray:
         """Margins of the switches ``source -> target`` for every target, ``(M,)``: a loop
-        over :meth:`margin`; a guard overrides it with a vectorised form."""
+        over [`margin`][hybridkit.guards.base.FlowGuard.margin]; a guard overrides it with a
+        vectorised form."""
         return np.array([self.margin(q, t, source, target) for target in targets])
 
 
@@ -90,7 +94,8 @@ class FlowGuard(ABC):
         """Signed margin at one sample; >= 0 means allowed."""
 
     def margin_batch(self, batch: BatchKinematics, t: float) -> FloatArray:
-        """Margins of ``M`` candidates, ``(M,)``: a loop over :meth:`margin`."""
+        """Margins of ``M`` candidates, ``(M,)``: a loop over
+        [`margin`][hybridkit.guards.base.FlowGuard.margin]."""
         return np.array([self.margin(batch.candidate(i), t) for i in range(len(batch))])
 
     def explain(self, kinematics: ModeKinematics, t: float) -> str:
@@ -98,7 +103,8 @@ class FlowGuard(ABC):
         return ""
 
     def compiled_form(self) -> CompiledTerm | None:
-        """This guard in compiled form (its kernel returns :meth:`margin`), or None where it
+        """This guard in compiled form (its kernel returns
+        [`margin`][hybridkit.guards.base.FlowGuard.margin]), or None where it
         has none (the predictions then run in numpy)."""
         return None
 
@@ -108,7 +114,7 @@ FLOW_GUARD_METHODS = ("margin", "margin_batch")
 
 
 def compiled_form_of(guard: FlowGuard) -> CompiledTerm:
-    """``guard.compiled_form()``, or :class:`~hybridkit.compiled.forms.NoCompiledForm`
-    naming the guard (see :func:`~hybridkit.compiled.forms.own_form`)."""
+    """``guard.compiled_form()``, or [`NoCompiledForm`][hybridkit.compiled.forms.NoCompiledForm]
+    naming the guard (see [`own_form`][hybridkit.compiled.forms.own_form])."""
     form: CompiledTerm = own_form(guard, "compiled_form", FLOW_GUARD_METHODS, "flow guard")
     return form

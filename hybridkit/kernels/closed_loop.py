@@ -1,9 +1,11 @@
 r"""The closed loop of eqs. (5) and (3) in compiled code: ``q' = (w', u)`` in one mode.
 
-:class:`CompiledClosedLoop` is what an ODE plant calls at every right-hand-side
+[`CompiledClosedLoop`][hybridkit.kernels.closed_loop.CompiledClosedLoop] is what an ODE plant calls
+at every right-hand-side
 evaluation: eq. (5) with the cost's exact gradient, then the plant's ``w'`` from
-:math:`\tilde A \dot w = \tilde B u` (least squares, as
-:func:`hybridkit.system.plant_rate`), in one call of the generated module. Where ``A~``
+$\tilde A \dot w = \tilde B u$ (least squares, as
+[`hybridkit.system.plant_rate`][hybridkit.system.plant_rate]), in one call of the generated module.
+Where ``A~``
 is singular or not positive definite it answers None and the caller takes the numpy
 path, which raises the library's error for it.
 """
@@ -21,7 +23,8 @@ from hybridkit.validation import FloatArray
 
 
 class CompiledClosedLoop:
-    """``q'`` of ``system`` in compiled code; build it with :meth:`of`."""
+    """``q'`` of ``system`` in compiled code; build it with
+    [`of`][hybridkit.kernels.closed_loop.CompiledClosedLoop.of]."""
 
     def __init__(self, system: HybridSystem, plan: KernelPlan) -> None:
         self.system = system

@@ -5,9 +5,10 @@ pickled numba version, then a pickled source stamp and table of overloads) and o
 file per overload (``.nbc``, pickled). A damaged one (truncated, garbage, written half
 by a process that died) makes numba raise from deep inside ``pickle`` at the function's
 first call (``UnpicklingError``, ``EOFError``, ``MemoryError``, ``ValueError``), in this
-process and in every later one. :func:`repair` reads each file of the given functions
+process and in every later one. [`repair`][hybridkit.kernels.numba_cache.repair] reads each file of
+the given functions
 the way numba does; a file that does not read is removed, with one
-:class:`~hybridkit.errors.CacheIntegrityWarning` naming it, and numba compiles that
+[`CacheIntegrityWarning`][hybridkit.errors.CacheIntegrityWarning] naming it, and numba compiles that
 function again (the same code, so the same results) and rewrites it.
 """
 

@@ -1,12 +1,14 @@
 """A mode graph that stores no edges: switches follow from a rule over a mode space.
 
-:class:`~hybridkit.modes.graph.ModeGraph` stores every switch in networkx, which a
+[`ModeGraph`][hybridkit.modes.graph.ModeGraph] stores every switch in networkx, which a
 12-link snake's 1981 modes (4 million switches) already make impractical. A
-:class:`LazyModeGraph` answers the same questions (:class:`~hybridkit.modes.graph.SwitchGraph`)
-from the :class:`~hybridkit.modes.space.ModeSpace` and a rule: every mode may switch to every
+[`LazyModeGraph`][hybridkit.modes.lazy_graph.LazyModeGraph] answers the same questions
+([`SwitchGraph`][hybridkit.modes.graph.SwitchGraph])
+from the [`ModeSpace`][hybridkit.modes.space.ModeSpace] and a rule: every mode may switch to every
 other, or only to modes within ``changes`` lifted or grounded rows. Every switch has the
 same guards. Listing successors is refused above ``max_successors`` modes; a local
-search (:class:`~hybridkit.scheduling.local.LocalSearchScheduler`) asks :meth:`allows`
+search ([`LocalSearchScheduler`][hybridkit.scheduling.local.LocalSearchScheduler]) asks
+[`allows`][hybridkit.modes.lazy_graph.LazyModeGraph.allows]
 of the candidates it draws instead.
 """
 
@@ -31,7 +33,8 @@ class LazyModeGraph:
         guards: The switch guards of every switch (staying included).
         changes: At most this many rows toggle in one switch; None for any switch.
         name: Used in messages.
-        max_successors: :meth:`successors` refuses to list more modes than this.
+        max_successors: [`successors`][hybridkit.modes.lazy_graph.LazyModeGraph.successors] refuses
+            to list more modes than this.
     """
 
     space: ModeSpace
@@ -50,11 +53,12 @@ class LazyModeGraph:
         return self.space.includes(mode)
 
     def mode(self, number: int) -> Mode:
-        """The mode with this number (:meth:`ModeSpace.mode`)."""
+        """The mode with this number ([`ModeSpace.mode`][hybridkit.modes.space.ModeSpace.mode])."""
         return self.space.mode(number)
 
     def successor_count(self, mode: Mode) -> int:
-        """How many modes :meth:`successors` would list (``mode`` included)."""
+        """How many modes [`successors`][hybridkit.modes.lazy_graph.LazyModeGraph.successors] would
+        list (``mode`` included)."""
         self._check(mode)
         if self.changes is None:
             return self.space.count

@@ -1,12 +1,15 @@
 """Modes (sets of active constraint rows) and the mode space they are drawn from.
 
-A :class:`Mode` is the paper's discrete mode number :math:`\\sigma` of eq. (3): the rows
+A [`Mode`][hybridkit.modes.space.Mode] is the paper's discrete mode number $\\sigma$ of eq. (3): the
+rows
 of ``A``, ``B`` that are active (a grounded wheel) give ``A~``, ``B~`` of eq. (2).
 
-A :class:`ModeSpace` is described by rules (minimum and maximum number of active rows,
+A [`ModeSpace`][hybridkit.modes.space.ModeSpace] is described by rules (minimum and maximum number
+of active rows,
 rows that are always or never active) and numbers its modes 1..N: more active rows
 first, then lexicographic order of the sorted active rows. Counting, numbering
-(:meth:`ModeSpace.number_of`) and lookup (:meth:`ModeSpace.mode`) use the combinatorial
+([`ModeSpace.number_of`][hybridkit.modes.space.ModeSpace.number_of]) and lookup
+([`ModeSpace.mode`][hybridkit.modes.space.ModeSpace.mode]) use the combinatorial
 number system, so a 30-row space (about 5e8 modes) works without listing it.
 """
 
@@ -221,7 +224,7 @@ class ModeSpace:
         return frozenset(chosen)
 
     def from_active(self, active: Iterable[int]) -> Mode:
-        """The :class:`Mode` with this active set."""
+        """The [`Mode`][hybridkit.modes.space.Mode] with this active set."""
         rows = frozenset(active)
         return self._make(self.number_of(rows), rows)
 

@@ -1,30 +1,35 @@
 r"""The numpy reference: predicting candidate modes over the horizon of eq. (13), many at once.
 
-Over :math:`[t_k, t_k + \Delta T]` the controlled coordinates follow the closed-form
-solution of eq. (7), :math:`\hat w(t) = w_d(t) + e^{-K(t-t_k)}(w(t_k) - w_d(t_k))`, and
-:math:`\hat\phi` is integrated from :math:`\dot{\hat\phi} = u_\sigma(\hat q, t)` of eq. (5)
+Over $[t_k, t_k + \Delta T]$ the controlled coordinates follow the closed-form
+solution of eq. (7), $\hat w(t) = w_d(t) + e^{-K(t-t_k)}(w(t_k) - w_d(t_k))$, and
+$\hat\phi$ is integrated from $\dot{\hat\phi} = u_\sigma(\hat q, t)$ of eq. (5)
 with the classical fourth-order Runge-Kutta method on a fixed step (a fixed, predictable
-cost per decision). The cost's time-varying parameters are predicted from :math:`t_k`
+cost per decision). The cost's time-varying parameters are predicted from $t_k$
 (frozen by default, as in the paper). At every sample the system's flow guards are
 checked (eqs. (11), (12)), then the controller's singularity criterion; the integral of
-:math:`V` (trapezoidal rule) is the objective of eq. (13).
+$V$ (trapezoidal rule) is the objective of eq. (13).
 
-:func:`predict_batch` predicts ``M`` candidates together: lifted rows are masked
-(:mod:`hybridkit.kinematics.batch`), so each RK4 stage is one numpy evaluation for all of
+[`predict_batch`][hybridkit.backend.predict_batch] predicts ``M`` candidates together: lifted rows
+are masked
+([`hybridkit.kinematics.batch`][hybridkit.kinematics.batch]), so each RK4 stage is one numpy
+evaluation for all of
 them. A candidate leaves the batch
 
 - at its first violated flow guard, or where ``A~`` is singular (a
-  :class:`~hybridkit.guards.GuardViolation` named ``"singular configuration"``), or where
+  [`GuardViolation`][hybridkit.guards.base.GuardViolation] named ``"singular configuration"``), or
+  where
   ``V`` is not finite;
 - where the fixed step is too long for its dynamics (a
-  :class:`~hybridkit.errors.PredictionDivergedWarning` names the candidate and the step;
+  [`PredictionDivergedWarning`][hybridkit.errors.PredictionDivergedWarning] names the candidate and
+  the step;
   it is rejected as ``"prediction diverged"``, never ranked). The test is the classical
-  stiffness estimate of the RK4 stages, :math:`|h\lambda| \approx 2\|k_3 - k_2\| /
-  \|k_2 - k_1\|` (exact for :math:`\dot y = \lambda y`), against RK4's stability limit
+  stiffness estimate of the RK4 stages, $|h\lambda| \approx 2\|k_3 - k_2\| /
+  \|k_2 - k_1\|$ (exact for $\dot y = \lambda y$), against RK4's stability limit
   on the negative real axis, 2.785; a non-finite state diverges too;
 - once its partial integral exceeds ``bound`` (valid as a bound for non-negative costs).
 
-When the system's transitions take time (:mod:`hybridkit.control.transitions`) and the mode in
+When the system's transitions take time
+([`hybridkit.control.transitions`][hybridkit.control.transitions]) and the mode in
 force before the switch is given (``source``), each candidate is predicted with the rows
 that are on at each instant: the source's rows until they change, as the transition
 model says, then the candidate's. The instants of those changes are added to the fixed
@@ -32,9 +37,10 @@ grid, so no RK4 step straddles one. The blend of a smoothed controller
 (``system.smoothing``) is not predicted: it lasts a fraction of the horizon, and both
 its laws give the same ``w'``.
 
-:func:`hybridkit.predict` is a batch of one that keeps its trajectory;
-:func:`hybridkit.predict_batch` runs this reference or the compiled kernels
-(:mod:`hybridkit.backend`).
+[`hybridkit.predict`][hybridkit.backend.predict] is a batch of one that keeps its trajectory;
+[`hybridkit.predict_batch`][hybridkit.backend.predict_batch] runs this reference or the compiled
+kernels
+([`hybridkit.backend`][hybridkit.backend]).
 """
 
 from __future__ import annotations
@@ -100,7 +106,7 @@ def predict_batch_numpy(
     ``source`` is the mode in force before the switch; with it, a system whose
     transitions take time predicts each candidate through its transition.
 
-    Returns one :class:`~hybridkit.prediction.outcome.Prediction` per mode, in order.
+    Returns one [`Prediction`][hybridkit.prediction.outcome.Prediction] per mode, in order.
     """
     modes = tuple(modes)
     count = len(modes)
@@ -236,7 +242,7 @@ def predict_batch_numpy(
 
 
 def _stiffness(k1: FloatArray, k2: FloatArray, k3: FloatArray) -> FloatArray:
-    r""":math:`|h\lambda| \approx 2\|k_3 - k_2\|/\|k_2 - k_1\|` per candidate (0 where the
+    r"""$|h\lambda| \approx 2\|k_3 - k_2\|/\|k_2 - k_1\|$ per candidate (0 where the
     stages agree to rounding, which no stiff mode does); infinite where they are not finite."""
     first = np.linalg.norm(k2 - k1, axis=1)
     second = np.linalg.norm(k3 - k2, axis=1)

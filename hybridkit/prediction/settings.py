@@ -1,4 +1,5 @@
-"""How a candidate is predicted over the horizon of eq. (13): :class:`PredictionSettings`."""
+"""How a candidate is predicted over the horizon of eq. (13):
+[`PredictionSettings`][hybridkit.prediction.settings.PredictionSettings]."""
 
 from __future__ import annotations
 
@@ -26,7 +27,8 @@ class PredictionSettings:
 
     Raises:
         ParameterError: for a non-positive horizon or step, a step longer than the
-            horizon, or more than :data:`MAX_PREDICTION_STEPS` steps.
+            horizon, or more than
+            [`MAX_PREDICTION_STEPS`][hybridkit.prediction.settings.MAX_PREDICTION_STEPS] steps.
     """
 
     horizon: float

@@ -1,9 +1,11 @@
 r"""The instants a prediction of eq. (13) is sampled at, and what holds there.
 
-- :func:`closed_form_w`: eq. (7) solved, :math:`\hat w(t)`;
-- :class:`RowTimeline`: each candidate's active rows over the horizon, when the system's
+- [`closed_form_w`][hybridkit.prediction.timeline.closed_form_w]: eq. (7) solved, $\hat w(t)$;
+- [`RowTimeline`][hybridkit.prediction.timeline.RowTimeline]: each candidate's active rows over the
+horizon, when the system's
   transitions take time;
-- :func:`sample_times`: the fixed grid, with the instants where rows change added.
+- [`sample_times`][hybridkit.prediction.timeline.sample_times]: the fixed grid, with the instants
+where rows change added.
 """
 
 from __future__ import annotations
@@ -61,7 +63,7 @@ class RowTimeline:
             self.stacks.append(stack)
 
     def index(self, t: float, starting: bool = True) -> int:
-        """Which of :attr:`stacks` is in force at ``t``: from ``t`` on if ``starting`` (a
+        """Which of ``stacks`` is in force at ``t``: from ``t`` on if ``starting`` (a
         sample, the start of a step), else up to ``t`` (an RK4 stage inside or at the end
         of a step)."""
         if self.times.size == 0:
@@ -71,7 +73,8 @@ class RowTimeline:
         return int(np.searchsorted(self.times, t - 1e-12, side="left"))
 
     def at(self, t: float, starting: bool = True) -> FloatArray:
-        """The masks in force at ``t`` (see :meth:`index`)."""
+        """The masks in force at ``t`` (see
+        [`index`][hybridkit.prediction.timeline.RowTimeline.index])."""
         return self.stacks[self.index(t, starting)]
 
 

@@ -1,4 +1,5 @@
-"""The saved summary of one decision of eq. (13): :class:`DecisionRecord`."""
+"""The saved summary of one decision of eq. (13):
+[`DecisionRecord`][hybridkit.records.decision_record.DecisionRecord]."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from hybridkit.scheduling.decision import Decision
 
 @dataclass(frozen=True)
 class DecisionRecord:
-    """The saved summary of one :class:`~hybridkit.scheduling.decision.Decision`.
+    """The saved summary of one [`Decision`][hybridkit.scheduling.decision.Decision].
 
     Attributes:
         time: Switching instant [s].
@@ -94,7 +95,7 @@ class DecisionRecord:
 
     @classmethod
     def from_json(cls, record: dict[str, Any]) -> DecisionRecord:
-        """The inverse of :meth:`to_json`."""
+        """The inverse of [`to_json`][hybridkit.records.decision_record.DecisionRecord.to_json]."""
         values = dict(record)
         values["costs"] = {int(k): float(v) for k, v in values.get("costs", {}).items()}
         values["rejections"] = {

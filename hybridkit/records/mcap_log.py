@@ -12,13 +12,15 @@ topic                    message
 ``/hybridkit/mode``      ``t`` and the mode number in force
 ``/hybridkit/det``       ``t``, ``det(A~^T A~)``, ``sigma_min`` and the cost ``V``
 ``/hybridkit/margins``   ``t`` and every flow guard's margin by a plain field name
-                         (:func:`plain_field`: ``eq_12_det_a_t_a_c_s``)
+                         ([`plain_field`][hybridkit.records.mcap_log.plain_field]:
+                         ``eq_12_det_a_t_a_c_s``)
 ``/hybridkit/channels``  ``t`` and every extra channel by name (the obstacle, ...)
-``/hybridkit/decisions`` one :class:`~hybridkit.records.result.DecisionRecord` per switch
+``/hybridkit/decisions`` one [`DecisionRecord`][hybridkit.records.decision_record.DecisionRecord]
+per switch
 ======================== ============================================================
 
-With a :class:`~hybridkit.records.scene.RobotScene`, what Foxglove's 3D panel draws,
-in Foxglove's own schemas (:mod:`hybridkit.records.foxglove`), at most
+With a [`RobotScene`][hybridkit.records.scene.RobotScene], what Foxglove's 3D panel draws,
+in Foxglove's own schemas ([`hybridkit.records.foxglove`][hybridkit.records.foxglove]), at most
 ``scene.rate`` times a second:
 
 ======================== ============================================================
@@ -40,10 +42,13 @@ Floats keep every bit (JSON numbers are printed with ``repr``); a non-finite one
 written as ``{"$float": "NaN"}`` (or ``"Infinity"``, ``"-Infinity"``), which JSON has
 no number for.
 
-:class:`McapRunWriter` writes as a run goes, unchunked and flushed after every sample,
-so a process that dies keeps every sample written before; :func:`read_mcap` reads such
+[`McapRunWriter`][hybridkit.records.mcap_log.McapRunWriter] writes as a run goes, unchunked and
+flushed after every sample,
+so a process that dies keeps every sample written before;
+[`read_mcap`][hybridkit.records.mcap_log.read_mcap] reads such
 a file too (then ``stopped_by`` says the log ended early). When the run ends,
-:meth:`McapRunWriter.finish` rewrites the file chunked (zstd) and indexed, so that
+[`McapRunWriter.finish`][hybridkit.records.mcap_log.McapRunWriter.finish] rewrites the file chunked
+(zstd) and indexed, so that
 readers seek by time and topic, and replaces the streamed file with it atomically.
 """
 
@@ -121,7 +126,8 @@ def plain_field(name: str) -> str:
 
 
 def plain_fields(names: Sequence[str]) -> list[str]:
-    """:func:`plain_field` of each name, a number appended where two would coincide."""
+    """[`plain_field`][hybridkit.records.mcap_log.plain_field] of each name, a number appended where
+    two would coincide."""
     fields: list[str] = []
     for name in names:
         field, count = plain_field(name), 2
@@ -299,7 +305,8 @@ class McapRunWriter:
         self.stream.flush()
 
     def sample_of(self, result: SimulationResult, j: int) -> None:
-        """Sample ``j`` of a recorded ``result``, as :meth:`sample`."""
+        """Sample ``j`` of a recorded ``result``, as
+        [`sample`][hybridkit.records.mcap_log.McapRunWriter.sample]."""
         self.sample(
             float(result.times[j]),
             result.q[j],
@@ -319,7 +326,8 @@ class McapRunWriter:
 
     def finish(self, stopped_by: str, indexed: bool = True) -> None:
         """Write ``stopped_by`` and the summary, close the file and (with ``indexed``)
-        rewrite it chunked and indexed (:func:`write_indexed`)."""
+        rewrite it chunked and indexed
+        ([`write_indexed`][hybridkit.records.mcap_log.write_indexed])."""
         if self.finished:
             return
         self.writer.add_metadata("hybridkit.end", {"stopped_by": stopped_by})
@@ -471,8 +479,8 @@ def _records(
 
 
 def read_mcap(path: Path | str) -> dict[str, Any]:
-    """The fields of the :class:`~hybridkit.records.result.SimulationResult` written to
-    ``path``, by name (:meth:`~hybridkit.records.result.SimulationResult.from_mcap`
+    """The fields of the [`SimulationResult`][hybridkit.records.result.SimulationResult] written to
+    ``path``, by name ([`from_mcap`][hybridkit.records.result.SimulationResult.from_mcap]
     builds the result).
 
     Raises:

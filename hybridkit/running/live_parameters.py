@@ -1,23 +1,29 @@
 r"""Cost parameters measured live, as section 5 measured its obstacle.
 
 The paper's experiment moved the obstacle by hand and measured it with the same
-motion-capture system as the head. :class:`LiveParameters` is a
-:class:`~hybridkit.costs.parameters.ParameterSource` fed by such measurements as they
-arrive (:meth:`LiveParameters.push`, from a receiving thread):
+motion-capture system as the head.
+[`LiveParameters`][hybridkit.running.live_parameters.LiveParameters] is a
+[`ParameterSource`][hybridkit.costs.parameters.ParameterSource] fed by such measurements as they
+arrive ([`LiveParameters.push`][hybridkit.running.live_parameters.LiveParameters.push], from a
+receiving thread):
 
-- :meth:`LiveParameters.at` is the latest measurement, the position eq. (9) uses;
-- :meth:`LiveParameters.rate` is the velocity fitted by least squares to the
+- [`LiveParameters.at`][hybridkit.running.live_parameters.LiveParameters.at] is the latest
+measurement, the position eq. (9) uses;
+- [`LiveParameters.rate`][hybridkit.running.live_parameters.LiveParameters.rate] is the velocity
+fitted by least squares to the
   measurements of the last ``window`` seconds, which the ``"constant_velocity"``
   prediction of eq. (13) extrapolates with (zero from a single measurement);
-- both refuse, with a :class:`~hybridkit.errors.MeasurementError` naming the source, a
+- both refuse, with a [`MeasurementError`][hybridkit.errors.MeasurementError] naming the source, a
   source that has had no measurement, whose latest is older than ``max_age`` or is not
   finite. On a robot that error ends the run with the torque off
-  (:func:`hybridkit.run_realtime`), at the first control cycle that reads it.
+  ([`hybridkit.run_realtime`][hybridkit.running.realtime.run_realtime]), at the first control cycle
+  that reads it.
 
 Unlike a scripted source, its value is the latest estimate *when it is read*: ``t`` (the
 run's time) only labels the reading, the age is measured on ``clock``. A system holding
 one is not picklable (a lock and a thread feed it): an
-:class:`~hybridkit.AheadOfTimeScheduler` over it uses a worker thread.
+[`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler] over it uses a worker
+thread.
 """
 
 from __future__ import annotations
@@ -72,7 +78,7 @@ class LiveParameters:
             self._note = problem
 
     def push(self, values: ArrayLike, stamp: float | None = None) -> None:
-        """Add a measurement taken at ``stamp`` on :attr:`clock` (now if None)."""
+        """Add a measurement taken at ``stamp`` on ``clock`` (now if None)."""
         vector = np.array(values, dtype=float).reshape(-1)
         if vector.size != self.size:
             raise DimensionError(f"measurement of {self.name}", f"({self.size},)", vector.shape)

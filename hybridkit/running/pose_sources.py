@@ -1,18 +1,23 @@
-r"""Where a robot's controlled coordinates :math:`w` come from on hardware.
+r"""Where a robot's controlled coordinates $w$ come from on hardware.
 
-Eq. (5) needs :math:`w` (the snake's head pose) at every control cycle. A
-:class:`PoseSource` gives it from the measured joint angles :math:`\phi`, the mode in
+Eq. (5) needs $w$ (the snake's head pose) at every control cycle. A
+[`PoseSource`][hybridkit.running.pose_sources.PoseSource] gives it from the measured joint angles
+$\phi$, the mode in
 force and the time:
 
-- :class:`OdometryPoseSource` integrates eq. (2), :math:`\tilde A \dot w = \tilde B
-  \dot\phi`, over the measured joint increments (the default without an external pose;
-  it drifts with wheel slip, as odometry does); :func:`odometry_increment` is that step,
+- [`OdometryPoseSource`][hybridkit.running.pose_sources.OdometryPoseSource] integrates eq. (2),
+$\tilde A \dot w = \tilde B
+  \dot\phi$, over the measured joint increments (the default without an external pose;
+  it drifts with wheel slip, as odometry does);
+  [`odometry_increment`][hybridkit.running.pose_sources.odometry_increment] is that step,
   for any set of grounded rows (an emulated body uses it too);
-- :class:`SimulatedPoseSource` reads a simulated body (tests, an emulator).
+- [`SimulatedPoseSource`][hybridkit.running.pose_sources.SimulatedPoseSource] reads a simulated body
+(tests, an emulator).
 
 A robot package adds its own (an external tracker). Every source is read
-through :func:`checked_pose`: a non-finite pose, or one older than ``max_age``, raises
-:class:`~hybridkit.errors.PoseError`, which stops the robot.
+through [`checked_pose`][hybridkit.running.pose_sources.checked_pose]: a non-finite pose, or one
+older than ``max_age``, raises
+[`PoseError`][hybridkit.errors.PoseError], which stops the robot.
 """
 
 from __future__ import annotations
@@ -34,7 +39,8 @@ class PoseSample:
     """A pose and the time it was taken (on the caller's clock) [s].
 
     ``note`` says why no newer pose has come, if the source knows (a tracker that lost
-    the body); :func:`checked_pose` adds it to the message of a stale pose.
+    the body); [`checked_pose`][hybridkit.running.pose_sources.checked_pose] adds it to the message
+    of a stale pose.
     """
 
     w: FloatArray
@@ -43,7 +49,7 @@ class PoseSample:
 
 
 class PoseSource(Protocol):
-    """Gives :math:`w` at time ``t`` from the measured joints and the mode in force."""
+    """Gives $w$ at time ``t`` from the measured joints and the mode in force."""
 
     def read(self, t: float, phi: FloatArray, mode: Mode) -> PoseSample:
         """The latest pose (its ``time`` on the caller's clock)."""
@@ -80,9 +86,9 @@ def odometry_increment(
     phi_after: FloatArray,
     rows: Sequence[int],
 ) -> FloatArray:
-    r""":math:`\Delta w` from eq. (2), :math:`\tilde A \Delta w = \tilde B \Delta\phi`, in ``rows``.
+    r"""$\Delta w$ from eq. (2), $\tilde A \Delta w = \tilde B \Delta\phi$, in ``rows``.
 
-    Evaluated at the midpoint :math:`(w, \phi + \Delta\phi / 2)` (the pose changes with the
+    Evaluated at the midpoint $(w, \phi + \Delta\phi / 2)$ (the pose changes with the
     joints), in the least-squares sense: exact when the joint motion satisfies the rows.
     ``rows`` need not form a mode (an emulated body's wheels down mid-lift).
     """
@@ -95,7 +101,8 @@ def odometry_increment(
 
 @dataclass
 class OdometryPoseSource:
-    r"""Dead reckoning: :func:`odometry_increment` in the rows of the mode in force.
+    r"""Dead reckoning: [`odometry_increment`][hybridkit.running.pose_sources.odometry_increment] in
+    the rows of the mode in force.
 
     Args:
         model: The compiled kinematic model.

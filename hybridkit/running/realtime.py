@@ -1,21 +1,29 @@
-r"""Running the hybrid loop on a robot: the loop of :mod:`hybridkit.running.hybrid_loop` with a
+r"""Running the hybrid loop on a robot: the loop of
+[`hybridkit.running.hybrid_loop`][hybridkit.running.hybrid_loop] with a
 measured plant.
 
-Each control cycle (``RealTimeSettings.rate``) of :class:`RealTimePlant`:
+Each control cycle (``RealTimeSettings.rate``) of
+[`RealTimePlant`][hybridkit.running.realtime.RealTimePlant]:
 
-1. read the actuated coordinates :math:`\phi` (:meth:`Actuators.read`);
-2. the controlled coordinates :math:`w` from a pose source
-   (:func:`~hybridkit.running.pose_sources.checked_pose`: stale or non-finite stops the robot);
+1. read the actuated coordinates $\phi$
+([`Actuators.read`][hybridkit.running.realtime.Actuators.read]);
+2. the controlled coordinates $w$ from a pose source
+   ([`checked_pose`][hybridkit.running.pose_sources.checked_pose]: stale or non-finite stops the
+   robot);
 3. at each switching instant the scheduler picks the mode (eq. (13));
-4. :math:`u` of eq. (5) in that mode, limited to ``velocity_limit``, integrated into the
-   joint goals, which :meth:`Actuators.command` sends (the robot package also realises
+4. $u$ of eq. (5) in that mode, limited to ``velocity_limit``, integrated into the
+   joint goals, which [`Actuators.command`][hybridkit.running.realtime.Actuators.command] sends (the
+   robot package also realises
    the mode there, for instance by lifting a wheel);
 5. the system's stop guards end the run where a margin crosses zero.
 
-:func:`run_realtime` ends every run, whatever ends it (the duration, a stop guard, a
-:class:`~hybridkit.errors.HardwareError`, any other exception, Ctrl-C, SIGTERM or
-SIGHUP), with :meth:`Actuators.stop` (torque off); the samples gathered up to then are
-kept in the :class:`RealTimeRun`, returned or carried by the error raised.
+[`run_realtime`][hybridkit.running.realtime.run_realtime] ends every run, whatever ends it (the
+duration, a stop guard, a
+[`HardwareError`][hybridkit.errors.HardwareError], any other exception, Ctrl-C, SIGTERM or
+SIGHUP), with [`Actuators.stop`][hybridkit.running.realtime.Actuators.stop] (torque off); the
+samples gathered up to then are
+kept in the [`RealTimeRun`][hybridkit.running.realtime.RealTimeRun], returned or carried by the
+error raised.
 """
 
 from __future__ import annotations
@@ -126,7 +134,8 @@ class RealTimeRun:
             ``stopped_by`` says why it ended early (empty if it ran its duration).
         achieved_rate_hz: Cycles per second of wall time.
         overruns: Cycles that took longer than the period.
-        stop_problems: What :meth:`Actuators.stop` could not confirm.
+        stop_problems: What [`Actuators.stop`][hybridkit.running.realtime.Actuators.stop] could not
+            confirm.
     """
 
     result: SimulationResult
@@ -169,7 +178,7 @@ class RealTimePlant:
     def start(self, mode: Mode, w_start: FloatArray | None = None) -> None:
         """Enable the actuators; time starts now, in ``mode``. ``w_start`` (the
         reference ``w_d(0)``) is what the first measurement's angles are unwrapped
-        against (:attr:`RealTimeSettings.angles`)."""
+        against (``RealTimeSettings.angles``)."""
         self.goals = np.asarray(self.actuators.start(), dtype=float)
         self._mode = mode
         self._previous_w = None if w_start is None else np.asarray(w_start, dtype=float)
@@ -198,7 +207,8 @@ class RealTimePlant:
         """Control cycles in ``mode`` until ``t_end``; "" or the stop guard that fired.
 
         Eq. (5) follows the system's transition model and smoothing
-        (:class:`~hybridkit.control.switching.SwitchingController`); the robot's own rows follow
+        ([`SwitchingController`][hybridkit.control.switching.SwitchingController]); the robot's own
+        rows follow
         the actuators.
         """
         if self._controller is None:
@@ -229,7 +239,8 @@ class RealTimePlant:
                 self.sleep(period - elapsed)
 
     def achieved_rate(self, cycles: int) -> float:
-        """Cycles per second of wall time since :meth:`start`."""
+        """Cycles per second of wall time since
+        [`start`][hybridkit.running.realtime.Actuators.start]."""
         return cycles / max(self.clock() - self.started, 1e-9)
 
 
@@ -249,7 +260,8 @@ def run_realtime(
     """Run ``system`` on the robot behind ``actuators`` (see the module docstring).
 
     ``sink`` receives every sample and decision as it is recorded (an
-    :class:`~hybridkit.records.mcap_log.McapRunWriter`, so a crash keeps the log to the last
+    [`McapRunWriter`][hybridkit.records.mcap_log.McapRunWriter], so a crash keeps the log to the
+    last
     cycle).
 
     Returns the run when it lasts its duration.

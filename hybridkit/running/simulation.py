@@ -1,13 +1,16 @@
-r"""Simulating the hybrid loop of eq. (3): the loop of :mod:`hybridkit.running.hybrid_loop` with
+r"""Simulating the hybrid loop of eq. (3): the loop of
+[`hybridkit.running.hybrid_loop`][hybridkit.running.hybrid_loop] with
 an integrated plant.
 
-Over :math:`[t_k, t_{k+1})` the :class:`OdePlant` integrates :math:`\dot q = (\dot w, u)`
-with ``u`` of eq. (5) and :math:`\tilde A_\sigma \dot w = \tilde B_\sigma u` by
+Over $[t_k, t_{k+1})$ the [`OdePlant`][hybridkit.running.simulation.OdePlant] integrates $\dot q =
+(\dot w, u)$
+with ``u`` of eq. (5) and $\tilde A_\sigma \dot w = \tilde B_\sigma u$ by
 ``scipy.integrate.solve_ivp`` (adaptive, error-controlled), sampled every ``dt``; the
 system's stop guards are ``solve_ivp`` events that end the run where a margin crosses
 zero.
 
-:func:`simulate` is a pure function of its arguments and ``seed``: the only random
+[`simulate`][hybridkit.running.simulation.simulate] is a pure function of its arguments and
+``seed``: the only random
 numbers come from ``numpy.random.default_rng(seed)``, handed to the scheduler, and every
 argument pickles, so runs can be farmed out to process pools or Dask workers. Only the
 measured decision times are not reproducible.
@@ -69,7 +72,9 @@ class SimulationSettings:
 
     Raises:
         ParameterError: for a value out of range, or a run of more than
-            :data:`MAX_SAMPLES` samples or :data:`MAX_SWITCHING_INSTANTS` decisions.
+            [`MAX_SAMPLES`][hybridkit.running.simulation.MAX_SAMPLES] samples or
+            [`MAX_SWITCHING_INSTANTS`][hybridkit.running.simulation.MAX_SWITCHING_INSTANTS]
+            decisions.
     """
 
     duration: float
@@ -134,7 +139,7 @@ def simulate(
         system: Model, modes, graph, guards, controller, cost and reference.
         scheduler: Chooses the mode at each switching instant.
         q0: Initial configuration ``(w, phi)``.
-        initial_mode: The mode in force before the first decision (:math:`\\sigma_{-1}`).
+        initial_mode: The mode in force before the first decision ($\\sigma_{-1}$).
         settings: Duration, sampling, switching period and integrator.
         channels: Extra quantities to record, by name.
         seed: Seeds the generator handed to the scheduler.

@@ -1,15 +1,16 @@
-"""Mode scheduling: choosing :math:`\\sigma_k` at each switching instant (eqs. (3), (13)).
+"""Mode scheduling: choosing $\\sigma_k$ at each switching instant (eqs. (3), (13)).
 
-- :mod:`~hybridkit.scheduling.decision`: the :class:`ModeScheduler` protocol and the
-  :class:`Decision` record;
-- :mod:`~hybridkit.scheduling.fixed`: one mode throughout;
-- :mod:`~hybridkit.scheduling.random_switching`: seeded random allowed switches;
-- :mod:`~hybridkit.scheduling.exhaustive`: the full search of eq. (13), the reference;
-- :mod:`~hybridkit.scheduling.pruned`: the same minimiser by lattice pruning and batched
+- [`decision`][hybridkit.scheduling.decision]: the
+[`ModeScheduler`][hybridkit.scheduling.decision.ModeScheduler] protocol and the
+  [`Decision`][hybridkit.scheduling.decision.Decision] record;
+- [`fixed`][hybridkit.scheduling.fixed]: one mode throughout;
+- [`random_switching`][hybridkit.scheduling.random_switching]: seeded random allowed switches;
+- [`exhaustive`][hybridkit.scheduling.exhaustive]: the full search of eq. (13), the reference;
+- [`pruned`][hybridkit.scheduling.pruned]: the same minimiser by lattice pruning and batched
   prediction;
-- :mod:`~hybridkit.scheduling.local`: the same objective over a neighbourhood of the
+- [`local`][hybridkit.scheduling.local]: the same objective over a neighbourhood of the
   current mode and seeded random candidates, for large mode spaces;
-- :mod:`~hybridkit.scheduling.ahead`: any of them, computed one switching period ahead
+- [`ahead`][hybridkit.scheduling.ahead]: any of them, computed one switching period ahead
   in a worker, so a robot's loop never waits for a decision.
 """
 

@@ -1,8 +1,9 @@
 """What every mode scheduler is given and what it returns, and the helpers they share.
 
-A scheduler picks :math:`\\sigma_k` at the switching instant :math:`t_k` of eq. (3) for a
-:class:`~hybridkit.system.HybridSystem`, from the state, the time and the current and
-previous modes, and reports a :class:`Decision`: the candidates it looked at, the
+A scheduler picks $\\sigma_k$ at the switching instant $t_k$ of eq. (3) for a
+[`HybridSystem`][hybridkit.system.HybridSystem], from the state, the time and the current and
+previous modes, and reports a [`Decision`][hybridkit.scheduling.decision.Decision]: the candidates
+it looked at, the
 predicted cost of each one it ranked, the guard that rejected each one it did not, and
 how long it took.
 """
@@ -28,13 +29,13 @@ from hybridkit.validation import FloatArray
 
 @dataclass(frozen=True)
 class DecisionContext:
-    """The inputs of a decision at :math:`t_k`.
+    """The inputs of a decision at $t_k$.
 
     Attributes:
-        q: The configuration at :math:`t_k`.
-        t: The switching instant :math:`t_k` [s].
-        current: The mode in force just before :math:`t_k` (:math:`\\sigma_{k-1}`).
-        previous: The mode before that (:math:`\\sigma_{k-2}`; the current one at start).
+        q: The configuration at $t_k$.
+        t: The switching instant $t_k$ [s].
+        current: The mode in force just before $t_k$ ($\\sigma_{k-1}$).
+        previous: The mode before that ($\\sigma_{k-2}$; the current one at start).
         step: The index ``k`` of the switching instant.
     """
 
@@ -63,7 +64,8 @@ class Decision:
         bounded: Candidates dropped by branch and bound (their partial cost already
             exceeded a complete one): neither costed nor rejected.
         late: True when a decision computed ahead of time was not ready at its instant
-            and the current mode was kept (:mod:`hybridkit.scheduling.ahead`).
+            and the current mode was kept
+            ([`hybridkit.scheduling.ahead`][hybridkit.scheduling.ahead]).
     """
 
     time: float
@@ -112,8 +114,9 @@ def first_switch_violation(
 def switch_violations(
     system: HybridSystem, context: DecisionContext, targets: tuple[Mode, ...]
 ) -> dict[Mode, GuardViolation]:
-    """:func:`first_switch_violation` of every target, each guard evaluated once for all
-    the targets it guards (:meth:`~hybridkit.SwitchGuard.margin_batch`)."""
+    """[`first_switch_violation`][hybridkit.scheduling.decision.first_switch_violation] of every
+    target, each guard evaluated once for all
+    the targets it guards ([`margin_batch`][hybridkit.guards.base.SwitchGuard.margin_batch])."""
     current = context.current
     guards_of = {target: system.graph.guard(Transition(current, target)) for target in targets}
     margins: dict[tuple[int, Mode], float] = {}
@@ -223,9 +226,10 @@ def least_cost_decision(
     bounded: tuple[Mode, ...] = (),
     keep_current: bool = True,
 ) -> Decision:
-    """:func:`cheapest_decision` when some candidate is feasible, else
-    :func:`fallback_decision` (``keep_current``) or
-    :class:`~hybridkit.errors.NoFeasibleModeError` at once."""
+    """[`cheapest_decision`][hybridkit.scheduling.decision.cheapest_decision] when some candidate is
+    feasible, else
+    [`fallback_decision`][hybridkit.scheduling.decision.fallback_decision] (``keep_current``) or
+    [`NoFeasibleModeError`][hybridkit.errors.NoFeasibleModeError] at once."""
     if costs:
         return cheapest_decision(system, context, candidates, costs, rejections, started, bounded)
     if not keep_current:

@@ -1,7 +1,8 @@
 r"""Eq. (13) over a neighbourhood of the current mode: a local graph search for large n.
 
 The exact search predicts every allowed successor, which a 20-link snake's 524 097
-modes rule out. :class:`LocalSearchScheduler` minimises the same predicted integral
+modes rule out. [`LocalSearchScheduler`][hybridkit.scheduling.local.LocalSearchScheduler] minimises
+the same predicted integral
 over
 
 - the modes within ``changes`` lifted or grounded rows of the current mode (the mode
@@ -10,7 +11,7 @@ over
   run's seeded generator, so the search can leave a poor neighbourhood,
 
 keeping only switches the graph allows, under the same switch and flow guards, and
-evaluates them with :class:`~hybridkit.scheduling.pruned.PrunedExactScheduler`'s
+evaluates them with [`PrunedExactScheduler`][hybridkit.scheduling.pruned.PrunedExactScheduler]'s
 lattice pruning and batched prediction. With ``changes`` at least the number of free
 rows, and a graph that allows every switch, it is the exact search.
 """
@@ -41,7 +42,8 @@ class LocalSearchScheduler:
         changes: Neighbourhood radius: rows toggled at most (``k``).
         random_candidates: Modes drawn at random per decision, beyond the neighbourhood.
         cost_is_nonnegative: Allow branch and bound (only valid for ``V >= 0``).
-        keep_current: As for :class:`~hybridkit.scheduling.exhaustive.ExhaustiveScheduler`.
+        keep_current: As for
+            [`ExhaustiveScheduler`][hybridkit.scheduling.exhaustive.ExhaustiveScheduler].
     """
 
     settings: PredictionSettings

@@ -9,7 +9,7 @@ Files are written atomically. Each module file starts with a line holding a SHA-
 its key and source, and each recipe record a SHA-256 of its recipe and key; both are
 checked *before* anything is executed. A file that fails (empty, truncated, garbage,
 edited, or a valid module of another model) is reported once by a
-:class:`~hybridkit.errors.CacheIntegrityWarning` naming it, and regenerated.
+[`CacheIntegrityWarning`][hybridkit.errors.CacheIntegrityWarning] naming it, and regenerated.
 """
 
 from __future__ import annotations
@@ -96,7 +96,8 @@ class CompilationCache:
 
     @classmethod
     def default(cls) -> CompilationCache:
-        """The process-wide cache in :func:`default_cache_directory`."""
+        """The process-wide cache in
+        [`default_cache_directory`][hybridkit.symbolic.cache.default_cache_directory]."""
         global _DEFAULT
         if _DEFAULT is None or _DEFAULT.directory != default_cache_directory():
             _DEFAULT = cls(default_cache_directory())
@@ -139,7 +140,8 @@ class CompilationCache:
             )
 
     def get_recipe(self, recipe: str) -> dict[str, object] | None:
-        """What :meth:`put_recipe` recorded for ``recipe`` (with its source cached), or None.
+        """What [`put_recipe`][hybridkit.symbolic.cache.CompilationCache.put_recipe] recorded for
+        ``recipe`` (with its source cached), or None.
 
         A *recipe* is a text that fully determines a declaration (a builder's name, its
         parameters and a hash of its source code): it lets a warm start skip building

@@ -1,17 +1,20 @@
 """Turning sympy expressions into source code: one printer layer, several targets.
 
 Every output of one generated function shares one common-subexpression elimination
-(:func:`eliminate_common_subexpressions`, ``sympy.cse``), so the trigonometry of a long
+([`eliminate_common_subexpressions`][hybridkit.symbolic.codegen.eliminate_common_subexpressions],
+``sympy.cse``), so the trigonometry of a long
 kinematic chain is evaluated once. The targets print the same eliminated expressions:
 
 - Python ``scalar``: ``q`` is one configuration, shape ``(n_q,)``; scalar maths through
-  the :mod:`math` module (much faster than numpy ufuncs on Python floats);
+  the ``math`` module (much faster than numpy ufuncs on Python floats);
 - Python ``batch``: ``q`` has shape ``(n_q, N)``; numpy ufuncs, outputs gain a leading
   axis ``N``;
 - Python ``kernel``: ``q`` is one configuration; the arrays are written into output
   arguments (zeroed first) and only scalar outputs are returned, so the function
-  allocates nothing. It is plain Python that numba compiles (:mod:`hybridkit.kernels`);
-- C99 (:func:`generate_c_function`): a ``void`` function of ``const double`` input
+  allocates nothing. It is plain Python that numba compiles
+  ([`hybridkit.kernels`][hybridkit.kernels]);
+- C99 ([`generate_c_function`][hybridkit.symbolic.codegen.generate_c_function]): a ``void`` function
+of ``const double`` input
   arrays writing row-major output arrays, with no allocation.
 
 Floats are printed with ``repr`` (17 significant digits) so the generated code

@@ -1,10 +1,12 @@
 r"""Compiled scalar functions of ``q`` and their exact gradients.
 
 User cost terms (for instance the obstacle term of eq. (9)) are written as one sympy
-expression :math:`f(q, p)` of the coordinates and of run-time parameters :math:`p` (an
-obstacle's position). :func:`compile_scalar_function` differentiates it symbolically and
+expression $f(q, p)$ of the coordinates and of run-time parameters $p$ (an
+obstacle's position).
+[`compile_scalar_function`][hybridkit.symbolic.compiled_function.compile_scalar_function]
+differentiates it symbolically and
 compiles value and gradient together with the same code generator and cache as the
-model, so the gradient :math:`\eta` of eq. (5) is analytic, never a finite difference.
+model, so the gradient $\eta$ of eq. (5) is analytic, never a finite difference.
 """
 
 from __future__ import annotations
@@ -82,11 +84,12 @@ def compile_scalar_recipe(
     build: Callable[[], tuple[sp.Expr, Sequence[sp.Symbol], Sequence[sp.Symbol]]],
     cache: CompilationCache | None = None,
 ) -> CompiledScalarFunction:
-    """:func:`compile_scalar_function` of ``build()``'s (expression, q, parameters),
+    """[`compile_scalar_function`][hybridkit.symbolic.compiled_function.compile_scalar_function] of
+    ``build()``'s (expression, q, parameters),
     without calling ``build`` when ``recipe`` is known to the cache.
 
     ``recipe`` must determine the expression completely (see
-    :func:`hybridkit.symbolic.compiled_model.compile_recipe`).
+    [`hybridkit.symbolic.compiled_model.compile_recipe`][hybridkit.symbolic.compiled_model.compile_recipe]).
     """
     store = cache if cache is not None else CompilationCache.default()
     known = store.lookup_recipe(recipe)
@@ -104,7 +107,7 @@ def compile_scalar_recipe(
 
 
 class CompiledScalarFunction:
-    """A compiled :math:`f(q, p)` with its gradient :math:`\\partial f/\\partial q`.
+    """A compiled $f(q, p)$ with its gradient $\\partial f/\\partial q$.
 
     Calls take ``q`` (float array ``(n_q,)``) and ``p`` (float array ``(n_p,)``); the
     batch forms take ``(n_q, N)`` and ``(n_p, N)`` and return arrays over ``N``.

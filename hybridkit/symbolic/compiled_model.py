@@ -1,8 +1,11 @@
-"""The compiled, numeric form of a :class:`~hybridkit.symbolic.model.KinematicModel`.
+"""The compiled, numeric form of a [`KinematicModel`][hybridkit.symbolic.model.KinematicModel].
 
-:func:`compile_model` derives eq. (1), generates one Python module (scalar and batch
-functions, see :mod:`hybridkit.symbolic.codegen`) plus the model's metadata, and keeps it
-in a :class:`~hybridkit.symbolic.cache.CompilationCache`. A :class:`CompiledModel` is
+[`compile_model`][hybridkit.symbolic.compiled_model.compile_model] derives eq. (1), generates one
+Python module (scalar and batch
+functions, see [`hybridkit.symbolic.codegen`][hybridkit.symbolic.codegen]) plus the model's
+metadata, and keeps it
+in a [`CompilationCache`][hybridkit.symbolic.cache.CompilationCache]. A
+[`CompiledModel`][hybridkit.symbolic.compiled_model.CompiledModel] is
 rebuilt from that source alone, which is also how it pickles (for process pools and
 Dask workers).
 """
@@ -113,7 +116,8 @@ KERNEL_FUNCTIONS = (
     "collision_ends",
 )
 """The functions also generated as allocation-free kernels (``<name>_kernel(q, out...)``)
-for numba (:mod:`hybridkit.kernels`), kept as text in the module's ``KERNEL_SOURCE``."""
+for numba ([`hybridkit.kernels`][hybridkit.kernels]), kept as text in the module's
+``KERNEL_SOURCE``."""
 
 
 def _dimension(model: KinematicModel) -> int:
@@ -144,7 +148,8 @@ def compile_recipe(
     """The compiled model that ``build()`` declares, without calling it when ``recipe`` is known.
 
     ``recipe`` must determine the declaration completely: name the builder, give its
-    parameters and a hash of its source (:func:`hybridkit.symbolic.source_hash`). A warm
+    parameters and a hash of its source
+    ([`hybridkit.symbolic.source_hash`][hybridkit.symbolic.cache.source_hash]). A warm
     start then skips building the sympy declaration, which for a 20-link snake costs
     longer than loading the generated code.
     """
@@ -207,7 +212,8 @@ class CompiledModel:
     """Fast numeric evaluation of a kinematic model's eq. (1) and geometry.
 
     Args:
-        source: The generated module source (from :func:`generate_model_source`).
+        source: The generated module source (from
+            [`generate_model_source`][hybridkit.symbolic.compiled_model.generate_model_source]).
         key: Its cache key, kept for messages and reproducibility.
 
     Attributes:
@@ -249,9 +255,12 @@ class CompiledModel:
             name: namespace[name] for name in GeneratedFunctions.__dataclass_fields__
         }
         self.unchecked = GeneratedFunctions(**functions)
-        """The generated functions, which check nothing (see :class:`GeneratedFunctions`)."""
+        """The generated functions, which check nothing (see
+        [`GeneratedFunctions`][hybridkit.symbolic.compiled_model.GeneratedFunctions])."""
         self.kernel_source: str = str(namespace.get("KERNEL_SOURCE", ""))
-        """The plain-Python kernels of :data:`KERNEL_FUNCTIONS`, for numba to compile."""
+        """The plain-Python kernels of
+        [`KERNEL_FUNCTIONS`][hybridkit.symbolic.compiled_model.KERNEL_FUNCTIONS], for numba to
+        compile."""
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (CompiledModel, (self.source, self.key))

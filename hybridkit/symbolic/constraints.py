@@ -1,4 +1,5 @@
-"""The symbolic matrices of eq. (1), as a model derives them: :class:`SymbolicConstraints`."""
+"""The symbolic matrices of eq. (1), as a model derives them:
+[`SymbolicConstraints`][hybridkit.symbolic.constraints.SymbolicConstraints]."""
 
 from __future__ import annotations
 

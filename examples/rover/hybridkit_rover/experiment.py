@@ -7,7 +7,8 @@
   polygon of the wheels down, the joint limits; switch guard eq. (10);
 - stop guards: a joint at its limit, a near-singular configuration.
 
-:func:`run_scenario` is a pure function of the scenario (and its seed).
+[`run_scenario`][hybridkit_rover.experiment.run_scenario] is a pure function of the scenario (and
+its seed).
 """
 
 from __future__ import annotations
@@ -77,7 +78,8 @@ class RoverExperiment:
 def build_experiment(
     scenario: RoverScenario, cache: CompilationCache | None = None
 ) -> RoverExperiment:
-    """Assemble the rover and its :class:`hybridkit.HybridSystem` (see the module doc)."""
+    """Assemble the rover and its [`hybridkit.HybridSystem`][hybridkit.system.HybridSystem] (see the
+    module doc)."""
     r, c = scenario.robot, scenario.controller
     rover = Rover(RoverGeometry(leg_length=r.leg_length, leg_radius=r.leg_radius), cache)
     model = rover.model
@@ -147,10 +149,12 @@ SUMMARY_KEYS = (
     "decision_time_ms_median",
     "wall_time_s",
 )
+"""The keys of a rover run's ``summary.json``, in order."""
 
 
 def summarize(run: RoverRun) -> dict[str, object]:
-    """The run's summary (keys :data:`SUMMARY_KEYS`): ``distance`` is how far the chassis
+    """The run's summary (keys [`SUMMARY_KEYS`][hybridkit_rover.experiment.SUMMARY_KEYS]):
+    ``distance`` is how far the chassis
     centre travelled [m]; ``completed`` whether it ran its duration."""
     result = run.result
     if result.times.size == 0:

@@ -10,7 +10,7 @@
 
 Every key has a default (the bundled ``walk`` scenario's values); an unknown table or
 key, a value of the wrong type or out of range is refused with a
-:class:`hybridkit.errors.ConfigurationError` naming it.
+[`hybridkit.errors.ConfigurationError`][hybridkit.errors.ConfigurationError] naming it.
 """
 
 from __future__ import annotations

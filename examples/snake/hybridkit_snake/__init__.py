@@ -1,14 +1,14 @@
 """The wheeled snake robot of Tanaka & Matsuno on hybridkit.
 
-- :mod:`~hybridkit_snake.robot`: the n-link model (section 2) and its modes (eq. (4));
-- :mod:`~hybridkit_snake.cost`: the cost of eq. (9);
-- :mod:`~hybridkit_snake.obstacle`: the moving obstacle, clearance and collision;
-- :mod:`~hybridkit_snake.scenario`: scenario files (section 4's values ship as ``paper``);
-- :mod:`~hybridkit_snake.experiment`: guards (10)-(12), schedulers, runs;
-- :mod:`~hybridkit_snake.summary`, :mod:`~hybridkit_snake.plots`,
-  :mod:`~hybridkit_snake.arguments`, :mod:`~hybridkit_snake.cli`: outputs and the
+- [`robot`][hybridkit_snake.robot]: the n-link model (section 2) and its modes (eq. (4));
+- [`cost`][hybridkit_snake.cost]: the cost of eq. (9);
+- [`obstacle`][hybridkit_snake.obstacle]: the moving obstacle, clearance and collision;
+- [`scenario`][hybridkit_snake.scenario]: scenario files (section 4's values ship as ``paper``);
+- [`experiment`][hybridkit_snake.experiment]: guards (10)-(12), schedulers, runs;
+- [`summary`][hybridkit_snake.summary], [`plots`][hybridkit_snake.plots],
+  [`arguments`][hybridkit_snake.arguments], [`cli`][hybridkit_snake.cli]: outputs and the
   ``hybridkit-snake`` command;
-- :mod:`~hybridkit_snake.hardware`: section 5, the Dynamixel bus, Table 1 lifting,
+- [`hardware`][hybridkit_snake.hardware]: section 5, the Dynamixel bus, Table 1 lifting,
   eq. (14), motion capture and the hardware run.
 """
 

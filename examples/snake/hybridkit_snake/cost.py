@@ -1,15 +1,24 @@
 r"""The cost of eq. (9): obstacle proximity and singularity.
 
-.. math::  V(q) = a \sum_{i=1}^{n} \frac{1}{d_i} + \frac{b}{\det(\tilde A_\sigma^T \tilde A_\sigma)}
+$$
+V(q) = a \sum_{i=1}^{n} \frac{1}{d_i} + \frac{b}{\det(\tilde A_\sigma^T \tilde A_\sigma)}
+$$
 
-with :math:`d_i` the distance from link :math:`i`'s centre to the obstacle centre
-:math:`(x_{ob}, y_{ob})`. The first term is a sympy expression compiled with its exact
-gradient (:func:`hybridkit.compile_scalar_function`), the obstacle centre a run-time
-parameter; the second is :class:`hybridkit.InverseDeterminantCost` (Jacobi's formula).
+with $d_i$ the distance from link $i$'s centre to the obstacle centre
+$(x_{ob}, y_{ob})$. The first term is a sympy expression compiled with its exact
+gradient
+([`hybridkit.compile_scalar_function`][hybridkit.compile_scalar_function]), the obstacle centre a
+run-time
+parameter; the second is
+[`hybridkit.InverseDeterminantCost`][hybridkit.costs.inverse_determinant.InverseDeterminantCost]
+(Jacobi's formula).
 
-Its surface form (:func:`surface_cost`, ``obstacle_term = "surface"``) replaces
-:math:`1/d_i` by :math:`1/c_i`, :math:`c_i` the gap between the obstacle disc and link
-:math:`i`'s widened body (:class:`hybridkit.ObstacleClearanceCost`), so the obstacle's
+Its surface form ([`surface_cost`][hybridkit_snake.cost.surface_cost], ``obstacle_term =
+"surface"``) replaces
+$1/d_i$ by $1/c_i$, $c_i$ the gap between the obstacle disc and link
+$i$'s widened body
+([`hybridkit.ObstacleClearanceCost`][hybridkit.costs.clearance.ObstacleClearanceCost]), so the
+obstacle's
 radius counts.
 """
 
@@ -37,10 +46,10 @@ from hybridkit_snake.robot import SnakeGeometry, SnakeRobot, build_model, model_
 def inverse_distance(
     n_links: int, geometry: SnakeGeometry, declaration: KinematicModel | None = None
 ) -> tuple[sp.Expr, tuple[sp.Symbol, ...], tuple[sp.Symbol, ...]]:
-    r""":math:`\sum_i 1/d_i` of eq. (9): the expression, the coordinates ``q`` and the
+    r"""$\sum_i 1/d_i$ of eq. (9): the expression, the coordinates ``q`` and the
     parameters ``(x_ob, y_ob)``, the obstacle centre.
 
-    ``declaration`` is :func:`~hybridkit_snake.robot.build_model`'s, if already built.
+    ``declaration`` is [`build_model`][hybridkit_snake.robot.build_model]'s, if already built.
     """
     declaration = declaration or build_model(n_links, geometry)
     x_ob, y_ob = sp.symbols("x_ob y_ob")
@@ -54,7 +63,7 @@ def inverse_distance(
 def inverse_distance_function(
     robot: SnakeRobot, cache: CompilationCache | None = None
 ) -> CompiledScalarFunction:
-    r""":math:`\sum_i 1/d_i` as a compiled function of ``q`` and ``(x_ob, y_ob)``."""
+    r"""$\sum_i 1/d_i$ as a compiled function of ``q`` and ``(x_ob, y_ob)``."""
     recipe = "inverse distance " + model_recipe(robot.n_links, robot.geometry)
     recipe += " " + source_hash(inverse_distance_function, inverse_distance)
     return compile_scalar_recipe(

@@ -1,7 +1,9 @@
 """From a scenario to a run: the robot, eq. (9), the guards (10)-(12) and the schedulers.
 
-:func:`build_experiment` assembles the :class:`hybridkit.HybridSystem` a scenario
-describes from hybridkit's public parts; :func:`run_experiment` checks the start and
+[`build_experiment`][hybridkit_snake.experiment.build_experiment] assembles the
+[`hybridkit.HybridSystem`][hybridkit.system.HybridSystem] a scenario
+describes from hybridkit's public parts;
+[`run_experiment`][hybridkit_snake.experiment.run_experiment] checks the start and
 simulates it. Both are pure functions of the scenario (and its seed), so runs can be
 farmed out.
 """
@@ -271,7 +273,8 @@ def build_experiment(
     """Assemble the robot, cost, guards, controller and mode graph of ``scenario``.
 
     ``obstacle_source`` replaces the scenario's scripted obstacle path by a measured one
-    (section 5's motion capture, :class:`hybridkit.LiveParameters`): eq. (9), the
+    (section 5's motion capture,
+    [`hybridkit.LiveParameters`][hybridkit.running.live_parameters.LiveParameters]): eq. (9), the
     predictions of eq. (13) and the collision stop all read it.
     """
     r, c = scenario.robot, scenario.controller

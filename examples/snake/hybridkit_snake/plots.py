@@ -19,6 +19,7 @@ from matplotlib.patches import Circle
 from hybridkit_snake.experiment import SnakeRun
 
 FIGURES = ("motion.png", "w.png", "phi.png", "u_sigma.png", "det_dmin_V.png")
+"""The figures every run with samples writes (figs. 9-15)."""
 
 
 def _draw_robot(axes: Axes, run: SnakeRun, index: int, alpha: float = 1.0) -> None:
@@ -96,7 +97,7 @@ def time_figures(run: SnakeRun) -> dict[str, Figure]:
 
 
 def write_figures(run: SnakeRun, directory: Path) -> list[Path]:
-    """Write every figure of :data:`FIGURES` into ``directory``."""
+    """Write every figure of [`FIGURES`][hybridkit_snake.plots.FIGURES] into ``directory``."""
     figures = {"motion.png": motion_figure(run), **time_figures(run)}
     written = []
     for name in FIGURES:

@@ -11,7 +11,8 @@ import numpy as np
 from hybridkit import SimulationResult
 from hybridkit_snake.experiment import Experiment, SnakeRun
 
-CONTACT_TOLERANCE = 1e-12  # [m]: a collision event is located to about this, from either side
+CONTACT_TOLERANCE = 1e-12
+"""[m]: a collision event is located to about this, from either side."""
 
 SUMMARY_KEYS = (
     "strategy",
@@ -36,6 +37,7 @@ SUMMARY_KEYS = (
     "wall_time_s",
     "stopped_by",
 )
+"""The keys of a simulated run's ``summary.json``, in order."""
 
 
 def summarize(run: SnakeRun) -> dict[str, Any]:
@@ -44,10 +46,12 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
     ``duration`` is the simulated time reached (shorter than the scenario's when a
     collision or a near-singular configuration ended the run); ``collided`` is geometric
     (the obstacle disc touches a link's widened body, to within
-    :data:`CONTACT_TOLERANCE`), ``min_clearance`` the least such
+    [`CONTACT_TOLERANCE`][hybridkit_snake.summary.CONTACT_TOLERANCE]), ``min_clearance`` the least
+    such
     gap, ``min_center_distance`` the paper's ``d_min``; tracking errors are ``|w - w_d|``;
     ``stopped_by`` is why the run ended early ("" if it ran its duration). The motion
-    measures (:func:`motion_statistics`) say whether a robot could make the run. A run
+    measures ([`motion_statistics`][hybridkit_snake.summary.motion_statistics]) say whether a robot
+    could make the run. A run
     with no sample has null measures; ``wall_time_s`` is null when Ctrl-C cut the run
     short.
     """
@@ -190,8 +194,11 @@ def trajectory_columns(result: SimulationResult) -> dict[str, Any]:
 
 
 def write_trajectory(run: SnakeRun, path: Path) -> None:
-    """Write ``trajectory.csv``: :meth:`hybridkit.SimulationResult.save_csv`, which
-    :meth:`~hybridkit.SimulationResult.load_csv` reads back (and ``pandas.read_csv(path,
+    """Write ``trajectory.csv``:
+    [`hybridkit.SimulationResult.save_csv`][hybridkit.records.result.SimulationResult.save_csv],
+    which
+    [`load_csv`][hybridkit.records.result.SimulationResult.load_csv] reads back (and
+    ``pandas.read_csv(path,
     comment="#")``), with its decisions beside it in ``trajectory.decisions.csv``.
 
     Columns: t, x_h, y_h, theta_h, phi_*, u_*, mode, det, sigma_min, V, a ``margin:``

@@ -149,7 +149,7 @@ def load_sweep_spec(path: Path | str) -> SweepSpec:
 
 def parse_sweep_spec(data: Mapping[str, Any], folder: Path = Path(".")) -> SweepSpec:
     """Validate a sweep file's tables (the runs' scenarios are checked by
-    :func:`load_sweep_spec`)."""
+    [`load_sweep_spec`][hybridkit_snake.sweep_spec.load_sweep_spec])."""
     unknown = sorted(set(data) - {"sweep", "vary"})
     if unknown:
         raise ConfigurationError(unknown[0], "unknown table; expected [sweep] and [vary]")

@@ -3,18 +3,22 @@ r"""How long the snake's pitch joints take to put a wheel down or lift it (secti
 A wheel changes contact through its pitch joint and its neighbours' (Table 1), each
 driven to its new target by eq. (14),
 
-.. math::  \dot\psi = -K_P(\psi - \psi_d) - K_I \int (\psi - \psi_d)\,dt .
+$$
+\dot\psi = -K_P(\psi - \psi_d) - K_I \int (\psi - \psi_d)\,dt .
+$$
 
-After a step of the target the error :math:`e = \psi - \psi_d` obeys
-:math:`\ddot z + K_P \dot z + K_I z = 0` for :math:`z = \int e\,dt`, :math:`z(0) = 0`,
-:math:`\dot z(0) = e_0`, so
+After a step of the target the error $e = \psi - \psi_d$ obeys
+$\ddot z + K_P \dot z + K_I z = 0$ for $z = \int e\,dt$, $z(0) = 0$,
+$\dot z(0) = e_0$, so
 
-.. math::  \frac{e(t)}{e_0} = \frac{r_1 e^{r_1 t} - r_2 e^{r_2 t}}{r_1 - r_2},
-           \qquad r_{1,2} = \frac{-K_P \pm \sqrt{K_P^2 - 4K_I}}{2},
+$$
+\frac{e(t)}{e_0} = \frac{r_1 e^{r_1 t} - r_2 e^{r_2 t}}{r_1 - r_2},
+\qquad r_{1,2} = \frac{-K_P \pm \sqrt{K_P^2 - 4K_I}}{2},
+$$
 
 the same for every joint and every step size. A wheel is taken to be down (or up) once
 its joint has settled within ``settle`` of its new target, by default 2 %: 0.918 s
-with section 5's :math:`K_P = 4`, :math:`K_I = 0.1`, the "about 1 s" the paper
+with section 5's $K_P = 4$, $K_I = 0.1$, the "about 1 s" the paper
 measured from the start of a switch to the pitch angle reaching its target. Lifting and
 putting down take equally long, so a switch changes every contact at one instant.
 """
@@ -83,7 +87,8 @@ def pitch_settle_time(K_P: float, K_I: float, settle: float = 0.02) -> float:
 
 @dataclass(frozen=True)
 class PitchServoTransition(TransitionModel):
-    """Every wheel comes down and lifts :func:`pitch_settle_time` after its command.
+    """Every wheel comes down and lifts
+    [`pitch_settle_time`][hybridkit_snake.transitions.pitch_settle_time] after its command.
 
     Args:
         K_P: The proportional gain of eq. (14) (``[hardware]``: 4 in section 5).

@@ -1,15 +1,20 @@
-r"""The snake's servos as :class:`hybridkit.Actuators`: yaw joints and Table 1 lifting.
+r"""The snake's servos as [`hybridkit.Actuators`][hybridkit.running.realtime.Actuators]: yaw joints
+and Table 1 lifting.
 
-Each control cycle the real-time loop of :mod:`hybridkit.running.realtime` calls
+Each control cycle the real-time loop of [`hybridkit.running.realtime`][hybridkit.running.realtime]
+calls
 
-- :meth:`SnakeServoActuators.read`: every servo's present values in one bulk (P1) or
-  sync (P2) read; the yaw angles :math:`\phi` and pitch angles :math:`\psi`, each
+- [`SnakeServoActuators.read`][hybridkit_snake.hardware.actuators.SnakeServoActuators.read]: every
+servo's present values in one bulk (P1) or
+  sync (P2) read; the yaw angles $\phi$ and pitch angles $\psi$, each
   ``sign * (servo angle - offset)``;
-- :meth:`SnakeServoActuators.command`: the yaw goals of eq. (5), and the pitch targets
-  of Table 1 for the commanded mode (:mod:`~hybridkit_snake.hardware.pitch`) driven by
+- [`SnakeServoActuators.command`][hybridkit_snake.hardware.actuators.SnakeServoActuators.command]:
+the yaw goals of eq. (5), and the pitch targets
+  of Table 1 for the commanded mode ([`pitch`][hybridkit_snake.hardware.pitch]) driven by
   the PI law of eq. (14), in one sync write; goals beyond the joint limits are clamped,
   with one logged warning per joint and limit;
-- :meth:`SnakeServoActuators.stop`: torque off on every servo.
+- [`SnakeServoActuators.stop`][hybridkit_snake.hardware.actuators.SnakeServoActuators.stop]: torque
+off on every servo.
 """
 
 from __future__ import annotations
@@ -103,11 +108,13 @@ class SnakeServoActuators:
     Args:
         bus: The servo bus.
         hardware: Ids, signs, offsets, limits and gains.
-        home_to: If given, :meth:`start` first drives the yaw joints to this shape
-            (:mod:`~hybridkit_snake.hardware.homing`) with ``home_mode``'s wheels down.
+        home_to: If given, [`start`][hybridkit_snake.hardware.actuators.SnakeServoActuators.start]
+            first drives the yaw joints to this shape
+            ([`homing`][hybridkit_snake.hardware.homing]) with ``home_mode``'s wheels down.
         home_mode: The mode whose Table 1 targets hold while homing.
         homing: Speed, tolerance and time allowance of homing.
-        clock, sleep: Time for homing's cycles.
+        clock: Time for homing's cycles [s].
+        sleep: How homing waits between its cycles.
     """
 
     def __init__(
@@ -163,7 +170,8 @@ class SnakeServoActuators:
         return self.read()
 
     def read(self) -> FloatArray:
-        """One bulk or sync read: ``phi`` (``psi`` is kept for :meth:`command`)."""
+        """One bulk or sync read: ``phi`` (``psi`` is kept for
+        [`command`][hybridkit_snake.hardware.actuators.SnakeServoActuators.command])."""
         self._states = self.bus.read_state(self.hardware.servo_ids)
         self._psi = self._angles(self._states, pitch=True)
         return self._angles(self._states, pitch=False)

@@ -98,7 +98,8 @@ class Sensors:
     Attributes:
         pose: The head's pose source.
         obstacle: The live obstacle the experiment reads, or None (scripted).
-        client: The motion-capture client, when one is used (stopped by :meth:`stop`).
+        client: The motion-capture client, when one is used (stopped by
+            [`stop`][hybridkit_snake.hardware.cli.Sensors.stop]).
     """
 
     pose: PoseSource

@@ -1,7 +1,9 @@
-"""A bus with no port: it prints the packets a :class:`~hybridkit_snake.hardware.servo_bus.ServoBus`
+"""A bus with no port: it prints the packets a
+[`ServoBus`][hybridkit_snake.hardware.servo_bus.ServoBus]
 would send, and reports every servo at its last goal (ideal servos).
 
-The packets are encoded by :func:`hybridkit_snake.hardware.packets.encode` exactly as
+The packets are encoded by
+[`hybridkit_snake.hardware.packets.encode`][hybridkit_snake.hardware.packets.encode] exactly as
 dynamixel-sdk frames them (the tests compare both on the emulator).
 """
 

@@ -1,18 +1,22 @@
 """An emulated Dynamixel bus on a Linux pseudo-terminal.
 
-:class:`ServoBusEmulator` opens a pty whose slave end a real client (dynamixel-sdk's
+[`ServoBusEmulator`][hybridkit_snake.hardware.emulator.ServoBusEmulator] opens a pty whose slave end
+a real client (dynamixel-sdk's
 ``PortHandler``, at any baud rate) opens like a USB-RS485 adapter. A thread parses the
-instruction packets written to it (:class:`~hybridkit_snake.hardware.packets.PacketStream`)
+instruction packets written to it ([`PacketStream`][hybridkit_snake.hardware.packets.PacketStream])
 and answers as the servos would: PING, READ, WRITE, SYNC_WRITE, BULK_READ (both
 protocols) and SYNC_READ (Protocol 2.0), with checksums or CRC-16 and byte stuffing.
 
-Each :class:`EmulatedServo` holds a control table laid out by its
-:class:`~hybridkit_snake.hardware.servo_model.ServoModel` and, with torque on, moves its present
+Each [`EmulatedServo`][hybridkit_snake.hardware.emulator.EmulatedServo] holds a control table laid
+out by its
+[`ServoModel`][hybridkit_snake.hardware.servo_model.ServoModel] and, with torque on, moves its
+present
 position toward the goal no faster than its speed limit and the model's no-load speed.
 An optional ``observer`` is called with the elapsed time after every motion update, so a
 simulated robot body can follow the servos (see the snake example's emulated body).
 
-Faults (:class:`FaultPlan`) are injected deterministically from a seed: dropped replies,
+Faults ([`FaultPlan`][hybridkit_snake.hardware.emulator.FaultPlan]) are injected deterministically
+from a seed: dropped replies,
 corrupt checksums, error bits raised after a number of instructions (the servo then
 switches its torque off, as an MX-64's shutdown setting does) and a servo that stops
 answering (its replies are lost; it still obeys what it hears, torque off included).
@@ -203,7 +207,9 @@ class ServoBusEmulator:
         observer: Called as ``observer(dt, servos)`` after every motion update.
         time_source: Seconds, monotonic (``time.monotonic``); tests may pass their own.
 
-    Use as a context manager, or call :meth:`start` and :meth:`stop`; :attr:`port` is
+    Use as a context manager, or call
+    [`start`][hybridkit_snake.hardware.emulator.ServoBusEmulator.start] and
+    [`stop`][hybridkit_snake.hardware.emulator.ServoBusEmulator.stop]; ``port`` is
     the device path to open.
     """
 

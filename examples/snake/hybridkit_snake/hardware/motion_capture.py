@@ -1,16 +1,23 @@
 """The head pose and the obstacle from OptiTrack motion capture (section 5), through the
 ``natnet`` client.
 
-:class:`MotionCapturePoseSource` is a :class:`hybridkit.PoseSource`: the latest pose of one
+[`MotionCapturePoseSource`][hybridkit_snake.hardware.motion_capture.MotionCapturePoseSource] is a
+[`hybridkit.PoseSource`][hybridkit.running.pose_sources.PoseSource]: the latest pose of one
 rigid body of a NatNet stream (extra ``hybridkit-snake[mocap]``), projected to the
-ground plane by :func:`planar_pose`. :class:`MotionCaptureObstacle` feeds another rigid
-body's position into a :class:`hybridkit.LiveParameters`, the obstacle the controller
+ground plane by [`planar_pose`][hybridkit_snake.hardware.motion_capture.planar_pose].
+[`MotionCaptureObstacle`][hybridkit_snake.hardware.motion_capture.MotionCaptureObstacle] feeds
+another rigid
+body's position into a
+[`hybridkit.LiveParameters`][hybridkit.running.live_parameters.LiveParameters], the obstacle the
+controller
 avoids. Both take a client with NatNet's interface (``connect``, ``run_async``, ``shutdown``,
-``on_data_frame_received_event.handlers``): :func:`natnet_client` makes one that survives
-malformed datagrams (:mod:`~hybridkit_snake.hardware.natnet_client`), for Motive or for
-the emulator's stream (:mod:`~hybridkit_snake.hardware.mocap_stream`).
+``on_data_frame_received_event.handlers``):
+[`natnet_client`][hybridkit_snake.hardware.motion_capture.natnet_client] makes one that survives
+malformed datagrams ([`natnet_client`][hybridkit_snake.hardware.natnet_client]), for Motive or for
+the emulator's stream ([`mocap_stream`][hybridkit_snake.hardware.mocap_stream]).
 
-Each follows its body through the frames (:class:`TrackedBody`): a frame that does not
+Each follows its body through the frames
+([`TrackedBody`][hybridkit_snake.hardware.motion_capture.TrackedBody]): a frame that does not
 carry it, that says it is not tracked, or that arrives after a later frame (out of
 order) gives no measurement, and the reason is kept, so that the stale measurement
 which stops the robot says why it is stale.
@@ -49,7 +56,7 @@ def planar_pose(
 
 
 def natnet_client(server: str, local: str, command_port: int = 1510) -> Any:
-    """A :class:`~hybridkit_snake.hardware.natnet_client.CheckedNatNetClient`.
+    """A [`CheckedNatNetClient`][hybridkit_snake.hardware.natnet_client.CheckedNatNetClient].
 
     Raises:
         HardwareError: if the ``natnet`` package is missing.
@@ -80,7 +87,7 @@ class TrackedBody:
 
     def find(self, frame: Any) -> Any:
         """The body in ``frame`` (a NatNet data frame) if it is tracked there, else None
-        (and :attr:`problem` says why)."""
+        (and ``problem`` says why)."""
         number = int(frame.prefix.frame_number)
         if self._last_frame is not None and number <= self._last_frame:
             self.out_of_order += 1
@@ -107,7 +114,8 @@ class MotionCapturePoseSource:
     Args:
         rigid_body: The streaming id of the head's rigid body.
         server: Motive's address; ``local``: this machine's address on that network.
-        up_axis: The capture volume's vertical axis (see :func:`planar_pose`).
+        up_axis: The capture volume's vertical axis (see
+            [`planar_pose`][hybridkit_snake.hardware.motion_capture.planar_pose]).
         clock: The loop's clock (``time.monotonic``); a frame is stamped on arrival.
         client: A ``natnet.NatNetClient``-like object (built from ``server`` and
             ``local`` if None).
@@ -167,7 +175,8 @@ class MotionCapturePoseSource:
 def planar_position(
     position: tuple[float, float, float], up_axis: Literal["y", "z"] = "y"
 ) -> FloatArray:
-    """``(x, y)`` in the ground plane of a motion-capture position (see :func:`planar_pose`)."""
+    """``(x, y)`` in the ground plane of a motion-capture position (see
+    [`planar_pose`][hybridkit_snake.hardware.motion_capture.planar_pose])."""
     x, y, z = position
     return np.array([x, y] if up_axis == "z" else [x, -z])
 
@@ -176,7 +185,8 @@ class MotionCaptureObstacle:
     """The obstacle's centre from one rigid body of a NatNet stream (section 5).
 
     Each frame that tracks the body pushes its ground-plane position into ``live`` (a
-    :class:`hybridkit.LiveParameters`, which the cost, the predictions and the collision
+    [`hybridkit.LiveParameters`][hybridkit.running.live_parameters.LiveParameters], which the cost,
+    the predictions and the collision
     stop read); a frame that does not track it pushes nothing, so a lost body becomes a
     stale measurement and stops the robot.
 
@@ -185,7 +195,7 @@ class MotionCaptureObstacle:
         rigid_body: The obstacle's streaming id.
         up_axis: The capture volume's vertical axis.
         client: The NatNet client (shared with the head's
-            :class:`MotionCapturePoseSource`).
+            [`MotionCapturePoseSource`][hybridkit_snake.hardware.motion_capture.MotionCapturePoseSource]).
     """
 
     def __init__(

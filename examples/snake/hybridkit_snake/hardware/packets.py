@@ -1,7 +1,8 @@
 """Dynamixel packets, Protocol 1.0 and 2.0: framing, checksums, streaming parsers.
 
 The client side of a bus uses dynamixel-sdk's own packet handlers; this module is the
-other side (the emulator's parser and encoder of :mod:`hybridkit_snake.hardware.emulator`) and
+other side (the emulator's parser and encoder of
+[`hybridkit_snake.hardware.emulator`][hybridkit_snake.hardware.emulator]) and
 the decoder of ``--dry-run`` packet listings. Framing, after ROBOTIS' e-Manual:
 
 - **Protocol 1.0**: ``FF FF ID LEN INST|ERR PARAM... CHK`` with ``LEN = params + 2`` and
@@ -12,9 +13,11 @@ the decoder of ``--dry-run`` packet listings. Framing, after ROBOTIS' e-Manual:
   ``FF FF FD FD`` (byte stuffing); the CRC is CRC-16/BUYPASS (polynomial 0x8005, no
   reflection, initial value 0) over everything before it.
 
-A :class:`PacketStream` takes bytes as they arrive and returns whole packets; it never
+A [`PacketStream`][hybridkit_snake.hardware.packets.PacketStream] takes bytes as they arrive and
+returns whole packets; it never
 raises on garbage: bytes that cannot start a packet, impossible lengths and bad
-checksums are skipped and counted in :attr:`PacketStream.rejected`, and the stream
+checksums are skipped and counted in
+``PacketStream.rejected``, and the stream
 resynchronises on the next header.
 """
 
@@ -74,7 +77,7 @@ def stuff(payload: bytes) -> bytes:
 
 
 def unstuff(payload: bytes) -> bytes:
-    """Undo :func:`stuff`."""
+    """Undo [`stuff`][hybridkit_snake.hardware.packets.stuff]."""
     return payload.replace(b"\xff\xff\xfd\xfd", b"\xff\xff\xfd")
 
 

@@ -1,21 +1,24 @@
 r"""Lifting wheels with the pitch joints: Table 1 and the PI law of eq. (14).
 
-Table 1 sets the desired pitch angle :math:`\psi_{id}` of wheeled link :math:`i` from
-whether it and its neighbours :math:`i-1`, :math:`i+1` are grounded: a grounded link gets
-:math:`+\alpha` for each lifted neighbour, a lifted link :math:`-\alpha` for each
-grounded neighbour (so :math:`2\alpha, \alpha, \alpha, 0` and :math:`0, -\alpha, -\alpha,
--2\alpha`).
+Table 1 sets the desired pitch angle $\psi_{id}$ of wheeled link $i$ from
+whether it and its neighbours $i-1$, $i+1$ are grounded: a grounded link gets
+$+\alpha$ for each lifted neighbour, a lifted link $-\alpha$ for each
+grounded neighbour (so $2\alpha, \alpha, \alpha, 0$ and $0, -\alpha, -\alpha,
+-2\alpha$).
 
 **Head and tail.** Only wheeled links (2..n) have pitch servos. The head link 1 has no
-wheel to lift and no pitch joint, and there is no link :math:`n+1`: a missing or
+wheel to lift and no pitch joint, and there is no link $n+1$: a missing or
 wheelless neighbour adds nothing. So link 2's target depends on link 3 alone and link
-:math:`n`'s on link :math:`n-1` alone.
+$n$'s on link $n-1$ alone.
 
 Eq. (14) drives each pitch joint to its target:
 
-.. math::  \dot\psi_i = -K_P(\psi_i - \psi_{id}) - K_I \int (\psi_i - \psi_{id})\,dt
+$$
+\dot\psi_i = -K_P(\psi_i - \psi_{id}) - K_I \int (\psi_i - \psi_{id})\,dt
+$$
 
-:func:`grounded_from_pitch` inverts Table 1 (the emulated robot's ground contact):
+[`grounded_from_pitch`][hybridkit_snake.hardware.pitch.grounded_from_pitch] inverts Table 1 (the
+emulated robot's ground contact):
 positive targets mean grounded, negative lifted, and a zero takes the state of a
 neighbour it agrees with.
 """
@@ -32,11 +35,11 @@ from hybridkit.errors import DimensionError, ParameterError
 
 
 def pitch_targets(grounded: Sequence[bool], alpha: float) -> FloatArray:
-    r"""Table 1: :math:`\psi_{id}` of links 2..n from their grounded flags [rad].
+    r"""Table 1: $\psi_{id}$ of links 2..n from their grounded flags [rad].
 
     Args:
         grounded: One flag per wheeled link 2..n, in order.
-        alpha: The paper's :math:`\alpha` (``pi/120`` in section 5) [rad].
+        alpha: The paper's $\alpha$ (``pi/120`` in section 5) [rad].
     """
     positive_float("alpha", alpha)
     flags = [bool(g) for g in grounded]
@@ -104,7 +107,7 @@ class PitchController:
         self.integral = np.zeros(self.count)
 
     def rate(self, psi: FloatArray, targets: FloatArray, dt: float) -> FloatArray:
-        r""":math:`\dot\psi` of eq. (14), accumulating the integral over ``dt`` [s]."""
+        r"""$\dot\psi$ of eq. (14), accumulating the integral over ``dt`` [s]."""
         psi, targets = np.asarray(psi, float), np.asarray(targets, float)
         if psi.shape != (self.count,) or targets.shape != (self.count,):
             bad = psi.shape if psi.shape != (self.count,) else targets.shape

@@ -1,8 +1,11 @@
 r"""The section 5 experiment: the scenario's controller on the snake's Dynamixel servos.
 
-:func:`run_hardware` runs the scenario's :class:`hybridkit.HybridSystem` through
-:func:`hybridkit.run_realtime` (the same hybrid loop as a simulation, with the robot as
-the plant), with :class:`~hybridkit_snake.hardware.actuators.SnakeServoActuators` for the
+[`run_hardware`][hybridkit_snake.hardware.run.run_hardware] runs the scenario's
+[`hybridkit.HybridSystem`][hybridkit.system.HybridSystem] through
+[`hybridkit.run_realtime`][hybridkit.running.realtime.run_realtime] (the same hybrid loop as a
+simulation, with the robot as
+the plant), with [`SnakeServoActuators`][hybridkit_snake.hardware.actuators.SnakeServoActuators] for
+the
 servos. A decision takes longer than a cycle (about 0.1-0.2 s for six links); the servos
 hold their last goals meanwhile and the overrun is counted.
 
@@ -60,12 +63,15 @@ def run_hardware(
     """Run ``experiment`` on ``bus`` for ``duration`` seconds (see the module docstring).
 
     First the joints are driven to the scenario's initial shape
-    (:mod:`~hybridkit_snake.hardware.homing`); ``homing=None`` starts from wherever they
+    ([`homing`][hybridkit_snake.hardware.homing]); ``homing=None`` starts from wherever they
     are. With ``ahead`` (and the optimal strategy) each decision is computed one
-    switching period ahead in a worker process (:class:`hybridkit.AheadOfTimeScheduler`),
+    switching period ahead in a worker process
+    ([`hybridkit.AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]),
     so the servo cycle never waits for one. With ``log``, every cycle is written to that
-    MCAP file as it happens (:class:`hybridkit.McapRunWriter`), so a crash keeps the log
-    to the last cycle. ``scheduler`` is one made (and started) by :func:`hardware_scheduler`
+    MCAP file as it happens ([`hybridkit.McapRunWriter`][hybridkit.records.mcap_log.McapRunWriter]),
+    so a crash keeps the log
+    to the last cycle. ``scheduler`` is one made (and started) by
+    [`hardware_scheduler`][hybridkit_snake.hardware.run.hardware_scheduler]
     before the bus was opened; without it, that scheduler is made here. It is closed at
     the end either way.
 
@@ -139,7 +145,8 @@ def run_hardware(
 def hardware_scheduler(experiment: Experiment, ahead: bool = True) -> ModeScheduler:
     """The scheduler of a hardware run: the experiment's, and with ``ahead`` and the
     optimal strategy its decisions computed one switching period ahead
-    (:class:`hybridkit.AheadOfTimeScheduler`) in a worker process, or in a thread when the
+    ([`hybridkit.AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]) in a
+    worker process, or in a thread when the
     obstacle is measured live in this process."""
     scheduler: ModeScheduler = experiment.scheduler()
     if ahead and experiment.scenario.simulation.strategy == "optimal":
@@ -174,10 +181,12 @@ HARDWARE_SUMMARY_KEYS = (
     "stopped_by",
     "torque_off_problems",
 )
+"""The keys of a hardware run's ``summary.json``, in order."""
 
 
 def hardware_summary(run: RealTimeRun, experiment: Experiment) -> dict[str, Any]:
-    """``summary.json`` of a hardware run (keys :data:`HARDWARE_SUMMARY_KEYS`)."""
+    """``summary.json`` of a hardware run (keys
+    [`HARDWARE_SUMMARY_KEYS`][hybridkit_snake.hardware.run.HARDWARE_SUMMARY_KEYS])."""
     hardware = experiment.scenario.hardware_or_default
     result = run.result
     cycles = result.channels.get("cycle_s", np.zeros(0))
@@ -216,7 +225,8 @@ def write_not_started_summary(path: Path, reason: str) -> None:
 
 def write_hardware_outputs(run: RealTimeRun, experiment: Experiment, out: Path) -> dict[str, Any]:
     """``trajectory.csv`` (the result, as ``simulate`` writes it:
-    :meth:`hybridkit.SimulationResult.save_csv`), ``telemetry.csv`` (the first columns of
+    [`hybridkit.SimulationResult.save_csv`][hybridkit.records.result.SimulationResult.save_csv]),
+    ``telemetry.csv`` (the first columns of
     the trajectory, every telemetry channel and ``decision_late``, one row per cycle) and
     ``summary.json``; return the summary."""
     out.mkdir(parents=True, exist_ok=True)
