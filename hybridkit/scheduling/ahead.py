@@ -27,6 +27,7 @@ a context manager) to stop the worker.
 from __future__ import annotations
 
 import ctypes
+import multiprocessing
 import os
 import signal
 import sys
@@ -155,6 +156,7 @@ class AheadOfTimeScheduler:
         self.late = 0
         self._executor: Executor | None = None
         self._pending: Future[Decision] | None = None
+        self._workers: list[multiprocessing.process.BaseProcess] = []
 
     def start(self, system: HybridSystem) -> None:
         """Start the worker now and wait until it is ready (its kernels loaded).
@@ -172,9 +174,13 @@ class AheadOfTimeScheduler:
             arguments = (system, self.inner, self.settings, os.getpid() if process else None)
             if process:
                 executor = ProcessPoolExecutor(1, initializer=_install, initargs=arguments)
+                before = set(multiprocessing.active_children())
                 with stop_signals.deferred():  # the first submit forks the worker
                     self._executor = executor
                     executor.submit(_ready)
+                    self._workers = [
+                        child for child in multiprocessing.active_children() if child not in before
+                    ]
             else:
                 _install(*arguments)
                 self._executor = ThreadPoolExecutor(1)
@@ -219,9 +225,22 @@ class AheadOfTimeScheduler:
         return decision
 
     def close(self) -> None:
-        """Stop the worker (pending decisions are dropped)."""
+        """Stop the worker at once (pending decisions are dropped).
+
+        A worker process is terminated, not waited for: one stopped while it is still
+        compiling its kernels would otherwise hold this process's exit until it is done
+        (``concurrent.futures`` joins its workers at exit), minutes on a busy machine.
+        """
         if self._executor is not None:
             self._executor.shutdown(wait=False, cancel_futures=True)
+            for worker in self._workers:
+                worker.terminate()
+            for worker in self._workers:
+                worker.join(timeout=5.0)
+                if worker.is_alive():
+                    worker.kill()
+                    worker.join(timeout=5.0)
+            self._workers = []
             self._executor = None
         self._pending = None
 

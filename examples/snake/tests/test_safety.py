@@ -193,6 +193,33 @@ def test_the_worker_holds_no_servo_port_and_dies_with_a_killed_parent(tmp_path):
         emulator.stop()
 
 
+def test_a_stop_while_the_worker_compiles_does_not_wait_for_the_compiler(tmp_path):
+    """Ctrl-C while the ahead-of-time worker is still compiling the kernels (an empty
+    cache): the process ends without waiting for that compile, and the worker with it.
+    Waiting, it would hold the exit until the compile was done (``concurrent.futures``
+    joins its workers at exit) and the worker would have written numba's index."""
+    emulator = start_emulator()
+    cache = tmp_path / "cache"
+    command = ["hardware", "paper", "--port", emulator.port, "--duration", "60"]
+    try:
+        child = subprocess.Popen(
+            [sys.executable, "-m", "hybridkit_snake.cli", *command, "--out", str(tmp_path / "out")],
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "HYBRIDKIT_CACHE_DIR": str(cache)},
+        )
+        assert wait_for(lambda: worker_of(child) is not None, 120)
+        worker = worker_of(child)
+        child.send_signal(signal.SIGINT)
+        _, error = child.communicate(timeout=120)
+        worker.wait(timeout=30)  # psutil.TimeoutExpired if it outlived the stop
+    finally:
+        emulator.stop()
+    assert child.returncode == 130, error
+    assert "robot stopped: stopped by Ctrl-C" in error
+    assert not list(cache.rglob("*.nbi"))  # the worker's compile was cut short, not awaited
+
+
 def test_a_hardware_process_killed_outright_keeps_its_log_to_the_last_cycle(tmp_path):
     emulator = start_emulator()
     out = tmp_path / "out"
