@@ -4,6 +4,7 @@ the hardware loop on the emulated bus seeing it (a stale stream, NaN, a collisio
 from __future__ import annotations
 
 import math
+import re
 import socket
 import time
 import tomllib
@@ -200,10 +201,17 @@ def test_a_stream_that_goes_stale_stops_the_robot_with_torque_off_and_says_why(f
     assert torque == {0}
     assert run.stopped_by == error.reason
     # the fault began at cycle 50 (the 49th sample, the first read served a decision):
-    # the stop came once the last measurement was 0.1 s old
+    # the stop came once the last measurement was 0.1 s old, as the loop measured it
+    age = float(
+        re.search(r"latest measurement of the obstacle is ([0-9.]+) s old", error.reason)[1]
+    )
+    assert age >= 0.1
     times = run.result.times
     assert times.size > 49
-    assert 0.1 - 0.03 < times[-1] - times[48] < 0.1 + 0.3  # a frame and a cycle either way
+    # not before the fault, and within the allowed age of it, give or take a frame and a
+    # cycle; how much sooner than 0.1 s depends on when the stream's last frame came,
+    # which a loaded machine delays
+    assert 0.0 <= times[-1] - times[48] < 0.1 + 0.3
 
 
 def test_a_non_finite_obstacle_stops_the_robot():

@@ -32,6 +32,12 @@ from hybridkit.records.mcap_log import SAMPLE_TOPICS, TRUNCATED
 PAPER = bundled_scenario("paper")
 
 
+STARTUP_S = 180
+"""How long a hardware child may take to reach its loop: a hang detector, not a speed
+claim (on a loaded 2-core machine a child that finds the numba cache rewritten by
+another process compiles for a minute or more)."""
+
+
 def start_emulator(scenario=PAPER, faults=None):
     experiment = build_experiment(load_scenario(scenario), CompilationCache(None))
     hardware = experiment.scenario.hardware_or_default
@@ -73,11 +79,25 @@ def paper_kernels_in_the_cache():
     warm_up(build_experiment(load_scenario(PAPER)).system)
 
 
-def hardware_child(port: str, out: Path, stderr: int) -> subprocess.Popen[str]:
+def as_from_a_shell() -> None:
+    """The stop signals' default actions in a child, as a shell starts a command: a test
+    worker (pytest-xdist's) ignores SIGINT, and an ignored signal stays ignored across
+    exec, so a child would not see an early Ctrl-C at all."""
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        signal.signal(getattr(signal, name), signal.SIG_DFL)
+
+
+def hardware_child(
+    port: str, out: Path, stderr: int, environment: dict[str, str] | None = None
+) -> subprocess.Popen[str]:
     """``hybridkit-snake hardware paper`` for 60 s on ``port``, as its own process."""
     command = ["hardware", "paper", "--port", port, "--duration", "60", "--out", str(out)]
     return subprocess.Popen(
-        [sys.executable, "-m", "hybridkit_snake.cli", *command], stderr=stderr, text=True
+        [sys.executable, "-m", "hybridkit_snake.cli", *command],
+        stderr=stderr,
+        text=True,
+        env=environment,
+        preexec_fn=as_from_a_shell,
     )
 
 
@@ -89,7 +109,7 @@ def test_a_signal_to_the_hardware_process_ends_in_torque_off_and_outputs(name, t
     try:
         child = hardware_child(emulator.port, out, subprocess.PIPE)
         # running: every servo's torque on, and the loop reading them cycle after cycle
-        assert wait_for(lambda: torque(emulator) == {1} and emulator.instructions > 300, 60)
+        assert wait_for(lambda: torque(emulator) == {1} and emulator.instructions > 300, STARTUP_S)
         child.send_signal(getattr(signal, name))
         _, error = child.communicate(timeout=20)
         assert torque(emulator) == {0}  # the torque off reached every servo on the bus
@@ -158,12 +178,12 @@ def test_a_stop_signal_at_any_instant_ends_in_torque_off_and_its_status(name, de
     try:
         child = hardware_child(emulator.port, out, subprocess.PIPE)
         if delay == "torque":
-            assert wait_for(lambda: torque(emulator) == {1}, 60)
+            assert wait_for(lambda: torque(emulator) == {1}, STARTUP_S)
         else:
             time.sleep(delay)
         touched = emulator.instructions > 0
         child.send_signal(number)
-        _, error = child.communicate(timeout=60)
+        _, error = child.communicate(timeout=120)
         assert torque(emulator) == {0}, error
     finally:
         emulator.stop()
@@ -181,7 +201,7 @@ def test_the_worker_holds_no_servo_port_and_dies_with_a_killed_parent(tmp_path):
     emulator = start_emulator()
     try:
         child = hardware_child(emulator.port, tmp_path / "out", subprocess.DEVNULL)
-        assert wait_for(lambda: torque(emulator) == {1} and emulator.instructions > 300, 60)
+        assert wait_for(lambda: torque(emulator) == {1} and emulator.instructions > 300, STARTUP_S)
         worker = worker_of(child)
         assert worker is not None
         assert emulator.port not in open_paths(worker.pid)  # forked before the port opened
@@ -200,13 +220,12 @@ def test_a_stop_while_the_worker_compiles_does_not_wait_for_the_compiler(tmp_pat
     joins its workers at exit) and the worker would have written numba's index."""
     emulator = start_emulator()
     cache = tmp_path / "cache"
-    command = ["hardware", "paper", "--port", emulator.port, "--duration", "60"]
     try:
-        child = subprocess.Popen(
-            [sys.executable, "-m", "hybridkit_snake.cli", *command, "--out", str(tmp_path / "out")],
-            stderr=subprocess.PIPE,
-            text=True,
-            env={**os.environ, "HYBRIDKIT_CACHE_DIR": str(cache)},
+        child = hardware_child(
+            emulator.port,
+            tmp_path / "out",
+            subprocess.PIPE,
+            {**os.environ, "HYBRIDKIT_CACHE_DIR": str(cache)},
         )
         assert wait_for(lambda: worker_of(child) is not None, 120)
         worker = worker_of(child)
@@ -225,7 +244,7 @@ def test_a_hardware_process_killed_outright_keeps_its_log_to_the_last_cycle(tmp_
     out = tmp_path / "out"
     try:
         child = hardware_child(emulator.port, out, subprocess.DEVNULL)
-        assert wait_for(lambda: emulator.instructions > 300, 60)
+        assert wait_for(lambda: emulator.instructions > 300, STARTUP_S)
         child.kill()  # SIGKILL: no handler runs, nothing is closed
         child.wait(timeout=20)
     finally:
