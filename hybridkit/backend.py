@@ -3,10 +3,9 @@
 The one place that acts on a system's backend:
 [`hybridkit.HybridSystem.backend_report`][hybridkit.system.HybridSystem.backend_report]
 resolves it (once per system, from every part's compiled form), and these functions run
-the numpy reference ([`hybridkit.prediction`][hybridkit.prediction]) or the compiled kernels
-([`hybridkit.kernels`][hybridkit.kernels]) accordingly. The schedulers and the running layer call
-them,
-never the kernels.
+the numpy reference ([`hybridkit.prediction`][hybridkit.prediction]) or the compiled
+kernels ([`hybridkit.kernels`][hybridkit.kernels]) accordingly. The schedulers and the
+running layer call them, never the kernels.
 """
 
 from __future__ import annotations
@@ -40,9 +39,9 @@ def runs_compiled(system: HybridSystem) -> bool:
     """Whether ``system``'s predictions and closed loop run compiled.
 
     Raises:
-        ParameterError: for ``backend = "numba"`` when the system cannot be compiled (the
-            message names why, as [`backend_report`][hybridkit.system.HybridSystem.backend_report]
-            does).
+        ParameterError: for ``backend = "numba"`` when the system cannot be compiled
+            (the message names why, as
+            [`backend_report`][hybridkit.system.HybridSystem.backend_report] does).
     """
     report = system.backend_report()
     if report.requested == "numba" and report.backend != "numba":
@@ -67,7 +66,8 @@ def predict_batch(
     transitions take time predicts each candidate through its transition. Without
     trajectories the compiled path runs where the system's backend report says numba.
 
-    Returns one [`Prediction`][hybridkit.prediction.outcome.Prediction] per mode, in order.
+    Returns one [`Prediction`][hybridkit.prediction.outcome.Prediction] per mode, in
+    order.
 
     Raises:
         ParameterError: with ``system.backend == "numba"`` when numba is missing or a part of the
@@ -130,6 +130,6 @@ def warm_up(
 def predict_serially(serial: bool = True) -> None:
     """Keep this process's compiled predictions on one thread: a worker deciding beside
     a robot's control loop
-    ([`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]) must leave the
-    loop its core."""
+    ([`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]) must
+    leave the loop its core."""
     compiled_prediction.predict_serially(serial)

@@ -1,16 +1,16 @@
 """What every hybridkit command line shares: its conventions and its argument checks.
 
 - [`command_parser`][hybridkit.command_line.command_parser] and
-[`add_command`][hybridkit.command_line.add_command]: ``--version`` (the program's
+  [`add_command`][hybridkit.command_line.add_command]: ``--version`` (the program's
   distribution and hybridkit's), ``-q/--quiet`` and ``-v/--verbose``
-  ([`verbosity`][hybridkit.command_line.verbosity]),
-  and every option's help with its default shown;
+  ([`verbosity`][hybridkit.command_line.verbosity]), and every option's help with its
+  default shown;
 - argparse types checked up front: ``--duration`` is a finite positive number of
   seconds, a UDP port is 1 to 65535, and ``--out`` is a folder proven writable
-  ([`prepare_output`][hybridkit.command_line.prepare_output]) before any work, or any motor, starts;
-- [`named_file`][hybridkit.command_line.named_file]: a file, or the name of one a package bundles,
-refused with the
-  names it bundles.
+  ([`prepare_output`][hybridkit.command_line.prepare_output]) before any work, or any
+  motor, starts;
+- [`named_file`][hybridkit.command_line.named_file]: a file, or the name of one a
+  package bundles, refused with the names it bundles.
 
 A robot package's command line (``hybridkit-snake``, ``hybridkit-rover``) uses them so
 that every command behaves, and refuses the same inputs, with the same words.

@@ -1,16 +1,16 @@
 """Configuration tables declared once: each key's type, range, default and help together.
 
 A robot package declares each table of its scenario files as a frozen dataclass whose
-fields are made by [`setting`][hybridkit.configuration.setting]. From that one declaration:
+fields are made by [`setting`][hybridkit.configuration.setting]. From that one
+declaration:
 
-- [`read_table`][hybridkit.configuration.read_table] checks a table read from TOML and builds the
-dataclass, refusing an
-  unknown key, a missing one, a value of the wrong type, out of range or of the wrong
-  length with a [`ConfigurationError`][hybridkit.errors.ConfigurationError] that names the key
+- [`read_table`][hybridkit.configuration.read_table] checks a table read from TOML and
+  builds the dataclass, refusing an unknown key, a missing one, a value of the wrong
+  type, out of range or of the wrong length with a
+  [`ConfigurationError`][hybridkit.errors.ConfigurationError] that names the key
   (``"controller.K: must be > 0, got -1.0"``);
-- [`settings_table`][hybridkit.configuration.settings_table] writes the Markdown table of its keys
-for the docs, so the docs
-  cannot drift from the checks.
+- [`settings_table`][hybridkit.configuration.settings_table] writes the Markdown table
+  of its keys for the docs, so the docs cannot drift from the checks.
 
 Checks that involve several keys (a sampling period no longer than the duration) stay
 with the robot package, after [`read_table`][hybridkit.configuration.read_table].
@@ -100,8 +100,8 @@ def setting(
         minimum: The value (an id's, for ``"ids"``) must be at least this.
         maximum: The value (an id's, for ``"ids"``) must be at most this.
         length: A vector's length, or the name of a value in
-            [`read_table`][hybridkit.configuration.read_table]'s
-            ``context`` (``"links - 1"``), shown so in the docs.
+            [`read_table`][hybridkit.configuration.read_table]'s ``context`` (``"links -
+            1"``), shown so in the docs.
         unit: Shown in the docs (``"m"``, ``"s"``, ``"rad"``).
         default_text: The default as the docs show it, when the value would not say it
             (a default that depends on the context).

@@ -1,10 +1,9 @@
 """The hybridkit exception hierarchy.
 
 Every exception raised on purpose by hybridkit derives from
-[`HybridkitError`][hybridkit.errors.HybridkitError]
-and, where one fits, from the matching builtin, so ``except ValueError`` keeps working
-for callers who do not know hybridkit. Each message names the offending value and
-what was expected.
+[`HybridkitError`][hybridkit.errors.HybridkitError] and, where one fits, from the
+matching builtin, so ``except ValueError`` keeps working for callers who do not know
+hybridkit. Each message names the offending value and what was expected.
 """
 
 from __future__ import annotations
@@ -163,8 +162,8 @@ class HardwareError(HybridkitError, RuntimeError):
     Attributes:
         reason: One line saying why, suitable as the last line a user sees.
         run: What the real-time loop recorded up to the stop (a
-            [`RealTimeRun`][hybridkit.running.realtime.RealTimeRun]), or None when the loop never
-            ran.
+            [`RealTimeRun`][hybridkit.running.realtime.RealTimeRun]), or None when the
+            loop never ran.
     """
 
     def __init__(self, reason: str, run: object = None) -> None:
@@ -197,7 +196,8 @@ class SweepDatasetError(HybridkitError, OSError):
 
 
 class SystemDefinitionError(DefinitionError):
-    """A [`HybridSystem`][hybridkit.system.HybridSystem] is incomplete or inconsistent."""
+    """A [`HybridSystem`][hybridkit.system.HybridSystem] is incomplete or
+    inconsistent."""
 
     subject = "hybrid system"
 
@@ -206,14 +206,15 @@ class RunInterrupted(KeyboardInterrupt):
     """Ctrl-C during a run, carrying what the run recorded up to then.
 
     It is a ``KeyboardInterrupt``, deliberately outside
-    [`HybridkitError`][hybridkit.errors.HybridkitError]: a
-    script stops as Ctrl-C always stops it, and ``except Exception`` never swallows it,
-    while a program that wants the partial run catches this class.
+    [`HybridkitError`][hybridkit.errors.HybridkitError]: a script stops as Ctrl-C always
+    stops it, and ``except Exception`` never swallows it, while a program that wants the
+    partial run catches this class.
 
     Attributes:
         reason: ``"interrupted by Ctrl-C at t = ... s"``.
-        result: The [`SimulationResult`][hybridkit.records.result.SimulationResult] so far (its
-            ``stopped_by`` is ``reason``), or None where the loop has none to give.
+        result: The [`SimulationResult`][hybridkit.records.result.SimulationResult] so
+            far (its ``stopped_by`` is ``reason``), or None where the loop has none to
+            give.
     """
 
     def __init__(self, reason: str, result: object = None) -> None:

@@ -3,26 +3,25 @@ r"""Stop signals that always stop a robot: Ctrl-C, SIGTERM and SIGHUP as one sto
 A Python signal handler runs in the main thread between two bytecodes, wherever that
 thread is: half-way through recording a sample, inside the at-fork callbacks of a
 worker's fork (where Python prints and drops whatever a handler raises), or while a
-stopped run's files are being written. [`StopSignals`][hybridkit.stop_signals.StopSignals] makes
-every one of those
-instants safe:
+stopped run's files are being written.
+[`StopSignals`][hybridkit.stop_signals.StopSignals] makes every one of those instants
+safe:
 
 - *armed* (once installed), a signal raises
-[`StopRequestedError`][hybridkit.errors.StopRequestedError]
-  in the main thread, so a loop, a decision or homing ends at once; the handler turns
-  to *stopping* before it raises, so a second signal cannot interrupt the first one's
-  safe stop;
-- inside [`deferred`][hybridkit.stop_signals.deferred] (recording a sample, forking a worker) a
-signal is only noted,
-  and raised when the section ends;
-- *stopping* (after [`StopSignals.stopping`][hybridkit.stop_signals.StopSignals.stopping]), every
-signal is noted and ignored:
-  turning the torque off and writing the run's files finish whatever arrives.
+  [`StopRequestedError`][hybridkit.errors.StopRequestedError] in the main thread, so a
+  loop, a decision or homing ends at once; the handler turns to *stopping* before it
+  raises, so a second signal cannot interrupt the first one's safe stop;
+- inside [`deferred`][hybridkit.stop_signals.deferred] (recording a sample, forking a
+  worker) a signal is only noted, and raised when the section ends;
+- *stopping* (after
+  [`StopSignals.stopping`][hybridkit.stop_signals.StopSignals.stopping]), every signal
+  is noted and ignored: turning the torque off and writing the run's files finish
+  whatever arrives.
 
-[`StopSignals.exit_status`][hybridkit.stop_signals.StopSignals.exit_status] is the shell's
-convention, ``128 + signal number``
-(130 for Ctrl-C, 143 for SIGTERM, 129 for SIGHUP). Signals can only be handled in the
-main thread; installed elsewhere, [`StopSignals`][hybridkit.stop_signals.StopSignals] does nothing.
+[`StopSignals.exit_status`][hybridkit.stop_signals.StopSignals.exit_status] is the
+shell's convention, ``128 + signal number`` (130 for Ctrl-C, 143 for SIGTERM, 129 for
+SIGHUP). Signals can only be handled in the main thread; installed elsewhere,
+[`StopSignals`][hybridkit.stop_signals.StopSignals] does nothing.
 """
 
 from __future__ import annotations
@@ -132,15 +131,16 @@ class StopSignals:
 
 
 def active() -> StopSignals | None:
-    """The innermost [`StopSignals`][hybridkit.stop_signals.StopSignals] in force, or None."""
+    """The innermost [`StopSignals`][hybridkit.stop_signals.StopSignals] in force, or
+    None."""
     return _ACTIVE[-1] if _ACTIVE else None
 
 
 @contextlib.contextmanager
 def in_force() -> Iterator[StopSignals]:
-    """The [`StopSignals`][hybridkit.stop_signals.StopSignals] in force, or a new one installed for
-    the block: a run
-    started inside a program's own stop handling shares it (and its exit status)."""
+    """The [`StopSignals`][hybridkit.stop_signals.StopSignals] in force, or a new one
+    installed for the block: a run started inside a program's own stop handling shares
+    it (and its exit status)."""
     signals = active()
     if signals is not None:
         yield signals
@@ -150,8 +150,8 @@ def in_force() -> Iterator[StopSignals]:
 
 
 def deferred() -> contextlib.AbstractContextManager[None]:
-    """[`StopSignals.deferred`][hybridkit.stop_signals.StopSignals.deferred] of the one in force
-    (nothing to defer without one)."""
+    """[`StopSignals.deferred`][hybridkit.stop_signals.StopSignals.deferred] of the one
+    in force (nothing to defer without one)."""
     signals = active()
     return signals.deferred() if signals is not None else contextlib.nullcontext()
 

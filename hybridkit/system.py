@@ -1,21 +1,21 @@
 r"""The switched system of eq. (3) as one validated value:
 [`HybridSystem`][hybridkit.system.HybridSystem].
 
-A [`HybridSystem`][hybridkit.system.HybridSystem] holds everything that defines the problem, so that
-algorithms
-(the schedulers of eq. (13), [`simulate`][hybridkit.running.simulation.simulate], the real-time
-loop)
-take one value instead of the same lists threaded through several calls:
+A [`HybridSystem`][hybridkit.system.HybridSystem] holds everything that defines the
+problem, so that algorithms (the schedulers of eq. (13),
+[`simulate`][hybridkit.running.simulation.simulate], the real-time loop) take one value
+instead of the same lists threaded through several calls:
 
-- the compiled model of eq. (1) and the [`ModeSpace`][hybridkit.modes.space.ModeSpace] of eq. (2);
+- the compiled model of eq. (1) and the [`ModeSpace`][hybridkit.modes.space.ModeSpace]
+  of eq. (2);
 - the mode graph (the allowed switches, with the switch guards of eq. (10) on them);
 - the flow guards of eqs. (11), (12), checked along every prediction of eq. (13);
 - the stop guards, which end a run where their margin crosses zero (a collision);
 - the controller of eq. (5), the cost $V$ and the reference $w_d$;
 - how the controller takes a switch: the mode transitions it assumes (instant, the
-  paper's assumption, unless a [`TransitionModel`][hybridkit.control.transitions.TransitionModel]
-  says how
-  long rows take to come on and go off) and the time over which it blends ``u``
+  paper's assumption, unless a
+  [`TransitionModel`][hybridkit.control.transitions.TransitionModel] says how long rows
+  take to come on and go off) and the time over which it blends ``u``
   ([`hybridkit.control.switching`][hybridkit.control.switching]).
 
 It also evaluates the closed loop of one mode: for a configuration, a time and a mode,
@@ -26,8 +26,8 @@ its predictions and why
 ([`HybridSystem.backend_report`][hybridkit.system.HybridSystem.backend_report]).
 
 Every problem with the parts is reported at once, by
-[`SystemDefinitionError`][hybridkit.errors.SystemDefinitionError]; guard names must be unique, since
-results record margins by name.
+[`SystemDefinitionError`][hybridkit.errors.SystemDefinitionError]; guard names must be
+unique, since results record margins by name.
 """
 
 from __future__ import annotations
@@ -113,10 +113,10 @@ def plant_rate_kernel(
     column: FloatArray,
     q_rate: FloatArray,
 ) -> None:
-    """[`plant_rate`][hybridkit.system.plant_rate] compiled: ``q_rate = (w', u)`` with ``w' = (A~^T
-    A~)^{-1} A~^T B~
-    u`` through the Cholesky factor ``L`` of ``A~^T A~``; ``w'`` is NaN where ``L`` is not
-    ``factored`` (the caller takes the numpy path there)."""
+    """[`plant_rate`][hybridkit.system.plant_rate] compiled: ``q_rate = (w', u)`` with
+    ``w' = (A~^T A~)^{-1} A~^T B~ u`` through the Cholesky factor ``L`` of ``A~^T A~``;
+    ``w'`` is NaN where ``L`` is not ``factored`` (the caller takes the numpy path
+    there)."""
     n_w, n_phi = At.shape[1], Bt.shape[1]
     if factored:
         for c in range(n_w):
@@ -171,15 +171,15 @@ class HybridSystem:
         stop_guards: End a run where a margin crosses zero (a collision, a near-singular
             configuration).
         transitions: The mode transitions the controller and the predictions of eq. (13)
-            assume: instant (the paper) by default; with a model whose rows take time, the
-            controller is transition-aware
-            ([`hybridkit.control.switching`][hybridkit.control.switching]).
+            assume: instant (the paper) by default; with a model whose rows take time,
+                the controller is transition-aware
+                ([`hybridkit.control.switching`][hybridkit.control.switching]).
         smoothing: Seconds over which ``u`` is blended across each change of the
             controller's rows; 0 (the paper) switches at once.
-        backend: Where the predictions of eq. (13) and the control step run:
-            ``"auto"`` (compiled where every part has a compiled form, else numpy),
-            ``"numba"`` (compiled, or an error naming the part that has none) or
-            ``"numpy"`` (the reference implementation);
+        backend: Where the predictions of eq. (13) and the control step run: ``"auto"``
+            (compiled where every part has a compiled form, else numpy), ``"numba"``
+            (compiled, or an error naming the part that has none) or ``"numpy"`` (the
+            reference implementation);
             [`backend_report`][hybridkit.system.HybridSystem.backend_report] says which
             runs and why.
 
@@ -334,8 +334,7 @@ class HybridSystem:
         return self.smoothing == 0.0 and self.transitions.is_instant(self.modes.n_rows)
 
     def require_mode(self, mode: Mode, what: str = "mode") -> Mode:
-        """``mode`` if it belongs to ``modes`` (not another
-        system's), else an error."""
+        """``mode`` if it belongs to ``modes`` (not another system's), else an error."""
         return self.modes.require(mode, what)
 
     def kinematics(self, q: FloatArray, mode: Mode, cost: Cost | None = None) -> ModeKinematics:

@@ -1,7 +1,7 @@
 """Input checks shared by every module: shapes, finiteness, positivity.
 
-They turn bad input into [`hybridkit.errors`][hybridkit.errors] exceptions that name the value,
-instead of a traceback from deep inside numpy.
+They turn bad input into [`hybridkit.errors`][hybridkit.errors] exceptions that name the
+value, instead of a traceback from deep inside numpy.
 """
 
 from __future__ import annotations
@@ -99,8 +99,8 @@ def user_stacklevel() -> int:
 
 def require_module(name: str, install: str, what: str = "this") -> ModuleType:
     """The module ``name``, imported; or
-    [`MissingDependencyError`][hybridkit.errors.MissingDependencyError]
-    saying that ``what`` needs it and to ``pip install install`` (an extra, such as
+    [`MissingDependencyError`][hybridkit.errors.MissingDependencyError] saying that
+    ``what`` needs it and to ``pip install install`` (an extra, such as
     ``"hybridkit[sweep]"``)."""
     try:
         return importlib.import_module(name)

@@ -1,8 +1,9 @@
 """mkdocs hooks: fail the build on a Sphinx role left in a rendered page.
 
-The docstrings use mkdocstrings' cross-references (``[`Mode`][hybridkit.modes.space.Mode]``)
-and arithmatex maths (``$x$``); a Sphinx role (``:class:`Mode```) renders as literal
-text, so any page that still shows one is an error, named with its page and context.
+The docstrings use mkdocstrings' cross-references
+(``[`Mode`][hybridkit.modes.space.Mode]``) and arithmatex maths (``$x$``); a Sphinx role
+(``:class:`Mode```) renders as literal text, so any page that still shows one is an
+error, named with its page and context.
 """
 
 from __future__ import annotations

@@ -4,26 +4,25 @@ r"""What a term hands the compiler: its kernel and its constants
 A cost, a flow guard or a controller offers its compiled form through one method, beside
 its numpy form (``Cost.compiled_terms``, ``FlowGuard.compiled_form``,
 ``PseudoInverseController.compiled_form``); None means it has none, and the numpy path
-runs ([`hybridkit.HybridSystem.backend_report`][hybridkit.system.HybridSystem.backend_report] names
-it). The kernels compose the
-forms of one system into one candidate loop
-([`hybridkit.kernels.module_source`][hybridkit.kernels.module_source]);
-the constants are run-time arguments, so one compiled module serves every scene of the
-same structure.
+runs
+([`hybridkit.HybridSystem.backend_report`][hybridkit.system.HybridSystem.backend_report]
+names it). The kernels compose the forms of one system into one candidate loop
+([`hybridkit.kernels.module_source`][hybridkit.kernels.module_source]); the constants
+are run-time arguments, so one compiled module serves every scene of the same structure.
 
-Each kernel is a function marked by [`kernel`][hybridkit.compiled.marker.kernel], with one of these
-signatures (arrays are numpy ``float64`` unless said; ``n_w``, ``n_phi``, ``n_q`` as in
-the model):
+Each kernel is a function marked by [`kernel`][hybridkit.compiled.marker.kernel], with
+one of these signatures (arrays are numpy ``float64`` unless said; ``n_w``, ``n_phi``,
+``n_q`` as in the model):
 
 **Cost term** ``kernel(q, p, constants, count, active_rows, A_tilde, det, factored, L,
 dA, gradient, work) -> float``: the term's value at ``q`` (its weight included) and its
 gradient *added* into ``gradient`` ``(n_q,)``. ``p`` is the term's own slice of the
-predicted parameters, ``constants`` its own slice of the constants. The rest describe the
-mode at ``q`` (eq. (2)): ``count`` active rows, their indices ``active_rows`` (int64),
-``A_tilde`` with the active rows packed first ``(m, n_w)``, ``det`` =
-$\det(\tilde A^T\tilde A)$, ``factored`` whether ``L`` ``(n_w, n_w)`` holds its
-Cholesky factor, ``dA`` ``(m, n_w, n_q)`` the derivative of ``A`` (filled only when the
-cost's ``needs_derivative``). ``work`` is scratch of at least ``n_q + n_w`` entries.
+predicted parameters, ``constants`` its own slice of the constants. The rest describe
+the mode at ``q`` (eq. (2)): ``count`` active rows, their indices ``active_rows``
+(int64), ``A_tilde`` with the active rows packed first ``(m, n_w)``, ``det`` =
+$\det(\tilde A^T\tilde A)$, ``factored`` whether ``L`` ``(n_w, n_w)`` holds its Cholesky
+factor, ``dA`` ``(m, n_w, n_q)`` the derivative of ``A`` (filled only when the cost's
+``needs_derivative``). ``work`` is scratch of at least ``n_q + n_w`` entries.
 
 **Flow guard** ``kernel(q, det, mask, constants, support, centre, ends, work, indices,
 flags) -> float``: the guard's margin (>= 0 allowed). ``mask`` ``(m,)`` is 1.0 on the
@@ -149,10 +148,10 @@ class NoCompiledForm(Exception):  # noqa: N818 - an answer, caught in one place
 
 
 def own_form(term: object, form_method: str, numpy_methods: tuple[str, ...], kind: str) -> Any:
-    """``term.<form_method>()``, or [`NoCompiledForm`][hybridkit.compiled.forms.NoCompiledForm] when
-    it returns None, or when a
-    subclass changed one of ``numpy_methods`` below the class that wrote the compiled
-    form (the form would then compute something else than the numpy path)."""
+    """``term.<form_method>()``, or
+    [`NoCompiledForm`][hybridkit.compiled.forms.NoCompiledForm] when it returns None, or
+    when a subclass changed one of ``numpy_methods`` below the class that wrote the
+    compiled form (the form would then compute something else than the numpy path)."""
     cls = type(term)
     form = getattr(term, form_method)()
     if form is None:

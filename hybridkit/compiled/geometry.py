@@ -1,15 +1,15 @@
 """Geometry for the compiled flow guards, one configuration at a time.
 
-- [`support_margin`][hybridkit.compiled.geometry.support_margin]: the signed distance of the centre
-of gravity to the support
-  polygon (eqs. (10), (11)) by Andrew's monotone chain hull, with the conventions of
-  [`support_margin`][hybridkit.kinematics.support_polygon.support_margin] (positive inside; a
-  polygon of no
-  area is a segment or a point, whose margin is minus the distance to it; no contact
-  gives ``-inf``);
-- [`segment_distance`][hybridkit.compiled.geometry.segment_distance]: the least distance between two
-segments, as
-  [`segment_pair_distances`][hybridkit.kinematics.geometry.segment_pair_distances] computes it.
+- [`support_margin`][hybridkit.compiled.geometry.support_margin]: the signed distance of
+  the centre of gravity to the support polygon (eqs. (10), (11)) by Andrew's monotone
+  chain hull, with the conventions of
+  [`support_margin`][hybridkit.kinematics.support_polygon.support_margin] (positive
+  inside; a polygon of no area is a segment or a point, whose margin is minus the
+  distance to it; no contact gives ``-inf``);
+- [`segment_distance`][hybridkit.compiled.geometry.segment_distance]: the least distance
+  between two segments, as
+  [`segment_pair_distances`][hybridkit.kinematics.geometry.segment_pair_distances]
+  computes it.
 """
 
 from __future__ import annotations
@@ -184,9 +184,8 @@ def _body_core(
     ends: FloatArray, n_bodies: int, body: int, radius: float, box: bool, out: FloatArray
 ) -> None:
     """Body ``body``'s core into ``out`` ``(4, 2)``, as
-    [`pair_clearances`][hybridkit.guards.self_collision.pair_clearances] builds it: a box's corners,
-    a
-    capsule's segment (each end twice)."""
+    [`pair_clearances`][hybridkit.guards.self_collision.pair_clearances] builds it: a
+    box's corners, a capsule's segment (each end twice)."""
     sx, sy = ends[body, 0], ends[body, 1]
     ex, ey = ends[n_bodies + body, 0], ends[n_bodies + body, 1]
     if not box:
@@ -246,8 +245,8 @@ def _axis_separation(polygon: FloatArray, other: FloatArray) -> float:
 
 @kernel
 def convex_clearance(first: FloatArray, second: FloatArray) -> float:
-    """[`convex_clearances`][hybridkit.kinematics.geometry.convex_clearances] of two polygons ``(k,
-    2)``."""
+    """[`convex_clearances`][hybridkit.kinematics.geometry.convex_clearances] of two
+    polygons ``(k, 2)``."""
     distance = min(_vertex_edge_distance(first, second), _vertex_edge_distance(second, first))
     separation = max(_axis_separation(first, second), _axis_separation(second, first))
     return distance if separation > 0.0 else min(separation, 0.0)

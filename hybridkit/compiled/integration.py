@@ -1,10 +1,10 @@
 r"""One step of the classical fourth-order Runge-Kutta method, with its stability test.
 
 [`RK4_STABILITY_LIMIT`][hybridkit.compiled.integration.RK4_STABILITY_LIMIT] and
-[`rk4_step`][hybridkit.compiled.integration.rk4_step] serve both predictions of eq. (13): the
-numpy path applies the same rule to a batch ([`hybridkit.prediction`][hybridkit.prediction]), the
-compiled
-candidate loop calls [`rk4_step`][hybridkit.compiled.integration.rk4_step] once per step.
+[`rk4_step`][hybridkit.compiled.integration.rk4_step] serve both predictions of eq.
+(13): the numpy path applies the same rule to a batch
+([`hybridkit.prediction`][hybridkit.prediction]), the compiled candidate loop calls
+[`rk4_step`][hybridkit.compiled.integration.rk4_step] once per step.
 """
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ def rk4_step(
     trial: FloatArray,
 ) -> tuple[float, bool]:
     r"""``trial = phi + h/6 (k1 + 2 k2 + 2 k3 + k4)``; returns the stiffness estimate
-    $|h\lambda| \approx 2\|k_3 - k_2\| / \|k_2 - k_1\|$ (0 where the stages agree
-    to rounding, infinite where it is not finite) and whether ``trial`` is finite."""
+    $|h\lambda| \approx 2\|k_3 - k_2\| / \|k_2 - k_1\|$ (0 where the stages agree to
+    rounding, infinite where it is not finite) and whether ``trial`` is finite."""
     first = 0.0
     second = 0.0
     scale = 0.0

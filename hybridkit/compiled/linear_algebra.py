@@ -4,20 +4,20 @@ Every routine works in arrays the caller allocated (no allocation in the hot loo
 the active rows packed first (``count`` of them), and mirrors a numpy reference of the
 library:
 
-- [`gram_cholesky`][hybridkit.compiled.linear_algebra.gram_cholesky]: $\tilde A^T \tilde A$ of the
-active rows, its Cholesky
-  factor and $\det(\tilde A^T \tilde A)$ (eq. (12); numpy: ``np.linalg.det``);
-- [`smallest_largest_eigenvalues`][hybridkit.compiled.linear_algebra.smallest_largest_eigenvalues]:
-cyclic Jacobi rotations, for the singularity
-  criterion of
-  [`singular`][hybridkit.control.pseudo_inverse.PseudoInverseController.singular] (numpy:
-  ``eigvalsh``);
-- [`pseudo_inverse_apply`][hybridkit.compiled.linear_algebra.pseudo_inverse_apply]: $\tilde
-B^\dagger$ applied to a right-hand side
-  through the Cholesky factor of $\tilde B \tilde B^T$, with the conditioning check
-  and the SVD fallback of ``PseudoInverseController._apply_inverse_batch``;
+- [`gram_cholesky`][hybridkit.compiled.linear_algebra.gram_cholesky]: $\tilde A^T \tilde
+  A$ of the active rows, its Cholesky factor and $\det(\tilde A^T \tilde A)$ (eq. (12);
+  numpy: ``np.linalg.det``);
+-
+  [`smallest_largest_eigenvalues`][hybridkit.compiled.linear_algebra.smallest_largest_eigenvalues]:
+  cyclic Jacobi rotations, for the singularity criterion of
+  [`singular`][hybridkit.control.pseudo_inverse.PseudoInverseController.singular]
+  (numpy: ``eigvalsh``);
+- [`pseudo_inverse_apply`][hybridkit.compiled.linear_algebra.pseudo_inverse_apply]:
+  $\tilde B^\dagger$ applied to a right-hand side through the Cholesky factor of $\tilde
+  B \tilde B^T$, with the conditioning check and the SVD fallback of
+  ``PseudoInverseController._apply_inverse_batch``;
 - [`cholesky_solve`][hybridkit.compiled.linear_algebra.cholesky_solve]: forward and back
-substitution.
+  substitution.
 """
 
 from __future__ import annotations

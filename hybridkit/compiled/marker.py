@@ -1,12 +1,12 @@
 """The mark of a compiled form: a plain Python function that numba may compile.
 
-A term's compiled form is an ordinary function, written beside its numpy form, checked by
-ruff and mypy and runnable in Python (slowly) as it is. [`kernel`][hybridkit.compiled.marker.kernel]
-marks it;
-[`hybridkit.kernels.compile.compiled`][hybridkit.kernels.compile.compiled] compiles it with numba
-(``cache=True``), with
-every marked function it calls compiled likewise, when a system's predictions first run
-compiled. Nothing here imports numba: a system on the numpy backend never loads it.
+A term's compiled form is an ordinary function, written beside its numpy form, checked
+by ruff and mypy and runnable in Python (slowly) as it is.
+[`kernel`][hybridkit.compiled.marker.kernel] marks it;
+[`hybridkit.kernels.compile.compiled`][hybridkit.kernels.compile.compiled] compiles it
+with numba (``cache=True``), with every marked function it calls compiled likewise, when
+a system's predictions first run compiled. Nothing here imports numba: a system on the
+numpy backend never loads it.
 """
 
 from __future__ import annotations
@@ -30,5 +30,6 @@ def kernel(function: KernelFunction) -> KernelFunction:
 
 
 def is_kernel(value: object) -> bool:
-    """Whether ``value`` is a function marked by [`kernel`][hybridkit.compiled.marker.kernel]."""
+    """Whether ``value`` is a function marked by
+    [`kernel`][hybridkit.compiled.marker.kernel]."""
     return callable(value) and getattr(value, _MARK, False) is True

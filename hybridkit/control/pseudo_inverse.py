@@ -5,18 +5,18 @@ u = \tilde B^\dagger \tilde A\,\{\dot w_d - K (w - w_d)\}
 + (I - \tilde B^\dagger \tilde B)\, k_n \eta, \qquad \eta = (\partial V/\partial\phi)^T
 $$
 
-With ``A~`` of full column rank the closed loop is eq. (7),
-$\dot e = -K e$ for $e = w - w_d$, whatever the null-space term; with
-$k_n < 0$ the null-space term decreases $V$ (eq. (8)).
+With ``A~`` of full column rank the closed loop is eq. (7), $\dot e = -K e$ for $e = w -
+w_d$, whatever the null-space term; with $k_n < 0$ the null-space term decreases $V$
+(eq. (8)).
 
-[`PseudoInverseController`][hybridkit.control.pseudo_inverse.PseudoInverseController] is the plain
-law: it refuses a singular configuration
-(``A~`` losing column rank) with
-[`SingularConfigurationError`][hybridkit.errors.SingularConfigurationError].
-[`DampedPseudoInverseController`][hybridkit.control.pseudo_inverse.DampedPseudoInverseController]
-replaces $\tilde B^\dagger$ by the damped
-(singularity-robust) inverse $\tilde B^T(\tilde B\tilde B^T + \lambda^2 I)^{-1}$ and
-reports, rather than refuses, a singular ``A~``; it must be chosen explicitly.
+[`PseudoInverseController`][hybridkit.control.pseudo_inverse.PseudoInverseController] is
+the plain
+law: it refuses a singular configuration (``A~`` losing column rank) with
+    [`SingularConfigurationError`][hybridkit.errors.SingularConfigurationError].
+    [`DampedPseudoInverseController`][hybridkit.control.pseudo_inverse.DampedPseudoInverseController]
+    replaces $\tilde B^\dagger$ by the damped (singularity-robust) inverse $\tilde
+    B^T(\tilde B\tilde B^T + \lambda^2 I)^{-1}$ and reports, rather than refuses, a
+    singular ``A~``; it must be chosen explicitly.
 """
 
 from __future__ import annotations
@@ -170,11 +170,11 @@ class PseudoInverseController:
     def _apply_inverse_batch(self, B: FloatArray, right: FloatArray) -> FloatArray:
         r"""$\tilde B^\dagger$ applied to ``right`` ``(M, m, k)``, for masked stacks.
 
-        Where ``B~`` has full row rank, $\tilde B^\dagger = \tilde B^T(\tilde B
-        \tilde B^T)^{-1}$; a masked (zero) row gets a unit pivot, so it contributes
-        nothing. The Gram matrix squares the condition number, so stacks whose Cholesky
-        pivots fall below ``WELL_CONDITIONED`` times the largest diagonal entry (and
-        stacks that are not positive definite) use the SVD pseudo-inverse instead.
+        Where ``B~`` has full row rank, $\tilde B^\dagger = \tilde B^T(\tilde B \tilde
+        B^T)^{-1}$; a masked (zero) row gets a unit pivot, so it contributes nothing.
+        The Gram matrix squares the condition number, so stacks whose Cholesky pivots
+        fall below ``WELL_CONDITIONED`` times the largest diagonal entry (and stacks
+        that are not positive definite) use the SVD pseudo-inverse instead.
         """
         rows = B.shape[1]
         gram = B @ np.swapaxes(B, 1, 2)
@@ -316,9 +316,9 @@ def control_kernel(
     packed: FloatArray,
     u: FloatArray,
 ) -> None:
-    """Eq. (5) compiled, ``u = B~^+ A~ v + k_n (eta - B~^+ B~ eta) = k_n eta + B~^+ (A~ v -
-    k_n B~ eta)`` (one solve), with ``eta`` the phi-part of the gradient and ``v`` the
-    tracking input
+    """Eq. (5) compiled, ``u = B~^+ A~ v + k_n (eta - B~^+ B~ eta) = k_n eta + B~^+ (A~
+    v - k_n B~ eta)`` (one solve), with ``eta`` the phi-part of the gradient and ``v``
+    the tracking input
     ([`PseudoInverseController.tracking_velocity`][hybridkit.control.pseudo_inverse.PseudoInverseController.tracking_velocity])."""
     n_w, n_phi = At.shape[1], Bt.shape[1]
     for r in range(count):

@@ -1,28 +1,27 @@
 r"""The controller's side of a switch: which rows eq. (5) uses when, and smooth inputs.
 
-The paper switches eq. (5) from $\tilde A_{\sigma_{k-1}}$ to
-$\tilde A_{\sigma_k}$ at $t_k$, so $u$ jumps there. A
-[`SwitchingController`][hybridkit.control.switching.SwitchingController] generalises this in two
-ways, both set on the
-[`HybridSystem`][hybridkit.system.HybridSystem]:
+The paper switches eq. (5) from $\tilde A_{\sigma_{k-1}}$ to $\tilde A_{\sigma_k}$ at
+$t_k$, so $u$ jumps there. A
+[`SwitchingController`][hybridkit.control.switching.SwitchingController] generalises
+this in two ways, both set on the [`HybridSystem`][hybridkit.system.HybridSystem]:
 
 - **transition-aware** (``system.transitions`` not instant): the controller follows the
   rows it knows to be physically on
-  ([`RowTransitions`][hybridkit.control.transitions.RowTransitions]
-  under the system's transition model): a row being switched off counts until it is
-  off, a row being switched on once it is on;
-- **smoothed** (``system.smoothing = tau > 0``): each change of the controller's rows
-  is blended over ``tau`` seconds, $u = (1 - s)\,u_{old} + s\,u_{new}$ with the
-  C1 ramp $s = 3x^2 - 2x^3$, $x = (t - t_c)/\tau$, so $u$ is
-  continuous. A row that will come on at a known instant $T$ joins the law from
-  $T - \tau$ (no earlier than its command), so its blend is complete when it
-  starts to hold; a row going off leaves the law when it is off. While it is in the air
-  a wheel's row constrains nothing physical, and both laws of a blend satisfy every row
-  they share, so on a plant that follows the same transitions nothing slips.
+  ([`RowTransitions`][hybridkit.control.transitions.RowTransitions] under the system's
+  transition model): a row being switched off counts until it is off, a row being
+  switched on once it is on;
+- **smoothed** (``system.smoothing = tau > 0``): each change of the controller's rows is
+  blended over ``tau`` seconds, $u = (1 - s)\,u_{old} + s\,u_{new}$ with the C1 ramp $s
+  = 3x^2 - 2x^3$, $x = (t - t_c)/\tau$, so $u$ is continuous. A row that will come on at
+  a known instant $T$ joins the law from $T - \tau$ (no earlier than its command), so
+  its blend is complete when it starts to hold; a row going off leaves the law when it
+  is off. While it is in the air a wheel's row constrains nothing physical, and both
+  laws of a blend satisfy every row they share, so on a plant that follows the same
+  transitions nothing slips.
 
 With instant transitions and no smoothing this is the paper's controller exactly: one
-stage per switch, evaluated as [`HybridSystem.evaluate`][hybridkit.system.HybridSystem.evaluate] in
-the commanded mode.
+stage per switch, evaluated as
+[`HybridSystem.evaluate`][hybridkit.system.HybridSystem.evaluate] in the commanded mode.
 """
 
 from __future__ import annotations

@@ -3,24 +3,25 @@ r"""Mode transitions that take time: when a commanded row is physically on or of
 The paper assumes "the time required to lift and ground wheels is infinitesimal"
 (section 2); its experiment (section 5) measured about 1 s for a pitch joint to reach
 its target, and its conclusion names the transition time as future work. Here a
-[`TransitionModel`][hybridkit.control.transitions.TransitionModel] says how long a constraint row
-takes to follow a command: to
-come **on** (a wheel put down: its no-slip row holds once the wheel is down) and to go
-**off** (a wheel lifted: its row holds until the wheel is up).
+[`TransitionModel`][hybridkit.control.transitions.TransitionModel] says how long a
+constraint row takes to follow a command: to come **on** (a wheel put down: its no-slip
+row holds once the wheel is down) and to go **off** (a wheel lifted: its row holds until
+the wheel is up).
 
-[`RowTransitions`][hybridkit.control.transitions.RowTransitions] is the state that follows the
-commands: the rows on now and the
-changes under way, each with the instant it completes. A plant holds one for its
-physical rows; a transition-aware controller holds one for the rows it believes active
-([`hybridkit.control.switching`][hybridkit.control.switching]).
+[`RowTransitions`][hybridkit.control.transitions.RowTransitions] is the state that
+follows the
+commands: the rows on now and the changes under way, each with the instant it completes.
+    A plant holds one for its physical rows; a transition-aware controller holds one for
+    the rows it believes active
+    ([`hybridkit.control.switching`][hybridkit.control.switching]).
 
-- [`InstantTransition`][hybridkit.control.transitions.InstantTransition]: the paper's assumption,
-every change at the command;
-- [`FixedTransition`][hybridkit.control.transitions.FixedTransition]: fixed delays on and off. The
-off delay may not be shorter than
-  the on delay ("make before break"), so the rows on at any instant always include every
-  row of the commanded mode or every row of the previous one: a wheel is never lifted
-  before the wheels being put down are down.
+- [`InstantTransition`][hybridkit.control.transitions.InstantTransition]: the paper's
+  assumption, every change at the command;
+- [`FixedTransition`][hybridkit.control.transitions.FixedTransition]: fixed delays on
+  and off. The off delay may not be shorter than the on delay ("make before break"), so
+  the rows on at any instant always include every row of the commanded mode or every row
+  of the previous one: a wheel is never lifted before the wheels being put down are
+  down.
 
 A robot's actuator model can compute the delays (the snake's pitch joints under Table 1
 and eq. (14): ``hybridkit_snake.transitions``).

@@ -1,24 +1,22 @@
 r"""The base class of every cost $V(q)$ (eqs. (5), (8), (9), (13)).
 
 A cost defines one method,
-[`Cost.value_and_gradient`][hybridkit.costs.base.Cost.value_and_gradient], for one candidate mode at
-one
-configuration; the base class supplies the rest:
+[`Cost.value_and_gradient`][hybridkit.costs.base.Cost.value_and_gradient], for one
+candidate mode at one configuration; the base class supplies the rest:
 
 - [`Cost.value`][hybridkit.costs.base.Cost.value] (the value of
-[`Cost.value_and_gradient`][hybridkit.costs.base.Cost.value_and_gradient]);
-- [`Cost.value_and_gradient_batch`][hybridkit.costs.base.Cost.value_and_gradient_batch], which the
-batched prediction of eq. (13) calls
-  for ``M`` candidates at once (a loop over the scalar method; a cost overrides it with a
-  vectorised form where speed matters);
-- [`Cost.predicted`][hybridkit.costs.base.Cost.predicted] (the cost itself: no time-varying
-parameters);
-- [`Cost.needs_derivative`][hybridkit.costs.base.Cost.needs_derivative] (False: the gradient does
-not read ``dA~/dq``);
-- [`Cost.compiled_terms`][hybridkit.costs.base.Cost.compiled_terms] (None: no compiled form, the
-numpy path runs). A cost with
-  a compiled form returns its kernel and constants
-  ([`hybridkit.compiled.forms`][hybridkit.compiled.forms]).
+  [`Cost.value_and_gradient`][hybridkit.costs.base.Cost.value_and_gradient]);
+- [`Cost.value_and_gradient_batch`][hybridkit.costs.base.Cost.value_and_gradient_batch],
+  which the batched prediction of eq. (13) calls for ``M`` candidates at once (a loop
+  over the scalar method; a cost overrides it with a vectorised form where speed
+  matters);
+- [`Cost.predicted`][hybridkit.costs.base.Cost.predicted] (the cost itself: no
+  time-varying parameters);
+- [`Cost.needs_derivative`][hybridkit.costs.base.Cost.needs_derivative] (False: the
+  gradient does not read ``dA~/dq``);
+- [`Cost.compiled_terms`][hybridkit.costs.base.Cost.compiled_terms] (None: no compiled
+  form, the numpy path runs). A cost with a compiled form returns its kernel and
+  constants ([`hybridkit.compiled.forms`][hybridkit.compiled.forms]).
 """
 
 from __future__ import annotations
@@ -40,8 +38,8 @@ class Cost(ABC):
 
     @property
     def needs_derivative(self) -> bool:
-        """Whether [`value_and_gradient`][hybridkit.costs.base.Cost.value_and_gradient] reads
-        ``kinematics.dA_tilde_dq``."""
+        """Whether [`value_and_gradient`][hybridkit.costs.base.Cost.value_and_gradient]
+        reads ``kinematics.dA_tilde_dq``."""
         return False
 
     @abstractmethod
@@ -60,11 +58,10 @@ class Cost(ABC):
     ) -> tuple[FloatArray, FloatArray]:
         """``(V, dV/dq)`` of ``M`` candidates: shapes ``(M,)`` and ``(M, n_q)``.
 
-        Loops over [`value_and_gradient`][hybridkit.costs.base.Cost.value_and_gradient]. A candidate
-        whose scalar method raises
-        [`SingularConfigurationError`][hybridkit.errors.SingularConfigurationError] gets ``V = inf``
-        and a zero
-        gradient (the predictor rejects it as singular).
+        Loops over [`value_and_gradient`][hybridkit.costs.base.Cost.value_and_gradient].
+        A candidate whose scalar method raises
+        [`SingularConfigurationError`][hybridkit.errors.SingularConfigurationError] gets
+        ``V = inf`` and a zero gradient (the predictor rejects it as singular).
         """
         values = np.empty(len(batch))
         gradients = np.empty(batch.q.shape)
@@ -76,13 +73,13 @@ class Cost(ABC):
         return values, gradients
 
     def compiled_terms(self) -> tuple[CompiledTerm, ...] | None:
-        """This cost in compiled form: one [`CompiledTerm`][hybridkit.compiled.forms.CompiledTerm]
-        per
-        term (none for a cost that adds nothing), or None where it has no compiled form.
+        """This cost in compiled form: one
+        [`CompiledTerm`][hybridkit.compiled.forms.CompiledTerm] per term (none for a
+        cost that adds nothing), or None where it has no compiled form.
 
         The compiled form must compute what
-        [`value_and_gradient`][hybridkit.costs.base.Cost.value_and_gradient] computes; the
-        kernels' tests hold the library's own terms to 1e-9 of it.
+        [`value_and_gradient`][hybridkit.costs.base.Cost.value_and_gradient] computes;
+        the kernels' tests hold the library's own terms to 1e-9 of it.
         """
         return None
 
@@ -99,7 +96,8 @@ COST_METHODS = ("value_and_gradient", "value_and_gradient_batch", "value", "need
 
 
 def compiled_terms_of(cost: Cost) -> tuple[CompiledTerm, ...]:
-    """``cost.compiled_terms()``, or [`NoCompiledForm`][hybridkit.compiled.forms.NoCompiledForm]
-    naming the cost (see [`own_form`][hybridkit.compiled.forms.own_form])."""
+    """``cost.compiled_terms()``, or
+    [`NoCompiledForm`][hybridkit.compiled.forms.NoCompiledForm] naming the cost (see
+    [`own_form`][hybridkit.compiled.forms.own_form])."""
     terms: tuple[CompiledTerm, ...] = own_form(cost, "compiled_terms", COST_METHODS, "cost term")
     return terms

@@ -5,17 +5,15 @@ V = w \sum_b \frac{1}{c_b}, \qquad
 c_b = \operatorname{dist}(o(t), S_b(q)) - r_b - r_{ob},
 $$
 
-over the model's capsule bodies (a segment $S_b$ widened by $r_b$; boxes,
-such as wheels, are left to the guards) and an obstacle disc (or ball) of radius
-$r_{ob}$ centred at $o(t)$, a run-time parameter. Eq. (9)'s
-$a\sum_i 1/d_i$ measures between centres, so a larger obstacle is no more
-repelling than a point; here the cost is infinite where a body touches the obstacle.
-The gradient is exact: with $p^*$ the point of $S_b$ nearest $o$ at
-parameter $s^*$,
-$\partial c_b/\partial q = -n^T((1 - s^*) J_{start} + s^* J_{end})$ with
-$n = (o - p^*)/|o - p^*|$ (the envelope theorem), the Jacobians generated from the
-symbolic model. Where a body touches ($c_b \le 0$) ``V`` is infinite with a zero
-gradient.
+over the model's capsule bodies (a segment $S_b$ widened by $r_b$; boxes, such as
+wheels, are left to the guards) and an obstacle disc (or ball) of radius $r_{ob}$
+centred at $o(t)$, a run-time parameter. Eq. (9)'s $a\sum_i 1/d_i$ measures between
+centres, so a larger obstacle is no more repelling than a point; here the cost is
+infinite where a body touches the obstacle. The gradient is exact: with $p^*$ the point
+of $S_b$ nearest $o$ at parameter $s^*$, $\partial c_b/\partial q = -n^T((1 - s^*)
+J_{start} + s^* J_{end})$ with $n = (o - p^*)/|o - p^*|$ (the envelope theorem), the
+Jacobians generated from the symbolic model. Where a body touches ($c_b \le 0$) ``V`` is
+infinite with a zero gradient.
 """
 
 from __future__ import annotations

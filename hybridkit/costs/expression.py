@@ -1,11 +1,11 @@
 r"""A cost term given as a compiled sympy expression $f(q, p(t))$.
 
-The obstacle term of eq. (9), $a\sum_i 1/d_i$, is one: the link centres are
-expressions of $q$, the obstacle centre is the run-time parameter vector $p$.
+The obstacle term of eq. (9), $a\sum_i 1/d_i$, is one: the link centres are expressions
+of $q$, the obstacle centre is the run-time parameter vector $p$.
 [`compile_scalar_function`][hybridkit.symbolic.compiled_function.compile_scalar_function]
-differentiates it symbolically, so the
-gradient $\eta$ of eq. (5) is exact. Its compiled form is the expression's own
-generated kernel (``function.kernel_source``), weighted by the glue.
+differentiates it symbolically, so the gradient $\eta$ of eq. (5) is exact. Its compiled
+form is the expression's own generated kernel (``function.kernel_source``), weighted by
+the glue.
 """
 
 from __future__ import annotations

@@ -1,13 +1,11 @@
 r"""The singularity term of eq. (9): $b / \det(\tilde A^T \tilde A)$.
 
-Its gradient comes from Jacobi's formula,
-$\partial \det M/\partial q_k = \det M \,\mathrm{tr}(M^{-1}\partial M/\partial q_k)$
-with $M = \tilde A^T \tilde A$ and
+Its gradient comes from Jacobi's formula, $\partial \det M/\partial q_k = \det M
+\,\mathrm{tr}(M^{-1}\partial M/\partial q_k)$ with $M = \tilde A^T \tilde A$ and
 $\partial M/\partial q_k = 2\,\mathrm{sym}(\tilde A^T \partial\tilde A/\partial q_k)$.
 
-[`inverse_determinant_kernel`][inverse_determinant_kernel] is
-its compiled form: the same formula, with
-$M^{-1}\tilde A^T$ from the Cholesky factor of $M$ the candidate loop
+[`inverse_determinant_kernel`][inverse_determinant_kernel] is its compiled form: the
+same formula, with $M^{-1}\tilde A^T$ from the Cholesky factor of $M$ the candidate loop
 already holds.
 """
 
@@ -108,9 +106,9 @@ def inverse_determinant_kernel(
     gradient: FloatArray,
     work: FloatArray,
 ) -> float:
-    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], cost term):
-    ``constants =
-    [weight]``; infinite where ``M`` is not positive definite (gradient untouched)."""
+    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], cost
+    term): ``constants = [weight]``; infinite where ``M`` is not positive definite
+    (gradient untouched)."""
     if not (factored and det > 0.0):
         return np.inf
     n_q, n_w = q.shape[0], At.shape[1]

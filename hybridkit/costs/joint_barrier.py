@@ -7,10 +7,11 @@ $$
 
 zero with every joint at the centre of its range, positive elsewhere inside, and
 infinite at a limit. As a null-space term of eq. (5) (with $k_n < 0$) it turns the
-joints back from their limits before the joint-limit guard has to refuse a mode.
-Outside the range ``V`` is infinite with a zero gradient: a prediction reaching there is
+joints back from their limits before the joint-limit guard has to refuse a mode. Outside
+the range ``V`` is infinite with a zero gradient: a prediction reaching there is
 rejected as a non-finite cost.
-[`joint_barrier_kernel`][hybridkit.costs.joint_barrier.joint_barrier_kernel] is its compiled form.
+[`joint_barrier_kernel`][hybridkit.costs.joint_barrier.joint_barrier_kernel] is its
+compiled form.
 """
 
 from __future__ import annotations
@@ -52,8 +53,8 @@ class JointLimitBarrierCost(Cost):
             raise ParameterError(f"weight must be > 0, got {self.weight!r}")
 
     def compiled_terms(self) -> tuple[CompiledTerm, ...]:
-        """[`joint_barrier_kernel`][hybridkit.costs.joint_barrier.joint_barrier_kernel] with
-        ``constants = [weight, lower..., upper...]``."""
+        """[`joint_barrier_kernel`][hybridkit.costs.joint_barrier.joint_barrier_kernel]
+        with ``constants = [weight, lower..., upper...]``."""
         constants = np.concatenate([[self.weight], self.limits.lower, self.limits.upper])
         return (CompiledTerm(joint_barrier_kernel, constants),)
 
@@ -102,10 +103,9 @@ def joint_barrier_kernel(
     gradient: FloatArray,
     work: FloatArray,
 ) -> float:
-    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], cost term):
-    ``constants =
-    [weight, lower (n_phi), upper (n_phi)]``; infinite outside the range (gradient
-    untouched)."""
+    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], cost
+    term): ``constants = [weight, lower (n_phi), upper (n_phi)]``; infinite outside the
+    range (gradient untouched)."""
     weight = constants[0]
     n_phi = (constants.shape[0] - 1) // 2
     n_w = q.shape[0] - n_phi

@@ -1,9 +1,9 @@
 """Time-varying parameters of a cost (an obstacle's position) and how they are predicted.
 
 The controller reads a source at the current time; the mode search (eq. (13)) must
-predict it over the horizon from what is known at $t_k$. The paper freezes the
-obstacle at $(x_{ob}(t_k), y_{ob}(t_k))$ (``"frozen"``); ``"constant_velocity"``
-extrapolates from the position and velocity at $t_k$.
+predict it over the horizon from what is known at $t_k$. The paper freezes the obstacle
+at $(x_{ob}(t_k), y_{ob}(t_k))$ (``"frozen"``); ``"constant_velocity"`` extrapolates
+from the position and velocity at $t_k$.
 """
 
 from __future__ import annotations

@@ -67,7 +67,8 @@ class SumCost(Cost):
 
     def compiled_terms(self) -> tuple[CompiledTerm, ...]:
         """Every term's compiled terms, in order (raises
-        [`NoCompiledForm`][hybridkit.compiled.forms.NoCompiledForm] naming a term without one)."""
+        [`NoCompiledForm`][hybridkit.compiled.forms.NoCompiledForm] naming a term
+        without one)."""
         return tuple(form for term in self.terms for form in compiled_terms_of(term))
 
     def predicted(self, t_now: float, policy: PredictionPolicy) -> SumCost:

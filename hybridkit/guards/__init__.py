@@ -3,15 +3,15 @@
 A guard returns a margin; ``margin >= 0`` means satisfied, and its size says by how
 much.
 
-- [`base`][hybridkit.guards.base]: [`SwitchGuard`][hybridkit.guards.base.SwitchGuard] (checked once
-at a switching
-  instant, like eq. (10)) and [`FlowGuard`][hybridkit.guards.base.FlowGuard] (checked along a flow
-  in one mode, like
+- [`base`][hybridkit.guards.base]: [`SwitchGuard`][hybridkit.guards.base.SwitchGuard]
+  (checked once at a switching instant, like eq. (10)) and
+  [`FlowGuard`][hybridkit.guards.base.FlowGuard] (checked along a flow in one mode, like
   eqs. (11), (12)), and [`GuardViolation`][hybridkit.guards.base.GuardViolation];
 - [`determinant`][hybridkit.guards.determinant]: eq. (12), ``det(A~^T A~) > c_s``;
-- [`static_stability`][hybridkit.guards.static_stability]: eqs. (10) and (11), the centre of gravity
-  inside the support polygon;
-- [`joint_limits`][hybridkit.guards.joint_limits]: every actuated coordinate within its bounds;
+- [`static_stability`][hybridkit.guards.static_stability]: eqs. (10) and (11), the
+  centre of gravity inside the support polygon;
+- [`joint_limits`][hybridkit.guards.joint_limits]: every actuated coordinate within its
+  bounds;
 - [`self_collision`][hybridkit.guards.self_collision]: the model's capsule bodies apart.
 """
 

@@ -1,21 +1,18 @@
 """The base classes of guards, and the record of a violated one.
 
-- a [`SwitchGuard`][hybridkit.guards.base.SwitchGuard] is checked once, at a switching instant
-$t_k$, on the
-  state and the ``(source, target)`` modes, like eq. (10);
-- a [`FlowGuard`][hybridkit.guards.base.FlowGuard] is checked along a flow in one mode, like eqs.
-(11) and (12): at
-  every sample of a prediction of eq. (13), and, as a *stop guard* of a
-  [`HybridSystem`][hybridkit.system.HybridSystem], along a run.
+- a [`SwitchGuard`][hybridkit.guards.base.SwitchGuard] is checked once, at a switching
+  instant $t_k$, on the state and the ``(source, target)`` modes, like eq. (10);
+- a [`FlowGuard`][hybridkit.guards.base.FlowGuard] is checked along a flow in one mode,
+  like eqs. (11) and (12): at every sample of a prediction of eq. (13), and, as a *stop
+  guard* of a [`HybridSystem`][hybridkit.system.HybridSystem], along a run.
 
 A guard subclasses one of them, gives itself a ``name`` (unique within a system: results
 record margins by name) and defines ``margin``; a flow guard inherits ``margin_batch``
 (a loop over ``margin``) and may override it with a vectorised form (a switch guard
-likewise, over the targets of one source), and ``explain``
-(nothing) and may say which part of the robot holds the least margin: a run a stop guard
-ends reports it (``"links 3 and 5"``, ``"phi_2 at its lower limit"``). A flow guard with
-a compiled form returns it from ``compiled_form``
-([`hybridkit.compiled.forms`][hybridkit.compiled.forms]); the
+likewise, over the targets of one source), and ``explain`` (nothing) and may say which
+part of the robot holds the least margin: a run a stop guard ends reports it (``"links 3
+and 5"``, ``"phi_2 at its lower limit"``). A flow guard with a compiled form returns it
+from ``compiled_form`` ([`hybridkit.compiled.forms`][hybridkit.compiled.forms]); the
 predictions of eq. (13) then run compiled. Switch guards are checked once per decision,
 in numpy, and have none.
 """
@@ -71,9 +68,9 @@ class SwitchGuard(ABC):
     def margin_batch(
         self, q: FloatArray, t: float, source: Mode, targets: tuple[Mode, ...]
     ) -> FloatArray:
-        """Margins of the switches ``source -> target`` for every target, ``(M,)``: a loop
-        over [`margin`][hybridkit.guards.base.FlowGuard.margin]; a guard overrides it with a
-        vectorised form."""
+        """Margins of the switches ``source -> target`` for every target, ``(M,)``: a
+        loop over [`margin`][hybridkit.guards.base.FlowGuard.margin]; a guard overrides
+        it with a vectorised form."""
         return np.array([self.margin(q, t, source, target) for target in targets])
 
 
@@ -104,8 +101,8 @@ class FlowGuard(ABC):
 
     def compiled_form(self) -> CompiledTerm | None:
         """This guard in compiled form (its kernel returns
-        [`margin`][hybridkit.guards.base.FlowGuard.margin]), or None where it
-        has none (the predictions then run in numpy)."""
+        [`margin`][hybridkit.guards.base.FlowGuard.margin]), or None where it has none
+        (the predictions then run in numpy)."""
         return None
 
 
@@ -114,7 +111,8 @@ FLOW_GUARD_METHODS = ("margin", "margin_batch")
 
 
 def compiled_form_of(guard: FlowGuard) -> CompiledTerm:
-    """``guard.compiled_form()``, or [`NoCompiledForm`][hybridkit.compiled.forms.NoCompiledForm]
-    naming the guard (see [`own_form`][hybridkit.compiled.forms.own_form])."""
+    """``guard.compiled_form()``, or
+    [`NoCompiledForm`][hybridkit.compiled.forms.NoCompiledForm] naming the guard (see
+    [`own_form`][hybridkit.compiled.forms.own_form])."""
     form: CompiledTerm = own_form(guard, "compiled_form", FLOW_GUARD_METHODS, "flow guard")
     return form

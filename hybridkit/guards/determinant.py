@@ -1,4 +1,5 @@
-"""Eq. (12): $\\det(\\tilde A^T \\tilde A) > c_s$, away from the singular configuration."""
+"""Eq. (12): $\\det(\\tilde A^T \\tilde A) > c_s$, away from the singular
+configuration."""
 
 from __future__ import annotations
 
@@ -44,7 +45,8 @@ class DeterminantGuard(FlowGuard):
         return result
 
     def compiled_form(self) -> CompiledTerm:
-        """[`determinant_kernel`][hybridkit.guards.determinant.determinant_kernel] with ``constants
+        """[`determinant_kernel`][hybridkit.guards.determinant.determinant_kernel] with
+        ``constants
         = [c_s]``."""
         return CompiledTerm(determinant_kernel, np.array([self.c_s]))
 
@@ -62,7 +64,8 @@ def determinant_kernel(
     indices: IntArray,
     flags: BoolArray,
 ) -> float:
-    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], flow guard): ``det
+    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], flow
+    guard): ``det
     - c_s``."""
     margin: float = det - constants[0]
     return margin

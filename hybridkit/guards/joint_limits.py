@@ -102,8 +102,8 @@ class JointLimitGuard(FlowGuard):
         return result
 
     def compiled_form(self) -> CompiledTerm:
-        """[`joint_limits_kernel`][hybridkit.guards.joint_limits.joint_limits_kernel] with
-        ``constants = [lower..., upper...]``."""
+        """[`joint_limits_kernel`][hybridkit.guards.joint_limits.joint_limits_kernel]
+        with ``constants = [lower..., upper...]``."""
         return CompiledTerm(joint_limits_kernel, np.concatenate([self.lower, self.upper]))
 
     def explain(self, kinematics: ModeKinematics, t: float) -> str:
@@ -132,9 +132,9 @@ def joint_limits_kernel(
     indices: IntArray,
     flags: BoolArray,
 ) -> float:
-    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], flow guard):
-    ``constants =
-    [lower (n_phi), upper (n_phi)]``; the least margin of any coordinate."""
+    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], flow
+    guard): ``constants = [lower (n_phi), upper (n_phi)]``; the least margin of any
+    coordinate."""
     n_phi = constants.shape[0] // 2
     n_w = q.shape[0] - n_phi
     margin = np.inf

@@ -1,22 +1,23 @@
 """Self-collision: the model's capsule bodies kept apart, as a flow guard.
 
-A model declares collision bodies, segments between points of ``q`` widened by a
-radius with round ends (capsules, discs) or flat ones (planar boxes: a wheel seen from
-above) ([`add_collision_body`][hybridkit.symbolic.model.KinematicModel.add_collision_body]), which
-pairs may touch ([`allow_contact`][hybridkit.symbolic.model.KinematicModel.allow_contact]) and
-which bodies outside the all-pairs rule to check against each other
-([`check_pair`][hybridkit.symbolic.model.KinematicModel.check_pair]). The margin is the least
-surface clearance [m] over the pairs checked,
+A model declares collision bodies, segments between points of ``q`` widened by a radius
+with round ends (capsules, discs) or flat ones (planar boxes: a wheel seen from above)
+([`add_collision_body`][hybridkit.symbolic.model.KinematicModel.add_collision_body]),
+which pairs may touch
+([`allow_contact`][hybridkit.symbolic.model.KinematicModel.allow_contact]) and which
+bodies outside the all-pairs rule to check against each other
+([`check_pair`][hybridkit.symbolic.model.KinematicModel.check_pair]). The margin is the
+least surface clearance [m] over the pairs checked,
 
 $$
 \\min_{(i, j)} \\; d(C_i, C_j) - r_i - r_j ,
 $$
 
-with $C$ a capsule's centre segment (radius $r$) or a box's rectangle
-(radius 0) and $d$ their signed distance: between two segments
-[`segment_pair_distances`][hybridkit.kinematics.geometry.segment_pair_distances]; with a box
-[`convex_clearances`][hybridkit.kinematics.geometry.convex_clearances], negative by the depth of an
-overlap.
+with $C$ a capsule's centre segment (radius $r$) or a box's rectangle (radius 0) and $d$
+their signed distance: between two segments
+[`segment_pair_distances`][hybridkit.kinematics.geometry.segment_pair_distances]; with a
+box [`convex_clearances`][hybridkit.kinematics.geometry.convex_clearances], negative by
+the depth of an overlap.
 """
 
 from __future__ import annotations
@@ -128,9 +129,9 @@ class SelfCollisionGuard(FlowGuard):
         return result
 
     def compiled_form(self) -> CompiledTerm:
-        """[`self_collision_kernel`][hybridkit.guards.self_collision.self_collision_kernel] with
-        ``constants = [K, N, pairs (2 K), radii (N),
-        boxes (N, 1 for a box)]`` for the model's ``K`` checked pairs of ``N`` bodies."""
+        """[`self_collision_kernel`][hybridkit.guards.self_collision.self_collision_kernel]
+        with ``constants = [K, N, pairs (2 K), radii (N), boxes (N, 1 for a box)]`` for
+        the model's ``K`` checked pairs of ``N`` bodies."""
         model = self.model
         boxes = [1.0 if shape == "box" else 0.0 for shape in model.collision_shapes]
         constants = np.concatenate(
@@ -165,9 +166,8 @@ def self_collision_kernel(
     indices: IntArray,
     flags: BoolArray,
 ) -> float:
-    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], flow guard): the
-    least
-    clearance of the checked pairs (constants as
+    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], flow
+    guard): the least clearance of the checked pairs (constants as
     [`SelfCollisionGuard.compiled_form`][hybridkit.guards.self_collision.SelfCollisionGuard.compiled_form]
     lays them out), from ``ends`` ``(2 N, d)``."""
     pairs, bodies = int(constants[0]), int(constants[1])

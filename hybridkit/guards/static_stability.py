@@ -1,14 +1,15 @@
 r"""Eqs. (10) and (11): static stability, the centre of gravity in the support polygon.
 
-The support polygon $P(q; c)$ is the convex hull of the support points of the
-grounded rows $c$; the margin is the signed distance [m] from the centre of gravity
-to its boundary ([`hybridkit.kinematics.support_polygon`][hybridkit.kinematics.support_polygon]).
+The support polygon $P(q; c)$ is the convex hull of the support points of the grounded
+rows $c$; the margin is the signed distance [m] from the centre of gravity to its
+boundary
+([`hybridkit.kinematics.support_polygon`][hybridkit.kinematics.support_polygon]).
 
-- [`CommonSupportGuard`][hybridkit.guards.static_stability.CommonSupportGuard], eq. (10): at $t_k$,
-in the polygon of the rows
-  grounded before *and* after the switch, $c(t_k) \cap c(t_{k-1})$;
-- [`SupportPolygonGuard`][hybridkit.guards.static_stability.SupportPolygonGuard], eq. (11): along
-the flow, in the polygon of the mode's rows.
+- [`CommonSupportGuard`][hybridkit.guards.static_stability.CommonSupportGuard], eq.
+  (10): at $t_k$, in the polygon of the rows grounded before *and* after the switch,
+  $c(t_k) \cap c(t_{k-1})$;
+- [`SupportPolygonGuard`][hybridkit.guards.static_stability.SupportPolygonGuard], eq.
+  (11): along the flow, in the polygon of the mode's rows.
 """
 
 from __future__ import annotations
@@ -51,9 +52,8 @@ class SupportPolygonGuard(FlowGuard):
         return support_margins_batch(points, active, centres)
 
     def compiled_form(self) -> CompiledTerm:
-        """[`support_polygon_kernel`][hybridkit.guards.static_stability.support_polygon_kernel] with
-        ``constants`` = the row of each support
-        point (``support_point_rows``)."""
+        """[`support_polygon_kernel`][hybridkit.guards.static_stability.support_polygon_kernel]
+        with ``constants`` = the row of each support point (``support_point_rows``)."""
         rows = np.asarray(self.model.support_point_rows, dtype=float)
         return CompiledTerm(support_polygon_kernel, rows, needs_support=True)
 
@@ -71,9 +71,9 @@ def support_polygon_kernel(
     indices: IntArray,
     flags: BoolArray,
 ) -> float:
-    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], flow guard) of eq.
-    (11):
-    ``constants`` are the support points' rows; a point supports where its row is on."""
+    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], flow
+    guard) of eq. (11): ``constants`` are the support points' rows; a point supports
+    where its row is on."""
     points = constants.shape[0]
     active = flags[:points]
     for i in range(points):

@@ -1,13 +1,12 @@
 r"""The closed loop of eqs. (5) and (3) in compiled code: ``q' = (w', u)`` in one mode.
 
-[`CompiledClosedLoop`][hybridkit.kernels.closed_loop.CompiledClosedLoop] is what an ODE plant calls
-at every right-hand-side
-evaluation: eq. (5) with the cost's exact gradient, then the plant's ``w'`` from
-$\tilde A \dot w = \tilde B u$ (least squares, as
-[`hybridkit.system.plant_rate`][hybridkit.system.plant_rate]), in one call of the generated module.
-Where ``A~``
-is singular or not positive definite it answers None and the caller takes the numpy
-path, which raises the library's error for it.
+[`CompiledClosedLoop`][hybridkit.kernels.closed_loop.CompiledClosedLoop] is what an ODE
+plant calls at every right-hand-side
+evaluation: eq. (5) with the cost's exact gradient, then the plant's ``w'`` from $\tilde
+    A \dot w = \tilde B u$ (least squares, as
+    [`hybridkit.system.plant_rate`][hybridkit.system.plant_rate]), in one call of the
+    generated module. Where ``A~`` is singular or not positive definite it answers None
+    and the caller takes the numpy path, which raises the library's error for it.
 """
 
 from __future__ import annotations

@@ -1,15 +1,15 @@
 """Compiling marked functions with numba, and fingerprinting what was compiled.
 
 [`compiled`][hybridkit.kernels.compile.compiled] turns a function marked by
-[`hybridkit.compiled.kernel`][hybridkit.compiled.marker.kernel] into a numba
-dispatcher (``nopython``, ``cache=True``). The marked functions it calls by a module-level
-name are compiled first and put in its place, so a kernel written as plain Python calls
-compiled code once compiled, and plain Python before. numba caches each one beside its
-own source file (or in numba's user-wide cache where that folder cannot be written).
+[`hybridkit.compiled.kernel`][hybridkit.compiled.marker.kernel] into a numba dispatcher
+(``nopython``, ``cache=True``). The marked functions it calls by a module-level name are
+compiled first and put in its place, so a kernel written as plain Python calls compiled
+code once compiled, and plain Python before. numba caches each one beside its own source
+file (or in numba's user-wide cache where that folder cannot be written).
 
 numba's cache does not see a change in a callee's file, so a generated module's key
-includes [`sources_fingerprint`][hybridkit.kernels.compile.sources_fingerprint] of every function it
-calls, its callees included.
+includes [`sources_fingerprint`][hybridkit.kernels.compile.sources_fingerprint] of every
+function it calls, its callees included.
 """
 
 from __future__ import annotations
@@ -92,7 +92,8 @@ def compiled(function: Callable[..., Any]) -> Any:
 
 
 def dispatchers() -> list[Any]:
-    """Every dispatcher [`compiled`][hybridkit.kernels.compile.compiled] built in this process."""
+    """Every dispatcher [`compiled`][hybridkit.kernels.compile.compiled] built in this
+    process."""
     return list(_COMPILED.values())
 
 

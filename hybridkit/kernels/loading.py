@@ -1,17 +1,18 @@
 """Generated kernel modules on disk, imported once per process.
 
 numba caches compiled code only for functions that live in a file, so each generated
-module ([`hybridkit.kernels.module_source`][hybridkit.kernels.module_source]) is written to ``<cache
-directory>/kernels/k_<key>.py`` (the compiled-model cache's directory,
-``hybridkit.symbolic.default_cache_directory``) and imported from there; numba keeps
-its machine code beside it in ``__pycache__``. The kernels the text calls are compiled
-([`hybridkit.kernels.compile.compiled`][hybridkit.kernels.compile.compiled]) and put in the module
-before it runs. The
-key hashes the module text, numba's version and the source of those kernels (their
-callees included), so a process that finds the file and numba's cache compiles nothing.
-A file whose text differs from what its key names (damaged, edited) is reported by a
-[`CacheIntegrityWarning`][hybridkit.errors.CacheIntegrityWarning] and rewritten. Where the directory
-cannot be written, a temporary one serves the process (compiled once per process).
+module ([`hybridkit.kernels.module_source`][hybridkit.kernels.module_source]) is written
+to ``<cache directory>/kernels/k_<key>.py`` (the compiled-model cache's directory,
+``hybridkit.symbolic.default_cache_directory``) and imported from there; numba keeps its
+machine code beside it in ``__pycache__``. The kernels the text calls are compiled
+([`hybridkit.kernels.compile.compiled`][hybridkit.kernels.compile.compiled]) and put in
+the module before it runs. The key hashes the module text, numba's version and the
+source of those kernels (their callees included), so a process that finds the file and
+numba's cache compiles nothing. A file whose text differs from what its key names
+(damaged, edited) is reported by a
+[`CacheIntegrityWarning`][hybridkit.errors.CacheIntegrityWarning] and rewritten. Where
+the directory cannot be written, a temporary one serves the process (compiled once per
+process).
 """
 
 from __future__ import annotations

@@ -5,11 +5,11 @@ pickled numba version, then a pickled source stamp and table of overloads) and o
 file per overload (``.nbc``, pickled). A damaged one (truncated, garbage, written half
 by a process that died) makes numba raise from deep inside ``pickle`` at the function's
 first call (``UnpicklingError``, ``EOFError``, ``MemoryError``, ``ValueError``), in this
-process and in every later one. [`repair`][hybridkit.kernels.numba_cache.repair] reads each file of
-the given functions
-the way numba does; a file that does not read is removed, with one
-[`CacheIntegrityWarning`][hybridkit.errors.CacheIntegrityWarning] naming it, and numba compiles that
-function again (the same code, so the same results) and rewrites it.
+process and in every later one. [`repair`][hybridkit.kernels.numba_cache.repair] reads
+each file of the given functions the way numba does; a file that does not read is
+removed, with one [`CacheIntegrityWarning`][hybridkit.errors.CacheIntegrityWarning]
+naming it, and numba compiles that function again (the same code, so the same results)
+and rewrites it.
 """
 
 from __future__ import annotations

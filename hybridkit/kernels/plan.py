@@ -1,15 +1,13 @@
 """What a compiled prediction computes: the compiled forms of a system's parts, laid out.
 
 [`kernel_plan`][hybridkit.kernels.plan.kernel_plan] asks every part of a
-[`HybridSystem`][hybridkit.system.HybridSystem] (and of
-the cost predicted for one decision) for its compiled form
-([`hybridkit.compiled`][hybridkit.compiled])
-and lays them out as a [`KernelPlan`][hybridkit.kernels.plan.KernelPlan]: its *structure* (which
-kernels, in which
-order, reading which slice of the constants and parameters), which decides the generated
-glue, and its *constants* (weights, ``c_s``, limits, model data), passed at run time, so
-one compiled module serves every scene of the same structure. A user's own term with a
-compiled form is planned exactly like the library's.
+[`HybridSystem`][hybridkit.system.HybridSystem] (and of the cost predicted for one
+decision) for its compiled form ([`hybridkit.compiled`][hybridkit.compiled]) and lays
+them out as a [`KernelPlan`][hybridkit.kernels.plan.KernelPlan]: its *structure* (which
+kernels, in which order, reading which slice of the constants and parameters), which
+decides the generated glue, and its *constants* (weights, ``c_s``, limits, model data),
+passed at run time, so one compiled module serves every scene of the same structure. A
+user's own term with a compiled form is planned exactly like the library's.
 """
 
 from __future__ import annotations
@@ -39,8 +37,7 @@ class PlannedTerm:
 
     Attributes:
         form: The term's compiled form.
-        offset: Where its constants start in
-            ``KernelPlan.constants``.
+        offset: Where its constants start in ``KernelPlan.constants``.
         parameter_offset: Where an expression's parameters start in the parameter vector.
     """
 
@@ -133,9 +130,9 @@ def _name(function: Callable[..., Any]) -> str:
 
 
 def kernel_plan(system: HybridSystem, cost: Cost) -> KernelPlan:
-    """The plan of ``system`` predicting ``cost`` (the system's cost as predicted for one
-    decision). Call it where [`backend_report`][hybridkit.system.HybridSystem.backend_report] says
-    numba.
+    """The plan of ``system`` predicting ``cost`` (the system's cost as predicted for
+    one decision). Call it where
+    [`backend_report`][hybridkit.system.HybridSystem.backend_report] says numba.
 
     Raises:
         ParameterError: when a part has no compiled form after all (a predicted cost

@@ -3,21 +3,22 @@ r"""The batch prediction of eq. (13) in compiled code: the same answers as numpy
 [`compiled_predict_batch`][hybridkit.kernels.prediction.compiled_predict_batch] is
 [`hybridkit.backend.predict_batch`][hybridkit.backend.predict_batch] without
 trajectories, run by the generated module of the system's
-[`KernelPlan`][hybridkit.kernels.plan.KernelPlan]. What
-depends on Python objects is evaluated here once per decision, on the sample grid and
-its RK4 midpoints: the closed form of eq. (7) $\hat w(t)$, the tracking input
-$v(t) = \dot w_d(t) - K(\hat w(t) - w_d(t))$ of eq. (5) (the same for every
-candidate), the predicted cost parameters, and the rows each candidate has on at each
-stage ([`RowTimeline`][hybridkit.prediction.timeline.RowTimeline]). The kernel then predicts each
-candidate alone, with the early exits of the numpy path in the same order, so both
+[`KernelPlan`][hybridkit.kernels.plan.KernelPlan]. What depends on Python objects is
+evaluated here once per decision, on the sample grid and its RK4 midpoints: the closed
+form of eq. (7) $\hat w(t)$, the tracking input $v(t) = \dot w_d(t) - K(\hat w(t) -
+w_d(t))$ of eq. (5) (the same for every candidate), the predicted cost parameters, and
+the rows each candidate has on at each stage
+([`RowTimeline`][hybridkit.prediction.timeline.RowTimeline]). The kernel then predicts
+each candidate alone, with the early exits of the numpy path in the same order, so both
 report the same violations at the same samples.
 
 Candidates are shared among numba's threads (``prange``) from
-[`PARALLEL_FROM`][hybridkit.kernels.prediction.PARALLEL_FROM] candidates on, from the main thread
-only: numba's default
-threading layer does not run two parallel regions at once, and a decision taken in a
-worker thread ([`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]) would
-start a second.
+[`PARALLEL_FROM`][hybridkit.kernels.prediction.PARALLEL_FROM] candidates on, from the
+main thread
+only: numba's default threading layer does not run two parallel regions at once, and a
+    decision taken in a worker thread
+    ([`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]) would
+    start a second.
 """
 
 from __future__ import annotations
@@ -62,8 +63,8 @@ _SERIAL: list[bool] = [False]
 def predict_serially(serial: bool = True) -> None:
     """Keep this process's compiled predictions on one thread: a worker deciding beside
     a robot's control loop
-    ([`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]) must leave the
-    loop its core."""
+    ([`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]) must
+    leave the loop its core."""
     _SERIAL[0] = serial
 
 
@@ -82,10 +83,11 @@ def kernel_module(system: HybridSystem, plan: KernelPlan) -> ModuleType:
 def _choose_threading_layer() -> None:
     """numba's default picks GNU OpenMP where it finds it, which aborts a process forked
     after a parallel region ran ("fork() called from a process already using GNU
-    OpenMP"), as an [`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]'s
-    worker is. The built-in
-    work queue survives a fork; it runs one parallel region at a time, which the
-    main-thread rule ensures. ``NUMBA_THREADING_LAYER`` still decides when set."""
+    OpenMP"), as an
+    [`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]'s worker
+    is. The built-in work queue survives a fork; it runs one parallel region at a time,
+    which the main-thread rule ensures. ``NUMBA_THREADING_LAYER`` still decides when
+    set."""
     import numba
 
     if "NUMBA_THREADING_LAYER" not in os.environ:
@@ -101,9 +103,9 @@ def compiled_predict_batch(
     bound: float,
     source: Mode | None,
 ) -> tuple[Prediction, ...]:
-    """The predictions of ``modes`` (as [`hybridkit.predict_batch`][hybridkit.backend.predict_batch]
-    without
-    trajectories), for a system whose backend report says numba."""
+    """The predictions of ``modes`` (as
+    [`hybridkit.predict_batch`][hybridkit.backend.predict_batch] without trajectories),
+    for a system whose backend report says numba."""
     plan = kernel_plan(system, system.cost.predicted(t0, settings.policy))
     module = kernel_module(system, plan)
     modes = tuple(modes)
@@ -176,8 +178,8 @@ def compiled_predict_batch(
 def _tracking(
     system: HybridSystem, q0: FloatArray, t0: float, times: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    r"""$\hat w(t)$ of eq. (7) and $v(t) = \dot w_d - K(\hat w - w_d)$ at
-    ``times``, each ``(len(times), n_w)``."""
+    r"""$\hat w(t)$ of eq. (7) and $v(t) = \dot w_d - K(\hat w - w_d)$ at ``times``,
+    each ``(len(times), n_w)``."""
     reference, controller = system.reference, system.controller
     n_w = system.model.n_w
     desired = np.array([reference.value(float(t)) for t in times]).reshape(-1, n_w)

@@ -37,9 +37,9 @@ def evaluation_workspace(rows: int, n_w: int, n_phi: int, n_q: int) -> tuple[Any
 def guard_workspace(
     points: int, bodies: int, dimension: int, n_q: int, n_w: int
 ) -> tuple[Any, ...]:
-    """The flow guards' inputs and scratch ([`hybridkit.compiled.forms`][hybridkit.compiled.forms]):
-    ``support,
-    centre, ends, work, indices, flags``."""
+    """The flow guards' inputs and scratch
+    ([`hybridkit.compiled.forms`][hybridkit.compiled.forms]): ``support, centre, ends,
+    work, indices, flags``."""
     return (
         np.zeros((max(points, 1), dimension)),
         np.zeros(dimension),

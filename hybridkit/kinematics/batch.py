@@ -67,8 +67,9 @@ class BatchKinematics:
         return len(self.modes)
 
     def candidate(self, index: int) -> ModeKinematics:
-        """Candidate ``index`` as the [`ModeKinematics`][hybridkit.kinematics.mode.ModeKinematics]
-        of its active rows."""
+        """Candidate ``index`` as the
+        [`ModeKinematics`][hybridkit.kinematics.mode.ModeKinematics] of its active
+        rows."""
         rows = list(self.modes[index].rows)
         sigma_min, sigma_max = self.singular_values
         return ModeKinematics(

@@ -1,9 +1,9 @@
 """Eq. (2): the constraint matrices of one mode, evaluated at one configuration.
 
-[`evaluate_mode`][hybridkit.kinematics.mode.evaluate_mode] selects the active rows of ``A(q)``,
-``B(q)`` (and, when a cost
-needs it, of ``dA/dq``) and computes the singularity measures every consumer reads:
-``det(A~^T A~)`` (eq. (12)) and the smallest singular value of ``A~``.
+[`evaluate_mode`][hybridkit.kinematics.mode.evaluate_mode] selects the active rows of
+``A(q)``, ``B(q)`` (and, when a cost needs it, of ``dA/dq``) and computes the
+singularity measures every consumer reads: ``det(A~^T A~)`` (eq. (12)) and the smallest
+singular value of ``A~``.
 """
 
 from __future__ import annotations
@@ -49,8 +49,9 @@ def evaluate_mode(
     """Evaluate eq. (2) for ``mode`` at ``q``.
 
     ``q`` must already be a finite float array of length ``model.n_q`` (this is the hot
-    path; [`CompiledModel.check_q`][hybridkit.symbolic.compiled_model.CompiledModel.check_q] makes
-    one).
+    path;
+    [`CompiledModel.check_q`][hybridkit.symbolic.compiled_model.CompiledModel.check_q]
+    makes one).
     """
     rows = list(mode.rows)
     dA_tilde: FloatArray | None

@@ -1,11 +1,11 @@
 """Support polygons and the signed margin of a point inside them (eqs. (10), (11)).
 
-The support polygon $P(q; c)$ is the convex hull of the ground contacts of the
-grounded set $c$; static stability asks the centre of gravity $C_G$ to lie in
-it. [`support_margin`][hybridkit.kinematics.support_polygon.support_margin] returns the signed
-distance of $C_G$ to the polygon's
-boundary [m]: positive inside, negative outside, so a guard reports how far it is from
-failing. The hull comes from Qhull (``scipy.spatial.ConvexHull``).
+The support polygon $P(q; c)$ is the convex hull of the ground contacts of the grounded
+set $c$; static stability asks the centre of gravity $C_G$ to lie in it.
+[`support_margin`][hybridkit.kinematics.support_polygon.support_margin] returns the
+signed distance of $C_G$ to the polygon's boundary [m]: positive inside, negative
+outside, so a guard reports how far it is from failing. The hull comes from Qhull
+(``scipy.spatial.ConvexHull``).
 """
 
 from __future__ import annotations
@@ -54,16 +54,16 @@ def support_margin(point: FloatArray, contacts: FloatArray) -> float:
 def support_margins_batch(
     points: FloatArray, active: np.ndarray, centres: FloatArray
 ) -> FloatArray:
-    """[`support_margin`][hybridkit.kinematics.support_polygon.support_margin] for ``M`` point sets
-    at once.
+    """[`support_margin`][hybridkit.kinematics.support_polygon.support_margin] for ``M``
+    point sets at once.
 
     Each set's hull is found by a gift-wrapping march vectorised over the sets (one step
     per hull vertex, each step over all points of all sets), then the margin is the
     least signed distance to the hull's edge lines when the centre is inside, and minus
     the distance to the nearest edge otherwise. A set whose march does not close (only
     in near-degenerate floating-point cases) is computed by
-    [`support_margins_by_directions`][support_margins_by_directions], which is exact but costs
-    ``O(P^3)``.
+    [`support_margins_by_directions`][support_margins_by_directions], which is exact but
+    costs ``O(P^3)``.
 
     Args:
         points: ``(M, P, 2)`` contact points.
@@ -173,14 +173,14 @@ def _margins_from_edges(
 def support_margins_by_directions(
     points: FloatArray, active: np.ndarray, centres: FloatArray
 ) -> FloatArray:
-    r"""[`support_margin`][hybridkit.kinematics.support_polygon.support_margin] for ``M`` point sets
-    by the support function, in ``O(P^3)``.
+    r"""[`support_margin`][hybridkit.kinematics.support_polygon.support_margin] for
+    ``M`` point sets by the support function, in ``O(P^3)``.
 
-    The signed distance from $c$ to the boundary of $\mathrm{conv}(P)$ is
-    $\min_u \max_i u \cdot (p_i - c)$ over unit directions $u$: inside, the
-    minimum is attained at an edge normal; outside, at the normal of the nearest edge or
-    the direction from the nearest vertex. Every pair normal and every vertex direction
-    is therefore a candidate direction, and the minimum over them is exact.
+    The signed distance from $c$ to the boundary of $\mathrm{conv}(P)$ is $\min_u \max_i
+    u \cdot (p_i - c)$ over unit directions $u$: inside, the minimum is attained at an
+    edge normal; outside, at the normal of the nearest edge or the direction from the
+    nearest vertex. Every pair normal and every vertex direction is therefore a
+    candidate direction, and the minimum over them is exact.
     Args:
         points: ``(M, P, 2)`` contact points.
         active: ``(M, P)`` booleans, the points that belong to each set.

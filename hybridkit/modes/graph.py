@@ -1,17 +1,18 @@
 """The mode graph: which switches are allowed, and the guards on each.
 
-Behind a small interface of our own ([`ModeGraph.modes`][hybridkit.modes.graph.ModeGraph.modes],
+Behind a small interface of our own
+([`ModeGraph.modes`][hybridkit.modes.graph.ModeGraph.modes],
 [`ModeGraph.successors`][hybridkit.modes.graph.ModeGraph.successors],
 [`ModeGraph.guard`][hybridkit.modes.graph.ModeGraph.guard],
-[`ModeGraph.transitions`][hybridkit.modes.graph.ModeGraph.transitions])
-sits a ``networkx.DiGraph`` whose nodes are [`Mode`][hybridkit.modes.space.Mode] values
-and whose edges carry the switch guards. Staying in a mode is a self-loop, so the
-current mode is always one of its own successors. Graphs export to Graphviz dot and
-Mermaid text.
+[`ModeGraph.transitions`][hybridkit.modes.graph.ModeGraph.transitions]) sits a
+``networkx.DiGraph`` whose nodes are [`Mode`][hybridkit.modes.space.Mode] values and
+whose edges carry the switch guards. Staying in a mode is a self-loop, so the current
+mode is always one of its own successors. Graphs export to Graphviz dot and Mermaid
+text.
 
-Schedulers only need the [`SwitchGraph`][hybridkit.modes.graph.SwitchGraph] protocol, which
-[`LazyModeGraph`][hybridkit.modes.lazy_graph.LazyModeGraph] also implements without storing any
-edge (for spaces too large to list, such as a 30-link snake's).
+Schedulers only need the [`SwitchGraph`][hybridkit.modes.graph.SwitchGraph] protocol,
+which [`LazyModeGraph`][hybridkit.modes.lazy_graph.LazyModeGraph] also implements
+without storing any edge (for spaces too large to list, such as a 30-link snake's).
 """
 
 from __future__ import annotations
@@ -62,7 +63,8 @@ class ModeGraph:
 
     Build one with [`complete`][hybridkit.modes.graph.ModeGraph.complete] or
     [`within_changes`][hybridkit.modes.graph.ModeGraph.within_changes], or from explicit
-    transitions with [`from_transitions`][hybridkit.modes.graph.ModeGraph.from_transitions].
+    transitions with
+    [`from_transitions`][hybridkit.modes.graph.ModeGraph.from_transitions].
     """
 
     def __init__(self, name: str = "modes") -> None:

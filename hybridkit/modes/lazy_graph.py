@@ -3,13 +3,13 @@
 [`ModeGraph`][hybridkit.modes.graph.ModeGraph] stores every switch in networkx, which a
 12-link snake's 1981 modes (4 million switches) already make impractical. A
 [`LazyModeGraph`][hybridkit.modes.lazy_graph.LazyModeGraph] answers the same questions
-([`SwitchGraph`][hybridkit.modes.graph.SwitchGraph])
-from the [`ModeSpace`][hybridkit.modes.space.ModeSpace] and a rule: every mode may switch to every
-other, or only to modes within ``changes`` lifted or grounded rows. Every switch has the
-same guards. Listing successors is refused above ``max_successors`` modes; a local
-search ([`LocalSearchScheduler`][hybridkit.scheduling.local.LocalSearchScheduler]) asks
-[`allows`][hybridkit.modes.lazy_graph.LazyModeGraph.allows]
-of the candidates it draws instead.
+([`SwitchGraph`][hybridkit.modes.graph.SwitchGraph]) from the
+[`ModeSpace`][hybridkit.modes.space.ModeSpace] and a rule: every mode may switch to
+every other, or only to modes within ``changes`` lifted or grounded rows. Every switch
+has the same guards. Listing successors is refused above ``max_successors`` modes; a
+local search ([`LocalSearchScheduler`][hybridkit.scheduling.local.LocalSearchScheduler])
+asks [`allows`][hybridkit.modes.lazy_graph.LazyModeGraph.allows] of the candidates it
+draws instead.
 """
 
 from __future__ import annotations
@@ -33,7 +33,8 @@ class LazyModeGraph:
         guards: The switch guards of every switch (staying included).
         changes: At most this many rows toggle in one switch; None for any switch.
         name: Used in messages.
-        max_successors: [`successors`][hybridkit.modes.lazy_graph.LazyModeGraph.successors] refuses
+        max_successors:
+            [`successors`][hybridkit.modes.lazy_graph.LazyModeGraph.successors] refuses
             to list more modes than this.
     """
 
@@ -53,12 +54,14 @@ class LazyModeGraph:
         return self.space.includes(mode)
 
     def mode(self, number: int) -> Mode:
-        """The mode with this number ([`ModeSpace.mode`][hybridkit.modes.space.ModeSpace.mode])."""
+        """The mode with this number
+        ([`ModeSpace.mode`][hybridkit.modes.space.ModeSpace.mode])."""
         return self.space.mode(number)
 
     def successor_count(self, mode: Mode) -> int:
-        """How many modes [`successors`][hybridkit.modes.lazy_graph.LazyModeGraph.successors] would
-        list (``mode`` included)."""
+        """How many modes
+        [`successors`][hybridkit.modes.lazy_graph.LazyModeGraph.successors] would list
+        (``mode`` included)."""
         self._check(mode)
         if self.changes is None:
             return self.space.count

@@ -1,16 +1,16 @@
 """Modes (sets of active constraint rows) and the mode space they are drawn from.
 
-A [`Mode`][hybridkit.modes.space.Mode] is the paper's discrete mode number $\\sigma$ of eq. (3): the
-rows
-of ``A``, ``B`` that are active (a grounded wheel) give ``A~``, ``B~`` of eq. (2).
+A [`Mode`][hybridkit.modes.space.Mode] is the paper's discrete mode number $\\sigma$ of
+eq. (3): the rows of ``A``, ``B`` that are active (a grounded wheel) give ``A~``, ``B~``
+of eq. (2).
 
-A [`ModeSpace`][hybridkit.modes.space.ModeSpace] is described by rules (minimum and maximum number
-of active rows,
-rows that are always or never active) and numbers its modes 1..N: more active rows
-first, then lexicographic order of the sorted active rows. Counting, numbering
-([`ModeSpace.number_of`][hybridkit.modes.space.ModeSpace.number_of]) and lookup
-([`ModeSpace.mode`][hybridkit.modes.space.ModeSpace.mode]) use the combinatorial
-number system, so a 30-row space (about 5e8 modes) works without listing it.
+A [`ModeSpace`][hybridkit.modes.space.ModeSpace] is described by rules (minimum and
+maximum number of active rows, rows that are always or never active) and numbers its
+modes 1..N: more active rows first, then lexicographic order of the sorted active rows.
+Counting, numbering ([`ModeSpace.number_of`][hybridkit.modes.space.ModeSpace.number_of])
+and lookup ([`ModeSpace.mode`][hybridkit.modes.space.ModeSpace.mode]) use the
+combinatorial number system, so a 30-row space (about 5e8 modes) works without listing
+it.
 """
 
 from __future__ import annotations

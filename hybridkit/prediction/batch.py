@@ -1,46 +1,41 @@
 r"""The numpy reference: predicting candidate modes over the horizon of eq. (13), many at once.
 
-Over $[t_k, t_k + \Delta T]$ the controlled coordinates follow the closed-form
-solution of eq. (7), $\hat w(t) = w_d(t) + e^{-K(t-t_k)}(w(t_k) - w_d(t_k))$, and
-$\hat\phi$ is integrated from $\dot{\hat\phi} = u_\sigma(\hat q, t)$ of eq. (5)
-with the classical fourth-order Runge-Kutta method on a fixed step (a fixed, predictable
-cost per decision). The cost's time-varying parameters are predicted from $t_k$
-(frozen by default, as in the paper). At every sample the system's flow guards are
-checked (eqs. (11), (12)), then the controller's singularity criterion; the integral of
-$V$ (trapezoidal rule) is the objective of eq. (13).
+Over $[t_k, t_k + \Delta T]$ the controlled coordinates follow the closed-form solution
+of eq. (7), $\hat w(t) = w_d(t) + e^{-K(t-t_k)}(w(t_k) - w_d(t_k))$, and $\hat\phi$ is
+integrated from $\dot{\hat\phi} = u_\sigma(\hat q, t)$ of eq. (5) with the classical
+fourth-order Runge-Kutta method on a fixed step (a fixed, predictable cost per
+decision). The cost's time-varying parameters are predicted from $t_k$ (frozen by
+default, as in the paper). At every sample the system's flow guards are checked (eqs.
+(11), (12)), then the controller's singularity criterion; the integral of $V$
+(trapezoidal rule) is the objective of eq. (13).
 
-[`predict_batch`][hybridkit.backend.predict_batch] predicts ``M`` candidates together: lifted rows
-are masked
-([`hybridkit.kinematics.batch`][hybridkit.kinematics.batch]), so each RK4 stage is one numpy
-evaluation for all of
-them. A candidate leaves the batch
+[`predict_batch`][hybridkit.backend.predict_batch] predicts ``M`` candidates together:
+lifted rows are masked ([`hybridkit.kinematics.batch`][hybridkit.kinematics.batch]), so
+each RK4 stage is one numpy evaluation for all of them. A candidate leaves the batch
 
 - at its first violated flow guard, or where ``A~`` is singular (a
-  [`GuardViolation`][hybridkit.guards.base.GuardViolation] named ``"singular configuration"``), or
-  where
-  ``V`` is not finite;
+  [`GuardViolation`][hybridkit.guards.base.GuardViolation] named ``"singular
+  configuration"``), or where ``V`` is not finite;
 - where the fixed step is too long for its dynamics (a
-  [`PredictionDivergedWarning`][hybridkit.errors.PredictionDivergedWarning] names the candidate and
-  the step;
-  it is rejected as ``"prediction diverged"``, never ranked). The test is the classical
-  stiffness estimate of the RK4 stages, $|h\lambda| \approx 2\|k_3 - k_2\| /
-  \|k_2 - k_1\|$ (exact for $\dot y = \lambda y$), against RK4's stability limit
-  on the negative real axis, 2.785; a non-finite state diverges too;
+  [`PredictionDivergedWarning`][hybridkit.errors.PredictionDivergedWarning] names the
+  candidate and the step; it is rejected as ``"prediction diverged"``, never ranked).
+  The test is the classical stiffness estimate of the RK4 stages, $|h\lambda| \approx
+  2\|k_3 - k_2\| / \|k_2 - k_1\|$ (exact for $\dot y = \lambda y$), against RK4's
+  stability limit on the negative real axis, 2.785; a non-finite state diverges too;
 - once its partial integral exceeds ``bound`` (valid as a bound for non-negative costs).
 
 When the system's transitions take time
-([`hybridkit.control.transitions`][hybridkit.control.transitions]) and the mode in
-force before the switch is given (``source``), each candidate is predicted with the rows
-that are on at each instant: the source's rows until they change, as the transition
-model says, then the candidate's. The instants of those changes are added to the fixed
-grid, so no RK4 step straddles one. The blend of a smoothed controller
-(``system.smoothing``) is not predicted: it lasts a fraction of the horizon, and both
-its laws give the same ``w'``.
+([`hybridkit.control.transitions`][hybridkit.control.transitions]) and the mode in force
+before the switch is given (``source``), each candidate is predicted with the rows that
+are on at each instant: the source's rows until they change, as the transition model
+says, then the candidate's. The instants of those changes are added to the fixed grid,
+so no RK4 step straddles one. The blend of a smoothed controller (``system.smoothing``)
+is not predicted: it lasts a fraction of the horizon, and both its laws give the same
+``w'``.
 
-[`hybridkit.predict`][hybridkit.backend.predict] is a batch of one that keeps its trajectory;
-[`hybridkit.predict_batch`][hybridkit.backend.predict_batch] runs this reference or the compiled
-kernels
-([`hybridkit.backend`][hybridkit.backend]).
+[`hybridkit.predict`][hybridkit.backend.predict] is a batch of one that keeps its
+trajectory; [`hybridkit.predict_batch`][hybridkit.backend.predict_batch] runs this
+reference or the compiled kernels ([`hybridkit.backend`][hybridkit.backend]).
 """
 
 from __future__ import annotations
@@ -106,7 +101,8 @@ def predict_batch_numpy(
     ``source`` is the mode in force before the switch; with it, a system whose
     transitions take time predicts each candidate through its transition.
 
-    Returns one [`Prediction`][hybridkit.prediction.outcome.Prediction] per mode, in order.
+    Returns one [`Prediction`][hybridkit.prediction.outcome.Prediction] per mode, in
+    order.
     """
     modes = tuple(modes)
     count = len(modes)
@@ -243,7 +239,8 @@ def predict_batch_numpy(
 
 def _stiffness(k1: FloatArray, k2: FloatArray, k3: FloatArray) -> FloatArray:
     r"""$|h\lambda| \approx 2\|k_3 - k_2\|/\|k_2 - k_1\|$ per candidate (0 where the
-    stages agree to rounding, which no stiff mode does); infinite where they are not finite."""
+    stages agree to rounding, which no stiff mode does); infinite where they are not
+    finite."""
     first = np.linalg.norm(k2 - k1, axis=1)
     second = np.linalg.norm(k3 - k2, axis=1)
     scale = np.linalg.norm(k1, axis=1)

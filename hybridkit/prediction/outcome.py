@@ -1,6 +1,6 @@
 """What a prediction of eq. (13) found for one candidate:
-[`Prediction`][hybridkit.prediction.outcome.Prediction], and the names
-of the reasons a candidate leaves a batch."""
+[`Prediction`][hybridkit.prediction.outcome.Prediction], and the names of the reasons a
+candidate leaves a batch."""
 
 from __future__ import annotations
 

@@ -28,7 +28,8 @@ class PredictionSettings:
     Raises:
         ParameterError: for a non-positive horizon or step, a step longer than the
             horizon, or more than
-            [`MAX_PREDICTION_STEPS`][hybridkit.prediction.settings.MAX_PREDICTION_STEPS] steps.
+            [`MAX_PREDICTION_STEPS`][hybridkit.prediction.settings.MAX_PREDICTION_STEPS]
+            steps.
     """
 
     horizon: float

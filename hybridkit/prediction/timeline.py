@@ -1,11 +1,11 @@
 r"""The instants a prediction of eq. (13) is sampled at, and what holds there.
 
-- [`closed_form_w`][hybridkit.prediction.timeline.closed_form_w]: eq. (7) solved, $\hat w(t)$;
-- [`RowTimeline`][hybridkit.prediction.timeline.RowTimeline]: each candidate's active rows over the
-horizon, when the system's
-  transitions take time;
-- [`sample_times`][hybridkit.prediction.timeline.sample_times]: the fixed grid, with the instants
-where rows change added.
+- [`closed_form_w`][hybridkit.prediction.timeline.closed_form_w]: eq. (7) solved, $\hat
+  w(t)$;
+- [`RowTimeline`][hybridkit.prediction.timeline.RowTimeline]: each candidate's active
+  rows over the horizon, when the system's transitions take time;
+- [`sample_times`][hybridkit.prediction.timeline.sample_times]: the fixed grid, with the
+  instants where rows change added.
 """
 
 from __future__ import annotations
@@ -64,8 +64,8 @@ class RowTimeline:
 
     def index(self, t: float, starting: bool = True) -> int:
         """Which of ``stacks`` is in force at ``t``: from ``t`` on if ``starting`` (a
-        sample, the start of a step), else up to ``t`` (an RK4 stage inside or at the end
-        of a step)."""
+        sample, the start of a step), else up to ``t`` (an RK4 stage inside or at the
+        end of a step)."""
         if self.times.size == 0:
             return 0
         if starting:

@@ -6,10 +6,10 @@ written here and read back is bit-for-bit the same (NaN and infinities included)
 A table may start with one ``# comment`` line. With ``integrity=True`` a second line,
 ``# integrity rows=N sha256=H``, records the number of data rows and a SHA-256 of
 everything else in the file (comment, header and rows);
-[`read_csv`][hybridkit.records.csv_io.read_csv] verifies it
-whenever it is present, so a truncated, edited or damaged file is refused by name
-instead of read short or wrong. Files are written to a temporary name and renamed, so a
-crash mid-write leaves the old file or none, never half of one.
+[`read_csv`][hybridkit.records.csv_io.read_csv] verifies it whenever it is present, so a
+truncated, edited or damaged file is refused by name instead of read short or wrong.
+Files are written to a temporary name and renamed, so a crash mid-write leaves the old
+file or none, never half of one.
 """
 
 from __future__ import annotations
@@ -90,8 +90,8 @@ def write_text_atomically(path: Path, text: str) -> None:
 
 
 def read_csv(path: Path | str, require_integrity: bool = False) -> tuple[str, dict[str, list[str]]]:
-    """Read a table written by [`write_csv`][hybridkit.records.csv_io.write_csv]: its comment and
-    its columns as text.
+    """Read a table written by [`write_csv`][hybridkit.records.csv_io.write_csv]: its
+    comment and its columns as text.
 
     With ``require_integrity``, a table without an integrity line is refused too.
 

@@ -95,7 +95,8 @@ class DecisionRecord:
 
     @classmethod
     def from_json(cls, record: dict[str, Any]) -> DecisionRecord:
-        """The inverse of [`to_json`][hybridkit.records.decision_record.DecisionRecord.to_json]."""
+        """The inverse of
+        [`to_json`][hybridkit.records.decision_record.DecisionRecord.to_json]."""
         values = dict(record)
         values["costs"] = {int(k): float(v) for k, v in values.get("costs", {}).items()}
         values["rejections"] = {

@@ -6,8 +6,8 @@ follow the published schemas (https://docs.foxglove.dev/docs/sdk/schemas): times
 ``{"sec", "nsec"}``, poses ``{"position": {x, y, z}, "orientation": {x, y, z, w}}``,
 colours ``{r, g, b, a}`` in [0, 1]. The builders here write those fields for planar
 robots (every pose in the ground plane ``z = 0``, turned about ``z``);
-[`SCHEMAS`][hybridkit.records.foxglove.SCHEMAS]
-holds a JSON schema for each, declaring the fields used, for the MCAP schema records.
+[`SCHEMAS`][hybridkit.records.foxglove.SCHEMAS] holds a JSON schema for each, declaring
+the fields used, for the MCAP schema records.
 """
 
 from __future__ import annotations

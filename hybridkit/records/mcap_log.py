@@ -3,33 +3,27 @@
 One JSON-schema channel per quantity, one message per sample at its time
 (``log_time`` in nanoseconds; the exact time ``t`` [s] is in the message too):
 
-======================== ============================================================
-topic                    message
-======================== ============================================================
-``/hybridkit/pose``      ``t`` and the controlled coordinates ``w`` by name
-``/hybridkit/joints``    ``t`` and the actuated coordinates ``phi`` by name
-``/hybridkit/inputs``    ``t`` and ``u`` (one entry per actuated coordinate)
-``/hybridkit/mode``      ``t`` and the mode number in force
-``/hybridkit/det``       ``t``, ``det(A~^T A~)``, ``sigma_min`` and the cost ``V``
-``/hybridkit/margins``   ``t`` and every flow guard's margin by a plain field name
-                         ([`plain_field`][hybridkit.records.mcap_log.plain_field]:
-                         ``eq_12_det_a_t_a_c_s``)
-``/hybridkit/channels``  ``t`` and every extra channel by name (the obstacle, ...)
-``/hybridkit/decisions`` one [`DecisionRecord`][hybridkit.records.decision_record.DecisionRecord]
-per switch
-======================== ============================================================
+| topic | message |
+| --- | --- |
+| ``/hybridkit/pose`` | ``t`` and the controlled coordinates ``w`` by name |
+| ``/hybridkit/joints`` | ``t`` and the actuated coordinates ``phi`` by name |
+| ``/hybridkit/inputs`` | ``t`` and ``u`` (one entry per actuated coordinate) |
+| ``/hybridkit/mode`` | ``t`` and the mode number in force |
+| ``/hybridkit/det`` | ``t``, ``det(A~^T A~)``, ``sigma_min`` and the cost ``V`` |
+| ``/hybridkit/margins`` | ``t``, each flow guard's margin by [`plain_field`][plain_field] name |
+| ``/hybridkit/channels`` | ``t`` and every extra channel by name (the obstacle, ...) |
+| ``/hybridkit/decisions`` | one [`DecisionRecord`][DecisionRecord] per switch |
 
-With a [`RobotScene`][hybridkit.records.scene.RobotScene], what Foxglove's 3D panel draws,
-in Foxglove's own schemas ([`hybridkit.records.foxglove`][hybridkit.records.foxglove]), at most
+With a [`RobotScene`][hybridkit.records.scene.RobotScene], what Foxglove's 3D panel
+draws, in Foxglove's own schemas ([`foxglove`][hybridkit.records.foxglove]), at most
 ``scene.rate`` times a second:
 
-======================== ============================================================
-``/tf``                  ``foxglove.FrameTransforms``: ``world`` -> base -> each body
-``/hybridkit/head``      ``foxglove.PoseInFrame``: the base frame in ``world``
-``/hybridkit/bodies``    ``foxglove.SceneUpdate``: the bodies in their frames, coloured
-                         by contact (when the mode changes, and once a second)
-``/hybridkit/discs``     ``foxglove.SceneUpdate``: the scene's discs (the obstacle)
-======================== ============================================================
+| topic | message |
+| --- | --- |
+| ``/tf`` | ``foxglove.FrameTransforms``: ``world`` -> base -> each body |
+| ``/hybridkit/head`` | ``foxglove.PoseInFrame``: the base frame in ``world`` |
+| ``/hybridkit/bodies`` | ``foxglove.SceneUpdate``: bodies by contact (at a switch, each second) |
+| ``/hybridkit/discs`` | ``foxglove.SceneUpdate``: the scene's discs (the obstacle) |
 
 Times: a simulation's log times start at 0 (metadata ``hybridkit.clock`` says
 ``"simulation"``); a run on a robot (``clock="wall"``) is stamped with wall-clock
@@ -42,14 +36,13 @@ Floats keep every bit (JSON numbers are printed with ``repr``); a non-finite one
 written as ``{"$float": "NaN"}`` (or ``"Infinity"``, ``"-Infinity"``), which JSON has
 no number for.
 
-[`McapRunWriter`][hybridkit.records.mcap_log.McapRunWriter] writes as a run goes, unchunked and
-flushed after every sample,
-so a process that dies keeps every sample written before;
-[`read_mcap`][hybridkit.records.mcap_log.read_mcap] reads such
-a file too (then ``stopped_by`` says the log ended early). When the run ends,
-[`McapRunWriter.finish`][hybridkit.records.mcap_log.McapRunWriter.finish] rewrites the file chunked
-(zstd) and indexed, so that
-readers seek by time and topic, and replaces the streamed file with it atomically.
+[`McapRunWriter`][hybridkit.records.mcap_log.McapRunWriter] writes as a run goes,
+unchunked and flushed after every sample, so a process that dies keeps every sample
+written before; [`read_mcap`][hybridkit.records.mcap_log.read_mcap] reads such a file
+too (then ``stopped_by`` says the log ended early). When the run ends,
+[`McapRunWriter.finish`][hybridkit.records.mcap_log.McapRunWriter.finish] rewrites the
+file chunked (zstd) and indexed, so that readers seek by time and topic, and replaces
+the streamed file with it atomically.
 """
 
 from __future__ import annotations
@@ -126,8 +119,8 @@ def plain_field(name: str) -> str:
 
 
 def plain_fields(names: Sequence[str]) -> list[str]:
-    """[`plain_field`][hybridkit.records.mcap_log.plain_field] of each name, a number appended where
-    two would coincide."""
+    """[`plain_field`][hybridkit.records.mcap_log.plain_field] of each name, a number
+    appended where two would coincide."""
     fields: list[str] = []
     for name in names:
         field, count = plain_field(name), 2
@@ -479,9 +472,10 @@ def _records(
 
 
 def read_mcap(path: Path | str) -> dict[str, Any]:
-    """The fields of the [`SimulationResult`][hybridkit.records.result.SimulationResult] written to
-    ``path``, by name ([`from_mcap`][hybridkit.records.result.SimulationResult.from_mcap]
-    builds the result).
+    """The fields of the [`SimulationResult`][hybridkit.records.result.SimulationResult]
+    written to ``path``, by name
+    ([`from_mcap`][hybridkit.records.result.SimulationResult.from_mcap] builds the
+    result).
 
     Raises:
         ResultFormatError: for a file that is not a hybridkit MCAP log.

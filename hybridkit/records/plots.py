@@ -1,4 +1,5 @@
-"""Time plots of any [`SimulationResult`][hybridkit.records.result.SimulationResult], for any robot.
+"""Time plots of any [`SimulationResult`][hybridkit.records.result.SimulationResult],
+for any robot.
 
 One figure, one panel per quantity over time: the controlled coordinates ``w`` (with
 ``w_d`` when the reference is given), the actuated ones ``phi``, the inputs ``u``,

@@ -1,12 +1,11 @@
 """The record of a simulation run, saved to and loaded from CSV or NPZ without loss.
 
-A [`SimulationResult`][hybridkit.records.result.SimulationResult] holds the sampled trajectory
-(times, ``q``, ``u``, mode
-numbers, ``det(A~^T A~)``, the smallest singular value of ``A~``, the cost ``V``, each
-flow guard's margin and any extra channels) and one
-[`DecisionRecord`][hybridkit.records.decision_record.DecisionRecord] per
-switching instant. ``save_csv`` writes the samples to the given file and the decisions
-to ``<stem>.decisions.csv`` beside it; ``save_npz`` writes one archive.
+A [`SimulationResult`][hybridkit.records.result.SimulationResult] holds the sampled
+trajectory (times, ``q``, ``u``, mode numbers, ``det(A~^T A~)``, the smallest singular
+value of ``A~``, the cost ``V``, each flow guard's margin and any extra channels) and
+one [`DecisionRecord`][hybridkit.records.decision_record.DecisionRecord] per switching
+instant. ``save_csv`` writes the samples to the given file and the decisions to
+``<stem>.decisions.csv`` beside it; ``save_npz`` writes one archive.
 """
 
 from __future__ import annotations
@@ -92,19 +91,19 @@ class SimulationResult:
 
     @classmethod
     def from_mcap(cls, path: Path | str) -> SimulationResult:
-        """Read a run written by [`to_mcap`][hybridkit.records.result.SimulationResult.to_mcap] or
-        streamed by a
-        [`McapRunWriter`][hybridkit.records.mcap_log.McapRunWriter] (also one cut short by a
-        crash)."""
+        """Read a run written by
+        [`to_mcap`][hybridkit.records.result.SimulationResult.to_mcap] or streamed by a
+        [`McapRunWriter`][hybridkit.records.mcap_log.McapRunWriter] (also one cut short
+        by a crash)."""
         from hybridkit.records.mcap_log import read_mcap
 
         return cls(**read_mcap(path))
 
     def plot(self, reference: Reference | None = None, title: str = "") -> Figure:
-        """Time plots of ``w`` (and ``w_d`` from ``reference``), ``phi``, ``u``, ``det``,
-        the guard margins and the mode, switches marked
-        ([`hybridkit.records.plots`][hybridkit.records.plots];
-        needs matplotlib, the ``plot`` extra)."""
+        """Time plots of ``w`` (and ``w_d`` from ``reference``), ``phi``, ``u``,
+        ``det``, the guard margins and the mode, switches marked
+        ([`hybridkit.records.plots`][hybridkit.records.plots]; needs matplotlib, the
+        ``plot`` extra)."""
         from hybridkit.records.plots import plot_result
 
         return plot_result(self, reference, title)
@@ -155,9 +154,9 @@ class SimulationResult:
 
     def to_pandas(self) -> Any:
         """The per-sample table
-        ([`sample_columns`][hybridkit.records.result.SimulationResult.sample_columns]) as a
-        ``pandas.DataFrame``, one row
-        per sample (needs pandas, the ``pandas`` extra)."""
+        ([`sample_columns`][hybridkit.records.result.SimulationResult.sample_columns])
+        as a ``pandas.DataFrame``, one row per sample (needs pandas, the ``pandas``
+        extra)."""
         pandas = require_module("pandas", "hybridkit[pandas]", "SimulationResult.to_pandas")
         return pandas.DataFrame(self.sample_columns())
 
@@ -176,7 +175,8 @@ class SimulationResult:
 
     @classmethod
     def load_csv(cls, path: Path | str) -> SimulationResult:
-        """Read what [`save_csv`][hybridkit.records.result.SimulationResult.save_csv] wrote."""
+        """Read what [`save_csv`][hybridkit.records.result.SimulationResult.save_csv]
+        wrote."""
         path = Path(path)
         comment, table = read_csv(path, require_integrity=True)
         settings = _parse_comment(comment, path)
@@ -263,7 +263,8 @@ class SimulationResult:
 
     @classmethod
     def load_npz(cls, path: Path | str) -> SimulationResult:
-        """Read what [`save_npz`][hybridkit.records.result.SimulationResult.save_npz] wrote.
+        """Read what [`save_npz`][hybridkit.records.result.SimulationResult.save_npz]
+        wrote.
 
         Raises:
             ResultFormatError: naming the file, if it is not a readable archive, has
@@ -327,8 +328,9 @@ def _check_archive(path: Path | str, header: dict[str, Any], arrays: dict[str, A
 
 
 def decisions_path(path: Path) -> Path:
-    """Where [`SimulationResult.save_csv`][hybridkit.records.result.SimulationResult.save_csv] puts
-    the decisions of ``path``."""
+    """Where
+    [`SimulationResult.save_csv`][hybridkit.records.result.SimulationResult.save_csv]
+    puts the decisions of ``path``."""
     return path.with_name(path.stem + ".decisions.csv")
 
 

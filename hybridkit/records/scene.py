@@ -1,15 +1,15 @@
 """What Foxglove's 3D panel draws of a planar robot:
 [`RobotScene`][hybridkit.records.scene.RobotScene].
 
-From a [`CompiledModel`][hybridkit.symbolic.compiled_model.CompiledModel] alone: the frame
-``world``, the robot's base frame in it (``x``, ``y`` and heading taken from ``q``), and
-one frame per collision body in the base frame (its origin at the body's start, its
-``x`` axis along the body), as ``foxglove.FrameTransforms``; each body drawn in its own
-frame as a ``foxglove.SceneUpdate`` cube (sent again when the mode changes, and once a
-second for a viewer that seeks), a body declared with ``contact=`` (a wheel, a
-foot) green while its constraint is active and grey while lifted; and
-[`Disc`][hybridkit.records.scene.Disc] s at
-positions a run's channels record (an obstacle), in ``world``.
+From a [`CompiledModel`][hybridkit.symbolic.compiled_model.CompiledModel] alone: the
+frame ``world``, the robot's base frame in it (``x``, ``y`` and heading taken from
+``q``), and one frame per collision body in the base frame (its origin at the body's
+start, its ``x`` axis along the body), as ``foxglove.FrameTransforms``; each body drawn
+in its own frame as a ``foxglove.SceneUpdate`` cube (sent again when the mode changes,
+and once a second for a viewer that seeks), a body declared with ``contact=`` (a wheel,
+a foot) green while its constraint is active and grey while lifted; and
+[`Disc`][hybridkit.records.scene.Disc] s at positions a run's channels record (an
+obstacle), in ``world``.
 """
 
 from __future__ import annotations

@@ -1,10 +1,9 @@
 """Parameter sweeps on Dask: many deterministic runs, resumable, on a laptop or a cluster.
 
 A sweep applies one picklable, deterministic function ``run(parameters, seed) -> row``
-(a scenario run's summary) to a list of [`SweepRun`][hybridkit.records.sweep.SweepRun] on a
-``distributed`` client,
-and writes each finished run as it finishes: one Parquet file per run in a dataset
-folder, written under a temporary name and renamed. So:
+(a scenario run's summary) to a list of [`SweepRun`][hybridkit.records.sweep.SweepRun]
+on a ``distributed`` client, and writes each finished run as it finishes: one Parquet
+file per run in a dataset folder, written under a temporary name and renamed. So:
 
 - an interrupted sweep (Ctrl-C, a killed worker, a killed client) loses no finished run,
   and running it again skips what is done and does only the rest
@@ -12,8 +11,8 @@ folder, written under a temporary name and renamed. So:
 - a run that raises is a row with ``status = "failed"`` and its ``error``, not a lost
   sweep;
 - seeds come from one ``numpy.random.SeedSequence``
-([`spawn_seeds`][hybridkit.records.sweep.spawn_seeds]), so the
-  table is the same whatever the number of workers or their order.
+  ([`spawn_seeds`][hybridkit.records.sweep.spawn_seeds]), so the table is the same
+  whatever the number of workers or their order.
 
 Every row has ``run_id``, ``run_key`` (a hash of the run's parameters and seed), the
 run's parameters (as named), ``seed``, ``status`` (``"ok"``/``"failed"``), ``error`` and
@@ -24,9 +23,8 @@ them again. The folder remembers which sweep made it (``identity``, in
 sweeps from writing one folder at once. A run that kills its worker, returns a value a
 table cannot hold or a reserved column name is a failed row too.
 
-[`local_client`][hybridkit.records.sweep.local_client] starts a ``LocalCluster`` of single-threaded
-worker processes whose
-BLAS uses one thread each, as a sweep wants.
+[`local_client`][hybridkit.records.sweep.local_client] starts a ``LocalCluster`` of
+single-threaded worker processes whose BLAS uses one thread each, as a sweep wants.
 """
 
 from __future__ import annotations
@@ -223,7 +221,8 @@ def write_row(dataset: Path, row: Row) -> Path:
 def read_sweep(dataset: Path | str) -> list[Row]:
     """Every row of a sweep dataset, sorted by ``run_id``. A file that is not one
     readable row of its run (truncated, garbage, another run's copied over it) is left
-    out, with one [`SweepDataWarning`][hybridkit.errors.SweepDataWarning] naming them."""
+    out, with one [`SweepDataWarning`][hybridkit.errors.SweepDataWarning] naming
+    them."""
     folder = Path(dataset)
     rows: list[Row] = []
     skipped = []

@@ -1,17 +1,16 @@
 r"""The hybrid loop of eq. (3), once, for every plant: switch at $t_k$, flow between.
 
-At each switching instant $t_k = k\Delta T$ the loop asks the plant for the state,
-the scheduler for $\sigma_k$, and the plant to flow in that mode until
-$t_{k+1}$; the plant hands every sample to a [`Recorder`][hybridkit.running.hybrid_loop.Recorder].
-The plant is what
-differs between a simulation and a robot:
+At each switching instant $t_k = k\Delta T$ the loop asks the plant for the state, the
+scheduler for $\sigma_k$, and the plant to flow in that mode until $t_{k+1}$; the plant
+hands every sample to a [`Recorder`][hybridkit.running.hybrid_loop.Recorder]. The plant
+is what differs between a simulation and a robot:
 
-- [`OdePlant`][hybridkit.running.simulation.OdePlant] integrates $\dot q = (\dot w, u)$ with
-  ``solve_ivp`` ([`simulate`][hybridkit.running.simulation.simulate]);
-- [`RealTimePlant`][hybridkit.running.realtime.RealTimePlant] reads measured joints and a pose
-source and
-  writes joint goals through an [`Actuators`][hybridkit.running.realtime.Actuators] interface, at a
-  fixed rate ([`run_realtime`][hybridkit.running.realtime.run_realtime]).
+- [`OdePlant`][hybridkit.running.simulation.OdePlant] integrates $\dot q = (\dot w, u)$
+  with ``solve_ivp`` ([`simulate`][hybridkit.running.simulation.simulate]);
+- [`RealTimePlant`][hybridkit.running.realtime.RealTimePlant] reads measured joints and
+  a pose source and writes joint goals through an
+  [`Actuators`][hybridkit.running.realtime.Actuators] interface, at a fixed rate
+  ([`run_realtime`][hybridkit.running.realtime.run_realtime]).
 
 A plant's flow may end the run early (a stop guard of the system reached zero) by
 returning the reason; a [`HybridkitError`][hybridkit.errors.HybridkitError] ends it as
@@ -48,7 +47,8 @@ TRACKING_RESIDUAL = "tracking_residual"
 
 TRACKING_TOLERANCE = 1e-6
 """A residual above this (in the units of ``A~ w'``, m/s for a no-slip row) is reported
-once per run with a [`TrackingResidualWarning`][hybridkit.errors.TrackingResidualWarning]."""
+once per run with a
+[`TrackingResidualWarning`][hybridkit.errors.TrackingResidualWarning]."""
 
 
 class Channel(Protocol):
@@ -58,8 +58,8 @@ class Channel(Protocol):
 
 
 class RecordSink(Protocol):
-    """Receives each sample and decision as a [`Recorder`][hybridkit.running.hybrid_loop.Recorder]
-    records it."""
+    """Receives each sample and decision as a
+    [`Recorder`][hybridkit.running.hybrid_loop.Recorder] records it."""
 
     def sample(
         self,
@@ -84,7 +84,8 @@ class Recorder:
         system: The system run; its flow guards' margins are recorded by name.
         channels: Extra quantities to record, by name.
         sink: Also receives every sample and decision as it is recorded (a
-            [`McapRunWriter`][hybridkit.records.mcap_log.McapRunWriter] streaming a robot's log).
+            [`McapRunWriter`][hybridkit.records.mcap_log.McapRunWriter] streaming a
+            robot's log).
     """
 
     def __init__(
@@ -177,8 +178,8 @@ class Recorder:
             self.sink.decision(record)
 
     def result(self, seed: int, stopped_by: str) -> SimulationResult:
-        """The [`SimulationResult`][hybridkit.records.result.SimulationResult] of what was
-        recorded."""
+        """The [`SimulationResult`][hybridkit.records.result.SimulationResult] of what
+        was recorded."""
         model = self.system.model
         count = len(self.times)  # a sample cut short by Ctrl-C has no time: it is left out
         return SimulationResult(

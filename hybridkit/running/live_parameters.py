@@ -3,27 +3,28 @@ r"""Cost parameters measured live, as section 5 measured its obstacle.
 The paper's experiment moved the obstacle by hand and measured it with the same
 motion-capture system as the head.
 [`LiveParameters`][hybridkit.running.live_parameters.LiveParameters] is a
-[`ParameterSource`][hybridkit.costs.parameters.ParameterSource] fed by such measurements as they
-arrive ([`LiveParameters.push`][hybridkit.running.live_parameters.LiveParameters.push], from a
+[`ParameterSource`][hybridkit.costs.parameters.ParameterSource] fed by such measurements
+as they arrive
+([`LiveParameters.push`][hybridkit.running.live_parameters.LiveParameters.push], from a
 receiving thread):
 
-- [`LiveParameters.at`][hybridkit.running.live_parameters.LiveParameters.at] is the latest
-measurement, the position eq. (9) uses;
-- [`LiveParameters.rate`][hybridkit.running.live_parameters.LiveParameters.rate] is the velocity
-fitted by least squares to the
-  measurements of the last ``window`` seconds, which the ``"constant_velocity"``
-  prediction of eq. (13) extrapolates with (zero from a single measurement);
-- both refuse, with a [`MeasurementError`][hybridkit.errors.MeasurementError] naming the source, a
-  source that has had no measurement, whose latest is older than ``max_age`` or is not
-  finite. On a robot that error ends the run with the torque off
-  ([`hybridkit.run_realtime`][hybridkit.running.realtime.run_realtime]), at the first control cycle
-  that reads it.
+- [`LiveParameters.at`][hybridkit.running.live_parameters.LiveParameters.at] is the
+  latest measurement, the position eq. (9) uses;
+- [`LiveParameters.rate`][hybridkit.running.live_parameters.LiveParameters.rate] is the
+  velocity fitted by least squares to the measurements of the last ``window`` seconds,
+  which the ``"constant_velocity"`` prediction of eq. (13) extrapolates with (zero from
+  a single measurement);
+- both refuse, with a [`MeasurementError`][hybridkit.errors.MeasurementError] naming the
+  source, a source that has had no measurement, whose latest is older than ``max_age``
+  or is not finite. On a robot that error ends the run with the torque off
+  ([`hybridkit.run_realtime`][hybridkit.running.realtime.run_realtime]), at the first
+  control cycle that reads it.
 
 Unlike a scripted source, its value is the latest estimate *when it is read*: ``t`` (the
 run's time) only labels the reading, the age is measured on ``clock``. A system holding
 one is not picklable (a lock and a thread feed it): an
-[`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler] over it uses a worker
-thread.
+[`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler] over it uses a
+worker thread.
 """
 
 from __future__ import annotations

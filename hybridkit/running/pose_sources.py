@@ -1,23 +1,21 @@
 r"""Where a robot's controlled coordinates $w$ come from on hardware.
 
 Eq. (5) needs $w$ (the snake's head pose) at every control cycle. A
-[`PoseSource`][hybridkit.running.pose_sources.PoseSource] gives it from the measured joint angles
-$\phi$, the mode in
-force and the time:
+[`PoseSource`][hybridkit.running.pose_sources.PoseSource] gives it from the measured
+joint angles $\phi$, the mode in force and the time:
 
-- [`OdometryPoseSource`][hybridkit.running.pose_sources.OdometryPoseSource] integrates eq. (2),
-$\tilde A \dot w = \tilde B
-  \dot\phi$, over the measured joint increments (the default without an external pose;
-  it drifts with wheel slip, as odometry does);
-  [`odometry_increment`][hybridkit.running.pose_sources.odometry_increment] is that step,
-  for any set of grounded rows (an emulated body uses it too);
-- [`SimulatedPoseSource`][hybridkit.running.pose_sources.SimulatedPoseSource] reads a simulated body
-(tests, an emulator).
+- [`OdometryPoseSource`][hybridkit.running.pose_sources.OdometryPoseSource] integrates
+  eq. (2), $\tilde A \dot w = \tilde B \dot\phi$, over the measured joint increments
+  (the default without an external pose; it drifts with wheel slip, as odometry does);
+  [`odometry_increment`][hybridkit.running.pose_sources.odometry_increment] is that
+  step, for any set of grounded rows (an emulated body uses it too);
+- [`SimulatedPoseSource`][hybridkit.running.pose_sources.SimulatedPoseSource] reads a
+  simulated body (tests, an emulator).
 
-A robot package adds its own (an external tracker). Every source is read
-through [`checked_pose`][hybridkit.running.pose_sources.checked_pose]: a non-finite pose, or one
-older than ``max_age``, raises
-[`PoseError`][hybridkit.errors.PoseError], which stops the robot.
+A robot package adds its own (an external tracker). Every source is read through
+[`checked_pose`][hybridkit.running.pose_sources.checked_pose]: a non-finite pose, or one
+older than ``max_age``, raises [`PoseError`][hybridkit.errors.PoseError], which stops
+the robot.
 """
 
 from __future__ import annotations
@@ -39,8 +37,8 @@ class PoseSample:
     """A pose and the time it was taken (on the caller's clock) [s].
 
     ``note`` says why no newer pose has come, if the source knows (a tracker that lost
-    the body); [`checked_pose`][hybridkit.running.pose_sources.checked_pose] adds it to the message
-    of a stale pose.
+    the body); [`checked_pose`][hybridkit.running.pose_sources.checked_pose] adds it to
+    the message of a stale pose.
     """
 
     w: FloatArray
@@ -101,8 +99,9 @@ def odometry_increment(
 
 @dataclass
 class OdometryPoseSource:
-    r"""Dead reckoning: [`odometry_increment`][hybridkit.running.pose_sources.odometry_increment] in
-    the rows of the mode in force.
+    r"""Dead reckoning:
+    [`odometry_increment`][hybridkit.running.pose_sources.odometry_increment] in the
+    rows of the mode in force.
 
     Args:
         model: The compiled kinematic model.

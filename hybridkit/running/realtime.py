@@ -1,28 +1,27 @@
 r"""Running the hybrid loop on a robot: the loop of
-[`hybridkit.running.hybrid_loop`][hybridkit.running.hybrid_loop] with a
-measured plant.
+[`hybridkit.running.hybrid_loop`][hybridkit.running.hybrid_loop] with a measured plant.
 
 Each control cycle (``RealTimeSettings.rate``) of
 [`RealTimePlant`][hybridkit.running.realtime.RealTimePlant]:
 
 1. read the actuated coordinates $\phi$
-([`Actuators.read`][hybridkit.running.realtime.Actuators.read]);
+   ([`Actuators.read`][hybridkit.running.realtime.Actuators.read]);
 2. the controlled coordinates $w$ from a pose source
-   ([`checked_pose`][hybridkit.running.pose_sources.checked_pose]: stale or non-finite stops the
-   robot);
+   ([`checked_pose`][hybridkit.running.pose_sources.checked_pose]: stale or non-finite
+   stops the robot);
 3. at each switching instant the scheduler picks the mode (eq. (13));
-4. $u$ of eq. (5) in that mode, limited to ``velocity_limit``, integrated into the
-   joint goals, which [`Actuators.command`][hybridkit.running.realtime.Actuators.command] sends (the
-   robot package also realises
-   the mode there, for instance by lifting a wheel);
+4. $u$ of eq. (5) in that mode, limited to ``velocity_limit``, integrated into the joint
+   goals, which [`Actuators.command`][hybridkit.running.realtime.Actuators.command]
+   sends (the robot package also realises the mode there, for instance by lifting a
+   wheel);
 5. the system's stop guards end the run where a margin crosses zero.
 
-[`run_realtime`][hybridkit.running.realtime.run_realtime] ends every run, whatever ends it (the
-duration, a stop guard, a
-[`HardwareError`][hybridkit.errors.HardwareError], any other exception, Ctrl-C, SIGTERM or
-SIGHUP), with [`Actuators.stop`][hybridkit.running.realtime.Actuators.stop] (torque off); the
-samples gathered up to then are
-kept in the [`RealTimeRun`][hybridkit.running.realtime.RealTimeRun], returned or carried by the
+[`run_realtime`][hybridkit.running.realtime.run_realtime] ends every run, whatever ends
+it (the duration, a stop guard, a [`HardwareError`][hybridkit.errors.HardwareError], any
+other exception, Ctrl-C, SIGTERM or SIGHUP), with
+[`Actuators.stop`][hybridkit.running.realtime.Actuators.stop] (torque off); the samples
+gathered up to then are kept in the
+[`RealTimeRun`][hybridkit.running.realtime.RealTimeRun], returned or carried by the
 error raised.
 """
 
@@ -134,7 +133,8 @@ class RealTimeRun:
             ``stopped_by`` says why it ended early (empty if it ran its duration).
         achieved_rate_hz: Cycles per second of wall time.
         overruns: Cycles that took longer than the period.
-        stop_problems: What [`Actuators.stop`][hybridkit.running.realtime.Actuators.stop] could not
+        stop_problems: What
+            [`Actuators.stop`][hybridkit.running.realtime.Actuators.stop] could not
             confirm.
     """
 
@@ -207,9 +207,8 @@ class RealTimePlant:
         """Control cycles in ``mode`` until ``t_end``; "" or the stop guard that fired.
 
         Eq. (5) follows the system's transition model and smoothing
-        ([`SwitchingController`][hybridkit.control.switching.SwitchingController]); the robot's own
-        rows follow
-        the actuators.
+        ([`SwitchingController`][hybridkit.control.switching.SwitchingController]); the
+        robot's own rows follow the actuators.
         """
         if self._controller is None:
             self._controller = SwitchingController(system, self._mode or mode)
@@ -260,9 +259,8 @@ def run_realtime(
     """Run ``system`` on the robot behind ``actuators`` (see the module docstring).
 
     ``sink`` receives every sample and decision as it is recorded (an
-    [`McapRunWriter`][hybridkit.records.mcap_log.McapRunWriter], so a crash keeps the log to the
-    last
-    cycle).
+    [`McapRunWriter`][hybridkit.records.mcap_log.McapRunWriter], so a crash keeps the
+    log to the last cycle).
 
     Returns the run when it lasts its duration.
 

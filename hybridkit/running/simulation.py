@@ -1,19 +1,17 @@
 r"""Simulating the hybrid loop of eq. (3): the loop of
-[`hybridkit.running.hybrid_loop`][hybridkit.running.hybrid_loop] with
-an integrated plant.
+[`hybridkit.running.hybrid_loop`][hybridkit.running.hybrid_loop] with an integrated
+plant.
 
-Over $[t_k, t_{k+1})$ the [`OdePlant`][hybridkit.running.simulation.OdePlant] integrates $\dot q =
-(\dot w, u)$
-with ``u`` of eq. (5) and $\tilde A_\sigma \dot w = \tilde B_\sigma u$ by
-``scipy.integrate.solve_ivp`` (adaptive, error-controlled), sampled every ``dt``; the
-system's stop guards are ``solve_ivp`` events that end the run where a margin crosses
-zero.
+Over $[t_k, t_{k+1})$ the [`OdePlant`][hybridkit.running.simulation.OdePlant] integrates
+$\dot q = (\dot w, u)$ with ``u`` of eq. (5) and $\tilde A_\sigma \dot w = \tilde
+B_\sigma u$ by ``scipy.integrate.solve_ivp`` (adaptive, error-controlled), sampled every
+``dt``; the system's stop guards are ``solve_ivp`` events that end the run where a
+margin crosses zero.
 
-[`simulate`][hybridkit.running.simulation.simulate] is a pure function of its arguments and
-``seed``: the only random
-numbers come from ``numpy.random.default_rng(seed)``, handed to the scheduler, and every
-argument pickles, so runs can be farmed out to process pools or Dask workers. Only the
-measured decision times are not reproducible.
+[`simulate`][hybridkit.running.simulation.simulate] is a pure function of its arguments
+and ``seed``: the only random numbers come from ``numpy.random.default_rng(seed)``,
+handed to the scheduler, and every argument pickles, so runs can be farmed out to
+process pools or Dask workers. Only the measured decision times are not reproducible.
 """
 
 from __future__ import annotations

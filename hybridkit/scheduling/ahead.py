@@ -2,26 +2,26 @@ r"""Decisions computed ahead of time, so that a robot's control loop never waits
 
 A decision of eq. (13) takes tens to hundreds of milliseconds; a robot's control cycle
 is 10 ms. Taken at $t_k$ inside the loop, it stalls the robot at every switching
-instant.
-[`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler] wraps any scheduler:
+instant. [`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler] wraps
+any scheduler:
 
 - the first decision, at $t_0$, is made at once (the robot has not moved yet);
-- each decision for $t_{k+1}$ starts as soon as $\sigma_k$ is known, in a
-  worker process (or thread): the state at $t_{k+1}$ is predicted from
-  $q(t_k)$ in $\sigma_k$ ([`hybridkit.backend.predict`][hybridkit.backend.predict], eq. (7) and
-  RK4 over $\Delta T$), and the wrapped scheduler decides from there;
-- at $t_{k+1}$ the loop takes that decision if it is ready, and if the switch
-  guards (eq. (10)) hold on the state measured then; otherwise it keeps the current
-  mode (``fallback``). A decision not ready is recorded with ``late=True`` and counted
+- each decision for $t_{k+1}$ starts as soon as $\sigma_k$ is known, in a worker process
+  (or thread): the state at $t_{k+1}$ is predicted from $q(t_k)$ in $\sigma_k$
+  ([`hybridkit.backend.predict`][hybridkit.backend.predict], eq. (7) and RK4 over
+  $\Delta T$), and the wrapped scheduler decides from there;
+- at $t_{k+1}$ the loop takes that decision if it is ready, and if the switch guards
+  (eq. (10)) hold on the state measured then; otherwise it keeps the current mode
+  (``fallback``). A decision not ready is recorded with ``late=True`` and counted
   (``AheadOfTimeScheduler.late``).
 
 The worker holds its own copy of the system and the wrapped scheduler (sent once,
 pickled), so the decision runs beside the loop, not in it. A worker process dies with
 the loop's process, however that ends (SIGKILL included:
-[`die_with_parent`][hybridkit.scheduling.ahead.die_with_parent]), and
-ignores Ctrl-C, which the loop's process handles. Close the scheduler
-([`AheadOfTimeScheduler.close`][hybridkit.scheduling.ahead.AheadOfTimeScheduler.close], or use it as
-a context manager) to stop the worker.
+[`die_with_parent`][hybridkit.scheduling.ahead.die_with_parent]), and ignores Ctrl-C,
+which the loop's process handles. Close the scheduler
+([`AheadOfTimeScheduler.close`][hybridkit.scheduling.ahead.AheadOfTimeScheduler.close],
+or use it as a context manager) to stop the worker.
 """
 
 from __future__ import annotations
@@ -161,10 +161,10 @@ class AheadOfTimeScheduler:
     def start(self, system: HybridSystem) -> None:
         """Start the worker now and wait until it is ready (its kernels loaded).
 
-        [`decide`][hybridkit.scheduling.ahead.AheadOfTimeScheduler.decide] starts it when it has not
-        been started; a robot run starts it
-        before opening its ports, so that a worker process, which is a fork of this one,
-        holds none of them. A stop signal during the fork is raised once the fork is done.
+        [`decide`][hybridkit.scheduling.ahead.AheadOfTimeScheduler.decide] starts it
+        when it has not been started; a robot run starts it before opening its ports, so
+        that a worker process, which is a fork of this one, holds none of them. A stop
+        signal during the fork is raised once the fork is done.
         """
         self._start(system).submit(_ready).result()
 

@@ -1,9 +1,9 @@
 """What every mode scheduler is given and what it returns, and the helpers they share.
 
 A scheduler picks $\\sigma_k$ at the switching instant $t_k$ of eq. (3) for a
-[`HybridSystem`][hybridkit.system.HybridSystem], from the state, the time and the current and
-previous modes, and reports a [`Decision`][hybridkit.scheduling.decision.Decision]: the candidates
-it looked at, the
+[`HybridSystem`][hybridkit.system.HybridSystem], from the state, the time and the
+current and previous modes, and reports a
+[`Decision`][hybridkit.scheduling.decision.Decision]: the candidates it looked at, the
 predicted cost of each one it ranked, the guard that rejected each one it did not, and
 how long it took.
 """
@@ -114,9 +114,9 @@ def first_switch_violation(
 def switch_violations(
     system: HybridSystem, context: DecisionContext, targets: tuple[Mode, ...]
 ) -> dict[Mode, GuardViolation]:
-    """[`first_switch_violation`][hybridkit.scheduling.decision.first_switch_violation] of every
-    target, each guard evaluated once for all
-    the targets it guards ([`margin_batch`][hybridkit.guards.base.SwitchGuard.margin_batch])."""
+    """[`first_switch_violation`][hybridkit.scheduling.decision.first_switch_violation]
+    of every target, each guard evaluated once for all the targets it guards
+    ([`margin_batch`][hybridkit.guards.base.SwitchGuard.margin_batch])."""
     current = context.current
     guards_of = {target: system.graph.guard(Transition(current, target)) for target in targets}
     margins: dict[tuple[int, Mode], float] = {}
@@ -226,10 +226,11 @@ def least_cost_decision(
     bounded: tuple[Mode, ...] = (),
     keep_current: bool = True,
 ) -> Decision:
-    """[`cheapest_decision`][hybridkit.scheduling.decision.cheapest_decision] when some candidate is
-    feasible, else
-    [`fallback_decision`][hybridkit.scheduling.decision.fallback_decision] (``keep_current``) or
-    [`NoFeasibleModeError`][hybridkit.errors.NoFeasibleModeError] at once."""
+    """[`cheapest_decision`][hybridkit.scheduling.decision.cheapest_decision] when some
+    candidate is feasible, else
+    [`fallback_decision`][hybridkit.scheduling.decision.fallback_decision]
+    (``keep_current``) or [`NoFeasibleModeError`][hybridkit.errors.NoFeasibleModeError]
+    at once."""
     if costs:
         return cheapest_decision(system, context, candidates, costs, rejections, started, bounded)
     if not keep_current:

@@ -7,17 +7,17 @@ $$
 
 Each successor of the current mode in the system's mode graph is checked against its
 switch guards (eq. (10)) at $t_k$; those that pass are all predicted, together
-([`hybridkit.backend.predict_batch`][hybridkit.backend.predict_batch]: no pruning, no bound), with
-the flow guards
-(eqs. (11), (12)) checked along each prediction. The feasible candidate with the least
-integral wins; ties go to the lower mode number. It is the reference of the pruned and
-local searches' logic; the batched prediction itself is checked against single-mode
-evaluation and an adaptive integrator in the tests.
+([`hybridkit.backend.predict_batch`][hybridkit.backend.predict_batch]: no pruning, no
+bound), with the flow guards (eqs. (11), (12)) checked along each prediction. The
+feasible candidate with the least integral wins; ties go to the lower mode number. It is
+the reference of the pruned and local searches' logic; the batched prediction itself is
+checked against single-mode evaluation and an adaptive integrator in the tests.
 
-When no candidate is feasible the current mode is kept if its own guards hold at
-$t_k$ (its switch guards for staying, and its flow guards at the current state),
-and the decision is marked ``fallback``; otherwise
-[`NoFeasibleModeError`][hybridkit.errors.NoFeasibleModeError] lists each candidate's violated guard.
+When no candidate is feasible the current mode is kept if its own guards hold at $t_k$
+(its switch guards for staying, and its flow guards at the current state), and the
+decision is marked ``fallback``; otherwise
+[`NoFeasibleModeError`][hybridkit.errors.NoFeasibleModeError] lists each candidate's
+violated guard.
 """
 
 from __future__ import annotations
@@ -46,10 +46,10 @@ class ExhaustiveScheduler:
 
     Args:
         settings: Horizon, step and parameter-prediction policy.
-        keep_current: When no candidate is feasible, keep the current mode while its
-            own guards hold at ``t_k`` (True), or raise
-            [`NoFeasibleModeError`][hybridkit.errors.NoFeasibleModeError] there (False: no mode
-            admissible over the horizon ends the run).
+        keep_current: When no candidate is feasible, keep the current mode while its own
+            guards hold at ``t_k`` (True), or raise
+            [`NoFeasibleModeError`][hybridkit.errors.NoFeasibleModeError] there (False:
+            no mode admissible over the horizon ends the run).
     """
 
     settings: PredictionSettings

@@ -1,9 +1,8 @@
 r"""Eq. (13) over a neighbourhood of the current mode: a local graph search for large n.
 
-The exact search predicts every allowed successor, which a 20-link snake's 524 097
-modes rule out. [`LocalSearchScheduler`][hybridkit.scheduling.local.LocalSearchScheduler] minimises
-the same predicted integral
-over
+The exact search predicts every allowed successor, which a 20-link snake's 524 097 modes
+rule out. [`LocalSearchScheduler`][hybridkit.scheduling.local.LocalSearchScheduler]
+minimises the same predicted integral over
 
 - the modes within ``changes`` lifted or grounded rows of the current mode (the mode
   itself included), and
@@ -11,9 +10,10 @@ over
   run's seeded generator, so the search can leave a poor neighbourhood,
 
 keeping only switches the graph allows, under the same switch and flow guards, and
-evaluates them with [`PrunedExactScheduler`][hybridkit.scheduling.pruned.PrunedExactScheduler]'s
-lattice pruning and batched prediction. With ``changes`` at least the number of free
-rows, and a graph that allows every switch, it is the exact search.
+evaluates them with
+[`PrunedExactScheduler`][hybridkit.scheduling.pruned.PrunedExactScheduler]'s lattice
+pruning and batched prediction. With ``changes`` at least the number of free rows, and a
+graph that allows every switch, it is the exact search.
 """
 
 from __future__ import annotations

@@ -1,35 +1,36 @@
 r"""The minimiser of eq. (13), found with far less work than the exhaustive search.
 
-Same answer as [`ExhaustiveScheduler`][hybridkit.scheduling.exhaustive.ExhaustiveScheduler], by two
+Same answer as
+[`ExhaustiveScheduler`][hybridkit.scheduling.exhaustive.ExhaustiveScheduler], by two
 means:
 
-1. **Lattice pruning at** $t_k$. Guards that declare ``shrinks_with_rows`` can only
-   lose margin when rows are removed: the eq. (10) margin depends on
-   $c(t_k) \cap c(t_{k-1})$ and the support polygon of a subset lies inside that of
-   the set; $\det(\tilde A^T\tilde A)$ of a subset is at most that of the set (the
-   Gram matrix loses positive semi-definite terms). Candidates are visited largest first;
-   once a set fails such a guard, every candidate whose rows (for eq. (10), whose common
-   rows) are a subset of it is rejected without being evaluated.
+1. **Lattice pruning at** $t_k$. Guards that declare ``shrinks_with_rows`` can only lose
+   margin when rows are removed: the eq. (10) margin depends on $c(t_k) \cap c(t_{k-1})$
+   and the support polygon of a subset lies inside that of the set; $\det(\tilde
+   A^T\tilde A)$ of a subset is at most that of the set (the Gram matrix loses positive
+   semi-definite terms). Candidates are visited largest first; once a set fails such a
+   guard, every candidate whose rows (for eq. (10), whose common rows) are a subset of
+   it is rejected without being evaluated.
 2. **Batched prediction.** The survivors are predicted together
-   ([`hybridkit.backend.predict_batch`][hybridkit.backend.predict_batch]): one numpy evaluation of
-   ``A``, ``B``,
-   ``dA/dq``, the cost gradient and eq. (5) per RK4 stage for all of them; a candidate
-   leaves the batch at its first violated flow guard.
+   ([`hybridkit.backend.predict_batch`][hybridkit.backend.predict_batch]): one numpy
+   evaluation of ``A``, ``B``, ``dA/dq``, the cost gradient and eq. (5) per RK4 stage
+   for all of them; a candidate leaves the batch at its first violated flow guard.
 
-When the predictions run compiled ([`hybridkit.kernels`][hybridkit.kernels]), step 1 keeps only the
-switch guards (evaluated for all candidates at once): a compiled candidate that fails a
-flow guard at sample 0 costs a microsecond, less than screening it in Python.
+When the predictions run compiled ([`hybridkit.kernels`][hybridkit.kernels]), step 1
+keeps only the switch guards (evaluated for all candidates at once): a compiled
+candidate that fails a flow guard at sample 0 costs a microsecond, less than screening
+it in Python.
 
 The chosen mode and the feasible candidates' costs are those of the exhaustive search.
 A rejected candidate may cite another failed guard than the exhaustive search would
 (an inherited one is checked first), and an inherited margin is an upper bound on the
 candidate's own.
 
-With ``cost_is_nonnegative=True`` (valid when $V \ge 0$, as eq. (9) is) and more
-than ``bound_after`` survivors, the search also bounds: it predicts an incumbent first
-(the current mode if it survived), then drops a candidate as soon as its partial
-integral exceeds the incumbent's. Dropped
-candidates are listed in ``Decision.bounded``; they have no cost.
+With ``cost_is_nonnegative=True`` (valid when $V \ge 0$, as eq. (9) is) and more than
+``bound_after`` survivors, the search also bounds: it predicts an incumbent first (the
+current mode if it survived), then drops a candidate as soon as its partial integral
+exceeds the incumbent's. Dropped candidates are listed in ``Decision.bounded``; they
+have no cost.
 
 Every cost and flow guard has the batched methods (``value_and_gradient_batch``,
 ``margin_batch``): the base classes supply them as loops over the scalar ones, and

@@ -1,10 +1,9 @@
 """Random switching (the paper's fig. 10 run): a seeded uniform draw among successors.
 
-Candidates are the successors of the current mode in the system's mode graph whose switch
-guards (eq. (10)) hold at $t_k$ and whose flow guards (eqs. (11), (12)) hold at
-$t_k$ itself: the robot is statically supported and not singular at the switch,
-but nothing is predicted. If no switch is allowed the current mode is kept (a
-fallback).
+Candidates are the successors of the current mode in the system's mode graph whose
+switch guards (eq. (10)) hold at $t_k$ and whose flow guards (eqs. (11), (12)) hold at
+$t_k$ itself: the robot is statically supported and not singular at the switch, but
+nothing is predicted. If no switch is allowed the current mode is kept (a fallback).
 """
 
 from __future__ import annotations

@@ -9,7 +9,8 @@ Files are written atomically. Each module file starts with a line holding a SHA-
 its key and source, and each recipe record a SHA-256 of its recipe and key; both are
 checked *before* anything is executed. A file that fails (empty, truncated, garbage,
 edited, or a valid module of another model) is reported once by a
-[`CacheIntegrityWarning`][hybridkit.errors.CacheIntegrityWarning] naming it, and regenerated.
+[`CacheIntegrityWarning`][hybridkit.errors.CacheIntegrityWarning] naming it, and
+regenerated.
 """
 
 from __future__ import annotations
@@ -140,8 +141,8 @@ class CompilationCache:
             )
 
     def get_recipe(self, recipe: str) -> dict[str, object] | None:
-        """What [`put_recipe`][hybridkit.symbolic.cache.CompilationCache.put_recipe] recorded for
-        ``recipe`` (with its source cached), or None.
+        """What [`put_recipe`][hybridkit.symbolic.cache.CompilationCache.put_recipe]
+        recorded for ``recipe`` (with its source cached), or None.
 
         A *recipe* is a text that fully determines a declaration (a builder's name, its
         parameters and a hash of its source code): it lets a warm start skip building

@@ -2,8 +2,8 @@
 
 Every output of one generated function shares one common-subexpression elimination
 ([`eliminate_common_subexpressions`][hybridkit.symbolic.codegen.eliminate_common_subexpressions],
-``sympy.cse``), so the trigonometry of a long
-kinematic chain is evaluated once. The targets print the same eliminated expressions:
+``sympy.cse``), so the trigonometry of a long kinematic chain is evaluated once. The
+targets print the same eliminated expressions:
 
 - Python ``scalar``: ``q`` is one configuration, shape ``(n_q,)``; scalar maths through
   the ``math`` module (much faster than numpy ufuncs on Python floats);
@@ -13,9 +13,9 @@ kinematic chain is evaluated once. The targets print the same eliminated express
   arguments (zeroed first) and only scalar outputs are returned, so the function
   allocates nothing. It is plain Python that numba compiles
   ([`hybridkit.kernels`][hybridkit.kernels]);
-- C99 ([`generate_c_function`][hybridkit.symbolic.codegen.generate_c_function]): a ``void`` function
-of ``const double`` input
-  arrays writing row-major output arrays, with no allocation.
+- C99 ([`generate_c_function`][hybridkit.symbolic.codegen.generate_c_function]): a
+  ``void`` function of ``const double`` input arrays writing row-major output arrays,
+  with no allocation.
 
 Floats are printed with ``repr`` (17 significant digits) so the generated code
 reproduces every double exactly.

@@ -1,12 +1,12 @@
 r"""Compiled scalar functions of ``q`` and their exact gradients.
 
 User cost terms (for instance the obstacle term of eq. (9)) are written as one sympy
-expression $f(q, p)$ of the coordinates and of run-time parameters $p$ (an
-obstacle's position).
+expression $f(q, p)$ of the coordinates and of run-time parameters $p$ (an obstacle's
+position).
 [`compile_scalar_function`][hybridkit.symbolic.compiled_function.compile_scalar_function]
-differentiates it symbolically and
-compiles value and gradient together with the same code generator and cache as the
-model, so the gradient $\eta$ of eq. (5) is analytic, never a finite difference.
+differentiates it symbolically and compiles value and gradient together with the same
+code generator and cache as the model, so the gradient $\eta$ of eq. (5) is analytic,
+never a finite difference.
 """
 
 from __future__ import annotations
@@ -84,9 +84,9 @@ def compile_scalar_recipe(
     build: Callable[[], tuple[sp.Expr, Sequence[sp.Symbol], Sequence[sp.Symbol]]],
     cache: CompilationCache | None = None,
 ) -> CompiledScalarFunction:
-    """[`compile_scalar_function`][hybridkit.symbolic.compiled_function.compile_scalar_function] of
-    ``build()``'s (expression, q, parameters),
-    without calling ``build`` when ``recipe`` is known to the cache.
+    """[`compile_scalar_function`][hybridkit.symbolic.compiled_function.compile_scalar_function]
+    of ``build()``'s (expression, q, parameters), without calling ``build`` when
+    ``recipe`` is known to the cache.
 
     ``recipe`` must determine the expression completely (see
     [`hybridkit.symbolic.compiled_model.compile_recipe`][hybridkit.symbolic.compiled_model.compile_recipe]).

@@ -1,13 +1,12 @@
-"""The compiled, numeric form of a [`KinematicModel`][hybridkit.symbolic.model.KinematicModel].
+"""The compiled, numeric form of a
+[`KinematicModel`][hybridkit.symbolic.model.KinematicModel].
 
-[`compile_model`][hybridkit.symbolic.compiled_model.compile_model] derives eq. (1), generates one
-Python module (scalar and batch
-functions, see [`hybridkit.symbolic.codegen`][hybridkit.symbolic.codegen]) plus the model's
-metadata, and keeps it
-in a [`CompilationCache`][hybridkit.symbolic.cache.CompilationCache]. A
-[`CompiledModel`][hybridkit.symbolic.compiled_model.CompiledModel] is
-rebuilt from that source alone, which is also how it pickles (for process pools and
-Dask workers).
+[`compile_model`][hybridkit.symbolic.compiled_model.compile_model] derives eq. (1),
+generates one Python module (scalar and batch functions, see
+[`hybridkit.symbolic.codegen`][hybridkit.symbolic.codegen]) plus the model's metadata,
+and keeps it in a [`CompilationCache`][hybridkit.symbolic.cache.CompilationCache]. A
+[`CompiledModel`][hybridkit.symbolic.compiled_model.CompiledModel] is rebuilt from that
+source alone, which is also how it pickles (for process pools and Dask workers).
 """
 
 from __future__ import annotations
@@ -115,9 +114,9 @@ KERNEL_FUNCTIONS = (
     "center_of_gravity",
     "collision_ends",
 )
-"""The functions also generated as allocation-free kernels (``<name>_kernel(q, out...)``)
-for numba ([`hybridkit.kernels`][hybridkit.kernels]), kept as text in the module's
-``KERNEL_SOURCE``."""
+"""The functions also generated as allocation-free kernels (``<name>_kernel(q,
+out...)``) for numba ([`hybridkit.kernels`][hybridkit.kernels]), kept as text in the
+module's ``KERNEL_SOURCE``."""
 
 
 def _dimension(model: KinematicModel) -> int:

@@ -1,12 +1,12 @@
 r"""Exporting a derived model: typeset (LaTeX, Markdown) or as portable code (C99, Python).
 
 [`export_model`][hybridkit.symbolic.export.export_model] writes, for a
-[`KinematicModel`][hybridkit.symbolic.model.KinematicModel]
-named ``NAME`` (its identifier form, ``snake-6`` becoming ``snake_6``):
+[`KinematicModel`][hybridkit.symbolic.model.KinematicModel] named ``NAME`` (its
+identifier form, ``snake-6`` becoming ``snake_6``):
 
 - ``latex``: ``NAME.tex``, eq. (1) one row per constraint in compact form
-  ([`hybridkit.symbolic.simplify`][hybridkit.symbolic.simplify]), then the non-zero entries of
-  ``dA/dq``;
+  ([`hybridkit.symbolic.simplify`][hybridkit.symbolic.simplify]), then the non-zero
+  entries of ``dA/dq``;
 - ``markdown``: ``NAME.md``, the same as tables;
 - ``c``: ``NAME.h`` and ``NAME.c``, C99 with no allocation and no dependency but
   ``<math.h>``. ``q`` is ``(w, phi)`` in declaration order. Every matrix is row-major
@@ -24,7 +24,8 @@ named ``NAME`` (its identifier form, ``snake-6`` becoming ``snake_6``):
   itself runs.
 
 The code formats print the same common-subexpression elimination as the compiled model
-([`hybridkit.symbolic.codegen`][hybridkit.symbolic.codegen]), so all three agree to rounding.
+([`hybridkit.symbolic.codegen`][hybridkit.symbolic.codegen]), so all three agree to
+rounding.
 """
 
 from __future__ import annotations

@@ -1,33 +1,32 @@
 r"""Declaring a switched kinematic model and deriving eq. (1) from it.
 
-A [`KinematicModel`][hybridkit.symbolic.model.KinematicModel] holds the generalised coordinates
-split into the controlled
-``w`` and the actuated ``phi`` (sympy symbols), and a list of velocity constraints. Each
-constraint is one row of the Pfaffian form
+A [`KinematicModel`][hybridkit.symbolic.model.KinematicModel] holds the generalised
+coordinates split into the controlled ``w`` and the actuated ``phi`` (sympy symbols),
+and a list of velocity constraints. Each constraint is one row of the Pfaffian form
 
 $$
 c_w(q)\,\dot w + c_\phi(q)\,\dot\phi = 0,
 $$
 
 given either directly
-([`KinematicModel.add_pfaffian_constraint`][KinematicModel.add_pfaffian_constraint]) or as "point
-$p(q)$ moves without sliding along direction $n(q)$"
-([`KinematicModel.add_no_slip_constraint`][KinematicModel.add_no_slip_constraint], $n \cdot \dot p =
-0$, the
-passive-wheel constraint). Stacking the rows gives eq. (1) of Tanaka & Matsuno,
+([`KinematicModel.add_pfaffian_constraint`][KinematicModel.add_pfaffian_constraint]) or
+as "point $p(q)$ moves without sliding along direction $n(q)$"
+([`KinematicModel.add_no_slip_constraint`][KinematicModel.add_no_slip_constraint], $n
+\cdot \dot p = 0$, the passive-wheel constraint). Stacking the rows gives eq. (1) of
+Tanaka & Matsuno,
 
 $$
 A(q)\,\dot w = B(q)\,\dot\phi, \qquad A = c_w, \quad B = -c_\phi .
 $$
 
-A constraint may carry support points (the wheel contacts of a wheel pair): the
-support polygon of a mode is the convex hull of the support points of its active rows
-(eqs. (10), (11)). Bodies with masses give the centre of gravity; named points are
-available to cost functions and plots. Collision bodies are capsules (a segment between
-two points of ``q``, widened by a radius): the self-collision guard keeps every pair
-apart except those declared allowed to touch
-([`KinematicModel.allow_contact`][hybridkit.symbolic.model.KinematicModel.allow_contact], for
-links sharing a joint), and the obstacle clearance cost measures from their surface.
+A constraint may carry support points (the wheel contacts of a wheel pair): the support
+polygon of a mode is the convex hull of the support points of its active rows (eqs.
+(10), (11)). Bodies with masses give the centre of gravity; named points are available
+to cost functions and plots. Collision bodies are capsules (a segment between two points
+of ``q``, widened by a radius): the self-collision guard keeps every pair apart except
+those declared allowed to touch
+([`KinematicModel.allow_contact`][hybridkit.symbolic.model.KinematicModel.allow_contact],
+for links sharing a joint), and the obstacle clearance cost measures from their surface.
 """
 
 from __future__ import annotations
@@ -52,9 +51,9 @@ if TYPE_CHECKING:
 SymbolicPoint = tuple[sp.Expr, ...]
 
 RESERVED_COLUMNS = ("t", "mode", "det", "sigma_min", "V")
-"""Column names of a [`SimulationResult`][hybridkit.records.result.SimulationResult] table that no
-coordinate
-may take (nor ``u_1``, ``u_2`` ..., ``margin:*`` and ``channel:*``)."""
+"""Column names of a [`SimulationResult`][hybridkit.records.result.SimulationResult]
+table that no coordinate may take (nor ``u_1``, ``u_2`` ..., ``margin:*`` and
+``channel:*``)."""
 
 
 @dataclass(frozen=True)
@@ -87,9 +86,9 @@ class CollisionBodyDeclaration:
     with round ends (``shape = "capsule"``; a disc when the ends coincide) or flat ones
     (``"box"``, planar models: a wheel seen from above). ``paired`` bodies are kept
     apart from every other paired body; the others only from those named by
-    [`KinematicModel.check_pair`][hybridkit.symbolic.model.KinematicModel.check_pair]. A body with a
-    ``contact`` constraint (a wheel, a
-    foot) touches the ground while that constraint is active (drawn so by
+    [`KinematicModel.check_pair`][hybridkit.symbolic.model.KinematicModel.check_pair]. A
+    body with a ``contact`` constraint (a wheel, a foot) touches the ground while that
+    constraint is active (drawn so by
     [`RobotScene`][hybridkit.records.scene.RobotScene])."""
 
     name: str
@@ -210,11 +209,10 @@ class KinematicModel:
                 planar models only).
             paired: Keep it apart from every other paired body (the self-collision
                 guard) unless
-                [`allow_contact`][hybridkit.symbolic.model.KinematicModel.allow_contact] exempts the
-                pair; with False, only
-                from the bodies [`check_pair`][hybridkit.symbolic.model.KinematicModel.check_pair]
-                names (a wheel against its
-                neighbour's wheels).
+                [`allow_contact`][hybridkit.symbolic.model.KinematicModel.allow_contact]
+                exempts the pair; with False, only from the bodies
+                [`check_pair`][hybridkit.symbolic.model.KinematicModel.check_pair] names
+                (a wheel against its neighbour's wheels).
             contact: The constraint whose activity means this body touches the ground
                 (a wheel's no-slip constraint), or None.
         """
@@ -241,10 +239,11 @@ class KinematicModel:
         self.allowed_contacts.append((first, second))
 
     def collision_pairs(self) -> tuple[tuple[int, int], ...]:
-        """The index pairs ``(i, j)``, ``i < j``, of collision bodies that may not touch:
-        every two paired bodies not exempted by
-        [`allow_contact`][hybridkit.symbolic.model.KinematicModel.allow_contact], then the pairs
-        [`check_pair`][hybridkit.symbolic.model.KinematicModel.check_pair] names."""
+        """The index pairs ``(i, j)``, ``i < j``, of collision bodies that may not
+        touch: every two paired bodies not exempted by
+        [`allow_contact`][hybridkit.symbolic.model.KinematicModel.allow_contact], then
+        the pairs [`check_pair`][hybridkit.symbolic.model.KinematicModel.check_pair]
+        names."""
         index = {body.name: i for i, body in enumerate(self.collision_bodies)}
         allowed = {
             frozenset((index[a], index[b]))
@@ -425,9 +424,10 @@ class KinematicModel:
         directory: Path | str,
         functions: Sequence[ExportedFunction] = (),
     ) -> tuple[Path, ...]:
-        """Write the derived model as ``"latex"``, ``"markdown"``, ``"c"`` or ``"python"``
-        into ``directory``, with optional scalar ``functions`` and their gradients; return
-        the files written ([`hybridkit.symbolic.export`][hybridkit.symbolic.export])."""
+        """Write the derived model as ``"latex"``, ``"markdown"``, ``"c"`` or
+        ``"python"`` into ``directory``, with optional scalar ``functions`` and their
+        gradients; return the files written
+        ([`hybridkit.symbolic.export`][hybridkit.symbolic.export])."""
         from hybridkit.symbolic.export import export_model
 
         return export_model(self, format, directory, functions)

@@ -1,12 +1,12 @@
 r"""The derived model of eq. (1) in compact trigonometric form, for people to read.
 
 A no-slip row ``n(q) . dp/dq`` comes out of the derivation as sums of products of sines
-and cosines of cumulative angles: ``sin(a) sin(b) L + cos(a) cos(b) L`` for every pair of
-links. [`compact`][hybridkit.symbolic.simplify.compact] writes each such pair as one term, ``L cos(a
-- b)``, by sympy's
-product-to-sum rule (``sympy.simplify.fu.TR10i``), and removes ``sin^2 + cos^2``
-(``TR5``). For the snake that gives the form of the paper: sums of link lengths times
-sines and cosines of sums of joint angles.
+and cosines of cumulative angles: ``sin(a) sin(b) L + cos(a) cos(b) L`` for every pair
+of links. [`compact`][hybridkit.symbolic.simplify.compact] writes each such pair as one
+term, ``L cos(a
+- b)``, by sympy's product-to-sum rule (``sympy.simplify.fu.TR10i``), and removes
+  ``sin^2 + cos^2`` (``TR5``). For the snake that gives the form of the paper: sums of
+  link lengths times sines and cosines of sums of joint angles.
 
 Two things make it fast enough for a 20-link chain (about 4.3 s for ``A`` and ``B``,
 against 34 s for the rule on whole entries):
@@ -16,10 +16,9 @@ against 34 s for the rule on whole entries):
 - the rule is applied to small groups: terms that share their coefficient's magnitude
   and their set of angles, which is where a pair can combine.
 
-[`compact_constraints`][hybridkit.symbolic.simplify.compact_constraints] applies it to ``A`` and
-``B``, and differentiates the compact
-``A`` for ``dA/dq``, which is then compact too. [`canonical`][hybridkit.symbolic.simplify.canonical]
-is the independent
+[`compact_constraints`][hybridkit.symbolic.simplify.compact_constraints] applies it to
+``A`` and ``B``, and differentiates the compact ``A`` for ``dA/dq``, which is then
+compact too. [`canonical`][hybridkit.symbolic.simplify.canonical] is the independent
 check: it expands every trigonometric function of a sum and eliminates ``sin^2``, a
 canonical form in which two equal expressions are identical (used by the tests to prove
 the compact form equal to the derivation).

@@ -1,11 +1,11 @@
 r"""Eq. (1) typeset: one equation per constraint, named, in LaTeX or Markdown.
 
-Row ``i`` of $A(q)\,\dot w = B(q)\,\dot\phi$ is written out as
-$\sum_j A_{ij}\dot w_j = \sum_k B_{ik}\dot\phi_k$ with the model's own symbol names
-(``theta_h`` prints as $\theta_h$, its rate as $\dot\theta_h$), zero
-coefficients dropped, and the constraint's declared name beside it. The non-zero
-entries of ``dA/dq`` follow, one per line. Expressions come in as given: pass the
-compact form ([`hybridkit.symbolic.simplify`][hybridkit.symbolic.simplify]) for readable output.
+Row ``i`` of $A(q)\,\dot w = B(q)\,\dot\phi$ is written out as $\sum_j A_{ij}\dot w_j =
+\sum_k B_{ik}\dot\phi_k$ with the model's own symbol names (``theta_h`` prints as
+$\theta_h$, its rate as $\dot\theta_h$), zero coefficients dropped, and the constraint's
+declared name beside it. The non-zero entries of ``dA/dq`` follow, one per line.
+Expressions come in as given: pass the compact form
+([`hybridkit.symbolic.simplify`][hybridkit.symbolic.simplify]) for readable output.
 """
 
 from __future__ import annotations

@@ -7,8 +7,8 @@
   polygon of the wheels down, the joint limits; switch guard eq. (10);
 - stop guards: a joint at its limit, a near-singular configuration.
 
-[`run_scenario`][hybridkit_rover.experiment.run_scenario] is a pure function of the scenario (and
-its seed).
+[`run_scenario`][hybridkit_rover.experiment.run_scenario] is a pure function of the
+scenario (and its seed).
 """
 
 from __future__ import annotations
@@ -78,8 +78,8 @@ class RoverExperiment:
 def build_experiment(
     scenario: RoverScenario, cache: CompilationCache | None = None
 ) -> RoverExperiment:
-    """Assemble the rover and its [`hybridkit.HybridSystem`][hybridkit.system.HybridSystem] (see the
-    module doc)."""
+    """Assemble the rover and its
+    [`hybridkit.HybridSystem`][hybridkit.system.HybridSystem] (see the module doc)."""
     r, c = scenario.robot, scenario.controller
     rover = Rover(RoverGeometry(leg_length=r.leg_length, leg_radius=r.leg_radius), cache)
     model = rover.model
@@ -153,9 +153,9 @@ SUMMARY_KEYS = (
 
 
 def summarize(run: RoverRun) -> dict[str, object]:
-    """The run's summary (keys [`SUMMARY_KEYS`][hybridkit_rover.experiment.SUMMARY_KEYS]):
-    ``distance`` is how far the chassis
-    centre travelled [m]; ``completed`` whether it ran its duration."""
+    """The run's summary (keys
+    [`SUMMARY_KEYS`][hybridkit_rover.experiment.SUMMARY_KEYS]): ``distance`` is how far
+    the chassis centre travelled [m]; ``completed`` whether it ran its duration."""
     result = run.result
     if result.times.size == 0:
         return dict.fromkeys(SUMMARY_KEYS) | {

@@ -3,13 +3,13 @@ r"""The wheel-legged rover: a chassis, six legs that swing in yaw, a passive whe
 Conventions:
 
 - $w = (x, y, \theta)$: the chassis centre and heading, the controlled coordinates;
-- leg $i$ is hinged at hip $h_i$ (fixed in the chassis) and points along the
-  absolute angle $\alpha_i = \theta + \beta_i + \phi_i$, $\beta_i$ its
-  neutral angle and $\phi_i$ its actuated yaw joint; its wheel touches the ground
-  at $p_i = h_i + L (\cos\alpha_i, \sin\alpha_i)$;
-- the wheel rolls along the leg and does not slide across it,
-  $(-\sin\alpha_i, \cos\alpha_i) \cdot \dot p_i = 0$: one row of eq. (1) per leg,
-  and a unit no-slip direction, so ``det(A~^T A~)`` is in m² (``docs/modelling.md``);
+- leg $i$ is hinged at hip $h_i$ (fixed in the chassis) and points along the absolute
+  angle $\alpha_i = \theta + \beta_i + \phi_i$, $\beta_i$ its neutral angle and $\phi_i$
+  its actuated yaw joint; its wheel touches the ground at $p_i = h_i + L (\cos\alpha_i,
+  \sin\alpha_i)$;
+- the wheel rolls along the leg and does not slide across it, $(-\sin\alpha_i,
+  \cos\alpha_i) \cdot \dot p_i = 0$: one row of eq. (1) per leg, and a unit no-slip
+  direction, so ``det(A~^T A~)`` is in m² (``docs/modelling.md``);
 - modes are the sets of wheels on the ground, at least three (42 modes of 6 legs);
 - each leg is a capsule from hip to wheel (radius ``leg_radius``) for clearance checks,
   and a point mass at its middle; the chassis is a mass at its centre.

@@ -1,7 +1,8 @@
 """The ``hybridkit-snake`` scenario argument: a file or a bundled scenario's name.
 
 The arguments and conventions every command line shares (``--duration``, ``--out``, a
-UDP port, ``--version``, ``-q``/``-v``) are [`hybridkit.command_line`][hybridkit.command_line]'s.
+UDP port, ``--version``, ``-q``/``-v``) are
+[`hybridkit.command_line`][hybridkit.command_line]'s.
 """
 
 from __future__ import annotations

@@ -1,12 +1,11 @@
 """The paper's controller against the constrained one, on the instant and lagging plants.
 
-[`paper_controller`][hybridkit_snake.controllers.paper_controller] turns a scenario's controller
-into the paper's own (no joint
-limits, no self-collision guard, eq. (9) on link centres, switches assumed instant, no
-smoothing, the current mode kept when none is admissible, a horizon of one switching
-period); [`controller_variants`][hybridkit_snake.controllers.controller_variants]
-pairs both controllers with both plants, the runs ``hybridkit-snake compare
---controllers`` makes.
+[`paper_controller`][hybridkit_snake.controllers.paper_controller] turns a scenario's
+controller into the paper's own (no joint limits, no self-collision guard, eq. (9) on
+link centres, switches assumed instant, no smoothing, the current mode kept when none is
+admissible, a horizon of one switching period);
+[`controller_variants`][hybridkit_snake.controllers.controller_variants] pairs both
+controllers with both plants, the runs ``hybridkit-snake compare --controllers`` makes.
 """
 
 from __future__ import annotations

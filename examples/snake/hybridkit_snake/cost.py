@@ -4,22 +4,18 @@ $$
 V(q) = a \sum_{i=1}^{n} \frac{1}{d_i} + \frac{b}{\det(\tilde A_\sigma^T \tilde A_\sigma)}
 $$
 
-with $d_i$ the distance from link $i$'s centre to the obstacle centre
-$(x_{ob}, y_{ob})$. The first term is a sympy expression compiled with its exact
-gradient
-([`hybridkit.compile_scalar_function`][hybridkit.compile_scalar_function]), the obstacle centre a
-run-time
-parameter; the second is
+with $d_i$ the distance from link $i$'s centre to the obstacle centre $(x_{ob},
+y_{ob})$. The first term is a sympy expression compiled with its exact gradient
+([`hybridkit.compile_scalar_function`][hybridkit.compile_scalar_function]), the obstacle
+centre a run-time parameter; the second is
 [`hybridkit.InverseDeterminantCost`][hybridkit.costs.inverse_determinant.InverseDeterminantCost]
 (Jacobi's formula).
 
 Its surface form ([`surface_cost`][hybridkit_snake.cost.surface_cost], ``obstacle_term =
-"surface"``) replaces
-$1/d_i$ by $1/c_i$, $c_i$ the gap between the obstacle disc and link
-$i$'s widened body
-([`hybridkit.ObstacleClearanceCost`][hybridkit.costs.clearance.ObstacleClearanceCost]), so the
-obstacle's
-radius counts.
+"surface"``) replaces $1/d_i$ by $1/c_i$, $c_i$ the gap between the obstacle disc and
+link $i$'s widened body
+([`hybridkit.ObstacleClearanceCost`][hybridkit.costs.clearance.ObstacleClearanceCost]),
+so the obstacle's radius counts.
 """
 
 from __future__ import annotations
@@ -49,7 +45,8 @@ def inverse_distance(
     r"""$\sum_i 1/d_i$ of eq. (9): the expression, the coordinates ``q`` and the
     parameters ``(x_ob, y_ob)``, the obstacle centre.
 
-    ``declaration`` is [`build_model`][hybridkit_snake.robot.build_model]'s, if already built.
+    ``declaration`` is [`build_model`][hybridkit_snake.robot.build_model]'s, if already
+    built.
     """
     declaration = declaration or build_model(n_links, geometry)
     x_ob, y_ob = sp.symbols("x_ob y_ob")

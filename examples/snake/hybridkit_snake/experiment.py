@@ -1,11 +1,10 @@
 """From a scenario to a run: the robot, eq. (9), the guards (10)-(12) and the schedulers.
 
 [`build_experiment`][hybridkit_snake.experiment.build_experiment] assembles the
-[`hybridkit.HybridSystem`][hybridkit.system.HybridSystem] a scenario
-describes from hybridkit's public parts;
-[`run_experiment`][hybridkit_snake.experiment.run_experiment] checks the start and
-simulates it. Both are pure functions of the scenario (and its seed), so runs can be
-farmed out.
+[`hybridkit.HybridSystem`][hybridkit.system.HybridSystem] a scenario describes from
+hybridkit's public parts; [`run_experiment`][hybridkit_snake.experiment.run_experiment]
+checks the start and simulates it. Both are pure functions of the scenario (and its
+seed), so runs can be farmed out.
 """
 
 from __future__ import annotations
@@ -274,8 +273,8 @@ def build_experiment(
 
     ``obstacle_source`` replaces the scenario's scripted obstacle path by a measured one
     (section 5's motion capture,
-    [`hybridkit.LiveParameters`][hybridkit.running.live_parameters.LiveParameters]): eq. (9), the
-    predictions of eq. (13) and the collision stop all read it.
+    [`hybridkit.LiveParameters`][hybridkit.running.live_parameters.LiveParameters]): eq.
+    (9), the predictions of eq. (13) and the collision stop all read it.
     """
     r, c = scenario.robot, scenario.controller
     robot = SnakeRobot(r.links, r.geometry, cache=cache)

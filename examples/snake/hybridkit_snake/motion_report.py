@@ -5,12 +5,11 @@ tables the success rate, with 95 % Wilson intervals, by controller and obstacle
 prediction, then against the obstacle's speed and its radius. Two criteria:
 
 - the **paper's**: the run lasted its duration with no obstacle collision and nothing
-  stopped it ([`hybridkit_snake.sweep_report.succeeded`][hybridkit_snake.sweep_report.succeeded]);
-- a **robot's**: also no self-collision and every ``|phi_i|`` within
-  the default limit
+  stopped it
+  ([`hybridkit_snake.sweep_report.succeeded`][hybridkit_snake.sweep_report.succeeded]);
+- a **robot's**: also no self-collision and every ``|phi_i|`` within the default limit
   ([`hybridkit_snake.scenario.DEFAULT_JOINT_LIMIT`][hybridkit_snake.scenario.DEFAULT_JOINT_LIMIT],
-  where the
-  wheels of adjacent links touch, less 5 deg).
+  where the wheels of adjacent links touch, less 5 deg).
 """
 
 from __future__ import annotations
@@ -35,7 +34,8 @@ RADIUS_EDGES = (0.01, 0.02, 0.03, 0.04, 0.05, 0.06)
 
 def physically_succeeded(row: Mapping[str, Any]) -> bool:
     """The paper's criterion, with no self-collision (links or wheels) and every
-    ``|phi|`` within [`DEFAULT_JOINT_LIMIT`][hybridkit_snake.scenario.DEFAULT_JOINT_LIMIT]."""
+    ``|phi|`` within
+    [`DEFAULT_JOINT_LIMIT`][hybridkit_snake.scenario.DEFAULT_JOINT_LIMIT]."""
     if not succeeded(dict(row)) or row.get("self_collided"):
         return False
     angle = row.get("max_abs_joint_angle")
@@ -51,8 +51,8 @@ def speed_factor(row: Mapping[str, Any]) -> int:
 
 
 def radius_bin(row: Mapping[str, Any]) -> str:
-    """The [`RADIUS_EDGES`][hybridkit_snake.motion_report.RADIUS_EDGES] bin of the obstacle's
-    radius, in cm."""
+    """The [`RADIUS_EDGES`][hybridkit_snake.motion_report.RADIUS_EDGES] bin of the
+    obstacle's radius, in cm."""
     radius = float(row["obstacle.radius"])
     index = min(max(int(np.searchsorted(RADIUS_EDGES, radius, side="right")) - 1, 0), 4)
     return f"{RADIUS_EDGES[index] * 100:.0f}-{RADIUS_EDGES[index + 1] * 100:.0f} cm"
@@ -117,8 +117,8 @@ def speed_label(row: Mapping[str, Any]) -> str:
 
 
 def write_motion_report(sweeps: Mapping[str, Path], path: Path) -> Path:
-    """Write [`motion_tables`][hybridkit_snake.motion_report.motion_tables] of the sweeps in
-    ``sweeps`` (label -> folder)."""
+    """Write [`motion_tables`][hybridkit_snake.motion_report.motion_tables] of the
+    sweeps in ``sweeps`` (label -> folder)."""
     rows = {label: read_sweep(folder / "runs.parquet") for label, folder in sweeps.items()}
     path.write_text("# Motion sweeps\n\n" + motion_tables(rows))
     return path

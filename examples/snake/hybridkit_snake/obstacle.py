@@ -3,9 +3,8 @@
 The obstacle is a disc moving at constant velocity. It collides with the robot when it
 touches a link's body (the segment between the link's joints, widened by ``l_w`` on each
 side) or a wheel (its box seen from above, whose outer face is ``l_w + wheel_width / 2``
-from the link's centre line). ``clearance`` is the least such gap (negative in
-contact); the paper's $d_{min} = \\min_i d_i$ is measured from the link centres
-instead.
+from the link's centre line). ``clearance`` is the least such gap (negative in contact);
+the paper's $d_{min} = \\min_i d_i$ is measured from the link centres instead.
 """
 
 from __future__ import annotations
@@ -31,14 +30,15 @@ from hybridkit_snake.robot import SnakeRobot
 @dataclass(frozen=True, init=False)
 class MovingObstacle:
     """A disc of ``radius`` [m] centred at ``start + velocity * t`` [m], or wherever a
-    live source measures it ([`measured`][hybridkit_snake.obstacle.MovingObstacle.measured]).
+    live source measures it
+    ([`measured`][hybridkit_snake.obstacle.MovingObstacle.measured]).
 
     Attributes:
         motion: The centre over time: a
-            [`hybridkit.LinearMotion`][hybridkit.costs.parameters.LinearMotion] (the scenario's
-            script), or a live source
-            ([`hybridkit.LiveParameters`][hybridkit.running.live_parameters.LiveParameters], section
-            5).
+            [`hybridkit.LinearMotion`][hybridkit.costs.parameters.LinearMotion] (the
+            scenario's script), or a live source
+            ([`hybridkit.LiveParameters`][hybridkit.running.live_parameters.LiveParameters],
+            section 5).
         radius: The disc's radius [m].
     """
 

@@ -97,7 +97,8 @@ def time_figures(run: SnakeRun) -> dict[str, Figure]:
 
 
 def write_figures(run: SnakeRun, directory: Path) -> list[Path]:
-    """Write every figure of [`FIGURES`][hybridkit_snake.plots.FIGURES] into ``directory``."""
+    """Write every figure of [`FIGURES`][hybridkit_snake.plots.FIGURES] into
+    ``directory``."""
     figures = {"motion.png": motion_figure(run), **time_figures(run)}
     written = []
     for name in FIGURES:

@@ -2,27 +2,24 @@ r"""The n-link wheeled snake robot of section 2, built on [`hybridkit`][hybridki
 
 Conventions (also in ``docs/snake.md``):
 
-- $w = (x_h, y_h, \theta_h)$: the anterior end of link 1 and link 1's absolute
-  angle; $\theta_1 = \theta_h$, $\theta_{i+1} = \theta_i + \phi_i$;
-- the body extends from the head along $e_i = (\cos\theta_i, \sin\theta_i)$: link
-  $i$ runs from joint $P_i$ to $P_{i+1} = P_i + (l_f + l_b) e_i$, with
-  $P_1 = (x_h, y_h)$;
-- link $i$'s wheel axle is at $P_i + l_f e_i$, its centre of gravity at
-  $P_i + l_g e_i$, its two wheels at $\pm l_w$ along the axle normal
-  $n_i = (-\sin\theta_i, \cos\theta_i)$; link 1 has no wheel;
-- the wheels of links 2..n do not slide sideways: $n_i \cdot \dot a_i = 0$ for the
-  axle centre $a_i$, one row of eq. (1) per wheeled link; ``A`` is
-  $(n-1)\times 3$, ``B`` is $(n-1)\times(n-1)$;
-- collision bodies: link $i$'s body is the segment $P_i P_{i+1}$ widened by
-  $l_w$ (half the wheel track); links sharing a joint may touch; each wheel is a
-  box seen from above (its diameter along $e_i$, ``wheel_width`` across, centred
-  at $\pm l_w$ on the axle), kept apart from the wheels of the adjacent links, which
-  touch first when a joint bends far
-  ([`wheel_contact_bend`][hybridkit_snake.robot.wheel_contact_bend]);
+- $w = (x_h, y_h, \theta_h)$: the anterior end of link 1 and link 1's absolute angle;
+  $\theta_1 = \theta_h$, $\theta_{i+1} = \theta_i + \phi_i$;
+- the body extends from the head along $e_i = (\cos\theta_i, \sin\theta_i)$: link $i$
+  runs from joint $P_i$ to $P_{i+1} = P_i + (l_f + l_b) e_i$, with $P_1 = (x_h, y_h)$;
+- link $i$'s wheel axle is at $P_i + l_f e_i$, its centre of gravity at $P_i + l_g e_i$,
+  its two wheels at $\pm l_w$ along the axle normal $n_i = (-\sin\theta_i,
+  \cos\theta_i)$; link 1 has no wheel;
+- the wheels of links 2..n do not slide sideways: $n_i \cdot \dot a_i = 0$ for the axle
+  centre $a_i$, one row of eq. (1) per wheeled link; ``A`` is $(n-1)\times 3$, ``B`` is
+  $(n-1)\times(n-1)$;
+- collision bodies: link $i$'s body is the segment $P_i P_{i+1}$ widened by $l_w$ (half
+  the wheel track); links sharing a joint may touch; each wheel is a box seen from above
+  (its diameter along $e_i$, ``wheel_width`` across, centred at $\pm l_w$ on the axle),
+  kept apart from the wheels of the adjacent links, which touch first when a joint bends
+  far ([`wheel_contact_bend`][hybridkit_snake.robot.wheel_contact_bend]);
 - modes (eq. (4)): the sets of grounded links among 2..n with at least three grounded,
-  numbered by [`hybridkit.ModeSpace`][hybridkit.modes.space.ModeSpace] (more grounded first, then
-  lexicographic), so
-  mode 1 has links 2..n grounded.
+  numbered by [`hybridkit.ModeSpace`][hybridkit.modes.space.ModeSpace] (more grounded
+  first, then lexicographic), so mode 1 has links 2..n grounded.
 """
 
 from __future__ import annotations
@@ -196,14 +193,14 @@ def wheel_contact_bend(geometry: SnakeGeometry) -> float:
 def default_joint_limit(geometry: SnakeGeometry) -> float:
     """The yaw joints' default limit [rad]:
     [`wheel_contact_bend`][hybridkit_snake.robot.wheel_contact_bend] less
-    [`JOINT_LIMIT_MARGIN`][hybridkit_snake.robot.JOINT_LIMIT_MARGIN] (96.7 deg for the paper's
-    robot)."""
+    [`JOINT_LIMIT_MARGIN`][hybridkit_snake.robot.JOINT_LIMIT_MARGIN] (96.7 deg for the
+    paper's robot)."""
     return wheel_contact_bend(geometry) - JOINT_LIMIT_MARGIN
 
 
 def model_recipe(n_links: int, geometry: SnakeGeometry) -> str:
-    """What determines [`build_model`][hybridkit_snake.robot.build_model]'s declaration: a
-    compilation-cache recipe."""
+    """What determines [`build_model`][hybridkit_snake.robot.build_model]'s declaration:
+    a compilation-cache recipe."""
     return f"hybridkit-snake model {n_links} {geometry!r} {source_hash(build_model, snake_symbols)}"
 
 
@@ -321,14 +318,14 @@ class SnakeRobot:
         )
 
     def link_clearances(self, q: FloatArray) -> FloatArray:
-        """[`self_clearances`][hybridkit_snake.robot.SnakeRobot.self_clearances] of the link bodies
-        alone (non-adjacent links)."""
+        """[`self_clearances`][hybridkit_snake.robot.SnakeRobot.self_clearances] of the
+        link bodies alone (non-adjacent links)."""
         ends = self.model.unchecked.collision_ends(self.model.check_q(q))
         return pair_clearances(self.model, ends, ~self._wheel_pairs)
 
     def wheel_clearances(self, q: FloatArray) -> FloatArray:
-        """[`self_clearances`][hybridkit_snake.robot.SnakeRobot.self_clearances] of the wheels alone
-        (adjacent links' wheels)."""
+        """[`self_clearances`][hybridkit_snake.robot.SnakeRobot.self_clearances] of the
+        wheels alone (adjacent links' wheels)."""
         ends = self.model.unchecked.collision_ends(self.model.check_q(q))
         return pair_clearances(self.model, ends, self._wheel_pairs)
 

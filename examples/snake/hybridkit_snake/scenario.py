@@ -3,8 +3,8 @@
 A scenario is a TOML file with the tables below (the schema is documented in
 ``docs/snake.md``); unknown keys, wrong lengths, non-positive lengths or periods and
 modes out of range are refused with a
-[`hybridkit.errors.ConfigurationError`][hybridkit.errors.ConfigurationError]
-naming the key.
+[`hybridkit.errors.ConfigurationError`][hybridkit.errors.ConfigurationError] naming the
+key.
 
 .. code-block:: toml
 
@@ -57,17 +57,16 @@ INFEASIBLE: tuple[Infeasible, ...] = ("stop", "keep")
 
 DEFAULT_JOINT_LIMIT = default_joint_limit(SnakeGeometry())
 """The paper robot's default yaw limit [rad]: where adjacent wheels touch, less 5 deg
-([`hybridkit_snake.robot.default_joint_limit`][hybridkit_snake.robot.default_joint_limit], 96.7
-deg); a scenario with other
-dimensions derives its own."""
+([`hybridkit_snake.robot.default_joint_limit`][hybridkit_snake.robot.default_joint_limit],
+96.7 deg); a scenario with other dimensions derives its own."""
 """The yaw joints' limit [rad], the hardware's (``[hardware] yaw_limit``)."""
 
 
 @dataclass(frozen=True)
 class RobotSection:
     """``[robot]``: number of links, their dimensions
-    ([`SnakeGeometry`][hybridkit_snake.robot.SnakeGeometry], keys of the
-    same table), the yaw joints' limit and whether bodies must stay apart."""
+    ([`SnakeGeometry`][hybridkit_snake.robot.SnakeGeometry], keys of the same table),
+    the yaw joints' limit and whether bodies must stay apart."""
 
     links: int = setting(help="number of links", kind="integer", minimum=4)
     geometry: SnakeGeometry = dataclasses.field(default_factory=SnakeGeometry)
@@ -139,10 +138,10 @@ class ObstacleSection:
 
 @dataclass(frozen=True)
 class ControllerSection:
-    """``[controller]``: gains of eq. (5), weights of eq. (9), ``c_s`` of eq. (12), ``Delta
-    T``, how eq. (13) is searched and predicted (each key's meaning in
-    [`setting`][hybridkit.configuration.setting]'s
-    ``help``, tabled in docs/snake.md)."""
+    """``[controller]``: gains of eq. (5), weights of eq. (9), ``c_s`` of eq. (12),
+    ``Delta T``, how eq. (13) is searched and predicted (each key's meaning in
+    [`setting`][hybridkit.configuration.setting]'s ``help``, tabled in
+    docs/snake.md)."""
 
     K: float = setting(help="feedback gain of eq. (5)", above=0.0, unit="1/s")
     k_n: float = setting(help="null-space gain of eq. (5) (negative decreases `V`)")
@@ -413,8 +412,9 @@ _DIMENSIONS = tuple(field.name for field in dataclasses.fields(SnakeGeometry))
 
 def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     """Validate a scenario already read into nested mappings (each table against its
-    section's declared keys, [`hybridkit.read_table`][hybridkit.configuration.read_table]; then the
-    checks across keys)."""
+    section's declared keys,
+    [`hybridkit.read_table`][hybridkit.configuration.read_table]; then the checks across
+    keys)."""
     unknown = sorted(set(data) - set(_TABLES) - set(_OPTIONAL_TABLES))
     if unknown:
         raise ConfigurationError(

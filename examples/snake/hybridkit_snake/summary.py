@@ -46,14 +46,13 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
     ``duration`` is the simulated time reached (shorter than the scenario's when a
     collision or a near-singular configuration ended the run); ``collided`` is geometric
     (the obstacle disc touches a link's widened body, to within
-    [`CONTACT_TOLERANCE`][hybridkit_snake.summary.CONTACT_TOLERANCE]), ``min_clearance`` the least
-    such
-    gap, ``min_center_distance`` the paper's ``d_min``; tracking errors are ``|w - w_d|``;
-    ``stopped_by`` is why the run ended early ("" if it ran its duration). The motion
-    measures ([`motion_statistics`][hybridkit_snake.summary.motion_statistics]) say whether a robot
-    could make the run. A run
-    with no sample has null measures; ``wall_time_s`` is null when Ctrl-C cut the run
-    short.
+    [`CONTACT_TOLERANCE`][hybridkit_snake.summary.CONTACT_TOLERANCE]), ``min_clearance``
+    the least such gap, ``min_center_distance`` the paper's ``d_min``; tracking errors
+    are ``|w - w_d|``; ``stopped_by`` is why the run ended early ("" if it ran its
+    duration). The motion measures
+    ([`motion_statistics`][hybridkit_snake.summary.motion_statistics]) say whether a
+    robot could make the run. A run with no sample has null measures; ``wall_time_s`` is
+    null when Ctrl-C cut the run short.
     """
     result = run.result
     if result.times.size == 0:  # stopped before the first sample (see result.stopped_by)
@@ -196,10 +195,9 @@ def trajectory_columns(result: SimulationResult) -> dict[str, Any]:
 def write_trajectory(run: SnakeRun, path: Path) -> None:
     """Write ``trajectory.csv``:
     [`hybridkit.SimulationResult.save_csv`][hybridkit.records.result.SimulationResult.save_csv],
-    which
-    [`load_csv`][hybridkit.records.result.SimulationResult.load_csv] reads back (and
-    ``pandas.read_csv(path,
-    comment="#")``), with its decisions beside it in ``trajectory.decisions.csv``.
+    which [`load_csv`][hybridkit.records.result.SimulationResult.load_csv] reads back
+    (and ``pandas.read_csv(path, comment="#")``), with its decisions beside it in
+    ``trajectory.decisions.csv``.
 
     Columns: t, x_h, y_h, theta_h, phi_*, u_*, mode, det, sigma_min, V, a ``margin:``
     column per flow guard and a ``channel:`` column per recorded quantity (``d_min``,

@@ -1,13 +1,14 @@
 """Scenario sweeps of the snake on Dask: ``hybridkit-snake sweep`` and ``sweep-report``.
 
-``sweep SPEC.toml --out DIR`` runs every run of a [`sweep_spec`][hybridkit_snake.sweep_spec]
-through [`hybridkit.run_sweep`][hybridkit.records.sweep.run_sweep]: on a local cluster of
-``--workers`` processes (the
-core count by default), or on an existing cluster (``--scheduler tcp://HOST:PORT``).
-Finished runs land in ``DIR/runs.parquet`` (a dataset folder, one file per run) as they
-finish, so the same command after an interruption does only what is left; then it writes
-``DIR/report.md`` and its figures ([`sweep_report`][hybridkit_snake.sweep_report]), which
-``sweep-report DIR`` rebuilds from the Parquet data alone.
+``sweep SPEC.toml --out DIR`` runs every run of a
+[`sweep_spec`][hybridkit_snake.sweep_spec] through
+[`hybridkit.run_sweep`][hybridkit.records.sweep.run_sweep]: on a local cluster of
+``--workers`` processes (the core count by default), or on an existing cluster
+(``--scheduler tcp://HOST:PORT``). Finished runs land in ``DIR/runs.parquet`` (a dataset
+folder, one file per run) as they finish, so the same command after an interruption does
+only what is left; then it writes ``DIR/report.md`` and its figures
+([`sweep_report`][hybridkit_snake.sweep_report]), which ``sweep-report DIR`` rebuilds
+from the Parquet data alone.
 """
 
 from __future__ import annotations

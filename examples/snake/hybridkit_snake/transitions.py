@@ -7,9 +7,8 @@ $$
 \dot\psi = -K_P(\psi - \psi_d) - K_I \int (\psi - \psi_d)\,dt .
 $$
 
-After a step of the target the error $e = \psi - \psi_d$ obeys
-$\ddot z + K_P \dot z + K_I z = 0$ for $z = \int e\,dt$, $z(0) = 0$,
-$\dot z(0) = e_0$, so
+After a step of the target the error $e = \psi - \psi_d$ obeys $\ddot z + K_P \dot z +
+K_I z = 0$ for $z = \int e\,dt$, $z(0) = 0$, $\dot z(0) = e_0$, so
 
 $$
 \frac{e(t)}{e_0} = \frac{r_1 e^{r_1 t} - r_2 e^{r_2 t}}{r_1 - r_2},
@@ -17,10 +16,10 @@ $$
 $$
 
 the same for every joint and every step size. A wheel is taken to be down (or up) once
-its joint has settled within ``settle`` of its new target, by default 2 %: 0.918 s
-with section 5's $K_P = 4$, $K_I = 0.1$, the "about 1 s" the paper
-measured from the start of a switch to the pitch angle reaching its target. Lifting and
-putting down take equally long, so a switch changes every contact at one instant.
+its joint has settled within ``settle`` of its new target, by default 2 %: 0.918 s with
+section 5's $K_P = 4$, $K_I = 0.1$, the "about 1 s" the paper measured from the start of
+a switch to the pitch angle reaching its target. Lifting and putting down take equally
+long, so a switch changes every contact at one instant.
 """
 
 from __future__ import annotations
@@ -88,7 +87,8 @@ def pitch_settle_time(K_P: float, K_I: float, settle: float = 0.02) -> float:
 @dataclass(frozen=True)
 class PitchServoTransition(TransitionModel):
     """Every wheel comes down and lifts
-    [`pitch_settle_time`][hybridkit_snake.transitions.pitch_settle_time] after its command.
+    [`pitch_settle_time`][hybridkit_snake.transitions.pitch_settle_time] after its
+    command.
 
     Args:
         K_P: The proportional gain of eq. (14) (``[hardware]``: 4 in section 5).

@@ -1,20 +1,22 @@
-r"""The snake's servos as [`hybridkit.Actuators`][hybridkit.running.realtime.Actuators]: yaw joints
-and Table 1 lifting.
+r"""The snake's servos as [`hybridkit.Actuators`][hybridkit.running.realtime.Actuators]:
+yaw joints and Table 1 lifting.
 
-Each control cycle the real-time loop of [`hybridkit.running.realtime`][hybridkit.running.realtime]
-calls
+Each control cycle the real-time loop of
+[`hybridkit.running.realtime`][hybridkit.running.realtime] calls
 
-- [`SnakeServoActuators.read`][hybridkit_snake.hardware.actuators.SnakeServoActuators.read]: every
-servo's present values in one bulk (P1) or
-  sync (P2) read; the yaw angles $\phi$ and pitch angles $\psi$, each
-  ``sign * (servo angle - offset)``;
-- [`SnakeServoActuators.command`][hybridkit_snake.hardware.actuators.SnakeServoActuators.command]:
-the yaw goals of eq. (5), and the pitch targets
-  of Table 1 for the commanded mode ([`pitch`][hybridkit_snake.hardware.pitch]) driven by
-  the PI law of eq. (14), in one sync write; goals beyond the joint limits are clamped,
-  with one logged warning per joint and limit;
-- [`SnakeServoActuators.stop`][hybridkit_snake.hardware.actuators.SnakeServoActuators.stop]: torque
-off on every servo.
+-
+  [`SnakeServoActuators.read`][hybridkit_snake.hardware.actuators.SnakeServoActuators.read]:
+  every servo's present values in one bulk (P1) or sync (P2) read; the yaw angles $\phi$
+  and pitch angles $\psi$, each ``sign * (servo angle - offset)``;
+-
+  [`SnakeServoActuators.command`][hybridkit_snake.hardware.actuators.SnakeServoActuators.command]:
+  the yaw goals of eq. (5), and the pitch targets of Table 1 for the commanded mode
+  ([`pitch`][hybridkit_snake.hardware.pitch]) driven by the PI law of eq. (14), in one
+  sync write; goals beyond the joint limits are clamped, with one logged warning per
+  joint and limit;
+-
+  [`SnakeServoActuators.stop`][hybridkit_snake.hardware.actuators.SnakeServoActuators.stop]:
+  torque off on every servo.
 """
 
 from __future__ import annotations
@@ -108,9 +110,11 @@ class SnakeServoActuators:
     Args:
         bus: The servo bus.
         hardware: Ids, signs, offsets, limits and gains.
-        home_to: If given, [`start`][hybridkit_snake.hardware.actuators.SnakeServoActuators.start]
+        home_to: If given,
+            [`start`][hybridkit_snake.hardware.actuators.SnakeServoActuators.start]
             first drives the yaw joints to this shape
-            ([`homing`][hybridkit_snake.hardware.homing]) with ``home_mode``'s wheels down.
+            ([`homing`][hybridkit_snake.hardware.homing]) with ``home_mode``'s wheels
+            down.
         home_mode: The mode whose Table 1 targets hold while homing.
         homing: Speed, tolerance and time allowance of homing.
         clock: Time for homing's cycles [s].

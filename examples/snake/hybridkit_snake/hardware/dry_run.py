@@ -1,10 +1,10 @@
 """A bus with no port: it prints the packets a
-[`ServoBus`][hybridkit_snake.hardware.servo_bus.ServoBus]
-would send, and reports every servo at its last goal (ideal servos).
+[`ServoBus`][hybridkit_snake.hardware.servo_bus.ServoBus] would send, and reports every
+servo at its last goal (ideal servos).
 
 The packets are encoded by
-[`hybridkit_snake.hardware.packets.encode`][hybridkit_snake.hardware.packets.encode] exactly as
-dynamixel-sdk frames them (the tests compare both on the emulator).
+[`hybridkit_snake.hardware.packets.encode`][hybridkit_snake.hardware.packets.encode]
+exactly as dynamixel-sdk frames them (the tests compare both on the emulator).
 """
 
 from __future__ import annotations

@@ -1,16 +1,16 @@
 r"""A simulated snake body behind the servo-bus emulator, for closed loops with no robot.
 
-[`EmulatedBody`][hybridkit_snake.hardware.emulated_body.EmulatedBody] is the emulator's observer:
-after every motion update it reads
-the yaw servos' angles $\phi$, decides from the pitch servos' angles which wheels
-are down ([`grounded_from_pitch`][hybridkit_snake.hardware.pitch.grounded_from_pitch], Table 1
-inverted)
-and moves the head by eq. (2), $\tilde A \Delta w = \tilde B \Delta\phi$, in that
-grounded set ([`hybridkit.odometry_increment`][hybridkit.running.pose_sources.odometry_increment]).
-So the body moves according to the wheels its pitch angles actually put down, and a
-lift takes the pitch servos' time, not the controller's instant.
-[`pose`][hybridkit_snake.hardware.emulated_body.EmulatedBody.pose] is the
-provider of a [`hybridkit.SimulatedPoseSource`][hybridkit.running.pose_sources.SimulatedPoseSource].
+[`EmulatedBody`][hybridkit_snake.hardware.emulated_body.EmulatedBody] is the emulator's
+observer: after every motion update it reads the yaw servos' angles $\phi$, decides from
+the pitch servos' angles which wheels are down
+([`grounded_from_pitch`][hybridkit_snake.hardware.pitch.grounded_from_pitch], Table 1
+inverted) and moves the head by eq. (2), $\tilde A \Delta w = \tilde B \Delta\phi$, in
+that grounded set
+([`hybridkit.odometry_increment`][hybridkit.running.pose_sources.odometry_increment]).
+So the body moves according to the wheels its pitch angles actually put down, and a lift
+takes the pitch servos' time, not the controller's instant.
+[`pose`][hybridkit_snake.hardware.emulated_body.EmulatedBody.pose] is the provider of a
+[`hybridkit.SimulatedPoseSource`][hybridkit.running.pose_sources.SimulatedPoseSource].
 """
 
 from __future__ import annotations

@@ -1,25 +1,24 @@
 """An emulated Dynamixel bus on a Linux pseudo-terminal.
 
-[`ServoBusEmulator`][hybridkit_snake.hardware.emulator.ServoBusEmulator] opens a pty whose slave end
-a real client (dynamixel-sdk's
-``PortHandler``, at any baud rate) opens like a USB-RS485 adapter. A thread parses the
-instruction packets written to it ([`PacketStream`][hybridkit_snake.hardware.packets.PacketStream])
-and answers as the servos would: PING, READ, WRITE, SYNC_WRITE, BULK_READ (both
-protocols) and SYNC_READ (Protocol 2.0), with checksums or CRC-16 and byte stuffing.
+[`ServoBusEmulator`][hybridkit_snake.hardware.emulator.ServoBusEmulator] opens a pty
+whose slave end a real client (dynamixel-sdk's ``PortHandler``, at any baud rate) opens
+like a USB-RS485 adapter. A thread parses the instruction packets written to it
+([`PacketStream`][hybridkit_snake.hardware.packets.PacketStream]) and answers as the
+servos would: PING, READ, WRITE, SYNC_WRITE, BULK_READ (both protocols) and SYNC_READ
+(Protocol 2.0), with checksums or CRC-16 and byte stuffing.
 
-Each [`EmulatedServo`][hybridkit_snake.hardware.emulator.EmulatedServo] holds a control table laid
-out by its
-[`ServoModel`][hybridkit_snake.hardware.servo_model.ServoModel] and, with torque on, moves its
-present
-position toward the goal no faster than its speed limit and the model's no-load speed.
-An optional ``observer`` is called with the elapsed time after every motion update, so a
-simulated robot body can follow the servos (see the snake example's emulated body).
+Each [`EmulatedServo`][hybridkit_snake.hardware.emulator.EmulatedServo] holds a control
+table laid out by its [`ServoModel`][hybridkit_snake.hardware.servo_model.ServoModel]
+and, with torque on, moves its present position toward the goal no faster than its speed
+limit and the model's no-load speed. An optional ``observer`` is called with the elapsed
+time after every motion update, so a simulated robot body can follow the servos (see the
+snake example's emulated body).
 
-Faults ([`FaultPlan`][hybridkit_snake.hardware.emulator.FaultPlan]) are injected deterministically
-from a seed: dropped replies,
-corrupt checksums, error bits raised after a number of instructions (the servo then
-switches its torque off, as an MX-64's shutdown setting does) and a servo that stops
-answering (its replies are lost; it still obeys what it hears, torque off included).
+Faults ([`FaultPlan`][hybridkit_snake.hardware.emulator.FaultPlan]) are injected
+deterministically from a seed: dropped replies, corrupt checksums, error bits raised
+after a number of instructions (the servo then switches its torque off, as an MX-64's
+shutdown setting does) and a servo that stops answering (its replies are lost; it still
+obeys what it hears, torque off included).
 """
 
 from __future__ import annotations
@@ -209,8 +208,8 @@ class ServoBusEmulator:
 
     Use as a context manager, or call
     [`start`][hybridkit_snake.hardware.emulator.ServoBusEmulator.start] and
-    [`stop`][hybridkit_snake.hardware.emulator.ServoBusEmulator.stop]; ``port`` is
-    the device path to open.
+    [`stop`][hybridkit_snake.hardware.emulator.ServoBusEmulator.stop]; ``port`` is the
+    device path to open.
     """
 
     def __init__(

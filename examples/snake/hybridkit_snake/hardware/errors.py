@@ -1,5 +1,5 @@
-"""The servo bus's faults, each a [`hybridkit.errors.HardwareError`][hybridkit.errors.HardwareError]
-(the robot stops)."""
+"""The servo bus's faults, each a
+[`hybridkit.errors.HardwareError`][hybridkit.errors.HardwareError] (the robot stops)."""
 
 from __future__ import annotations
 

@@ -1,20 +1,19 @@
 """Homing: drive the yaw joints to the scenario's initial shape before the run starts.
 
-A robot lying straight (every servo at its centre) is singular in every mode of
-eq. (4): all wheel axles are parallel. Started from there, the run stops at ``t = 0``
-with no feasible mode. [`home`][hybridkit_snake.hardware.homing.home] first refuses a shape the
-joints cannot reach
-(beyond ``[hardware] yaw_limit``), naming the joint and the angle, before any servo
-moves; then, torque on, it moves every yaw goal towards the shape at most ``speed``
-rad/s with the initial mode's wheels down (Table 1), reading the joints each cycle. It
-returns once every joint is within ``tolerance`` of its target, and fails if that takes
-longer than the slowest joint needs at ``speed`` plus ``settle_s``.
+A robot lying straight (every servo at its centre) is singular in every mode of eq. (4):
+all wheel axles are parallel. Started from there, the run stops at ``t = 0`` with no
+feasible mode. [`home`][hybridkit_snake.hardware.homing.home] first refuses a shape the
+joints cannot reach (beyond ``[hardware] yaw_limit``), naming the joint and the angle,
+before any servo moves; then, torque on, it moves every yaw goal towards the shape at
+most ``speed`` rad/s with the initial mode's wheels down (Table 1), reading the joints
+each cycle. It returns once every joint is within ``tolerance`` of its target, and fails
+if that takes longer than the slowest joint needs at ``speed`` plus ``settle_s``.
 
-[`SnakeServoActuators`][hybridkit_snake.hardware.actuators.SnakeServoActuators] homes in its
-``start``,
-so homing runs inside [`hybridkit.run_realtime`][hybridkit.running.realtime.run_realtime]: a signal,
-a fault or a joint that
-does not arrive ends it with torque off and the outputs written, like any other ending.
+[`SnakeServoActuators`][hybridkit_snake.hardware.actuators.SnakeServoActuators] homes in
+its ``start``, so homing runs inside
+[`hybridkit.run_realtime`][hybridkit.running.realtime.run_realtime]: a signal, a fault
+or a joint that does not arrive ends it with torque off and the outputs written, like
+any other ending.
 """
 
 from __future__ import annotations
@@ -76,8 +75,8 @@ def home(
     sleep: Callable[[float], None] = time.sleep,
 ) -> HomingReport:
     """Drive the yaw joints to ``shape`` through ``read`` and ``command`` (an
-    [`Actuators`][hybridkit.running.realtime.Actuators]' methods, torque already on); see the module
-    doc.
+    [`Actuators`][hybridkit.running.realtime.Actuators]' methods, torque already on);
+    see the module doc.
 
     The caller stops the robot if this raises (``run_realtime`` does, whatever ends it).
 

@@ -1,20 +1,19 @@
 """A fake motion-capture system, so that section 5's whole loop runs without a robot.
 
-[`MotionCaptureStreamServer`][hybridkit_snake.hardware.mocap_stream.MotionCaptureStreamServer] plays
-Motive's part of NatNet on ``127.0.0.1:port``
-(its command port): it answers a client's connect request with its server info and
-streams frames of data ([`natnet_packets`][hybridkit_snake.hardware.natnet_packets], protocol 3.1)
-of rigid bodies, each a callable giving its ground-plane pose, at a capture rate, to
-every client that connected. ``hybridkit-snake emulate --mocap-stream PORT`` serves the
-emulated body's head and the scenario's scripted obstacle; ``hardware --mocap-stream
-PORT`` reads them through the ``natnet`` package's own client, so the parsing a real
-OptiTrack system feeds is the parsing that runs.
+[`MotionCaptureStreamServer`][hybridkit_snake.hardware.mocap_stream.MotionCaptureStreamServer]
+plays Motive's part of NatNet on ``127.0.0.1:port`` (its command port): it answers a
+client's connect request with its server info and streams frames of data
+([`natnet_packets`][hybridkit_snake.hardware.natnet_packets], protocol 3.1) of rigid
+bodies, each a callable giving its ground-plane pose, at a capture rate, to every client
+that connected. ``hybridkit-snake emulate --mocap-stream PORT`` serves the emulated
+body's head and the scenario's scripted obstacle; ``hardware --mocap-stream PORT`` reads
+them through the ``natnet`` package's own client, so the parsing a real OptiTrack system
+feeds is the parsing that runs.
 
-[`StreamFaults`][hybridkit_snake.hardware.mocap_stream.StreamFaults] makes it misbehave for tests,
-each fault from the moment its
-condition first holds (a condition on the loop's own progress, such as its cycle count,
-never on the wall clock): the stream stops, a body is sent as NaN, a body is not
-tracked, or frame numbers run backwards.
+[`StreamFaults`][hybridkit_snake.hardware.mocap_stream.StreamFaults] makes it misbehave
+for tests, each fault from the moment its condition first holds (a condition on the
+loop's own progress, such as its cycle count, never on the wall clock): the stream
+stops, a body is sent as NaN, a body is not tracked, or frame numbers run backwards.
 [`MotionCaptureStreamServer.send_raw`][hybridkit_snake.hardware.mocap_stream.MotionCaptureStreamServer.send_raw]
 sends any bytes to the clients (a malformed datagram).
 """
@@ -49,8 +48,8 @@ Condition = Callable[[], bool]
 
 
 def _spatial(planar: Any, up_axis: Literal["y", "z"]) -> tuple[list[float], list[float]]:
-    """Position and quaternion ``(qx, qy, qz, qw)`` of a ground-plane pose (the inverse of
-    [`planar_pose`][hybridkit_snake.hardware.motion_capture.planar_pose])."""
+    """Position and quaternion ``(qx, qy, qz, qw)`` of a ground-plane pose (the inverse
+    of [`planar_pose`][hybridkit_snake.hardware.motion_capture.planar_pose])."""
     values = [float(v) for v in planar]
     x, y = values[0], values[1]
     theta = values[2] if len(values) > 2 else 0.0

@@ -1,25 +1,25 @@
 """The head pose and the obstacle from OptiTrack motion capture (section 5), through the
 ``natnet`` client.
 
-[`MotionCapturePoseSource`][hybridkit_snake.hardware.motion_capture.MotionCapturePoseSource] is a
-[`hybridkit.PoseSource`][hybridkit.running.pose_sources.PoseSource]: the latest pose of one
-rigid body of a NatNet stream (extra ``hybridkit-snake[mocap]``), projected to the
-ground plane by [`planar_pose`][hybridkit_snake.hardware.motion_capture.planar_pose].
-[`MotionCaptureObstacle`][hybridkit_snake.hardware.motion_capture.MotionCaptureObstacle] feeds
-another rigid
-body's position into a
-[`hybridkit.LiveParameters`][hybridkit.running.live_parameters.LiveParameters], the obstacle the
-controller
-avoids. Both take a client with NatNet's interface (``connect``, ``run_async``, ``shutdown``,
-``on_data_frame_received_event.handlers``):
-[`natnet_client`][hybridkit_snake.hardware.motion_capture.natnet_client] makes one that survives
-malformed datagrams ([`natnet_client`][hybridkit_snake.hardware.natnet_client]), for Motive or for
-the emulator's stream ([`mocap_stream`][hybridkit_snake.hardware.mocap_stream]).
+[`MotionCapturePoseSource`][hybridkit_snake.hardware.motion_capture.MotionCapturePoseSource]
+is a [`hybridkit.PoseSource`][hybridkit.running.pose_sources.PoseSource]: the latest
+pose of one rigid body of a NatNet stream (extra ``hybridkit-snake[mocap]``), projected
+to the ground plane by
+[`planar_pose`][hybridkit_snake.hardware.motion_capture.planar_pose].
+[`MotionCaptureObstacle`][hybridkit_snake.hardware.motion_capture.MotionCaptureObstacle]
+feeds another rigid body's position into a
+[`hybridkit.LiveParameters`][hybridkit.running.live_parameters.LiveParameters], the
+obstacle the controller avoids. Both take a client with NatNet's interface (``connect``,
+``run_async``, ``shutdown``, ``on_data_frame_received_event.handlers``):
+[`natnet_client`][hybridkit_snake.hardware.motion_capture.natnet_client] makes one that
+survives malformed datagrams
+([`natnet_client`][hybridkit_snake.hardware.natnet_client]), for Motive or for the
+emulator's stream ([`mocap_stream`][hybridkit_snake.hardware.mocap_stream]).
 
 Each follows its body through the frames
-([`TrackedBody`][hybridkit_snake.hardware.motion_capture.TrackedBody]): a frame that does not
-carry it, that says it is not tracked, or that arrives after a later frame (out of
-order) gives no measurement, and the reason is kept, so that the stale measurement
+([`TrackedBody`][hybridkit_snake.hardware.motion_capture.TrackedBody]): a frame that
+does not carry it, that says it is not tracked, or that arrives after a later frame (out
+of order) gives no measurement, and the reason is kept, so that the stale measurement
 which stops the robot says why it is stale.
 """
 
@@ -56,7 +56,8 @@ def planar_pose(
 
 
 def natnet_client(server: str, local: str, command_port: int = 1510) -> Any:
-    """A [`CheckedNatNetClient`][hybridkit_snake.hardware.natnet_client.CheckedNatNetClient].
+    """A
+    [`CheckedNatNetClient`][hybridkit_snake.hardware.natnet_client.CheckedNatNetClient].
 
     Raises:
         HardwareError: if the ``natnet`` package is missing.
@@ -185,10 +186,10 @@ class MotionCaptureObstacle:
     """The obstacle's centre from one rigid body of a NatNet stream (section 5).
 
     Each frame that tracks the body pushes its ground-plane position into ``live`` (a
-    [`hybridkit.LiveParameters`][hybridkit.running.live_parameters.LiveParameters], which the cost,
-    the predictions and the collision
-    stop read); a frame that does not track it pushes nothing, so a lost body becomes a
-    stale measurement and stops the robot.
+    [`hybridkit.LiveParameters`][hybridkit.running.live_parameters.LiveParameters],
+    which the cost, the predictions and the collision stop read); a frame that does not
+    track it pushes nothing, so a lost body becomes a stale measurement and stops the
+    robot.
 
     Args:
         live: Where the measurements go.

@@ -3,13 +3,12 @@
 ``natnet.NatNetClient`` parses every datagram in its receiving threads, and one it cannot
 parse (truncated, garbage, a count larger than the datagram) raises there and ends the
 thread: the head pose and the obstacle then go stale and the robot stops, blaming the
-age of a measurement.
-[`CheckedNatNetClient`][hybridkit_snake.hardware.natnet_client.CheckedNatNetClient] drops such a
-datagram, counts it
-(``dropped``, with the last reason) and goes on receiving; a
-handler that raises is treated the same way. Its
-[`connect`][hybridkit_snake.hardware.natnet_client.CheckedNatNetClient.connect]
-says which server did not answer, as a [`HardwareError`][hybridkit.errors.HardwareError].
+    age of a measurement.
+    [`CheckedNatNetClient`][hybridkit_snake.hardware.natnet_client.CheckedNatNetClient]
+    drops such a datagram, counts it (``dropped``, with the last reason) and goes on
+    receiving; a handler that raises is treated the same way. Its
+    [`connect`][hybridkit_snake.hardware.natnet_client.CheckedNatNetClient.connect] says
+    which server did not answer, as a [`HardwareError`][hybridkit.errors.HardwareError].
 
 Importing this module needs ``natnet`` (extra ``hybridkit-snake[mocap]``).
 """

@@ -1,17 +1,15 @@
 """NatNet packets as Motive sends them, for the fake capture stream.
 
 A NatNet message is ``message id (uint16), payload size (uint16), payload``, little
-endian. [`server_info`][hybridkit_snake.hardware.natnet_packets.server_info] is the answer to a
-client's connect request
-(``NAT_SERVERINFO``: the application's name in 256 bytes, its version and the NatNet
-protocol version, four bytes each);
-[`frame_of_data`][hybridkit_snake.hardware.natnet_packets.frame_of_data] is one ``NAT_FRAMEOFDATA``
-of
-protocol [`PROTOCOL`][hybridkit_snake.hardware.natnet_packets.PROTOCOL] (3.1) with rigid bodies
-only: per body its id, position,
-quaternion ``(qx, qy, qz, qw)``, mean marker error and the parameter word whose bit 0
-says the tracking is valid. The ``natnet`` package's client parses both, as it parses
-Motive's (``natnet.DataFrame.read_from_buffer``).
+endian. [`server_info`][hybridkit_snake.hardware.natnet_packets.server_info] is the
+answer to a client's connect request (``NAT_SERVERINFO``: the application's name in 256
+bytes, its version and the NatNet protocol version, four bytes each);
+[`frame_of_data`][hybridkit_snake.hardware.natnet_packets.frame_of_data] is one
+``NAT_FRAMEOFDATA`` of protocol
+[`PROTOCOL`][hybridkit_snake.hardware.natnet_packets.PROTOCOL] (3.1) with rigid bodies
+only: per body its id, position, quaternion ``(qx, qy, qz, qw)``, mean marker error and
+    the parameter word whose bit 0 says the tracking is valid. The ``natnet`` package's
+    client parses both, as it parses Motive's (``natnet.DataFrame.read_from_buffer``).
 """
 
 from __future__ import annotations

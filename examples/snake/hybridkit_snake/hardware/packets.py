@@ -2,8 +2,8 @@
 
 The client side of a bus uses dynamixel-sdk's own packet handlers; this module is the
 other side (the emulator's parser and encoder of
-[`hybridkit_snake.hardware.emulator`][hybridkit_snake.hardware.emulator]) and
-the decoder of ``--dry-run`` packet listings. Framing, after ROBOTIS' e-Manual:
+[`hybridkit_snake.hardware.emulator`][hybridkit_snake.hardware.emulator]) and the
+decoder of ``--dry-run`` packet listings. Framing, after ROBOTIS' e-Manual:
 
 - **Protocol 1.0**: ``FF FF ID LEN INST|ERR PARAM... CHK`` with ``LEN = params + 2`` and
   ``CHK = ~(ID + LEN + INST + sum(PARAM)) & 0xFF``.
@@ -13,12 +13,10 @@ the decoder of ``--dry-run`` packet listings. Framing, after ROBOTIS' e-Manual:
   ``FF FF FD FD`` (byte stuffing); the CRC is CRC-16/BUYPASS (polynomial 0x8005, no
   reflection, initial value 0) over everything before it.
 
-A [`PacketStream`][hybridkit_snake.hardware.packets.PacketStream] takes bytes as they arrive and
-returns whole packets; it never
-raises on garbage: bytes that cannot start a packet, impossible lengths and bad
-checksums are skipped and counted in
-``PacketStream.rejected``, and the stream
-resynchronises on the next header.
+A [`PacketStream`][hybridkit_snake.hardware.packets.PacketStream] takes bytes as they
+arrive and returns whole packets; it never raises on garbage: bytes that cannot start a
+packet, impossible lengths and bad checksums are skipped and counted in
+``PacketStream.rejected``, and the stream resynchronises on the next header.
 """
 
 from __future__ import annotations

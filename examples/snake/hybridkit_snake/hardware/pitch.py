@@ -1,15 +1,14 @@
 r"""Lifting wheels with the pitch joints: Table 1 and the PI law of eq. (14).
 
-Table 1 sets the desired pitch angle $\psi_{id}$ of wheeled link $i$ from
-whether it and its neighbours $i-1$, $i+1$ are grounded: a grounded link gets
-$+\alpha$ for each lifted neighbour, a lifted link $-\alpha$ for each
-grounded neighbour (so $2\alpha, \alpha, \alpha, 0$ and $0, -\alpha, -\alpha,
--2\alpha$).
+Table 1 sets the desired pitch angle $\psi_{id}$ of wheeled link $i$ from whether it and
+its neighbours $i-1$, $i+1$ are grounded: a grounded link gets $+\alpha$ for each lifted
+neighbour, a lifted link $-\alpha$ for each grounded neighbour (so $2\alpha, \alpha,
+\alpha, 0$ and $0, -\alpha, -\alpha, -2\alpha$).
 
 **Head and tail.** Only wheeled links (2..n) have pitch servos. The head link 1 has no
-wheel to lift and no pitch joint, and there is no link $n+1$: a missing or
-wheelless neighbour adds nothing. So link 2's target depends on link 3 alone and link
-$n$'s on link $n-1$ alone.
+wheel to lift and no pitch joint, and there is no link $n+1$: a missing or wheelless
+neighbour adds nothing. So link 2's target depends on link 3 alone and link $n$'s on
+link $n-1$ alone.
 
 Eq. (14) drives each pitch joint to its target:
 
@@ -17,10 +16,9 @@ $$
 \dot\psi_i = -K_P(\psi_i - \psi_{id}) - K_I \int (\psi_i - \psi_{id})\,dt
 $$
 
-[`grounded_from_pitch`][hybridkit_snake.hardware.pitch.grounded_from_pitch] inverts Table 1 (the
-emulated robot's ground contact):
-positive targets mean grounded, negative lifted, and a zero takes the state of a
-neighbour it agrees with.
+[`grounded_from_pitch`][hybridkit_snake.hardware.pitch.grounded_from_pitch] inverts
+Table 1 (the emulated robot's ground contact): positive targets mean grounded, negative
+lifted, and a zero takes the state of a neighbour it agrees with.
 """
 
 from __future__ import annotations

@@ -2,10 +2,9 @@ r"""The section 5 experiment: the scenario's controller on the snake's Dynamixel
 
 [`run_hardware`][hybridkit_snake.hardware.run.run_hardware] runs the scenario's
 [`hybridkit.HybridSystem`][hybridkit.system.HybridSystem] through
-[`hybridkit.run_realtime`][hybridkit.running.realtime.run_realtime] (the same hybrid loop as a
-simulation, with the robot as
-the plant), with [`SnakeServoActuators`][hybridkit_snake.hardware.actuators.SnakeServoActuators] for
-the
+[`hybridkit.run_realtime`][hybridkit.running.realtime.run_realtime] (the same hybrid
+loop as a simulation, with the robot as the plant), with
+[`SnakeServoActuators`][hybridkit_snake.hardware.actuators.SnakeServoActuators] for the
 servos. A decision takes longer than a cycle (about 0.1-0.2 s for six links); the servos
 hold their last goals meanwhile and the overrun is counted.
 
@@ -63,17 +62,17 @@ def run_hardware(
     """Run ``experiment`` on ``bus`` for ``duration`` seconds (see the module docstring).
 
     First the joints are driven to the scenario's initial shape
-    ([`homing`][hybridkit_snake.hardware.homing]); ``homing=None`` starts from wherever they
-    are. With ``ahead`` (and the optimal strategy) each decision is computed one
+    ([`homing`][hybridkit_snake.hardware.homing]); ``homing=None`` starts from wherever
+    they are. With ``ahead`` (and the optimal strategy) each decision is computed one
     switching period ahead in a worker process
     ([`hybridkit.AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]),
     so the servo cycle never waits for one. With ``log``, every cycle is written to that
-    MCAP file as it happens ([`hybridkit.McapRunWriter`][hybridkit.records.mcap_log.McapRunWriter]),
-    so a crash keeps the log
-    to the last cycle. ``scheduler`` is one made (and started) by
-    [`hardware_scheduler`][hybridkit_snake.hardware.run.hardware_scheduler]
-    before the bus was opened; without it, that scheduler is made here. It is closed at
-    the end either way.
+    MCAP file as it happens
+    ([`hybridkit.McapRunWriter`][hybridkit.records.mcap_log.McapRunWriter]), so a crash
+    keeps the log to the last cycle. ``scheduler`` is one made (and started) by
+    [`hardware_scheduler`][hybridkit_snake.hardware.run.hardware_scheduler] before the
+    bus was opened; without it, that scheduler is made here. It is closed at the end
+    either way.
 
     Raises:
         HardwareError: (or ``StopRequestedError``) when the run ends early, with the run
@@ -145,9 +144,9 @@ def run_hardware(
 def hardware_scheduler(experiment: Experiment, ahead: bool = True) -> ModeScheduler:
     """The scheduler of a hardware run: the experiment's, and with ``ahead`` and the
     optimal strategy its decisions computed one switching period ahead
-    ([`hybridkit.AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]) in a
-    worker process, or in a thread when the
-    obstacle is measured live in this process."""
+    ([`hybridkit.AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler])
+    in a worker process, or in a thread when the obstacle is measured live in this
+    process."""
     scheduler: ModeScheduler = experiment.scheduler()
     if ahead and experiment.scenario.simulation.strategy == "optimal":
         controller = experiment.scenario.controller
@@ -226,9 +225,8 @@ def write_not_started_summary(path: Path, reason: str) -> None:
 def write_hardware_outputs(run: RealTimeRun, experiment: Experiment, out: Path) -> dict[str, Any]:
     """``trajectory.csv`` (the result, as ``simulate`` writes it:
     [`hybridkit.SimulationResult.save_csv`][hybridkit.records.result.SimulationResult.save_csv]),
-    ``telemetry.csv`` (the first columns of
-    the trajectory, every telemetry channel and ``decision_late``, one row per cycle) and
-    ``summary.json``; return the summary."""
+    ``telemetry.csv`` (the first columns of the trajectory, every telemetry channel and
+    ``decision_late``, one row per cycle) and ``summary.json``; return the summary."""
     out.mkdir(parents=True, exist_ok=True)
     result = run.result
     result.save_csv(out / "trajectory.csv")

@@ -1,31 +1,30 @@
 """A Dynamixel bus behind a small interface, built on dynamixel-sdk.
 
-[`ServoBus`][hybridkit_snake.hardware.servo_bus.ServoBus] opens a port with dynamixel-sdk's
-``PortHandler`` and talks through its
-``PacketHandler`` and group classes:
+[`ServoBus`][hybridkit_snake.hardware.servo_bus.ServoBus] opens a port with
+dynamixel-sdk's ``PortHandler`` and talks through its ``PacketHandler`` and group
+classes:
 
-- [`ServoBus.read_state`][hybridkit_snake.hardware.servo_bus.ServoBus.read_state] reads every
-servo's present position, velocity, load,
-  voltage and temperature in **one** transaction: ``GroupBulkRead`` on Protocol 1.0,
-  ``GroupSyncRead`` on Protocol 2.0;
-- [`ServoBus.write_all`][hybridkit_snake.hardware.servo_bus.ServoBus.write_all] writes one field of
-every servo in one ``GroupSyncWrite``;
-- [`ServoBus.write_each`][hybridkit_snake.hardware.servo_bus.ServoBus.write_each] writes with a
-status reply per servo (set-up, torque);
-- [`ServoBus.torque_off`][hybridkit_snake.hardware.servo_bus.ServoBus.torque_off] switches every
-servo off: a broadcast write, then one
-  acknowledged write per servo, best effort, whatever state the port is in.
+- [`ServoBus.read_state`][hybridkit_snake.hardware.servo_bus.ServoBus.read_state] reads
+  every servo's present position, velocity, load, voltage and temperature in **one**
+  transaction: ``GroupBulkRead`` on Protocol 1.0, ``GroupSyncRead`` on Protocol 2.0;
+- [`ServoBus.write_all`][hybridkit_snake.hardware.servo_bus.ServoBus.write_all] writes
+  one field of every servo in one ``GroupSyncWrite``;
+- [`ServoBus.write_each`][hybridkit_snake.hardware.servo_bus.ServoBus.write_each] writes
+  with a status reply per servo (set-up, torque);
+- [`ServoBus.torque_off`][hybridkit_snake.hardware.servo_bus.ServoBus.torque_off]
+  switches every servo off: a broadcast write, then one acknowledged write per servo,
+  best effort, whatever state the port is in.
 
 Timeouts and corrupt replies are retried ``retries`` times, then raise
-``ServoTimeoutError``; a status packet with an error bit raises
-``ServoStatusError`` naming the fault (on Protocol 2.0 the alert
-bit is decoded from the servo's hardware error status).
+``ServoTimeoutError``; a status packet with an error bit raises ``ServoStatusError``
+naming the fault (on Protocol 2.0 the alert bit is decoded from the servo's hardware
+error status).
 
-**dynamixel-sdk 4.1.0 work-around.** ``GroupBulkRead.txPacket`` passes a fourth
-argument (``fast_option``) to ``bulkReadTx`` that ``Protocol1PacketHandler.bulkReadTx``
-does not take, so ``GroupBulkRead.txRxPacket()`` raises ``TypeError`` under Protocol 1.0.
-``Protocol1BulkRead`` sends the request through the Protocol 1.0 signature. The
-stock group classes also drop each servo's error byte; both read groups here keep it.
+**dynamixel-sdk 4.1.0 work-around.** ``GroupBulkRead.txPacket`` passes a fourth argument
+(``fast_option``) to ``bulkReadTx`` that ``Protocol1PacketHandler.bulkReadTx`` does not
+take, so ``GroupBulkRead.txRxPacket()`` raises ``TypeError`` under Protocol 1.0.
+``Protocol1BulkRead`` sends the request through the Protocol 1.0 signature. The stock
+group classes also drop each servo's error byte; both read groups here keep it.
 """
 
 from __future__ import annotations
