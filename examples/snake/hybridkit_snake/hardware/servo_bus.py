@@ -16,9 +16,9 @@ classes:
   best effort, whatever state the port is in.
 
 Timeouts and corrupt replies are retried ``retries`` times, then raise
-``ServoTimeoutError``; a status packet with an error bit raises ``ServoStatusError``
-naming the fault (on Protocol 2.0 the alert bit is decoded from the servo's hardware
-error status).
+[`ServoTimeoutError`][ServoTimeoutError]; a status packet with an error bit raises
+[`ServoStatusError`][ServoStatusError] naming the fault (on Protocol 2.0 the alert bit is
+decoded from the servo's hardware error status).
 
 **dynamixel-sdk 4.1.0 work-around.** ``GroupBulkRead.txPacket`` passes a fourth argument
 (``fast_option``) to ``bulkReadTx`` that ``Protocol1PacketHandler.bulkReadTx`` does not

@@ -4,8 +4,8 @@ A [`ServoModel`][hybridkit_snake.hardware.servo_model.ServoModel] names the
 control-table fields by *role* (``goal_position``, ``present_position`` ...) and
 converts units exactly: positions in steps (``steps_per_turn`` per turn, ``center_step``
 at zero angle), speeds in the protocol's velocity unit [rpm]. The MX-64 tables live in
-the snake example (``hybridkit_snake.mx64``); any other Dynamixel-like servo is a new
-[`ServoModel`][hybridkit_snake.hardware.servo_model.ServoModel].
+the snake example ([`mx64`][hybridkit_snake.hardware.mx64]); any other Dynamixel-like
+servo is a new [`ServoModel`][hybridkit_snake.hardware.servo_model.ServoModel].
 
 Roles the adapter uses: ``torque_enable``, ``goal_position``, ``speed_limit`` (Protocol
 1.0's moving speed, where 0 means *maximum* speed; Protocol 2.0's profile velocity, where
