@@ -96,7 +96,10 @@ def test_an_optimal_hardware_run_decides_ahead_and_reports_its_cycles(tmp_path):
     emulator, body = straight_robot(chosen)
     with emulator:
         bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
-        run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 4.5)
+        # homing's allowance is wall-clock while its ramp advances per cycle, so a
+        # loaded machine's late cycles can outlast it: here it is a hang detector
+        patient = HomingSettings(settle_s=60.0)
+        run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 4.5, homing=patient)
     summary = write_hardware_outputs(run, chosen, tmp_path)
     assert tuple(summary) == HARDWARE_SUMMARY_KEYS
     decisions = run.result.decisions
