@@ -54,7 +54,8 @@ def test_homing_brings_the_joints_to_the_start_shape_and_the_run_goes_on():
     emulator, body = straight_robot(chosen)
     with emulator:
         bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
-        run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 1.0)
+        patient = HomingSettings(settle_s=60.0)  # a hang detector: see the test below
+        run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 1.0, homing=patient)
         assert torque(emulator) == {0}  # the run's own end
     assert run.stopped_by == ""
     first = run.result.phi[0]

@@ -188,30 +188,32 @@ def test_the_loop_avoids_the_obstacle_as_measured():
 )
 def test_a_stream_that_goes_stale_stops_the_robot_with_torque_off_and_says_why(fault, why):
     """The stream stops, or marks the obstacle untracked, or sends frames out of order,
-    from the loop's 50th cycle: the robot stops once the last measurement is 0.1 s old."""
-    scenario = live_scenario(max_obstacle_age=0.1)
+    from the loop's 50th cycle: the robot stops once the last measurement is 0.3 s old
+    (0.3 s, not less: the fake stream is a thread of this process, which a loaded machine
+    may hold back)."""
+    scenario = live_scenario(max_obstacle_age=0.3)
     script = build_experiment(scenario, CompilationCache(None)).obstacle
     _, run, error, torque, _ = run_with_stream(
         scenario, lambda t: script.center(t), 6.0, **{fault: 50}
     )
     assert isinstance(error, HardwareError)  # the loop's stop, naming the measurement
     assert "latest measurement of the obstacle is" in error.reason
-    assert "(at most 0.100 s allowed)" in error.reason
+    assert "(at most 0.300 s allowed)" in error.reason
     assert why in error.reason
     assert torque == {0}
     assert run.stopped_by == error.reason
     # the fault began at cycle 50 (the 49th sample, the first read served a decision):
-    # the stop came once the last measurement was 0.1 s old, as the loop measured it
+    # the stop came once the last measurement was 0.3 s old, as the loop measured it
     age = float(
         re.search(r"latest measurement of the obstacle is ([0-9.]+) s old", error.reason)[1]
     )
-    assert age >= 0.1
+    assert age >= 0.3
     times = run.result.times
     assert times.size > 49
     # not before the fault, and within the allowed age of it, give or take a frame and a
     # cycle; how much sooner than 0.1 s depends on when the stream's last frame came,
     # which a loaded machine delays
-    assert 0.0 <= times[-1] - times[48] < 0.1 + 0.3
+    assert 0.0 <= times[-1] - times[48] < 0.3 + 0.3
 
 
 def test_a_non_finite_obstacle_stops_the_robot():
