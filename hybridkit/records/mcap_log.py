@@ -251,8 +251,8 @@ class McapRunWriter:
         self, t: float, q: np.ndarray, mode: int, channels: Mapping[str, float]
     ) -> None:
         scene = self.scene
-        if scene is None or t < self.next_scene_t:
-            return
+        if scene is None or t < self.next_scene_t or not np.all(np.isfinite(q)):
+            return  # a non-finite state is in the samples (encoded); Foxglove draws none
         self.next_scene_t = t + 1.0 / scene.rate
         stamp = self._stamp(t)
         messages = [(TRANSFORMS, scene.transforms(stamp, q)), (HEAD, scene.head_pose(stamp, q))]
