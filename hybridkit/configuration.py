@@ -26,7 +26,7 @@ from typing import Any, Literal, TypeVar
 
 from hybridkit.errors import ConfigurationError
 
-Kind = Literal["number", "integer", "boolean", "choice", "text", "vector", "ids"]
+Kind = Literal["number", "integer", "boolean", "choice", "text", "vector", "ids", "names"]
 
 Table = TypeVar("Table")
 
@@ -56,8 +56,10 @@ class Setting:
             return "`true` or `false`"
         if self.kind == "text":
             return "text"
-        if self.kind in ("vector", "ids"):
-            what = "numbers" if self.kind == "vector" else "distinct integers"
+        if self.kind in ("vector", "ids", "names"):
+            what = {"vector": "numbers", "ids": "distinct integers", "names": "distinct names"}[
+                self.kind
+            ]
             count = f"`{self.length}`" if isinstance(self.length, str) else str(self.length)
             return f"{count} {what}" + self._range()
         return ("an integer" if self.kind == "integer" else "a number") + self._range()
@@ -94,8 +96,9 @@ def setting(
         help: What the key means, for the docs (one phrase).
         kind: ``"number"`` (a finite float), ``"integer"``, ``"boolean"``, ``"choice"``
             (one of ``choices``), ``"text"`` (non-empty), ``"vector"`` (``length`` finite
-            numbers, a tuple) or ``"ids"`` (``length`` distinct integers in
-            ``[minimum, maximum]``, a tuple).
+            numbers, a tuple), ``"ids"`` (``length`` distinct integers in
+            ``[minimum, maximum]``, a tuple) or ``"names"`` (``length`` distinct
+            non-empty strings, a tuple: a robot's joint names).
         above: The value must be greater than this.
         minimum: The value (an id's, for ``"ids"``) must be at least this.
         maximum: The value (an id's, for ``"ids"``) must be at most this.
@@ -182,7 +185,7 @@ def check_setting(where: str, value: Any, rule: Setting, context: Mapping[str, A
         if not isinstance(value, str) or not value:
             raise ConfigurationError(where, f"must be a non-empty string, got {value!r}")
         return value
-    if rule.kind in ("vector", "ids"):
+    if rule.kind in ("vector", "ids", "names"):
         return _sequence(where, value, rule, context)
     if rule.kind == "integer":
         if isinstance(value, bool) or not isinstance(value, int):
@@ -205,10 +208,17 @@ def _in_range(where: str, value: float, rule: Setting) -> None:
 
 def _sequence(where: str, value: Any, rule: Setting, context: Mapping[str, Any]) -> tuple[Any, ...]:
     length = context[rule.length] if isinstance(rule.length, str) else rule.length
-    what = "numbers" if rule.kind == "vector" else "ids"
+    what = {"vector": "numbers", "ids": "ids", "names": "names"}[rule.kind]
     if not isinstance(value, list) or (length is not None and len(value) != length):
         got = f"{len(value)} values" if isinstance(value, list) else repr(value)
         raise ConfigurationError(where, f"must be a list of {length} {what}, got {got}")
+    if rule.kind == "names":
+        for item in value:
+            if not isinstance(item, str) or not item:
+                raise ConfigurationError(where, f"must hold non-empty strings, got {item!r}")
+        if len(set(value)) != len(value):
+            raise ConfigurationError(where, f"repeats a name: {value}")
+        return tuple(value)
     if rule.kind == "ids":
         low, high = rule.minimum, rule.maximum
         if any(
