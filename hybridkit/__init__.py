@@ -90,7 +90,7 @@ from hybridkit.records.sweep import (
     spawn_seeds,
 )
 from hybridkit.records.sweep import grid as sweep_grid
-from hybridkit.running.hybrid_loop import Channel, Plant, Recorder, run_hybrid_loop
+from hybridkit.running.hybrid_loop import Channel, Plant, Recorder, RecordSinks, run_hybrid_loop
 from hybridkit.running.live_parameters import LiveParameters
 from hybridkit.running.pose_sources import (
     OdometryPoseSource,
@@ -210,6 +210,7 @@ __all__ = [
     "RealTimePlant",
     "RealTimeRun",
     "RealTimeSettings",
+    "RecordSinks",
     "Recorder",
     "Reference",
     "RobotScene",

@@ -55,6 +55,36 @@ class Disc:
 
 
 @dataclass(frozen=True)
+class BodyBox:
+    """One collision body as drawn: a box in ``world``.
+
+    Attributes:
+        name: The body's name (its frame).
+        x, y: The centre of its segment [m].
+        yaw: The segment's direction [rad].
+        segment: The segment's length [m].
+        length: The box's length along the segment (a capsule's caps included) [m].
+        width: Its width (twice the body's radius) [m].
+        contact: ``"touching"`` or ``"lifted"`` for a body declared with ``contact=``,
+            ``""`` for any other.
+    """
+
+    name: str
+    x: float
+    y: float
+    yaw: float
+    segment: float
+    length: float
+    width: float
+    contact: str
+
+    @property
+    def rgba(self) -> foxglove.Color:
+        """Green touching, grey lifted, blue for a body without contact."""
+        return {"touching": TOUCHING, "lifted": LIFTED}.get(self.contact, BODY)
+
+
+@dataclass(frozen=True)
 class RobotScene:
     """Foxglove's view of a planar robot (see the module doc).
 
@@ -132,33 +162,52 @@ class RobotScene:
         x, y, heading = (float(q[i]) for i in self.base)
         return foxglove.pose_in_frame(nanoseconds, WORLD, x, y, heading)
 
-    def bodies(self, nanoseconds: int, q: FloatArray, mode: int) -> dict[str, Any]:
-        """``foxglove.SceneUpdate`` of every body, each drawn in its own frame (so that it
-        follows ``/tf``) and coloured by contact in ``mode`` (a mode number)."""
+    def body_boxes(self, q: FloatArray, mode: int) -> list[BodyBox]:
+        """Every collision body as the box it is drawn as, in ``world``, with its contact
+        in ``mode`` (a mode number)."""
         active = set(self.modes.mode(int(mode)).rows)
         starts, ends = self.model.collision_segments(q)
-        lengths = np.hypot(*(ends - starts).T)
-        entities = []
-        for name, length, radius, shape, row in zip(
+        along = ends - starts
+        lengths = np.hypot(along[:, 0], along[:, 1])
+        boxes = []
+        for name, start, step, length, radius, shape, row in zip(
             self.body_names,
+            starts,
+            along,
             lengths,
             self.model.collision_radii,
             self.model.collision_shapes,
             self._contacts,
             strict=True,
         ):
+            yaw = math.atan2(float(step[1]), float(step[0])) if length > 0.0 else 0.0
             long = float(length) + (2.0 * float(radius) if shape == "capsule" else 0.0)
-            if row < 0:
-                rgba, metadata = BODY, {}
-            else:
-                touching = row in active
-                rgba = TOUCHING if touching else LIFTED
-                metadata = {"contact": "touching" if touching else "lifted"}
-            box = foxglove.cube(
-                (float(length) / 2, 0.0), 0.0, (long, 2.0 * float(radius), self.body_height), rgba
+            contact = "" if row < 0 else ("touching" if row in active else "lifted")
+            boxes.append(
+                BodyBox(
+                    name,
+                    float(start[0] + step[0] / 2),
+                    float(start[1] + step[1] / 2),
+                    yaw,
+                    float(length),
+                    long,
+                    2.0 * float(radius),
+                    contact,
+                )
+            )
+        return boxes
+
+    def bodies(self, nanoseconds: int, q: FloatArray, mode: int) -> dict[str, Any]:
+        """``foxglove.SceneUpdate`` of every body, each drawn in its own frame (so that it
+        follows ``/tf``) and coloured by contact in ``mode`` (a mode number)."""
+        entities = []
+        for box in self.body_boxes(q, mode):
+            metadata = {"contact": box.contact} if box.contact else {}
+            cube = foxglove.cube(
+                (box.segment / 2, 0.0), 0.0, (box.length, box.width, self.body_height), box.rgba
             )
             entities.append(
-                foxglove.entity(nanoseconds, name, name, cubes=[box], metadata=metadata)
+                foxglove.entity(nanoseconds, box.name, box.name, cubes=[cube], metadata=metadata)
             )
         return foxglove.scene_update(entities)
 

@@ -77,6 +77,33 @@ class RecordSink(Protocol):
     def decision(self, record: DecisionRecord) -> None: ...
 
 
+class RecordSinks:
+    """Several [`RecordSink`][hybridkit.running.hybrid_loop.RecordSink] s as one: each
+    sample and decision goes to each, in order (a robot's MCAP log and its ROS topics)."""
+
+    def __init__(self, *sinks: RecordSink) -> None:
+        self.sinks = sinks
+
+    def sample(
+        self,
+        t: float,
+        q: FloatArray,
+        u: FloatArray,
+        mode: int,
+        det: float,
+        sigma_min: float,
+        cost: float,
+        margins: Mapping[str, float],
+        channels: Mapping[str, float],
+    ) -> None:
+        for sink in self.sinks:
+            sink.sample(t, q, u, mode, det, sigma_min, cost, margins, channels)
+
+    def decision(self, record: DecisionRecord) -> None:
+        for sink in self.sinks:
+            sink.decision(record)
+
+
 class Recorder:
     """Collects the samples and decisions of one run, and makes its result.
 
