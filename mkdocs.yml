@@ -17,6 +17,7 @@ nav:
       - Wheeled snake: snake.md
       - Wheel-legged rover: rover.md
   - Command line: cli.md
+  - ROS 2: ros.md
   - Logs in Foxglove: logs.md
   - Results: results.md
   - Performance: performance.md
@@ -30,6 +31,7 @@ nav:
       - Prediction and scheduling: api/prediction.md
       - Running: api/running.md
       - Records: api/records.md
+      - ROS 2: api/ros.md
       - Foundation: api/foundation.md
       - Snake: api/snake.md
       - Rover: api/rover.md

@@ -66,9 +66,25 @@ def test_the_examples_import_only_the_public_api(package, least):
                 private.extend(
                     f"{path.name}: hybridkit.errors.{n}" for n in names if n not in errors
                 )
+            elif module == "hybridkit.ros":  # the optional public subpackage (extra ros)
+                private.extend(
+                    f"{path.name}: hybridkit.ros.{n}" for n in names if n not in ROS_PUBLIC
+                )
             elif module.startswith("hybridkit."):
                 private.append(f"{path.name}: {module}")
     assert private == []
+
+
+def _all_of(path: Path) -> set[str]:
+    """The names a module's ``__all__`` lists, read without importing it."""
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "__all__":
+            return {element.value for element in node.value.elts}
+    return set()
+
+
+ROS_PUBLIC = _all_of(CORE / "ros" / "__init__.py")
+"""``hybridkit.ros``'s public names (read from its source: it imports rclpy)."""
 
 
 def test_every_public_name_exists():
@@ -95,6 +111,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("eq. (13): scheduling", ("scheduling",)),
     ("records", ("records",)),
     ("running", ("running",)),
+    ("ROS 2 (extra ros)", ("ros",)),
 )  # fmt: skip
 """hybridkit's layers, bottom first; a name is a module or a package (all it holds)."""
 

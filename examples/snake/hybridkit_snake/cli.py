@@ -295,9 +295,11 @@ def parser() -> argparse.ArgumentParser:
     model.set_defaults(handler=model_command)
 
     from hybridkit_snake.hardware.cli import add_commands
+    from hybridkit_snake.ros.cli import add_commands as add_ros_commands
     from hybridkit_snake.sweep import add_commands as add_sweep_commands
 
     add_commands(commands)
+    add_ros_commands(commands)
     add_sweep_commands(commands)
     return main
 

@@ -338,6 +338,66 @@ class HardwareSection:
         return self.yaw_ids + self.pitch_ids
 
 
+def _yaw_joints(context: Mapping[str, Any]) -> tuple[str, ...]:
+    return tuple(f"yaw_joint_{i}" for i in range(1, context["links - 1"] + 1))
+
+
+def _pitch_joints(context: Mapping[str, Any]) -> tuple[str, ...]:
+    return tuple(f"pitch_joint_{i}" for i in range(2, context["links - 1"] + 2))
+
+
+RosInput = Literal["topic", "odometry"]
+RosObstacle = Literal["topic", "scripted"]
+
+
+@dataclass(frozen=True)
+class RosSection:
+    """``[ros]``: the snake as a ROS 2 node (``hybridkit-snake ros``), in ros2_control's
+    conventions: joint states from ``joint_state_broadcaster``, the yaw joints' velocities
+    and the pitch joints' Table 1 goals to forward command controllers, the head and the
+    obstacle as ``PoseStamped``. Rate, velocity limit and the pose and obstacle ages are
+    ``[hardware]``'s."""
+
+    yaw_joints: tuple[str, ...] = setting(
+        help="joint name of each yaw joint `phi_1..`", kind="names", length="links - 1",
+        default_from=_yaw_joints, default_text="`yaw_joint_1..`",
+    )  # fmt: skip
+    pitch_joints: tuple[str, ...] = setting(
+        help="joint name of each pitch joint, links `2..n`", kind="names",
+        length="links - 1", default_from=_pitch_joints, default_text="`pitch_joint_2..`",
+    )  # fmt: skip
+    joint_states: str = setting("/joint_states", help="`sensor_msgs/JointState` topic", kind="text")
+    yaw_commands: str = setting(
+        "/yaw_velocity_controller/commands",
+        help="the yaw joints' velocity controller (`Float64MultiArray`)",
+        kind="text",
+    )
+    pitch_commands: str = setting(
+        "/pitch_position_controller/commands",
+        help="the pitch joints' position controller (Table 1's goals)",
+        kind="text",
+    )
+    head_pose: str = setting("/mocap/head/pose", help="the head's `PoseStamped`", kind="text")
+    obstacle_pose: str = setting(
+        "/mocap/obstacle/pose", help="the obstacle's `PoseStamped`", kind="text"
+    )
+    frame_id: str = setting("world", help="the poses' and the markers' frame", kind="text")
+    head: RosInput = setting(
+        "topic", help="the head pose: `head_pose`, or odometry of the joint states",
+        kind="choice", choices=("topic", "odometry"),
+    )  # fmt: skip
+    obstacle: RosObstacle = setting(
+        "topic", help="the obstacle: measured on `obstacle_pose`, or the scenario's path",
+        kind="choice", choices=("topic", "scripted"),
+    )  # fmt: skip
+    max_joint_state_age: float = setting(
+        0.1, help="staleness limit of the joint states", above=0.0, unit="s"
+    )
+    start_timeout: float = setting(
+        10.0, help="how long to wait for the first joint state and poses", above=0.0, unit="s"
+    )
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A whole scenario file, validated."""
@@ -351,11 +411,17 @@ class Scenario:
     name: str = "scenario"
     hardware: HardwareSection | None = None
     plant: PlantSection = dataclasses.field(default_factory=PlantSection)
+    ros: RosSection | None = None
 
     @property
     def hardware_or_default(self) -> HardwareSection:
         """The ``[hardware]`` table, or its defaults for this many links."""
         return self.hardware or hardware_section({}, self.robot.links)
+
+    @property
+    def ros_or_default(self) -> RosSection:
+        """The ``[ros]`` table, or its defaults for this many links."""
+        return self.ros or ros_section({}, self.robot.links)
 
     def with_overrides(
         self,
@@ -406,7 +472,7 @@ def load_scenario(path: Path | str) -> Scenario:
 
 
 _TABLES = ("robot", "initial", "desired", "obstacle", "controller", "simulation")
-_OPTIONAL_TABLES = ("hardware", "plant")
+_OPTIONAL_TABLES = ("hardware", "plant", "ros")
 _DIMENSIONS = tuple(field.name for field in dataclasses.fields(SnakeGeometry))
 
 
@@ -435,8 +501,9 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     _check_search(robot.links, controller, simulation)
     hardware = hardware_section(data["hardware"], robot.links) if "hardware" in data else None
     plant = _plant(data["plant"], controller) if "plant" in data else PlantSection()
+    ros = ros_section(data["ros"], robot.links) if "ros" in data else None
     return Scenario(
-        robot, initial, desired, obstacle, controller, simulation, name, hardware, plant
+        robot, initial, desired, obstacle, controller, simulation, name, hardware, plant, ros
     )
 
 
@@ -503,6 +570,16 @@ def hardware_section(raw: object, links: int) -> HardwareSection:
         if any(v not in (1.0, -1.0) for v in values):
             raise ConfigurationError(f"hardware.{key}", f"must hold 1 or -1, got {list(values)}")
     return replace(section, protocol=int(section.protocol))
+
+
+def ros_section(raw: object, links: int) -> RosSection:
+    """Validate a ``[ros]`` table for a ``links``-link snake (defaults filled in: joints
+    ``yaw_joint_1..``, ``pitch_joint_2..``, ros2_control's topic names)."""
+    section = read_table(RosSection, raw, "ros", {"links - 1": links - 1})
+    repeated = sorted(set(section.yaw_joints) & set(section.pitch_joints))
+    if repeated:
+        raise ConfigurationError("ros.pitch_joints", f"joints {repeated} are also yaw joints")
+    return section
 
 
 def _simulation(raw: object) -> SimulationSection:
@@ -605,3 +682,9 @@ def hardware_keys_markdown() -> str:
     """The Markdown table of the ``[hardware]`` keys (docs/snake.md:
     ``docs/snippets/snake-hardware-keys.md``)."""
     return settings_table(HardwareSection, "hardware")
+
+
+def ros_keys_markdown() -> str:
+    """The Markdown table of the ``[ros]`` keys (docs/ros.md:
+    ``docs/snippets/snake-ros-keys.md``)."""
+    return settings_table(RosSection, "ros")

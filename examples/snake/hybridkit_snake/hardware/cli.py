@@ -10,6 +10,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -246,15 +247,22 @@ def _hardware(arguments: argparse.Namespace, scenario: Scenario, out: Path) -> i
     return 0
 
 
-def _stopped(error: HardwareError, experiment: Experiment | None, out: Path) -> int:
-    """Write what a stopped run gathered (an empty run if it had not started) and say why."""
+def _stopped(
+    error: HardwareError,
+    experiment: Experiment | None,
+    out: Path,
+    summary_of: Callable[[RealTimeRun, Experiment], dict[str, Any]] | None = None,
+    summary_keys: Sequence[str] | None = None,
+) -> int:
+    """Write what a stopped run gathered (an empty run if it had not started) and say why
+    (``summary_of`` and ``summary_keys`` make another command's summary)."""
     run = error.run
     if isinstance(run, RealTimeRun) and experiment is not None:
-        write_hardware_outputs(run, experiment, out)
+        write_hardware_outputs(run, experiment, out, summary_of)
     elif experiment is not None:
-        write_hardware_outputs(not_started(experiment, error.reason), experiment, out)
+        write_hardware_outputs(not_started(experiment, error.reason), experiment, out, summary_of)
     else:
-        write_not_started_summary(out / "summary.json", error.reason)
+        write_not_started_summary(out / "summary.json", error.reason, summary_keys)
     print(f"hybridkit-snake: robot stopped: {error.reason}", file=sys.stderr)
     return 1
 

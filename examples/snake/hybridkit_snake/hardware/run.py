@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -215,18 +215,29 @@ def not_started(experiment: Experiment, reason: str) -> RealTimeRun:
     return RealTimeRun(Recorder(experiment.system).result(seed, reason), 0.0, 0, ())
 
 
-def write_not_started_summary(path: Path, reason: str) -> None:
-    """``summary.json`` of a run stopped before its scenario was even built."""
-    summary: dict[str, Any] = dict.fromkeys(HARDWARE_SUMMARY_KEYS)
-    summary.update(cycles=0, stopped_by=reason, torque_off_problems=[])
+def write_not_started_summary(path: Path, reason: str, keys: Sequence[str] | None = None) -> None:
+    """``summary.json`` (of ``keys``, a hardware run's by default) of a run stopped before
+    its scenario was even built."""
+    summary: dict[str, Any] = dict.fromkeys(HARDWARE_SUMMARY_KEYS if keys is None else keys)
+    summary.update(cycles=0, stopped_by=reason)
+    for problems in ("torque_off_problems", "stop_problems"):
+        if problems in summary:
+            summary[problems] = []
     path.write_text(json.dumps(summary, indent=2) + "\n")
 
 
-def write_hardware_outputs(run: RealTimeRun, experiment: Experiment, out: Path) -> dict[str, Any]:
+def write_hardware_outputs(
+    run: RealTimeRun,
+    experiment: Experiment,
+    out: Path,
+    summary_of: Callable[[RealTimeRun, Experiment], dict[str, Any]] | None = None,
+) -> dict[str, Any]:
     """``trajectory.csv`` (the result, as ``simulate`` writes it:
     [`hybridkit.SimulationResult.save_csv`][hybridkit.records.result.SimulationResult.save_csv]),
     ``telemetry.csv`` (the first columns of the trajectory, every telemetry channel and
-    ``decision_late``, one row per cycle) and ``summary.json``; return the summary."""
+    ``decision_late``, one row per cycle) and ``summary.json`` (``summary_of``'s, the
+    [`hardware_summary`][hybridkit_snake.hardware.run.hardware_summary] by default);
+    return the summary."""
     out.mkdir(parents=True, exist_ok=True)
     result = run.result
     result.save_csv(out / "trajectory.csv")
@@ -243,6 +254,9 @@ def write_hardware_outputs(run: RealTimeRun, experiment: Experiment, out: Path) 
         "hybridkit-snake telemetry: one row per control cycle",
         integrity=True,
     )
-    summary = {key: hardware_summary(run, experiment)[key] for key in HARDWARE_SUMMARY_KEYS}
+    if summary_of is None:
+        summary = {key: hardware_summary(run, experiment)[key] for key in HARDWARE_SUMMARY_KEYS}
+    else:
+        summary = summary_of(run, experiment)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
