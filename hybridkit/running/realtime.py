@@ -132,7 +132,8 @@ class RealTimeRun:
             actuators' telemetry and ``cycle_s`` among the channels, and every decision;
             ``stopped_by`` says why it ended early (empty if it ran its duration).
         achieved_rate_hz: Cycles per second of wall time.
-        overruns: Cycles that took longer than the period.
+        overruns: Cycles whose work (measurement, control, command and recording) took
+            longer than the period.
         stop_problems: What
             [`Actuators.stop`][hybridkit.running.realtime.Actuators.stop] could not
             confirm.
@@ -232,10 +233,13 @@ class RealTimePlant:
             self.goals = self.actuators.command(self.goals + u * period, mode, period)
             elapsed = self.clock() - now
             recorder.sample(t, evaluation, u, {**self.actuators.telemetry(), "cycle_s": elapsed})
-            if elapsed > period:
+            # the next cycle starts one period after this one did: the recording's time
+            # (its channels, the log, a node's topics) is inside the period, not after it
+            remaining = now + period - self.clock()
+            if remaining < 0.0:
                 self.overruns += 1
             else:
-                self.sleep(period - elapsed)
+                self.sleep(remaining)
 
     def achieved_rate(self, cycles: int) -> float:
         """Cycles per second of wall time since
