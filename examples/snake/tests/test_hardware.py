@@ -170,7 +170,12 @@ def start_at_q0(emulator, experiment):
     hardware = experiment.scenario.hardware_or_default
     for angle, servo_id in zip(experiment.q0[3:], hardware.yaw_ids, strict=True):
         servo = emulator.servos[servo_id]
-        servo.position = float(emulator.model.radians_to_steps(angle))
+        steps = emulator.model.radians_to_steps(angle)
+        servo.position = float(steps)
+        # the registers too: a loaded machine may serve the first read before the
+        # emulator's motion thread has copied the position into them
+        servo.set("present_position", steps)
+        servo.set("goal_position", steps)
 
 
 class LoopClock:

@@ -132,9 +132,13 @@ def run_with_stream(scenario, obstacle, duration, measured_pose=False, **faults)
             )
             with ServoBusEmulator(MX64_PROTOCOL_1, hardware.servo_ids, observer=body) as emulator:
                 for angle, servo_id in zip(experiment.q0[3:], hardware.yaw_ids, strict=True):
-                    emulator.servos[servo_id].position = float(
-                        emulator.model.radians_to_steps(angle)
-                    )
+                    # the registers too: the emulator's motion thread copies the position
+                    # into them, but a loaded machine may run the first read before it does
+                    # (a straight snake, singular in every mode)
+                    steps = emulator.model.radians_to_steps(angle)
+                    emulator.servos[servo_id].position = float(steps)
+                    emulator.servos[servo_id].set("present_position", steps)
+                    emulator.servos[servo_id].set("goal_position", steps)
                 bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
                 try:
                     source = measured.pose if measured_pose else SimulatedPoseSource(pose)
@@ -149,7 +153,9 @@ def run_with_stream(scenario, obstacle, duration, measured_pose=False, **faults)
 
 
 def test_the_loop_avoids_the_obstacle_as_measured():
-    scenario = live_scenario()
+    # 0.3 s, not 0.1: the fake stream is a thread of this process, which a loaded
+    # machine may hold back (the staleness itself is the next test's)
+    scenario = live_scenario(max_obstacle_age=0.3)
     script = build_experiment(scenario, CompilationCache(None)).obstacle
     _, run, error, torque, _ = run_with_stream(scenario, lambda t: script.center(t), 4.0)
     assert error is None, error
