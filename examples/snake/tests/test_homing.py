@@ -11,7 +11,7 @@ from hybridkit_snake import build_experiment, parse_scenario
 from hybridkit_snake.cli import bundled_scenario
 from hybridkit_snake.hardware import ServoBus, ServoBusEmulator
 from hybridkit_snake.hardware.emulated_body import EmulatedBody
-from hybridkit_snake.hardware.homing import HomingSettings
+from hybridkit_snake.hardware.homing import HomingSettings, home
 from hybridkit_snake.hardware.mx64 import MX64_PROTOCOL_1
 from hybridkit_snake.hardware.run import run_hardware
 
@@ -54,8 +54,7 @@ def test_homing_brings_the_joints_to_the_start_shape_and_the_run_goes_on():
     emulator, body = straight_robot(chosen)
     with emulator:
         bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
-        patient = HomingSettings(settle_s=60.0)  # a hang detector: see the test below
-        run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 1.0, homing=patient)
+        run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 1.0)
         assert torque(emulator) == {0}  # the run's own end
     assert run.stopped_by == ""
     first = run.result.phi[0]
@@ -87,6 +86,44 @@ def test_joints_that_do_not_arrive_stop_the_robot():
         assert torque(emulator) == {0}
 
 
+class Joints:
+    """Joints that follow their goals exactly (``stuck`` ones stay), on a clock that
+    moves ``cycle`` seconds per command: a loop whose cycles run late."""
+
+    def __init__(self, start, cycle, stuck=()):
+        self.phi, self.cycle, self.stuck, self.now = np.array(start, float), cycle, stuck, 0.0
+
+    def read(self):
+        return self.phi.copy()
+
+    def command(self, goals, mode, period):
+        moving = [i for i in range(self.phi.size) if i not in self.stuck]
+        self.phi[moving] = goals[moving]
+        self.now += self.cycle
+        return goals
+
+
+def test_homing_counts_its_allowance_in_cycles_so_late_cycles_do_not_fail_it():
+    shape = np.array([-0.5, -0.5, 0.5, 0.5, 0.5])
+    settings = HomingSettings(speed=0.3, settle_s=0.5)
+    # each cycle takes 5 periods: 1.67 s of ramp at 10 ms steps lasts 8.3 s of clock,
+    # beyond the 2.2 s a wall-clock allowance gave
+    late = Joints(np.zeros(5), cycle=0.05)
+    report = home(late.read, late.command, shape, None, 0.01, settings, lambda: late.now, sleep)
+    assert np.abs(late.phi - shape).max() <= settings.tolerance
+    # the ramp's own length: within tolerance after (0.5 rad - tolerance) / 3 mrad cycles
+    assert report.cycles == math.ceil((0.5 - settings.tolerance) / (0.3 * 0.01))
+    assert report.duration_s == pytest.approx(report.cycles * 0.05)
+    # a joint that never moves fails after the allowance's cycles, whatever the clock
+    stuck = Joints(np.zeros(5), cycle=0.0, stuck=(2,))
+    with pytest.raises(HardwareError, match=r"yaw joint 3 \(phi_3\) is at 0\.0 deg after 217"):
+        home(stuck.read, stuck.command, shape, None, 0.01, settings, lambda: stuck.now, sleep)
+
+
+def sleep(seconds):
+    pass
+
+
 def test_an_optimal_hardware_run_decides_ahead_and_reports_its_cycles(tmp_path):
     """Optimal switching on the emulated robot: decisions from the worker process, the
     cycle percentiles and the late count in summary.json, the late flag in telemetry."""
@@ -97,10 +134,7 @@ def test_an_optimal_hardware_run_decides_ahead_and_reports_its_cycles(tmp_path):
     emulator, body = straight_robot(chosen)
     with emulator:
         bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
-        # homing's allowance is wall-clock while its ramp advances per cycle, so a
-        # loaded machine's late cycles can outlast it: here it is a hang detector
-        patient = HomingSettings(settle_s=60.0)
-        run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 4.5, homing=patient)
+        run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 4.5)
     summary = write_hardware_outputs(run, chosen, tmp_path)
     assert tuple(summary) == HARDWARE_SUMMARY_KEYS
     decisions = run.result.decisions

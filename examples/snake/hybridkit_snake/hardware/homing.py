@@ -7,7 +7,9 @@ joints cannot reach (beyond ``[hardware] yaw_limit``), naming the joint and the 
 before any servo moves; then, torque on, it moves every yaw goal towards the shape at
 most ``speed`` rad/s with the initial mode's wheels down (Table 1), reading the joints
 each cycle. It returns once every joint is within ``tolerance`` of its target, and fails
-if that takes longer than the slowest joint needs at ``speed`` plus ``settle_s``.
+if that takes more cycles than the slowest joint needs at ``speed`` plus ``settle_s``
+(counted in control periods: the goals advance per cycle, so the allowance does too,
+and a loop whose cycles run late homes later but is not failed for it).
 
 [`SnakeServoActuators`][hybridkit_snake.hardware.actuators.SnakeServoActuators] homes in
 its ``start``, so homing runs inside
@@ -88,16 +90,19 @@ def home(
     phi = read()
     goals = phi.copy()
     allowed = float(np.max(np.abs(shape - phi))) / settings.speed + settings.settle_s
+    allowed_cycles = math.ceil(allowed / period)
     cycles = 0
     while True:
         error = np.abs(shape - phi)
         if float(error.max()) <= settings.tolerance:
             return HomingReport(clock() - started, float(error.max()), cycles)
-        if clock() - started > allowed:
+        if cycles >= allowed_cycles:
             worst = int(np.argmax(error))
             raise HardwareError(
                 f"homing: yaw joint {worst + 1} (phi_{worst + 1}) is at "
-                f"{math.degrees(phi[worst]):.1f} deg after {clock() - started:.1f} s, "
+                f"{math.degrees(phi[worst]):.1f} deg after {cycles} cycles "
+                f"({allowed:.1f} s of {1e3 * period:g} ms periods allowed; "
+                f"{clock() - started:.1f} s passed), "
                 f"{math.degrees(error[worst]):.1f} deg from its start angle "
                 f"{math.degrees(shape[worst]):.1f} deg (tolerance "
                 f"{math.degrees(settings.tolerance):.1f} deg)"
