@@ -212,3 +212,24 @@ def test_a_changed_byte_in_a_chunk_is_refused_by_name(result, tmp_path):
         else:  # a byte the reader does not check (an index, padding): the samples are whole
             np.testing.assert_array_equal(back.q, result.q[: back.times.size])
     assert refusals
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"radius": 0.0}, "radius must be > 0, got 0.0"),
+        ({"radius": float("nan")}, "radius must be finite"),
+        ({"height": -0.1}, "height must be > 0"),
+        ({"x_channel": ""}, "Disc x_channel must be a non-empty string"),
+        ({"rgba": (1.0, 0.0, 0.0)}, r"Disc rgba must be 4 numbers in \[0, 1\]"),
+        ({"rgba": (1.0, 0.0, 0.0, 2.0)}, r"Disc rgba must be 4 numbers in \[0, 1\]"),
+    ],
+)
+def test_a_disc_refuses_a_size_or_colour_it_cannot_draw(changes, message):
+    from hybridkit import Disc
+    from hybridkit.errors import HybridkitError
+
+    arguments = {"name": "obstacle", "x_channel": "x_ob", "y_channel": "y_ob", "radius": 0.03}
+    with pytest.raises(HybridkitError, match=message):
+        Disc(**{**arguments, **changes})
+    assert Disc(**arguments).radius == 0.03

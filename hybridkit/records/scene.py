@@ -25,7 +25,7 @@ from hybridkit.errors import ParameterError
 from hybridkit.modes.space import ModeSpace
 from hybridkit.records import foxglove
 from hybridkit.symbolic.compiled_model import CompiledModel
-from hybridkit.validation import FloatArray
+from hybridkit.validation import FloatArray, positive_float
 
 WORLD = "world"
 TOUCHING: foxglove.Color = (0.15, 0.7, 0.25, 1.0)
@@ -52,6 +52,17 @@ class Disc:
     radius: float
     height: float = 0.1
     rgba: foxglove.Color = (0.85, 0.2, 0.2, 0.8)
+
+    def __post_init__(self) -> None:
+        for key in ("name", "x_channel", "y_channel"):
+            if not isinstance(getattr(self, key), str) or not getattr(self, key):
+                raise ParameterError(
+                    f"Disc {key} must be a non-empty string, got {getattr(self, key)!r}"
+                )
+        positive_float("radius", self.radius)
+        positive_float("height", self.height)
+        if len(self.rgba) != 4 or not all(0.0 <= float(c) <= 1.0 for c in self.rgba):
+            raise ParameterError(f"Disc rgba must be 4 numbers in [0, 1], got {self.rgba!r}")
 
 
 @dataclass(frozen=True)
