@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hybridkit import SimulationResult
+from hybridkit import FloatArray, SimulationResult
 from hybridkit_snake.experiment import Experiment, SnakeRun
+from hybridkit_snake.robot import default_joint_limit
 
 CONTACT_TOLERANCE = 1e-12
 """[m]: a collision event is located to about this, from either side."""
@@ -34,10 +36,59 @@ SUMMARY_KEYS = (
     "max_abs_joint_angle",
     "max_lateral_slip",
     "peak_joint_acceleration",
+    "path_progress",
+    "robot_success",
     "wall_time_s",
     "stopped_by",
 )
 """The keys of a simulated run's ``summary.json``, in order."""
+
+PROGRESS_REQUIRED = 0.9
+"""The least ``path_progress`` of a run the robot criterion counts as a success."""
+
+
+def path_progress(
+    head: FloatArray,
+    start: Sequence[float],
+    rate: Sequence[float],
+    duration: float,
+) -> float | None:
+    """The head's progress along the desired path over its nominal length: the head's
+    displacement from ``w_d(0)`` along the path's direction, over ``|rate_xy| duration``
+    (1 where it ends where ``w_d(duration)`` is, 0 where it started, negative behind it);
+    None for a path that does not move (``rate_xy = 0``) or no sample.
+
+    Args:
+        head: ``(x, y)`` of the head at the run's last sample [m].
+        start: ``w_d(0)`` (its ``x``, ``y`` are read).
+        rate: ``w'_d`` (its ``x``, ``y`` are read).
+        duration: The run's nominal duration [s].
+    """
+    velocity = np.asarray(rate[:2], dtype=float)
+    speed = float(np.hypot(*velocity))
+    if not speed > 0.0 or not duration > 0.0 or not np.all(np.isfinite(head)):
+        return None
+    along = (np.asarray(head, dtype=float) - np.asarray(start[:2], dtype=float)) @ velocity
+    return float(along / speed / (speed * duration))
+
+
+def robot_success(summary: Mapping[str, Any], joint_limit: float) -> bool:
+    """The robot's criterion: no obstacle collision, no self-collision (wheels
+    included), every joint inside the geometric ``joint_limit`` [rad] (the wheels'
+    touching bend less its margin,
+    [`default_joint_limit`][hybridkit_snake.robot.default_joint_limit]) and
+    ``path_progress`` at least
+    [`PROGRESS_REQUIRED`][hybridkit_snake.summary.PROGRESS_REQUIRED] by the end."""
+    progress = summary.get("path_progress")
+    angle = summary.get("max_abs_joint_angle")
+    return bool(
+        not summary.get("collided")
+        and not summary.get("self_collided")
+        and angle is not None
+        and angle <= joint_limit
+        and progress is not None
+        and progress >= PROGRESS_REQUIRED
+    )
 
 
 def summarize(run: SnakeRun) -> dict[str, Any]:
@@ -49,7 +100,10 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
     [`CONTACT_TOLERANCE`][hybridkit_snake.summary.CONTACT_TOLERANCE]), ``min_clearance``
     the least such gap, ``min_center_distance`` the paper's ``d_min``; tracking errors
     are ``|w - w_d|``; ``stopped_by`` is why the run ended early ("" if it ran its
-    duration). The motion measures
+    duration). ``path_progress`` is the head's progress along the desired path over its
+    nominal length ([`path_progress`][hybridkit_snake.summary.path_progress]),
+    ``robot_success`` the robot's criterion
+    ([`robot_success`][hybridkit_snake.summary.robot_success]). The motion measures
     ([`motion_statistics`][hybridkit_snake.summary.motion_statistics]) say whether a
     robot could make the run. A run with no sample has null measures; ``wall_time_s`` is
     null when Ctrl-C cut the run short.
@@ -65,6 +119,7 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
             switches=decision_statistics(result)["switches"],
             modes_used=[],
             self_collided=False,
+            robot_success=False,
             wall_time_s=_finite_or_none(run.wall_time_s),
             stopped_by=result.stopped_by,
         )
@@ -86,6 +141,12 @@ def summarize(run: SnakeRun) -> dict[str, Any]:
         "wall_time_s": _finite_or_none(run.wall_time_s),
         "stopped_by": result.stopped_by,
     }
+    scenario = run.experiment.scenario
+    desired, duration = scenario.desired, scenario.simulation.duration
+    summary["path_progress"] = path_progress(
+        result.w[-1, :2], desired.start, desired.rate, duration
+    )
+    summary["robot_success"] = robot_success(summary, default_joint_limit(scenario.robot.geometry))
     return {key: summary[key] for key in SUMMARY_KEYS}
 
 

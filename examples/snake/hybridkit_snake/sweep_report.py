@@ -1,8 +1,14 @@
-"""A sweep's report, from its Parquet data alone: success rates and distributions.
+"""A sweep's report, from its Parquet data alone: success rates, paired differences and
+distributions.
 
-A run *succeeds* when it ran (``status = "ok"``), did not collide and was not stopped
-early (an empty ``stopped_by``). ``report.md`` gives, per strategy, the success rate
-with its 95 % Wilson score interval, then the success rate against each varied key
+A run *succeeds* when it ran (``status = "ok"``) and meets the robot's criterion
+(``robot_success``: no collision, no self-collision, the joints inside the geometric
+limit, 90 % of the path's progress; a sweep written before that column existed falls
+back to "did not collide and was not stopped early"). ``report.md`` gives, per strategy,
+the success rate with its 95 % Wilson score interval; then, for every two strategies,
+their paired difference on the scenes both ran (the sweep runs every strategy on the
+same drawn scenes) with the exact McNemar test's p-value; then the success rate against
+each varied key
 (numeric keys in quintile bins, others by value), and figures of both and of the
 distributions of the least clearance, the least ``det(A~^T A~)`` and the median
 decision time. The varied keys are the columns that are neither a run's bookkeeping
@@ -13,6 +19,8 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from dataclasses import dataclass
+from itertools import combinations
 from pathlib import Path
 from typing import Any
 
@@ -37,8 +45,57 @@ def wilson_interval(successes: int, count: int) -> tuple[float, float]:
 
 
 def succeeded(row: dict[str, Any]) -> bool:
-    """Ran, did not collide, was not stopped early."""
-    return row["status"] == "ok" and not row.get("collided") and not row.get("stopped_by")
+    """Ran and met the robot's criterion (``robot_success``); for a row without that
+    column, ran, did not collide and was not stopped early."""
+    if row["status"] != "ok":
+        return False
+    if "robot_success" in row:
+        return bool(row["robot_success"])
+    return not row.get("collided") and not row.get("stopped_by")
+
+
+def scene_of(row: dict[str, Any]) -> str:
+    """The scene a run played: its run id's number (``"optimal-000012"`` -> ``"000012"``),
+    the same for every strategy of a paired sweep."""
+    return str(row["run_id"]).rsplit("-", 1)[-1]
+
+
+@dataclass(frozen=True)
+class PairedDifference:
+    """Two strategies on the scenes both ran.
+
+    Attributes:
+        scenes: How many scenes both ran.
+        first_only: Scenes the first succeeded on and the second did not.
+        second_only: Scenes the second succeeded on and the first did not.
+        p_value: The exact (binomial) McNemar test's two-sided p-value of
+            ``first_only`` against ``second_only`` (1 when both are 0).
+    """
+
+    scenes: int
+    first_only: int
+    second_only: int
+    p_value: float
+
+    @property
+    def difference(self) -> float:
+        """The first's success rate less the second's, on these scenes."""
+        return (self.first_only - self.second_only) / self.scenes if self.scenes else 0.0
+
+
+def paired_difference(
+    first: list[dict[str, Any]], second: list[dict[str, Any]]
+) -> PairedDifference:
+    """[`PairedDifference`][hybridkit_snake.sweep_report.PairedDifference] of two
+    strategies' rows, paired by [`scene_of`][hybridkit_snake.sweep_report.scene_of]."""
+    mine = {scene_of(r): succeeded(r) for r in first}
+    theirs = {scene_of(r): succeeded(r) for r in second}
+    shared = sorted(set(mine) & set(theirs))
+    first_only = sum(mine[s] and not theirs[s] for s in shared)
+    second_only = sum(theirs[s] and not mine[s] for s in shared)
+    discordant = first_only + second_only
+    p = binomtest(first_only, discordant, 0.5).pvalue if discordant else 1.0
+    return PairedDifference(len(shared), first_only, second_only, float(p))
 
 
 def varied_keys(rows: list[dict[str, Any]]) -> list[str]:
@@ -81,7 +138,13 @@ def write_report(folder: Path) -> Path:
         "# Sweep report",
         "",
         f"{len(rows)} runs; {sum(r['status'] != 'ok' for r in rows)} failed to run. A run "
-        "succeeds when it ran its whole duration with no collision.",
+        + (
+            "succeeds when it meets the robot's criterion (`robot_success`: no collision, "
+            "no self-collision, the joints inside the geometric limit, at least 90 % of "
+            "the path's progress)."
+            if any("robot_success" in r for r in rows)
+            else "succeeds when it ran its whole duration with no collision."
+        ),
         "",
         "| strategy | runs | successes | success rate | 95 % interval (Wilson) |",
         "| --- | --- | --- | --- | --- |",
@@ -106,6 +169,22 @@ def write_report(folder: Path) -> Path:
     figure.savefig(folder / "success_by_strategy.png", dpi=110)
     plt.close(figure)
     lines += ["", "![success rate by strategy](success_by_strategy.png)"]
+    if len(strategies) > 1:
+        lines += [
+            "",
+            "## Paired differences",
+            "",
+            "Each two strategies on the scenes both ran; p is the exact McNemar test's.",
+            "",
+            "| first | second | scenes | first only | second only | difference | p |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for first, second in combinations(strategies, 2):
+            paired = paired_difference(by_strategy[first], by_strategy[second])
+            lines.append(
+                f"| {first} | {second} | {paired.scenes} | {paired.first_only} | "
+                f"{paired.second_only} | {paired.difference:+.3f} | {paired.p_value:.3g} |"
+            )
     for key in varied_keys(rows):
         labels, index = _bins([r[key] for r in rows])
         lines += ["", f"## Success rate against `{key}`", ""]

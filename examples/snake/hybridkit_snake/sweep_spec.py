@@ -16,8 +16,11 @@
 
 Draws are ``uniform = [low, high]``, ``normal = [mean, sd]`` or ``choice = [...]``. The
 runs are every strategy times every grid point times ``runs`` draws (one when nothing
-is drawn). Run ``i`` gets the ``i``-th seed of ``SeedSequence(seed)``: its draws and its
-simulation seed come from it, so a sweep's table does not depend on how it is run.
+is drawn). The scenes are paired: scene ``i`` (a grid point and a draw) gets the
+``i``-th seed of ``SeedSequence(seed)``, its draws and its simulation seed come from
+it, and every strategy runs it (run ``"<strategy>-<i>"``; the strategy is not in the
+draw), so strategies are compared on the same scenes and a sweep's table does not
+depend on how it is run.
 Every run's scenario is built and validated before any run starts, so an unknown key,
 a bad distribution or an out-of-range value is refused naming the key.
 """
@@ -59,8 +62,10 @@ class SweepSpec:
     @property
     def identity(self) -> str:
         """A hash of everything that decides the runs' rows: the base scenario, the
-        strategies, the grid, the draws, the number of runs and the master seed."""
+        strategies, the grid, the draws, the number of runs, the master seed and how
+        scenes are drawn (paired)."""
         content = {
+            "pairing": "scene",
             "base": self.base,
             "scenario": self.scenario_name,
             "runs": self.runs,
@@ -78,22 +83,28 @@ class SweepSpec:
         return (*self.grid, *self.draws)
 
     def sweep_runs(self) -> list[SweepRun]:
-        """Every run, in order, with its parameters and seed."""
+        """Every run, in order (strategy by strategy, scene by scene), with its
+        parameters and seed: scene ``i``'s draws and seed are the same for every
+        strategy."""
         points = sweep_grid(self.grid)
         per_point = self.runs if self.draws else 1
-        count = len(self.strategies) * len(points) * per_point
-        seeds = spawn_seeds(self.seed, count)
-        runs = []
-        for index in range(count):
-            strategy = self.strategies[index // (len(points) * per_point)]
-            point = points[(index // per_point) % len(points)]
-            rng = np.random.default_rng(seeds[index])
-            drawn = {
-                key: _draw(rng, kind, argument) for key, (kind, argument) in self.draws.items()
-            }
-            parameters = {"strategy": strategy, **point, **drawn}
-            runs.append(SweepRun(f"{strategy}-{index:06d}", parameters, seeds[index]))
-        return runs
+        scenes = len(points) * per_point
+        seeds = spawn_seeds(self.seed, scenes)
+        drawn = []
+        for scene in range(scenes):
+            rng = np.random.default_rng(seeds[scene])
+            drawn.append(
+                {key: _draw(rng, kind, argument) for key, (kind, argument) in self.draws.items()}
+            )
+        return [
+            SweepRun(
+                f"{strategy}-{scene:06d}",
+                {"strategy": strategy, **points[scene // per_point], **drawn[scene]},
+                seeds[scene],
+            )
+            for strategy in self.strategies
+            for scene in range(scenes)
+        ]
 
     def scenario_of(self, parameters: Mapping[str, Any], seed: int) -> Scenario:
         """The scenario of one run (raises ConfigurationError naming a bad key)."""

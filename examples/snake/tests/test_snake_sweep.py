@@ -105,7 +105,14 @@ def test_a_cluster_a_local_cluster_and_one_worker_give_one_table(tmp_path):
     assert len(cluster) == 6
     assert {row["status"] for row in cluster} == {"ok"}
     assert cluster == table(tmp_path / "local") == table(tmp_path / "one")
-    assert (tmp_path / "cluster" / "report.md").read_text().startswith("# Sweep report")
+    report = (tmp_path / "cluster" / "report.md").read_text()
+    assert report.startswith("# Sweep report")
+    assert "## Paired differences" in report
+    assert "| fixed | optimal | 2 |" in report  # both scenes, paired
+    # the strategies played the same drawn scenes
+    radius = {(row["strategy"], row["run_id"][-6:]): row["obstacle.radius"] for row in cluster}
+    for scene in ("000000", "000001"):
+        assert radius["fixed", scene] == radius["random", scene] == radius["optimal", scene]
 
 
 def test_a_sweep_killed_half_way_and_run_again_has_every_run_once(tmp_path):
