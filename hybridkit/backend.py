@@ -14,9 +14,12 @@ import math
 import threading
 from collections.abc import Callable, Sequence
 
+import numpy as np
+
 from hybridkit.errors import ParameterError
 from hybridkit.kernels import prediction as compiled_prediction
 from hybridkit.kernels.closed_loop import CompiledClosedLoop
+from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.modes.space import Mode
 from hybridkit.prediction.batch import predict_batch_numpy
 from hybridkit.prediction.outcome import Prediction
@@ -27,6 +30,7 @@ from hybridkit.validation import FloatArray
 __all__ = [
     "CompiledClosedLoop",
     "closed_loop",
+    "flow_margins",
     "predict",
     "predict_batch",
     "predict_serially",
@@ -133,3 +137,23 @@ def predict_serially(serial: bool = True) -> None:
     ([`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]) must
     leave the loop its core."""
     compiled_prediction.predict_serially(serial)
+
+
+def flow_margins(system: HybridSystem) -> Callable[[ModeKinematics, float], FloatArray]:
+    """A function of ``(kinematics, t)`` giving every flow guard's margin, in
+    ``system.flow_guards``' order: compiled where ``system``'s backend report says
+    numba (the glue's ``guard_margins``, equal to the numpy margins to rounding), each
+    guard's numpy ``margin`` otherwise. What a run records per sample."""
+    guards = system.flow_guards
+    if guards and system.backend_report().backend == "numba":
+        compiled = compiled_prediction.compiled_guard_margins(system)
+
+        def margins(kinematics: ModeKinematics, t: float) -> FloatArray:
+            return compiled(kinematics.q, kinematics.mode).copy()
+
+        return margins
+
+    def numpy_margins(kinematics: ModeKinematics, t: float) -> FloatArray:
+        return np.array([guard.margin(kinematics, t) for guard in guards], dtype=float)
+
+    return numpy_margins

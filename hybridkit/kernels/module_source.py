@@ -15,7 +15,9 @@ loop:
   [`hybridkit.kernels.prediction`][hybridkit.kernels.prediction]), with the early exits
   of the numpy path ([`hybridkit.prediction.batch`][hybridkit.prediction.batch]) in the
   same order; ``predict_serial`` and ``predict_parallel`` (``prange`` over candidates);
-- ``closed_loop_rate``: eqs. (5) and (3) in one mode at one configuration.
+- ``closed_loop_rate``: eqs. (5) and (3) in one mode at one configuration;
+- ``guard_margins``: every flow guard's margin at one configuration in one mode (what a
+  run records per sample; compiled on its first call).
 
 The kernels are not imported by the text:
 [`injected`][hybridkit.kernels.module_source.injected] names them, and the loader puts
@@ -247,6 +249,23 @@ def predict_parallel({inputs}):
 
 
 @njit(cache=True)
+def _margins(q, det, mask, constants, support, centre, ends, work, indices, flags, out):
+{margins}    return
+
+
+@njit(cache=True)
+def guard_margins(q, mask, constants, out):
+    A, B, dA, At, Bt, active_rows, G, L, work, Gm, unit, packed, right, scratch, column = (
+        evaluation_workspace(ROWS, N_W, N_PHI, N_Q)
+    )
+    support, centre, ends, guard_work, indices, flags = guard_workspace(
+        N_POINTS, N_BODIES, DIMENSION, N_Q, N_W
+    )
+    count, det, factored = _evaluate(q, mask, active_rows, A, B, dA, At, Bt, G, L)
+    _margins(q, det, mask, constants, support, centre, ends, guard_work, indices, flags, out)
+
+
+@njit(cache=True)
 def closed_loop_rate(q, mask, v, p, constants, k_n, rcond, q_rate, gradient, info):
     A, B, dA, At, Bt, active_rows, G, L, work, Gm, unit, packed, right, scratch, column = (
         evaluation_workspace(ROWS, N_W, N_PHI, N_Q)
@@ -275,6 +294,11 @@ _COST_EXPRESSION = (
     "    value += constants[{c0}] * term\n"
     "    for i in range(N_Q):\n"
     "        gradient[i] += constants[{c0}] * work[i]\n"
+)
+_MARGIN = (
+    "    out[{index}] = guard_{index}(\n"
+    "        q, det, mask, constants[{c0}:{c1}], support, centre, ends, work, indices, flags\n"
+    "    )\n"
 )
 _GUARD = (
     "    margin = guard_{index}(\n"
@@ -316,7 +340,7 @@ def _cost_term(index: int, term: PlannedTerm) -> str:
     return _COST_KERNEL.format(**slices)
 
 
-def _guards(plan: KernelPlan) -> str:
+def _guards(plan: KernelPlan, template: str = _GUARD) -> str:
     parts, support, bodies = [], False, False
     for index, term in enumerate(plan.guards):
         if term.form.needs_support and not support:
@@ -326,7 +350,7 @@ def _guards(plan: KernelPlan) -> str:
         if term.form.needs_bodies and not bodies:
             parts.append("    collision_ends_kernel(q, ends)\n")
             bodies = True
-        parts.append(_GUARD.format(index=index, c0=term.offset, c1=term.offset + term.size))
+        parts.append(template.format(index=index, c0=term.offset, c1=term.offset + term.size))
     return "".join(parts)
 
 
@@ -361,6 +385,7 @@ def module_source(plan: KernelPlan, model: CompiledModel) -> str:
         _BODY.format(
             cost_terms=cost_terms,
             guards=_guards(plan),
+            margins=_guards(plan, _MARGIN),
             completed_status=STATUS_COMPLETED,
             bounded_status=STATUS_BOUNDED,
             guard_status=STATUS_GUARD,

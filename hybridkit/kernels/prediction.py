@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import os
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from types import ModuleType
 
 import numpy as np
@@ -175,6 +175,27 @@ def compiled_predict_batch(
     return tuple(predictions)
 
 
+def compiled_guard_margins(system: HybridSystem) -> Callable[[FloatArray, Mode], FloatArray]:
+    """Every flow guard's margin at ``(q, mode)``, in ``system.flow_guards``' order,
+    from the glue's ``guard_margins`` (for a system whose backend report says numba).
+
+    The function returned reuses one output array: copy what it returns to keep it.
+    """
+    plan = kernel_plan(system, system.cost.predicted(0.0, "frozen"))
+    module = kernel_module(system, plan)
+    constants, rows = plan.constants, system.model.n_constraints
+    out = np.zeros(len(plan.guards))
+    mask = np.zeros(rows)
+
+    def margins(q: FloatArray, mode: Mode) -> FloatArray:
+        mask[:] = 0.0
+        mask[list(mode.rows)] = 1.0
+        module.guard_margins(np.ascontiguousarray(q, dtype=float), mask, constants, out)
+        return out
+
+    return margins
+
+
 def _tracking(
     system: HybridSystem, q0: FloatArray, t0: float, times: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
@@ -217,6 +238,10 @@ def warm_up(system: HybridSystem) -> None:
                 plan, np.zeros(model.n_phi), stages, index, masks, np.full(1, 0.1), np.inf
             )
             run(*inputs)
+        if plan.guards:  # what a run records per sample
+            module.guard_margins(
+                np.zeros(n_q), np.ones(rows), plan.constants, np.zeros(len(plan.guards))
+            )
         module.closed_loop_rate(
             np.zeros(n_q),
             np.ones(rows),

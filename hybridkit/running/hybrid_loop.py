@@ -27,12 +27,14 @@ from typing import Literal, Protocol
 import numpy as np
 
 from hybridkit import stop_signals
+from hybridkit.backend import flow_margins
 from hybridkit.errors import (
     HybridkitError,
     ParameterError,
     RunInterrupted,
     TrackingResidualWarning,
 )
+from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.modes.space import Mode
 from hybridkit.records.decision_record import DecisionRecord
 from hybridkit.records.result import SimulationResult
@@ -135,6 +137,7 @@ class Recorder:
         self.extra: dict[str, list[float]] = {name: [] for name in self.channels}
         self.decisions: list[DecisionRecord] = []
         self._residual_reported = False
+        self._flow_margins: Callable[[ModeKinematics, float], FloatArray] | None = None
 
     def __len__(self) -> int:
         return len(self.times)
@@ -154,7 +157,12 @@ class Recorder:
         kinematics = evaluation.kinematics
         q = kinematics.q
         applied = evaluation.control.u if u is None else u
-        margins = {g.name: g.margin(kinematics, t) for g in self.system.flow_guards}
+        if self._flow_margins is None:  # compiled where the system is: a run's hot path
+            self._flow_margins = flow_margins(self.system)
+        values_of_guards = self._flow_margins(kinematics, t)
+        margins = {
+            g.name: float(m) for g, m in zip(self.system.flow_guards, values_of_guards, strict=True)
+        }
         values = {name: channel(q, t) for name, channel in self.channels.items()}
         values.update({name: float(value) for name, value in (extra or {}).items()})
         residual = evaluation.control.residual

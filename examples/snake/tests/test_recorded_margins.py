@@ -1,0 +1,51 @@
+"""Issue 25, in part: a run records its flow guards' margins with the compiled glue
+(``guard_margins``) where the system runs compiled; they equal the numpy margins."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hybridkit_snake import build_experiment, load_scenario
+from hybridkit_snake.cli import bundled_scenario
+from hybridkit_snake.experiment import run_experiment
+
+from hybridkit import evaluate_mode
+from hybridkit.backend import flow_margins
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return build_experiment(load_scenario(bundled_scenario("paper")).with_overrides(duration=6.0))
+
+
+def test_compiled_margins_equal_each_guards_numpy_margin_at_random_states(paper):
+    system = paper.system
+    assert system.backend_report().backend == "numba"
+    compiled = flow_margins(system)
+    numpy_margins = flow_margins(dataclasses.replace(system, backend="numpy"))
+    rng = np.random.default_rng(25)
+    checked = 0
+    for _ in range(300):
+        q = paper.q0.copy()
+        q[:3] += rng.uniform(-0.2, 0.2, 3)
+        q[3:] += rng.uniform(-1.2, 1.2, 5)  # past the joint limit and into the wheels too
+        mode = paper.robot.modes.mode(int(rng.integers(1, paper.robot.modes.count + 1)))
+        kinematics = evaluate_mode(system.model, q, mode)
+        expected = np.array([guard.margin(kinematics, 0.0) for guard in system.flow_guards])
+        np.testing.assert_allclose(compiled(kinematics, 0.0), expected, rtol=1e-12, atol=1e-14)
+        np.testing.assert_array_equal(numpy_margins(kinematics, 0.0), expected)
+        checked += int(np.any(expected < 0))
+    assert checked > 20  # violated guards were among the states compared
+
+
+def test_a_compiled_run_records_the_margins_a_numpy_run_does(paper):
+    compiled = run_experiment(paper).result
+    reference = run_experiment(
+        dataclasses.replace(paper, system=dataclasses.replace(paper.system, backend="numpy"))
+    ).result
+    np.testing.assert_array_equal(compiled.times, reference.times)
+    assert compiled.guard_margins.keys() == reference.guard_margins.keys()
+    for name, values in reference.guard_margins.items():
+        np.testing.assert_allclose(compiled.guard_margins[name], values, rtol=1e-9, atol=1e-12)
