@@ -62,11 +62,12 @@ max_pose_age = 2.0
 max_obstacle_age = 2.0
 
 [ros]
-max_joint_state_age = 2.0
+max_joint_state_age = 1.0
 start_timeout = 240.0
 """
 """The paper's scene with ages a loaded machine keeps to (the emulator's publishing
-thread and the node share two cores with the other tests); the defaults are 0.1 s."""
+thread and the node share two cores with the other tests); the defaults are 0.1 s. The
+joint states' is the shortest, so that a killed emulator is seen there first."""
 
 
 def out_mcast_packets() -> int:
@@ -313,8 +314,12 @@ def test_diagnostics_report_the_cycle_percentiles_of_what_was_recorded(node):
 def test_the_paper_over_ros_decides_as_simulate_and_ends_in_zero_commands(
     node, patient_paper, tmp_path
 ):
-    """30 s of the paper's scene: its first switches (to modes 5 and 12 at 24 and 26 s,
-    back to 1 at 28 s) happen over ROS 2 as in ``simulate``."""
+    """30 s of the paper's scene: its decisions over ROS 2 are ``simulate``'s, at the
+    same instants, up to the first near-tie (at 24 s ``simulate`` prefers mode 5 to mode
+    1 by 3e-3 in 307.7, 1e-5 relative: a state a hair away, as a loaded machine's timing
+    gives, may choose 1 there); the first switches (to modes 5 and 12 at 24 and 26 s,
+    back to 1 at 28 s) are in these 30 s."""
+    started = time.time()
     status, listener, error = run_pair(node, patient_paper, tmp_path / "ros", duration="30")
     assert status == 0, error
     summary = json.loads((tmp_path / "ros" / "summary.json").read_text())
@@ -323,13 +328,19 @@ def test_the_paper_over_ros_decides_as_simulate_and_ends_in_zero_commands(
     run = SimulationResult.load_csv(tmp_path / "ros" / "trajectory.csv")
     scenario = load_scenario(patient_paper).with_overrides(duration=30.0)
     simulated = run_experiment(build_experiment(scenario)).result
-    expected = [(round(d.time), d.to_mode) for d in simulated.decisions if d.time < 29.5]
-    assert {mode for _, mode in expected} == {1, 5, 12}  # the scene switches in these 30 s
-    # the same decisions at the same instants, as published and as written
-    assert [(round(d["time"]), d["to_mode"]) for d in listener.decisions] == expected
-    assert [(round(d.time), d.to_mode) for d in run.decisions] == expected
-    # the emulated body lifted the wheels the modes name, when they named them
-    assert sorted(set(run.modes.tolist())) == [1, 5, 12]
+    expected = [d for d in simulated.decisions if d.time < 29.5]
+    assert {d.to_mode for d in expected} == {1, 5, 12}  # the scene switches in these 30 s
+    published = [(round(d["time"]), d["to_mode"]) for d in listener.decisions]
+    assert published == [(round(d.time), d.to_mode) for d in run.decisions]  # as written
+    assert [t for t, _ in published] == [round(d.time) for d in expected]  # same instants
+    for (_, mode), reference in zip(published, expected, strict=True):
+        if mode != reference.to_mode:  # the first difference must be a near-tie of simulate's
+            gap = abs(reference.costs[mode] - reference.cost)
+            print(f"t = {reference.time:g} s: mode {mode}, simulate's {reference.to_mode}")
+            assert gap <= 1e-4 * abs(reference.cost), (reference.time, gap)
+            break
+    # the emulated body followed the modes the node chose
+    assert set(run.modes.tolist()) == {mode for _, mode in published}
     # the head along its simulated path
     head = np.column_stack(
         [np.interp(run.times, simulated.times, simulated.w[:, i]) for i in range(2)]
@@ -339,11 +350,29 @@ def test_the_paper_over_ros_decides_as_simulate_and_ends_in_zero_commands(
     assert gap.max() < 0.005
     assert listener.last_command() == [0.0] * 5
     assert len(listener.diagnostics) >= 25  # once a second
+    # run.mcap as Foxglove reads it: its schemas, indexed, wall-clock stamps, and the
+    # transform world -> head where trajectory.csv has the head
     with (tmp_path / "ros" / "run.mcap").open("rb") as stream:
         reader = make_reader(stream)
-        schemas = {s.name for s in reader.get_summary().schemas.values()}
+        summary_ = reader.get_summary()
+        schemas = {summary_.schemas[c.schema_id].name for c in summary_.channels.values()}
         assert {"foxglove.FrameTransforms", "foxglove.SceneUpdate"} <= schemas
-        assert reader.get_summary().chunk_indexes  # indexed
+        assert summary_.chunk_indexes  # indexed
+        clock = {m.name: m.metadata for m in reader.iter_metadata()}["hybridkit.clock"]
+        transforms = [
+            (message.log_time, json.loads(message.data))
+            for _, _, message in reader.iter_messages(topics=["/tf"])
+        ]
+    assert clock["clock"] == "wall"
+    origin = int(clock["origin_ns"])
+    assert abs(origin / 1e9 - started) < 600  # stamped on the wall clock of this run
+    assert len(transforms) > 20 * 25  # at most 20 Hz over 30 s
+    for stamp, message in transforms[::50]:
+        index = int(np.argmin(abs(run.times - (stamp - origin) / 1e9)))
+        head = message["transforms"][0]
+        assert (head["parent_frame_id"], head["child_frame_id"]) == ("world", "head")
+        position = [head["translation"]["x"], head["translation"]["y"]]
+        assert position == pytest.approx(run.w[index, :2].tolist(), abs=1e-12)
 
 
 @pytest.mark.parametrize(("name", "status"), [("SIGINT", 130), ("SIGTERM", 143)])
