@@ -62,7 +62,10 @@ def test_trailer_train_derives_schedules_and_simulates(train_model):
     # every decision chose a feasible mode; det stays above c_s along the run
     assert all(not d.fallback for d in result.decisions)
     assert result.det.min() > 0.03
-    assert np.all(result.guard_margins["eq. (12) det(A~^T A~) > c_s"] == result.det - 0.03)
+    # recorded by the compiled glue (its own det, by Cholesky): equal to rounding
+    np.testing.assert_allclose(
+        result.guard_margins["eq. (12) det(A~^T A~) > c_s"], result.det - 0.03, rtol=1e-12
+    )
     np.testing.assert_array_equal(result.channels["heading"], result.q[:, 2])
 
 

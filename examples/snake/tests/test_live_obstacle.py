@@ -73,9 +73,13 @@ def free_port() -> int:
 
 
 def live_scenario(**hardware):
+    """The paper's scene with the obstacle measured; 0.3 s ages, not the default 0.1:
+    the fake stream is a thread of this process, which a loaded machine may hold back
+    (the staleness tests set their own)."""
     data = tomllib.loads(bundled_scenario("paper").read_text())
     data["simulation"]["strategy"] = "optimal"
-    data["hardware"] = {"obstacle": "mocap", "pose": "odometry", **hardware}
+    ages = {"max_obstacle_age": 0.3, "max_pose_age": 0.3}
+    data["hardware"] = {"obstacle": "mocap", "pose": "odometry", **ages, **hardware}
     return parse_scenario(data)
 
 
@@ -153,9 +157,7 @@ def run_with_stream(scenario, obstacle, duration, measured_pose=False, **faults)
 
 
 def test_the_loop_avoids_the_obstacle_as_measured():
-    # 0.3 s, not 0.1: the fake stream is a thread of this process, which a loaded
-    # machine may hold back (the staleness itself is the next test's)
-    scenario = live_scenario(max_obstacle_age=0.3)
+    scenario = live_scenario()
     script = build_experiment(scenario, CompilationCache(None)).obstacle
     _, run, error, torque, _ = run_with_stream(scenario, lambda t: script.center(t), 4.0)
     assert error is None, error
