@@ -10,7 +10,7 @@ from export_helpers import CModel, build_c, load_python
 from hybridkit_snake.cli import main
 from hybridkit_snake.cost import inverse_distance, inverse_distance_function
 from hybridkit_snake.robot import SnakeGeometry, SnakeRobot, build_model
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from hybridkit import CompilationCache, ExportedFunction
@@ -76,7 +76,11 @@ def test_exported_code_equals_the_compiled_model(exported, data):
     for flavour in (exported["c"], exported["python"]):
         for found, expected in zip(flavour.matrices_with_derivative(q), reference, strict=True):
             np.testing.assert_allclose(found, expected, rtol=0, atol=1e-12)
-    value, gradient = exported["cost"].value_and_gradient(q, obstacle)
+    with np.errstate(all="ignore"):
+        value, gradient = exported["cost"].value_and_gradient(q, obstacle)
+    # eq. (9) is singular with the obstacle on a link centre (hypothesis found one: head
+    # at the origin, the obstacle at (0.088, 0.088)): no code has a value to agree on
+    assume(np.isfinite(value) and np.all(np.isfinite(gradient)) and abs(value) < 1e12)
     c_value, c_gradient = exported["c"].function("inverse_distance", q, obstacle)
     p_value, p_gradient = exported["python"].inverse_distance_value_and_gradient(q, obstacle)
     for found, found_gradient in ((c_value, c_gradient), (p_value, p_gradient)):

@@ -87,11 +87,26 @@ def as_from_a_shell() -> None:
         signal.signal(getattr(signal, name), signal.SIG_DFL)
 
 
+def patient_paper(folder: Path) -> Path:
+    """The paper's scene with 10 attempts per servo read, not 3: a test's emulator shares
+    the machine, and a loaded one answers late (the SDK counts a late reply as lost);
+    for tests whose ending is not a bus fault."""
+    folder = folder / "scenario"
+    folder.mkdir()
+    path = folder / "patient-paper.toml"
+    path.write_text(PAPER.read_text() + "\n[hardware]\nretries = 10\n")
+    return path
+
+
 def hardware_child(
-    port: str, out: Path, stderr: int, environment: dict[str, str] | None = None
+    port: str,
+    out: Path,
+    stderr: int,
+    environment: dict[str, str] | None = None,
+    scenario: str = "paper",
 ) -> subprocess.Popen[str]:
-    """``hybridkit-snake hardware paper`` for 60 s on ``port``, as its own process."""
-    command = ["hardware", "paper", "--port", port, "--duration", "60", "--out", str(out)]
+    """``hybridkit-snake hardware SCENARIO`` for 60 s on ``port``, as its own process."""
+    command = ["hardware", scenario, "--port", port, "--duration", "60", "--out", str(out)]
     return subprocess.Popen(
         [sys.executable, "-m", "hybridkit_snake.cli", *command],
         stderr=stderr,
@@ -243,7 +258,8 @@ def test_a_hardware_process_killed_outright_keeps_its_log_to_the_last_cycle(tmp_
     emulator = start_emulator()
     out = tmp_path / "out"
     try:
-        child = hardware_child(emulator.port, out, subprocess.DEVNULL)
+        scenario = str(patient_paper(tmp_path))
+        child = hardware_child(emulator.port, out, subprocess.DEVNULL, scenario=scenario)
         assert wait_for(lambda: emulator.instructions > 300, STARTUP_S)
         child.kill()  # SIGKILL: no handler runs, nothing is closed
         child.wait(timeout=20)
@@ -278,8 +294,9 @@ def test_an_emulator_killed_mid_run_still_leaves_every_output(tmp_path, capsys):
     watcher = threading.Thread(target=kill_once_the_robot_moves, daemon=True)
     watcher.start()
     try:
+        scenario = str(patient_paper(tmp_path))
         status = main(
-            ["hardware", "paper", "--port", port, "--duration", "60", "--out", str(tmp_path)]
+            ["hardware", scenario, "--port", port, "--duration", "60", "--out", str(tmp_path)]
         )
     finally:
         emulator.kill()
