@@ -387,7 +387,7 @@ def test_a_stop_signal_ends_the_node_in_zero_commands_and_files(
     assert listener.last_command() == [0.0] * 5
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["stopped_by"].startswith("stopped by"), summary["stopped_by"]
-    assert summary["cycles"] > 50
+    assert summary["cycles"] >= 50  # 51 commands seen; the signal may cut the last sample
     assert (tmp_path / "run.mcap").stat().st_size > 0
 
 

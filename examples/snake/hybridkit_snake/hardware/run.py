@@ -98,20 +98,7 @@ def run_hardware(
         clock=clock,
         sleep=sleep,
     )
-    sink = (
-        McapRunWriter(
-            log,
-            system.model.w_names,
-            system.model.phi_names,
-            [guard.name for guard in system.flow_guards],
-            [],
-            scenario.simulation.seed,
-            scene=experiment.scene(),
-            clock="wall",
-        )
-        if log is not None
-        else None
-    )
+    sink = robot_log(experiment, log)
     if scheduler is None:
         scheduler = hardware_scheduler(experiment, ahead)
     with stop_signals_in_force():  # the log's end is written whatever arrives meanwhile
@@ -139,6 +126,24 @@ def run_hardware(
         if sink is not None:
             sink.finish(run.stopped_by)
     return run
+
+
+def robot_log(experiment: Experiment, log: Path | None) -> McapRunWriter | None:
+    """The MCAP log a robot's run streams to ``log`` (wall-clock stamps, Foxglove's
+    scene), or None without a path."""
+    if log is None:
+        return None
+    system = experiment.system
+    return McapRunWriter(
+        log,
+        system.model.w_names,
+        system.model.phi_names,
+        [guard.name for guard in system.flow_guards],
+        [],
+        experiment.scenario.simulation.seed,
+        scene=experiment.scene(),
+        clock="wall",
+    )
 
 
 def hardware_scheduler(experiment: Experiment, ahead: bool = True) -> ModeScheduler:

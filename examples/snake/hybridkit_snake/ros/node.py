@@ -19,7 +19,6 @@ from pathlib import Path
 
 from hybridkit import (
     LiveParameters,
-    McapRunWriter,
     OdometryPoseSource,
     PoseSource,
     RealTimeRun,
@@ -29,6 +28,7 @@ from hybridkit import (
 from hybridkit.errors import HardwareError
 from hybridkit.ros import PoseStampedParameters, RosNode, run_ros
 from hybridkit_snake.experiment import Experiment, build_experiment
+from hybridkit_snake.hardware.run import robot_log
 from hybridkit_snake.ros.topics import LiftGoals, snake_topics
 from hybridkit_snake.scenario import Scenario
 
@@ -91,20 +91,7 @@ def run_ros_experiment(
     pose: PoseSource | None = None
     if ros.head == "odometry":
         pose = OdometryPoseSource(experiment.robot.model, experiment.q0[:3])
-    sink = (
-        McapRunWriter(
-            log,
-            system.model.w_names,
-            system.model.phi_names,
-            [guard.name for guard in system.flow_guards],
-            [],
-            scenario.simulation.seed,
-            scene=experiment.scene(),
-            clock="wall",
-        )
-        if log is not None
-        else None
-    )
+    sink = robot_log(experiment, log)
     with stop_signals_in_force():  # the log's end is written whatever arrives meanwhile
         try:
             run = run_ros(
