@@ -8,6 +8,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from emulated_servos import start_at_q0
 from hybridkit_snake import build_experiment, load_scenario, parse_scenario
 from hybridkit_snake.cli import bundled_scenario, main
 from hybridkit_snake.hardware import DryRunBus, FaultPlan, ServoBus, ServoBusEmulator
@@ -164,18 +165,6 @@ def emulated_experiment(strategy="random", **hardware):
     data["simulation"]["strategy"] = strategy
     data["hardware"] = hardware
     return build_experiment(parse_scenario(data), CompilationCache(None))
-
-
-def start_at_q0(emulator, experiment):
-    hardware = experiment.scenario.hardware_or_default
-    for angle, servo_id in zip(experiment.q0[3:], hardware.yaw_ids, strict=True):
-        servo = emulator.servos[servo_id]
-        steps = emulator.model.radians_to_steps(angle)
-        servo.position = float(steps)
-        # the registers too: a loaded machine may serve the first read before the
-        # emulator's motion thread has copied the position into them
-        servo.set("present_position", steps)
-        servo.set("goal_position", steps)
 
 
 class LoopClock:

@@ -7,6 +7,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from emulated_servos import start_at_q0
 from hybridkit_snake import build_experiment, parse_scenario
 from hybridkit_snake.cli import bundled_scenario
 from hybridkit_snake.hardware import ServoBus, ServoBusEmulator
@@ -58,7 +59,7 @@ def test_homing_brings_the_joints_to_the_start_shape_and_the_run_goes_on():
         assert torque(emulator) == {0}  # the run's own end
     assert run.stopped_by == ""
     first = run.result.phi[0]
-    assert np.abs(first - chosen.q0[3:]).max() <= math.radians(1.0) + 0.002  # one servo step
+    assert np.abs(first - chosen.q0[3:]).max() <= math.radians(0.5) + 0.002  # one servo step
     assert run.cycles > 10
 
 
@@ -110,9 +111,10 @@ def test_homing_counts_its_allowance_in_cycles_so_late_cycles_do_not_fail_it():
     # beyond the 2.2 s a wall-clock allowance gave
     late = Joints(np.zeros(5), cycle=0.05)
     report = home(late.read, late.command, shape, None, 0.01, settings, lambda: late.now, sleep)
-    assert np.abs(late.phi - shape).max() <= settings.tolerance
-    # the ramp's own length: within tolerance after (0.5 rad - tolerance) / 3 mrad cycles
-    assert report.cycles == math.ceil((0.5 - settings.tolerance) / (0.3 * 0.01))
+    # the ramp's own length, 0.5 rad at 3 mrad a cycle: it ends with the goals at the
+    # shape, not as soon as the joints come within tolerance of it
+    assert report.cycles == math.ceil(0.5 / (0.3 * 0.01))
+    assert np.array_equal(late.phi, shape) and report.largest_error == 0.0
     assert report.duration_s == pytest.approx(report.cycles * 0.05)
     # a joint that never moves fails after the allowance's cycles, whatever the clock
     stuck = Joints(np.zeros(5), cycle=0.0, stuck=(2,))
@@ -131,18 +133,15 @@ def test_an_optimal_hardware_run_decides_ahead_and_reports_its_cycles(tmp_path):
 
     data = tomllib.loads(bundled_scenario("paper").read_text())
     chosen = build_experiment(parse_scenario(data), CompilationCache(None))  # optimal
-    emulator, body = straight_robot(chosen)
-    with emulator:
+    hardware = chosen.scenario.hardware_or_default
+    body = EmulatedBody(chosen.robot, hardware, chosen.q0[:3])
+    # at the start shape, as `emulate` starts: homed from straight, the emulated body's
+    # head ends far from the scenario's (eq. (2) near its singular straight shape), and
+    # the run is another scene, one that turns near-singular at t = 4 s
+    with ServoBusEmulator(MX64_PROTOCOL_1, hardware.servo_ids, observer=body) as emulator:
+        start_at_q0(emulator, chosen)
         bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
-        try:
-            run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 4.5)
-        except HardwareError as error:
-            # once, in a loaded two-worker run, the near-singular stop guard ended the
-            # run at t = 4.01 s, just after the third decision (not understood: noted
-            # for an issue); what this test checks, the reporting, is all there by then
-            if "stop guard" not in error.reason or error.run.result.times[-1] < 4.0:
-                raise
-            run = error.run
+        run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 4.5)
     summary = write_hardware_outputs(run, chosen, tmp_path)
     assert tuple(summary) == HARDWARE_SUMMARY_KEYS
     decisions = run.result.decisions

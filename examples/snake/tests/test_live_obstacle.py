@@ -24,6 +24,7 @@ from hybridkit_snake.hardware.mocap_stream import (
 from hybridkit_snake.hardware.motion_capture import planar_pose, planar_position
 from hybridkit_snake.hardware.mx64 import MX64_PROTOCOL_1
 from hybridkit_snake.hardware.run import run_hardware
+from polling import wait_for
 
 from hybridkit import CompilationCache, LiveParameters, SimulatedPoseSource
 from hybridkit.errors import DimensionError, HardwareError, MeasurementError
@@ -308,8 +309,10 @@ def test_a_malformed_datagram_is_dropped_and_counted_and_the_receiver_lives():
             assert wait_for_count(frames, 5)
             for datagram in bad:
                 server.send_raw(datagram)
-            before = len(frames)
-            assert wait_for_count(frames, before + 20)  # still receiving
+            sent_after = server.frames + 20
+            # a loaded client reads its socket late: wait for frames the server sent after
+            # the bad datagrams (one socket, in order), not for any 20 more frames
+            assert wait_for(lambda: frames[-1].prefix.frame_number >= sent_after, 20.0)
             dropped = client.dropped
         finally:
             client.shutdown()
@@ -319,12 +322,7 @@ def test_a_malformed_datagram_is_dropped_and_counted_and_the_receiver_lives():
 
 
 def wait_for_count(items, count, seconds=20.0):
-    deadline = time.monotonic() + seconds
-    while len(items) < count:
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
+    return wait_for(lambda: len(items) >= count, seconds, every=0.01)
 
 
 def test_a_mocap_stream_for_a_scenario_that_measures_nothing_is_refused(capsys, tmp_path):

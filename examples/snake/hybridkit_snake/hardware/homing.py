@@ -6,8 +6,9 @@ feasible mode. [`home`][hybridkit_snake.hardware.homing.home] first refuses a sh
 joints cannot reach (beyond ``[hardware] yaw_limit``), naming the joint and the angle,
 before any servo moves; then, torque on, it moves every yaw goal towards the shape at
 most ``speed`` rad/s with the initial mode's wheels down (Table 1), reading the joints
-each cycle. It returns once every joint is within ``tolerance`` of its target, and fails
-if that takes more cycles than the slowest joint needs at ``speed`` plus ``settle_s``
+each cycle. It returns once the goals have reached the shape and every joint is within
+``tolerance`` of it (a run that starts while the joints still move towards their goals
+starts from another shape than its scenario's), and fails if that takes more cycles than the slowest joint needs at ``speed`` plus ``settle_s``
 (counted in control periods: the goals advance per cycle, so the allowance does too,
 and a loop whose cycles run late homes later but is not failed for it).
 
@@ -37,7 +38,7 @@ class HomingSettings:
     """How homing moves: ``speed`` [rad/s], ``tolerance`` [rad], ``settle_s`` [s]."""
 
     speed: float = 0.3
-    tolerance: float = math.radians(1.0)
+    tolerance: float = math.radians(0.5)
     settle_s: float = 3.0
 
     def __post_init__(self) -> None:
@@ -92,9 +93,10 @@ def home(
     allowed = float(np.max(np.abs(shape - phi))) / settings.speed + settings.settle_s
     allowed_cycles = math.ceil(allowed / period)
     cycles = 0
+    arrived = bool(np.array_equal(goals, shape))
     while True:
         error = np.abs(shape - phi)
-        if float(error.max()) <= settings.tolerance:
+        if arrived and float(error.max()) <= settings.tolerance:
             return HomingReport(clock() - started, float(error.max()), cycles)
         if cycles >= allowed_cycles:
             worst = int(np.argmax(error))
@@ -109,6 +111,7 @@ def home(
             )
         step = settings.speed * period
         goals = goals + np.clip(shape - goals, -step, step)
+        arrived = bool(np.array_equal(goals, shape))
         command(goals, mode, period)
         cycles += 1
         sleep(period)
