@@ -114,7 +114,8 @@ def test_homing_counts_its_allowance_in_cycles_so_late_cycles_do_not_fail_it():
     # the ramp's own length, 0.5 rad at 3 mrad a cycle: it ends with the goals at the
     # shape, not as soon as the joints come within tolerance of it
     assert report.cycles == math.ceil(0.5 / (0.3 * 0.01))
-    assert np.array_equal(late.phi, shape) and report.largest_error == 0.0
+    assert np.array_equal(late.phi, shape)
+    assert report.largest_error == 0.0
     assert report.duration_s == pytest.approx(report.cycles * 0.05)
     # a joint that never moves fails after the allowance's cycles, whatever the clock
     stuck = Joints(np.zeros(5), cycle=0.0, stuck=(2,))

@@ -8,9 +8,10 @@ before any servo moves; then, torque on, it moves every yaw goal towards the sha
 most ``speed`` rad/s with the initial mode's wheels down (Table 1), reading the joints
 each cycle. It returns once the goals have reached the shape and every joint is within
 ``tolerance`` of it (a run that starts while the joints still move towards their goals
-starts from another shape than its scenario's), and fails if that takes more cycles than the slowest joint needs at ``speed`` plus ``settle_s``
-(counted in control periods: the goals advance per cycle, so the allowance does too,
-and a loop whose cycles run late homes later but is not failed for it).
+starts from another shape than its scenario's), and fails if that takes more cycles
+than the slowest joint needs at ``speed`` plus ``settle_s`` (counted in control
+periods: the goals advance per cycle, so the allowance does too, and a loop whose
+cycles run late homes later but is not failed for it).
 
 [`SnakeServoActuators`][hybridkit_snake.hardware.actuators.SnakeServoActuators] homes in
 its ``start``, so homing runs inside
