@@ -8,7 +8,7 @@ Everything a robot package needs is importable from here (and the exceptions fro
 [`hybridkit.errors`][hybridkit.errors]); the submodules are the implementation.
 """
 
-from hybridkit.backend import predict, predict_batch, warm_up
+from hybridkit.backend import predict, predict_batch, runs_compiled, warm_up
 from hybridkit.command_line import (
     add_command,
     command_parser,
@@ -62,6 +62,7 @@ from hybridkit.guards import (
     SwitchGuard,
     pair_clearances,
 )
+from hybridkit.kernels.guard_margin import CompiledGuardMargin, compiled_guard_margin
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.geometry import (
     box_corners,
@@ -157,6 +158,7 @@ __all__ = [
     "CommonSupportGuard",
     "CompilationCache",
     "CompiledController",
+    "CompiledGuardMargin",
     "CompiledModel",
     "CompiledScalarFunction",
     "CompiledTerm",
@@ -241,6 +243,7 @@ __all__ = [
     "compile_recipe",
     "compile_scalar_function",
     "compile_scalar_recipe",
+    "compiled_guard_margin",
     "convex_clearances",
     "evaluate_mode",
     "export_model",
@@ -264,6 +267,7 @@ __all__ = [
     "run_hybrid_loop",
     "run_realtime",
     "run_sweep",
+    "runs_compiled",
     "segment_distances",
     "segment_pair_distances",
     "setting",

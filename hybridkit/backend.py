@@ -17,8 +17,10 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from hybridkit.errors import ParameterError
+from hybridkit.guards.base import FlowGuard
 from hybridkit.kernels import prediction as compiled_prediction
 from hybridkit.kernels.closed_loop import CompiledClosedLoop
+from hybridkit.kernels.guard_margin import CompiledGuardMargin, compiled_guard_margin
 from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.modes.space import Mode
 from hybridkit.prediction.batch import predict_batch_numpy
@@ -31,6 +33,7 @@ __all__ = [
     "CompiledClosedLoop",
     "closed_loop",
     "flow_margins",
+    "guard_margin",
     "predict",
     "predict_batch",
     "predict_serially",
@@ -126,6 +129,11 @@ def warm_up(
         timer.start()
     try:
         compiled_prediction.warm_up(system)
+        q = np.zeros(system.model.n_q)
+        for guard in system.stop_guards:  # the stop guards' kernels, each on its own
+            compiled = _compiled_alone(system, guard)
+            if compiled is not None:
+                compiled(q, 0.0, ())
     finally:
         if timer is not None:
             timer.cancel()
@@ -157,3 +165,32 @@ def flow_margins(system: HybridSystem) -> Callable[[ModeKinematics, float], Floa
         return np.array([guard.margin(kinematics, t) for guard in guards], dtype=float)
 
     return numpy_margins
+
+
+def guard_margin(
+    system: HybridSystem, guard: FlowGuard
+) -> Callable[[ModeKinematics, float], float]:
+    """``guard``'s margin as a function of ``(kinematics, t)``: its kernel run on its own
+    ([`CompiledGuardMargin`][hybridkit.kernels.guard_margin.CompiledGuardMargin]) where
+    ``system`` runs compiled and the guard's compiled form allows it, its numpy
+    ``margin`` otherwise. What a run evaluates for each stop guard at every sample and
+    integration step.
+
+    Only a guard that reads the collision bodies is compiled on its own (the polygon and
+    segment clearances are where numpy costs milliseconds); the others' numpy forms are
+    a few array operations, which a kernel call would not beat by its compile time."""
+    compiled = _compiled_alone(system, guard) if runs_compiled(system) else None
+    if compiled is None:
+        return guard.margin
+
+    def margin(kinematics: ModeKinematics, t: float) -> float:
+        return compiled(kinematics.q, kinematics.det, kinematics.mode.rows)
+
+    return margin
+
+
+def _compiled_alone(system: HybridSystem, guard: FlowGuard) -> CompiledGuardMargin | None:
+    form = guard.compiled_form()
+    if form is None or not form.needs_bodies:
+        return None
+    return compiled_guard_margin(system.model, guard)

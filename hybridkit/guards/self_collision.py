@@ -29,7 +29,7 @@ import numpy as np
 from hybridkit.compiled.forms import CompiledTerm
 from hybridkit.compiled.geometry import body_pair_clearance, segment_distance
 from hybridkit.compiled.marker import kernel
-from hybridkit.errors import ModelDefinitionError
+from hybridkit.errors import ModelDefinitionError, ParameterError
 from hybridkit.guards.base import FlowGuard
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.geometry import box_corners, convex_clearances, segment_pair_distances
@@ -93,19 +93,24 @@ class SelfCollisionGuard(FlowGuard):
     Args:
         model: A compiled model declaring collision bodies and at least one pair.
         name: For reports and result columns.
+        pairs: The indices into ``model.collision_pairs`` of the pairs to check (a
+            robot's wheels alone, say); every pair when None.
 
     Raises:
         ModelDefinitionError: when the model has no pair of bodies to keep apart.
+        ParameterError: for ``pairs`` empty, repeated or outside the model's pairs.
     """
 
     model: CompiledModel
     name: str = "self-collision (two bodies touch)"
+    pairs: tuple[int, ...] | None = None
 
     #: The margin depends on the shape alone, not on the rows: a failure holds in every mode.
     shrinks_with_rows = True
 
     def __post_init__(self) -> None:
-        if len(self.model.collision_pairs) == 0:
+        count = len(self.model.collision_pairs)
+        if count == 0:
             raise ModelDefinitionError(
                 [
                     f"model {self.model.name!r} has no pair of collision bodies to keep apart "
@@ -113,10 +118,36 @@ class SelfCollisionGuard(FlowGuard):
                     "KinematicModel.add_collision_body"
                 ]
             )
+        if self.pairs is not None:
+            chosen = tuple(int(k) for k in self.pairs)
+            if (
+                not chosen
+                or len(set(chosen)) != len(chosen)
+                or not all(0 <= k < count for k in chosen)
+            ):
+                raise ParameterError(
+                    f"pairs must be distinct indices into the model's {count} collision "
+                    f"pairs (0..{count - 1}), at least one, got {self.pairs!r}"
+                )
+            object.__setattr__(self, "pairs", chosen)
+
+    @property
+    def checked(self) -> IntArray:
+        """The index pairs of bodies this guard checks, ``(K, 2)``."""
+        pairs = self.model.collision_pairs
+        result: IntArray = pairs if self.pairs is None else pairs[list(self.pairs)]
+        return result
+
+    def _mask(self) -> np.ndarray | None:
+        if self.pairs is None:
+            return None
+        mask = np.zeros(len(self.model.collision_pairs), dtype=bool)
+        mask[list(self.pairs)] = True
+        return mask
 
     def clearances(self, q: FloatArray) -> FloatArray:
-        """Clearance of every checked pair at ``q``, ``(P,)`` [m]."""
-        return pair_clearances(self.model, self.model.unchecked.collision_ends(q))
+        """Clearance of every checked pair at ``q``, ``(K,)`` [m]."""
+        return pair_clearances(self.model, self.model.unchecked.collision_ends(q), self._mask())
 
     def margin(self, kinematics: ModeKinematics, t: float) -> float:
         """The least clearance [m]."""
@@ -125,19 +156,20 @@ class SelfCollisionGuard(FlowGuard):
     def margin_batch(self, batch: BatchKinematics, t: float) -> FloatArray:
         """Least clearances of ``M`` candidates."""
         ends = self.model.unchecked.collision_ends_batch(np.ascontiguousarray(batch.q.T))
-        result: FloatArray = pair_clearances(self.model, ends).min(axis=1)
+        result: FloatArray = pair_clearances(self.model, ends, self._mask()).min(axis=1)
         return result
 
     def compiled_form(self) -> CompiledTerm:
         """[`self_collision_kernel`][hybridkit.guards.self_collision.self_collision_kernel]
         with ``constants = [K, N, pairs (2 K), radii (N), boxes (N, 1 for a box)]`` for
-        the model's ``K`` checked pairs of ``N`` bodies."""
+        the ``K`` checked pairs of the model's ``N`` bodies."""
         model = self.model
+        checked = self.checked
         boxes = [1.0 if shape == "box" else 0.0 for shape in model.collision_shapes]
         constants = np.concatenate(
             [
-                [len(model.collision_pairs), len(model.collision_body_names)],
-                np.ravel(model.collision_pairs),
+                [len(checked), len(model.collision_body_names)],
+                np.ravel(checked),
                 model.collision_radii,
                 boxes,
             ]
@@ -148,7 +180,7 @@ class SelfCollisionGuard(FlowGuard):
         """The pair with the least clearance."""
         clearances = self.clearances(kinematics.q)
         k = int(np.argmin(clearances))
-        i, j = self.model.collision_pairs[k]
+        i, j = self.checked[k]
         names = self.model.collision_body_names
         return f"{names[i]} and {names[j]}, clearance {clearances[k]:.4g} m"
 

@@ -35,9 +35,11 @@ from typing import Protocol
 import numpy as np
 
 from hybridkit import stop_signals
-from hybridkit.backend import warm_up
+from hybridkit.backend import guard_margin, warm_up
 from hybridkit.control.switching import SwitchingController
 from hybridkit.errors import HardwareError, HybridkitError, ParameterError, StopRequestedError
+from hybridkit.guards.base import FlowGuard
+from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.modes.space import Mode
 from hybridkit.records.result import SimulationResult
 from hybridkit.running.hybrid_loop import (
@@ -174,6 +176,7 @@ class RealTimePlant:
         self._measured: tuple[float, FloatArray] | None = None
         self._mode: Mode | None = None
         self._controller: SwitchingController | None = None
+        self._stop_margins: list[tuple[FlowGuard, Callable[[ModeKinematics, float], float]]] = []
         self._previous_w: FloatArray | None = None
 
     def start(self, mode: Mode, w_start: FloatArray | None = None) -> None:
@@ -213,6 +216,7 @@ class RealTimePlant:
         """
         if self._controller is None:
             self._controller = SwitchingController(system, self._mode or mode)
+            self._stop_margins = [(g, guard_margin(system, g)) for g in system.stop_guards]
         self._controller.command(mode, t_start)
         self._mode = mode
         period, limit = self.settings.period, self.settings.velocity_limit
@@ -225,8 +229,8 @@ class RealTimePlant:
                 now, q = self._measure(mode)
             t = now - self.started
             evaluation = self._controller.evaluate(q, t)
-            for guard in system.stop_guards:
-                if not guard.margin(evaluation.kinematics, t) >= 0.0:
+            for guard, margin in self._stop_margins:
+                if not margin(evaluation.kinematics, t) >= 0.0:
                     recorder.sample(t, evaluation, np.zeros(system.model.n_phi))
                     return stop_guard_reason(guard.name, t, guard.explain(evaluation.kinematics, t))
             u = np.clip(evaluation.control.u, -limit, limit)

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 
-from hybridkit.backend import CompiledClosedLoop, closed_loop
+from hybridkit.backend import CompiledClosedLoop, closed_loop, guard_margin
 from hybridkit.control.switching import SwitchingController, mode_of_rows, row_residuals
 from hybridkit.control.transitions import RowTransitions, TransitionModel
 from hybridkit.errors import IntegrationError, NonFiniteStateError, ParameterError, RunInterrupted
@@ -228,12 +228,19 @@ class OdePlant:
         self.controller: SwitchingController | None = None
         self.physical: RowTransitions | None = None
         self._compiled: dict[int, CompiledClosedLoop | None] = {}
+        self._checks: dict[int, _StopChecks] = {}
 
     def _compiled_loop(self, system: HybridSystem) -> CompiledClosedLoop | None:
         """The system's compiled closed loop where its backend allows one."""
         if id(system) not in self._compiled:
             self._compiled[id(system)] = closed_loop(system)
         return self._compiled[id(system)]
+
+    def _stop_checks(self, system: HybridSystem) -> _StopChecks:
+        """The system's stop guards, built once per system."""
+        if id(system) not in self._checks:
+            self._checks[id(system)] = _StopChecks(system)
+        return self._checks[id(system)]
 
     def state(self, t: float) -> tuple[float, FloatArray]:
         """``(t, q(t))``: the integrated state at the switching instant."""
@@ -271,7 +278,8 @@ class OdePlant:
             | set(controller.change_times(t_start, t_end))
         )
         bounds = [t_start, *cuts, t_end]
-        event = _violated_at_start(system, self.q, t_start, controller.mode_at(t_start))
+        checks = self._stop_checks(system)
+        event = checks.violated(self.q, t_start, controller.mode_at(t_start))
         q = self.q
         pieces: list[FloatArray] = []
         if event is None:
@@ -279,7 +287,7 @@ class OdePlant:
                 final = index == len(bounds) - 2
                 chosen = (inside >= a - 1e-12) & ((inside < b - 1e-12) | final)
                 states, q, event = _integrate(
-                    system,
+                    checks,
                     closed_loop,
                     controller.mode_at(a),
                     q,
@@ -372,14 +380,37 @@ class _ClosedLoop:
         return evaluation, {"lateral_slip": slip, "physical_mode": float(physical.mode.number)}
 
 
-def _violated_at_start(
-    system: HybridSystem, q: FloatArray, t: float, mode: Mode
-) -> tuple[FlowGuard, float] | None:
-    """The first stop guard already violated at ``(q, t)`` in ``mode``, as an event."""
-    for guard in system.stop_guards:
-        if not guard.margin(evaluate_mode(system.model, q, mode), t) >= 0.0:
-            return guard, t
-    return None
+class _StopChecks:
+    """A system's stop guards, each margin compiled where the system runs compiled
+    ([`guard_margin`][hybridkit.backend.guard_margin]), the guards of one state sharing
+    one evaluation of eq. (2) (``solve_ivp`` calls each event at the same state)."""
+
+    def __init__(self, system: HybridSystem) -> None:
+        self.system = system
+        self.guards = system.stop_guards
+        self.margins = tuple(guard_margin(system, guard) for guard in self.guards)
+        self._last: tuple[float, Mode, bytes, ModeKinematics] | None = None
+
+    def kinematics(self, state: FloatArray, t: float, mode: Mode) -> ModeKinematics:
+        """Eq. (2) at ``state`` in ``mode`` (guards read no dA/dq: not computed)."""
+        key = np.asarray(state, dtype=float).tobytes()
+        last = self._last
+        if last is not None and last[0] == t and last[1] == mode and last[2] == key:
+            return last[3]
+        kinematics = evaluate_mode(self.system.model, state, mode)
+        self._last = (t, mode, key, kinematics)
+        return kinematics
+
+    def violated(self, q: FloatArray, t: float, mode: Mode) -> tuple[FlowGuard, float] | None:
+        """The first stop guard already violated at ``(q, t)`` in ``mode``, as an event."""
+        for guard, margin in zip(self.guards, self.margins, strict=True):
+            if not margin(self.kinematics(q, t, mode), t) >= 0.0:
+                return guard, t
+        return None
+
+    def events(self, mode: Mode) -> list[_StopEvent]:
+        """Every stop guard as a terminal event of a piece flown in ``mode``."""
+        return [_StopEvent(self, mode, index) for index in range(len(self.guards))]
 
 
 class _StopEvent:
@@ -388,16 +419,16 @@ class _StopEvent:
     terminal = True
     direction = -1.0
 
-    def __init__(self, system: HybridSystem, mode: Mode, guard: FlowGuard) -> None:
-        self.system, self.mode, self.guard = system, mode, guard
+    def __init__(self, checks: _StopChecks, mode: Mode, index: int) -> None:
+        self.checks, self.mode, self.index = checks, mode, index
 
     def __call__(self, t: float, state: FloatArray) -> float:
-        # guards read no dA/dq: skip it even when the cost needs it
-        return self.guard.margin(evaluate_mode(self.system.model, state, self.mode), t)
+        kinematics = self.checks.kinematics(state, t, self.mode)
+        return self.checks.margins[self.index](kinematics, t)
 
 
 def _integrate(
-    system: HybridSystem,
+    checks: _StopChecks,
     closed_loop: _ClosedLoop,
     mode: Mode,
     q: FloatArray,
@@ -417,8 +448,8 @@ def _integrate(
     evaluate_at = np.clip(
         sample_times if ends_on_sample else np.append(sample_times, t_end), t_start, t_end
     )
-    stop_guards = system.stop_guards
-    events = [_StopEvent(system, mode, guard) for guard in stop_guards]
+    stop_guards = checks.guards
+    events = checks.events(mode)
     solution = solve_ivp(
         closed_loop.rate,
         (t_start, t_end),

@@ -17,6 +17,7 @@ from hybridkit import (
     Channel,
     CommonSupportGuard,
     CompilationCache,
+    CompiledGuardMargin,
     Cost,
     DeterminantGuard,
     Disc,
@@ -48,6 +49,8 @@ from hybridkit import (
     SupportPolygonGuard,
     SwitchGraph,
     TransitionModel,
+    compiled_guard_margin,
+    runs_compiled,
     simulate,
 )
 from hybridkit.errors import ConfigurationError
@@ -70,23 +73,28 @@ class ObstacleCoordinate:
 
 
 @dataclass(frozen=True)
-class SelfClearance:
-    """Channel: the least clearance [m] between the widened bodies of non-adjacent links."""
+class PairClearance:
+    """Channel: the least clearance [m] of some of the robot's body pairs, the margin of
+    a [`hybridkit.SelfCollisionGuard`][hybridkit.guards.self_collision.SelfCollisionGuard]
+    over them; through its kernel
+    ([`hybridkit.CompiledGuardMargin`][hybridkit.kernels.guard_margin.CompiledGuardMargin])
+    when ``compiled`` is given (where the system runs compiled: 0.9 ms a sample in numpy
+    for the wheels' boxes)."""
 
-    robot: SnakeRobot
-
-    def __call__(self, q: FloatArray, t: float) -> float:
-        return float(self.robot.link_clearances(q).min())
-
-
-@dataclass(frozen=True)
-class WheelClearance:
-    """Channel: the least clearance [m] between the wheels of adjacent links."""
-
-    robot: SnakeRobot
+    guard: SelfCollisionGuard
+    compiled: CompiledGuardMargin | None = None
 
     def __call__(self, q: FloatArray, t: float) -> float:
-        return float(self.robot.wheel_clearances(q).min())
+        if self.compiled is not None:
+            return self.compiled(q)
+        return float(self.guard.clearances(q).min())
+
+
+def pair_clearance(system: HybridSystem, guard: SelfCollisionGuard) -> PairClearance:
+    """The channel of ``guard``'s pairs, compiled where ``system`` runs compiled."""
+    if not runs_compiled(system):
+        return PairClearance(guard)
+    return PairClearance(guard, compiled_guard_margin(system.model, guard))
 
 
 @dataclass(frozen=True)
@@ -129,8 +137,8 @@ class Experiment:
         return {
             "d_min": clearance.center_distance,
             "clearance": clearance.clearance,
-            "self_clearance": SelfClearance(self.robot),
-            "wheel_clearance": WheelClearance(self.robot),
+            "self_clearance": pair_clearance(self.system, self.robot.link_pair_guard()),
+            "wheel_clearance": pair_clearance(self.system, self.robot.wheel_pair_guard()),
             "x_ob": ObstacleCoordinate(self.obstacle, 0),
             "y_ob": ObstacleCoordinate(self.obstacle, 1),
         }

@@ -89,24 +89,22 @@ class Clearance:
         the largest ``|local| - half extent`` inside (the wheels of links 2..n, from the
         joints: the axle ``l_f`` along the link, the centres ``+-l_w`` on its normal)."""
         geometry = self.robot.geometry
-        edges = joints[2:] - joints[1:-1]  # links 2..n
-        along = edges / np.linalg.norm(edges, axis=1)[:, None]
-        normal = np.column_stack([-along[:, 1], along[:, 0]])
-        axles = joints[1:-1] + geometry.l_f * along
-        offset = point - axles  # (n - 1, 2), then per wheel side
-        x = np.abs(np.einsum("ij,ij->i", offset, along))
-        y = np.einsum("ij,ij->i", offset, normal)
-        half = np.array([geometry.wheel_diameter / 2, geometry.wheel_width / 2])
-        local = np.stack(
-            [
-                np.column_stack([x, np.abs(y - geometry.l_w)]),
-                np.column_stack([x, np.abs(y + geometry.l_w)]),
-            ]
-        )  # (2 sides, n - 1, 2)
-        outside = np.maximum(local - half, 0.0)
-        distance = np.sqrt(np.einsum("...i,...i->...", outside, outside))
-        inside = (local - half).max(axis=-1)
-        return float(np.where(inside > 0.0, distance, inside).min())
+        starts = joints[1:-1]
+        edges = joints[2:] - starts  # links 2..n
+        length = np.hypot(edges[:, 0], edges[:, 1])
+        cos, sin = edges[:, 0] / length, edges[:, 1] / length  # along the link
+        # the point from each axle centre (l_f along the link), in the link's frame
+        dx = point[0] - starts[:, 0] - geometry.l_f * cos
+        dy = point[1] - starts[:, 1] - geometry.l_f * sin
+        x = np.abs(dx * cos + dy * sin)
+        y = dy * cos - dx * sin
+        # per wheel (left side, then right), how far beyond its half extents
+        beyond_x = np.tile(x - geometry.wheel_diameter / 2, 2)
+        beyond_y = np.abs(np.concatenate([y - geometry.l_w, y + geometry.l_w]))
+        beyond_y -= geometry.wheel_width / 2
+        inside = np.maximum(beyond_x, beyond_y)
+        outside = np.hypot(np.maximum(beyond_x, 0.0), np.maximum(beyond_y, 0.0))
+        return float(np.where(inside > 0.0, outside, inside).min())
 
     def center_distance(self, q: FloatArray, t: float) -> float:
         """The paper's ``d_min``: least distance from a link centre to the obstacle centre."""

@@ -38,6 +38,7 @@ from hybridkit import (
     KinematicModel,
     Mode,
     ModeSpace,
+    SelfCollisionGuard,
     box_corners,
     compile_recipe,
     convex_clearances,
@@ -328,6 +329,19 @@ class SnakeRobot:
         wheels alone (adjacent links' wheels)."""
         ends = self.model.unchecked.collision_ends(self.model.check_q(q))
         return pair_clearances(self.model, ends, self._wheel_pairs)
+
+    def link_pair_guard(self) -> SelfCollisionGuard:
+        """A self-collision guard over the link bodies alone (non-adjacent links): its
+        margin is the least of
+        [`link_clearances`][hybridkit_snake.robot.SnakeRobot.link_clearances]."""
+        pairs = tuple(int(k) for k in np.flatnonzero(~self._wheel_pairs))
+        return SelfCollisionGuard(self.model, "links apart", pairs)
+
+    def wheel_pair_guard(self) -> SelfCollisionGuard:
+        """A self-collision guard over the wheels of adjacent links alone: its margin is
+        the least of [`wheel_clearances`][hybridkit_snake.robot.SnakeRobot.wheel_clearances]."""
+        pairs = tuple(int(k) for k in np.flatnonzero(self._wheel_pairs))
+        return SelfCollisionGuard(self.model, "wheels apart", pairs)
 
     def center_of_gravity(self, q: FloatArray) -> FloatArray:
         """Whole-body centre of gravity [m] (equal link masses)."""

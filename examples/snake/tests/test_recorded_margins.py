@@ -1,5 +1,6 @@
 """Issue 25, in part: a run records its flow guards' margins with the compiled glue
-(``guard_margins``) where the system runs compiled; they equal the numpy margins."""
+(``guard_margins``), checks its stop guards and records the snake's clearance channels
+with their kernels where the system runs compiled; all equal the numpy forms."""
 
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ from hybridkit_snake import build_experiment, load_scenario
 from hybridkit_snake.cli import bundled_scenario
 from hybridkit_snake.experiment import run_experiment
 
-from hybridkit import evaluate_mode
-from hybridkit.backend import flow_margins
+from hybridkit import CompiledGuardMargin, evaluate_mode
+from hybridkit.backend import flow_margins, guard_margin
 
 
 @pytest.fixture(scope="module")
@@ -49,3 +50,43 @@ def test_a_compiled_run_records_the_margins_a_numpy_run_does(paper):
     assert compiled.guard_margins.keys() == reference.guard_margins.keys()
     for name, values in reference.guard_margins.items():
         np.testing.assert_allclose(compiled.guard_margins[name], values, rtol=1e-9, atol=1e-12)
+    assert compiled.channels.keys() == reference.channels.keys()
+    for name, values in reference.channels.items():
+        np.testing.assert_allclose(compiled.channels[name], values, rtol=1e-9, atol=1e-12)
+
+
+def random_states(paper, count, seed, joints=1.2):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        q = paper.q0.copy()
+        q[:3] += rng.uniform(-0.2, 0.2, 3)
+        q[3:] = rng.uniform(-joints, joints, 5)
+        yield q, paper.robot.modes.mode(int(rng.integers(1, paper.robot.modes.count + 1)))
+
+
+def test_the_compiled_stop_guards_equal_their_numpy_margins_at_random_states(paper):
+    system = paper.system
+    compiled = [guard_margin(system, guard) for guard in system.stop_guards]
+    alone = [g.name for g, f in zip(system.stop_guards, compiled, strict=True) if f != g.margin]
+    assert alone == ["self-collision (two links touch)"]  # the one that reads the bodies
+    violated = 0
+    for q, mode in random_states(paper, 300, 26):
+        kinematics = evaluate_mode(system.model, q, mode)
+        for guard, margin in zip(system.stop_guards, compiled, strict=True):
+            expected = guard.margin(kinematics, 1.5)
+            assert margin(kinematics, 1.5) == pytest.approx(expected, rel=1e-12, abs=1e-14)
+            violated += int(expected < 0)
+    assert violated > 20
+
+
+def test_the_clearance_channels_compiled_equal_the_robots_numpy_clearances(paper):
+    channels = paper.channels()
+    assert isinstance(channels["wheel_clearance"].compiled, CompiledGuardMargin)
+    touching = 0
+    for q, _ in random_states(paper, 300, 27, joints=2.6):  # into the wheels and links
+        wheels = paper.robot.wheel_clearances(q).min()
+        links = paper.robot.link_clearances(q).min()
+        assert channels["wheel_clearance"](q, 0.0) == pytest.approx(wheels, abs=1e-14)
+        assert channels["self_clearance"](q, 0.0) == pytest.approx(links, abs=1e-14)
+        touching += int(wheels < 0) + int(links < 0)
+    assert touching > 20  # overlaps were among the states compared

@@ -1,0 +1,96 @@
+"""One guard's compiled form evaluated on its own, at one configuration.
+
+The glue's ``guard_margins`` evaluates a system's flow guards together (what a run
+records). A run also checks its stop guards at every sample (and ``solve_ivp`` at every
+step, as events), and a robot's record may hold channels that are a guard's margin (a
+snake's wheel clearance is a self-collision guard over the wheels' pairs): each of those
+is one guard, often one whose numpy form costs milliseconds (the polygon clearances of
+boxes). [`CompiledGuardMargin`][hybridkit.kernels.guard_margin.CompiledGuardMargin]
+runs such a guard's kernel alone, compiled once by numba (and cached on disk like every
+kernel), with the inputs the kernel reads: ``q``, ``det``, the active rows, and the
+collision bodies' ends. A guard whose kernel reads the support polygon, or a guard with
+no compiled form, has none
+([`compiled_guard_margin`][hybridkit.kernels.guard_margin.compiled_guard_margin]
+returns None) and keeps its numpy form.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hybridkit.errors import ParameterError
+from hybridkit.guards.base import FlowGuard
+from hybridkit.kernels.compile import compiled
+from hybridkit.symbolic.compiled_model import CompiledModel
+from hybridkit.validation import FloatArray
+
+
+class CompiledGuardMargin:
+    """``guard``'s compiled margin at one configuration (see the module doc).
+
+    Args:
+        model: The compiled model the guard belongs to.
+        guard: A flow (or stop) guard whose compiled form reads no support polygon.
+    """
+
+    def __init__(self, model: CompiledModel, guard: FlowGuard) -> None:
+        form = guard.compiled_form()
+        if form is None or form.kernel is None or form.needs_support:
+            raise ParameterError(f"{guard.name!r} has no compiled form that runs on its own")
+        self.model, self.guard = model, guard
+        self.constants = np.ascontiguousarray(form.constants, dtype=float)
+        self.needs_bodies = form.needs_bodies
+        self._function = form.kernel
+        self._kernel: Any = None
+        dimension = model.dimension
+        bodies = len(model.collision_body_names)
+        self._mask = np.zeros(model.n_constraints)
+        self._support = np.zeros((1, dimension))
+        self._centre = np.zeros(dimension)
+        self._ends = np.zeros((max(2 * bodies, 1), dimension))
+        self._work = np.zeros(max(model.n_q + model.n_w, 2 * dimension + 16))
+        self._indices = np.zeros(4, dtype=np.int64)
+        self._flags = np.zeros(1, dtype=np.bool_)
+
+    def __call__(self, q: FloatArray, det: float = 0.0, rows: tuple[int, ...] = ()) -> float:
+        """The margin at ``q``, with ``det`` = $\\det(\\tilde A^T \\tilde A)$ and the active
+        ``rows`` of the mode (what a guard that depends on them reads)."""
+        if self._kernel is None:
+            self._kernel = compiled(self._function)
+        q = np.ascontiguousarray(q, dtype=float)
+        self._mask[:] = 0.0
+        self._mask[list(rows)] = 1.0
+        ends = self._ends
+        if self.needs_bodies:
+            ends = np.ascontiguousarray(self.model.unchecked.collision_ends(q), dtype=float)
+        return float(
+            self._kernel(
+                q,
+                float(det),
+                self._mask,
+                self.constants,
+                self._support,
+                self._centre,
+                ends,
+                self._work,
+                self._indices,
+                self._flags,
+            )
+        )
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_kernel"] = None  # a numba dispatcher: rebuilt where it is unpickled
+        return state
+
+
+def compiled_guard_margin(model: CompiledModel, guard: FlowGuard) -> CompiledGuardMargin | None:
+    """``guard``'s [`CompiledGuardMargin`][hybridkit.kernels.guard_margin.CompiledGuardMargin],
+    or None where its compiled form cannot run on its own (none, or one reading the
+    support polygon)."""
+    form = guard.compiled_form()
+    if form is None or form.kernel is None or form.needs_support:
+        return None
+    return CompiledGuardMargin(model, guard)
