@@ -13,6 +13,8 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from hybridkit import (
     Channel,
     CommonSupportGuard,
@@ -61,15 +63,32 @@ from hybridkit_snake.scenario import Scenario, Strategy
 from hybridkit_snake.transitions import PitchServoTransition
 
 
+class ObstacleCentre:
+    """The obstacle's centre at a sample's instant, read once for all its coordinates: a
+    measured obstacle may move between two reads (its stream updates it from another
+    thread), and a sample's ``x_ob`` and ``y_ob`` must be one measurement's."""
+
+    def __init__(self, obstacle: MovingObstacle) -> None:
+        self.obstacle = obstacle
+        self._last: tuple[float, FloatArray] | None = None
+
+    def __call__(self, t: float) -> FloatArray:
+        last = self._last
+        if last is None or last[0] != t:
+            last = (t, np.array(self.obstacle.center(t), dtype=float))
+            self._last = last
+        return last[1]
+
+
 @dataclass(frozen=True)
 class ObstacleCoordinate:
-    """Channel: one coordinate of the obstacle centre [m]."""
+    """Channel: one coordinate of the obstacle centre [m] (of one read per sample)."""
 
-    obstacle: MovingObstacle
+    centre: ObstacleCentre
     axis: int
 
     def __call__(self, q: FloatArray, t: float) -> float:
-        return float(self.obstacle.center(t)[self.axis])
+        return float(self.centre(t)[self.axis])
 
 
 @dataclass(frozen=True)
@@ -134,13 +153,14 @@ class Experiment:
         """What every run records beside the state: the obstacle's distances and centre
         (as measured, on a robot with a live obstacle) and the self-clearance."""
         clearance = self.clearance
+        centre = ObstacleCentre(self.obstacle)
         return {
             "d_min": clearance.center_distance,
             "clearance": clearance.clearance,
             "self_clearance": pair_clearance(self.system, self.robot.link_pair_guard()),
             "wheel_clearance": pair_clearance(self.system, self.robot.wheel_pair_guard()),
-            "x_ob": ObstacleCoordinate(self.obstacle, 0),
-            "y_ob": ObstacleCoordinate(self.obstacle, 1),
+            "x_ob": ObstacleCoordinate(centre, 0),
+            "y_ob": ObstacleCoordinate(centre, 1),
         }
 
     def scene(self) -> RobotScene:

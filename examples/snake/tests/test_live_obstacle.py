@@ -336,3 +336,29 @@ def test_a_mocap_stream_for_a_scenario_that_measures_nothing_is_refused(capsys, 
     assert 'set [hardware] obstacle = "mocap"' in error
     assert "paper-live" in error
     assert not (tmp_path / "o").exists()
+
+
+class EverReadingSource:
+    """A measured obstacle that moves between any two reads (a stream's thread)."""
+
+    def __init__(self):
+        self.reads = 0
+
+    def at(self, t):
+        self.reads += 1
+        return np.array([0.001 * self.reads, -0.001 * self.reads])
+
+
+def test_a_samples_obstacle_coordinates_are_one_reads():
+    from hybridkit_snake.experiment import ObstacleCentre, ObstacleCoordinate
+    from hybridkit_snake.obstacle import MovingObstacle
+
+    source = EverReadingSource()
+    centre = ObstacleCentre(MovingObstacle.measured(source, 0.03))
+    x, y = ObstacleCoordinate(centre, 0), ObstacleCoordinate(centre, 1)
+    q = np.zeros(8)
+    first = (x(q, 1.0), y(q, 1.0))
+    assert first == (0.001, -0.001)  # one read for both: on one line through the origin
+    second = (x(q, 1.01), y(q, 1.01))
+    assert second == (0.002, -0.002)  # the next sample reads again
+    assert source.reads == 2

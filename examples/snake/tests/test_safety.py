@@ -116,6 +116,22 @@ def hardware_child(
     )
 
 
+def wait_for_the_loop(child: subprocess.Popen[str], emulator, instructions: int = 300) -> None:
+    """Wait until ``child`` runs its loop (every servo's torque on and ``instructions``
+    read); else kill it and fail with what it printed, so a hang says where it was."""
+    if wait_for(
+        lambda: torque(emulator) == {1} and emulator.instructions > instructions, STARTUP_S
+    ):
+        return
+    child.kill()
+    _, error = child.communicate(timeout=30)
+    pytest.fail(
+        f"the hardware child did not reach its loop within {STARTUP_S} s "
+        f"(torque {torque(emulator)}, {emulator.instructions} instructions); "
+        f"it printed:\n{error}"
+    )
+
+
 @pytest.mark.parametrize("name", ["SIGTERM", "SIGHUP"])
 def test_a_signal_to_the_hardware_process_ends_in_torque_off_and_outputs(name, tmp_path):
     emulator = start_emulator()
@@ -124,7 +140,7 @@ def test_a_signal_to_the_hardware_process_ends_in_torque_off_and_outputs(name, t
     try:
         child = hardware_child(emulator.port, out, subprocess.PIPE)
         # running: every servo's torque on, and the loop reading them cycle after cycle
-        assert wait_for(lambda: torque(emulator) == {1} and emulator.instructions > 300, STARTUP_S)
+        wait_for_the_loop(child, emulator)
         child.send_signal(getattr(signal, name))
         _, error = child.communicate(timeout=20)
         assert torque(emulator) == {0}  # the torque off reached every servo on the bus
@@ -193,7 +209,7 @@ def test_a_stop_signal_at_any_instant_ends_in_torque_off_and_its_status(name, de
     try:
         child = hardware_child(emulator.port, out, subprocess.PIPE)
         if delay == "torque":
-            assert wait_for(lambda: torque(emulator) == {1}, STARTUP_S)
+            wait_for_the_loop(child, emulator, 0)
         else:
             time.sleep(delay)
         touched = emulator.instructions > 0
