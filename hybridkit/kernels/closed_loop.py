@@ -54,7 +54,7 @@ class CompiledClosedLoop:
         self.plan.parameters_at(t, self._parameters)
         q_rate = np.empty(self.system.model.n_q)
         value = self._module.closed_loop_rate(
-            q,
+            np.ascontiguousarray(q, dtype=float),  # one layout: the one warm_up compiled
             mask,
             v,
             self._parameters,

@@ -224,6 +224,11 @@ def warm_up(system: HybridSystem) -> None:
     """Load (and, on a cold cache, compile) ``system``'s kernels now, by running each
     entry point once on a dummy input, so that no later call waits for the compiler
     (for a system whose backend report says numba).
+
+    The parallel prediction is left out for a system with fewer modes than
+    [`PARALLEL_FROM`][hybridkit.kernels.prediction.PARALLEL_FROM]: no decision of it
+    has that many candidates, so it never runs, and its compile is the costliest of
+    the module's.
     """
     plan = kernel_plan(system, system.cost.predicted(0.0, "frozen"))
     module = kernel_module(system, plan)
@@ -233,7 +238,10 @@ def warm_up(system: HybridSystem) -> None:
     index = np.zeros((2, 3), dtype=np.int64)
     masks = np.ones((1, 1, rows))
     with np.errstate(all="ignore"):
-        for run in (module.predict_serial, module.predict_parallel):
+        entries = [module.predict_serial]
+        if system.modes.count >= PARALLEL_FROM:
+            entries.append(module.predict_parallel)
+        for run in entries:
             inputs = CandidateInputs.allocated(
                 plan, np.zeros(model.n_phi), stages, index, masks, np.full(1, 0.1), np.inf
             )
@@ -242,14 +250,17 @@ def warm_up(system: HybridSystem) -> None:
             module.guard_margins(
                 np.zeros(n_q), np.ones(rows), plan.constants, np.zeros(len(plan.guards))
             )
-        module.closed_loop_rate(
+        # the closed loop runs the plan of the cost itself (not the prediction's frozen
+        # one): the same module where the structures agree, else its own
+        loop_plan = kernel_plan(system, system.cost)
+        kernel_module(system, loop_plan).closed_loop_rate(
             np.zeros(n_q),
             np.ones(rows),
             np.zeros(n_w),
-            np.zeros(plan.parameter_count),
-            plan.constants,
-            plan.k_n,
-            plan.rcond,
+            np.zeros(loop_plan.parameter_count),
+            loop_plan.constants,
+            loop_plan.k_n,
+            loop_plan.rcond,
             np.zeros(n_q),
             np.zeros(n_q),
             np.zeros(3),

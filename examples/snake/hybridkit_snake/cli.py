@@ -6,6 +6,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -63,12 +64,26 @@ def _progress_bar(
     return bar, update
 
 
-def _announce_compiling() -> None:
-    print(
-        "hybridkit-snake: compiling kernels for this robot (once; later runs load them) ...",
-        file=sys.stderr,
-        flush=True,
-    )
+class _CompilingNotice:
+    """What a command line says while ``warm_up`` compiles: that it compiles (once a
+    second has passed), then how long it took, so the wait is not a simulation's."""
+
+    def __init__(self) -> None:
+        self.started = time.monotonic()
+        self.announced = False
+
+    def __call__(self) -> None:
+        self.announced = True
+        print(
+            "hybridkit-snake: compiling kernels for this robot (once; later runs load them) ...",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    def done(self) -> None:
+        if self.announced:
+            seconds = time.monotonic() - self.started
+            print(f"hybridkit-snake: kernels compiled in {seconds:.0f} s", file=sys.stderr)
 
 
 def _run(
@@ -78,7 +93,9 @@ def _run(
     experiment = build_experiment(scenario)
     if loudness > 0:
         print(f"{label}: backend {experiment.system.backend_report()}", file=sys.stderr)
-    warm_up(experiment.system, None if loudness < 0 else _announce_compiling)
+    notice = _CompilingNotice()
+    warm_up(experiment.system, None if loudness < 0 else notice)
+    notice.done()
     bar, update = _progress_bar(scenario.simulation.duration, label, loudness)
     chosen: Strategy = strategy or scenario.simulation.strategy
     try:

@@ -36,6 +36,39 @@ def test_quiet_prints_nothing_and_verbose_names_the_backend(tmp_path, capsys):
     assert loud.out.startswith("fixed: no collision")
 
 
+def test_a_compile_is_announced_as_compiling_and_its_time_said(tmp_path, capsys, monkeypatch):
+    """A warm-up that outlasts a second (numba compiling) is announced as compiling,
+    and its time said once it is done; the simulation's progress starts after it."""
+    import threading
+
+    import hybridkit.backend
+
+    loaded = hybridkit.backend.compiled_prediction.warm_up
+    announced = threading.Event()
+    real_timer = threading.Timer
+
+    def quick_timer(after, function):
+        def announce():
+            function()
+            announced.set()
+
+        return real_timer(0.0, announce)  # a compile's first second, without the wait
+
+    def compiling(system):
+        assert announced.wait(60.0)  # held until the notice was printed: no race
+        loaded(system)
+
+    monkeypatch.setattr(hybridkit.backend.threading, "Timer", quick_timer)
+    monkeypatch.setattr(hybridkit.backend.compiled_prediction, "warm_up", compiling)
+    arguments = ["simulate", "paper", "--strategy", "fixed", "--duration", "0.5"]
+    assert main([*arguments, "--out", str(tmp_path / "out")]) == 0
+    error = capsys.readouterr().err
+    notice = "hybridkit-snake: compiling kernels for this robot (once; later runs load them)"
+    assert notice in error
+    assert "hybridkit-snake: kernels compiled in " in error
+    assert error.index(notice) < error.index("kernels compiled in")
+
+
 def test_a_missing_extra_is_named():
     with pytest.raises(MissingDependencyError, match=r"pip install 'hybridkit-snake\[sweep\]'"):
         require_module("no_such_package_here", "hybridkit-snake[sweep]", "a sweep")

@@ -239,9 +239,12 @@ def test_every_fault_ends_in_torque_off_and_a_clear_error(faults, message, tmp_p
     hardware = experiment.scenario.hardware_or_default
     body = EmulatedBody(experiment.robot, hardware, experiment.q0[:3])
     plan = FaultPlan.parse(faults)
+    # a servo's status fault is the only ending these runs test: 10 attempts per read,
+    # so a reply a loaded machine serves late is not taken for a lost one first
+    retries = 3 if "did not answer" in message else 10
     with ServoBusEmulator(MX64_PROTOCOL_1, hardware.servo_ids, plan, observer=body) as emulator:
         start_at_q0(emulator, experiment)
-        bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
+        bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=retries)
         with pytest.raises(HardwareError, match=message) as raised:
             # no homing: the servos start at q0, so instruction N falls in the loop's
             # cycles whatever the machine's speed (homing's length is wall-clock)

@@ -1,0 +1,63 @@
+"""A newcomer's first ``simulate paper``: a new process on empty caches (issue 25).
+
+``python benchmarks/first_run.py [--json] [--scenario paper]`` runs ``hybridkit-snake
+simulate SCENARIO`` in a new process with an empty compiled-model cache
+(``HYBRIDKIT_CACHE_DIR``) and an empty numba cache (``NUMBA_CACHE_DIR``), then once more
+on the caches the first run filled. It prints, per run, the wall time from launch to the
+process's exit (``first_run_s``, then ``cached_run_s``), the compile the command line
+reports (``compile_s``, "kernels compiled in N s"; 0 when it loaded them) and the
+simulation's own time (``simulation_s``, "simulated in N s"). No test asserts a time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from report import print_rows
+
+
+def timed_run(scenario: str, caches: Path, out: Path) -> dict[str, object]:
+    """One ``simulate`` in a new process on ``caches``: its wall time and what it said."""
+    environment = {
+        **os.environ,
+        "HYBRIDKIT_CACHE_DIR": str(caches / "hybridkit"),
+        "NUMBA_CACHE_DIR": str(caches / "numba"),
+    }
+    command = [sys.executable, "-m", "hybridkit_snake.cli", "simulate", scenario, "--out", str(out)]
+    started = time.perf_counter()
+    finished = subprocess.run(command, env=environment, capture_output=True, text=True, check=True)
+    wall = time.perf_counter() - started
+    compiled = re.search(r"kernels compiled in (\d+) s", finished.stderr)
+    simulated = re.search(r"simulated in ([\d.]+) s", finished.stdout)
+    return {
+        "compile_s": float(compiled.group(1)) if compiled else 0.0,
+        "simulation_s": float(simulated.group(1)) if simulated else float("nan"),
+        "wall_s": wall,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="paper")
+    parser.add_argument("--json", action="store_true")
+    arguments = parser.parse_args()
+    with tempfile.TemporaryDirectory(prefix="hybridkit-first-run-") as folder:
+        caches = Path(folder)
+        first = timed_run(arguments.scenario, caches, caches / "first")
+        cached = timed_run(arguments.scenario, caches, caches / "cached")
+    rows = [
+        {"run": "empty caches", "first_run_s": first.pop("wall_s"), **first},
+        {"run": "filled caches", "cached_run_s": cached.pop("wall_s"), **cached},
+    ]
+    print_rows(rows, arguments.json)
+
+
+if __name__ == "__main__":
+    main()
