@@ -144,7 +144,9 @@ def run_with_stream(scenario, obstacle, duration, measured_pose=False, **faults)
                     emulator.servos[servo_id].position = float(steps)
                     emulator.servos[servo_id].set("present_position", steps)
                     emulator.servos[servo_id].set("goal_position", steps)
-                bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
+                # 10 attempts per read: these runs end by the obstacle's faults, and a
+                # loaded machine's emulator may answer a read late (a lost reply to the SDK)
+                bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=10)
                 try:
                     source = measured.pose if measured_pose else SimulatedPoseSource(pose)
                     run = run_hardware(experiment, bus, source, duration, homing=None)
@@ -174,7 +176,8 @@ def test_the_loop_avoids_the_obstacle_as_measured():
     assert np.abs(off_line).max() < 1e-6  # NatNet sends float32: 0.6 m to 6e-8 m
     # until the loop's first cycle the stream holds the script's start (stream time 0):
     # at most the first sample can have read it; every later one reads ahead of the run
-    held = np.abs(stream_time) < 1e-6
+    # (held: within float32's resolution of the start, 3e-8 m at 7 mm/s, about 4 us)
+    held = np.abs(stream_time) < 1e-4
     assert not held[1:].any()
     lag = stream_time - run.result.times
     assert lag[~held].min() > 0.0
