@@ -7,7 +7,7 @@ import pickle
 
 import numpy as np
 import pytest
-from models import memory_cache, trailer_train, train_space
+from models import train_space
 
 from hybridkit import (
     CompiledGuardMargin,
@@ -20,11 +20,6 @@ from hybridkit import (
     pair_clearances,
 )
 from hybridkit.errors import ParameterError
-
-
-@pytest.fixture(scope="module")
-def capsule_model():
-    return trailer_train(collision_radius=0.03).compile(memory_cache())
 
 
 def shapes(count, seed):

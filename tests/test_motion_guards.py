@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from models import TRAIN_START, memory_cache, trailer_train, train_space, train_system
+from models import TRAIN_START, trailer_train, train_space, train_system
 
 from hybridkit import (
     FixedScheduler,
@@ -25,11 +25,6 @@ from hybridkit import (
 )
 from hybridkit.errors import DimensionError, ModelDefinitionError, ParameterError
 from hybridkit.kinematics.batch import evaluate_batch, row_masks
-
-
-@pytest.fixture(scope="module")
-def capsule_model():
-    return trailer_train(collision_radius=0.03).compile(memory_cache())
 
 
 def point_segment(p, a, b):

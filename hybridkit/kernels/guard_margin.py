@@ -16,10 +16,11 @@ returns None) and keeps its numpy form.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
+from hybridkit.compiled.forms import CompiledTerm
 from hybridkit.errors import ParameterError
 from hybridkit.guards.base import FlowGuard
 from hybridkit.kernels.compile import compiled
@@ -37,12 +38,12 @@ class CompiledGuardMargin:
 
     def __init__(self, model: CompiledModel, guard: FlowGuard) -> None:
         form = guard.compiled_form()
-        if form is None or form.kernel is None or form.needs_support:
+        if not runs_alone(form):
             raise ParameterError(f"{guard.name!r} has no compiled form that runs on its own")
         self.model, self.guard = model, guard
         self.constants = np.ascontiguousarray(form.constants, dtype=float)
         self.needs_bodies = form.needs_bodies
-        self._function = form.kernel
+        self._function: Any = form.kernel
         self._kernel: Any = None
         dimension = model.dimension
         bodies = len(model.collision_body_names)
@@ -90,7 +91,10 @@ def compiled_guard_margin(model: CompiledModel, guard: FlowGuard) -> CompiledGua
     """``guard``'s [`CompiledGuardMargin`][hybridkit.kernels.guard_margin.CompiledGuardMargin],
     or None where its compiled form cannot run on its own (none, or one reading the
     support polygon)."""
-    form = guard.compiled_form()
-    if form is None or form.kernel is None or form.needs_support:
-        return None
-    return CompiledGuardMargin(model, guard)
+    return CompiledGuardMargin(model, guard) if runs_alone(guard.compiled_form()) else None
+
+
+def runs_alone(form: CompiledTerm | None) -> TypeGuard[CompiledTerm]:
+    """Whether a guard's compiled ``form`` can run on its own: a kernel (not a generated
+    expression) that reads no support polygon."""
+    return form is not None and form.kernel is not None and not form.needs_support
