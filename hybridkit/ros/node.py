@@ -25,6 +25,7 @@ from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (
+    QoSDurabilityPolicy,
     QoSProfile,
     QoSReliabilityPolicy,
     qos_profile_sensor_data,
@@ -36,6 +37,15 @@ from hybridkit.errors import ParameterError
 COMMANDS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
 """Commands and outputs: reliable (a ros2_control forward command controller subscribes
 with the system default, reliable)."""
+
+DECISIONS = QoSProfile(
+    depth=1000,
+    reliability=QoSReliabilityPolicy.RELIABLE,
+    durability=QoSDurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""Decisions: reliable and latched (the last 1000 are kept for a subscriber that joins
+late, with the same profile: a run's first decision is published before discovery has
+matched a listener that was already waiting)."""
 
 MEASUREMENTS = qos_profile_sensor_data
 """Joint states and poses: best effort, which also matches a reliable publisher."""

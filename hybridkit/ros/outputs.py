@@ -38,7 +38,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from hybridkit.records.decision_record import DecisionRecord
 from hybridkit.records.mcap_log import plain_fields
 from hybridkit.records.scene import RobotScene
-from hybridkit.ros.node import RosNode
+from hybridkit.ros.node import DECISIONS, RosNode
 from hybridkit.ros.topics import DECISION, DIAGNOSTICS, MARGINS, MARKERS
 from hybridkit.validation import FloatArray, positive_float
 
@@ -76,7 +76,7 @@ class RosOutputs:
         self.period = positive_float("period", period)
         self.marker_interval = 1.0 / positive_float("marker_rate", marker_rate)
         self.labels = ["det", "sigma_min", "cost", *plain_fields(guard_names)]
-        self._decisions = node.publisher(String, DECISION)
+        self._decisions = node.publisher(String, DECISION, DECISIONS)
         self._margins = node.publisher(Float64MultiArray, MARGINS)
         self._markers = node.publisher(MarkerArray, MARKERS)
         self._diagnostics = node.publisher(DiagnosticArray, DIAGNOSTICS)

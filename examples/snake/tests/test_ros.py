@@ -47,6 +47,7 @@ from hybridkit.ros import (  # noqa: E402
     RosTopics,
     planar_pose,
 )
+from hybridkit.ros.node import DECISIONS  # noqa: E402
 from hybridkit.ros.outputs import yaw_quaternion  # noqa: E402
 
 PAPER = bundled_scenario("paper")
@@ -124,7 +125,7 @@ class Listener:
         self._lock = threading.Lock()
         self.subscriptions = [
             node.subscribe(Float64MultiArray, topics.joint_commands, self._command),
-            node.subscribe(String, "/hybridkit_snake/decision", self._decision),
+            node.subscribe(String, "/hybridkit_snake/decision", self._decision, DECISIONS),
         ]
         from diagnostic_msgs.msg import DiagnosticArray
 
