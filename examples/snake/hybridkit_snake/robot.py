@@ -24,6 +24,7 @@ Conventions (also in ``docs/snake.md``):
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -156,9 +157,11 @@ def build_model(n_links: int, geometry: SnakeGeometry) -> KinematicModel:
     return model
 
 
+@functools.lru_cache(maxsize=64)
 def wheel_contact_bend(geometry: SnakeGeometry) -> float:
     """The bend [rad] of a joint between two wheeled links at which their wheels first
-    touch (the inner ones), found by bisection on the wheel boxes' clearance."""
+    touch (the inner ones), found by bisection on the wheel boxes' clearance (once per
+    geometry: 0.12 s, which every scenario's parse needs, 4000 times for a sweep)."""
 
     def clearance(bend: float) -> float:
         e1, n1 = np.array([1.0, 0.0]), np.array([0.0, 1.0])
