@@ -13,6 +13,7 @@ nav:
   - Concepts (eqs. (1)-(14)): architecture.md
   - Tutorial: tutorial.md
   - Modelling a robot: modelling.md
+  - Planning the head's motion: planning.md
   - Examples:
       - Wheeled snake: snake.md
       - Wheel-legged rover: rover.md

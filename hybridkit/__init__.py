@@ -33,7 +33,7 @@ from hybridkit.control.pseudo_inverse import (
     DampedPseudoInverseController,
     PseudoInverseController,
 )
-from hybridkit.control.reference import LinearReference, Reference
+from hybridkit.control.reference import LinearReference, Reference, RetimedReference
 from hybridkit.control.switching import SwitchingController
 from hybridkit.control.transitions import (
     FixedTransition,
@@ -50,13 +50,13 @@ from hybridkit.costs import (
     SumCost,
     ZeroCost,
 )
-from hybridkit.costs.parameters import LinearMotion, ParameterSource, PredictionPolicy
 from hybridkit.guards import (
     CommonSupportGuard,
     DeterminantGuard,
     FlowGuard,
     GuardViolation,
     JointLimitGuard,
+    ObstacleClearanceGuard,
     SelfCollisionGuard,
     SupportPolygonGuard,
     SwitchGuard,
@@ -75,6 +75,7 @@ from hybridkit.kinematics.support_polygon import support_margin
 from hybridkit.modes.graph import ModeGraph, SwitchGraph, Transition
 from hybridkit.modes.lazy_graph import LazyModeGraph
 from hybridkit.modes.space import Mode, ModeSpace, modes_within_changes
+from hybridkit.parameters import LinearMotion, ParameterSource, PredictionPolicy
 from hybridkit.prediction.outcome import Prediction
 from hybridkit.prediction.settings import MAX_PREDICTION_STEPS, PredictionSettings
 from hybridkit.records.csv_io import read_csv, write_csv
@@ -117,6 +118,8 @@ from hybridkit.scheduling import (
     FixedScheduler,
     LocalSearchScheduler,
     ModeScheduler,
+    PathSpeeds,
+    PlannedScheduler,
     PrunedExactScheduler,
     RandomScheduler,
 )
@@ -197,9 +200,12 @@ __all__ = [
     "ModeScheduler",
     "ModeSpace",
     "ObstacleClearanceCost",
+    "ObstacleClearanceGuard",
     "OdePlant",
     "OdometryPoseSource",
     "ParameterSource",
+    "PathSpeeds",
+    "PlannedScheduler",
     "Plant",
     "PoseSample",
     "PoseSource",
@@ -215,6 +221,7 @@ __all__ = [
     "RecordSinks",
     "Recorder",
     "Reference",
+    "RetimedReference",
     "RobotScene",
     "RowTransitions",
     "SelfCollisionGuard",

@@ -157,7 +157,7 @@ def flow_margins(system: HybridSystem) -> Callable[[ModeKinematics, float], Floa
         compiled = compiled_prediction.compiled_guard_margins(system)
 
         def margins(kinematics: ModeKinematics, t: float) -> FloatArray:
-            return compiled(kinematics.q, kinematics.mode).copy()
+            return compiled(kinematics.q, t, kinematics.mode).copy()
 
         return margins
 

@@ -60,6 +60,8 @@ class Setting:
             what = {"vector": "numbers", "ids": "distinct integers", "names": "distinct names"}[
                 self.kind
             ]
+            if self.length is None:
+                return f"a list of {what}" + self._range()
             count = f"`{self.length}`" if isinstance(self.length, str) else str(self.length)
             return f"{count} {what}" + self._range()
         return ("an integer" if self.kind == "integer" else "a number") + self._range()

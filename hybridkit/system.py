@@ -32,6 +32,7 @@ unique, since results record margins by name.
 
 from __future__ import annotations
 
+import copy
 import importlib.util
 import warnings
 from collections.abc import Sequence
@@ -294,6 +295,66 @@ class HybridSystem:
                     "each guard needs its own name (results record margins by name)"
                 )
         return problems
+
+    def with_reference(self, reference: Reference) -> HybridSystem:
+        """This system following ``reference`` instead: the same parts (and resolved
+        backend, whose kernels take the reference as input), another ``w_d``. What a
+        planner's interval runs
+        ([`RetimedReference`][hybridkit.control.reference.RetimedReference]).
+
+        Raises:
+            SystemDefinitionError: for a reference without ``value(t)`` and ``rate(t)``
+                or of another length than ``w``.
+        """
+        if reference is self.reference:
+            return self
+        problems = []
+        if not isinstance(reference, Reference):
+            problems.append(
+                f"reference is a {type(reference).__name__}, which lacks value(t) and rate(t)"
+            )
+        else:
+            shape = np.shape(reference.value(0.0))
+            if shape != (self.model.n_w,):
+                problems.append(
+                    f"reference.value(0) has shape {shape}, expected ({self.model.n_w},)"
+                )
+        if problems:
+            raise SystemDefinitionError(problems)
+        other = copy.copy(self)  # validated parts, resolved backend: only w_d changes
+        object.__setattr__(other, "reference", reference)
+        return other
+
+    def with_flow_guards(self, guards: Sequence[FlowGuard]) -> HybridSystem:
+        """This system with ``guards`` checked after its own flow guards (a planner's
+        predicted obstacle clearance): the same parts otherwise, its backend resolved
+        again (a guard without a compiled form makes it numpy).
+
+        Raises:
+            SystemDefinitionError: for a guard that is no
+                [`FlowGuard`][hybridkit.guards.base.FlowGuard], or whose name another
+                guard of the system has.
+        """
+        added = tuple(guards)
+        if not added:
+            return self
+        problems = _family_problems("flow guard", added, FlowGuard)
+        taken = {
+            str(getattr(g, "name", None))
+            for g in (*self.flow_guards, *self.stop_guards, *self.switch_guards)
+        }
+        problems.extend(
+            f"guard name {g.name!r} is already a guard of the system; each guard needs its own name"
+            for g in added
+            if str(getattr(g, "name", None)) in taken
+        )
+        if problems:
+            raise SystemDefinitionError(problems)
+        other = copy.copy(self)
+        object.__setattr__(other, "flow_guards", (*self.flow_guards, *added))
+        other.__dict__.pop("_backend_report", None)  # resolved again, with the new guards
+        other.backend_report()  # now, so that copies of it share the answer
+        return other
 
     def backend_report(self) -> BackendReport:
         """Which backend runs this system's predictions and closed loop, and why (resolved

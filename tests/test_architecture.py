@@ -95,7 +95,8 @@ def test_every_public_name_exists():
 # --- the layers issue 22 draws, and no import cycle --------------------------------------
 
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("foundation", ("errors", "validation", "command_line", "configuration", "stop_signals")),
+    ("foundation", ("errors", "validation", "parameters", "command_line", "configuration",
+                    "stop_signals")),
     ("eq. (1): the symbolic model", ("symbolic",)),
     ("compiled forms (plain kernels)", ("compiled",)),
     ("eq. (4): the mode space", ("modes", "modes.space")),

@@ -7,8 +7,8 @@ import pytest
 from models import TRAIN_START, train_space, train_system
 
 from hybridkit import InverseDeterminantCost, LinearMotion, evaluate_mode
-from hybridkit.costs.parameters import predicted_source
 from hybridkit.errors import DimensionError, ParameterError, SingularConfigurationError
+from hybridkit.parameters import predicted_source
 
 
 def test_inverse_determinant_gradient_matches_finite_differences(train_model):

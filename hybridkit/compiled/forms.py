@@ -30,7 +30,9 @@ active rows; ``support`` ``(P, d)`` and ``centre`` ``(d,)`` the support points a
 centre of gravity at ``q`` (filled when the form ``needs_support``), ``ends`` ``(2 N,
 d)`` the collision bodies' start then end points (when it ``needs_bodies``); ``work``
 (float, at least ``2 d + 16``), ``indices`` (int64, at least ``4 P + 4``) and ``flags``
-(bool, at least ``P``) are scratch.
+(bool, at least ``P``) are scratch. A guard that reads time-varying parameters (a moving
+obstacle's predicted centre: ``parameter_count`` values from ``parameters``) gets its
+slice of them as one more, last argument ``p``.
 
 A cost term may instead be a generated expression (``expression``, with its parameter
 source): the glue calls its generated ``value_and_gradient`` and weights it by
@@ -66,7 +68,7 @@ class GeneratedExpression(Protocol):
 
 class ParameterValues(Protocol):
     """A source of an expression's parameters over time
-    ([`ParameterSource`][hybridkit.costs.parameters.ParameterSource])."""
+    ([`ParameterSource`][hybridkit.parameters.ParameterSource])."""
 
     def at(self, t: float) -> Any: ...
 
@@ -82,7 +84,10 @@ class CompiledTerm:
         needs_support: A guard reads the support points and the centre of gravity.
         needs_bodies: A guard reads the collision bodies' end points.
         expression: A generated scalar expression to compile instead of a kernel.
-        parameters: The expression's parameter source (None without parameters).
+        parameters: The expression's (or a guard kernel's) parameter source (None
+            without parameters).
+        parameter_count: How many parameters a guard kernel reads from ``parameters``
+            (0: none; an expression's count is its own).
     """
 
     kernel: Callable[..., Any] | None
@@ -91,10 +96,16 @@ class CompiledTerm:
     needs_bodies: bool = False
     expression: GeneratedExpression | None = None
     parameters: ParameterValues | None = None
+    parameter_count: int = 0
 
     def __post_init__(self) -> None:
         if (self.kernel is None) == (self.expression is None):
             raise ParameterError("a compiled term has exactly one of kernel and expression")
+        if self.kernel is not None and (self.parameter_count > 0) != (self.parameters is not None):
+            raise ParameterError(
+                f"a compiled kernel term reads parameter_count = {self.parameter_count} "
+                "parameters: expected a parameter source exactly when it reads some"
+            )
         if self.kernel is not None and not is_kernel(self.kernel):
             name = getattr(self.kernel, "__qualname__", repr(self.kernel))
             raise ParameterError(

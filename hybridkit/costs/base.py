@@ -26,10 +26,10 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from hybridkit.compiled.forms import CompiledTerm, own_form
-from hybridkit.costs.parameters import PredictionPolicy
 from hybridkit.errors import SingularConfigurationError
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.mode import ModeKinematics
+from hybridkit.parameters import PredictionPolicy
 from hybridkit.validation import FloatArray
 
 

@@ -23,10 +23,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hybridkit.costs.base import Cost
-from hybridkit.costs.parameters import ParameterSource, PredictionPolicy, predicted_source
 from hybridkit.errors import DimensionError, ModelDefinitionError, ParameterError
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.mode import ModeKinematics
+from hybridkit.parameters import ParameterSource, PredictionPolicy, predicted_source
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray, finite_float, non_negative_float
 

@@ -16,10 +16,10 @@ import numpy as np
 
 from hybridkit.compiled.forms import CompiledTerm, NoCompiledForm
 from hybridkit.costs.base import Cost
-from hybridkit.costs.parameters import ParameterSource, PredictionPolicy, predicted_source
 from hybridkit.errors import DimensionError, ParameterError
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.mode import ModeKinematics
+from hybridkit.parameters import ParameterSource, PredictionPolicy, predicted_source
 from hybridkit.symbolic.compiled_function import CompiledScalarFunction
 from hybridkit.validation import FloatArray, finite_float
 

@@ -9,10 +9,10 @@ import numpy as np
 
 from hybridkit.compiled.forms import CompiledTerm
 from hybridkit.costs.base import Cost, compiled_terms_of
-from hybridkit.costs.parameters import PredictionPolicy
 from hybridkit.errors import ParameterError
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.mode import ModeKinematics
+from hybridkit.parameters import PredictionPolicy
 from hybridkit.validation import FloatArray
 
 

@@ -12,12 +12,15 @@ much.
   centre of gravity inside the support polygon;
 - [`joint_limits`][hybridkit.guards.joint_limits]: every actuated coordinate within its
   bounds;
-- [`self_collision`][hybridkit.guards.self_collision]: the model's capsule bodies apart.
+- [`self_collision`][hybridkit.guards.self_collision]: the model's capsule bodies apart;
+- [`obstacle_clearance`][hybridkit.guards.obstacle_clearance]: a moving obstacle kept
+  clear of them, where a prediction puts it.
 """
 
 from hybridkit.guards.base import FlowGuard, GuardViolation, SwitchGuard
 from hybridkit.guards.determinant import DeterminantGuard
 from hybridkit.guards.joint_limits import JointLimitGuard
+from hybridkit.guards.obstacle_clearance import ObstacleClearanceGuard
 from hybridkit.guards.self_collision import SelfCollisionGuard, pair_clearances
 from hybridkit.guards.static_stability import (
     CommonSupportGuard,
@@ -31,6 +34,7 @@ __all__ = [
     "FlowGuard",
     "GuardViolation",
     "JointLimitGuard",
+    "ObstacleClearanceGuard",
     "SelfCollisionGuard",
     "SupportPolygonGuard",
     "SwitchGuard",

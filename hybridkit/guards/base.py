@@ -29,6 +29,7 @@ from hybridkit.compiled.forms import CompiledTerm, own_form
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.modes.space import Mode
+from hybridkit.parameters import PredictionPolicy
 from hybridkit.validation import FloatArray
 
 
@@ -104,6 +105,12 @@ class FlowGuard(ABC):
         [`margin`][hybridkit.guards.base.FlowGuard.margin]), or None where it has none
         (the predictions then run in numpy)."""
         return None
+
+    def predicted(self, t_now: float, policy: PredictionPolicy) -> FlowGuard:
+        """This guard with its time-varying parameters (a moving obstacle's centre)
+        predicted from ``t_now`` on, as a prediction of eq. (13) checks it; itself for a
+        guard without any."""
+        return self
 
 
 FLOW_GUARD_METHODS = ("margin", "margin_batch")

@@ -8,8 +8,8 @@ is one guard, often one whose numpy form costs milliseconds (the polygon clearan
 boxes). [`CompiledGuardMargin`][hybridkit.kernels.guard_margin.CompiledGuardMargin]
 runs such a guard's kernel alone, compiled once by numba (and cached on disk like every
 kernel), with the inputs the kernel reads: ``q``, ``det``, the active rows, and the
-collision bodies' ends. A guard whose kernel reads the support polygon, or a guard with
-no compiled form, has none
+collision bodies' ends. A guard whose kernel reads the support polygon or parameters,
+or a guard with no compiled form, has none
 ([`compiled_guard_margin`][hybridkit.kernels.guard_margin.compiled_guard_margin]
 returns None) and keeps its numpy form.
 """
@@ -96,5 +96,10 @@ def compiled_guard_margin(model: CompiledModel, guard: FlowGuard) -> CompiledGua
 
 def runs_alone(form: CompiledTerm | None) -> TypeGuard[CompiledTerm]:
     """Whether a guard's compiled ``form`` can run on its own: a kernel (not a generated
-    expression) that reads no support polygon."""
-    return form is not None and form.kernel is not None and not form.needs_support
+    expression) that reads no support polygon and no parameters."""
+    return (
+        form is not None
+        and form.kernel is not None
+        and not form.needs_support
+        and not form.parameter_count
+    )

@@ -141,7 +141,7 @@ def _cost(q, p, constants, count, active_rows, At, det, factored, L, dA, gradien
 
 
 @njit(cache=True)
-def _guards(q, det, mask, constants, support, centre, ends, work, indices, flags):
+def _guards(q, det, mask, constants, p, support, centre, ends, work, indices, flags):
 {guards}    return -1, 0.0
 
 
@@ -179,7 +179,8 @@ def _candidate(c, {inputs}):
         q[N_W:] = phi
         count, det, factored = _evaluate(q, mask, active_rows, A, B, dA, At, Bt, G, L)
         index, margin = _guards(
-            q, det, mask, constants, support, centre, ends, guard_work, indices, flags
+            q, det, mask, constants, stage_p[s], support, centre, ends, guard_work, indices,
+            flags,
         )
         integral_out[c] = integral
         step_out[c] = j
@@ -249,12 +250,12 @@ def predict_parallel({inputs}):
 
 
 @njit(cache=True)
-def _margins(q, det, mask, constants, support, centre, ends, work, indices, flags, out):
+def _margins(q, det, mask, constants, p, support, centre, ends, work, indices, flags, out):
 {margins}    return
 
 
 @njit(cache=True)
-def guard_margins(q, mask, constants, out):
+def guard_margins(q, mask, p, constants, out):
     A, B, dA, At, Bt, active_rows, G, L, work, Gm, unit, packed, right, scratch, column = (
         evaluation_workspace(ROWS, N_W, N_PHI, N_Q)
     )
@@ -262,7 +263,9 @@ def guard_margins(q, mask, constants, out):
         N_POINTS, N_BODIES, DIMENSION, N_Q, N_W
     )
     count, det, factored = _evaluate(q, mask, active_rows, A, B, dA, At, Bt, G, L)
-    _margins(q, det, mask, constants, support, centre, ends, guard_work, indices, flags, out)
+    _margins(
+        q, det, mask, constants, p, support, centre, ends, guard_work, indices, flags, out
+    )
 
 
 @njit(cache=True)
@@ -297,12 +300,14 @@ _COST_EXPRESSION = (
 )
 _MARGIN = (
     "    out[{index}] = guard_{index}(\n"
-    "        q, det, mask, constants[{c0}:{c1}], support, centre, ends, work, indices, flags\n"
+    "        q, det, mask, constants[{c0}:{c1}], support, centre, ends, work, indices, flags"
+    "{parameters}\n"
     "    )\n"
 )
 _GUARD = (
     "    margin = guard_{index}(\n"
-    "        q, det, mask, constants[{c0}:{c1}], support, centre, ends, work, indices, flags\n"
+    "        q, det, mask, constants[{c0}:{c1}], support, centre, ends, work, indices, flags"
+    "{parameters}\n"
     "    )\n"
     "    if not margin >= 0.0:\n"
     "        return {index}, margin\n"
@@ -350,7 +355,15 @@ def _guards(plan: KernelPlan, template: str = _GUARD) -> str:
         if term.form.needs_bodies and not bodies:
             parts.append("    collision_ends_kernel(q, ends)\n")
             bodies = True
-        parts.append(template.format(index=index, c0=term.offset, c1=term.offset + term.size))
+        parameters = ""
+        if term.parameter_count:  # a guard reading parameters: its slice, last
+            p0, p1 = term.parameter_offset, term.parameter_offset + term.parameter_count
+            parameters = f", p[{p0}:{p1}]"
+        parts.append(
+            template.format(
+                index=index, c0=term.offset, c1=term.offset + term.size, parameters=parameters
+            )
+        )
     return "".join(parts)
 
 

@@ -12,7 +12,7 @@ user's own term with a compiled form is planned exactly like the library's.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,7 +26,7 @@ from hybridkit.compiled.forms import (
 )
 from hybridkit.costs.base import Cost, compiled_terms_of
 from hybridkit.errors import ParameterError
-from hybridkit.guards.base import compiled_form_of
+from hybridkit.guards.base import FlowGuard, compiled_form_of
 from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray
 
@@ -52,8 +52,10 @@ class PlannedTerm:
 
     @property
     def parameter_count(self) -> int:
-        """How many parameters it reads (an expression's; 0 for a kernel)."""
-        return 0 if self.form.expression is None else int(self.form.expression.n_parameters)
+        """How many parameters it reads (an expression's, or a guard kernel's)."""
+        if self.form.expression is None:
+            return int(self.form.parameter_count)
+        return int(self.form.expression.n_parameters)
 
     @property
     def signature(self) -> str:
@@ -61,6 +63,8 @@ class PlannedTerm:
         form = self.form
         what = form.name if form.expression is None else f"expression:{form.expression.key}"
         needs = ("s" if form.needs_support else "") + ("b" if form.needs_bodies else "")
+        if form.expression is None and form.parameter_count:
+            needs += f"p{form.parameter_count}"
         return f"{what}@{self.offset}+{self.size}/{self.parameter_offset}{needs}"
 
 
@@ -73,8 +77,9 @@ class KernelPlan:
         guards: The flow guards, in the system's order (the first failing is cited).
         controller: The controller's compiled form (eq. (5) and the singularity test).
         constants: Every term's constants, concatenated.
-        parameter_sources: Each expression term's parameter source (None without), in
-            order; their values are concatenated into the parameter vector.
+        parameter_sources: Each expression term's (and parameter-reading guard's)
+            parameter source (None without), in order; their values are concatenated into
+            the parameter vector.
         parameter_count: The length of the parameter vector.
         needs_derivative: Whether a cost term reads ``dA~/dq``.
     """
@@ -98,7 +103,7 @@ class KernelPlan:
         return self.controller.rcond
 
     def parameters_at(self, t: float, out: FloatArray | None = None) -> FloatArray:
-        """The expression terms' parameters at ``t``, concatenated (into ``out``)."""
+        """The terms' parameters at ``t``, concatenated (into ``out``)."""
         result = np.zeros(self.parameter_count) if out is None else out
         offset = 0
         for source in self.parameter_sources:
@@ -129,9 +134,12 @@ def _name(function: Callable[..., Any]) -> str:
     return f"{function.__module__}.{function.__qualname__}"
 
 
-def kernel_plan(system: HybridSystem, cost: Cost) -> KernelPlan:
+def kernel_plan(
+    system: HybridSystem, cost: Cost, guards: Sequence[FlowGuard] | None = None
+) -> KernelPlan:
     """The plan of ``system`` predicting ``cost`` (the system's cost as predicted for
-    one decision). Call it where
+    one decision) with ``guards`` (its flow guards as predicted; the system's own if
+    None). Call it where
     [`backend_report`][hybridkit.system.HybridSystem.backend_report] says numba.
 
     Raises:
@@ -141,7 +149,8 @@ def kernel_plan(system: HybridSystem, cost: Cost) -> KernelPlan:
     try:
         controller = system.compiled_controller()
         cost_forms = compiled_terms_of(cost)
-        guard_forms = [compiled_form_of(guard) for guard in system.flow_guards]
+        flow_guards = system.flow_guards if guards is None else guards
+        guard_forms = [compiled_form_of(guard) for guard in flow_guards]
     except NoCompiledForm as missing:
         raise ParameterError(f"the system has no compiled form: {missing.reason}") from None
     constants: list[FloatArray] = []
@@ -153,16 +162,16 @@ def kernel_plan(system: HybridSystem, cost: Cost) -> KernelPlan:
         term = PlannedTerm(form, offset, parameter_offset)
         constants.append(form.constants)
         offset += term.size
-        if form.expression is not None:
+        if form.expression is not None or form.parameter_count:
             sources.append(form.parameters)
             parameter_offset += term.parameter_count
         return term
 
     costs = tuple(planned(form) for form in cost_forms)
-    guards = tuple(planned(form) for form in guard_forms)
+    planned_guards = tuple(planned(form) for form in guard_forms)
     return KernelPlan(
         costs,
-        guards,
+        planned_guards,
         controller,
         np.concatenate([np.zeros(0), *constants]),
         tuple(sources),

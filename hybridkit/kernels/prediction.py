@@ -106,7 +106,9 @@ def compiled_predict_batch(
     """The predictions of ``modes`` (as
     [`hybridkit.predict_batch`][hybridkit.backend.predict_batch] without trajectories),
     for a system whose backend report says numba."""
-    plan = kernel_plan(system, system.cost.predicted(t0, settings.policy))
+    policy = settings.policy
+    guards = [guard.predicted(t0, policy) for guard in system.flow_guards]
+    plan = kernel_plan(system, system.cost.predicted(t0, policy), guards)
     module = kernel_module(system, plan)
     modes = tuple(modes)
     model = system.model
@@ -175,9 +177,12 @@ def compiled_predict_batch(
     return tuple(predictions)
 
 
-def compiled_guard_margins(system: HybridSystem) -> Callable[[FloatArray, Mode], FloatArray]:
-    """Every flow guard's margin at ``(q, mode)``, in ``system.flow_guards``' order,
-    from the glue's ``guard_margins`` (for a system whose backend report says numba).
+def compiled_guard_margins(
+    system: HybridSystem,
+) -> Callable[[FloatArray, float, Mode], FloatArray]:
+    """Every flow guard's margin at ``(q, t, mode)``, in ``system.flow_guards``' order,
+    from the glue's ``guard_margins`` (for a system whose backend report says numba); a
+    guard that reads parameters reads them at ``t``.
 
     The function returned reuses one output array: copy what it returns to keep it.
     """
@@ -186,11 +191,15 @@ def compiled_guard_margins(system: HybridSystem) -> Callable[[FloatArray, Mode],
     constants, rows = plan.constants, system.model.n_constraints
     out = np.zeros(len(plan.guards))
     mask = np.zeros(rows)
+    parameters = np.zeros(plan.parameter_count)
+    reads_parameters = any(term.parameter_count for term in plan.guards)
 
-    def margins(q: FloatArray, mode: Mode) -> FloatArray:
+    def margins(q: FloatArray, t: float, mode: Mode) -> FloatArray:
         mask[:] = 0.0
         mask[list(mode.rows)] = 1.0
-        module.guard_margins(np.ascontiguousarray(q, dtype=float), mask, constants, out)
+        if reads_parameters:
+            plan.parameters_at(t, parameters)
+        module.guard_margins(np.ascontiguousarray(q, dtype=float), mask, parameters, constants, out)
         return out
 
     return margins
@@ -248,7 +257,11 @@ def warm_up(system: HybridSystem) -> None:
             run(*inputs)
         if plan.guards:  # what a run records per sample
             module.guard_margins(
-                np.zeros(n_q), np.ones(rows), plan.constants, np.zeros(len(plan.guards))
+                np.zeros(n_q),
+                np.ones(rows),
+                np.zeros(plan.parameter_count),
+                plan.constants,
+                np.zeros(len(plan.guards)),
             )
         # the closed loop runs the plan of the cost itself (not the prediction's frozen
         # one): the same module where the structures agree, else its own

@@ -5,7 +5,9 @@ of eq. (7), $\hat w(t) = w_d(t) + e^{-K(t-t_k)}(w(t_k) - w_d(t_k))$, and $\hat\p
 integrated from $\dot{\hat\phi} = u_\sigma(\hat q, t)$ of eq. (5) with the classical
 fourth-order Runge-Kutta method on a fixed step (a fixed, predictable cost per
 decision). The cost's time-varying parameters are predicted from $t_k$ (frozen by
-default, as in the paper). At every sample the system's flow guards are checked (eqs.
+default, as in the paper), and so are a flow guard's (a predicted obstacle clearance,
+[`ObstacleClearanceGuard`][hybridkit.guards.obstacle_clearance.ObstacleClearanceGuard]).
+At every sample the system's flow guards are checked (eqs.
 (11), (12)), then the controller's singularity criterion; the integral of $V$
 (trapezoidal rule) is the objective of eq. (13).
 
@@ -109,6 +111,7 @@ def predict_batch_numpy(
     model, controller, reference = system.model, system.controller, system.reference
     n_w = model.n_w
     cost = system.cost.predicted(t0, settings.policy)
+    guards = [guard.predicted(t0, settings.policy) for guard in system.flow_guards]
     needs = cost.needs_derivative
     steps = settings.steps
     h = settings.horizon / steps
@@ -176,7 +179,7 @@ def predict_batch_numpy(
         batch = evaluate_batch(
             model, q, tuple(modes[i] for i in alive), timeline.at(t)[alive], needs
         )
-        for guard in system.flow_guards:  # in order, so the first failing guard is cited
+        for guard in guards:  # in order, so the first failing guard is cited
             margins = guard.margin_batch(batch, t)
             batch, alive = reject(
                 batch, alive, margins >= 0.0, guard.name, margins, t, f"sample {j}"

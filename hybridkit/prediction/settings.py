@@ -7,8 +7,8 @@ import math
 from dataclasses import dataclass
 
 from hybridkit.compiled.integration import RK4_STABILITY_LIMIT
-from hybridkit.costs.parameters import PredictionPolicy, check_policy
 from hybridkit.errors import ParameterError
+from hybridkit.parameters import PredictionPolicy, check_policy
 from hybridkit.validation import positive_float
 
 MAX_PREDICTION_STEPS = 100_000

@@ -28,6 +28,8 @@ class DecisionRecord:
         bounded: Mode numbers cut by branch and bound (partial cost above a complete one).
         late: Whether a decision computed ahead of time missed its instant, so the
             current mode was kept.
+        path_speed: The path's clock rate a planner chose for the interval (1, the
+            path as given, where the scheduler plans no motion).
     """
 
     time: float
@@ -43,6 +45,7 @@ class DecisionRecord:
     rejections: dict[int, GuardViolation] = field(default_factory=dict)
     bounded: tuple[int, ...] = ()
     late: bool = False
+    path_speed: float = 1.0
 
     @classmethod
     def from_decision(cls, decision: Decision) -> DecisionRecord:
@@ -61,6 +64,7 @@ class DecisionRecord:
             {mode.number: violation for mode, violation in decision.rejections.items()},
             tuple(mode.number for mode in decision.bounded),
             decision.late,
+            float(decision.path_speed),
         )
 
     def explain(self, mode_number: int) -> str:

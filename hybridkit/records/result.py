@@ -193,6 +193,7 @@ class SimulationResult:
             _, decision_table = read_csv(decisions_path(path), require_integrity=True)
             count = len(decision_table["time"])
             late = decision_table.get("late", ["0"] * count)  # files from before issue 15
+            speeds = decision_table.get("path_speed", ["1"] * count)  # files before issue 23
             decisions = tuple(
                 DecisionRecord.from_json(
                     {
@@ -205,6 +206,7 @@ class SimulationResult:
                         "elapsed_s": float(decision_table["elapsed_s"][i]),
                         "fallback": decision_table["fallback"][i] == "1",
                         "late": late[i] == "1",
+                        "path_speed": float(speeds[i]),
                         **{
                             name: json.loads(decision_table[name][i])
                             for name in _JSON_COLUMNS

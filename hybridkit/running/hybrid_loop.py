@@ -12,7 +12,12 @@ is what differs between a simulation and a robot:
   [`Actuators`][hybridkit.running.realtime.Actuators] interface, at a fixed rate
   ([`run_realtime`][hybridkit.running.realtime.run_realtime]).
 
-A plant's flow may end the run early (a stop guard of the system reached zero) by
+A scheduler that plans the head's motion too
+([`PlannedScheduler`][hybridkit.scheduling.planned.PlannedScheduler]) hands each decision
+the reference of its interval: the loop flows the system following it
+([`with_reference`][hybridkit.system.HybridSystem.with_reference]), asks the next decision
+of that system, and ends the run, complete, at a decision that says the path's end is
+reached. A plant's flow may end the run early (a stop guard of the system reached zero) by
 returning the reason; a [`HybridkitError`][hybridkit.errors.HybridkitError] ends it as
 ``on_error`` says. Every decision is recorded when it is made; a sample is recorded once
 the plant has it, so whatever ends a run, the recorder holds everything gathered.
@@ -285,16 +290,21 @@ def run_hybrid_loop(
         raise ParameterError(f"on_error must be 'raise' or 'stop', got {on_error!r}")
     system.require_mode(initial_mode, "initial_mode")
     current = previous = initial_mode
+    following = system  # the system with the reference in force (a planner retimes it)
     try:
         for k, t_k in enumerate(switching_times(duration, switch_period)):
             t_end = min(float(t_k) + switch_period, duration)
             try:
                 t, q = plant.state(float(t_k))
                 context = DecisionContext(q, t, current, previous, k)
-                decision = scheduler.decide(system, context, rng)
+                decision = scheduler.decide(following, context, rng)
                 recorder.decision(DecisionRecord.from_decision(decision))
+                if decision.complete:
+                    return ""
                 previous, current = current, decision.chosen
-                ended = plant.flow(system, current, t, t_end, recorder)
+                if decision.reference is not None:
+                    following = system.with_reference(decision.reference)
+                ended = plant.flow(following, current, t, t_end, recorder)
             except HybridkitError as error:
                 if on_error == "raise":
                     raise

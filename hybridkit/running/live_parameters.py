@@ -3,7 +3,7 @@ r"""Cost parameters measured live, as section 5 measured its obstacle.
 The paper's experiment moved the obstacle by hand and measured it with the same
 motion-capture system as the head.
 [`LiveParameters`][hybridkit.running.live_parameters.LiveParameters] is a
-[`ParameterSource`][hybridkit.costs.parameters.ParameterSource] fed by such measurements
+[`ParameterSource`][hybridkit.parameters.ParameterSource] fed by such measurements
 as they arrive
 ([`LiveParameters.push`][hybridkit.running.live_parameters.LiveParameters.push], from a
 receiving thread):

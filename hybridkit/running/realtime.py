@@ -217,6 +217,7 @@ class RealTimePlant:
         if self._controller is None:
             self._controller = SwitchingController(system, self._mode or mode)
             self._stop_margins = [(g, guard_margin(system, g)) for g in system.stop_guards]
+        self._controller.system = system  # this interval's reference (a planner retimes it)
         self._controller.command(mode, t_start)
         self._mode = mode
         period, limit = self.settings.period, self.settings.velocity_limit

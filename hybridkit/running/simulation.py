@@ -252,6 +252,7 @@ class OdePlant:
         """Command ``mode`` at ``t`` to the controller and the plant's rows."""
         start = self.initial_mode if self.initial_mode is not None else mode
         controller = self.controller or SwitchingController(system, start)
+        controller.system = system  # this interval's reference (a planner retimes it)
         physical = self.physical or RowTransitions.settled(start.active)
         controller.command(mode, t)
         model = self.transitions if self.transitions is not None else system.transitions

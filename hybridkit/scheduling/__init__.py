@@ -12,6 +12,8 @@
   batched prediction;
 - [`local`][hybridkit.scheduling.local]: the same objective over a neighbourhood of the
   current mode and seeded random candidates, for large mode spaces;
+- [`planned`][hybridkit.scheduling.planned]: the same objective over (mode, path speed)
+  pairs, the head's motion planned with the wheels;
 - [`ahead`][hybridkit.scheduling.ahead]: any of them, computed one switching period
   ahead in a worker, so a robot's loop never waits for a decision.
 """
@@ -21,6 +23,7 @@ from hybridkit.scheduling.decision import Decision, DecisionContext, ModeSchedul
 from hybridkit.scheduling.exhaustive import ExhaustiveScheduler
 from hybridkit.scheduling.fixed import FixedScheduler
 from hybridkit.scheduling.local import LocalSearchScheduler
+from hybridkit.scheduling.planned import PathSpeeds, PlannedScheduler
 from hybridkit.scheduling.pruned import PrunedExactScheduler
 from hybridkit.scheduling.random_switching import RandomScheduler
 
@@ -32,6 +35,8 @@ __all__ = [
     "FixedScheduler",
     "LocalSearchScheduler",
     "ModeScheduler",
+    "PathSpeeds",
+    "PlannedScheduler",
     "PrunedExactScheduler",
     "RandomScheduler",
 ]

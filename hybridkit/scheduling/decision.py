@@ -18,6 +18,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from hybridkit.control.reference import Reference
 from hybridkit.errors import NoFeasibleModeError
 from hybridkit.guards.base import GuardViolation, SwitchGuard
 from hybridkit.kinematics.mode import evaluate_mode
@@ -66,6 +67,14 @@ class Decision:
         late: True when a decision computed ahead of time was not ready at its instant
             and the current mode was kept
             ([`hybridkit.scheduling.ahead`][hybridkit.scheduling.ahead]).
+        reference: The desired trajectory of the next interval where the scheduler plans
+            the head's motion with the mode
+            ([`hybridkit.scheduling.planned`][hybridkit.scheduling.planned]); None keeps
+            the one in force.
+        path_speed: The path's clock rate ``reference`` follows: 1, the path as given,
+            where the scheduler plans no motion.
+        complete: True when the path's end is reached: the loop ends the run here, as a
+            complete run.
     """
 
     time: float
@@ -80,6 +89,9 @@ class Decision:
     switch_margins: Mapping[str, float] = field(default_factory=dict)
     bounded: tuple[Mode, ...] = ()
     late: bool = False
+    reference: Reference | None = None
+    path_speed: float = 1.0
+    complete: bool = False
 
     @property
     def rejected_by(self) -> dict[str, int]:

@@ -73,6 +73,8 @@ class _CompilingNotice:
         self.announced = False
 
     def __call__(self) -> None:
+        if self.announced:  # one notice for every module a run compiles
+            return
         self.announced = True
         print(
             "hybridkit-snake: compiling kernels for this robot (once; later runs load them) ...",
@@ -93,11 +95,18 @@ def _run(
     experiment = build_experiment(scenario)
     if loudness > 0:
         print(f"{label}: backend {experiment.system.backend_report()}", file=sys.stderr)
+    chosen: Strategy = strategy or scenario.simulation.strategy
     notice = _CompilingNotice()
     warm_up(experiment.system, None if loudness < 0 else notice)
+    duration = scenario.simulation.duration
+    if chosen == "planned":  # its predictions check more guards: a module of their own
+        warm_up(
+            experiment.planner().planning_system(experiment.system),
+            None if loudness < 0 else notice,
+        )
+        duration *= scenario.planner.time_allowance
     notice.done()
-    bar, update = _progress_bar(scenario.simulation.duration, label, loudness)
-    chosen: Strategy = strategy or scenario.simulation.strategy
+    bar, update = _progress_bar(duration, label, loudness)
     try:
         return run_experiment(experiment, chosen, update), False
     except RunInterrupted as interrupted:

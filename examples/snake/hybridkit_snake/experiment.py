@@ -38,7 +38,10 @@ from hybridkit import (
     Mode,
     ModeGraph,
     ModeScheduler,
+    ObstacleClearanceGuard,
     ParameterSource,
+    PathSpeeds,
+    PlannedScheduler,
     PredictionSettings,
     PrunedExactScheduler,
     PseudoInverseController,
@@ -58,7 +61,7 @@ from hybridkit import (
 from hybridkit.errors import ConfigurationError
 from hybridkit_snake.cost import paper_cost, surface_cost
 from hybridkit_snake.obstacle import Clearance, CollisionGuard, MovingObstacle
-from hybridkit_snake.robot import SnakeRobot
+from hybridkit_snake.robot import SnakeRobot, default_joint_limit
 from hybridkit_snake.scenario import Scenario, Strategy
 from hybridkit_snake.transitions import PitchServoTransition
 
@@ -190,6 +193,8 @@ class Experiment:
         step = min(controller.prediction_step, horizon)
         settings = PredictionSettings(horizon, step, controller.prediction)
         keep = controller.infeasible == "keep"
+        if chosen == "planned":
+            return self.planner(keep)
         if controller.search == "exhaustive":
             return ExhaustiveScheduler(settings, keep_current=keep)
         if controller.search == "pruned":  # eq. (9) is >= 0: branch and bound is exact
@@ -200,6 +205,34 @@ class Experiment:
             random_candidates=controller.local_random,
             cost_is_nonnegative=True,
             keep_current=keep,
+        )
+
+    def planner(self, keep_current: bool = True) -> PlannedScheduler:
+        """The ``planned`` strategy's scheduler: the ``[planner]`` speeds along the
+        ``[desired]`` path (from its start to where ``simulation.duration`` takes it),
+        each pair predicted over ``[planner] horizon`` and kept clear of the predicted
+        obstacle by ``[planner] safety``; the geometric joint limit and the
+        self-collision of the robot criterion are checked along the predictions too,
+        where the scenario's own guards do not."""
+        scenario = self.scenario
+        planner, controller = scenario.planner, scenario.controller
+        horizon = planner.horizon or controller.horizon or controller.switch_period
+        settings = PredictionSettings(
+            horizon, min(controller.prediction_step, horizon), controller.prediction
+        )
+        speeds = PathSpeeds(planner.speeds, 0.0, scenario.simulation.duration)
+        guards: list[FlowGuard] = [
+            ObstacleClearanceGuard(
+                self.robot.model, self.obstacle.motion, self.obstacle.radius, planner.safety
+            )
+        ]
+        if scenario.robot.joint_limit is None:
+            limit = default_joint_limit(scenario.robot.geometry)
+            guards.append(JointLimitGuard(self.robot.model, limit, name=PLANNER_JOINT_LIMIT))
+        if not scenario.robot.self_collision:
+            guards.append(SelfCollisionGuard(self.robot.model, name=PLANNER_SELF_COLLISION))
+        return PlannedScheduler(
+            settings, speeds, planner.progress_weight, keep_current, tuple(guards)
         )
 
     def determinants(self, numbers: Sequence[int] | None = None) -> dict[int, float]:
@@ -235,6 +268,12 @@ class Experiment:
                 f"in; det(A~^T A~) by mode: {listing}",
             )
 
+
+PLANNER_JOINT_LIMIT = "joint limits of the robot criterion (planned)"
+"""The planner's joint-limit guard, where the scenario has none of its own."""
+
+PLANNER_SELF_COLLISION = "self-collision of the robot criterion (planned)"
+"""The planner's self-collision guard, where the scenario has none of its own."""
 
 STORED_GRAPH_MODES = 1000
 """Mode graphs up to this many modes are stored (networkx); larger ones are lazy."""
@@ -366,18 +405,22 @@ def run_experiment(
     A run ends at the first collision or when ``det(A~^T A~)`` falls to
     ``simulation.singular_det`` (near-singular): the system's stop guards; one that meets a
     singular configuration or finds no feasible mode stops there too. The result says why
-    in ``stopped_by``.
+    in ``stopped_by``. A ``planned`` run ends where the head's path does, and may last up
+    to ``[planner] time_allowance`` times ``simulation.duration`` to get there.
     """
     chosen: Strategy = strategy or experiment.scenario.simulation.strategy
     experiment.check_start(chosen)
     simulation, controller = experiment.scenario.simulation, experiment.scenario.controller
+    duration = simulation.duration
+    if chosen == "planned":  # time to reach the path's end, where the run ends
+        duration *= experiment.scenario.planner.time_allowance
     started = time.perf_counter()
     result = simulate(
         experiment.system,
         experiment.scheduler(chosen),
         experiment.q0,
         experiment.initial_mode,
-        SimulationSettings(simulation.duration, simulation.dt, controller.switch_period),
+        SimulationSettings(duration, simulation.dt, controller.switch_period),
         channels=experiment.channels(),
         seed=simulation.seed,
         progress=progress,

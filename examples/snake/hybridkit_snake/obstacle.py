@@ -35,7 +35,7 @@ class MovingObstacle:
 
     Attributes:
         motion: The centre over time: a
-            [`hybridkit.LinearMotion`][hybridkit.costs.parameters.LinearMotion] (the
+            [`hybridkit.LinearMotion`][hybridkit.parameters.LinearMotion] (the
             scenario's script), or a live source
             ([`hybridkit.LiveParameters`][hybridkit.running.live_parameters.LiveParameters],
             section 5).

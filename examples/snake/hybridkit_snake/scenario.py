@@ -17,6 +17,8 @@ key.
                   # infeasible, horizon
     [simulation]  # duration, dt, strategy, fixed_mode, seed, singular_det
     [plant]       # transition (optional table)
+    [planner]     # speeds, progress_weight, horizon, safety, time_allowance (optional:
+                  # the planned strategy)
 """
 
 from __future__ import annotations
@@ -45,8 +47,8 @@ from hybridkit_snake.robot import SnakeGeometry, default_joint_limit, snake_mode
 
 PREDICTION_POLICIES: tuple[PredictionPolicy, ...] = get_args(PredictionPolicy)
 
-Strategy = Literal["fixed", "random", "optimal"]
-STRATEGIES: tuple[Strategy, ...] = ("fixed", "random", "optimal")
+Strategy = Literal["fixed", "random", "optimal", "planned"]
+STRATEGIES: tuple[Strategy, ...] = ("fixed", "random", "optimal", "planned")
 Search = Literal["exhaustive", "pruned", "local"]
 SEARCHES: tuple[Search, ...] = ("exhaustive", "pruned", "local")
 ObstacleTerm = Literal["center", "surface"]
@@ -215,6 +217,45 @@ class SimulationSection:
     seed: int = setting(0, help="seed of the random strategy", kind="integer", minimum=0)
     singular_det: float = setting(
         1e-3, help="`det(A~^T A~)` at which a run ends as near-singular", above=0.0
+    )
+
+
+@dataclass(frozen=True)
+class PlannerSection:
+    """``[planner]``: the head's motion the ``planned`` strategy chooses with the mode
+    ([`hybridkit.PlannedScheduler`][hybridkit.scheduling.planned.PlannedScheduler]): the
+    path of ``[desired]`` followed at one of ``speeds`` over each interval."""
+
+    speeds: tuple[float, ...] = setting(
+        (-1.0, 0.0, 0.5, 1.0, 2.0, 3.0),
+        help="path speeds to choose among, times `[desired] rate` (1 nominal, 0 waits, "
+        "negative backs along the path)",
+        kind="vector",
+    )
+    progress_weight: float = setting(
+        2.0,
+        help="`lambda`: what a second of the path not gained over the horizon costs, in "
+        "the units of the predicted integral of eq. (9)",
+        minimum=0.0,
+    )
+    horizon: float | None = setting(
+        None,
+        help="prediction horizon of each (mode, speed) pair, >= `controller.prediction_step`",
+        above=0.0,
+        unit="s",
+        default_text="the optimal search's",
+    )
+    safety: float = setting(
+        0.005,
+        help="clearance from the predicted obstacle every pair keeps along its prediction",
+        minimum=0.0,
+        unit="m",
+    )
+    time_allowance: float = setting(
+        1.5,
+        help="a planned run may last this many times `simulation.duration` to reach the "
+        "path's end (where it ends)",
+        minimum=1.0,
     )
 
 
@@ -412,6 +453,7 @@ class Scenario:
     hardware: HardwareSection | None = None
     plant: PlantSection = dataclasses.field(default_factory=PlantSection)
     ros: RosSection | None = None
+    planner: PlannerSection = dataclasses.field(default_factory=PlannerSection)
 
     @property
     def hardware_or_default(self) -> HardwareSection:
@@ -472,7 +514,7 @@ def load_scenario(path: Path | str) -> Scenario:
 
 
 _TABLES = ("robot", "initial", "desired", "obstacle", "controller", "simulation")
-_OPTIONAL_TABLES = ("hardware", "plant", "ros")
+_OPTIONAL_TABLES = ("hardware", "plant", "ros", "planner")
 _DIMENSIONS = tuple(field.name for field in dataclasses.fields(SnakeGeometry))
 
 
@@ -502,9 +544,44 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     hardware = hardware_section(data["hardware"], robot.links) if "hardware" in data else None
     plant = _plant(data["plant"], controller) if "plant" in data else PlantSection()
     ros = ros_section(data["ros"], robot.links) if "ros" in data else None
+    planner = _planner(data["planner"], controller) if "planner" in data else PlannerSection()
     return Scenario(
-        robot, initial, desired, obstacle, controller, simulation, name, hardware, plant, ros
+        robot,
+        initial,
+        desired,
+        obstacle,
+        controller,
+        simulation,
+        name,
+        hardware,
+        plant,
+        ros,
+        planner,
     )
+
+
+def _planner(raw: object, controller: ControllerSection) -> PlannerSection:
+    planner = read_table(PlannerSection, raw, "planner")
+    horizon = planner.horizon
+    if horizon is not None and controller.prediction_step > horizon:
+        raise ConfigurationError(
+            "planner.horizon",
+            f"{horizon!r} s is shorter than controller.prediction_step = "
+            f"{controller.prediction_step!r} s",
+        )
+    if horizon is not None and horizon / controller.prediction_step > MAX_PREDICTION_STEPS:
+        raise ConfigurationError(
+            "planner.horizon",
+            f"{horizon!r} s in steps of {controller.prediction_step!r} s makes "
+            f"{horizon / controller.prediction_step:.3g} RK4 steps per prediction; expected at "
+            f"most {MAX_PREDICTION_STEPS}",
+        )
+    speeds = planner.speeds
+    if not speeds:
+        raise ConfigurationError("planner.speeds", "is empty; expected at least one speed")
+    if len(set(speeds)) != len(speeds):
+        raise ConfigurationError("planner.speeds", f"repeats a speed: {list(speeds)}")
+    return planner
 
 
 def _robot(raw: object) -> RobotSection:
@@ -673,6 +750,7 @@ def keys_markdown() -> str:
         (ControllerSection, "controller"),
         (PlantSection, "plant"),
         (SimulationSection, "simulation"),
+        (PlannerSection, "planner"),
     ):
         parts.append(settings_table(section, name))
     return "\n".join(parts)

@@ -124,11 +124,11 @@ def test_cli_compare_and_modes(tmp_path, capsys):
     assert main(["compare", "paper", "--duration", "4", "--out", str(tmp_path)]) == 0
     for name in ("comparison.png", "comparison.csv", "comparison.json"):
         assert (tmp_path / name).stat().st_size > 0
-    assert [s["strategy"] for s in json.loads((tmp_path / "comparison.json").read_text())] == [
-        "fixed",
-        "random",
-        "optimal",
-    ]
+    rows = json.loads((tmp_path / "comparison.json").read_text())
+    assert [s["strategy"] for s in rows] == ["fixed", "random", "optimal", "planned"]
+    # the planner hurries along the 4 s of path (3x) and ends where it does, at t = 2 s
+    assert rows[3]["duration"] < 2.0
+    assert rows[3]["path_progress"] == pytest.approx(1.0, abs=0.05)
     capsys.readouterr()
     out = tmp_path / "controllers"
     assert (

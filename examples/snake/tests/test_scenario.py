@@ -87,7 +87,7 @@ def edit(path, value):
         (
             "simulation.strategy",
             "greedy",
-            r"simulation\.strategy: must be one of \['fixed', 'random', 'optimal'\]",
+            r"simulation\.strategy: must be one of \['fixed', 'random', 'optimal', 'planned'\]",
         ),
         ("simulation.fixed_mode", 0, r"simulation\.fixed_mode: mode 0 is out of range"),
         ("simulation.seed", -1, r"simulation\.seed: must be >= 0, got -1"),

@@ -1,0 +1,226 @@
+r"""Eq. (13) over (mode, head motion): the path's speed planned with the wheels.
+
+The paper's outlook ends: "design the controller while planning the desired trajectory
+of the robot's head". With the head's trajectory fixed, the wheels alone often cannot
+take the body out of a moving obstacle's way; waiting, backing off or hurrying along the
+same path can. At each switching instant $t_k$ this scheduler ranks every allowed pair of
+a mode $\sigma$ and a path speed $r$ (a
+[`RetimedReference`][hybridkit.control.reference.RetimedReference] of the path from
+where its clock is, $s(t_k)$):
+
+$$
+J(\sigma, r) = \int_{t_k}^{t_k + T} V(\hat q)\,dt + \lambda\,\bigl(T - \Delta s(r)\bigr),
+\qquad \Delta s(r) = s(t_k + T) - s(t_k),
+$$
+
+each integral predicted as eq. (13)'s are (the same batch predictor, compiled where the
+system is, pruned by the same switch and flow guards), $T$ the prediction horizon and
+$\lambda$ the ``progress_weight`` [cost per second of the path's clock]: standing still
+costs $\lambda T$, the nominal speed nothing, a faster one earns some back. The least
+$J$ wins (ties to the speed nearest nominal, then the lower mode number); the decision
+carries the chosen reference, which the hybrid loop follows over the interval
+([`run_hybrid_loop`][hybridkit.running.hybrid_loop.run_hybrid_loop]). Once the path's
+clock reaches its end the decision says ``complete`` and the run ends there.
+
+With the single speed 1 the scheduler is
+[`ExhaustiveScheduler`][hybridkit.scheduling.exhaustive.ExhaustiveScheduler] exactly (same
+candidates, same integrals, same choices; tested), whatever the weight.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridkit.backend import predict_batch
+from hybridkit.control.reference import Reference, RetimedReference, path_and_progress
+from hybridkit.errors import ParameterError
+from hybridkit.guards.base import FlowGuard, GuardViolation
+from hybridkit.modes.space import Mode
+from hybridkit.prediction.settings import PredictionSettings
+from hybridkit.scheduling.decision import (
+    Decision,
+    DecisionContext,
+    least_cost_decision,
+    switch_margins,
+    switch_violations,
+)
+from hybridkit.system import HybridSystem
+
+DEFAULT_SPEEDS = (-1.0, 0.0, 0.5, 1.0, 2.0, 3.0)
+"""Path speeds a planner chooses among by default: backing off, waiting, slower, nominal
+and faster."""
+
+END_TOLERANCE = 1e-9
+"""How close [s of the path's clock] to its end the path counts as complete."""
+
+
+@dataclass(frozen=True)
+class PathSpeeds:
+    """The head motions a planner may choose for an interval: speeds along one path.
+
+    Args:
+        speeds: The path's clock rates to choose among (1 = nominal, 0 waits, negative
+            backs along the path); distinct and finite.
+        path_start, path_end: The path's clock is held inside ``[path_start, path_end]``
+            [s]: a backing head stops at the start, a hurrying one at the end, and the
+            run is complete once the end is reached. ``path_end`` infinite: no end.
+
+    Raises:
+        ParameterError: for no speed, a repeated or non-finite one, or an end before the
+            start.
+    """
+
+    speeds: tuple[float, ...] = DEFAULT_SPEEDS
+    path_start: float = 0.0
+    path_end: float = math.inf
+
+    def __post_init__(self) -> None:
+        speeds = tuple(self.speeds)
+        if not speeds:
+            raise ParameterError("speeds is empty: expected at least one path speed")
+        for speed in speeds:
+            if isinstance(speed, bool) or not isinstance(speed, (int, float)):
+                raise ParameterError(f"path speed {speed!r} is not a number")
+            if not math.isfinite(speed):
+                raise ParameterError(f"path speed {speed!r} is not finite")
+        if len(set(speeds)) != len(speeds):
+            raise ParameterError(f"speeds = {list(speeds)} repeats a speed")
+        if not (self.path_end > self.path_start and math.isfinite(self.path_start)):
+            raise ParameterError(
+                f"path_end = {self.path_end!r} s, path_start = {self.path_start!r} s: "
+                "expected a finite start before the end"
+            )
+        # ties go to the speed nearest nominal: the search meets it first
+        ordered = tuple(sorted((float(s) for s in speeds), key=lambda s: (abs(s - 1.0), s)))
+        object.__setattr__(self, "speeds", ordered)
+
+    def at_end(self, progress: float) -> bool:
+        """Whether the path's clock ``progress`` [s] has reached the end."""
+        return progress >= self.path_end - END_TOLERANCE
+
+    def retimed(self, path: Reference, t: float, progress: float, speed: float) -> RetimedReference:
+        """``path`` from ``progress`` on at ``speed``, starting at ``t``, held inside
+        the path's start and end."""
+        return RetimedReference(path, t, progress, speed, self.path_start, self.path_end)
+
+
+@dataclass(frozen=True)
+class PlannedScheduler:
+    """Eq. (13) over (mode, path speed) pairs (see the module docstring).
+
+    Args:
+        settings: Horizon, step and parameter-prediction policy.
+        speeds: The head motions to choose among, and where the path starts and ends.
+        progress_weight: $\\lambda$, what a second of the path's clock not gained over
+            the horizon costs (in the units of $\\int V\\,dt$ per second); >= 0.
+        keep_current: When no pair is feasible over the whole horizon, take the pair
+            whose predicted violation comes last (the one that delays it most; a
+            ``fallback`` decision), or where every violation is at ``t_k`` itself keep
+            the current mode at the nominal speed while its own guards hold (True); or
+            raise [`NoFeasibleModeError`][hybridkit.errors.NoFeasibleModeError] (False).
+        guards: Flow guards the planner checks along its predictions after the
+            system's own (a predicted obstacle clearance,
+            [`ObstacleClearanceGuard`][hybridkit.guards.obstacle_clearance.ObstacleClearanceGuard]):
+            a pair whose predicted flow violates one is rejected, by its name.
+
+    Raises:
+        ParameterError: for a negative or non-finite ``progress_weight``.
+    """
+
+    settings: PredictionSettings
+    speeds: PathSpeeds = PathSpeeds()
+    progress_weight: float = 1.0
+    keep_current: bool = True
+    guards: tuple[FlowGuard, ...] = ()
+
+    def __post_init__(self) -> None:
+        weight = self.progress_weight
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)):
+            raise ParameterError(f"progress_weight = {weight!r}, expected a number >= 0")
+        if not (math.isfinite(weight) and weight >= 0.0):
+            raise ParameterError(f"progress_weight = {weight!r}, expected a finite number >= 0")
+        object.__setattr__(self, "guards", tuple(self.guards))
+
+    def planning_system(self, system: HybridSystem) -> HybridSystem:
+        """``system`` as the planner predicts it: with its ``guards`` after the
+        system's own flow guards (what to warm up before a run)."""
+        return system.with_flow_guards(self.guards)
+
+    def decide(
+        self, system: HybridSystem, context: DecisionContext, rng: np.random.Generator
+    ) -> Decision:
+        """The feasible (mode, speed) pair of least ``J`` (see the module docstring)."""
+        started = time.perf_counter()
+        current, t, horizon = context.current, context.t, self.settings.horizon
+        path, progress = path_and_progress(system.reference, t)
+        planning = self.planning_system(system)
+        if self.speeds.at_end(progress):
+            held = self.speeds.retimed(path, t, progress, 0.0)
+            return Decision(
+                t, current, current, (), elapsed_s=time.perf_counter() - started,
+                reference=held, path_speed=0.0, complete=True,
+            )  # fmt: skip
+        candidates = system.graph.successors(current)
+        rejections: dict[Mode, GuardViolation] = switch_violations(system, context, candidates)
+        allowed = [candidate for candidate in candidates if candidate not in rejections]
+        costs: dict[Mode, float] = {}
+        plans: dict[Mode, tuple[float, RetimedReference]] = {}
+        violations: dict[Mode, GuardViolation] = {}
+        latest: tuple[float, float, Mode, RetimedReference] | None = None  # the last to fail
+        for speed in self.speeds.speeds if allowed else ():
+            reference = self.speeds.retimed(path, t, progress, speed)
+            shortfall = horizon - (reference.progress(t + horizon) - progress)
+            predictions = predict_batch(
+                planning.with_reference(reference),
+                context.q,
+                t,
+                allowed,
+                self.settings,
+                source=current,
+            )
+            for prediction in predictions:
+                mode = prediction.mode
+                if not prediction.feasible:
+                    violation = prediction.violation
+                    if violation is not None:
+                        violations.setdefault(mode, violation)
+                        if violation.time > t and (latest is None or violation.time > latest[0]):
+                            latest = (violation.time, speed, mode, reference)
+                    continue
+                total = prediction.integral + self.progress_weight * shortfall
+                if mode not in costs or total < costs[mode]:
+                    costs[mode], plans[mode] = total, (speed, reference)
+        rejections.update({m: v for m, v in violations.items() if m not in costs})
+        if not costs and latest is not None and self.keep_current:
+            # no pair holds over the horizon: the one whose violation comes last
+            _, speed, mode, reference = latest
+            return Decision(
+                t, current, mode, candidates, {}, rejections, float("nan"),
+                time.perf_counter() - started, True, switch_margins(system, context, mode),
+                reference=reference, path_speed=speed,
+            )  # fmt: skip
+        decision = least_cost_decision(
+            system, context, candidates, costs, rejections, started, (), self.keep_current
+        )
+        if decision.chosen in plans and not decision.fallback:
+            speed, reference = plans[decision.chosen]
+        else:  # kept for want of a feasible pair: on along the path as given
+            speed, reference = 1.0, self.speeds.retimed(path, t, progress, 1.0)
+        return Decision(
+            decision.time,
+            decision.current,
+            decision.chosen,
+            decision.candidates,
+            decision.costs,
+            decision.rejections,
+            decision.chosen_cost,
+            time.perf_counter() - started,
+            decision.fallback,
+            decision.switch_margins,
+            reference=reference,
+            path_speed=speed,
+        )

@@ -1,0 +1,165 @@
+"""The head's motion planned with the mode: retimed references and the planned search."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from models import TRAIN_START, train_space, train_system
+
+from hybridkit import (
+    DecisionContext,
+    DeterminantGuard,
+    ExhaustiveScheduler,
+    LinearReference,
+    PathSpeeds,
+    PlannedScheduler,
+    PredictionSettings,
+    RetimedReference,
+    SimulationResult,
+    SimulationSettings,
+    SupportPolygonGuard,
+    ZeroCost,
+    simulate,
+)
+from hybridkit.errors import ParameterError, SystemDefinitionError
+
+PATH = LinearReference([1.0, 2.0, 3.0], [0.01, -0.02, 0.5])
+
+
+def test_a_retimed_reference_is_the_path_on_its_own_clock():
+    retimed = RetimedReference(PATH, 4.0, 3.0, 2.0, 0.0, 10.0)
+    for t in (4.0, 4.7, 6.2):
+        s = 3.0 + 2.0 * (t - 4.0)
+        assert retimed.progress(t) == pytest.approx(s, abs=1e-15)
+        np.testing.assert_allclose(retimed.value(t), PATH.value(s), atol=1e-15)
+        h = 1e-6  # the rate against a central difference of the value
+        difference = (retimed.value(t + h) - retimed.value(t - h)) / (2 * h)
+        np.testing.assert_allclose(retimed.rate(t), difference, atol=1e-8)
+        np.testing.assert_allclose(retimed.rate(t), 2.0 * PATH.velocity, atol=1e-15)
+    # past the path's end (s = 10 at t = 7.5) it holds there, at rest
+    np.testing.assert_allclose(retimed.value(9.0), PATH.value(10.0), atol=1e-15)
+    np.testing.assert_array_equal(retimed.rate(9.0), np.zeros(3))
+    backing = RetimedReference(PATH, 0.0, 1.0, -1.0, 0.0, 10.0)
+    np.testing.assert_allclose(backing.value(0.5), PATH.value(0.5), atol=1e-15)
+    np.testing.assert_allclose(backing.value(3.0), PATH.value(0.0), atol=1e-15)
+    np.testing.assert_array_equal(backing.rate(3.0), np.zeros(3))
+    np.testing.assert_allclose(backing.rate(0.5), -PATH.velocity, atol=1e-15)
+
+
+def test_a_retimed_reference_refuses_what_is_no_clock():
+    with pytest.raises(ParameterError, match=r"speed = nan, expected a finite number"):
+        RetimedReference(PATH, 0.0, 0.0, float("nan"))
+    with pytest.raises(ParameterError, match=r"path_end = 1.0 s is before path_start = 2.0 s"):
+        RetimedReference(PATH, 0.0, 0.0, 1.0, 2.0, 1.0)
+    with pytest.raises(ParameterError, match=r"path is a str"):
+        RetimedReference("line", 0.0, 0.0, 1.0)  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match=r"speeds is empty"):
+        PathSpeeds(())
+    with pytest.raises(ParameterError, match=r"repeats a speed"):
+        PathSpeeds((1.0, 2.0, 1.0))
+    with pytest.raises(ParameterError, match=r"path speed inf is not finite"):
+        PathSpeeds((1.0, float("inf")))
+    with pytest.raises(ParameterError, match=r"expected a finite start before the end"):
+        PathSpeeds((1.0,), path_start=5.0, path_end=5.0)
+    with pytest.raises(ParameterError, match=r"progress_weight = -1.0"):
+        PlannedScheduler(PredictionSettings(1.0, 0.1), progress_weight=-1.0)
+
+
+def test_with_reference_changes_the_desired_trajectory_only(train_model):
+    system = train_system(train_model)
+    retimed = RetimedReference(system.reference, 0.0, 0.0, 2.0)
+    other = system.with_reference(retimed)
+    assert other.reference is retimed
+    assert system.reference is not retimed
+    for part in ("model", "modes", "graph", "controller", "cost", "flow_guards", "stop_guards"):
+        assert getattr(other, part) is getattr(system, part)
+    assert other.backend_report() == system.backend_report()
+    assert system.with_reference(system.reference) is system
+    with pytest.raises(SystemDefinitionError, match=r"shape \(2,\), expected \(3,\)"):
+        system.with_reference(LinearReference([0.0, 0.0], [1.0, 0.0]))
+
+
+def _contexts(space):
+    q = np.array(TRAIN_START)
+    moved = q + np.array([0.02, -0.01, 0.05, 0, 0, 0, 0])
+    return [
+        DecisionContext(q, 0.0, space.mode(1), space.mode(1)),
+        DecisionContext(moved, 1.0, space.mode(2), space.mode(1)),
+    ]
+
+
+def test_the_nominal_speed_alone_is_the_exhaustive_search(train_model):
+    guards = (SupportPolygonGuard(train_model), DeterminantGuard(0.03))
+    system = train_system(train_model, obstacle_velocity=(0.02, -0.01), flow_guards=guards)
+    settings = PredictionSettings(1.0, 0.1, "constant_velocity")
+    planner = PlannedScheduler(settings, PathSpeeds((1.0,)), progress_weight=7.0)
+    exhaustive = ExhaustiveScheduler(settings)
+    rng = np.random.default_rng(0)
+    for context in _contexts(train_space()):
+        planned, reference = (
+            planner.decide(system, context, rng),
+            exhaustive.decide(system, context, rng),
+        )
+        assert planned.chosen == reference.chosen
+        assert planned.costs.keys() == reference.costs.keys()
+        for mode, cost in reference.costs.items():
+            assert planned.costs[mode] == pytest.approx(cost, rel=1e-12)
+        assert {m: v.guard for m, v in planned.rejections.items()} == {
+            m: v.guard for m, v in reference.rejections.items()
+        }
+        assert planned.path_speed == 1.0
+        assert not planned.complete
+
+
+def test_the_progress_term_prices_the_path_not_gained(train_model):
+    # with V = 0 the objective is the progress term alone: J = weight T (1 - r)
+    system = train_system(train_model, cost=ZeroCost())
+    horizon, weight = 1.0, 3.0
+    planner = PlannedScheduler(
+        PredictionSettings(horizon, 0.1), PathSpeeds((0.0, 1.0, 2.0)), weight
+    )
+    context = _contexts(train_space())[0]
+    decision = planner.decide(system, context, np.random.default_rng(0))
+    assert decision.path_speed == 2.0
+    assert decision.chosen_cost == pytest.approx(weight * horizon * (1.0 - 2.0), abs=1e-12)
+    assert isinstance(decision.reference, RetimedReference)
+    assert decision.reference.speed == 2.0
+    assert decision.reference.start_time == 0.0
+    # near the path's end the clock is held there: 0.4 s of path left is all 2x gains
+    near_end = PlannedScheduler(
+        PredictionSettings(horizon, 0.1), PathSpeeds((0.0, 1.0, 2.0), path_end=0.4), weight
+    )
+    decision = near_end.decide(system, context, np.random.default_rng(0))
+    assert decision.chosen_cost == pytest.approx(weight * (horizon - 0.4), abs=1e-12)
+    assert decision.path_speed == 1.0  # the tie of 1x and 2x goes to the nominal speed
+
+
+def test_a_planned_run_follows_its_speed_and_ends_at_the_path_end(train_model, tmp_path):
+    system = train_system(train_model, cost=ZeroCost())
+    planner = PlannedScheduler(
+        PredictionSettings(1.0, 0.1), PathSpeeds((1.0, 2.0), path_end=4.0), progress_weight=1.0
+    )
+    q0 = np.array(TRAIN_START) + np.array([0.03, -0.02, 0.04, 0, 0, 0, 0])
+    settings = SimulationSettings(duration=10.0, dt=0.1, switch_period=1.0)
+    result = simulate(system, planner, q0, train_space().mode(1), settings)
+    assert result.stopped_by == ""
+    # speed 2 throughout: the path's clock reaches 4 s at t = 2 s, where the run ends
+    assert [d.path_speed for d in result.decisions] == [2.0, 2.0, 0.0]
+    assert result.decisions[-1].time == 2.0
+    assert result.decisions[-1].candidates == 0
+    assert result.times[-1] == pytest.approx(1.9)
+    # eq. (7) on the retimed reference: w(t) = w_d(2 t) + exp(-K t) (w(0) - w_d(0)), K = 1
+    for index in (5, 12, 19):
+        t = result.times[index]
+        expected = system.reference.value(2.0 * t) + np.exp(-t) * (
+            q0[:3] - system.reference.value(0.0)
+        )
+        np.testing.assert_allclose(result.w[index], expected, atol=1e-5)
+    result.save_csv(tmp_path / "run.csv")
+    result.save_npz(tmp_path / "run.npz")
+    for loaded in (
+        SimulationResult.load_csv(tmp_path / "run.csv"),
+        SimulationResult.load_npz(tmp_path / "run.npz"),
+    ):
+        assert loaded.equals(result)
+        assert [d.path_speed for d in loaded.decisions] == [2.0, 2.0, 0.0]
