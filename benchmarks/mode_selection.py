@@ -9,6 +9,8 @@ Sections:
 - ``local_search``: the local graph search (the scenario's ``local_changes`` and
   ``local_random``) on the decisions of its own run, with its cost gap against the
   pruned exact search on the same states where that is measured (n <= 12);
+- ``planned``: the planned strategy's decision (``planned_ms``, issue 23) on the states
+  of a run, with and without its guards, against the exhaustive search;
 - ``control_step_us``: one evaluation of eq. (5) with the eq. (9) gradient (``us``,
   numpy) and the compiled closed loop (``compiled_us``);
 - ``scenario_realtime_factor``: simulated seconds per wall second of the default paper
@@ -122,6 +124,43 @@ def decision(links: int, decisions: int) -> dict[str, object]:
         "numpy_ms": numpy_ms,
         "speedup": numpy_ms / compiled_ms,
         "agreement": same / len(indices),
+    }
+
+
+def planned(links: int, decisions: int) -> dict[str, object]:
+    """The planned strategy's decision (issue 23) on the states of an optimal run with
+    constant-velocity prediction: ``planned_ms`` with its guards (the predicted obstacle
+    clearance, the criterion's joint limit and self-collision), ``planned_unguarded_ms``
+    with none of them, against the exhaustive search of the same states
+    (``optimal_ms``), all compiled; ``speeds`` pairs per mode."""
+    data = scenario(links, 2.0 * decisions, "exhaustive")
+    data = dataclasses.replace(
+        data, controller=dataclasses.replace(data.controller, prediction="constant_velocity")
+    )
+    experiment = build_experiment(data)
+    planner, exhaustive = experiment.planner(), experiment.scheduler("optimal")
+    unguarded = dataclasses.replace(planner, guards=())
+    run = run_experiment(experiment, "optimal")
+    indices = np.searchsorted(run.result.times, [d.time for d in run.result.decisions])
+    seconds: dict[str, list[float]] = {"planned": [], "planned_unguarded": [], "optimal": []}
+    for record, index in zip(run.result.decisions, indices, strict=True):
+        mode = experiment.robot.modes.mode(record.from_mode)
+        context = DecisionContext(run.result.q[index], record.time, mode, mode)
+        for name, scheduler in (
+            ("planned", planner),
+            ("planned_unguarded", unguarded),
+            ("optimal", exhaustive),
+        ):
+            scheduler.decide(experiment.system, context, np.random.default_rng(0))  # warm
+            started = time.perf_counter()
+            scheduler.decide(experiment.system, context, np.random.default_rng(0))
+            seconds[name].append(time.perf_counter() - started)
+    ms = {f"{name}_ms": 1e3 * statistics.median(values) for name, values in seconds.items()}
+    return {
+        "links": links,
+        "speeds": len(planner.speeds.speeds),
+        **ms,
+        "planned_over_optimal": ms["planned_ms"] / ms["optimal_ms"],
     }
 
 
@@ -251,6 +290,7 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--links", type=int, nargs="+", default=[6, 8, 10, 12])
     parser.add_argument("--local-links", type=int, nargs="+", default=[8, 10, 12, 16, 20, 30])
+    parser.add_argument("--planned-links", type=int, nargs="+", default=[6, 10])
     parser.add_argument("--changes", type=int, default=1, help="local search radius k")
     parser.add_argument("--decisions", type=int, default=3)
     parser.add_argument("--scenario", default=SCENARIO, help="a bundled scenario name")
@@ -259,6 +299,7 @@ def main() -> None:
     report: dict[str, object] = {
         "derivation_s": [derivation(n) for n in (6, 10, 20)],
         "decision": [decision(n, arguments.decisions) for n in arguments.links],
+        "planned": [planned(n, arguments.decisions) for n in arguments.planned_links],
         "local_search": [
             local_search(n, arguments.decisions, arguments.changes) for n in arguments.local_links
         ],

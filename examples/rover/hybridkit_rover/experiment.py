@@ -34,6 +34,8 @@ from hybridkit import (
     Mode,
     ModeGraph,
     ModeScheduler,
+    PathSpeeds,
+    PlannedScheduler,
     PredictionSettings,
     PseudoInverseController,
     RandomScheduler,
@@ -72,7 +74,12 @@ class RoverExperiment:
         if chosen == "random":
             return RandomScheduler()
         c = self.scenario.controller
-        return ExhaustiveScheduler(PredictionSettings(c.switch_period, c.prediction_step))
+        settings = PredictionSettings(c.switch_period, c.prediction_step)
+        if chosen == "planned":
+            planner = self.scenario.planner
+            speeds = PathSpeeds(planner.speeds, 0.0, self.scenario.simulation.duration)
+            return PlannedScheduler(settings, speeds, planner.progress_weight)
+        return ExhaustiveScheduler(settings)
 
 
 def build_experiment(
@@ -120,16 +127,21 @@ class RoverRun:
 
 
 def run_scenario(experiment: RoverExperiment, strategy: Strategy | None = None) -> RoverRun:
-    """Simulate ``experiment``; a run that a guard or an error ends says why."""
+    """Simulate ``experiment``; a run that a guard or an error ends says why. A
+    ``planned`` run ends where the path does, and may last ``[planner] time_allowance``
+    times ``simulation.duration`` to get there."""
     chosen: Strategy = strategy or experiment.scenario.strategy
     s, c = experiment.scenario.simulation, experiment.scenario.controller
+    duration = s.duration
+    if chosen == "planned":  # time to reach the path's end, where the run ends
+        duration *= experiment.scenario.planner.time_allowance
     started = time.perf_counter()
     result = simulate(
         experiment.system,
         experiment.scheduler(chosen),
         experiment.q0,
         experiment.initial_mode,
-        SimulationSettings(s.duration, s.dt, c.switch_period),
+        SimulationSettings(duration, s.dt, c.switch_period),
         seed=s.seed,
         on_error="stop",
     )

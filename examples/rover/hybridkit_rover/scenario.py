@@ -24,8 +24,8 @@ from typing import Any, Literal
 from hybridkit import read_table, setting, settings_table
 from hybridkit.errors import ConfigurationError
 
-Strategy = Literal["fixed", "random", "optimal"]
-STRATEGIES: tuple[Strategy, ...] = ("fixed", "random", "optimal")
+Strategy = Literal["fixed", "random", "optimal", "planned"]
+STRATEGIES: tuple[Strategy, ...] = ("fixed", "random", "optimal", "planned")
 
 LEGS = 6
 """The rover's legs, one yaw joint each."""
@@ -97,12 +97,29 @@ class SimulationSection:
     )
 
 
+@dataclass(frozen=True)
+class PlannerSection:
+    """``[planner]``: the path speeds the ``planned`` strategy chooses with the mode
+    ([`hybridkit.PlannedScheduler`][hybridkit.scheduling.planned.PlannedScheduler])."""
+
+    speeds: tuple[float, ...] = setting(
+        (0.0, 0.5, 1.0), help="path speeds, times `[desired] rate` (0 waits)", kind="vector"
+    )
+    progress_weight: float = setting(
+        1.0, help="`lambda`: what a second of the path not gained costs", minimum=0.0
+    )
+    time_allowance: float = setting(
+        1.5, help="a planned run may last this many times `simulation.duration`", minimum=1.0
+    )
+
+
 SECTIONS: dict[str, type[Any]] = {
     "robot": RobotSection,
     "initial": InitialSection,
     "desired": DesiredSection,
     "controller": ControllerSection,
     "simulation": SimulationSection,
+    "planner": PlannerSection,
 }
 """Each table of a rover scenario and the section that declares its keys."""
 
@@ -116,6 +133,7 @@ class RoverScenario:
     desired: DesiredSection
     controller: ControllerSection
     simulation: SimulationSection
+    planner: PlannerSection = PlannerSection()
     name: str = "scenario"
 
     @property
@@ -142,6 +160,11 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> RoverScen
     if controller.prediction_step > controller.switch_period:
         raise ConfigurationError(
             "controller.prediction_step", "must not exceed controller.switch_period"
+        )
+    speeds = tables["planner"].speeds
+    if not speeds or len(set(speeds)) != len(speeds):
+        raise ConfigurationError(
+            "planner.speeds", f"must list at least one speed, none twice, got {list(speeds)}"
         )
     return RoverScenario(**tables, name=name)
 

@@ -71,6 +71,30 @@ def test_a_fixed_mode_reaches_a_joint_limit_and_optimal_switching_walks_on(exper
     assert tuple(optimal) == SUMMARY_KEYS
 
 
+def test_the_planned_strategy_slows_down_out_of_the_trap_the_path_sets():
+    """walk-fast: at 6 cm/s the wheels cannot swing the legs as fast as the chassis drags
+    them, so the optimal search (the path as given) meets a joint limit within seconds;
+    the planner, which may wait or halve the speed, walks the whole 1.2 m inside the
+    limit and ends where the path does."""
+    experiment = build_experiment(
+        parse_scenario(tomllib.loads(bundled_scenario("walk-fast").read_text())),
+        CompilationCache(None),
+    )
+    optimal = run_scenario(experiment, "optimal").result
+    assert optimal.stopped_by.startswith("stop guard 'joint limit reached'")
+    assert optimal.times[-1] < 5.0
+    planned = run_scenario(experiment, "planned").result
+    assert planned.stopped_by == ""
+    speeds = [d.path_speed for d in planned.decisions]
+    assert set(speeds) <= {0.0, 0.5, 1.0}
+    assert min(speeds[:-1]) < 1.0  # it slowed down somewhere
+    path_seconds = sum(0.5 * s for s in speeds[:-1])  # the path's 20 s, 0.5 s a decision
+    assert path_seconds == pytest.approx(20.0, abs=1e-9)
+    assert planned.times[-1] < 1.5 * 20.0
+    assert planned.q[-1, 0] == pytest.approx(0.06 * 20.0, abs=0.03)  # the path's end
+    assert np.abs(planned.phi).max() < math.radians(50.0)
+
+
 @pytest.mark.parametrize(
     ("table", "values", "message"),
     [

@@ -1,5 +1,6 @@
 """Figures like the paper's: the motion (figs. 9-11), ``w`` and ``w_d`` (12), ``phi`` (13),
-``u`` and ``sigma`` (14), ``det``, ``d_min`` and ``V`` (15), and a GIF of the motion."""
+``u`` and ``sigma`` (14), ``det``, ``d_min`` and ``V`` (15), the head's progress along
+its path (the planned strategy's path clock beside it), and a GIF of the motion."""
 
 from __future__ import annotations
 
@@ -16,10 +17,31 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from hybridkit import FloatArray
 from hybridkit_snake.experiment import SnakeRun
 
-FIGURES = ("motion.png", "w.png", "phi.png", "u_sigma.png", "det_dmin_V.png")
-"""The figures every run with samples writes (figs. 9-15)."""
+FIGURES = ("motion.png", "w.png", "phi.png", "u_sigma.png", "det_dmin_V.png", "progress.png")
+"""The figures every run with samples writes (figs. 9-15, and the head's progress along
+its path)."""
+
+
+def path_clock(run: SnakeRun) -> FloatArray:
+    """The path's clock ``s(t)`` [s] at each sample: ``t`` itself for a strategy that
+    plans no motion, else each decision's ``path_speed`` from its instant on, held
+    inside ``[0, simulation.duration]`` (the reference the planned run followed)."""
+    times, decisions = run.result.times, run.result.decisions
+    end = run.experiment.scenario.simulation.duration
+    clock = np.array(times, dtype=float)
+    instants = [d.time for d in decisions] + [np.inf]
+    progress = 0.0  # the clock at each decision's instant
+    for k, record in enumerate(decisions):
+        inside = (times >= instants[k] - 1e-12) & (times < instants[k + 1] - 1e-12)
+        elapsed = times[inside] - record.time
+        clock[inside] = np.clip(progress + record.path_speed * elapsed, 0.0, end)
+        if k + 1 < len(decisions):
+            step = record.path_speed * (instants[k + 1] - record.time)
+            progress = min(max(progress + step, 0.0), end)
+    return clock
 
 
 def _draw_robot(axes: Axes, run: SnakeRun, index: int, alpha: float = 1.0) -> None:
@@ -55,7 +77,8 @@ def motion_figure(run: SnakeRun, snapshots: int = 7) -> Figure:
 def time_figures(run: SnakeRun) -> dict[str, Figure]:
     """Figs. 12-15 of the paper for this run."""
     result, times = run.result, run.result.times
-    reference = np.array([run.experiment.system.reference.value(t) for t in times])
+    clock = path_clock(run)
+    reference = np.array([run.experiment.system.reference.value(s) for s in clock])
     figures: dict[str, Figure] = {}
 
     figure, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6))
@@ -93,6 +116,23 @@ def time_figures(run: SnakeRun) -> dict[str, Figure]:
     axes[2].semilogy(times, result.cost)
     axes[2].set(xlabel="t [s]", ylabel="V")
     figures["det_dmin_V.png"] = figure
+
+    desired = run.experiment.scenario.desired
+    duration = run.experiment.scenario.simulation.duration
+    velocity = np.asarray(desired.rate[:2], dtype=float)
+    speed = float(np.hypot(*velocity))
+    figure, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+    axes[0].plot(times, clock / duration, label="planned (path clock)")
+    if speed > 0.0:
+        along = (result.q[:, :2] - np.asarray(desired.start[:2])) @ velocity / speed
+        axes[0].plot(times, along / (speed * duration), "--", label="head, measured")
+    axes[0].axhline(0.9, color="grey", ls=":", label="criterion (0.9)")
+    axes[0].set_ylabel("progress along the path")
+    axes[0].legend(loc="best", fontsize=7)
+    speeds = [d.path_speed for d in result.decisions]
+    axes[1].step([d.time for d in result.decisions], speeds, where="post")
+    axes[1].set(xlabel="t [s]", ylabel="path speed (x nominal)")
+    figures["progress.png"] = figure
     return figures
 
 

@@ -97,3 +97,19 @@ def _raw(name: str) -> dict:
     import tomllib
 
     return tomllib.loads(bundled_scenario(name).read_text())
+
+
+def test_the_path_clock_of_a_planned_run_is_its_speeds_integrated(experiment):
+    """``progress.png``'s planned clock: at each decision the path seconds gained so far
+    (2 s per interval times its speed), and ``t`` itself for the optimal strategy."""
+    from hybridkit_snake.plots import path_clock
+
+    run = run_experiment(experiment, "planned")
+    clock, times = path_clock(run), run.result.times
+    gained = 0.0
+    for record in run.result.decisions[:-1]:
+        index = int(np.searchsorted(times, record.time - 1e-9))
+        assert clock[index] == pytest.approx(gained, abs=1e-9)
+        gained += 2.0 * record.path_speed
+    fixed = run_experiment(experiment, "fixed")
+    np.testing.assert_allclose(path_clock(fixed), fixed.result.times, atol=1e-9)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import pickle
 
 import numpy as np
@@ -90,6 +91,7 @@ def test_cli_simulate_writes_every_file(tmp_path, capsys):
         "phi.png",
         "u_sigma.png",
         "det_dmin_V.png",
+        "progress.png",
         "motion.gif",
     ):
         assert (tmp_path / name).stat().st_size > 0, name
@@ -126,9 +128,12 @@ def test_cli_compare_and_modes(tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 0
     rows = json.loads((tmp_path / "comparison.json").read_text())
     assert [s["strategy"] for s in rows] == ["fixed", "random", "optimal", "planned"]
-    # the planner hurries along the 4 s of path (3x) and ends where it does, at t = 2 s
-    assert rows[3]["duration"] < 2.0
-    assert rows[3]["path_progress"] == pytest.approx(1.0, abs=0.05)
+    # the planner hurries along the 4 s of path (3x, 2 cm) and ends at the decision of
+    # t = 2 s; by eq. (7) the head is then where the path ends, 0.02 m, but for the
+    # start's error x(0) - x_d(0) = -0.01 m decayed as exp(-K t): x = 0.02 - 0.01 e^-1.9
+    assert rows[3]["duration"] == pytest.approx(1.9)
+    x_end = 0.02 - 0.01 * math.exp(-1.9)
+    assert rows[3]["path_progress"] == pytest.approx(x_end / 0.02, abs=1e-3)
     capsys.readouterr()
     out = tmp_path / "controllers"
     assert (
