@@ -90,3 +90,31 @@ def test_a_late_decision_keeps_the_current_mode_and_is_counted(train_model):
 def test_the_worker_kind_is_checked():
     with pytest.raises(ParameterError, match="worker must be 'process' or 'thread'"):
         AheadOfTimeScheduler(ExhaustiveScheduler(SETTINGS), 2.0, worker="gpu")
+
+
+def test_a_planned_decision_ahead_follows_the_reference_it_planned(train_model):
+    """Ahead of a planner's decision the state is predicted along the reference that
+    decision chose (speed 2 here), and the next decision reads the path's clock there."""
+    from hybridkit import PathSpeeds, PlannedScheduler, RetimedReference, ZeroCost
+
+    system = train_system(train_model, cost=ZeroCost())
+    planner = PlannedScheduler(SETTINGS, PathSpeeds((1.0, 2.0), path_end=100.0), 1.0)
+    context = start_context(system)
+    with AheadOfTimeScheduler(planner, 2.0, 0.1, worker="thread") as ahead:
+        first = ahead.decide(system, context, np.random.default_rng(0))
+        assert first.path_speed == 2.0
+        assert ahead.planning_system(system).flow_guards == system.flow_guards
+        ahead._pending.result(timeout=120)
+        later = DecisionContext(np.array(TRAIN_START), 2.0, first.chosen, context.current, 1)
+        second = ahead.decide(
+            system.with_reference(first.reference), later, np.random.default_rng(0)
+        )
+    # the worker decided from the state predicted along w_d(2 t): the path's clock at 4 s
+    assert isinstance(second.reference, RetimedReference)
+    assert second.reference.start_progress == pytest.approx(4.0, abs=1e-12)
+    assert second.reference.start_time == 2.0
+    predicted = predicted_context(system, context, first, ahead.settings)
+    expected = system.reference.value(4.0) + np.exp(-2.0) * (
+        np.array(TRAIN_START)[:3] - system.reference.value(0.0)
+    )
+    np.testing.assert_allclose(predicted.q[:3], expected, atol=1e-9)

@@ -340,6 +340,9 @@ def _run_until_stopped(
         try:
             if outcome is None:
                 warm_up(system)  # compile or load the kernels before anything moves
+                planning = getattr(scheduler, "planning_system", None)
+                if callable(planning):  # a planner predicts with guards of its own
+                    warm_up(planning(system))
                 plant.start(initial_mode, system.reference.value(0.0))
                 ended = run_hybrid_loop(
                     system,

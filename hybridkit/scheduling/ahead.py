@@ -9,7 +9,8 @@ any scheduler:
 - each decision for $t_{k+1}$ starts as soon as $\sigma_k$ is known, in a worker process
   (or thread): the state at $t_{k+1}$ is predicted from $q(t_k)$ in $\sigma_k$
   ([`hybridkit.backend.predict`][hybridkit.backend.predict], eq. (7) and RK4 over
-  $\Delta T$), and the wrapped scheduler decides from there;
+  $\Delta T$, along the reference $\sigma_k$'s decision planned where a planner chose
+  one), and the wrapped scheduler decides from there;
 - at $t_{k+1}$ the loop takes that decision if it is ready, and if the switch guards
   (eq. (10)) hold on the state measured then; otherwise it keeps the current mode
   (``fallback``). A decision not ready is recorded with ``late=True`` and counted
@@ -75,6 +76,9 @@ def _install(
         predict_serially()  # and leaves the loop's core to the loop
     _WORKER.update(system=system, inner=inner, settings=settings)
     warm_up(system)
+    planning = getattr(inner, "planning_system", None)
+    if callable(planning):  # a planner predicts with guards of its own: their module too
+        warm_up(planning(system))
 
 
 def die_with_parent(parent: int) -> None:
@@ -105,12 +109,20 @@ def _ready() -> None:
     """The worker's first task: it is up, its kernels loaded (the initializer ran)."""
 
 
+def following(system: HybridSystem, chosen: Decision) -> HybridSystem:
+    """``system`` following the reference ``chosen`` planned for its interval (a
+    planner's: [`PlannedScheduler`][hybridkit.scheduling.planned.PlannedScheduler]), or
+    itself where the decision planned none."""
+    return system if chosen.reference is None else system.with_reference(chosen.reference)
+
+
 def predicted_context(
     system: HybridSystem, context: DecisionContext, chosen: Decision, settings: PredictionSettings
 ) -> DecisionContext:
     """The context at ``context.t + settings.horizon`` after ``chosen``: the state
-    predicted in ``chosen.chosen`` (the current one where the prediction stops early)."""
-    prediction = predict(system, context.q, context.t, chosen.chosen, settings)
+    predicted in ``chosen.chosen`` (the current one where the prediction stops early),
+    along the reference ``chosen`` planned where it planned one."""
+    prediction = predict(following(system, chosen), context.q, context.t, chosen.chosen, settings)
     q = prediction.q[-1] if prediction.completed else context.q
     return DecisionContext(
         q, context.t + settings.horizon, chosen.chosen, context.current, context.step + 1
@@ -121,7 +133,8 @@ def _decide_ahead(context: DecisionContext, chosen: Decision, seed: int) -> Deci
     system: HybridSystem = _WORKER["system"]
     ahead = predicted_context(system, context, chosen, _WORKER["settings"])
     inner: ModeScheduler = _WORKER["inner"]
-    return inner.decide(system, ahead, np.random.default_rng(seed))
+    # decided by the system as the loop will hold it then: following the chosen reference
+    return inner.decide(following(system, chosen), ahead, np.random.default_rng(seed))
 
 
 class AheadOfTimeScheduler:
@@ -157,6 +170,12 @@ class AheadOfTimeScheduler:
         self._executor: Executor | None = None
         self._pending: Future[Decision] | None = None
         self._workers: list[multiprocessing.process.BaseProcess] = []
+
+    def planning_system(self, system: HybridSystem) -> HybridSystem:
+        """The system the wrapped scheduler predicts with (what to warm up before a run
+        starts its clock): its own ``planning_system`` where it has one."""
+        planning = getattr(self.inner, "planning_system", None)
+        return planning(system) if callable(planning) else system
 
     def start(self, system: HybridSystem) -> None:
         """Start the worker now and wait until it is ready (its kernels loaded).

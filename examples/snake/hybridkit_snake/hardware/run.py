@@ -63,7 +63,7 @@ def run_hardware(
 
     First the joints are driven to the scenario's initial shape
     ([`homing`][hybridkit_snake.hardware.homing]); ``homing=None`` starts from wherever
-    they are. With ``ahead`` (and the optimal strategy) each decision is computed one
+    they are. With ``ahead`` (and the optimal or planned strategy) each decision is computed one
     switching period ahead in a worker process
     ([`hybridkit.AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]),
     so the servo cycle never waits for one. With ``log``, every cycle is written to that
@@ -148,12 +148,12 @@ def robot_log(experiment: Experiment, log: Path | None) -> McapRunWriter | None:
 
 def hardware_scheduler(experiment: Experiment, ahead: bool = True) -> ModeScheduler:
     """The scheduler of a hardware run: the experiment's, and with ``ahead`` and the
-    optimal strategy its decisions computed one switching period ahead
+    optimal or planned strategy its decisions computed one switching period ahead
     ([`hybridkit.AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler])
     in a worker process, or in a thread when the obstacle is measured live in this
     process."""
     scheduler: ModeScheduler = experiment.scheduler()
-    if ahead and experiment.scenario.simulation.strategy == "optimal":
+    if ahead and experiment.scenario.simulation.strategy in ("optimal", "planned"):
         controller = experiment.scenario.controller
         live = isinstance(experiment.obstacle.motion, LiveParameters)
         scheduler = AheadOfTimeScheduler(
