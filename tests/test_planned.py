@@ -163,3 +163,84 @@ def test_a_planned_run_follows_its_speed_and_ends_at_the_path_end(train_model, t
     ):
         assert loaded.equals(result)
         assert [d.path_speed for d in loaded.decisions] == [2.0, 2.0, 0.0]
+
+
+def test_the_guarded_search_is_the_least_j_over_every_pair_with_every_guard(capsule_model):
+    """Screened with the system's guards, then checked in order of J with the planner's:
+    the same pair as predicting every pair with every guard (an obstacle heading for the
+    train makes the planner's guard reject the cheapest pairs)."""
+    from hybridkit import LinearMotion, ObstacleClearanceGuard, predict_batch
+
+    start = np.array(TRAIN_START)
+    tractor = capsule_model.unchecked.collision_ends(start)[0]
+    # 1.5 cm of clearance ahead of the tractor: 2 cm of path at twice the speed meets it
+    obstacle = LinearMotion(tractor + np.array([0.06, 0.0]), [0.0, 0.0])
+    guard = ObstacleClearanceGuard(capsule_model, obstacle, 0.01, safety=0.005)
+    system = train_system(capsule_model, flow_guards=(DeterminantGuard(0.03),))
+    settings = PredictionSettings(1.0, 0.1, "constant_velocity")
+    speeds = PathSpeeds((-1.0, 0.0, 1.0, 2.0), path_end=50.0)
+    planner = PlannedScheduler(settings, speeds, 0.05, guards=(guard,))
+    space = train_space()
+    context = DecisionContext(start, 0.0, space.mode(1), space.mode(1))
+    decision = planner.decide(system, context, np.random.default_rng(0))
+    # the reference: every pair predicted with every guard, the least J that holds
+    planning = system.with_flow_guards((guard,))
+    allowed = [m for m in space if not decision.rejections.get(m) or
+               not decision.rejections[m].where.startswith("switch")]  # fmt: skip
+    pairs, failed = {}, set()
+    for speed in speeds.speeds:
+        reference = speeds.retimed(system.reference, 0.0, 0.0, speed)
+        shortfall = 1.0 - reference.progress(1.0)
+        for p in predict_batch(planning.with_reference(reference), start, 0.0, allowed, settings):
+            if p.feasible:
+                pairs[(p.mode, speed)] = p.integral + 0.05 * shortfall
+            else:
+                failed.add((p.mode, speed))
+    assert {speed for _, speed in failed} == {2.0}  # the guard rejects the hurrying pairs
+    hurrying = speeds.retimed(system.reference, 0.0, 0.0, 2.0)
+    unguarded = predict_batch(system.with_reference(hurrying), start, 0.0, allowed, settings)
+    cheapest = min(p.integral - 0.05 for p in unguarded if p.feasible)
+    assert cheapest < decision.chosen_cost  # the screen's best pairs were the guard's to reject
+    best = min(pairs, key=lambda pair: (pairs[pair], pair[0].number))
+    assert (decision.chosen, decision.path_speed) == best
+    assert decision.chosen_cost == pytest.approx(pairs[best], rel=1e-12)
+    assert set(decision.costs) | set(decision.rejections) | set(decision.bounded) == set(space)
+    for mode in decision.bounded:  # cut only where a pair of it could still have held
+        assert min(v for (m, _), v in pairs.items() if m == mode) >= decision.chosen_cost - 1e-12
+
+
+def test_where_no_pair_holds_the_one_that_fails_last_is_taken(capsule_model):
+    """A planner guard every pair fails at t = 0.95 s, and an obstacle that hurrying
+    (speed 2) meets sooner: the fallback takes a pair failing last, nearest nominal."""
+    from dataclasses import dataclass
+
+    from hybridkit import FlowGuard, LinearMotion, ObstacleClearanceGuard
+
+    @dataclass(frozen=True)
+    class Deadline(FlowGuard):
+        name: str = "deadline"
+
+        def margin(self, kinematics, t):
+            return 0.95 - t
+
+    start = np.array(TRAIN_START)
+    tractor = capsule_model.unchecked.collision_ends(start)[0]
+    obstacle = LinearMotion(tractor + np.array([0.06, 0.0]), [0.0, 0.0])
+    guard = ObstacleClearanceGuard(capsule_model, obstacle, 0.01, safety=0.005)
+    system = train_system(capsule_model)
+    speeds = PathSpeeds((0.0, 1.0, 2.0), path_end=50.0)
+    planner = PlannedScheduler(
+        PredictionSettings(1.0, 0.1), speeds, 0.05, guards=(guard, Deadline())
+    )
+    space = train_space()
+    context = DecisionContext(start, 0.0, space.mode(1), space.mode(1))
+    decision = planner.decide(system, context, np.random.default_rng(0))
+    assert decision.fallback
+    assert decision.path_speed == 1.0  # 0 and 1 fail at 0.95 s (ties to nominal), 2 sooner
+    assert decision.costs == {}
+    assert {v.guard for v in decision.rejections.values()} <= {
+        "deadline",
+        guard.name,
+        "eq. (10) CoG in common support polygon",
+    }
+    assert max(v.time for v in decision.rejections.values()) == pytest.approx(1.0)

@@ -22,6 +22,14 @@ carries the chosen reference, which the hybrid loop follows over the interval
 ([`run_hybrid_loop`][hybridkit.running.hybrid_loop.run_hybrid_loop]). Once the path's
 clock reaches its end the decision says ``complete`` and the run ends there.
 
+The planner's own ``guards`` (a predicted obstacle clearance, say) cost more per sample
+than the system's. Every pair is first predicted with the system's guards alone; then,
+in order of $J$, each pair is predicted again with the planner's guards until one holds.
+That one is the least $J$ that holds over all the guards (the guards reject, they never
+change an integral), so the answer is the full search's; the modes whose pairs were not
+needed are reported as ``bounded``, as branch and bound reports them (tested against
+predicting every pair with every guard).
+
 With the single speed 1 the scheduler is
 [`ExhaustiveScheduler`][hybridkit.scheduling.exhaustive.ExhaustiveScheduler] exactly (same
 candidates, same integrals, same choices; tested), whatever the weight.
@@ -167,34 +175,69 @@ class PlannedScheduler:
         candidates = system.graph.successors(current)
         rejections: dict[Mode, GuardViolation] = switch_violations(system, context, candidates)
         allowed = [candidate for candidate in candidates if candidate not in rejections]
-        costs: dict[Mode, float] = {}
-        plans: dict[Mode, tuple[float, RetimedReference]] = {}
         violations: dict[Mode, GuardViolation] = {}
         latest: tuple[float, float, Mode, RetimedReference] | None = None  # the last to fail
-        for speed in self.speeds.speeds if allowed else ():
-            reference = self.speeds.retimed(path, t, progress, speed)
-            shortfall = horizon - (reference.progress(t + horizon) - progress)
+
+        def failed(mode: Mode, violation: GuardViolation | None, plan: Plan) -> None:
+            nonlocal latest
+            if violation is None:
+                return
+            violations.setdefault(mode, violation)
+            if violation.time > t and (latest is None or violation.time > latest[0]):
+                latest = (violation.time, plan.speed, mode, plan.reference)
+
+        # screen every pair with the system's own guards, then check the planner's guards
+        # in order of J until one holds: what a pair cheaper than it would have cost
+        screened: list[tuple[float, int, int, Mode, Plan]] = []
+        for order, speed in enumerate(self.speeds.speeds if allowed else ()):
+            plan = Plan(speed, self.speeds.retimed(path, t, progress, speed))
+            shortfall = horizon - (plan.reference.progress(t + horizon) - progress)
             predictions = predict_batch(
-                planning.with_reference(reference),
-                context.q,
-                t,
-                allowed,
-                self.settings,
+                system.with_reference(plan.reference), context.q, t, allowed, self.settings,
                 source=current,
-            )
+            )  # fmt: skip
             for prediction in predictions:
-                mode = prediction.mode
-                if not prediction.feasible:
-                    violation = prediction.violation
-                    if violation is not None:
-                        violations.setdefault(mode, violation)
-                        if violation.time > t and (latest is None or violation.time > latest[0]):
-                            latest = (violation.time, speed, mode, reference)
+                if prediction.feasible:
+                    total = prediction.integral + self.progress_weight * shortfall
+                    screened.append((total, prediction.mode.number, order, prediction.mode, plan))
+                else:
+                    failed(prediction.mode, prediction.violation, plan)
+        screened.sort(key=lambda entry: entry[:3])
+        costs: dict[Mode, float] = {}
+        plans: dict[Mode, Plan] = {}
+        checked = 0
+        for total, _, _, mode, plan in screened:
+            if mode in costs:
+                continue
+            if self.guards:
+                checked += 1
+                (verified,) = predict_batch(
+                    planning.with_reference(plan.reference), context.q, t, [mode],
+                    self.settings, source=current,
+                )  # fmt: skip
+                if not verified.feasible:
+                    failed(mode, verified.violation, plan)
                     continue
-                total = prediction.integral + self.progress_weight * shortfall
-                if mode not in costs or total < costs[mode]:
-                    costs[mode], plans[mode] = total, (speed, reference)
-        rejections.update({m: v for m, v in violations.items() if m not in costs})
+            costs[mode], plans[mode] = total, plan
+            if self.guards:
+                break  # the least J that holds: every pair left costs at least as much
+        if not costs and self.guards and allowed:
+            # no pair holds: each pair's first violation over every guard, as the full
+            # search finds it (a planner's guard may fail before the system's own)
+            violations.clear()
+            latest = None
+            for speed in self.speeds.speeds:
+                plan = Plan(speed, self.speeds.retimed(path, t, progress, speed))
+                for prediction in predict_batch(
+                    planning.with_reference(plan.reference), context.q, t, allowed,
+                    self.settings, source=current,
+                ):  # fmt: skip
+                    failed(prediction.mode, prediction.violation, plan)
+        unchecked = {entry[3] for entry in screened[checked:]} - set(costs)
+        bounded = tuple(sorted(unchecked, key=lambda m: m.number)) if self.guards else ()
+        rejections.update(
+            {m: v for m, v in violations.items() if m not in costs and m not in unchecked}
+        )
         if not costs and latest is not None and self.keep_current:
             # no pair holds over the horizon: the one whose violation comes last
             _, speed, mode, reference = latest
@@ -204,10 +247,10 @@ class PlannedScheduler:
                 reference=reference, path_speed=speed,
             )  # fmt: skip
         decision = least_cost_decision(
-            system, context, candidates, costs, rejections, started, (), self.keep_current
+            system, context, candidates, costs, rejections, started, bounded, self.keep_current
         )
         if decision.chosen in plans and not decision.fallback:
-            speed, reference = plans[decision.chosen]
+            speed, reference = plans[decision.chosen].speed, plans[decision.chosen].reference
         else:  # kept for want of a feasible pair: on along the path as given
             speed, reference = 1.0, self.speeds.retimed(path, t, progress, 1.0)
         return Decision(
@@ -221,6 +264,15 @@ class PlannedScheduler:
             time.perf_counter() - started,
             decision.fallback,
             decision.switch_margins,
+            decision.bounded,
             reference=reference,
             path_speed=speed,
         )
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One head motion of a decision: its path speed and the reference it makes."""
+
+    speed: float
+    reference: RetimedReference
