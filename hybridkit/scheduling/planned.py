@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -48,6 +48,7 @@ from hybridkit.control.reference import Reference, RetimedReference, path_and_pr
 from hybridkit.errors import ParameterError
 from hybridkit.guards.base import FlowGuard, GuardViolation
 from hybridkit.modes.space import Mode
+from hybridkit.prediction.outcome import Prediction
 from hybridkit.prediction.settings import PredictionSettings
 from hybridkit.scheduling.decision import (
     Decision,
@@ -163,111 +164,123 @@ class PlannedScheduler:
     ) -> Decision:
         """The feasible (mode, speed) pair of least ``J`` (see the module docstring)."""
         started = time.perf_counter()
-        current, t, horizon = context.current, context.t, self.settings.horizon
+        current, t = context.current, context.t
         path, progress = path_and_progress(system.reference, t)
-        planning = self.planning_system(system)
         if self.speeds.at_end(progress):
             held = self.speeds.retimed(path, t, progress, 0.0)
             return Decision(
                 t, current, current, (), elapsed_s=time.perf_counter() - started,
                 reference=held, path_speed=0.0, complete=True,
             )  # fmt: skip
+        plans = [
+            Plan(speed, self.speeds.retimed(path, t, progress, speed))
+            for speed in self.speeds.speeds
+        ]
         candidates = system.graph.successors(current)
         rejections: dict[Mode, GuardViolation] = switch_violations(system, context, candidates)
         allowed = [candidate for candidate in candidates if candidate not in rejections]
-        violations: dict[Mode, GuardViolation] = {}
-        latest: tuple[float, float, Mode, RetimedReference] | None = None  # the last to fail
-
-        def failed(mode: Mode, violation: GuardViolation | None, plan: Plan) -> None:
-            nonlocal latest
-            if violation is None:
-                return
-            violations.setdefault(mode, violation)
-            if violation.time > t and (latest is None or violation.time > latest[0]):
-                latest = (violation.time, plan.speed, mode, plan.reference)
-
-        # screen every pair with the system's own guards, then check the planner's guards
-        # in order of J until one holds: what a pair cheaper than it would have cost
-        screened: list[tuple[float, int, int, Mode, Plan]] = []
-        for order, speed in enumerate(self.speeds.speeds if allowed else ()):
-            plan = Plan(speed, self.speeds.retimed(path, t, progress, speed))
-            shortfall = horizon - (plan.reference.progress(t + horizon) - progress)
-            predictions = predict_batch(
-                system.with_reference(plan.reference), context.q, t, allowed, self.settings,
-                source=current,
-            )  # fmt: skip
-            for prediction in predictions:
-                if prediction.feasible:
-                    total = prediction.integral + self.progress_weight * shortfall
-                    screened.append((total, prediction.mode.number, order, prediction.mode, plan))
-                else:
-                    failed(prediction.mode, prediction.violation, plan)
-        screened.sort(key=lambda entry: entry[:3])
+        failures = _Failures(t)
+        screened = self._screen(system, context, allowed, plans, failures) if allowed else []
         costs: dict[Mode, float] = {}
-        plans: dict[Mode, Plan] = {}
+        chosen: dict[Mode, Plan] = {}
+        planning = self.planning_system(system) if self.guards else system
         checked = 0
         for total, _, _, mode, plan in screened:
             if mode in costs:
                 continue
-            if self.guards:
+            if self.guards:  # in order of J: the first that holds is the least J that does
                 checked += 1
-                (verified,) = predict_batch(
-                    planning.with_reference(plan.reference), context.q, t, [mode],
-                    self.settings, source=current,
-                )  # fmt: skip
+                (verified,) = self._predict(planning, context, [mode], plan)
                 if not verified.feasible:
-                    failed(mode, verified.violation, plan)
+                    failures.add(mode, verified.violation, plan)
                     continue
-            costs[mode], plans[mode] = total, plan
+            costs[mode], chosen[mode] = total, plan
             if self.guards:
-                break  # the least J that holds: every pair left costs at least as much
+                break  # every pair left costs at least as much
         if not costs and self.guards and allowed:
             # no pair holds: each pair's first violation over every guard, as the full
             # search finds it (a planner's guard may fail before the system's own)
-            violations.clear()
-            latest = None
-            for speed in self.speeds.speeds:
-                plan = Plan(speed, self.speeds.retimed(path, t, progress, speed))
-                for prediction in predict_batch(
-                    planning.with_reference(plan.reference), context.q, t, allowed,
-                    self.settings, source=current,
-                ):  # fmt: skip
-                    failed(prediction.mode, prediction.violation, plan)
+            failures = _Failures(t)
+            for plan in plans:
+                for prediction in self._predict(planning, context, allowed, plan):
+                    failures.add(prediction.mode, prediction.violation, plan)
         unchecked = {entry[3] for entry in screened[checked:]} - set(costs)
         bounded = tuple(sorted(unchecked, key=lambda m: m.number)) if self.guards else ()
         rejections.update(
-            {m: v for m, v in violations.items() if m not in costs and m not in unchecked}
+            {m: v for m, v in failures.first.items() if m not in costs and m not in unchecked}
         )
-        if not costs and latest is not None and self.keep_current:
+        if not costs and failures.latest is not None and self.keep_current:
             # no pair holds over the horizon: the one whose violation comes last
-            _, speed, mode, reference = latest
+            _, mode, plan = failures.latest
             return Decision(
                 t, current, mode, candidates, {}, rejections, float("nan"),
                 time.perf_counter() - started, True, switch_margins(system, context, mode),
-                reference=reference, path_speed=speed,
+                reference=plan.reference, path_speed=plan.speed,
             )  # fmt: skip
         decision = least_cost_decision(
             system, context, candidates, costs, rejections, started, bounded, self.keep_current
         )
-        if decision.chosen in plans and not decision.fallback:
-            speed, reference = plans[decision.chosen].speed, plans[decision.chosen].reference
+        if decision.chosen in chosen and not decision.fallback:
+            plan = chosen[decision.chosen]
         else:  # kept for want of a feasible pair: on along the path as given
-            speed, reference = 1.0, self.speeds.retimed(path, t, progress, 1.0)
-        return Decision(
-            decision.time,
-            decision.current,
-            decision.chosen,
-            decision.candidates,
-            decision.costs,
-            decision.rejections,
-            decision.chosen_cost,
-            time.perf_counter() - started,
-            decision.fallback,
-            decision.switch_margins,
-            decision.bounded,
-            reference=reference,
-            path_speed=speed,
+            plan = Plan(1.0, self.speeds.retimed(path, t, progress, 1.0))
+        return replace(
+            decision,
+            elapsed_s=time.perf_counter() - started,
+            reference=plan.reference,
+            path_speed=plan.speed,
         )
+
+    def _predict(
+        self, system: HybridSystem, context: DecisionContext, modes: list[Mode], plan: Plan
+    ) -> tuple[Prediction, ...]:
+        """The predictions of ``modes`` with ``system`` following ``plan``."""
+        return predict_batch(
+            system.with_reference(plan.reference), context.q, context.t, modes, self.settings,
+            source=context.current,
+        )  # fmt: skip
+
+    def _screen(
+        self,
+        system: HybridSystem,
+        context: DecisionContext,
+        allowed: list[Mode],
+        plans: list[Plan],
+        failures: _Failures,
+    ) -> list[tuple[float, int, int, Mode, Plan]]:
+        """Every pair that holds the system's own guards, as ``(J, mode number, speed
+        order, mode, plan)`` sorted (ties to the lower mode, then the speed nearest
+        nominal); the others' violations into ``failures``."""
+        t, horizon = context.t, self.settings.horizon
+        screened = []
+        for order, plan in enumerate(plans):
+            start = plan.reference.progress(t)
+            shortfall = horizon - (plan.reference.progress(t + horizon) - start)
+            for prediction in self._predict(system, context, allowed, plan):
+                if prediction.feasible:
+                    total = prediction.integral + self.progress_weight * shortfall
+                    screened.append((total, prediction.mode.number, order, prediction.mode, plan))
+                else:
+                    failures.add(prediction.mode, prediction.violation, plan)
+        screened.sort(key=lambda entry: entry[:3])
+        return screened
+
+
+class _Failures:
+    """The pairs that failed at ``t_k``: each mode's first violation, and the pair whose
+    violation came last (after ``t_k``; ties to the earlier pair)."""
+
+    def __init__(self, t: float) -> None:
+        self.t = t
+        self.first: dict[Mode, GuardViolation] = {}
+        self.latest: tuple[float, Mode, Plan] | None = None
+
+    def add(self, mode: Mode, violation: GuardViolation | None, plan: Plan) -> None:
+        if violation is None:
+            return
+        self.first.setdefault(mode, violation)
+        if violation.time > self.t and (self.latest is None or violation.time > self.latest[0]):
+            self.latest = (violation.time, mode, plan)
 
 
 @dataclass(frozen=True)
