@@ -1,7 +1,8 @@
 """The emulated robot's control cycle, with decisions in the loop and ahead of time.
 
-``python benchmarks/hardware_loop.py [--links 6 10] [--duration 10.5] [--json]`` runs the
-snake's hardware loop on the servo-bus emulator (100 Hz, optimal switching, the paper
+``python benchmarks/hardware_loop.py [--links 6 10] [--duration 10.5] [--strategy
+optimal|planned] [--backends numpy auto] [--json]`` runs the snake's hardware loop on
+the servo-bus emulator (100 Hz, optimal switching or the planner, the paper
 scene for 6 links and ``long-10``'s start for 10), once deciding at each switching
 instant inside the loop (``ahead=False``) and once one period ahead in a worker process
 (the default), each with decisions on the numpy path and compiled (``backend`` "numpy"
@@ -30,13 +31,16 @@ from report import print_rows
 from hybridkit import CompilationCache, SimulatedPoseSource
 
 
-def experiment(links: int):
+def experiment(links: int, strategy: str = "optimal"):
     name = "paper" if links == 6 else f"long-{links}"
-    return build_experiment(parse_scenario(tomllib.loads(bundled_scenario(name).read_text())))
+    scenario = parse_scenario(tomllib.loads(bundled_scenario(name).read_text()))
+    return build_experiment(scenario.with_overrides(strategy=strategy))
 
 
-def measure(links: int, duration: float, ahead: bool, backend: str) -> dict[str, object]:
-    chosen = experiment(links)
+def measure(
+    links: int, duration: float, ahead: bool, backend: str, strategy: str = "optimal"
+) -> dict[str, object]:
+    chosen = experiment(links, strategy)
     chosen = dataclasses.replace(chosen, system=dataclasses.replace(chosen.system, backend=backend))
     hardware = chosen.scenario.hardware_or_default
     body = EmulatedBody(chosen.robot, hardware, chosen.q0[:3])
@@ -49,6 +53,7 @@ def measure(links: int, duration: float, ahead: bool, backend: str) -> dict[str,
     at_switches = cycles[[i for i in starts if i < cycles.size]]
     return {
         "links": links,
+        "strategy": strategy,
         "ahead": ahead,
         "backend": backend,
         "cycles": int(cycles.size),
@@ -67,13 +72,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--links", type=int, nargs="+", default=[6, 10])
     parser.add_argument("--duration", type=float, default=10.5)
+    parser.add_argument("--strategy", choices=("optimal", "planned"), default="optimal")
+    parser.add_argument(
+        "--backends", nargs="+", choices=("numpy", "auto"), default=["numpy", "auto"]
+    )
     parser.add_argument("--json", action="store_true")
     arguments = parser.parse_args()
     CompilationCache.default()  # models come from the cache, as on a robot
     rows = [
-        measure(n, arguments.duration, ahead, backend)
+        measure(n, arguments.duration, ahead, backend, arguments.strategy)
         for n in arguments.links
-        for backend in ("numpy", "auto")
+        for backend in arguments.backends
         for ahead in (False, True)
     ]
     print_rows(rows, arguments.json)
