@@ -19,7 +19,7 @@ from hybridkit import (
     evaluate_mode,
     pair_clearances,
 )
-from hybridkit.errors import ParameterError
+from hybridkit.errors import DimensionError, ParameterError
 
 
 def shapes(count, seed):
@@ -80,3 +80,15 @@ def test_a_guard_reading_the_support_polygon_has_no_kernel_alone(capsule_model):
     assert compiled_guard_margin(capsule_model, guard) is None
     with pytest.raises(ParameterError, match=r"has no compiled form that runs on its own"):
         CompiledGuardMargin(capsule_model, guard)
+
+
+def test_a_q_of_the_wrong_length_is_refused_by_name(capsule_model):
+    margin = CompiledGuardMargin(capsule_model, SelfCollisionGuard(capsule_model))
+    with pytest.raises(DimensionError, match="q"):
+        margin(np.zeros(5))
+    assert margin(shapes(1, 3)[0]) == pytest.approx(
+        SelfCollisionGuard(capsule_model).margin(
+            evaluate_mode(capsule_model, shapes(1, 3)[0], train_space().mode(1)), 0.0
+        ),
+        abs=1e-12,
+    )

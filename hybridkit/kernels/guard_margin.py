@@ -61,6 +61,8 @@ class CompiledGuardMargin:
         if self._kernel is None:
             self._kernel = compiled(self._function)
         q = np.ascontiguousarray(q, dtype=float)
+        if q.shape != (self.model.n_q,):  # the kernel would read past a short q
+            q = self.model.check_q(q)  # names the value and the length expected
         self._mask[:] = 0.0
         self._mask[list(rows)] = 1.0
         ends = self._ends
