@@ -137,6 +137,16 @@ def test_every_ending_stops_the_actuators_and_keeps_the_samples(
     assert kept.cycles == 50  # read 1 served the decision and cycle 1; read 51 failed
 
 
+def test_an_unexpected_exception_says_where_it_was_raised(train_model):
+    """A bug's exception (not a bus fault's OSError) names the file, line and function
+    it came from in the reason, so a robot's one-line report can be traced."""
+    _, _, actuators, run = realtime_run(train_model, fail_at=51, failure=IndexError("late"))
+    with pytest.raises(HardwareError) as raised:
+        run()
+    assert raised.value.reason.startswith("IndexError: late (raised at test_realtime.py:")
+    assert actuators.stops == 1
+
+
 def test_a_stop_guard_stops_the_robot(train_model):
     system, q0, actuators, _ = realtime_run(train_model)
     stopping = train_system(train_model, stop_guards=[DeterminantGuard(10.0, name="too close")])

@@ -28,8 +28,10 @@ error raised.
 from __future__ import annotations
 
 import time
+import traceback
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -373,4 +375,9 @@ def _ending(error: BaseException) -> tuple[str, bool]:
         return error.reason, False
     if isinstance(error, HybridkitError):
         return str(error), False
-    return f"{type(error).__name__}: {error}", False
+    where = ""
+    frames = traceback.extract_tb(error.__traceback__)
+    if frames and not isinstance(error, OSError):  # more likely a bug than a fault: where
+        last = frames[-1]
+        where = f" (raised at {Path(last.filename).name}:{last.lineno}, in {last.name})"
+    return f"{type(error).__name__}: {error}{where}", False
