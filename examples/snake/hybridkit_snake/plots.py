@@ -17,31 +17,12 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from hybridkit import FloatArray
 from hybridkit_snake.experiment import SnakeRun
+from hybridkit_snake.summary import path_clock
 
 FIGURES = ("motion.png", "w.png", "phi.png", "u_sigma.png", "det_dmin_V.png", "progress.png")
 """The figures every run with samples writes (figs. 9-15, and the head's progress along
 its path)."""
-
-
-def path_clock(run: SnakeRun) -> FloatArray:
-    """The path's clock ``s(t)`` [s] at each sample: ``t`` itself for a strategy that
-    plans no motion, else each decision's ``path_speed`` from its instant on, held
-    inside ``[0, simulation.duration]`` (the reference the planned run followed)."""
-    times, decisions = run.result.times, run.result.decisions
-    end = run.experiment.scenario.simulation.duration
-    clock = np.array(times, dtype=float)
-    instants = [d.time for d in decisions] + [np.inf]
-    progress = 0.0  # the clock at each decision's instant
-    for k, record in enumerate(decisions):
-        inside = (times >= instants[k] - 1e-12) & (times < instants[k + 1] - 1e-12)
-        elapsed = times[inside] - record.time
-        clock[inside] = np.clip(progress + record.path_speed * elapsed, 0.0, end)
-        if k + 1 < len(decisions):
-            step = record.path_speed * (instants[k + 1] - record.time)
-            progress = min(max(progress + step, 0.0), end)
-    return clock
 
 
 def _draw_robot(axes: Axes, run: SnakeRun, index: int, alpha: float = 1.0) -> None:
@@ -77,7 +58,7 @@ def motion_figure(run: SnakeRun, snapshots: int = 7) -> Figure:
 def time_figures(run: SnakeRun) -> dict[str, Figure]:
     """Figs. 12-15 of the paper for this run."""
     result, times = run.result, run.result.times
-    clock = path_clock(run)
+    clock = path_clock(run.experiment, result)
     reference = np.array([run.experiment.system.reference.value(s) for s in clock])
     figures: dict[str, Figure] = {}
 

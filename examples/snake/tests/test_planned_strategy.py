@@ -102,14 +102,21 @@ def _raw(name: str) -> dict:
 def test_the_path_clock_of_a_planned_run_is_its_speeds_integrated(experiment):
     """``progress.png``'s planned clock: at each decision the path seconds gained so far
     (2 s per interval times its speed), and ``t`` itself for the optimal strategy."""
-    from hybridkit_snake.plots import path_clock
+    from hybridkit_snake.summary import path_clock
 
     run = run_experiment(experiment, "planned")
-    clock, times = path_clock(run), run.result.times
+    clock, times = path_clock(experiment, run.result), run.result.times
     gained = 0.0
     for record in run.result.decisions[:-1]:
         index = int(np.searchsorted(times, record.time - 1e-9))
         assert clock[index] == pytest.approx(gained, abs=1e-9)
         gained += 2.0 * record.path_speed
     fixed = run_experiment(experiment, "fixed")
-    np.testing.assert_allclose(path_clock(fixed), fixed.result.times, atol=1e-9)
+    np.testing.assert_allclose(path_clock(experiment, fixed.result), fixed.result.times, atol=1e-9)
+    # the summary's tracking error is to that reference: the head is on it at the end
+    # (0.4 m ahead of where the nominal w_d(t) is at t = 40 s)
+    final = summarize(run)["final_tracking_error"]
+    w = run.result.w[-1]
+    assert final == pytest.approx(np.linalg.norm(w - experiment.system.reference.value(clock[-1])))
+    assert final < 0.01
+    assert np.linalg.norm(w - experiment.system.reference.value(times[-1])) > 0.3
