@@ -118,3 +118,28 @@ def test_a_planned_decision_ahead_follows_the_reference_it_planned(train_model):
         np.array(TRAIN_START)[:3] - system.reference.value(0.0)
     )
     np.testing.assert_allclose(predicted.q[:3], expected, atol=1e-9)
+
+
+def test_a_late_decision_after_a_planned_one_records_the_speed_that_goes_on(train_model):
+    """The worker never finishes: each late decision keeps the mode and the planned
+    reference in force (speed 2 from t = 0), and records that speed; the head follows
+    w_d(2 t) by eq. (7) throughout."""
+    from hybridkit import PathSpeeds, PlannedScheduler, ZeroCost
+
+    system = train_system(train_model, cost=ZeroCost())
+    release = threading.Event()
+    planner = PlannedScheduler(SETTINGS, PathSpeeds((2.0,), path_end=100.0), 1.0)
+    ahead = AheadOfTimeScheduler(Stuck(planner, release), 2.0, worker="thread")
+    q0 = np.array(TRAIN_START)
+    try:
+        result = simulate(
+            system, ahead, q0, system.modes.mode(1), SimulationSettings(6.0, 0.1, 2.0)
+        )
+    finally:
+        release.set()
+        ahead.close()
+    assert [d.late for d in result.decisions] == [False, True, True]
+    assert [d.path_speed for d in result.decisions] == [2.0, 2.0, 2.0]
+    t = result.times[-1]
+    expected = system.reference.value(2.0 * t) + np.exp(-t) * (q0[:3] - system.reference.value(0.0))
+    np.testing.assert_allclose(result.w[-1], expected, atol=1e-5)

@@ -170,6 +170,7 @@ class AheadOfTimeScheduler:
         self._executor: Executor | None = None
         self._pending: Future[Decision] | None = None
         self._workers: list[multiprocessing.process.BaseProcess] = []
+        self._path_speed = 1.0  # the last decision's: a late one keeps its reference
 
     def planning_system(self, system: HybridSystem) -> HybridSystem:
         """The system the wrapped scheduler predicts with (what to warm up before a run
@@ -237,10 +238,12 @@ class AheadOfTimeScheduler:
                     elapsed_s=time.perf_counter() - started,
                     fallback=True,
                     late=True,
+                    path_speed=self._path_speed,  # the reference in force goes on
                 )
         self._pending = executor.submit(
             _decide_ahead, context, decision, self.seed + context.step + 1
         )
+        self._path_speed = decision.path_speed
         return decision
 
     def close(self) -> None:
