@@ -58,8 +58,11 @@ def test_a_sweep_writes_every_run_and_a_rerun_does_nothing(client, tmp_path):
     again = run_sweep(area, runs, tmp_path / "data", client)
     assert (again.done, again.skipped) == (0, 6)
     (tmp_path / "data" / "run-4.parquet").unlink()
+    stale = tmp_path / "data" / ".run-4.k1ll3d.tmp"  # what a sweep killed mid-write leaves
+    stale.write_bytes(b"PAR1 half a row")
     resumed = run_sweep(area, runs, tmp_path / "data", client)
     assert (resumed.done, resumed.skipped) == (1, 5)
+    assert not stale.exists()
 
     def untimed(table):
         return [{k: v for k, v in row.items() if k != "wall_s"} for row in table]

@@ -270,7 +270,8 @@ def dataset_lock(folder: Path) -> Iterator[None]:
 
 
 def claim_dataset(folder: Path, identity: str, restart: bool) -> None:
-    """Make ``folder`` this sweep's: record ``identity``, or check the one recorded.
+    """Make ``folder`` this sweep's: record ``identity``, or check the one recorded; a
+    row a killed sweep left half written (its temporary file) is removed.
 
     Raises:
         SweepDatasetError: if another sweep made the folder and ``restart`` is false.
@@ -293,6 +294,8 @@ def claim_dataset(folder: Path, identity: str, restart: bool) -> None:
             "choose another folder, or start over (which deletes those runs)"
         )
     folder.mkdir(parents=True, exist_ok=True)
+    for stale in folder.glob(".*.tmp"):  # a row half written by a sweep that was killed
+        stale.unlink(missing_ok=True)  # (under the lock: no other sweep is writing)
     manifest.write_text(json.dumps({"identity": identity}) + "\n")
 
 
