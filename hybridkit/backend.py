@@ -65,6 +65,7 @@ def predict_batch(
     bound: float = math.inf,
     keep_trajectories: bool = False,
     source: Mode | None = None,
+    warn: bool = True,
 ) -> tuple[Prediction, ...]:
     """Predict every mode of ``modes`` from ``(q0, t0)`` together
     ([`hybridkit.prediction.batch`][hybridkit.prediction.batch]).
@@ -72,6 +73,9 @@ def predict_batch(
     ``source`` is the mode in force before the switch; with it, a system whose
     transitions take time predicts each candidate through its transition. Without
     trajectories the compiled path runs where the system's backend report says numba.
+    ``warn``: a diverged prediction warns
+    ([`PredictionDivergedWarning`][hybridkit.errors.PredictionDivergedWarning]; False
+    for predictions of hypothetical later intervals, as a planner's lookahead makes).
 
     Returns one [`Prediction`][hybridkit.prediction.outcome.Prediction] per mode, in
     order.
@@ -83,9 +87,11 @@ def predict_batch(
     modes = tuple(modes)
     if not keep_trajectories and modes and runs_compiled(system):
         return compiled_prediction.compiled_predict_batch(
-            system, q0, t0, modes, settings, bound, source
+            system, q0, t0, modes, settings, bound, source, warn
         )
-    return predict_batch_numpy(system, q0, t0, modes, settings, bound, keep_trajectories, source)
+    return predict_batch_numpy(
+        system, q0, t0, modes, settings, bound, keep_trajectories, source, warn
+    )
 
 
 def predict(

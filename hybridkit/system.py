@@ -58,6 +58,7 @@ from hybridkit.guards.base import FlowGuard, SwitchGuard, compiled_form_of
 from hybridkit.kinematics.mode import ModeKinematics, evaluate_mode
 from hybridkit.modes.graph import SwitchGraph
 from hybridkit.modes.space import Mode, ModeSpace
+from hybridkit.parameters import PredictionPolicy
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray, user_stacklevel
 
@@ -323,6 +324,18 @@ class HybridSystem:
             raise SystemDefinitionError(problems)
         other = copy.copy(self)  # validated parts, resolved backend: only w_d changes
         object.__setattr__(other, "reference", reference)
+        return other
+
+    def predicted(self, t_now: float, policy: PredictionPolicy) -> HybridSystem:
+        """This system with its cost's and flow guards' time-varying parameters as
+        ``policy`` predicts them from ``t_now`` on (an obstacle moved on at its velocity
+        then): what a prediction of a *later* interval uses, so that it knows no more of
+        the parameters than the decision at ``t_now`` does. The same parts otherwise (and
+        resolved backend: a predicted part has the same compiled form)."""
+        other = copy.copy(self)
+        object.__setattr__(other, "cost", self.cost.predicted(t_now, policy))
+        guards = tuple(guard.predicted(t_now, policy) for guard in self.flow_guards)
+        object.__setattr__(other, "flow_guards", guards)
         return other
 
     def with_flow_guards(self, guards: Sequence[FlowGuard]) -> HybridSystem:

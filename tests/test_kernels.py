@@ -72,6 +72,10 @@ def same_predictions(system, q0, t0, modes, settings_, source=None):
             assert found.violation.time == expected.violation.time
         if expected.feasible:
             assert found.integral == pytest.approx(expected.integral, rel=1e-9, abs=1e-12)
+        if expected.completed:  # where a chained prediction starts
+            np.testing.assert_allclose(found.end_q, expected.end_q, rtol=1e-9, atol=1e-12)
+        else:
+            assert found.end_q.size == expected.end_q.size == 0
     return reference
 
 
@@ -132,6 +136,25 @@ def test_the_paper_run_takes_the_same_decisions_compiled(tmp_path):
         same_predictions(
             system, run.q[index], record.time, system.graph.successors(source), settings_, source
         )
+
+
+def test_a_predictions_end_state_is_the_last_state_of_its_trajectory(constrained):
+    """``end_q`` (no trajectory kept, both backends) is the configuration the kept
+    trajectory ends on, at ``t0 + horizon``."""
+    system = constrained.system
+    q0, source = constrained.q0, constrained.initial_mode
+    settings_ = constrained.scheduler("optimal").settings
+    modes = system.graph.successors(source)
+    batch = same_predictions(system, q0, 0.0, modes, settings_, source)
+    completed = [p for p in batch if p.completed]
+    assert len(completed) >= 5
+    for prediction in completed:
+        kept = predict_batch(
+            system, q0, 0.0, [prediction.mode], settings_, keep_trajectories=True, source=source
+        )
+        assert kept[0].times[-1] == pytest.approx(settings_.horizon)
+        np.testing.assert_allclose(prediction.end_q, kept[0].q[-1], rtol=0, atol=1e-12)
+        assert np.abs(prediction.end_q - q0).max() > 1e-3  # it moved
 
 
 joints_6 = st.lists(st.floats(-1.3, 1.3), min_size=5, max_size=5)

@@ -244,3 +244,79 @@ def test_where_no_pair_holds_the_one_that_fails_last_is_taken(capsule_model):
         "eq. (10) CoG in common support polygon",
     }
     assert max(v.time for v in decision.rejections.values()) == pytest.approx(1.0)
+
+
+def test_the_lookahead_is_the_least_two_interval_cost_over_every_chain(capsule_model):
+    """H = 2 with a beam wide enough for every pair: the first pair of the chain of least
+    J1 + J2 over every (mode, speed) pair of both intervals, each predicted with every
+    guard, the second from the first's last kept state (numpy, trajectories kept). An
+    obstacle coming at the train makes the lookahead wait where one interval hurries."""
+    from hybridkit import LinearMotion, ObstacleClearanceGuard, predict, predict_batch
+    from hybridkit.scheduling.decision import first_switch_violation
+
+    start = np.array(TRAIN_START)
+    tractor = capsule_model.unchecked.collision_ends(start)[0]
+    obstacle = LinearMotion(tractor + np.array([0.08, 0.0]), [-0.01, 0.0])
+    guard = ObstacleClearanceGuard(capsule_model, obstacle, 0.01, safety=0.005)
+    system = train_system(capsule_model, flow_guards=(DeterminantGuard(0.03),))
+    settings = PredictionSettings(1.0, 0.1, "constant_velocity")
+    speeds = PathSpeeds((-1.0, 0.0, 1.0, 2.0), path_end=50.0)
+    weight = 0.05
+    space = train_space()
+    context = DecisionContext(start, 0.0, space.mode(1), space.mode(1))
+
+    def decide(lookahead, beam):
+        planner = PlannedScheduler(
+            settings, speeds, weight, guards=(guard,), lookahead=lookahead, beam=beam
+        )
+        return planner.decide(system, context, np.random.default_rng(0))
+
+    planning = system.with_flow_guards((guard,))
+
+    def pairs(q, t, current, progress):
+        """Every feasible pair from (q, t) after ``current``: (mode, speed) -> (J, end
+        state, the path's clock at the end)."""
+        here = DecisionContext(q, t, current, current)
+        allowed = [m for m in space if first_switch_violation(system, here, m) is None]
+        found = {}
+        for speed in speeds.speeds:
+            reference = speeds.retimed(system.reference, t, progress, speed)
+            shortfall = 1.0 - (reference.progress(t + 1.0) - progress)
+            for p in predict_batch(planning.with_reference(reference), q, t, allowed, settings,
+                                   source=current):  # fmt: skip
+                if p.feasible:
+                    kept = predict(planning.with_reference(reference), q, t, p.mode, settings,
+                                   source=current)  # fmt: skip
+                    found[(p.mode, speed)] = (
+                        p.integral + weight * shortfall,
+                        kept.q[-1],
+                        reference.progress(t + 1.0),
+                    )
+        return found
+
+    first = pairs(start, 0.0, space.mode(1), 0.0)
+    totals = {}
+    for (mode, speed), (cost, end, progress) in first.items():
+        second = pairs(end, 1.0, mode, progress)
+        if second:
+            totals[(mode, speed)] = cost + min(c for c, _, _ in second.values())
+    best = min(totals, key=lambda pair: (totals[pair], pair[0].number))
+    one = min(first, key=lambda pair: (first[pair][0], pair[0].number))
+    assert best != one  # the lookahead changes the decision here
+    assert best[1] == 0.0
+    assert one[1] == 2.0
+    decision = decide(2, 100)
+    assert (decision.chosen, decision.path_speed) == best
+    assert decision.chosen_cost == pytest.approx(totals[best], rel=1e-9)
+    # a beam of one judges the one-interval winner alone: the same pair as H = 1
+    narrow, single = decide(2, 1), decide(1, 1)
+    assert (narrow.chosen, narrow.path_speed) == (single.chosen, single.path_speed) == one
+    assert narrow.chosen_cost == pytest.approx(totals[one], rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("name", "value"), [("lookahead", 0), ("beam", 0), ("beam", 2.5), ("lookahead", True)]
+)
+def test_a_lookahead_or_beam_that_is_no_positive_integer_is_refused(name, value):
+    with pytest.raises(ParameterError, match=f"{name} = {value!r}, expected an integer >= 1"):
+        PlannedScheduler(PredictionSettings(1.0, 0.1), **{name: value})

@@ -34,6 +34,7 @@ from hybridkit import (
     SupportPolygonGuard,
     compile_scalar_function,
     predict,
+    predict_batch,
     simulate,
 )
 from hybridkit.errors import (
@@ -240,6 +241,18 @@ def test_a_diverging_prediction_is_reported_and_not_ranked(train_model):
     assert {record.filename for record in caught} == {__file__}  # the user's call, not ours
     assert mode not in decision.costs
     assert decision.rejections[mode].guard == "prediction diverged"
+    # warn=False (a lookahead's hypothetical intervals): the same outcome, silently, on
+    # both backends
+    for backend in ("numpy", "numba"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", PredictionDivergedWarning)
+            (quiet,) = predict_batch(
+                dataclasses.replace(stiff, backend=backend),
+                q0, 0.0, [mode], PredictionSettings(1.0, h), warn=False,
+            )  # fmt: skip
+        assert quiet.violation is not None
+        assert quiet.violation.guard == "prediction diverged"
+        assert quiet.violation.margin == pytest.approx(prediction.violation.margin, rel=1e-9)
 
 
 def test_a_stable_stiff_prediction_is_accurate_and_silent(train_model):

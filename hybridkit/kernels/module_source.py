@@ -56,7 +56,8 @@ class CandidateInputs(NamedTuple):
     which row masks hold at a sample, its midpoints and its end; ``masks`` ``(S, M,
     m)``; ``steps_h`` ``(J,)``; ``bound``; the plan's ``constants``, ``k_n``, ``rcond``;
     and the outputs ``integral_out``, ``status_out``, ``guard_out``, ``margin_out``,
-    ``step_out`` ``(M,)``.
+    ``step_out`` ``(M,)`` and ``phi_out`` ``(M, n_phi)`` (the end state of a completed
+    candidate).
     """
 
     phi0: FloatArray
@@ -75,6 +76,7 @@ class CandidateInputs(NamedTuple):
     guard_out: np.ndarray
     margin_out: FloatArray
     step_out: np.ndarray
+    phi_out: FloatArray
 
     @classmethod
     def allocated(
@@ -89,8 +91,9 @@ class CandidateInputs(NamedTuple):
     ) -> CandidateInputs:
         """The inputs, with the outputs allocated for ``masks.shape[1]`` candidates."""
         count = masks.shape[1]
+        phi0 = np.ascontiguousarray(phi0, dtype=float)
         return cls(
-            np.ascontiguousarray(phi0, dtype=float),
+            phi0,
             *stages,
             mask_index,
             masks,
@@ -104,6 +107,7 @@ class CandidateInputs(NamedTuple):
             np.full(count, -1, dtype=np.int64),
             np.zeros(count),
             np.zeros(count, dtype=np.int64),
+            np.zeros((count, phi0.size)),
         )
 
 
@@ -210,6 +214,8 @@ def _candidate(c, {inputs}):
             return
         if j == steps:
             status_out[c] = {completed_status}
+            for i in range(N_PHI):
+                phi_out[c, i] = phi[i]
             return
         h = steps_h[j]
         control(At, Bt, count, stage_v[s], gradient, k_n, rcond, right, Gm, unit, packed, k1)

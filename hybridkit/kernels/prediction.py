@@ -102,6 +102,7 @@ def compiled_predict_batch(
     settings: PredictionSettings,
     bound: float,
     source: Mode | None,
+    warn: bool = True,
 ) -> tuple[Prediction, ...]:
     """The predictions of ``modes`` (as
     [`hybridkit.predict_batch`][hybridkit.backend.predict_batch] without trajectories),
@@ -147,8 +148,10 @@ def compiled_predict_batch(
     margin = inputs.margin_out
     predictions = []
     empty, no_states = np.zeros(0), np.zeros((0, model.n_q))
+    w_end = stage_w[-1]
     for index, mode in enumerate(modes):
         code, j = int(status[index]), int(step[index])
+        completed = code == codes.STATUS_COMPLETED
         violation = None
         t = float(grid[j])
         where = f"prediction of {mode}, sample {j}"
@@ -161,17 +164,19 @@ def compiled_predict_batch(
             violation = GuardViolation(NON_FINITE_COST, float(margin[index]), t, where)
         elif code == codes.STATUS_DIVERGED:
             stiffness = float(margin[index])
-            warn_diverged(mode, t0, j, t, stiffness, float(steps_h[j]))
+            if warn:
+                warn_diverged(mode, t0, j, t, stiffness, float(steps_h[j]))
             violation = GuardViolation(DIVERGED, stiffness, t, f"prediction of {mode}, step {j}")
         predictions.append(
             Prediction(
                 mode,
                 float(inputs.integral_out[index]),
                 violation,
-                code == codes.STATUS_COMPLETED,
+                completed,
                 empty,
                 no_states,
                 empty,
+                np.concatenate([w_end, inputs.phi_out[index]]) if completed else empty,
             )
         )
     return tuple(predictions)

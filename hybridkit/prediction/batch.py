@@ -97,11 +97,13 @@ def predict_batch_numpy(
     bound: float = math.inf,
     keep_trajectories: bool = False,
     source: Mode | None = None,
+    warn: bool = True,
 ) -> tuple[Prediction, ...]:
     """Predict every mode of ``modes`` from ``(q0, t0)`` together (see the module doc).
 
     ``source`` is the mode in force before the switch; with it, a system whose
-    transitions take time predicts each candidate through its transition.
+    transitions take time predicts each candidate through its transition. ``warn``: a
+    diverged candidate warns (as well as leaving the batch).
 
     Returns one [`Prediction`][hybridkit.prediction.outcome.Prediction] per mode, in
     order.
@@ -218,14 +220,16 @@ def predict_batch_numpy(
         diverged = (stiffness > RK4_STABILITY_LIMIT) | ~np.all(np.isfinite(advanced), axis=1)
         phi[alive] = np.where(diverged[:, None], current, advanced)
         if diverged.any():
-            for row in np.flatnonzero(diverged):
+            for row in np.flatnonzero(diverged if warn else ()):
                 warn_diverged(modes[alive[row]], t0, j, t, float(stiffness[row]), h)
             batch, alive = reject(batch, alive, ~diverged, DIVERGED, stiffness, t, f"step {j}")
             if alive.size == 0:
                 break
     predictions = []
+    w_end = w_hat(float(grid[-1]))
     for index, mode in enumerate(modes):
         times, states, costs = kept.of(index, model.n_q)
+        end_q = np.concatenate([w_end, phi[index]]) if completed[index] else np.zeros(0)
         predictions.append(
             Prediction(
                 mode,
@@ -235,6 +239,7 @@ def predict_batch_numpy(
                 times,
                 states,
                 costs,
+                end_q,
             )
         )
     return tuple(predictions)

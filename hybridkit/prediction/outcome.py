@@ -5,7 +5,9 @@ candidate leaves a batch."""
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+import numpy as np
 
 from hybridkit.errors import PredictionDivergedWarning
 from hybridkit.guards.base import GuardViolation
@@ -31,6 +33,9 @@ class Prediction:
         times: Sample times reached, ``(J,)`` (empty unless trajectories were kept).
         q: Predicted configurations, ``(J, n_q)`` (likewise).
         costs: ``V`` at each sample that got one (likewise).
+        end_q: The predicted configuration at the horizon's end, ``(n_q,)``, where the
+            whole horizon was predicted (empty otherwise): where a chained prediction of
+            the next interval starts (both paths, with or without trajectories).
     """
 
     mode: Mode
@@ -40,6 +45,7 @@ class Prediction:
     times: FloatArray
     q: FloatArray
     costs: FloatArray
+    end_q: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def feasible(self) -> bool:

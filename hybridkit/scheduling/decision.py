@@ -63,7 +63,8 @@ class Decision:
         fallback: True when no candidate was feasible and the current mode was kept.
         switch_margins: Margin of each switch guard on the chosen switch.
         bounded: Candidates dropped by branch and bound (their partial cost already
-            exceeded a complete one): neither costed nor rejected.
+            exceeded a complete one), or not needed by a planner (ranked after the pair
+            it chose, or outside its lookahead's beam): neither costed nor rejected.
         late: True when a decision computed ahead of time was not ready at its instant
             and the current mode was kept
             ([`hybridkit.scheduling.ahead`][hybridkit.scheduling.ahead]).

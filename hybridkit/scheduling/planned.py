@@ -30,6 +30,21 @@ change an integral), so the answer is the full search's; the modes whose pairs w
 needed are reported as ``bounded``, as branch and bound reports them (tested against
 predicting every pair with every guard).
 
+**Lookahead.** With ``lookahead`` $H > 1$ a first pair is judged by what it leaves the
+next intervals: each of the ``beam`` cheapest first pairs that hold every guard is
+followed by the least $J$ of $H - 1$ chained intervals (one horizon each, the beam's
+cheapest carried on at every level), each interval predicted from the end state the
+previous one's prediction returns (compiled, as the first:
+[`Prediction.end_q`][hybridkit.prediction.outcome.Prediction]), in the mode and at the
+point of the path's clock it left, its parameters as the decision predicted them at $t_k$
+([`HybridSystem.predicted`][hybridkit.system.HybridSystem.predicted]). The first pair
+of the least total wins; where no chain holds over every interval, the first pair of
+least $J$ alone (the one-interval answer). With a beam as wide as the pairs this is the
+least total over every chain (tested against enumerating them); with a beam of one it
+is the one-interval choice. The chained intervals' divergences are not warned of.
+It chains horizons, so it is meant for a horizon of one switching period (the
+default).
+
 With the single speed 1 the scheduler is
 [`ExhaustiveScheduler`][hybridkit.scheduling.exhaustive.ExhaustiveScheduler] exactly (same
 candidates, same integrals, same choices; tested), whatever the weight.
@@ -58,6 +73,7 @@ from hybridkit.scheduling.decision import (
     switch_violations,
 )
 from hybridkit.system import HybridSystem
+from hybridkit.validation import FloatArray
 
 DEFAULT_SPEEDS = (-1.0, 0.0, 0.5, 1.0, 2.0, 3.0)
 """Path speeds a planner chooses among by default: backing off, waiting, slower, nominal
@@ -135,9 +151,14 @@ class PlannedScheduler:
             system's own (a predicted obstacle clearance,
             [`ObstacleClearanceGuard`][hybridkit.guards.obstacle_clearance.ObstacleClearanceGuard]):
             a pair whose predicted flow violates one is rejected, by its name.
+        lookahead: $H$, how many intervals of one horizon each a first pair is judged
+            over (1: the pair's own interval; see "Lookahead" in the module docstring).
+        beam: With ``lookahead`` > 1, how many of the cheapest pairs that hold are
+            carried to the next interval, at every level.
 
     Raises:
-        ParameterError: for a negative or non-finite ``progress_weight``.
+        ParameterError: for a negative or non-finite ``progress_weight``, or a
+            ``lookahead`` or ``beam`` that is no integer >= 1.
     """
 
     settings: PredictionSettings
@@ -145,6 +166,8 @@ class PlannedScheduler:
     progress_weight: float = 1.0
     keep_current: bool = True
     guards: tuple[FlowGuard, ...] = ()
+    lookahead: int = 1
+    beam: int = 3
 
     def __post_init__(self) -> None:
         weight = self.progress_weight
@@ -152,6 +175,10 @@ class PlannedScheduler:
             raise ParameterError(f"progress_weight = {weight!r}, expected a number >= 0")
         if not (math.isfinite(weight) and weight >= 0.0):
             raise ParameterError(f"progress_weight = {weight!r}, expected a finite number >= 0")
+        for name in ("lookahead", "beam"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ParameterError(f"{name} = {value!r}, expected an integer >= 1")
         object.__setattr__(self, "guards", tuple(self.guards))
 
     def planning_system(self, system: HybridSystem) -> HybridSystem:
@@ -167,10 +194,10 @@ class PlannedScheduler:
         current, t = context.current, context.t
         path, progress = path_and_progress(system.reference, t)
         if self.speeds.at_end(progress):
-            held = self.speeds.retimed(path, t, progress, 0.0)
+            at_end = self.speeds.retimed(path, t, progress, 0.0)
             return Decision(
                 t, current, current, (), elapsed_s=time.perf_counter() - started,
-                reference=held, path_speed=0.0, complete=True,
+                reference=at_end, path_speed=0.0, complete=True,
             )  # fmt: skip
         plans = [
             Plan(speed, self.speeds.retimed(path, t, progress, speed))
@@ -181,22 +208,19 @@ class PlannedScheduler:
         allowed = [candidate for candidate in candidates if candidate not in rejections]
         failures = _Failures(t)
         screened = self._screen(system, context, allowed, plans, failures) if allowed else []
-        costs: dict[Mode, float] = {}
-        chosen: dict[Mode, Plan] = {}
         planning = self.planning_system(system) if self.guards else system
-        checked = 0
-        for total, _, _, mode, plan in screened:
-            if mode in costs:
-                continue
-            if self.guards:  # in order of J: the first that holds is the least J that does
-                checked += 1
-                (verified,) = self._predict(planning, context, [mode], plan)
-                if not verified.feasible:
-                    failures.add(mode, verified.violation, plan)
-                    continue
-            costs[mode], chosen[mode] = total, plan
-            if self.guards:
-                break  # every pair left costs at least as much
+        if self.lookahead > 1:
+            held, checked = self._verified(planning, context, screened, self.beam, failures)
+            costs, chosen = self._looked_ahead(system, planning, context, path, held)
+        elif self.guards:  # in order of J: the first that holds is the least J that does
+            held, checked = self._verified(planning, context, screened, 1, failures)
+            costs = {mode: total for total, mode, _, _ in held}
+            chosen = {mode: plan for _, mode, plan, _ in held}
+        else:  # every pair is checked: each mode's cheapest pair
+            costs, chosen, checked = {}, {}, len(screened)
+            for total, _, _, mode, plan, _ in screened:
+                if mode not in costs:
+                    costs[mode], chosen[mode] = total, plan
         if not costs and self.guards and allowed:
             # no pair holds: each pair's first violation over every guard, as the full
             # search finds it (a planner's guard may fail before the system's own)
@@ -205,7 +229,7 @@ class PlannedScheduler:
                 for prediction in self._predict(planning, context, allowed, plan):
                     failures.add(prediction.mode, prediction.violation, plan)
         unchecked = {entry[3] for entry in screened[checked:]} - set(costs)
-        bounded = tuple(sorted(unchecked, key=lambda m: m.number)) if self.guards else ()
+        bounded = tuple(sorted(unchecked, key=lambda m: m.number))
         rejections.update(
             {m: v for m, v in failures.first.items() if m not in costs and m not in unchecked}
         )
@@ -232,13 +256,116 @@ class PlannedScheduler:
         )
 
     def _predict(
-        self, system: HybridSystem, context: DecisionContext, modes: list[Mode], plan: Plan
+        self,
+        system: HybridSystem,
+        context: DecisionContext,
+        modes: list[Mode],
+        plan: Plan,
+        warn: bool = True,
     ) -> tuple[Prediction, ...]:
         """The predictions of ``modes`` with ``system`` following ``plan``."""
         return predict_batch(
             system.with_reference(plan.reference), context.q, context.t, modes, self.settings,
-            source=context.current,
+            source=context.current, warn=warn,
         )  # fmt: skip
+
+    def _verified(
+        self,
+        planning: HybridSystem,
+        context: DecisionContext,
+        screened: list[_Screened],
+        wanted: int,
+        failures: _Failures,
+        warn: bool = True,
+    ) -> tuple[list[_Held], int]:
+        """The first ``wanted`` screened pairs (in order of J) that hold the planner's
+        guards too, each with its prediction over every guard, and how many were
+        checked; the violations into ``failures``."""
+        held: list[_Held] = []
+        checked = 0
+        for total, _, _, mode, plan, prediction in screened:
+            if len(held) == wanted:
+                break
+            checked += 1
+            if self.guards:
+                (prediction,) = self._predict(planning, context, [mode], plan, warn)
+                if not prediction.feasible:
+                    failures.add(mode, prediction.violation, plan)
+                    continue
+            held.append((total, mode, plan, prediction))
+        return held, checked
+
+    def _looked_ahead(
+        self,
+        system: HybridSystem,
+        planning: HybridSystem,
+        context: DecisionContext,
+        path: Reference,
+        held: list[_Held],
+    ) -> tuple[dict[Mode, float], dict[Mode, Plan]]:
+        """Each first pair of the beam ``held`` judged over ``lookahead`` intervals: its
+        J plus the least J of the chained pairs after it (per mode, the cheapest). Where
+        no chain holds over every interval, the first pair alone (the one-interval
+        answer)."""
+        policy = self.settings.policy
+        later = _Later(
+            path, system.predicted(context.t, policy), planning.predicted(context.t, policy)
+        )
+        t_next = context.t + self.settings.horizon
+        costs: dict[Mode, float] = {}
+        chosen: dict[Mode, Plan] = {}
+        for total, mode, plan, prediction in held:
+            rest = self._cost_to_go(
+                later, prediction.end_q, t_next, mode, context.current, plan, self.lookahead - 1
+            )
+            if total + rest < costs.get(mode, math.inf):
+                costs[mode], chosen[mode] = total + rest, plan
+        if not costs and held:
+            total, mode, plan, _ = held[0]
+            costs[mode], chosen[mode] = total, plan
+        return costs, chosen
+
+    def _cost_to_go(
+        self,
+        later: _Later,
+        q: FloatArray,
+        t: float,
+        current: Mode,
+        previous: Mode,
+        before: Plan,
+        depth: int,
+    ) -> float:
+        """The least J over ``depth`` chained intervals from ``(q, t)`` in ``current``,
+        the path's clock where ``before`` left it (0 once at the path's end; infinite
+        where no chain holds)."""
+        progress = before.reference.progress(t)
+        if self.speeds.at_end(progress):
+            return 0.0
+        plans = [
+            Plan(speed, self.speeds.retimed(later.path, t, progress, speed))
+            for speed in self.speeds.speeds
+        ]
+        context = DecisionContext(q, t, current, previous)
+        candidates = later.system.graph.successors(current)
+        rejections = switch_violations(later.system, context, candidates)
+        allowed = [candidate for candidate in candidates if candidate not in rejections]
+        if not allowed:
+            return math.inf
+        failures = _Failures(t)  # a later interval's violations are not the decision's
+        # a later interval's divergence is a hypothetical's: it is not ranked, silently
+        screened = self._screen(later.system, context, allowed, plans, failures, False)
+        wanted = self.beam if depth > 1 else 1
+        held, _ = self._verified(later.planning, context, screened, wanted, failures, False)
+        best = math.inf
+        for total, mode, plan, prediction in held:
+            rest = 0.0
+            if depth > 1:
+                t_next = t + self.settings.horizon
+                rest = self._cost_to_go(
+                    later, prediction.end_q, t_next, mode, current, plan, depth - 1
+                )
+            best = min(best, total + rest)
+        return best
 
     def _screen(
         self,
@@ -247,23 +374,43 @@ class PlannedScheduler:
         allowed: list[Mode],
         plans: list[Plan],
         failures: _Failures,
-    ) -> list[tuple[float, int, int, Mode, Plan]]:
+        warn: bool = True,
+    ) -> list[_Screened]:
         """Every pair that holds the system's own guards, as ``(J, mode number, speed
-        order, mode, plan)`` sorted (ties to the lower mode, then the speed nearest
-        nominal); the others' violations into ``failures``."""
+        order, mode, plan, prediction)`` sorted (ties to the lower mode, then the speed
+        nearest nominal); the others' violations into ``failures``."""
         t, horizon = context.t, self.settings.horizon
         screened = []
         for order, plan in enumerate(plans):
             start = plan.reference.progress(t)
             shortfall = horizon - (plan.reference.progress(t + horizon) - start)
-            for prediction in self._predict(system, context, allowed, plan):
+            for prediction in self._predict(system, context, allowed, plan, warn):
                 if prediction.feasible:
                     total = prediction.integral + self.progress_weight * shortfall
-                    screened.append((total, prediction.mode.number, order, prediction.mode, plan))
+                    mode = prediction.mode
+                    screened.append((total, mode.number, order, mode, plan, prediction))
                 else:
                     failures.add(prediction.mode, prediction.violation, plan)
         screened.sort(key=lambda entry: entry[:3])
         return screened
+
+
+_Screened = tuple[float, int, int, Mode, "Plan", Prediction]
+"""A pair that held the system's guards: ``(J, mode number, speed order, mode, plan,
+prediction)``."""
+
+_Held = tuple[float, Mode, "Plan", Prediction]
+"""A pair that held every guard: ``(J, mode, plan, prediction)``."""
+
+
+@dataclass(frozen=True)
+class _Later:
+    """What the intervals after the first are predicted with: the path, and the system
+    and planning system with their parameters as predicted at the decision."""
+
+    path: Reference
+    system: HybridSystem
+    planning: HybridSystem
 
 
 class _Failures:
