@@ -1,7 +1,8 @@
 """The emulated robot's control cycle, with decisions in the loop and ahead of time.
 
 ``python benchmarks/hardware_loop.py [--links 6 10] [--duration 10.5] [--strategy
-optimal|planned] [--backends numpy auto] [--json]`` runs the snake's hardware loop on
+optimal|planned] [--lookahead H] [--backends numpy auto] [--json]`` runs the snake's
+hardware loop on
 the servo-bus emulator (100 Hz, optimal switching or the planner, the paper
 scene for 6 links and ``long-10``'s start for 10), once deciding at each switching
 instant inside the loop (``ahead=False``) and once one period ahead in a worker process
@@ -31,16 +32,25 @@ from report import print_rows
 from hybridkit import CompilationCache, SimulatedPoseSource
 
 
-def experiment(links: int, strategy: str = "optimal"):
+def experiment(links: int, strategy: str = "optimal", lookahead: int | None = None):
+    """The paper scene (6 links) or ``long-<links>``'s, with ``strategy`` and, given,
+    ``[planner] lookahead``."""
     name = "paper" if links == 6 else f"long-{links}"
-    scenario = parse_scenario(tomllib.loads(bundled_scenario(name).read_text()))
-    return build_experiment(scenario.with_overrides(strategy=strategy))
+    data = tomllib.loads(bundled_scenario(name).read_text())
+    if lookahead is not None:
+        data.setdefault("planner", {})["lookahead"] = lookahead
+    return build_experiment(parse_scenario(data).with_overrides(strategy=strategy))
 
 
 def measure(
-    links: int, duration: float, ahead: bool, backend: str, strategy: str = "optimal"
+    links: int,
+    duration: float,
+    ahead: bool,
+    backend: str,
+    strategy: str = "optimal",
+    lookahead: int | None = None,
 ) -> dict[str, object]:
-    chosen = experiment(links, strategy)
+    chosen = experiment(links, strategy, lookahead)
     chosen = dataclasses.replace(chosen, system=dataclasses.replace(chosen.system, backend=backend))
     hardware = chosen.scenario.hardware_or_default
     body = EmulatedBody(chosen.robot, hardware, chosen.q0[:3])
@@ -54,6 +64,7 @@ def measure(
     return {
         "links": links,
         "strategy": strategy,
+        "lookahead": chosen.planner().lookahead if strategy == "planned" else None,
         "ahead": ahead,
         "backend": backend,
         "cycles": int(cycles.size),
@@ -76,11 +87,14 @@ def main() -> None:
     parser.add_argument(
         "--backends", nargs="+", choices=("numpy", "auto"), default=["numpy", "auto"]
     )
+    parser.add_argument(
+        "--lookahead", type=int, default=None, help="[planner] lookahead (the scenario's)"
+    )
     parser.add_argument("--json", action="store_true")
     arguments = parser.parse_args()
     CompilationCache.default()  # models come from the cache, as on a robot
     rows = [
-        measure(n, arguments.duration, ahead, backend, arguments.strategy)
+        measure(n, arguments.duration, ahead, backend, arguments.strategy, arguments.lookahead)
         for n in arguments.links
         for backend in arguments.backends
         for ahead in (False, True)

@@ -10,7 +10,8 @@ Sections:
   ``local_random``) on the decisions of its own run, with its cost gap against the
   pruned exact search on the same states where that is measured (n <= 12);
 - ``planned``: the planned strategy's decision (``planned_ms``, issue 23) on the states
-  of a run, with and without its guards, against the exhaustive search;
+  of a run, with and without its guards and with a two-interval lookahead, against the
+  exhaustive search;
 - ``control_step_us``: one evaluation of eq. (5) with the eq. (9) gradient (``us``,
   numpy) and the compiled closed loop (``compiled_us``);
 - ``scenario_realtime_factor``: simulated seconds per wall second of the default paper
@@ -129,38 +130,57 @@ def decision(links: int, decisions: int) -> dict[str, object]:
 
 def planned(links: int, decisions: int) -> dict[str, object]:
     """The planned strategy's decision (issue 23) on the states of an optimal run with
-    constant-velocity prediction: ``planned_ms`` with its guards (the predicted obstacle
-    clearance, the criterion's joint limit and self-collision), ``planned_unguarded_ms``
-    with none of them, against the exhaustive search of the same states
-    (``optimal_ms``), all compiled; ``speeds`` pairs per mode."""
+    constant-velocity prediction: ``planned_ms`` over one interval with its guards (the
+    predicted obstacle clearance, the criterion's joint limit and self-collision),
+    ``planned_unguarded_ms`` with none of them, ``planned_lookahead_ms`` the snake's
+    default ``[planner]`` (each first pair judged over two intervals, beam 3), against
+    the exhaustive search of the same states
+    (``optimal_ms``), all compiled; ``speeds`` pairs per mode. At n <= 6 also
+    ``lookahead_beam_agreement``: how often the default's beam chooses the pair a beam
+    as wide as every pair chooses (the exact two-interval answer)."""
     data = scenario(links, 2.0 * decisions, "exhaustive")
     data = dataclasses.replace(
         data, controller=dataclasses.replace(data.controller, prediction="constant_velocity")
     )
     experiment = build_experiment(data)
-    planner, exhaustive = experiment.planner(), experiment.scheduler("optimal")
+    lookahead, exhaustive = experiment.planner(), experiment.scheduler("optimal")
+    planner = dataclasses.replace(lookahead, lookahead=1)  # one interval per pair
     unguarded = dataclasses.replace(planner, guards=())
+    exact_lookahead = dataclasses.replace(lookahead, beam=10**6)
+    agreements: list[bool] = []
     run = run_experiment(experiment, "optimal")
     indices = np.searchsorted(run.result.times, [d.time for d in run.result.decisions])
-    seconds: dict[str, list[float]] = {"planned": [], "planned_unguarded": [], "optimal": []}
+    seconds: dict[str, list[float]] = {
+        "planned": [],
+        "planned_unguarded": [],
+        "planned_lookahead": [],
+        "optimal": [],
+    }
     for record, index in zip(run.result.decisions, indices, strict=True):
         mode = experiment.robot.modes.mode(record.from_mode)
         context = DecisionContext(run.result.q[index], record.time, mode, mode)
         for name, scheduler in (
             ("planned", planner),
             ("planned_unguarded", unguarded),
+            ("planned_lookahead", lookahead),
             ("optimal", exhaustive),
         ):
             scheduler.decide(experiment.system, context, np.random.default_rng(0))  # warm
             started = time.perf_counter()
-            scheduler.decide(experiment.system, context, np.random.default_rng(0))
+            found = scheduler.decide(experiment.system, context, np.random.default_rng(0))
             seconds[name].append(time.perf_counter() - started)
+            if name == "planned_lookahead" and links <= 6:
+                exact = exact_lookahead.decide(experiment.system, context, np.random.default_rng(0))
+                agreements.append(
+                    (found.chosen, found.path_speed) == (exact.chosen, exact.path_speed)
+                )
     ms = {f"{name}_ms": 1e3 * statistics.median(values) for name, values in seconds.items()}
     return {
         "links": links,
         "speeds": len(planner.speeds.speeds),
         **ms,
         "planned_over_optimal": ms["planned_ms"] / ms["optimal_ms"],
+        "lookahead_beam_agreement": sum(agreements) / len(agreements) if agreements else None,
     }
 
 

@@ -78,7 +78,13 @@ class RoverExperiment:
         if chosen == "planned":
             planner = self.scenario.planner
             speeds = PathSpeeds(planner.speeds, 0.0, self.scenario.simulation.duration)
-            return PlannedScheduler(settings, speeds, planner.progress_weight)
+            return PlannedScheduler(
+                settings,
+                speeds,
+                planner.progress_weight,
+                lookahead=planner.lookahead,
+                beam=planner.beam,
+            )
         return ExhaustiveScheduler(settings)
 
 

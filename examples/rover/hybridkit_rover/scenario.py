@@ -111,6 +111,12 @@ class PlannerSection:
     time_allowance: float = setting(
         1.5, help="a planned run may last this many times `simulation.duration`", minimum=1.0
     )
+    lookahead: int = setting(
+        1, help="switching periods a first pair is judged over", kind="integer", minimum=1
+    )
+    beam: int = setting(
+        3, help="with `lookahead` > 1, the cheapest pairs carried on", kind="integer", minimum=1
+    )
 
 
 SECTIONS: dict[str, type[Any]] = {

@@ -211,7 +211,8 @@ class Experiment:
         """The ``planned`` strategy's scheduler: the ``[planner]`` speeds along the
         ``[desired]`` path (from its start to where ``simulation.duration`` takes it),
         each pair predicted over ``[planner] horizon`` and kept clear of the predicted
-        obstacle by ``[planner] safety``; the geometric joint limit and the
+        obstacle by ``[planner] safety``, judged over ``[planner] lookahead``
+        intervals; the geometric joint limit and the
         self-collision of the robot criterion are checked along the predictions too,
         where the scenario's own guards do not."""
         scenario = self.scenario
@@ -232,7 +233,13 @@ class Experiment:
         if not scenario.robot.self_collision:
             guards.append(SelfCollisionGuard(self.robot.model, name=PLANNER_SELF_COLLISION))
         return PlannedScheduler(
-            settings, speeds, planner.progress_weight, keep_current, tuple(guards)
+            settings,
+            speeds,
+            planner.progress_weight,
+            keep_current,
+            tuple(guards),
+            planner.lookahead,
+            planner.beam,
         )
 
     def determinants(self, numbers: Sequence[int] | None = None) -> dict[int, float]:

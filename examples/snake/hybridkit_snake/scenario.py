@@ -245,6 +245,19 @@ class PlannerSection:
         unit="s",
         default_text="the optimal search's",
     )
+    lookahead: int = setting(
+        2,
+        help="intervals of one horizon each a first pair is judged over (chained pairs, "
+        "the beam's cheapest carried on); 1 judges its own interval alone",
+        kind="integer",
+        minimum=1,
+    )
+    beam: int = setting(
+        3,
+        help="with `lookahead` > 1, the cheapest pairs carried to the next interval",
+        kind="integer",
+        minimum=1,
+    )
     safety: float = setting(
         0.005,
         help="clearance from the predicted obstacle every pair keeps along its prediction",

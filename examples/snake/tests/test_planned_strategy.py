@@ -47,6 +47,7 @@ def test_the_planner_checks_the_robot_criterion_along_its_predictions(experiment
     assert planner.speeds.path_end == 120.0
     assert planner.settings.horizon == 2.0
     assert planner.settings.policy == "constant_velocity"
+    assert (planner.lookahead, planner.beam) == (2, 3)  # two intervals: docs/results.md
 
 
 def test_a_planned_run_gets_past_the_obstacle_the_optimal_one_meets(experiment):
@@ -84,13 +85,19 @@ def test_the_planner_table_is_checked_by_name():
         ({"horizon": 0.05}, "shorter than controller.prediction_step"),
         ({"progress_weight": -1.0}, "planner.progress_weight"),
         ({"time_allowance": 0.5}, "planner.time_allowance"),
+        ({"lookahead": 0}, "planner.lookahead"),
+        ({"beam": 1.5}, "planner.beam"),
         ({"speed": [1.0]}, "planner.speed"),
     ):
         with pytest.raises(ConfigurationError, match=message):
             parse_scenario({**base, "planner": table})
-    parsed = parse_scenario({**base, "planner": {"speeds": [0.0, 1.0], "horizon": 4.0}})
+    parsed = parse_scenario(
+        {**base, "planner": {"speeds": [0.0, 1.0], "horizon": 4.0, "lookahead": 3, "beam": 2}}
+    )
     assert parsed.planner.speeds == (0.0, 1.0)
     assert parsed.planner.horizon == 4.0
+    planner = build_experiment(parsed, CompilationCache(None)).planner()
+    assert (planner.lookahead, planner.beam) == (3, 2)
 
 
 def _raw(name: str) -> dict:
