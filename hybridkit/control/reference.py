@@ -74,8 +74,9 @@ class RetimedReference:
         start_time: $t_0$ [s], where this interval starts.
         start_progress: $s_0$ [s of the path's clock], how far along the path $t_0$ is.
         speed: $r$, the path's clock rate over the interval (1 = nominal).
-        path_start, path_end: The path's clock is held inside ``[path_start,
-            path_end]`` (its start and end): there ``w_d`` stops and ``w'_d`` is zero.
+        path_start: Where the path's clock is held when backing [s]: there ``w_d``
+            stops and ``w'_d`` is zero.
+        path_end: Where it is held when going on [s] (likewise).
 
     Raises:
         ParameterError: for a non-finite time, progress or speed, a ``path_end`` before

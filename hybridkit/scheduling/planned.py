@@ -90,9 +90,9 @@ class PathSpeeds:
     Args:
         speeds: The path's clock rates to choose among (1 = nominal, 0 waits, negative
             backs along the path); distinct and finite.
-        path_start, path_end: The path's clock is held inside ``[path_start, path_end]``
-            [s]: a backing head stops at the start, a hurrying one at the end, and the
-            run is complete once the end is reached. ``path_end`` infinite: no end.
+        path_start: Where the path starts [s of its clock]: a backing head stops there.
+        path_end: Where it ends [s of its clock]: a hurrying head stops there, and the
+            run is complete once it is reached; infinite, no end.
 
     Raises:
         ParameterError: for no speed, a repeated or non-finite one, or an end before the
