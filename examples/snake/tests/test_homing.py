@@ -43,7 +43,7 @@ def test_a_straight_robot_without_homing_stops_at_the_start():
     chosen = experiment()
     emulator, body = straight_robot(chosen)
     with emulator:
-        bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=10)  # the bus is not under test
+        bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=30)  # the bus is not under test
         with pytest.raises(HardwareError, match=r"singular configuration in mode 1") as raised:
             run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 1.0, homing=None)
         assert torque(emulator) == {0}
@@ -54,7 +54,7 @@ def test_homing_brings_the_joints_to_the_start_shape_and_the_run_goes_on():
     chosen = experiment()
     emulator, body = straight_robot(chosen)
     with emulator:
-        bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=10)  # the bus is not under test
+        bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=30)  # the bus is not under test
         run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 1.0)
         assert torque(emulator) == {0}  # the run's own end
     assert run.stopped_by == ""
@@ -67,7 +67,7 @@ def test_an_unreachable_shape_is_refused_before_any_servo_moves():
     chosen = experiment(joints=[-0.5, -0.5, 2.8, 0.5, 0.5])  # 160 deg > the 150 deg yaw limit
     emulator, body = straight_robot(chosen)
     with emulator:
-        bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=10)  # the bus is not under test
+        bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=30)  # the bus is not under test
         with pytest.raises(HardwareError, match=r"yaw joint 3 \(phi_3\) at 160\.4 deg, beyond"):
             run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 1.0)
         assert torque(emulator) == {0}
@@ -81,7 +81,7 @@ def test_joints_that_do_not_arrive_stop_the_robot():
     emulator, body = straight_robot(chosen)
     slow = HomingSettings(speed=0.3, settle_s=0.1, tolerance=1e-6)  # tighter than a step
     with emulator:
-        bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=10)  # the bus is not under test
+        bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=30)  # the bus is not under test
         with pytest.raises(HardwareError, match=r"homing: yaw joint \d \(phi_\d\) is at"):
             run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 1.0, homing=slow)
         assert torque(emulator) == {0}

@@ -286,6 +286,35 @@ def test_adapter_moves_servos_and_switches_torque_off(emulated):
     bus.close()
 
 
+class ShortReplies:
+    """The SDK's packet handler, its ``ping`` raising IndexError ``failures`` times
+    first, as protocol1_packet_handler.py:258 does on a short reply (a clean-clone CI
+    run's hardware child stopped on it under load)."""
+
+    def __init__(self, packets, failures):
+        self.packets, self.failures = packets, failures
+
+    def ping(self, port, servo_id):
+        if self.failures > 0:
+            self.failures -= 1
+            raise IndexError("list index out of range")
+        return self.packets.ping(port, servo_id)
+
+    def __getattr__(self, name):
+        return getattr(self.packets, name)
+
+
+def test_a_ping_the_sdk_misreads_is_retried_then_reported(emulated):
+    model, emulator = emulated
+    bus = ServoBus(emulator.port, model, retries=3)
+    bus.packets = ShortReplies(bus.packets, 2)
+    assert bus.ping([1]) == {1: model.model_number}  # the third attempt
+    bus.packets = ShortReplies(bus.packets.packets, 3)
+    with pytest.raises(ServoTimeoutError, match=r"servo 2 did not answer after 3 attempts"):
+        bus.ping([2])
+    bus.close()
+
+
 @pytest.mark.parametrize("protocol", [1, 2])
 @pytest.mark.parametrize("fault", ["drop=1.0", "corrupt=1.0"])
 def test_lost_and_corrupt_replies_are_retried_then_reported(protocol, fault):

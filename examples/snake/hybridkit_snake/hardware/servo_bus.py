@@ -221,7 +221,13 @@ class ServoBus:
         found: dict[int, int] = {}
         for servo_id in servo_ids:
             for attempt in range(1, self.retries + 1):
-                number, result, error = self.packets.ping(self.port, servo_id)
+                try:
+                    number, result, error = self.packets.ping(self.port, servo_id)
+                except IndexError:
+                    # the SDK took a short reply for the model number's (a late reply
+                    # to an earlier attempt, under load) and indexed past its end
+                    self.port.clearPort()
+                    number, result, error = 0, self._sdk.COMM_RX_CORRUPT, 0
                 if result == self._sdk.COMM_SUCCESS:
                     self._check_error(servo_id, error)
                     found[servo_id] = int(number)
