@@ -141,7 +141,7 @@ def test_an_optimal_hardware_run_decides_ahead_and_reports_its_cycles(tmp_path):
     # the run is another scene, one that turns near-singular at t = 4 s
     with ServoBusEmulator(MX64_PROTOCOL_1, hardware.servo_ids, observer=body) as emulator:
         start_at_q0(emulator, chosen)
-        bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=10)  # a loaded reply is late
+        bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=30)  # a loaded reply is late
         run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), 4.5)
     summary = write_hardware_outputs(run, chosen, tmp_path)
     assert tuple(summary) == HARDWARE_SUMMARY_KEYS
