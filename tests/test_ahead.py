@@ -66,19 +66,23 @@ class Stuck:
         return self.inner.decide(system, context, rng)
 
 
-def test_a_late_decision_keeps_the_current_mode_and_is_counted(train_model):
-    system = train_system(train_model)
+def simulate_stuck(system, inner, q0, duration):
+    """``system`` simulated with ``inner``'s decisions ahead of time in a thread worker
+    that finishes none after the first (``Stuck``), every 2 s; the result and the
+    scheduler."""
     release = threading.Event()
-    ahead = AheadOfTimeScheduler(
-        Stuck(ExhaustiveScheduler(SETTINGS), release), 2.0, worker="thread"
-    )
+    ahead = AheadOfTimeScheduler(Stuck(inner, release), 2.0, worker="thread")
     try:
-        result = simulate(
-            system, ahead, TRAIN_START, system.modes.mode(1), SimulationSettings(8.0, 0.1, 2.0)
-        )
+        settings = SimulationSettings(duration, 0.1, 2.0)
+        return simulate(system, ahead, q0, system.modes.mode(1), settings), ahead
     finally:
         release.set()
         ahead.close()
+
+
+def test_a_late_decision_keeps_the_current_mode_and_is_counted(train_model):
+    system = train_system(train_model)
+    result, ahead = simulate_stuck(system, ExhaustiveScheduler(SETTINGS), TRAIN_START, 8.0)
     late = [d for d in result.decisions if d.late]
     assert ahead.late == 3 == len(late)  # t = 2, 4, 6: the worker never finished
     first = result.decisions[0]
@@ -127,17 +131,9 @@ def test_a_late_decision_after_a_planned_one_records_the_speed_that_goes_on(trai
     from hybridkit import PathSpeeds, PlannedScheduler, ZeroCost
 
     system = train_system(train_model, cost=ZeroCost())
-    release = threading.Event()
     planner = PlannedScheduler(SETTINGS, PathSpeeds((2.0,), path_end=100.0), 1.0)
-    ahead = AheadOfTimeScheduler(Stuck(planner, release), 2.0, worker="thread")
     q0 = np.array(TRAIN_START)
-    try:
-        result = simulate(
-            system, ahead, q0, system.modes.mode(1), SimulationSettings(6.0, 0.1, 2.0)
-        )
-    finally:
-        release.set()
-        ahead.close()
+    result, _ = simulate_stuck(system, planner, q0, 6.0)
     assert [d.late for d in result.decisions] == [False, True, True]
     assert [d.path_speed for d in result.decisions] == [2.0, 2.0, 2.0]
     t = result.times[-1]
