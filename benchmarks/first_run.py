@@ -4,8 +4,11 @@
 simulate SCENARIO`` in a new process with an empty compiled-model cache
 (``HYBRIDKIT_CACHE_DIR``) and an empty numba cache (``NUMBA_CACHE_DIR``), then once more
 on the caches the first run filled. It prints, per run, the wall time from launch to the
-process's exit (``first_run_s``, then ``cached_run_s``), the compile the command line
-reports (``compile_s``, "kernels compiled in N s"; 0 when it loaded them) and the
+process's exit (``first_run_s``, then ``cached_run_s``), from launch to the summary line
+(``summary_s``: on an empty cache the command line simulates with numpy while the
+kernels compile in the background, then waits for that compile before it exits), the
+compile the command line reports (``compile_s``, "kernels compiled in N s"; 0 when it
+loaded them), whether it compiled in the background (``background``) and the
 simulation's own time (``simulation_s``, "simulated in N s"). No test asserts a time.
 """
 
@@ -32,14 +35,28 @@ def timed_run(scenario: str, caches: Path, out: Path) -> dict[str, object]:
     }
     command = [sys.executable, "-m", "hybridkit_snake.cli", "simulate", scenario, "--out", str(out)]
     started = time.perf_counter()
-    finished = subprocess.run(command, env=environment, capture_output=True, text=True, check=True)
+    process = subprocess.Popen(
+        command, env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    assert process.stdout is not None
+    assert process.stderr is not None
+    summary_s, stdout = float("nan"), []
+    for line in process.stdout:  # the summary line is the run's last on stdout
+        stdout.append(line)
+        if "simulated in" in line:
+            summary_s = time.perf_counter() - started
+    stderr = process.stderr.read()
+    if process.wait() != 0:
+        raise SystemExit(f"{' '.join(command)} failed:\n{stderr}")
     wall = time.perf_counter() - started
-    compiled = re.search(r"kernels compiled in (\d+) s", finished.stderr)
-    simulated = re.search(r"simulated in ([\d.]+) s", finished.stdout)
+    compiled = re.search(r"kernels compiled in (\d+) s", stderr)
+    simulated = re.search(r"simulated in ([\d.]+) s", "".join(stdout))
     return {
+        "summary_s": summary_s,
         "compile_s": float(compiled.group(1)) if compiled else 0.0,
         "simulation_s": float(simulated.group(1)) if simulated else float("nan"),
         "wall_s": wall,
+        "background": "in the background" in stderr,
     }
 
 

@@ -8,7 +8,14 @@ Everything a robot package needs is importable from here (and the exceptions fro
 [`hybridkit.errors`][hybridkit.errors]); the submodules are the implementation.
 """
 
-from hybridkit.backend import predict, predict_batch, runs_compiled, warm_up
+from hybridkit.backend import (
+    BackgroundCompilation,
+    compile_in_background,
+    predict,
+    predict_batch,
+    runs_compiled,
+    warm_up,
+)
 from hybridkit.command_line import (
     add_command,
     command_parser,
@@ -92,6 +99,7 @@ from hybridkit.records.sweep import (
     spawn_seeds,
 )
 from hybridkit.records.sweep import grid as sweep_grid
+from hybridkit.running.command_line_kernels import CommandLineKernels
 from hybridkit.running.hybrid_loop import Channel, Plant, Recorder, RecordSinks, run_hybrid_loop
 from hybridkit.running.live_parameters import LiveParameters
 from hybridkit.running.pose_sources import (
@@ -156,8 +164,10 @@ __all__ = [
     "Actuators",
     "AheadOfTimeScheduler",
     "BackendReport",
+    "BackgroundCompilation",
     "BatchKinematics",
     "Channel",
+    "CommandLineKernels",
     "CommonSupportGuard",
     "CompilationCache",
     "CompiledController",
@@ -247,6 +257,7 @@ __all__ = [
     "check_setting",
     "checked_pose",
     "command_parser",
+    "compile_in_background",
     "compile_recipe",
     "compile_scalar_function",
     "compile_scalar_recipe",

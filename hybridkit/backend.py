@@ -6,19 +6,30 @@ resolves it (once per system, from every part's compiled form), and these functi
 the numpy reference ([`hybridkit.prediction`][hybridkit.prediction]) or the compiled
 kernels ([`hybridkit.kernels`][hybridkit.kernels]) accordingly. The schedulers and the
 running layer call them, never the kernels.
+
+A command line that would otherwise wait for numba can
+[`compile_in_background`][hybridkit.backend.compile_in_background]: while that compile
+runs, [`runs_compiled`][hybridkit.backend.runs_compiled] answers False for every system
+of this process, so everything runs on numpy; the first call after it has finished loads
+the kernels, and from then on the run goes on compiled. The two paths take the same
+decisions (tested), so such a run decides as a compiled one does; its states agree with
+one to rounding, not bit for bit (where the switch falls depends on the machine).
 """
 
 from __future__ import annotations
 
 import math
 import threading
+import warnings
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from hybridkit.errors import ParameterError
+from hybridkit.errors import KernelCompileWarning, ParameterError
 from hybridkit.guards.base import FlowGuard
+from hybridkit.kernels import numba_cache
 from hybridkit.kernels import prediction as compiled_prediction
+from hybridkit.kernels.background import CANCELLED, BackgroundCompilation
 from hybridkit.kernels.closed_loop import CompiledClosedLoop
 from hybridkit.kernels.guard_margin import CompiledGuardMargin, compiled_guard_margin
 from hybridkit.kinematics.mode import ModeKinematics
@@ -27,11 +38,13 @@ from hybridkit.prediction.batch import predict_batch_numpy
 from hybridkit.prediction.outcome import Prediction
 from hybridkit.prediction.settings import PredictionSettings
 from hybridkit.system import HybridSystem
-from hybridkit.validation import FloatArray
+from hybridkit.validation import FloatArray, user_stacklevel
 
 __all__ = [
+    "BackgroundCompilation",
     "CompiledClosedLoop",
     "closed_loop",
+    "compile_in_background",
     "flow_margins",
     "guard_margin",
     "predict",
@@ -53,7 +66,72 @@ def runs_compiled(system: HybridSystem) -> bool:
     report = system.backend_report()
     if report.requested == "numba" and report.backend != "numba":
         raise ParameterError(f"backend = 'numba' cannot compile this system: {report.reason}")
-    return report.backend == "numba"
+    return report.backend == "numba" and not _compiling_elsewhere()
+
+
+_BACKGROUND: list[BackgroundCompilation] = []
+_FAILED: list[str] = []
+_SWITCH = threading.RLock()
+
+
+def compile_in_background(systems: Sequence[HybridSystem]) -> BackgroundCompilation | None:
+    """Compile the kernels of those of ``systems`` that run compiled and are not in
+    numba's cache in another process
+    ([`BackgroundCompilation`][hybridkit.kernels.background.BackgroundCompilation]),
+    and run this process on numpy until that is done (see the module doc); None where
+    there is nothing to compile (the caller then calls
+    [`warm_up`][hybridkit.backend.warm_up], which loads them).
+
+    Meant for a command line's first run: a robot's loop or a sweep calls ``warm_up``,
+    so that every run of it is the same function of its inputs.
+
+    A compile that fails in the other process is reported by one
+    [`KernelCompileWarning`][hybridkit.errors.KernelCompileWarning], naming why, and this
+    process stays on numpy. One that was cancelled is as if it had never begun: the
+    next call that runs compiled compiles here.
+    """
+    missing = [system for system in systems if runs_compiled(system) and not _cached(system)]
+    if not missing:
+        return None
+    compilation = BackgroundCompilation(missing, warm_up)
+    with _SWITCH:
+        _BACKGROUND.append(compilation)
+    return compilation
+
+
+def _cached(system: HybridSystem) -> bool:
+    """Whether loading ``system``'s kernels would compile nothing."""
+    if not compiled_prediction.kernels_cached(system):
+        return False
+    alone = (_compiled_alone(system, guard) for guard in system.stop_guards)
+    return all(numba_cache.is_cached(kernel.dispatcher()) for kernel in alone if kernel)
+
+
+def _compiling_elsewhere() -> bool:
+    """Whether this process waits for a background compile (or stays on numpy after one
+    failed); the first call after one succeeded loads its kernels here."""
+    if not _BACKGROUND:
+        return bool(_FAILED)
+    with _SWITCH:
+        finished = []
+        while _BACKGROUND and _BACKGROUND[0].done():
+            finished.append(_BACKGROUND.pop(0))
+        for compilation in finished:
+            if compilation.error not in (None, CANCELLED):  # cancelled: as if never begun
+                _FAILED.append(compilation.error)
+                warnings.warn(
+                    f"the kernels' background compile failed ({compilation.error}); this "
+                    "process goes on with numpy",
+                    KernelCompileWarning,
+                    stacklevel=user_stacklevel(),
+                )
+        if _BACKGROUND or _FAILED:
+            return True
+        for compilation in finished:
+            if compilation.error is None:
+                for system in compilation.systems:  # from the cache now: no compile
+                    warm_up(system)
+    return False
 
 
 def predict_batch(
@@ -159,7 +237,7 @@ def flow_margins(system: HybridSystem) -> Callable[[ModeKinematics, float], Floa
     numba (the glue's ``guard_margins``, equal to the numpy margins to rounding), each
     guard's numpy ``margin`` otherwise. What a run records per sample."""
     guards = system.flow_guards
-    if guards and system.backend_report().backend == "numba":
+    if guards and runs_compiled(system):
         compiled = compiled_prediction.compiled_guard_margins(system)
 
         def margins(kinematics: ModeKinematics, t: float) -> FloatArray:

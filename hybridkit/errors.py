@@ -232,6 +232,12 @@ class CacheIntegrityWarning(HybridkitWarning):
     regenerated."""
 
 
+class KernelCompileWarning(HybridkitWarning):
+    """A background compile of a system's kernels failed
+    ([`hybridkit.backend.compile_in_background`][hybridkit.backend.compile_in_background]);
+    the process goes on with numpy."""
+
+
 class SweepDataWarning(HybridkitWarning):
     """A file of a sweep's folder is not a readable row of its run and was left out."""
 

@@ -55,11 +55,15 @@ class CompiledGuardMargin:
         self._indices = np.zeros(4, dtype=np.int64)
         self._flags = np.zeros(1, dtype=np.bool_)
 
+    def dispatcher(self) -> Any:
+        """The guard kernel's numba dispatcher (built, not compiled, on first use)."""
+        return compiled(self._function)
+
     def __call__(self, q: FloatArray, det: float = 0.0, rows: tuple[int, ...] = ()) -> float:
         """The margin at ``q``, with ``det`` = $\\det(\\tilde A^T \\tilde A)$ and the active
         ``rows`` of the mode (what a guard that depends on them reads)."""
         if self._kernel is None:
-            self._kernel = compiled(self._function)
+            self._kernel = self.dispatcher()
         q = np.ascontiguousarray(q, dtype=float)
         if q.shape != (self.model.n_q,):  # the kernel would read past a short q
             q = self.model.check_q(q)  # names the value and the length expected

@@ -84,3 +84,17 @@ def repair(functions: Iterable[Any]) -> list[Path]:
             stacklevel=user_stacklevel(),
         )
     return removed
+
+
+def is_cached(function: Any) -> bool:
+    """Whether numba's on-disk cache holds machine code of ``function`` (a numba
+    dispatcher) that it would load: an index that reads, is stamped with the function's
+    source as it is now, and names an overload. Nothing is compiled or loaded."""
+    cache = getattr(function, "_cache", None)
+    cache_file = getattr(cache, "_cache_file", None)
+    if cache_file is None or not hasattr(cache_file, "_load_index"):
+        return False
+    try:
+        return bool(cache_file._load_index())
+    except Exception:  # damaged: numba would compile it again
+        return False

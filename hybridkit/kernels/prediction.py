@@ -234,6 +234,21 @@ def _parameters(plan: KernelPlan, times: FloatArray) -> FloatArray:
     return result
 
 
+def kernels_cached(system: HybridSystem) -> bool:
+    """Whether numba's on-disk cache holds every entry point
+    [`warm_up`][hybridkit.kernels.prediction.warm_up] runs for ``system`` (so that
+    loading them compiles nothing); nothing is compiled."""
+    plan = kernel_plan(system, system.cost.predicted(0.0, "frozen"))
+    module = kernel_module(system, plan)
+    loop = kernel_module(system, kernel_plan(system, system.cost))
+    entries = [module.predict_serial, loop.closed_loop_rate]
+    if system.modes.count >= PARALLEL_FROM:
+        entries.append(module.predict_parallel)
+    if plan.guards:
+        entries.append(module.guard_margins)
+    return all(numba_cache.is_cached(entry) for entry in entries)
+
+
 def warm_up(system: HybridSystem) -> None:
     """Load (and, on a cold cache, compile) ``system``'s kernels now, by running each
     entry point once on a dummy input, so that no later call waits for the compiler

@@ -32,7 +32,7 @@ from typing import Literal, Protocol
 import numpy as np
 
 from hybridkit import stop_signals
-from hybridkit.backend import flow_margins
+from hybridkit.backend import flow_margins, runs_compiled
 from hybridkit.errors import (
     HybridkitError,
     ParameterError,
@@ -142,7 +142,8 @@ class Recorder:
         self.extra: dict[str, list[float]] = {name: [] for name in self.channels}
         self.decisions: list[DecisionRecord] = []
         self._residual_reported = False
-        self._flow_margins: Callable[[ModeKinematics, float], FloatArray] | None = None
+        self._flow_margins: tuple[bool, Callable[[ModeKinematics, float], FloatArray]] | None
+        self._flow_margins = None
 
     def __len__(self) -> int:
         return len(self.times)
@@ -162,9 +163,10 @@ class Recorder:
         kinematics = evaluation.kinematics
         q = kinematics.q
         applied = evaluation.control.u if u is None else u
-        if self._flow_margins is None:  # compiled where the system is: a run's hot path
-            self._flow_margins = flow_margins(self.system)
-        values_of_guards = self._flow_margins(kinematics, t)
+        compiled = runs_compiled(self.system)  # a background compile may switch it
+        if self._flow_margins is None or self._flow_margins[0] != compiled:
+            self._flow_margins = (compiled, flow_margins(self.system))  # a hot path
+        values_of_guards = self._flow_margins[1](kinematics, t)
         margins = {
             g.name: float(m) for g, m in zip(self.system.flow_guards, values_of_guards, strict=True)
         }

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 
-from hybridkit.backend import CompiledClosedLoop, closed_loop, guard_margin
+from hybridkit.backend import CompiledClosedLoop, closed_loop, guard_margin, runs_compiled
 from hybridkit.control.switching import SwitchingController, mode_of_rows, row_residuals
 from hybridkit.control.transitions import RowTransitions, TransitionModel
 from hybridkit.errors import IntegrationError, NonFiniteStateError, ParameterError, RunInterrupted
@@ -227,20 +227,23 @@ class OdePlant:
         self.transitions = transitions
         self.controller: SwitchingController | None = None
         self.physical: RowTransitions | None = None
-        self._compiled: dict[int, CompiledClosedLoop | None] = {}
-        self._checks: dict[int, _StopChecks] = {}
+        self._compiled: dict[tuple[int, bool], CompiledClosedLoop | None] = {}
+        self._checks: dict[tuple[int, bool], _StopChecks] = {}
 
     def _compiled_loop(self, system: HybridSystem) -> CompiledClosedLoop | None:
-        """The system's compiled closed loop where its backend allows one."""
-        if id(system) not in self._compiled:
-            self._compiled[id(system)] = closed_loop(system)
-        return self._compiled[id(system)]
+        """The system's compiled closed loop where its backend allows one (built once
+        per system and backend: a background compile switches a run's backend)."""
+        key = (id(system), runs_compiled(system))
+        if key not in self._compiled:
+            self._compiled[key] = closed_loop(system)
+        return self._compiled[key]
 
     def _stop_checks(self, system: HybridSystem) -> _StopChecks:
-        """The system's stop guards, built once per system."""
-        if id(system) not in self._checks:
-            self._checks[id(system)] = _StopChecks(system)
-        return self._checks[id(system)]
+        """The system's stop guards, built once per system and backend."""
+        key = (id(system), runs_compiled(system))
+        if key not in self._checks:
+            self._checks[key] = _StopChecks(system)
+        return self._checks[key]
 
     def state(self, t: float) -> tuple[float, FloatArray]:
         """``(t, q(t))``: the integrated state at the switching instant."""

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridkit.backend import predict_batch
+from hybridkit.backend import predict_batch, runs_compiled
 from hybridkit.guards.base import GuardViolation, SwitchGuard
 from hybridkit.kinematics.mode import evaluate_mode
 from hybridkit.modes.graph import Transition
@@ -141,7 +141,7 @@ class PrunedExactScheduler:
         t_k, so only the switch guards are screened; its prediction checks the flow
         guards from sample 0.
         """
-        if system.backend_report().backend == "numba":
+        if runs_compiled(system):
             # a compiled prediction that fails at sample 0 costs a microsecond: screening
             # the flow guards first, in Python, would cost more than it saves
             rejections.update(switch_violations(system, context, candidates))

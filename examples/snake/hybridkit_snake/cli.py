@@ -6,7 +6,6 @@ import argparse
 import json
 import os
 import sys
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -15,6 +14,7 @@ from tqdm import tqdm
 
 from hybridkit import (
     EXPORT_FORMATS,
+    CommandLineKernels,
     ExportedFunction,
     SimulationResult,
     add_command,
@@ -23,7 +23,6 @@ from hybridkit import (
     positive_seconds,
     prepare_output,
     verbosity,
-    warm_up,
     write_csv,
 )
 from hybridkit.errors import ConfigurationError, HybridkitError, RunInterrupted
@@ -64,49 +63,24 @@ def _progress_bar(
     return bar, update
 
 
-class _CompilingNotice:
-    """What a command line says while ``warm_up`` compiles: that it compiles (once a
-    second has passed), then how long it took, so the wait is not a simulation's."""
-
-    def __init__(self) -> None:
-        self.started = time.monotonic()
-        self.announced = False
-
-    def __call__(self) -> None:
-        if self.announced:  # one notice for every module a run compiles
-            return
-        self.announced = True
-        print(
-            "hybridkit-snake: compiling kernels for this robot (once; later runs load them) ...",
-            file=sys.stderr,
-            flush=True,
-        )
-
-    def done(self) -> None:
-        if self.announced:
-            seconds = time.monotonic() - self.started
-            print(f"hybridkit-snake: kernels compiled in {seconds:.0f} s", file=sys.stderr)
-
-
 def _run(
-    scenario: Scenario, strategy: Strategy | None, label: str, loudness: int = 0
+    scenario: Scenario,
+    strategy: Strategy | None,
+    label: str,
+    kernels: CommandLineKernels,
 ) -> tuple[SnakeRun, bool]:
     """The run, and whether Ctrl-C cut it short (then it holds what was recorded)."""
     experiment = build_experiment(scenario)
-    if loudness > 0:
+    if kernels.loudness > 0:
         print(f"{label}: backend {experiment.system.backend_report()}", file=sys.stderr)
     chosen: Strategy = strategy or scenario.simulation.strategy
-    notice = _CompilingNotice()
-    warm_up(experiment.system, None if loudness < 0 else notice)
+    systems = [experiment.system]
     duration = scenario.simulation.duration
     if chosen == "planned":  # its predictions check more guards: a module of their own
-        warm_up(
-            experiment.planner().planning_system(experiment.system),
-            None if loudness < 0 else notice,
-        )
+        systems.append(experiment.planner().planning_system(experiment.system))
         duration *= scenario.planner.time_allowance
-    notice.done()
-    bar, update = _progress_bar(duration, label, loudness)
+    kernels.prepare(systems)
+    bar, update = _progress_bar(duration, label, kernels.loudness)
     try:
         return run_experiment(experiment, chosen, update), False
     except RunInterrupted as interrupted:
@@ -115,6 +89,7 @@ def _run(
         return _partial(experiment, chosen, interrupted.result), True
     finally:
         bar.close()
+        kernels.after_run()
 
 
 def _partial(experiment: Experiment, strategy: Strategy, result: SimulationResult) -> SnakeRun:
@@ -152,10 +127,13 @@ def simulate_command(arguments: argparse.Namespace) -> int:
     scenario = scenario.with_overrides(
         arguments.strategy, arguments.fixed_mode, arguments.seed, arguments.duration
     )
-    run, interrupted = _run(scenario, None, scenario.simulation.strategy, verbosity(arguments))
-    summary = _write_run(run, out, arguments.animate and not interrupted)
-    if verbosity(arguments) >= 0 or interrupted:
-        print(_one_line(summary, run), file=sys.stderr if interrupted else sys.stdout)
+    with CommandLineKernels("hybridkit-snake", verbosity(arguments)) as kernels:
+        run, interrupted = _run(scenario, None, scenario.simulation.strategy, kernels)
+        summary = _write_run(run, out, arguments.animate and not interrupted)
+        if verbosity(arguments) >= 0 or interrupted:
+            print(_one_line(summary, run), file=sys.stderr if interrupted else sys.stdout)
+        if not interrupted:
+            kernels.finish()
     return INTERRUPTED if interrupted else 0
 
 
@@ -172,36 +150,39 @@ def compare_command(arguments: argparse.Namespace) -> int:
     else:
         variants = [("", "", scenario, strategy) for strategy in STRATEGIES]
     interrupted = False
-    for controller, plant, chosen, strategy in variants:
-        label = f"{controller} / {plant}" if controller else str(strategy)
-        run, interrupted = _run(chosen, strategy, label, verbosity(arguments))
-        runs.append(run)
-        summary = summarize(run)
-        if controller:
-            switches = switch_tracking_statistics(run.experiment, run.result)
-            summary = {"controller": controller, "plant": plant, **summary, **switches}
-        rows.append(summary)
-        if interrupted:
-            break
-    from hybridkit_snake.plots import comparison_figure, controllers_figure
+    with CommandLineKernels("hybridkit-snake", verbosity(arguments)) as kernels:
+        for controller, plant, chosen, strategy in variants:
+            label = f"{controller} / {plant}" if controller else str(strategy)
+            run, interrupted = _run(chosen, strategy, label, kernels)
+            runs.append(run)
+            summary = summarize(run)
+            if controller:
+                switches = switch_tracking_statistics(run.experiment, run.result)
+                summary = {"controller": controller, "plant": plant, **summary, **switches}
+            rows.append(summary)
+            if interrupted:
+                break
+        from hybridkit_snake.plots import comparison_figure, controllers_figure
 
-    if arguments.controllers:
-        labels = [f"{row['controller']} / {row['plant']}" for row in rows]
-        controllers_figure(runs, labels).savefig(out / "controllers.png", dpi=110)
-    comparison_figure(runs).savefig(out / "comparison.png", dpi=110)
-    columns = {
-        key: [
-            row[key] if not isinstance(row[key], list) else " ".join(map(str, row[key]))
-            for row in rows
-        ]
-        for key in rows[0]
-    }
-    write_csv(out / "comparison.csv", columns)
-    (out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
-    for row, run in zip(rows, runs, strict=True):
-        prefix = f"{row['controller']} / {row['plant']} " if arguments.controllers else ""
-        if verbosity(arguments) >= 0:
-            print(prefix + _one_line(row, run))
+        if arguments.controllers:
+            labels = [f"{row['controller']} / {row['plant']}" for row in rows]
+            controllers_figure(runs, labels).savefig(out / "controllers.png", dpi=110)
+        comparison_figure(runs).savefig(out / "comparison.png", dpi=110)
+        columns = {
+            key: [
+                row[key] if not isinstance(row[key], list) else " ".join(map(str, row[key]))
+                for row in rows
+            ]
+            for key in rows[0]
+        }
+        write_csv(out / "comparison.csv", columns)
+        (out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
+        for row, run in zip(rows, runs, strict=True):
+            prefix = f"{row['controller']} / {row['plant']} " if arguments.controllers else ""
+            if verbosity(arguments) >= 0:
+                print(prefix + _one_line(row, run))
+        if not interrupted:
+            kernels.finish()
     return INTERRUPTED if interrupted else 0
 
 

@@ -94,29 +94,38 @@ class ObstacleCoordinate:
         return float(self.centre(t)[self.axis])
 
 
-@dataclass(frozen=True)
 class PairClearance:
     """Channel: the least clearance [m] of some of the robot's body pairs, the margin of
     a [`hybridkit.SelfCollisionGuard`][hybridkit.guards.self_collision.SelfCollisionGuard]
     over them; through its kernel
     ([`hybridkit.CompiledGuardMargin`][hybridkit.kernels.guard_margin.CompiledGuardMargin])
-    when ``compiled`` is given (where the system runs compiled: 0.9 ms a sample in numpy
-    for the wheels' boxes)."""
+    while ``system`` runs compiled (0.9 ms a sample in numpy for the wheels' boxes;
+    asked at each sample, as a background compile switches a run to compiled), in
+    numpy without a system.
+    """
 
-    guard: SelfCollisionGuard
-    compiled: CompiledGuardMargin | None = None
+    def __init__(self, guard: SelfCollisionGuard, system: HybridSystem | None = None) -> None:
+        self.guard, self.system = guard, system
+        self._compiled: CompiledGuardMargin | None = None
+
+    def compiled_margin(self) -> CompiledGuardMargin | None:
+        """The guard's kernel while the system runs compiled, else None (numpy)."""
+        if self.system is None or not runs_compiled(self.system):
+            return None
+        if self._compiled is None:
+            self._compiled = compiled_guard_margin(self.system.model, self.guard)
+        return self._compiled
 
     def __call__(self, q: FloatArray, t: float) -> float:
-        if self.compiled is not None:
-            return self.compiled(q)
+        compiled = self.compiled_margin()
+        if compiled is not None:
+            return compiled(q)
         return float(self.guard.clearances(q).min())
 
 
 def pair_clearance(system: HybridSystem, guard: SelfCollisionGuard) -> PairClearance:
-    """The channel of ``guard``'s pairs, compiled where ``system`` runs compiled."""
-    if not runs_compiled(system):
-        return PairClearance(guard)
-    return PairClearance(guard, compiled_guard_margin(system.model, guard))
+    """The channel of ``guard``'s pairs, compiled while ``system`` runs compiled."""
+    return PairClearance(guard, system)
 
 
 @dataclass(frozen=True)

@@ -36,37 +36,67 @@ def test_quiet_prints_nothing_and_verbose_names_the_backend(tmp_path, capsys):
     assert loud.out.startswith("fixed: no collision")
 
 
-def test_a_compile_is_announced_as_compiling_and_its_time_said(tmp_path, capsys, monkeypatch):
-    """A warm-up that outlasts a second (numba compiling) is announced as compiling,
-    and its time said once it is done; the simulation's progress starts after it."""
-    import threading
+class StillCompiling:
+    """A background compile that ends when the command waits for it (12 s in)."""
 
-    import hybridkit.backend
+    error = None
+    finished_after_s = None
+    waited = False
+    cancelled = False
 
-    loaded = hybridkit.backend.compiled_prediction.warm_up
-    announced = threading.Event()
-    real_timer = threading.Timer
+    def done(self):
+        return self.finished_after_s is not None
 
-    def quick_timer(after, function):
-        def announce():
-            function()
-            announced.set()
+    def wait(self, timeout=None):
+        self.waited, self.finished_after_s = True, 12.0
+        return True
 
-        return real_timer(0.0, announce)  # a compile's first second, without the wait
+    def cancel(self):
+        self.cancelled = not self.done()
 
-    def compiling(system):
-        assert announced.wait(60.0)  # held until the notice was printed: no race
-        loaded(system)
 
-    monkeypatch.setattr(hybridkit.backend.threading, "Timer", quick_timer)
-    monkeypatch.setattr(hybridkit.backend.compiled_prediction, "warm_up", compiling)
+def test_a_first_run_simulates_while_its_kernels_compile_and_says_so(tmp_path, capsys, monkeypatch):
+    """On an empty cache the command line says its kernels compile in the background,
+    simulates meanwhile (on numpy), writes its outputs and summary, then waits for the
+    compile for later runs' sake, saying so, and says how long it took."""
+    import hybridkit.running.command_line_kernels as command_line_kernels
+
+    compiling = StillCompiling()
+    asked = []
+
+    def background(systems):
+        asked.extend(systems)
+        return compiling
+
+    monkeypatch.setattr(command_line_kernels, "compile_in_background", background)
     arguments = ["simulate", "paper", "--strategy", "fixed", "--duration", "0.5"]
     assert main([*arguments, "--out", str(tmp_path / "out")]) == 0
-    error = capsys.readouterr().err
-    notice = "hybridkit-snake: compiling kernels for this robot (once; later runs load them)"
-    assert notice in error
-    assert "hybridkit-snake: kernels compiled in " in error
-    assert error.index(notice) < error.index("kernels compiled in")
+    captured = capsys.readouterr()
+    started = "compiling kernels for this robot in the background (once; later runs load them)"
+    waiting = "finishing the kernels' compile for later runs (Ctrl-C skips it"
+    error = captured.err
+    assert error.index(started) < error.index(waiting) < error.index("kernels compiled in 12 s")
+    assert captured.out.startswith("fixed: no collision")  # the summary, before the wait
+    assert (tmp_path / "out" / "summary.json").is_file()
+    assert compiling.waited
+    assert not compiling.cancelled
+    assert [system.model.name for system in asked] == ["snake-6"]
+
+
+def test_a_first_run_interrupted_stops_its_compile(tmp_path, capsys, monkeypatch):
+    """Ctrl-C while the command waits for the compile skips it (the compile stops)."""
+    import hybridkit.running.command_line_kernels as command_line_kernels
+
+    class Interrupted(StillCompiling):
+        def wait(self, timeout=None):
+            raise KeyboardInterrupt
+
+    compiling = Interrupted()
+    monkeypatch.setattr(command_line_kernels, "compile_in_background", lambda systems: compiling)
+    arguments = ["simulate", "paper", "--strategy", "fixed", "--duration", "0.5"]
+    assert main([*arguments, "--out", str(tmp_path / "out")]) == 0
+    assert "kernel compile skipped" in capsys.readouterr().err
+    assert compiling.cancelled
 
 
 def test_a_missing_extra_is_named():

@@ -81,7 +81,7 @@ def test_the_compiled_stop_guards_equal_their_numpy_margins_at_random_states(pap
 
 def test_the_clearance_channels_compiled_equal_the_robots_numpy_clearances(paper):
     channels = paper.channels()
-    assert isinstance(channels["wheel_clearance"].compiled, CompiledGuardMargin)
+    assert isinstance(channels["wheel_clearance"].compiled_margin(), CompiledGuardMargin)
     touching = 0
     for q, _ in random_states(paper, 300, 27, joints=2.6):  # into the wheels and links
         wheels = paper.robot.wheel_clearances(q).min()

@@ -1,0 +1,108 @@
+"""A command line's compiled kernels, and what it says about them while it waits.
+
+A newcomer's first run on an empty cache would wait tens of seconds for numba before the
+simulation starts. [`CommandLineKernels`][hybridkit.running.command_line_kernels.CommandLineKernels]
+loads the kernels where numba's cache holds them; otherwise it compiles them in the
+background ([`hybridkit.backend.compile_in_background`][hybridkit.backend.compile_in_background])
+while the command's runs go on with numpy, which switch to the kernels when they are
+ready. After the runs, it waits for a compile still going, for later runs' sake, saying
+so; Ctrl-C skips that wait.
+
+    with CommandLineKernels("hybridkit-snake") as kernels:
+        kernels.prepare([system])
+        result = simulate(system, ...)
+        kernels.after_run()
+        print(summary)
+        kernels.finish()
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from types import TracebackType
+from typing import TextIO
+
+from hybridkit.backend import compile_in_background, warm_up
+from hybridkit.kernels.background import BackgroundCompilation
+from hybridkit.system import HybridSystem
+
+__all__ = ["CommandLineKernels"]
+
+
+class CommandLineKernels:
+    """The kernels of a command's runs (see the module doc).
+
+    Args:
+        program: The command's name, which starts each line it prints.
+        loudness: The command's verbosity; below 0 it prints nothing.
+        stream: Where it prints (standard error by default).
+    """
+
+    def __init__(self, program: str, loudness: int = 0, stream: TextIO | None = None) -> None:
+        self.program, self.loudness = program, loudness
+        self.stream = stream
+        self.compilation: BackgroundCompilation | None = None
+        self._said_done = False
+
+    def _say(self, text: str) -> None:
+        if self.loudness >= 0:
+            print(f"{self.program}: {text}", file=self.stream or sys.stderr, flush=True)
+
+    def prepare(self, systems: Sequence[HybridSystem]) -> None:
+        """Before a run of ``systems``: load their kernels, or (the command's first
+        compile) start compiling them in the background, saying so."""
+        if self.compilation is None:
+            self.compilation = compile_in_background(systems)
+            if self.compilation is not None:
+                self._say(
+                    "compiling kernels for this robot in the background (once; later runs "
+                    "load them); simulating with numpy meanwhile"
+                )
+        for system in systems:  # loads them (nothing while a compile runs elsewhere)
+            warm_up(system)
+
+    def after_run(self) -> None:
+        """After a run: say when its compile finished, if it did (the run went on
+        compiled from then)."""
+        compilation = self.compilation
+        if compilation is None or self._said_done or not compilation.done():
+            return
+        self._said_done = True
+        seconds = compilation.finished_after_s or 0.0
+        if compilation.error is None:
+            self._say(f"kernels compiled in {seconds:.0f} s, in the background")
+        else:
+            self._say(f"the kernels' background compile failed: {compilation.error}")
+
+    def finish(self) -> None:
+        """After the command's last run: wait for a compile still going (later runs
+        load what it compiles), saying so; Ctrl-C skips the wait."""
+        compilation = self.compilation
+        if compilation is None:
+            return
+        if not compilation.done():
+            self._say(
+                "finishing the kernels' compile for later runs (Ctrl-C skips it; the "
+                "next run would compile again) ..."
+            )
+            try:
+                compilation.wait()
+            except KeyboardInterrupt:
+                compilation.cancel()
+                self._say("kernel compile skipped")
+                self._said_done = True
+                return
+        self.after_run()
+
+    def __enter__(self) -> CommandLineKernels:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        error: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        if self.compilation is not None:
+            self.compilation.cancel()  # nothing once it has finished
