@@ -112,8 +112,48 @@ def test_ideal_actuators_reproduce_the_simulation(train_model):
     np.testing.assert_allclose(robot.result.q, simulated.q[:512], atol=3e-4)  # measured 1.9e-4
     errors = system.tracking_errors(robot.result.times, robot.result.w)
     assert errors[-1] == pytest.approx(np.exp(-robot.result.times[-1]) * errors[0], rel=0.01)
-    assert robot.result.channels["reads"][-1] == 512.0
+    # one read for the first decision (before the clock starts), one for each cycle
+    assert robot.result.channels["reads"][-1] == 513.0
     assert [d.to_mode for d in robot.result.decisions] == [2, 2]
+
+
+class SlowFirstDecision:
+    """A fixed mode, whose first decision takes ``seconds`` of the (fake) clock."""
+
+    def __init__(self, mode, clock, seconds):
+        self.scheduler, self.clock, self.seconds = FixedScheduler(mode), clock, seconds
+        self.times = []
+
+    def decide(self, system, context, rng):
+        if not self.times:
+            self.clock.now += self.seconds
+        self.times.append(context.t)
+        return self.scheduler.decide(system, context, rng)
+
+
+def test_the_first_decision_is_taken_before_the_clock_starts(train_model):
+    """A first decision that takes 0.7 s (a planner at n = 10) neither lengthens the
+    first cycle nor shortens the first interval: the clock starts after it."""
+    system, q0, actuators, _ = realtime_run(train_model)
+    clock = Clock()
+    mode = train_space().mode(2)
+    scheduler = SlowFirstDecision(mode, clock, 0.7)
+    robot = run_realtime(
+        system,
+        scheduler,
+        actuators,
+        OdometryPoseSource(system.model, q0[:3]),
+        mode,
+        RealTimeSettings(2.0, 1.0, rate=256.0, velocity_limit=10.0),
+        clock=clock,
+        sleep=clock.sleep,
+    )
+    assert scheduler.times == [0.0, 1.0]
+    assert robot.cycles == 512  # 256 in each interval, as with an instant decision
+    assert robot.overruns == 0
+    assert robot.result.times[0] == 0.0
+    assert robot.result.channels["cycle_s"].max() == 0.0  # the fake clock: no cycle waited
+    assert robot.achieved_rate_hz == pytest.approx(256.0)
 
 
 @pytest.mark.parametrize(
@@ -134,7 +174,7 @@ def test_every_ending_stops_the_actuators_and_keeps_the_samples(
     assert actuators.stops == 1
     kept = raised.value.run
     assert kept.stopped_by == reason
-    assert kept.cycles == 50  # read 1 served the decision and cycle 1; read 51 failed
+    assert kept.cycles == 49  # read 1 served the decision, 2-50 the cycles; 51 failed
 
 
 def test_an_unexpected_exception_says_where_it_was_raised(train_model):

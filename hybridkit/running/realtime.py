@@ -9,7 +9,9 @@ Each control cycle (``RealTimeSettings.rate``) of
 2. the controlled coordinates $w$ from a pose source
    ([`checked_pose`][hybridkit.running.pose_sources.checked_pose]: stale or non-finite
    stops the robot);
-3. at each switching instant the scheduler picks the mode (eq. (13));
+3. at each switching instant the scheduler picks the mode (eq. (13)); the first is
+   taken before the clock starts (the robot holds still meanwhile), so the first cycle
+   does not wait for it;
 4. $u$ of eq. (5) in that mode, limited to ``velocity_limit``, integrated into the joint
    goals, which [`Actuators.command`][hybridkit.running.realtime.Actuators.command]
    sends (the robot package also realises the mode there, for instance by lifting a
@@ -180,15 +182,18 @@ class RealTimePlant:
         self._controller: SwitchingController | None = None
         self._stop_margins: list[tuple[FlowGuard, Callable[[ModeKinematics, float], float]]] = []
         self._previous_w: FloatArray | None = None
+        self._cycling = False
 
     def start(self, mode: Mode, w_start: FloatArray | None = None) -> None:
-        """Enable the actuators; time starts now, in ``mode``. ``w_start`` (the
-        reference ``w_d(0)``) is what the first measurement's angles are unwrapped
-        against (``RealTimeSettings.angles``)."""
+        """Enable the actuators, in ``mode``; the robot holds still until the first
+        decision is taken, and time starts at the first control cycle after it.
+        ``w_start`` (the reference ``w_d(0)``) is what the first measurement's angles
+        are unwrapped against (``RealTimeSettings.angles``)."""
         self.goals = np.asarray(self.actuators.start(), dtype=float)
         self._mode = mode
         self._previous_w = None if w_start is None else np.asarray(w_start, dtype=float)
         self.started = self.clock()
+        self._cycling = False
 
     def _measure(self, mode: Mode) -> tuple[float, FloatArray]:
         now = self.clock()
@@ -200,12 +205,14 @@ class RealTimePlant:
         return now, np.concatenate([w, phi])
 
     def state(self, t: float) -> tuple[float, FloatArray]:
-        """Measure now (the pose in the mode in force); the next cycle reuses it."""
+        """Measure now (the pose in the mode in force); the next cycle reuses it. Before
+        the first cycle the clock is held at 0."""
         mode = self._mode
         if mode is None:
             raise ParameterError("RealTimePlant.start must be called before the loop runs")
         self._measured = self._measure(mode)
-        return self._measured[0] - self.started, self._measured[1]
+        t = self._measured[0] - self.started if self._cycling else 0.0
+        return t, self._measured[1]
 
     def flow(
         self, system: HybridSystem, mode: Mode, t_start: float, t_end: float, recorder: Recorder
@@ -223,6 +230,10 @@ class RealTimePlant:
         self._controller.command(mode, t_start)
         self._mode = mode
         period, limit = self.settings.period, self.settings.velocity_limit
+        if not self._cycling:  # the first decision was taken with the clock held at 0:
+            self._cycling = True  # it starts now, from a new measurement, so neither the
+            self.started = self.clock()  # first cycle nor the next decision waits for it
+            self._measured = None
         while True:
             if self._measured is not None:
                 (now, q), self._measured = self._measured, None

@@ -284,7 +284,8 @@ def test_ctrl_c_switches_every_servo_off_and_keeps_the_telemetry():
         with pytest.raises(StopRequestedError, match="stopped by Ctrl-C") as raised:
             run_hardware(experiment, bus, pose, 5.0)
         assert all(s.get("torque_enable") == 0 for s in emulator.servos.values())
-    assert raised.value.run.cycles == 19
+    # reading 1 served the first decision (before the clock starts), 2-19 the cycles
+    assert raised.value.run.cycles == 18
 
 
 def test_stale_pose_stops_the_robot():

@@ -270,13 +270,23 @@ def test_a_stop_while_the_worker_compiles_does_not_wait_for_the_compiler(tmp_pat
     assert not list(cache.rglob("*.nbi"))  # the worker's compile was cut short, not awaited
 
 
+def logged_cycles(path):
+    """The cycles a robot's log being written holds so far (0 before it reads)."""
+    try:
+        return SimulationResult.from_mcap(path).times.size
+    except Exception:  # not there yet, or not one whole record yet
+        return 0
+
+
 def test_a_hardware_process_killed_outright_keeps_its_log_to_the_last_cycle(tmp_path):
     emulator = start_emulator()
     out = tmp_path / "out"
     try:
         scenario = str(patient_paper(tmp_path))
         child = hardware_child(emulator.port, out, subprocess.DEVNULL, scenario=scenario)
-        assert wait_for(lambda: emulator.instructions > 300, STARTUP_S)
+        # killed once its log holds cycles (the first decision comes before the first,
+        # and on a loaded machine it may come after hundreds of homing packets)
+        assert wait_for(lambda: logged_cycles(out / "run.mcap") > 20, STARTUP_S)
         child.kill()  # SIGKILL: no handler runs, nothing is closed
         child.wait(timeout=20)
     finally:
