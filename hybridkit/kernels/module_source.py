@@ -179,8 +179,10 @@ def _candidate(c, {inputs}):
     for j in range(steps + 1):
         s = 2 * j
         mask = masks[mask_index[j, 0], c]
-        q[:N_W] = stage_w[s]
-        q[N_W:] = phi
+        for i in range(N_W):  # element by element: a slice assignment would compile
+            q[i] = stage_w[s, i]  # numba's shape-mismatch message (about 3 s, once)
+        for i in range(N_PHI):
+            q[N_W + i] = phi[i]
         count, det, factored = _evaluate(q, mask, active_rows, A, B, dA, At, Bt, G, L)
         index, margin = _guards(
             q, det, mask, constants, stage_p[s], support, centre, ends, guard_work, indices,
@@ -224,7 +226,8 @@ def _candidate(c, {inputs}):
             fraction = 0.5 if stage < 2 else 1.0
             s_stage = s + 1 if stage < 2 else s + 2
             mask = masks[mask_index[j, 1 if stage < 2 else 2], c]
-            q[:N_W] = stage_w[s_stage]
+            for i in range(N_W):
+                q[i] = stage_w[s_stage, i]
             for i in range(N_PHI):
                 q[N_W + i] = phi[i] + fraction * h * slope[i]
             count, det, factored = _evaluate(q, mask, active_rows, A, B, dA, At, Bt, G, L)
@@ -240,7 +243,8 @@ def _candidate(c, {inputs}):
             status_out[c] = {diverged_status}
             margin_out[c] = stiffness
             return
-        phi[:] = trial
+        for i in range(N_PHI):
+            phi[i] = trial[i]
 
 
 @njit(cache=True)
