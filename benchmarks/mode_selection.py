@@ -21,7 +21,10 @@ Sections:
   an empty cache, and a new process on the warm cache from launch to its first decision;
 - ``derivation_s``: symbolic derivation and compilation of A, B and the cost gradient,
   cold (empty cache) and warm (from the disk cache);
-- ``peak_rss_mb``.
+- ``peak_rss_mb``: the largest resident set of the benchmark's processes. Each section
+  runs each size in a process of its own (each row carries that process's
+  ``peak_rss_mb``), so that what numba and LLVM keep for one size is gone before the
+  next; the end-to-end and start-up rows run in the first process.
 
 Usage: ``python benchmarks/mode_selection.py [--json] [--decisions 3]``.
 """
@@ -55,7 +58,9 @@ SCENARIO = "paper-original"
 the constrained defaults, with the joint-limit and self-collision guards)."""
 
 
-def scenario(links: int, duration: float, search: str = "pruned", changes: int = 1):
+def scenario(
+    links: int, duration: float, search: str = "pruned", changes: int = 1, descents: int = 1
+):
     """The paper scene with ``links`` links: the scenario's start for 6, else
     long-N.toml's wavy start."""
     data = tomllib.loads(bundled_scenario(SCENARIO).read_text())
@@ -63,7 +68,9 @@ def scenario(links: int, duration: float, search: str = "pruned", changes: int =
     if links != 6:  # the start of scenarios/long-{10,20,30}.toml, for any n
         data["robot"]["links"] = links
         data["initial"]["joints"] = [float(-0.5 * np.sin(0.9 * k + 0.3)) for k in range(links - 1)]
-    data["controller"].update(search=search, local_changes=changes, local_random=4)
+    data["controller"].update(
+        search=search, local_changes=changes, local_random=4, local_descents=descents
+    )
     return parse_scenario(data)
 
 
@@ -184,8 +191,8 @@ def planned(links: int, decisions: int) -> dict[str, object]:
     }
 
 
-def local_search(links: int, decisions: int, changes: int) -> dict[str, object]:
-    experiment = build_experiment(scenario(links, 2.0 * decisions, "local", changes))
+def local_search(links: int, decisions: int, changes: int, descents: int = 1) -> dict[str, object]:
+    experiment = build_experiment(scenario(links, 2.0 * decisions, "local", changes, descents))
     local = experiment.scheduler("optimal")
     run = run_experiment(experiment, "optimal")
     exact = PrunedExactScheduler(local.settings, cost_is_nonnegative=True) if links <= 12 else None
@@ -193,6 +200,7 @@ def local_search(links: int, decisions: int, changes: int) -> dict[str, object]:
     numpy_system = dataclasses.replace(system, backend="numpy")
     indices = np.searchsorted(run.result.times, [d.time for d in run.result.decisions])
     seconds, numpy_seconds, gaps, candidates = [], [], [], []
+    gaps_by: dict[int, list[float]] = {2: [], 3: []}
     for step, (record, index) in enumerate(zip(run.result.decisions, indices, strict=True)):
         mode = experiment.robot.modes.mode(record.from_mode)
         context = DecisionContext(run.result.q[index], record.time, mode, mode, step)
@@ -207,13 +215,25 @@ def local_search(links: int, decisions: int, changes: int) -> dict[str, object]:
         if exact is not None and not found.fallback:
             best = exact.decide(system, context, np.random.default_rng(step))
             gaps.append((found.chosen_cost - best.chosen_cost) / best.chosen_cost)
+            for more in (2, 3):  # the same state, searched again around the best found
+                again = dataclasses.replace(local, descents=more)
+                other = again.decide(system, context, np.random.default_rng(step))
+                if not other.fallback:
+                    relative = (other.chosen_cost - best.chosen_cost) / best.chosen_cost
+                    gaps_by[more].append(relative)
     return {
         "links": links,
         "changes": changes,
+        "descents": descents,
         "candidates": statistics.median(candidates),
         "ms": 1e3 * statistics.median(seconds),
         "numpy_ms": 1e3 * statistics.median(numpy_seconds),
         "cost_gap_mean": statistics.mean(gaps) if gaps else None,
+        # on the same states (the run's, with ``descents``), 2 and 3 searches
+        **{
+            f"cost_gap_mean_descents_{more}": statistics.mean(found) if found else None
+            for more, found in gaps_by.items()
+        },
     }
 
 
@@ -305,6 +325,37 @@ def process_start(name: str) -> dict[str, float]:
     }
 
 
+SECTIONS = {
+    "derivation": lambda n, arguments: derivation(n),
+    "decision": lambda n, arguments: decision(n, arguments.decisions),
+    "planned": lambda n, arguments: planned(n, arguments.decisions),
+    "local_search": lambda n, arguments: local_search(
+        n, arguments.decisions, arguments.changes, arguments.descents
+    ),
+    "control_step_us": lambda n, arguments: control_step(n),
+}
+"""Each row of the report by section: what one size measures."""
+
+
+def in_own_process(section: str, links: int, arguments: argparse.Namespace) -> dict[str, object]:
+    """One section at one size in a new process (``--section``), so that what numba and
+    LLVM keep for one size is gone before the next; the row with that process's peak
+    RSS (``peak_rss_mb``)."""
+    command = [
+        sys.executable, __file__, "--section", section, "--size", str(links),
+        "--decisions", str(arguments.decisions), "--changes", str(arguments.changes),
+        "--descents", str(arguments.descents),
+        "--scenario", arguments.scenario,
+    ]  # fmt: skip
+    output = subprocess.run(command, capture_output=True, text=True, check=True).stdout
+    row: dict[str, object] = json.loads(output.splitlines()[-1])
+    return row
+
+
+def peak_rss_mb(who: int = resource.RUSAGE_SELF) -> float:
+    return resource.getrusage(who).ru_maxrss / 1024
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--json", action="store_true")
@@ -312,18 +363,32 @@ def main() -> None:
     parser.add_argument("--local-links", type=int, nargs="+", default=[8, 10, 12, 16, 20, 30])
     parser.add_argument("--planned-links", type=int, nargs="+", default=[6, 10])
     parser.add_argument("--changes", type=int, default=1, help="local search radius k")
+    parser.add_argument(
+        "--descents",
+        type=int,
+        default=1,
+        help="local searches per decision ([controller] local_descents)",
+    )
     parser.add_argument("--decisions", type=int, default=3)
     parser.add_argument("--scenario", default=SCENARIO, help="a bundled scenario name")
+    parser.add_argument("--section", choices=sorted(SECTIONS), help=argparse.SUPPRESS)
+    parser.add_argument("--size", type=int, help=argparse.SUPPRESS)
     arguments = parser.parse_args()
     globals()["SCENARIO"] = arguments.scenario
+    if arguments.section is not None:  # one row, in this process (see in_own_process)
+        row = SECTIONS[arguments.section](arguments.size, arguments)
+        print(json.dumps({**row, "peak_rss_mb": peak_rss_mb()}))
+        return
+    sizes = {
+        "derivation": (6, 10, 20),
+        "decision": arguments.links,
+        "planned": arguments.planned_links,
+        "local_search": arguments.local_links,
+        "control_step_us": (6, 10, 20, 30),
+    }
     report: dict[str, object] = {
-        "derivation_s": [derivation(n) for n in (6, 10, 20)],
-        "decision": [decision(n, arguments.decisions) for n in arguments.links],
-        "planned": [planned(n, arguments.decisions) for n in arguments.planned_links],
-        "local_search": [
-            local_search(n, arguments.decisions, arguments.changes) for n in arguments.local_links
-        ],
-        "control_step_us": [control_step(n) for n in (6, 10, 20, 30)],
+        section: [in_own_process(section, n, arguments) for n in sizes[section]]
+        for section in SECTIONS
     }
     experiment = build_experiment(scenario(6, 120.0))
     run_experiment(experiment, "optimal")  # compile or load the kernels first
@@ -338,7 +403,8 @@ def main() -> None:
         [d.to_mode for d in run.result.decisions] == [d.to_mode for d in numpy_run.result.decisions]
     )
     report.update(process_start(SCENARIO))
-    report["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    # the largest of this process and every size's own (each row has its process's)
+    report["peak_rss_mb"] = max(peak_rss_mb(), peak_rss_mb(resource.RUSAGE_CHILDREN))
     if arguments.json:
         print(json.dumps(report, indent=2))
         return

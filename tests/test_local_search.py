@@ -22,7 +22,7 @@ from hybridkit import (
     SupportPolygonGuard,
     Transition,
 )
-from hybridkit.errors import ParameterError, UnknownModeError
+from hybridkit.errors import NoFeasibleModeError, ParameterError, UnknownModeError
 
 SPACE = ModeSpace(9, min_active=3)  # 466 modes: the 10-link snake's eq. (4) count
 
@@ -136,3 +136,48 @@ def test_local_search_over_every_row_is_the_exact_search(train_model, offsets, c
     assert set(found.costs) == set(expected.costs)
     for candidate, cost in expected.costs.items():
         assert found.costs[candidate] == pytest.approx(cost, rel=1e-9)
+
+
+def test_descents_search_again_around_the_best_mode_found(train_model):
+    """changes = 1 from a mode with three axles down reaches only it and all four down;
+    where all four down is the best, a second search adds its neighbours (the other
+    three-axle modes, switches from the current mode) and is the exhaustive search over
+    every mode; a search never chooses worse than the one before."""
+    space = train_space()
+    guards = (SupportPolygonGuard(train_model), DeterminantGuard(0.02))
+    system = train_system(train_model, obstacle_velocity=(0.02, -0.01), flow_guards=guards)
+    prediction = PredictionSettings(1.0, 0.1)
+    once = LocalSearchScheduler(prediction, changes=1, random_candidates=0)
+    again = LocalSearchScheduler(prediction, changes=1, random_candidates=0, descents=3)
+    exhaustive = ExhaustiveScheduler(prediction)
+    rng = np.random.default_rng(5)
+    moved = 0
+    for _ in range(24):
+        current = space.mode(int(rng.integers(2, space.count + 1)))  # three axles down
+        assert len(current.active) == 3
+        q = np.array(TRAIN_START) + rng.uniform(-0.2, 0.2, 7)
+        context = DecisionContext(q, 0.7, current, current)
+        try:
+            first = once.decide(system, context, np.random.default_rng(0))
+        except NoFeasibleModeError:  # the current mode fails too: so does every search
+            with pytest.raises(NoFeasibleModeError):
+                again.decide(system, context, np.random.default_rng(0))
+            continue
+        found = again.decide(system, context, np.random.default_rng(0))
+        assert {m.number for m in first.candidates} == {1, current.number}
+        if first.fallback or first.chosen != space.mode(1):
+            assert found.candidates == first.candidates  # the best stayed: no second search
+            assert found.chosen == first.chosen
+            continue
+        moved += 1
+        reference = exhaustive.decide(system, context, np.random.default_rng(0))
+        assert set(found.candidates) == set(system.graph.successors(current)) | {current}
+        assert found.chosen == reference.chosen
+        assert found.chosen_cost == pytest.approx(reference.chosen_cost, rel=1e-12)
+        assert found.chosen_cost <= first.chosen_cost
+    assert moved >= 2
+
+
+def test_descents_below_one_are_refused():
+    with pytest.raises(ParameterError, match="descents must be an integer >= 1, got 0"):
+        LocalSearchScheduler(PredictionSettings(1.0, 0.1), descents=0)

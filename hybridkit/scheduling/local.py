@@ -14,6 +14,12 @@ evaluates them with
 [`PrunedExactScheduler`][hybridkit.scheduling.pruned.PrunedExactScheduler]'s lattice
 pruning and batched prediction. With ``changes`` at least the number of free rows, and a
 graph that allows every switch, it is the exact search.
+
+With ``descents`` > 1 the search then moves: the modes within ``changes`` rows of the
+best candidate found (still switches from the current mode the graph allows) join the
+candidates, and the search runs again over all of them, until the best stays where it
+was or ``descents`` searches have run. Each search is over every candidate so far, so
+the choice is never worse than the first search's.
 """
 
 from __future__ import annotations
@@ -44,6 +50,8 @@ class LocalSearchScheduler:
         cost_is_nonnegative: Allow branch and bound (only valid for ``V >= 0``).
         keep_current: As for
             [`ExhaustiveScheduler`][hybridkit.scheduling.exhaustive.ExhaustiveScheduler].
+        descents: Searches at most per decision, each from the best mode of the one
+            before (see the module docstring); 1, one search around the current mode.
     """
 
     settings: PredictionSettings
@@ -51,13 +59,15 @@ class LocalSearchScheduler:
     random_candidates: int = 4
     cost_is_nonnegative: bool = False
     keep_current: bool = True
+    descents: int = 1
     _search: PrunedExactScheduler = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        for name in ("changes", "random_candidates"):
+        for name in ("changes", "random_candidates", "descents"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ParameterError(f"{name} must be an integer >= 0, got {value!r}")
+            least = 1 if name == "descents" else 0
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise ParameterError(f"{name} must be an integer >= {least}, got {value!r}")
         search = PrunedExactScheduler(
             self.settings, self.cost_is_nonnegative, keep_current=self.keep_current
         )
@@ -83,6 +93,25 @@ class LocalSearchScheduler:
     def decide(
         self, system: HybridSystem, context: DecisionContext, rng: np.random.Generator
     ) -> Decision:
-        """The feasible candidate of least predicted cost."""
+        """The feasible candidate of least predicted cost (after at most ``descents``
+        searches)."""
         candidates = self.candidates(system.modes, system.graph, context.current, rng)
-        return self._search.decide_among(system, context, candidates)
+        decision = self._search.decide_among(system, context, candidates)
+        seen = {mode.number: mode for mode in candidates}
+        for _ in range(self.descents - 1):
+            if decision.fallback:
+                break
+            best = decision.chosen
+            near = [
+                mode
+                for mode in modes_within_changes(system.modes, best, self.changes)
+                if mode.number not in seen and system.graph.allows(context.current, mode)
+            ]
+            if not near:
+                break
+            seen.update((mode.number, mode) for mode in near)
+            every = tuple(seen[number] for number in sorted(seen))
+            decision = self._search.decide_among(system, context, every)
+            if decision.chosen == best:
+                break
+        return decision

@@ -214,6 +214,7 @@ class Experiment:
             random_candidates=controller.local_random,
             cost_is_nonnegative=True,
             keep_current=keep,
+            descents=controller.local_descents,
         )
 
     def planner(self, keep_current: bool = True) -> PlannedScheduler:

@@ -171,6 +171,12 @@ class ControllerSection:
     local_random: int = setting(
         4, help="random modes added per local decision", kind="integer", minimum=0
     )
+    local_descents: int = setting(
+        1,
+        help="local searches per decision, each around the best mode of the one before",
+        kind="integer",
+        minimum=1,
+    )
     transition_aware: bool = setting(
         True,
         help="eq. (5) and eq. (13) follow the wheels the plant has down",
