@@ -63,10 +63,15 @@ def runs_compiled(system: HybridSystem) -> bool:
             (the message names why, as
             [`backend_report`][hybridkit.system.HybridSystem.backend_report] does).
     """
+    return _compiles(system) and not _compiling_elsewhere()
+
+
+def _compiles(system: HybridSystem) -> bool:
+    """Whether ``system``'s backend report says numba (a compile elsewhere aside)."""
     report = system.backend_report()
     if report.requested == "numba" and report.backend != "numba":
         raise ParameterError(f"backend = 'numba' cannot compile this system: {report.reason}")
-    return report.backend == "numba" and not _compiling_elsewhere()
+    return report.backend == "numba"
 
 
 _BACKGROUND: list[BackgroundCompilation] = []
@@ -75,8 +80,8 @@ _SWITCH = threading.RLock()
 
 
 def compile_in_background(systems: Sequence[HybridSystem]) -> BackgroundCompilation | None:
-    """Compile the kernels of those of ``systems`` that run compiled and are not in
-    numba's cache in another process
+    """Compile the kernels of those of ``systems`` that run compiled and are neither in
+    numba's cache nor being compiled by an earlier call, in another process
     ([`BackgroundCompilation`][hybridkit.kernels.background.BackgroundCompilation]),
     and run this process on numpy until that is done (see the module doc); None where
     there is nothing to compile (the caller then calls
@@ -90,11 +95,17 @@ def compile_in_background(systems: Sequence[HybridSystem]) -> BackgroundCompilat
     process stays on numpy. One that was cancelled is as if it had never begun: the
     next call that runs compiled compiles here.
     """
-    missing = [system for system in systems if runs_compiled(system) and not _cached(system)]
-    if not missing:
-        return None
-    compilation = BackgroundCompilation(missing, warm_up)
     with _SWITCH:
+        pending = {compiled_prediction.kernels_of(s) for c in _BACKGROUND for s in c.systems}
+        missing: dict[tuple[object, ...], HybridSystem] = {}
+        for system in systems:
+            if _compiles(system) and not _cached(system):
+                kernels = compiled_prediction.kernels_of(system)
+                if kernels not in pending:  # one compile per kernel module
+                    missing.setdefault(kernels, system)
+        if not missing:
+            return None
+        compilation = BackgroundCompilation(list(missing.values()), warm_up)
         _BACKGROUND.append(compilation)
     return compilation
 

@@ -143,3 +143,16 @@ def test_a_cancelled_compile_stops_its_process(train_model, empty_kernel_cache):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # cancelled is not failed: no warning
         assert runs_compiled(system)  # and not left on numpy
+
+
+def test_kernels_already_compiling_are_not_compiled_twice(train_model, empty_kernel_cache):
+    """A second call for another system with the same kernels (a command line building
+    its experiment again for its next run) starts no second process."""
+    system, _ = train_run(train_model, None)
+    twin, _ = train_run(train_model, None)
+    assert twin is not system
+    first = compile_in_background([system, twin])
+    assert first is not None
+    assert len(first.systems) == 1  # one compile per kernel module
+    assert compile_in_background([twin]) is None
+    first.cancel()

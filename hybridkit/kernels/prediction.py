@@ -234,6 +234,14 @@ def _parameters(plan: KernelPlan, times: FloatArray) -> FloatArray:
     return result
 
 
+def kernels_of(system: HybridSystem) -> tuple[object, ...]:
+    """What names ``system``'s kernel modules (two systems with the same answer share
+    them): its model and the structures of its prediction's and its closed loop's
+    plans."""
+    frozen = kernel_plan(system, system.cost.predicted(0.0, "frozen"))
+    return (system.model.key, frozen.structure, kernel_plan(system, system.cost).structure)
+
+
 def kernels_cached(system: HybridSystem) -> bool:
     """Whether numba's on-disk cache holds every entry point
     [`warm_up`][hybridkit.kernels.prediction.warm_up] runs for ``system`` (so that

@@ -42,54 +42,63 @@ class CommandLineKernels:
     def __init__(self, program: str, loudness: int = 0, stream: TextIO | None = None) -> None:
         self.program, self.loudness = program, loudness
         self.stream = stream
-        self.compilation: BackgroundCompilation | None = None
+        self.compilations: list[BackgroundCompilation] = []
         self._said_done = False
 
     def _say(self, text: str) -> None:
         if self.loudness >= 0:
             print(f"{self.program}: {text}", file=self.stream or sys.stderr, flush=True)
 
-    def prepare(self, systems: Sequence[HybridSystem]) -> None:
-        """Before a run of ``systems``: load their kernels, or (the command's first
-        compile) start compiling them in the background, saying so."""
-        if self.compilation is None:
-            self.compilation = compile_in_background(systems)
-            if self.compilation is not None:
+    def prepare(self, systems: Sequence[HybridSystem], schedulers: Sequence[object] = ()) -> None:
+        """Before a run of ``systems``: load their kernels, or start compiling in the
+        background what numba's cache lacks (saying so the first time). A planner among
+        the run's ``schedulers`` predicts with a system of its own
+        (``planning_system``): prepared too."""
+        systems = list(systems)
+        for scheduler in schedulers:
+            planning = getattr(scheduler, "planning_system", None)
+            if callable(planning):
+                systems.extend(planning(system) for system in list(systems))
+        compilation = compile_in_background(systems)
+        if compilation is not None:
+            if not self.compilations:
                 self._say(
                     "compiling kernels for this robot in the background (once; later runs "
                     "load them); simulating with numpy meanwhile"
                 )
+            self.compilations.append(compilation)
         for system in systems:  # loads them (nothing while a compile runs elsewhere)
             warm_up(system)
 
     def after_run(self) -> None:
-        """After a run: say when its compile finished, if it did (the run went on
+        """After a run: say when its compiles finished, if they did (the run went on
         compiled from then)."""
-        compilation = self.compilation
-        if compilation is None or self._said_done or not compilation.done():
+        compilations = self.compilations
+        if not compilations or self._said_done or not all(c.done() for c in compilations):
             return
         self._said_done = True
-        seconds = compilation.finished_after_s or 0.0
-        if compilation.error is None:
-            self._say(f"kernels compiled in {seconds:.0f} s, in the background")
-        else:
-            self._say(f"the kernels' background compile failed: {compilation.error}")
+        failed = [c.error for c in compilations if c.error is not None]
+        if failed:
+            self._say(f"the kernels' background compile failed: {failed[0]}")
+            return
+        seconds = max(c.finished_after_s or 0.0 for c in compilations)
+        self._say(f"kernels compiled in {seconds:.0f} s, in the background")
 
     def finish(self) -> None:
         """After the command's last run: wait for a compile still going (later runs
         load what it compiles), saying so; Ctrl-C skips the wait."""
-        compilation = self.compilation
-        if compilation is None:
-            return
-        if not compilation.done():
+        running = [c for c in self.compilations if not c.done()]
+        if running:
             self._say(
                 "finishing the kernels' compile for later runs (Ctrl-C skips it; the "
                 "next run would compile again) ..."
             )
             try:
-                compilation.wait()
+                for compilation in running:
+                    compilation.wait()
             except KeyboardInterrupt:
-                compilation.cancel()
+                for compilation in running:
+                    compilation.cancel()
                 self._say("kernel compile skipped")
                 self._said_done = True
                 return
@@ -104,5 +113,5 @@ class CommandLineKernels:
         error: BaseException | None,
         traceback: TracebackType | None,
     ) -> None:
-        if self.compilation is not None:
-            self.compilation.cancel()  # nothing once it has finished
+        for compilation in self.compilations:
+            compilation.cancel()  # nothing once it has finished

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from hybridkit import (
+    CommandLineKernels,
     SimulationResult,
     add_command,
     command_parser,
@@ -84,10 +85,15 @@ def simulate_command(arguments: argparse.Namespace) -> int:
     experiment = build_experiment(scenario)
     if verbosity(arguments) > 0:
         print(f"backend: {experiment.system.backend_report()}")
-    run, interrupted = _run(experiment, arguments.strategy)
-    line = _line(write_run(run, out))
-    if verbosity(arguments) >= 0:
-        print(line)
+    with CommandLineKernels("hybridkit-rover", verbosity(arguments)) as kernels:
+        kernels.prepare([experiment.system], [experiment.scheduler(arguments.strategy)])
+        run, interrupted = _run(experiment, arguments.strategy)
+        kernels.after_run()
+        line = _line(write_run(run, out))
+        if verbosity(arguments) >= 0:
+            print(line)
+        if not interrupted:
+            kernels.finish()
     return INTERRUPTED if interrupted else 0
 
 
@@ -96,15 +102,20 @@ def compare_command(arguments: argparse.Namespace) -> int:
     out = prepare_output(arguments.out)
     experiment = build_experiment(scenario)
     rows = []
-    for strategy in STRATEGIES:
-        run, interrupted = _run(experiment, strategy)
-        summary = write_run(run, out / strategy)
-        rows.append(summary)
-        if verbosity(arguments) >= 0:
-            print(_line(summary))
-        if interrupted:
-            break
-    (out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
+    with CommandLineKernels("hybridkit-rover", verbosity(arguments)) as kernels:
+        kernels.prepare([experiment.system], [experiment.scheduler(s) for s in STRATEGIES])
+        for strategy in STRATEGIES:
+            run, interrupted = _run(experiment, strategy)
+            kernels.after_run()
+            summary = write_run(run, out / strategy)
+            rows.append(summary)
+            if verbosity(arguments) >= 0:
+                print(_line(summary))
+            if interrupted:
+                break
+        (out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
+        if not interrupted:
+            kernels.finish()
     return INTERRUPTED if interrupted else 0
 
 
