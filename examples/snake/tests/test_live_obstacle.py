@@ -144,9 +144,10 @@ def run_with_stream(scenario, obstacle, duration, measured_pose=False, **faults)
                     emulator.servos[servo_id].position = float(steps)
                     emulator.servos[servo_id].set("present_position", steps)
                     emulator.servos[servo_id].set("goal_position", steps)
-                # 10 attempts per read: these runs end by the obstacle's faults, and a
-                # loaded machine's emulator may answer a read late (a lost reply to the SDK)
-                bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=10)
+                # 30 attempts per read (about 1 s): these runs end by the obstacle's
+                # faults, and a loaded machine's emulator may answer late (a lost reply
+                # to the SDK); a clean-clone CI run lost servo 1 after 10 attempts here
+                bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=30)
                 try:
                     source = measured.pose if measured_pose else SimulatedPoseSource(pose)
                     run = run_hardware(experiment, bus, source, duration, homing=None)
