@@ -22,13 +22,21 @@ safe:
 shell's convention, ``128 + signal number`` (130 for Ctrl-C, 143 for SIGTERM, 129 for
 SIGHUP). Signals can only be handled in the main thread; installed elsewhere,
 [`StopSignals`][hybridkit.stop_signals.StopSignals] does nothing.
+
+A helper process (a decision worker, a background compile) calls
+[`die_with_parent`][hybridkit.stop_signals.die_with_parent], so that it stops when the
+process that started it ends, however that ends.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import os
 import signal
+import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 from types import FrameType
 from typing import Any
@@ -160,3 +168,31 @@ def forget_in_child() -> None:
     """In a forked worker: drop the parent's stop handling, whose handlers would raise
     the parent's stop request in a process that has no robot to stop."""
     _ACTIVE.clear()
+
+
+_PR_SET_PDEATHSIG = 1
+"""``prctl`` option: the signal this process gets when its parent dies (Linux)."""
+
+
+def die_with_parent(parent: int) -> None:
+    """End this process when ``parent`` ends, however it ends (SIGKILL included).
+
+    On Linux the kernel sends SIGKILL on the parent's death (``prctl(PR_SET_PDEATHSIG)``);
+    elsewhere a daemon thread checks every 0.2 s that the parent is still the parent. A
+    parent that died before this call is caught by the same check, at once.
+    """
+    if os.getppid() != parent:
+        os._exit(1)
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
+            if os.getppid() != parent:  # died between the check and the prctl
+                os._exit(1)
+            return
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.2)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()

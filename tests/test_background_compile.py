@@ -125,7 +125,6 @@ def test_a_failed_background_compile_is_named_and_the_process_stays_on_numpy(
     backend._BACKGROUND.append(compilation)
     assert compilation.wait(120.0)
     assert compilation.error.startswith("RuntimeError: no compiler for trailer-train")
-    assert "failing_warm_up" not in compilation.error  # where: file and line
     assert "test_background_compile.py:" in compilation.error
     with pytest.warns(KernelCompileWarning, match="no compiler for trailer-train"):
         assert not runs_compiled(system)

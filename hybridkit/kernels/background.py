@@ -11,14 +11,14 @@ says how a run switches).
 
 The compiling process ignores Ctrl-C (the run that started it decides what an interrupt
 means, and [`cancel`][hybridkit.kernels.background.BackgroundCompilation.cancel]s it) and
-exits by itself when this process ends, however it ends: it watches a pipe whose other
-end only this process holds. numba writes each cache file to a temporary name and
-renames it, so a compile cut short leaves no half-written file.
+exits by itself when this process ends, however it ends
+([`die_with_parent`][hybridkit.stop_signals.die_with_parent]). numba writes each cache
+file to a temporary name and renames it, so a compile cut short leaves no half-written
+file.
 """
 
 from __future__ import annotations
 
-import contextlib
 import multiprocessing
 import os
 import signal
@@ -29,6 +29,7 @@ from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
 from typing import Any
 
+from hybridkit.stop_signals import die_with_parent
 from hybridkit.system import HybridSystem
 
 __all__ = ["CANCELLED", "BackgroundCompilation"]
@@ -57,16 +58,14 @@ class BackgroundCompilation:
         self.error: str | None = None
         context = multiprocessing.get_context("spawn")
         self._results, results = context.Pipe(duplex=False)
-        lifeline, self._lifeline = context.Pipe(duplex=False)
         self._process = context.Process(
             target=_compile_all,
-            args=(self.systems, warm_up, results, lifeline),
+            args=(self.systems, warm_up, results, os.getpid()),
             name="hybridkit-kernel-compile",
             daemon=True,
         )
         self._process.start()
-        results.close()  # the child's ends: this process keeps only its own
-        lifeline.close()
+        results.close()  # the child's end: this process keeps only its own
         self._lock = threading.Lock()
 
     def done(self) -> bool:
@@ -79,11 +78,6 @@ class BackgroundCompilation:
                 return False
             self._collect()
             return True
-
-    @property
-    def succeeded(self) -> bool:
-        """Whether the compile ended and every system's kernels are in the cache."""
-        return self.done() and self.error is None
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until the compile ends or ``timeout`` seconds pass; whether it ended."""
@@ -116,18 +110,17 @@ class BackgroundCompilation:
         self.error = message
         self.finished_after_s = time.monotonic() - self.started
         self._results.close()
-        self._lifeline.close()
 
 
 def _compile_all(
     systems: tuple[HybridSystem, ...],
     warm_up: Callable[[HybridSystem], None],
     results: Connection,
-    lifeline: Connection,
+    parent: int,
 ) -> None:
     """The child: compile, answer None or the error's text, exit."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent's run handles Ctrl-C
-    threading.Thread(target=_exit_with_parent, args=(lifeline,), daemon=True).start()
+    die_with_parent(parent)
     try:
         for system in systems:
             warm_up(system)
@@ -139,10 +132,3 @@ def _compile_all(
         )
         return
     results.send(None)
-
-
-def _exit_with_parent(lifeline: Connection) -> None:
-    """Wait on a pipe nothing is sent on: its end closes when the parent ends."""
-    with contextlib.suppress(EOFError, OSError):
-        lifeline.recv()
-    os._exit(1)

@@ -25,6 +25,7 @@ from typing import TextIO
 
 from hybridkit.backend import compile_in_background, warm_up
 from hybridkit.kernels.background import BackgroundCompilation
+from hybridkit.scheduling.decision import predicting_systems
 from hybridkit.system import HybridSystem
 
 __all__ = ["CommandLineKernels"]
@@ -54,11 +55,15 @@ class CommandLineKernels:
         background what numba's cache lacks (saying so the first time). A planner among
         the run's ``schedulers`` predicts with a system of its own
         (``planning_system``): prepared too."""
-        systems = list(systems)
-        for scheduler in schedulers:
-            planning = getattr(scheduler, "planning_system", None)
-            if callable(planning):
-                systems.extend(planning(system) for system in list(systems))
+        systems = [
+            *systems,
+            *(
+                predicting
+                for scheduler in schedulers
+                for system in systems
+                for predicting in predicting_systems(system, scheduler)[1:]
+            ),
+        ]
         compilation = compile_in_background(systems)
         if compilation is not None:
             if not self.compilations:

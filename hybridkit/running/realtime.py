@@ -54,7 +54,7 @@ from hybridkit.running.hybrid_loop import (
     stop_guard_reason,
 )
 from hybridkit.running.pose_sources import PoseSource, checked_pose
-from hybridkit.scheduling.decision import ModeScheduler
+from hybridkit.scheduling.decision import ModeScheduler, predicting_systems
 from hybridkit.stop_signals import StopSignals
 from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray, positive_float
@@ -352,10 +352,8 @@ def _run_until_stopped(
     while True:
         try:
             if outcome is None:
-                warm_up(system)  # compile or load the kernels before anything moves
-                planning = getattr(scheduler, "planning_system", None)
-                if callable(planning):  # a planner predicts with guards of its own
-                    warm_up(planning(system))
+                for predicting in predicting_systems(system, scheduler):
+                    warm_up(predicting)  # compile or load the kernels before anything moves
                 plant.start(initial_mode, system.reference.value(0.0))
                 ended = run_hybrid_loop(
                     system,

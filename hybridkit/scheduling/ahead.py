@@ -19,7 +19,7 @@ any scheduler:
 The worker holds its own copy of the system and the wrapped scheduler (sent once,
 pickled), so the decision runs beside the loop, not in it. A worker process dies with
 the loop's process, however that ends (SIGKILL included:
-[`die_with_parent`][hybridkit.scheduling.ahead.die_with_parent]), and ignores Ctrl-C,
+[`die_with_parent`][hybridkit.stop_signals.die_with_parent]), and ignores Ctrl-C,
 which the loop's process handles. Close the scheduler
 ([`AheadOfTimeScheduler.close`][hybridkit.scheduling.ahead.AheadOfTimeScheduler.close],
 or use it as a context manager) to stop the worker.
@@ -27,12 +27,9 @@ or use it as a context manager) to stop the worker.
 
 from __future__ import annotations
 
-import ctypes
 import multiprocessing
 import os
 import signal
-import sys
-import threading
 import time
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import replace
@@ -49,15 +46,13 @@ from hybridkit.scheduling.decision import (
     DecisionContext,
     ModeScheduler,
     first_switch_violation,
+    predicting_systems,
 )
 from hybridkit.system import HybridSystem
 
 WorkerKind = Literal["process", "thread"]
 
 _WORKER: dict[str, Any] = {}
-
-_PR_SET_PDEATHSIG = 1
-"""``prctl`` option: the signal this process gets when its parent dies (Linux)."""
 
 
 def _install(
@@ -72,37 +67,11 @@ def _install(
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the loop's process
         if hasattr(signal, "SIGHUP"):
             signal.signal(signal.SIGHUP, signal.SIG_DFL)
-        die_with_parent(parent)
+        stop_signals.die_with_parent(parent)
         predict_serially()  # and leaves the loop's core to the loop
     _WORKER.update(system=system, inner=inner, settings=settings)
-    warm_up(system)
-    planning = getattr(inner, "planning_system", None)
-    if callable(planning):  # a planner predicts with guards of its own: their module too
-        warm_up(planning(system))
-
-
-def die_with_parent(parent: int) -> None:
-    """End this process when ``parent`` ends, however it ends (SIGKILL included).
-
-    On Linux the kernel sends SIGKILL on the parent's death (``prctl(PR_SET_PDEATHSIG)``);
-    elsewhere a daemon thread checks every 0.2 s that the parent is still the parent. A
-    parent that died before this call is caught by the same check, at once.
-    """
-    if os.getppid() != parent:
-        os._exit(1)
-    if sys.platform.startswith("linux"):
-        libc = ctypes.CDLL(None, use_errno=True)
-        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
-            if os.getppid() != parent:  # died between the check and the prctl
-                os._exit(1)
-            return
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(0.2)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+    for predicting in predicting_systems(system, inner):  # a planner's own guards too
+        warm_up(predicting)
 
 
 def _ready() -> None:
@@ -175,8 +144,7 @@ class AheadOfTimeScheduler:
     def planning_system(self, system: HybridSystem) -> HybridSystem:
         """The system the wrapped scheduler predicts with (what to warm up before a run
         starts its clock): its own ``planning_system`` where it has one."""
-        planning = getattr(self.inner, "planning_system", None)
-        return planning(system) if callable(planning) else system
+        return predicting_systems(system, self.inner)[-1]
 
     def start(self, system: HybridSystem) -> None:
         """Start the worker now and wait until it is ready (its kernels loaded).

@@ -111,6 +111,14 @@ class ModeScheduler(Protocol):
         ...
 
 
+def predicting_systems(system: HybridSystem, scheduler: object) -> tuple[HybridSystem, ...]:
+    """``system`` and, for a scheduler that predicts with a system of its own (a
+    planner's ``planning_system``: the system with the planner's guards), that one too:
+    the systems whose kernels a run of ``scheduler`` needs."""
+    planning = getattr(scheduler, "planning_system", None)
+    return (system, planning(system)) if callable(planning) else (system,)
+
+
 def first_switch_violation(
     system: HybridSystem, context: DecisionContext, target: Mode
 ) -> GuardViolation | None:

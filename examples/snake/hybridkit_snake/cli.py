@@ -74,12 +74,11 @@ def _run(
     if kernels.loudness > 0:
         print(f"{label}: backend {experiment.system.backend_report()}", file=sys.stderr)
     chosen: Strategy = strategy or scenario.simulation.strategy
-    systems = [experiment.system]
     duration = scenario.simulation.duration
-    if chosen == "planned":  # its predictions check more guards: a module of their own
-        systems.append(experiment.planner().planning_system(experiment.system))
+    if chosen == "planned":  # time to reach the path's end
         duration *= scenario.planner.time_allowance
-    kernels.prepare(systems)
+    # a planner's predictions check more guards: a module of their own, prepared too
+    kernels.prepare([experiment.system], [experiment.scheduler(chosen)])
     bar, update = _progress_bar(duration, label, kernels.loudness)
     try:
         return run_experiment(experiment, chosen, update), False
