@@ -206,6 +206,49 @@ def test_a_stop_guard_stops_the_robot(train_model):
     assert actuators.stops == 1
 
 
+class PoseStaleFrom:
+    """Odometry whose samples are 10 s old from its ``stale_from``-th read on."""
+
+    def __init__(self, inner, stale_from: int) -> None:
+        self.inner, self.stale_from, self.reads = inner, stale_from, 0
+
+    def read(self, t, phi, mode):
+        self.reads += 1
+        sample = self.inner.read(t, phi, mode)
+        return PoseSample(sample.w, sample.time - (10.0 if self.reads >= self.stale_from else 0))
+
+
+@pytest.mark.parametrize("driver_stopped", [True, False])
+def test_a_stale_pose_names_the_robots_own_fault_first_when_its_joints_are_silent_too(
+    train_model, driver_stopped
+):
+    """A driver that stops silences every stream it publishes; the loop reads the joints
+    before the pose, so which it finds stale first is a matter of scheduling. The
+    reason leads with the robot's own fault when the joints are silent too."""
+    system, q0, _, _ = realtime_run(train_model)
+    fault = HardwareError("the joint state is 3.0 s old: the robot's driver stopped")
+    # pose read 50 is stale; joint read 51 (the loop's check after it) fails or not
+    actuators = IdealActuators(q0[3:], fail_at=51 if driver_stopped else None, failure=fault)
+    clock = Clock()
+    mode = train_space().mode(2)
+    with pytest.raises(HardwareError) as raised:
+        run_realtime(
+            system,
+            FixedScheduler(mode),
+            actuators,
+            PoseStaleFrom(OdometryPoseSource(system.model, q0[:3]), 50),
+            mode,
+            RealTimeSettings(2.0, 1.0, rate=256.0, velocity_limit=10.0),
+            clock=clock,
+            sleep=clock.sleep,
+        )
+    stale = "PoseStaleFrom's pose is 10.000 s old at t = 100.188 s (at most 0.100 s allowed)"
+    expected = f"{fault.reason}; and {stale}" if driver_stopped else stale
+    assert raised.value.reason == expected
+    assert actuators.stops == 1
+    assert raised.value.run.cycles == 48  # read 1 served the decision, 2-49 the cycles
+
+
 @pytest.mark.parametrize("duration", [0.0, -1.0, float("nan"), float("inf")])
 def test_durations_that_cannot_finish_are_refused(duration):
     with pytest.raises((ParameterError, NonFiniteValueError), match="duration"):

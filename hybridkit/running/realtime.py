@@ -24,7 +24,9 @@ other exception, Ctrl-C, SIGTERM or SIGHUP), with
 [`Actuators.stop`][hybridkit.running.realtime.Actuators.stop] (torque off); the samples
 gathered up to then are kept in the
 [`RealTimeRun`][hybridkit.running.realtime.RealTimeRun], returned or carried by the
-error raised.
+error raised. A run ended by a stale pose or measurement reads the joints once more, and
+its reason leads with the robot's own fault if they have gone quiet too (a driver that
+stops silences every stream it publishes).
 """
 
 from __future__ import annotations
@@ -41,7 +43,14 @@ import numpy as np
 from hybridkit import stop_signals
 from hybridkit.backend import guard_margin, warm_up
 from hybridkit.control.switching import SwitchingController
-from hybridkit.errors import HardwareError, HybridkitError, ParameterError, StopRequestedError
+from hybridkit.errors import (
+    HardwareError,
+    HybridkitError,
+    MeasurementError,
+    ParameterError,
+    PoseError,
+    StopRequestedError,
+)
 from hybridkit.guards.base import FlowGuard
 from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.modes.space import Mode
@@ -349,9 +358,13 @@ def _run_until_stopped(
     the loop repeats until ``signals`` is stopping, so a signal landing while the first
     ending is handled cannot escape before the robot is stopped."""
     outcome: tuple[str, bool] | None = None
+    ask_the_robot = False
     while True:
         try:
-            if outcome is None:
+            if ask_the_robot and outcome is not None:  # in the try: a signal keeps it
+                ask_the_robot = False
+                outcome = (_with_robot_fault(plant.actuators, outcome[0]), False)
+            elif outcome is None:
                 for predicting in predicting_systems(system, scheduler):
                     warm_up(predicting)  # compile or load the kernels before anything moves
                 plant.start(initial_mode, system.reference.value(0.0))
@@ -372,6 +385,18 @@ def _run_until_stopped(
             completed = outcome == ("", False)
             if outcome is None or (completed and isinstance(error, StopRequestedError)):
                 outcome = _ending(error)
+                ask_the_robot = isinstance(error, (PoseError, MeasurementError))
+
+
+def _with_robot_fault(actuators: Actuators, reason: str) -> str:
+    """``reason`` (a stale or missing pose or measurement) led by the robot's own fault
+    if its joints have gone quiet too: a driver that stops silences every stream it
+    publishes, and which of them the loop reads first is a matter of scheduling."""
+    try:
+        actuators.read()
+    except HardwareError as fault:
+        return f"{fault.reason}; and {reason}"
+    return reason
 
 
 def _ending(error: BaseException) -> tuple[str, bool]:
