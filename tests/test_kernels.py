@@ -265,6 +265,22 @@ def test_the_trailer_train_predicts_the_same_compiled(train_model):
     )
 
 
+def test_a_reference_stepping_aside_predicts_the_same_compiled(train_model):
+    """A planner's reference off the path (offset carried in, moving off until its
+    limit inside the horizon, the path's clock hurrying) gives the same predictions."""
+    from hybridkit import RetimedReference
+
+    system = train_system(train_model, flow_guards=[DeterminantGuard(0.05)])
+    aside = RetimedReference(system.reference, 0.0, 0.0, 2.0, 0.0, 10.0, (0.004, -0.01), 0.03, 0.02)
+    same_predictions(
+        system.with_reference(aside),
+        np.array(TRAIN_START),
+        0.0,
+        tuple(train_space()),
+        PredictionSettings(2.0, 0.1),
+    )
+
+
 def test_an_unknown_backend_is_refused(train_model):
     with pytest.raises(SystemDefinitionError, match="backend = 'fast', expected one of"):
         dataclasses.replace(train_system(train_model), backend="fast")

@@ -320,3 +320,162 @@ def test_the_lookahead_is_the_least_two_interval_cost_over_every_chain(capsule_m
 def test_a_lookahead_or_beam_that_is_no_positive_integer_is_refused(name, value):
     with pytest.raises(ParameterError, match=f"{name} = {value!r}, expected an integer >= 1"):
         PlannedScheduler(PredictionSettings(1.0, 0.1), **{name: value})
+
+
+# -- stepping aside from the path --------------------------------------------------------
+
+ASIDE = RetimedReference(
+    PATH, 4.0, 3.0, 2.0, 0.0, 10.0, offset=(0.003, 0.001), lateral_rate=0.01, lateral_limit=0.02
+)
+
+
+def test_a_reference_stepping_aside_moves_along_the_paths_normal_until_its_limit():
+    tangent = PATH.velocity[:2] / np.hypot(*PATH.velocity[:2])
+    normal = np.array([-tangent[1], tangent[0]])  # the path's left
+    np.testing.assert_allclose(ASIDE.normal, normal, atol=1e-15)
+    d0 = normal @ np.array([0.003, 0.001])
+    stops = 4.0 + (0.02 - d0) / 0.01  # where d reaches the limit
+    for t in (4.0, 4.7, 6.2, stops - 0.1, stops + 0.1, 7.4, 9.0):
+        d = min(d0 + 0.01 * (t - 4.0), 0.02)
+        offset = np.array([0.003, 0.001]) + normal * (d - d0)
+        np.testing.assert_allclose(ASIDE.offset_at(t), offset, atol=1e-15)
+        expected = PATH.value(ASIDE.progress(t))
+        expected[:2] += offset
+        np.testing.assert_allclose(ASIDE.value(t), expected, atol=1e-15)
+        h = 1e-6  # the rate against a central difference of the value
+        difference = (ASIDE.value(t + h) - ASIDE.value(t - h)) / (2 * h)
+        np.testing.assert_allclose(ASIDE.rate(t), difference, atol=1e-8)
+    np.testing.assert_array_equal(ASIDE.rate(9.0), np.zeros(3))  # the path's end and the limit
+    # the next interval starts where this one left the reference: continuous
+    later = RetimedReference(
+        PATH, 6.0, ASIDE.progress(6.0), -1.0, 0.0, 10.0, ASIDE.offset_at(6.0), -0.02, 0.02
+    )
+    np.testing.assert_allclose(later.value(6.0), ASIDE.value(6.0), atol=1e-15)
+    # the default: no offset, the path as retimed, bit for bit
+    plain = RetimedReference(PATH, 4.0, 3.0, 2.0, 0.0, 10.0)
+    np.testing.assert_array_equal(plain.value(5.0), PATH.value(5.0))
+    assert plain.offset_at(5.0) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("rate", [0.01, -0.004, 0.0])
+def test_the_lateral_distance_integral_is_the_quadrature_of_the_distance(rate):
+    from scipy.integrate import quad
+
+    aside = RetimedReference(
+        PATH, 4.0, 3.0, 1.0, offset=(0.003, 0.001), lateral_rate=rate, lateral_limit=0.02
+    )
+
+    def distance(t):
+        return abs(np.dot(aside.normal, aside.offset_at(t)))
+
+    d0 = float(np.dot(aside.normal, (0.003, 0.001)))
+    kinks = [4.0 - d0 / rate, 4.0 + (0.02 - d0) / rate] if rate else []  # crossing, stop
+    for start, end in ((4.0, 9.0), (4.5, 4.9), (4.0, 4.0)):
+        expected = quad(distance, start, end, points=[k for k in kinks if start < k < end],
+                        limit=400, epsabs=1e-13)[0]  # fmt: skip
+        assert aside.lateral_distance_integral(start, end) == pytest.approx(expected, abs=1e-13)
+
+
+def test_a_reference_or_planner_stepping_aside_refuses_what_it_cannot_follow():
+    at_rest = LinearReference([1.0, 2.0, 3.0], [0.0, 0.0, 0.5])
+    with pytest.raises(ParameterError, match=r"entries \(0, 1\) are at rest at s = 0 s"):
+        RetimedReference(at_rest, 0.0, 0.0, 1.0, lateral_rate=0.01)
+    with pytest.raises(ParameterError, match=r"lateral_limit = 0.0, expected a number > 0"):
+        RetimedReference(PATH, 0.0, 0.0, 1.0, lateral_limit=0.0)
+    with pytest.raises(ParameterError, match=r"offset = \(1.0,\), expected 2 numbers"):
+        RetimedReference(PATH, 0.0, 0.0, 1.0, offset=(1.0,))  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match=r"lateral_axes = \(1, 1\), expected two distinct"):
+        RetimedReference(PATH, 0.0, 0.0, 1.0, lateral_axes=(1, 1))
+    with pytest.raises(ParameterError, match=r"lateral_rate = inf, expected a finite number"):
+        RetimedReference(PATH, 0.0, 0.0, 1.0, lateral_rate=float("inf"))
+    with pytest.raises(ParameterError, match=r"lateral_rates = \[0.0, 0.0\] repeats a rate"):
+        PathSpeeds((1.0,), lateral_rates=(0.0, 0.0))
+    with pytest.raises(ParameterError, match=r"lateral_limit = -1.0, expected a number > 0"):
+        PathSpeeds((1.0,), lateral_limit=-1.0)
+    with pytest.raises(ParameterError, match=r"offset_weight = nan, expected a finite number"):
+        PlannedScheduler(PredictionSettings(1.0, 0.1), offset_weight=float("nan"))
+    # the motions of a planner, in the order ties are broken: nearest nominal, then none
+    motions = PathSpeeds((2.0, 1.0), lateral_rates=(0.01, 0.0, -0.01)).motions
+    assert motions == ((1.0, 0.0), (1.0, -0.01), (1.0, 0.01), (2.0, 0.0), (2.0, -0.01),
+                       (2.0, 0.01))  # fmt: skip
+
+
+def test_stepping_aside_is_the_least_j_over_every_triple_and_passes_an_obstacle_on_the_path(
+    capsule_model,
+):
+    """An obstacle at rest on the train's path: every pair along the path at twice the
+    speed meets it; stepping aside at 5 cm/s gets past. The decision is the least J over
+    every (mode, speed, lateral rate) with every guard, the offset priced in closed
+    form."""
+    from hybridkit import LinearMotion, ObstacleClearanceGuard, predict_batch
+
+    start = np.array(TRAIN_START)
+    tractor = capsule_model.unchecked.collision_ends(start)[0]
+    obstacle = LinearMotion(tractor + np.array([0.06, 0.0]), [0.0, 0.0])
+    guard = ObstacleClearanceGuard(capsule_model, obstacle, 0.01, safety=0.005)
+    system = train_system(capsule_model, flow_guards=(DeterminantGuard(0.03),))
+    settings = PredictionSettings(1.0, 0.1, "constant_velocity")
+    speeds = PathSpeeds((0.0, 1.0, 2.0), 0.0, 50.0, (-0.05, 0.0, 0.05), lateral_limit=0.1)
+    progress_weight, offset_weight = 0.05, 0.5
+    planner = PlannedScheduler(
+        settings, speeds, progress_weight, guards=(guard,), offset_weight=offset_weight
+    )
+    space = train_space()
+    context = DecisionContext(start, 0.0, space.mode(1), space.mode(1))
+    decision = planner.decide(system, context, np.random.default_rng(0))
+    planning = system.with_flow_guards((guard,))
+    allowed = [m for m in space if not decision.rejections.get(m) or
+               not decision.rejections[m].where.startswith("switch")]  # fmt: skip
+    triples = {}
+    for order, (speed, rate) in enumerate(speeds.motions):
+        reference = speeds.retimed(system.reference, 0.0, 0.0, speed, (0.0, 0.0), rate)
+        d = abs(rate) * 1.0  # |d| grows linearly from 0 over the 1 s horizon
+        priced = progress_weight * (1.0 - reference.progress(1.0)) + offset_weight * d / 2
+        for p in predict_batch(planning.with_reference(reference), start, 0.0, allowed, settings):
+            if p.feasible:
+                triples[(p.mode, speed, rate)] = (p.integral + priced, order)
+    held = {(speed, rate) for _, speed, rate in triples}
+    assert (2.0, 0.0) not in held  # along the path at twice the speed it meets the obstacle
+    assert (2.0, 0.05) in held  # aside, the train gets past
+    best = min(triples, key=lambda k: (triples[k][0], k[0].number, triples[k][1]))
+    assert best[2] != 0.0  # the planner steps aside
+    assert (decision.chosen, decision.path_speed, decision.lateral_rate) == best
+    assert decision.chosen_cost == pytest.approx(triples[best][0], rel=1e-12)
+    assert decision.reference.lateral_rate == best[2]
+    # the same decision with no lateral rate is the best pair along the path
+    along = PlannedScheduler(
+        settings, PathSpeeds((0.0, 1.0, 2.0), 0.0, 50.0), progress_weight, guards=(guard,)
+    ).decide(system, context, np.random.default_rng(0))
+    on_path = {k: v for k, v in triples.items() if k[2] == 0.0}
+    best_on_path = min(on_path, key=lambda k: (on_path[k][0], k[0].number, on_path[k][1]))
+    assert (along.chosen, along.path_speed, along.lateral_rate) == best_on_path
+    assert decision.chosen_cost < along.chosen_cost
+
+
+def test_a_planned_run_carries_its_offset_across_decisions_and_tracks_it(train_model, tmp_path):
+    """The only motion steps left at 2 cm/s up to 3 cm off the path: the offset grows
+    over two decisions and stops at the limit inside the second interval; eq. (7) holds
+    on the reference as stepped aside, and the records keep the lateral rate."""
+    system = train_system(train_model, cost=ZeroCost())
+    speeds = PathSpeeds((1.0,), lateral_rates=(0.02,), lateral_limit=0.03)
+    planner = PlannedScheduler(PredictionSettings(1.0, 0.1), speeds, offset_weight=1.0)
+    q0 = np.array(TRAIN_START) + np.array([0.03, -0.02, 0.04, 0, 0, 0, 0])
+    settings = SimulationSettings(duration=3.0, dt=0.1, switch_period=1.0)
+    result = simulate(system, planner, q0, train_space().mode(1), settings)
+    assert result.stopped_by == ""
+    assert [d.lateral_rate for d in result.decisions] == [0.02, 0.02, 0.02]
+    replayed = speeds.desired(system.reference, result.decisions, result.times)
+    for index in (5, 12, 15, 18, 25):
+        t = result.times[index]
+        desired = system.reference.value(t) + np.array([0.0, min(0.02 * t, 0.03), 0.0])
+        np.testing.assert_allclose(replayed[index], desired, atol=1e-15)  # from the records
+        expected = desired + np.exp(-t) * (q0[:3] - system.reference.value(0.0))
+        np.testing.assert_allclose(result.w[index], expected, atol=1e-5)
+    result.save_csv(tmp_path / "run.csv")
+    result.save_npz(tmp_path / "run.npz")
+    for loaded in (
+        SimulationResult.load_csv(tmp_path / "run.csv"),
+        SimulationResult.load_npz(tmp_path / "run.npz"),
+    ):
+        assert loaded.equals(result)
+        assert [d.lateral_rate for d in loaded.decisions] == [0.02, 0.02, 0.02]

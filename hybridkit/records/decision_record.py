@@ -30,6 +30,8 @@ class DecisionRecord:
             current mode was kept.
         path_speed: The path's clock rate a planner chose for the interval (1, the
             path as given, where the scheduler plans no motion).
+        lateral_rate: How fast a planner moved the reference off the path over the
+            interval (0 where it plans no motion).
     """
 
     time: float
@@ -46,6 +48,7 @@ class DecisionRecord:
     bounded: tuple[int, ...] = ()
     late: bool = False
     path_speed: float = 1.0
+    lateral_rate: float = 0.0
 
     @classmethod
     def from_decision(cls, decision: Decision) -> DecisionRecord:
@@ -65,6 +68,7 @@ class DecisionRecord:
             tuple(mode.number for mode in decision.bounded),
             decision.late,
             float(decision.path_speed),
+            float(decision.lateral_rate),
         )
 
     def explain(self, mode_number: int) -> str:

@@ -194,6 +194,7 @@ class SimulationResult:
             count = len(decision_table["time"])
             late = decision_table.get("late", ["0"] * count)  # files from before issue 15
             speeds = decision_table.get("path_speed", ["1"] * count)  # files before issue 23
+            lateral = decision_table.get("lateral_rate", ["0"] * count)  # and before offsets
             decisions = tuple(
                 DecisionRecord.from_json(
                     {
@@ -207,6 +208,7 @@ class SimulationResult:
                         "fallback": decision_table["fallback"][i] == "1",
                         "late": late[i] == "1",
                         "path_speed": float(speeds[i]),
+                        "lateral_rate": float(lateral[i]),
                         **{
                             name: json.loads(decision_table[name][i])
                             for name in _JSON_COLUMNS

@@ -140,6 +140,7 @@ class AheadOfTimeScheduler:
         self._pending: Future[Decision] | None = None
         self._workers: list[multiprocessing.process.BaseProcess] = []
         self._path_speed = 1.0  # the last decision's: a late one keeps its reference
+        self._lateral_rate = 0.0
 
     def planning_system(self, system: HybridSystem) -> HybridSystem:
         """The system the wrapped scheduler predicts with (what to warm up before a run
@@ -207,11 +208,13 @@ class AheadOfTimeScheduler:
                     fallback=True,
                     late=True,
                     path_speed=self._path_speed,  # the reference in force goes on
+                    lateral_rate=self._lateral_rate,
                 )
         self._pending = executor.submit(
             _decide_ahead, context, decision, self.seed + context.step + 1
         )
         self._path_speed = decision.path_speed
+        self._lateral_rate = decision.lateral_rate
         return decision
 
     def close(self) -> None:

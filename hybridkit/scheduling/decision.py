@@ -74,6 +74,8 @@ class Decision:
             the one in force.
         path_speed: The path's clock rate ``reference`` follows: 1, the path as given,
             where the scheduler plans no motion.
+        lateral_rate: How fast ``reference`` moves off the path over the interval (0,
+            where the scheduler plans no motion).
         complete: True when the path's end is reached: the loop ends the run here, as a
             complete run.
     """
@@ -92,6 +94,7 @@ class Decision:
     late: bool = False
     reference: Reference | None = None
     path_speed: float = 1.0
+    lateral_rate: float = 0.0
     complete: bool = False
 
     @property

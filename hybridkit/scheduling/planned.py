@@ -1,4 +1,5 @@
-r"""Eq. (13) over (mode, head motion): the path's speed planned with the wheels.
+r"""Eq. (13) over (mode, head motion): the path's speed, and a step aside from it,
+planned with the wheels.
 
 The paper's outlook ends: "design the controller while planning the desired trajectory
 of the robot's head". With the head's trajectory fixed, the wheels alone often cannot
@@ -9,15 +10,21 @@ a mode $\sigma$ and a path speed $r$ (a
 where its clock is, $s(t_k)$):
 
 $$
-J(\sigma, r) = \int_{t_k}^{t_k + T} V(\hat q)\,dt + \lambda\,\bigl(T - \Delta s(r)\bigr),
+J(\sigma, r, v) = \int_{t_k}^{t_k + T} V(\hat q)\,dt + \lambda\,\bigl(T - \Delta s(r)\bigr)
+  + \mu \int_{t_k}^{t_k + T} |d(t)|\,dt,
 \qquad \Delta s(r) = s(t_k + T) - s(t_k),
 $$
 
 each integral predicted as eq. (13)'s are (the same batch predictor, compiled where the
 system is, pruned by the same switch and flow guards), $T$ the prediction horizon and
 $\lambda$ the ``progress_weight`` [cost per second of the path's clock]: standing still
-costs $\lambda T$, the nominal speed nothing, a faster one earns some back. The least
-$J$ wins (ties to the speed nearest nominal, then the lower mode number); the decision
+costs $\lambda T$, the nominal speed nothing, a faster one earns some back. Where a
+robot allows, the head also steps aside: each speed is paired with each of
+``PathSpeeds.lateral_rates`` $v$, the reference moving off the path along its normal
+(its lateral distance $d(t)$, carried from one interval to the next, bounded by
+``lateral_limit``), and $\mu$, the ``offset_weight``, prices the time spent off it. The
+least $J$ wins (ties to the speed nearest nominal, then the lateral rate nearest none,
+then the lower mode number); the decision
 carries the chosen reference, which the hybrid loop follows over the interval
 ([`run_hybrid_loop`][hybridkit.running.hybrid_loop.run_hybrid_loop]). Once the path's
 clock reaches its end the decision says ``complete`` and the run ends there.
@@ -54,12 +61,19 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Protocol
 
 import numpy as np
 
 from hybridkit.backend import predict_batch
-from hybridkit.control.reference import Reference, RetimedReference, path_and_progress
+from hybridkit.control.reference import (
+    Reference,
+    RetimedReference,
+    path_and_progress,
+    path_offset,
+)
 from hybridkit.errors import ParameterError
 from hybridkit.guards.base import FlowGuard, GuardViolation
 from hybridkit.modes.space import Mode
@@ -85,7 +99,8 @@ END_TOLERANCE = 1e-9
 
 @dataclass(frozen=True)
 class PathSpeeds:
-    """The head motions a planner may choose for an interval: speeds along one path.
+    """The head motions a planner may choose for an interval: speeds along one path
+    and, where a robot allows, rates of stepping aside from it.
 
     Args:
         speeds: The path's clock rates to choose among (1 = nominal, 0 waits, negative
@@ -93,44 +108,123 @@ class PathSpeeds:
         path_start: Where the path starts [s of its clock]: a backing head stops there.
         path_end: Where it ends [s of its clock]: a hurrying head stops there, and the
             run is complete once it is reached; infinite, no end.
+        lateral_rates: How fast the reference moves off the path along its normal over
+            an interval [units of ``w`` per s; positive to the path's left]: every speed
+            is paired with every rate. The default ``(0,)`` keeps to the path.
+        lateral_limit: How far off the path the reference may go [units of ``w``]; > 0.
+        lateral_axes: The two entries of ``w`` the offset is in (the head's ``x``, ``y``).
 
     Raises:
-        ParameterError: for no speed, a repeated or non-finite one, or an end before the
-            start.
+        ParameterError: for no speed or lateral rate, a repeated or non-finite one, an
+            end before the start, or a ``lateral_limit`` that is not > 0.
     """
 
     speeds: tuple[float, ...] = DEFAULT_SPEEDS
     path_start: float = 0.0
     path_end: float = math.inf
+    lateral_rates: tuple[float, ...] = (0.0,)
+    lateral_limit: float = math.inf
+    lateral_axes: tuple[int, int] = (0, 1)
 
     def __post_init__(self) -> None:
-        speeds = tuple(self.speeds)
-        if not speeds:
-            raise ParameterError("speeds is empty: expected at least one path speed")
-        for speed in speeds:
-            if isinstance(speed, bool) or not isinstance(speed, (int, float)):
-                raise ParameterError(f"path speed {speed!r} is not a number")
-            if not math.isfinite(speed):
-                raise ParameterError(f"path speed {speed!r} is not finite")
-        if len(set(speeds)) != len(speeds):
-            raise ParameterError(f"speeds = {list(speeds)} repeats a speed")
+        # ties go to the speed nearest nominal, then the lateral rate nearest none: the
+        # search meets them first
+        speeds = _distinct_numbers("speeds", "path speed", self.speeds)
+        object.__setattr__(self, "speeds", tuple(sorted(speeds, key=lambda s: (abs(s - 1.0), s))))
+        rates = _distinct_numbers("lateral_rates", "lateral rate", self.lateral_rates)
+        object.__setattr__(self, "lateral_rates", tuple(sorted(rates, key=lambda v: (abs(v), v))))
         if not (self.path_end > self.path_start and math.isfinite(self.path_start)):
             raise ParameterError(
                 f"path_end = {self.path_end!r} s, path_start = {self.path_start!r} s: "
                 "expected a finite start before the end"
             )
-        # ties go to the speed nearest nominal: the search meets it first
-        ordered = tuple(sorted((float(s) for s in speeds), key=lambda s: (abs(s - 1.0), s)))
-        object.__setattr__(self, "speeds", ordered)
+        limit = self.lateral_limit
+        if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0.0:
+            raise ParameterError(f"lateral_limit = {limit!r}, expected a number > 0")
+        object.__setattr__(self, "lateral_axes", tuple(self.lateral_axes))
+
+    @property
+    def motions(self) -> tuple[tuple[float, float], ...]:
+        """Every ``(speed, lateral rate)`` pair, in the order ties are broken."""
+        return tuple((speed, rate) for speed in self.speeds for rate in self.lateral_rates)
 
     def at_end(self, progress: float) -> bool:
         """Whether the path's clock ``progress`` [s] has reached the end."""
         return progress >= self.path_end - END_TOLERANCE
 
-    def retimed(self, path: Reference, t: float, progress: float, speed: float) -> RetimedReference:
+    def retimed(
+        self,
+        path: Reference,
+        t: float,
+        progress: float,
+        speed: float,
+        offset: tuple[float, float] = (0.0, 0.0),
+        lateral_rate: float = 0.0,
+    ) -> RetimedReference:
         """``path`` from ``progress`` on at ``speed``, starting at ``t``, held inside
-        the path's start and end."""
-        return RetimedReference(path, t, progress, speed, self.path_start, self.path_end)
+        the path's start and end, ``offset`` off it and moving off at ``lateral_rate``."""
+        return RetimedReference(
+            path, t, progress, speed, self.path_start, self.path_end,
+            offset, lateral_rate, self.lateral_limit, self.lateral_axes,
+        )  # fmt: skip
+
+    def replayed(
+        self, path: Reference, decisions: Sequence[PlannedMotion]
+    ) -> tuple[RetimedReference, ...]:
+        """The reference each decision's interval followed, from what the run recorded
+        (its instant, ``path_speed`` and ``lateral_rate``): the path's clock and offset
+        where the interval before left them, as the planner had them."""
+        references: list[RetimedReference] = []
+        progress, offset = 0.0, (0.0, 0.0)
+        for decision in decisions:
+            t = float(decision.time)
+            if references:
+                progress, offset = references[-1].progress(t), references[-1].offset_at(t)
+            references.append(
+                self.retimed(path, t, progress, decision.path_speed, offset, decision.lateral_rate)
+            )
+        return tuple(references)
+
+    def desired(
+        self, path: Reference, decisions: Sequence[PlannedMotion], times: FloatArray
+    ) -> FloatArray:
+        """``w_d`` the run followed at each of ``times`` (from the first decision on):
+        each sample on the [`replayed`][hybridkit.scheduling.planned.PathSpeeds.replayed]
+        reference of the interval it is in."""
+        references = self.replayed(path, decisions)
+        instants = np.array([float(d.time) for d in decisions])
+        which = np.clip(np.searchsorted(instants, np.asarray(times) + 1e-12, "right") - 1, 0, None)
+        rows = [references[k].value(float(t)) for k, t in zip(which, times, strict=True)]
+        return np.array(rows, dtype=float).reshape(len(rows), -1)
+
+
+class PlannedMotion(Protocol):
+    """What a run records of a decision's head motion
+    ([`Decision`][hybridkit.scheduling.decision.Decision] or its
+    [`DecisionRecord`][hybridkit.records.decision_record.DecisionRecord])."""
+
+    @property
+    def time(self) -> float: ...
+
+    @property
+    def path_speed(self) -> float: ...
+
+    @property
+    def lateral_rate(self) -> float: ...
+
+
+def _distinct_numbers(name: str, what: str, values: tuple[float, ...]) -> tuple[float, ...]:
+    numbers = tuple(values)
+    if not numbers:
+        raise ParameterError(f"{name} is empty: expected at least one {what}")
+    for number in numbers:
+        if isinstance(number, bool) or not isinstance(number, (int, float)):
+            raise ParameterError(f"{what} {number!r} is not a number")
+        if not math.isfinite(number):
+            raise ParameterError(f"{what} {number!r} is not finite")
+    if len(set(numbers)) != len(numbers):
+        raise ParameterError(f"{name} = {list(numbers)} repeats a {what.split()[-1]}")
+    return tuple(float(n) for n in numbers)
 
 
 @dataclass(frozen=True)
@@ -155,10 +249,13 @@ class PlannedScheduler:
             over (1: the pair's own interval; see "Lookahead" in the module docstring).
         beam: With ``lookahead`` > 1, how many of the cheapest pairs that hold are
             carried to the next interval, at every level.
+        offset_weight: $\\mu$, what being off the path costs over the horizon, per unit
+            of lateral distance and second ($\\mu \\int |d|\\,dt$, the integral in closed
+            form); >= 0. Only a planner with ``speeds.lateral_rates`` leaves the path.
 
     Raises:
-        ParameterError: for a negative or non-finite ``progress_weight``, or a
-            ``lookahead`` or ``beam`` that is no integer >= 1.
+        ParameterError: for a negative or non-finite ``progress_weight`` or
+            ``offset_weight``, or a ``lookahead`` or ``beam`` that is no integer >= 1.
     """
 
     settings: PredictionSettings
@@ -168,13 +265,15 @@ class PlannedScheduler:
     guards: tuple[FlowGuard, ...] = ()
     lookahead: int = 1
     beam: int = 3
+    offset_weight: float = 0.0
 
     def __post_init__(self) -> None:
-        weight = self.progress_weight
-        if isinstance(weight, bool) or not isinstance(weight, (int, float)):
-            raise ParameterError(f"progress_weight = {weight!r}, expected a number >= 0")
-        if not (math.isfinite(weight) and weight >= 0.0):
-            raise ParameterError(f"progress_weight = {weight!r}, expected a finite number >= 0")
+        for name in ("progress_weight", "offset_weight"):
+            weight = getattr(self, name)
+            if isinstance(weight, bool) or not isinstance(weight, (int, float)):
+                raise ParameterError(f"{name} = {weight!r}, expected a number >= 0")
+            if not (math.isfinite(weight) and weight >= 0.0):
+                raise ParameterError(f"{name} = {weight!r}, expected a finite number >= 0")
         for name in ("lookahead", "beam"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -193,16 +292,14 @@ class PlannedScheduler:
         started = time.perf_counter()
         current, t = context.current, context.t
         path, progress = path_and_progress(system.reference, t)
+        offset = path_offset(system.reference, t)
         if self.speeds.at_end(progress):
-            at_end = self.speeds.retimed(path, t, progress, 0.0)
+            at_end = self.speeds.retimed(path, t, progress, 0.0, offset)
             return Decision(
                 t, current, current, (), elapsed_s=time.perf_counter() - started,
                 reference=at_end, path_speed=0.0, complete=True,
             )  # fmt: skip
-        plans = [
-            Plan(speed, self.speeds.retimed(path, t, progress, speed))
-            for speed in self.speeds.speeds
-        ]
+        plans = self._plans(path, t, progress, offset)
         candidates = system.graph.successors(current)
         rejections: dict[Mode, GuardViolation] = switch_violations(system, context, candidates)
         allowed = [candidate for candidate in candidates if candidate not in rejections]
@@ -239,7 +336,7 @@ class PlannedScheduler:
             return Decision(
                 t, current, mode, candidates, {}, rejections, float("nan"),
                 time.perf_counter() - started, True, switch_margins(system, context, mode),
-                reference=plan.reference, path_speed=plan.speed,
+                reference=plan.reference, path_speed=plan.speed, lateral_rate=plan.lateral_rate,
             )  # fmt: skip
         decision = least_cost_decision(
             system, context, candidates, costs, rejections, started, bounded, self.keep_current
@@ -247,13 +344,23 @@ class PlannedScheduler:
         if decision.chosen in chosen and not decision.fallback:
             plan = chosen[decision.chosen]
         else:  # kept for want of a feasible pair: on along the path as given
-            plan = Plan(1.0, self.speeds.retimed(path, t, progress, 1.0))
+            plan = Plan(1.0, self.speeds.retimed(path, t, progress, 1.0, offset))
         return replace(
             decision,
             elapsed_s=time.perf_counter() - started,
             reference=plan.reference,
             path_speed=plan.speed,
+            lateral_rate=plan.lateral_rate,
         )
+
+    def _plans(
+        self, path: Reference, t: float, progress: float, offset: tuple[float, float]
+    ) -> list[Plan]:
+        """Every head motion of an interval from ``t``, in the order ties are broken."""
+        return [
+            Plan(speed, self.speeds.retimed(path, t, progress, speed, offset, rate), rate)
+            for speed, rate in self.speeds.motions
+        ]
 
     def _predict(
         self,
@@ -341,10 +448,7 @@ class PlannedScheduler:
         progress = before.reference.progress(t)
         if self.speeds.at_end(progress):
             return 0.0
-        plans = [
-            Plan(speed, self.speeds.retimed(later.path, t, progress, speed))
-            for speed in self.speeds.speeds
-        ]
+        plans = self._plans(later.path, t, progress, before.reference.offset_at(t))
         context = DecisionContext(q, t, current, previous)
         candidates = later.system.graph.successors(current)
         rejections = switch_violations(later.system, context, candidates)
@@ -382,11 +486,15 @@ class PlannedScheduler:
         t, horizon = context.t, self.settings.horizon
         screened = []
         for order, plan in enumerate(plans):
-            start = plan.reference.progress(t)
-            shortfall = horizon - (plan.reference.progress(t + horizon) - start)
+            reference = plan.reference
+            shortfall = horizon - (reference.progress(t + horizon) - reference.progress(t))
+            priced = self.progress_weight * shortfall
+            if self.offset_weight:
+                off = reference.lateral_distance_integral(t, t + horizon)
+                priced += self.offset_weight * off
             for prediction in self._predict(system, context, allowed, plan, warn):
                 if prediction.feasible:
-                    total = prediction.integral + self.progress_weight * shortfall
+                    total = prediction.integral + priced
                     mode = prediction.mode
                     screened.append((total, mode.number, order, mode, plan, prediction))
                 else:
@@ -432,7 +540,9 @@ class _Failures:
 
 @dataclass(frozen=True)
 class Plan:
-    """One head motion of a decision: its path speed and the reference it makes."""
+    """One head motion of a decision: its path speed, the reference it makes, and its
+    lateral rate off the path."""
 
     speed: float
     reference: RetimedReference
+    lateral_rate: float = 0.0

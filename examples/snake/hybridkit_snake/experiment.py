@@ -231,7 +231,7 @@ class Experiment:
         settings = PredictionSettings(
             horizon, min(controller.prediction_step, horizon), controller.prediction
         )
-        speeds = PathSpeeds(planner.speeds, 0.0, scenario.simulation.duration)
+        speeds = self.path_speeds()
         guards: list[FlowGuard] = [
             ObstacleClearanceGuard(
                 self.robot.model, self.obstacle.motion, self.obstacle.radius, planner.safety
@@ -250,7 +250,19 @@ class Experiment:
             tuple(guards),
             planner.lookahead,
             planner.beam,
+            planner.offset_weight,
         )
+
+    def path_speeds(self) -> PathSpeeds:
+        """The head motions of ``[planner]``: its speeds along the ``[desired]`` path
+        from its start to where ``simulation.duration`` takes it, and its lateral rates
+        off it (in the head's ``x``, ``y``) up to ``lateral_limit``."""
+        scenario = self.scenario
+        planner = scenario.planner
+        return PathSpeeds(
+            planner.speeds, 0.0, scenario.simulation.duration, planner.lateral_rates,
+            planner.lateral_limit, (0, 1),
+        )  # fmt: skip
 
     def determinants(self, numbers: Sequence[int] | None = None) -> dict[int, float]:
         """``det(A~^T A~)`` at the start of the modes ``numbers`` (every mode if None)."""

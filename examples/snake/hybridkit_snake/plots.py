@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 from hybridkit_snake.experiment import SnakeRun
-from hybridkit_snake.summary import path_clock
+from hybridkit_snake.summary import desired_path, path_clock
 
 FIGURES = ("motion.png", "w.png", "phi.png", "u_sigma.png", "det_dmin_V.png", "progress.png")
 """The figures every run with samples writes (figs. 9-15, and the head's progress along
@@ -59,7 +59,7 @@ def time_figures(run: SnakeRun) -> dict[str, Figure]:
     """Figs. 12-15 of the paper for this run."""
     result, times = run.result, run.result.times
     clock = path_clock(run.experiment, result)
-    reference = np.array([run.experiment.system.reference.value(s) for s in clock])
+    reference = desired_path(run.experiment, result)
     figures: dict[str, Figure] = {}
 
     figure, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6))
@@ -102,7 +102,7 @@ def time_figures(run: SnakeRun) -> dict[str, Figure]:
     duration = run.experiment.scenario.simulation.duration
     velocity = np.asarray(desired.rate[:2], dtype=float)
     speed = float(np.hypot(*velocity))
-    figure, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+    figure, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6.5))
     axes[0].plot(times, clock / duration, label="planned (path clock)")
     if speed > 0.0:
         along = (result.q[:, :2] - np.asarray(desired.start[:2])) @ velocity / speed
@@ -112,7 +112,14 @@ def time_figures(run: SnakeRun) -> dict[str, Figure]:
     axes[0].legend(loc="best", fontsize=7)
     speeds = [d.path_speed for d in result.decisions]
     axes[1].step([d.time for d in result.decisions], speeds, where="post")
-    axes[1].set(xlabel="t [s]", ylabel="path speed (x nominal)")
+    axes[1].set_ylabel("path speed (x nominal)")
+    if speed > 0.0:  # the planned step aside and the head's, left of the path positive
+        normal = np.array([-velocity[1], velocity[0]]) / speed
+        start = np.asarray(desired.start[:2])
+        axes[2].plot(times, (reference[:, :2] - start) @ normal * 1e3, label="planned")
+        axes[2].plot(times, (result.q[:, :2] - start) @ normal * 1e3, "--", label="head")
+        axes[2].legend(loc="best", fontsize=7)
+    axes[2].set(xlabel="t [s]", ylabel="off the path [mm]")
     figures["progress.png"] = figure
     return figures
 

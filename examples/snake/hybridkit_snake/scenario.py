@@ -17,7 +17,7 @@ key.
                   # infeasible, horizon
     [simulation]  # duration, dt, strategy, fixed_mode, seed, singular_det
     [plant]       # transition (optional table)
-    [planner]     # speeds, progress_weight, horizon, safety, time_allowance (optional:
+    [planner]     # speeds, lateral_rates, progress_weight, horizon, safety, ... (optional:
                   # the planned strategy)
 """
 
@@ -263,6 +263,25 @@ class PlannerSection:
         help="with `lookahead` > 1, the cheapest pairs carried to the next interval",
         kind="integer",
         minimum=1,
+    )
+    lateral_rates: tuple[float, ...] = setting(
+        (0.0,),
+        help="how fast the head may step off the path along its normal, each paired with "
+        "every speed (positive to the path's left); `[0]` keeps to the path",
+        kind="vector",
+        unit="m/s",
+    )
+    lateral_limit: float = setting(
+        0.1,
+        help="how far off the path the head may step",
+        above=0.0,
+        unit="m",
+    )
+    offset_weight: float = setting(
+        20.0,
+        help="`mu`: what a metre off the path for a second costs, in the units of the "
+        "predicted integral of eq. (9)",
+        minimum=0.0,
     )
     safety: float = setting(
         0.005,
@@ -595,11 +614,12 @@ def _planner(raw: object, controller: ControllerSection) -> PlannerSection:
             f"{horizon / controller.prediction_step:.3g} RK4 steps per prediction; expected at "
             f"most {MAX_PREDICTION_STEPS}",
         )
-    speeds = planner.speeds
-    if not speeds:
-        raise ConfigurationError("planner.speeds", "is empty; expected at least one speed")
-    if len(set(speeds)) != len(speeds):
-        raise ConfigurationError("planner.speeds", f"repeats a speed: {list(speeds)}")
+    for name, values in (("speeds", planner.speeds), ("lateral_rates", planner.lateral_rates)):
+        what = "speed" if name == "speeds" else "rate"
+        if not values:
+            raise ConfigurationError(f"planner.{name}", f"is empty; expected at least one {what}")
+        if len(set(values)) != len(values):
+            raise ConfigurationError(f"planner.{name}", f"repeats a {what}: {list(values)}")
     return planner
 
 

@@ -157,31 +157,43 @@ def _finite_or_none(value: float) -> float | None:
 def path_clock(experiment: Experiment, result: SimulationResult) -> FloatArray:
     """The path's clock ``s(t)`` [s] at each sample: ``t`` itself for a strategy that
     plans no motion, else each decision's ``path_speed`` from its instant on, held
-    inside ``[0, simulation.duration]``: ``w_d(s(t))`` is the reference the run
-    followed."""
+    inside ``[0, simulation.duration]``: ``w_d(s(t))`` is the path's point the run
+    followed (off it by [`desired_path`][hybridkit_snake.summary.desired_path]'s
+    offset where the planner stepped aside)."""
     times, decisions = result.times, result.decisions
-    end = experiment.scenario.simulation.duration
-    clock = np.array(times, dtype=float)
-    instants = [d.time for d in decisions] + [np.inf]
-    progress = 0.0  # the clock at each decision's instant
-    for k, record in enumerate(decisions):
-        inside = (times >= instants[k] - 1e-12) & (times < instants[k + 1] - 1e-12)
-        elapsed = times[inside] - record.time
-        clock[inside] = np.clip(progress + record.path_speed * elapsed, 0.0, end)
-        if k + 1 < len(decisions):
-            step = record.path_speed * (instants[k + 1] - record.time)
-            progress = min(max(progress + step, 0.0), end)
-    return clock
+    if not decisions:
+        return np.array(times, dtype=float)
+    references = experiment.path_speeds().replayed(experiment.system.reference, decisions)
+    instants = np.array([d.time for d in decisions])
+    which = np.clip(np.searchsorted(instants, times + 1e-12, "right") - 1, 0, None)
+    return np.array([references[k].progress(float(t)) for k, t in zip(which, times, strict=True)])
+
+
+def desired_path(experiment: Experiment, result: SimulationResult) -> FloatArray:
+    """``w_d`` the run followed at each sample, replayed from its decisions
+    ([`PathSpeeds.desired`][hybridkit.scheduling.planned.PathSpeeds.desired]): the path
+    as given for a strategy that plans no motion."""
+    reference = experiment.system.reference
+    if not result.decisions:
+        return np.array([reference.value(float(t)) for t in result.times])
+    return experiment.path_speeds().desired(reference, result.decisions, result.times)
+
+
+def tracking_errors(experiment: Experiment, result: SimulationResult) -> FloatArray:
+    """``|w - w_d|`` at each sample, ``w_d`` the reference the run followed
+    ([`desired_path`][hybridkit_snake.summary.desired_path])."""
+    errors: FloatArray = np.linalg.norm(result.w - desired_path(experiment, result), axis=1)
+    return errors
 
 
 def tracking_statistics(experiment: Experiment, result: SimulationResult) -> dict[str, Any]:
     """``max_tracking_error_after_10s`` and ``final_tracking_error`` of ``|w - w_d|``,
     ``w_d`` the reference the run followed (the planned one for the planned strategy:
-    [`path_clock`][hybridkit_snake.summary.path_clock]); None without samples; shared
+    [`desired_path`][hybridkit_snake.summary.desired_path]); None without samples; shared
     by simulation and hardware summaries."""
     if result.times.size == 0:
         return {"max_tracking_error_after_10s": None, "final_tracking_error": None}
-    errors = experiment.system.tracking_errors(path_clock(experiment, result), result.w)
+    errors = tracking_errors(experiment, result)
     after = errors[result.times >= 10.0]
     return {
         "max_tracking_error_after_10s": float(after.max()) if after.size else None,
@@ -207,7 +219,7 @@ def switch_tracking_statistics(experiment: Experiment, result: SimulationResult)
     of those (None without a switch). The paper blames its experiment's tracking errors
     on switches (section 5)."""
     period = experiment.scenario.controller.switch_period
-    errors = experiment.system.tracking_errors(path_clock(experiment, result), result.w)
+    errors = tracking_errors(experiment, result)
     peaks = []
     for decision in result.decisions:
         if decision.to_mode == decision.from_mode:
