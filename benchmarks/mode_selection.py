@@ -139,19 +139,25 @@ def planned(links: int, decisions: int) -> dict[str, object]:
     """The planned strategy's decision (issue 23) on the states of an optimal run with
     constant-velocity prediction: ``planned_ms`` over one interval with its guards (the
     predicted obstacle clearance, the criterion's joint limit and self-collision),
-    ``planned_unguarded_ms`` with none of them, ``planned_lookahead_ms`` the snake's
-    default ``[planner]`` (each first pair judged over two intervals, beam 3), against
-    the exhaustive search of the same states
-    (``optimal_ms``), all compiled; ``speeds`` pairs per mode. At n <= 6 also
-    ``lookahead_beam_agreement``: how often the default's beam chooses the pair a beam
-    as wide as every pair chooses (the exact two-interval answer)."""
+    ``planned_unguarded_ms`` with none of them, ``planned_lookahead_ms`` each first pair
+    judged over two intervals (beam 3), all three with the six speeds along the path
+    alone; ``planned_default_ms`` the snake's default ``[planner]`` (two intervals, each
+    speed also paired with a step off the path: ``default_motions`` per mode), against
+    the exhaustive search of the same states (``optimal_ms``), all compiled; ``speeds``
+    pairs per mode. At n <= 6 also ``lookahead_beam_agreement``: how often the
+    two-interval beam along the path chooses the pair a beam as wide as every pair
+    chooses (the exact two-interval answer)."""
     data = scenario(links, 2.0 * decisions, "exhaustive")
     data = dataclasses.replace(
         data, controller=dataclasses.replace(data.controller, prediction="constant_velocity")
     )
     experiment = build_experiment(data)
-    lookahead, exhaustive = experiment.planner(), experiment.scheduler("optimal")
-    planner = dataclasses.replace(lookahead, lookahead=1)  # one interval per pair
+    default, exhaustive = experiment.planner(), experiment.scheduler("optimal")
+    along = dataclasses.replace(  # the six speeds along the path alone
+        default, speeds=dataclasses.replace(default.speeds, lateral_rates=(0.0,))
+    )
+    lookahead = along
+    planner = dataclasses.replace(along, lookahead=1)  # one interval per pair
     unguarded = dataclasses.replace(planner, guards=())
     exact_lookahead = dataclasses.replace(lookahead, beam=10**6)
     agreements: list[bool] = []
@@ -161,6 +167,7 @@ def planned(links: int, decisions: int) -> dict[str, object]:
         "planned": [],
         "planned_unguarded": [],
         "planned_lookahead": [],
+        "planned_default": [],
         "optimal": [],
     }
     for record, index in zip(run.result.decisions, indices, strict=True):
@@ -170,6 +177,7 @@ def planned(links: int, decisions: int) -> dict[str, object]:
             ("planned", planner),
             ("planned_unguarded", unguarded),
             ("planned_lookahead", lookahead),
+            ("planned_default", default),
             ("optimal", exhaustive),
         ):
             scheduler.decide(experiment.system, context, np.random.default_rng(0))  # warm
@@ -185,6 +193,7 @@ def planned(links: int, decisions: int) -> dict[str, object]:
     return {
         "links": links,
         "speeds": len(planner.speeds.speeds),
+        "default_motions": len(default.speeds.motions),
         **ms,
         "planned_over_optimal": ms["planned_ms"] / ms["optimal_ms"],
         "lookahead_beam_agreement": sum(agreements) / len(agreements) if agreements else None,

@@ -479,3 +479,47 @@ def test_a_planned_run_carries_its_offset_across_decisions_and_tracks_it(train_m
     ):
         assert loaded.equals(result)
         assert [d.lateral_rate for d in loaded.decisions] == [0.02, 0.02, 0.02]
+
+
+def test_a_step_towards_the_path_stops_on_it():
+    towards = RetimedReference(PATH, 4.0, 3.0, 1.0, offset=(0.0, 0.0), lateral_rate=0.0)
+    tangent = PATH.velocity[:2] / np.hypot(*PATH.velocity[:2])
+    normal = np.array([-tangent[1], tangent[0]])
+    towards = RetimedReference(PATH, 4.0, 3.0, 1.0, offset=tuple(0.01 * normal),
+                               lateral_rate=-0.02, lateral_limit=0.05)  # fmt: skip
+    assert towards.lateral_distance(4.25) == pytest.approx(0.005, abs=1e-15)
+    assert towards.lateral_distance(4.5) == pytest.approx(0.0, abs=1e-15)  # on the path
+    assert towards.lateral_distance(6.0) == pytest.approx(0.0, abs=1e-15)  # and stays there
+    for t in (4.25, 4.75, 6.0):
+        h = 1e-6
+        difference = (towards.value(t + h) - towards.value(t - h)) / (2 * h)
+        np.testing.assert_allclose(towards.rate(t), difference, atol=1e-8)
+    np.testing.assert_allclose(towards.value(6.0), PATH.value(5.0), atol=1e-15)
+    # crossing to the other side is a later interval's: from the path, it moves on
+    across = RetimedReference(PATH, 4.0, 3.0, 1.0, offset=(0.0, 0.0), lateral_rate=-0.02)
+    assert across.lateral_distance(5.0) == pytest.approx(-0.02, abs=1e-15)
+
+
+def test_a_run_stepped_aside_completes_only_back_on_the_path(train_model):
+    """The path's clock reaches its end at t = 2 s (speed 2) with the reference 3 cm off
+    the path; returning at 0.5 cm/s takes 6 s: the planner waits at the path's end,
+    stepping back, and the run completes at t = 6 s, on the path."""
+    system = train_system(train_model, cost=ZeroCost())
+    aside = RetimedReference(system.reference, 0.0, 0.0, 1.0, 0.0, 4.0, (0.0, 0.03))
+    speeds = PathSpeeds((1.0, 2.0), 0.0, 4.0, (-0.005, 0.0))
+    planner = PlannedScheduler(PredictionSettings(1.0, 0.1), speeds, 1.0, offset_weight=1.0)
+    q0 = np.array(TRAIN_START)
+    settings = SimulationSettings(duration=10.0, dt=0.1, switch_period=1.0)
+    result = simulate(system.with_reference(aside), planner, q0, train_space().mode(1), settings)
+    assert result.stopped_by == ""
+    assert [d.path_speed for d in result.decisions] == [2.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    assert [d.lateral_rate for d in result.decisions[:-1]] == [-0.005] * 6
+    assert result.decisions[-1].time == 6.0  # complete: the path's end, on the path
+    desired = speeds.desired(system.reference, result.decisions, result.times, (0.0, 0.03))
+    assert result.times[-1] == pytest.approx(5.9)
+    for index in (19, 40, 59):  # 3 cm less 0.5 cm/s: on the path at 6 s
+        t = result.times[index]
+        expected = system.reference.value(min(2.0 * t, 4.0)) + np.array(
+            [0.0, 0.03 - 0.005 * t, 0.0]
+        )
+        np.testing.assert_allclose(desired[index], expected, atol=1e-12)

@@ -265,20 +265,20 @@ class PlannerSection:
         minimum=1,
     )
     lateral_rates: tuple[float, ...] = setting(
-        (0.0,),
+        (-0.02, 0.0, 0.02),
         help="how fast the head may step off the path along its normal, each paired with "
         "every speed (positive to the path's left); `[0]` keeps to the path",
         kind="vector",
         unit="m/s",
     )
     lateral_limit: float = setting(
-        0.1,
+        0.25,
         help="how far off the path the head may step",
         above=0.0,
         unit="m",
     )
     offset_weight: float = setting(
-        20.0,
+        5.0,
         help="`mu`: what a metre off the path for a second costs, in the units of the "
         "predicted integral of eq. (9)",
         minimum=0.0,

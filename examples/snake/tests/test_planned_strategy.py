@@ -88,6 +88,10 @@ def test_the_planner_table_is_checked_by_name():
         ({"lookahead": 0}, "planner.lookahead"),
         ({"beam": 1.5}, "planner.beam"),
         ({"speed": [1.0]}, "planner.speed"),
+        ({"lateral_rates": []}, "planner.lateral_rates"),
+        ({"lateral_rates": [0.01, 0.01]}, "repeats a rate"),
+        ({"lateral_limit": 0.0}, "planner.lateral_limit"),
+        ({"offset_weight": -1.0}, "planner.offset_weight"),
     ):
         with pytest.raises(ConfigurationError, match=message):
             parse_scenario({**base, "planner": table})
@@ -98,6 +102,15 @@ def test_the_planner_table_is_checked_by_name():
     assert parsed.planner.horizon == 4.0
     planner = build_experiment(parsed, CompilationCache(None)).planner()
     assert (planner.lookahead, planner.beam) == (3, 2)
+    assert planner.speeds.lateral_rates == (0.0, -0.02, 0.02)  # steps aside at 2 cm/s
+    assert (planner.speeds.lateral_limit, planner.offset_weight) == (0.25, 5.0)
+    aside = {"lateral_rates": [0.01, 0.0, -0.01], "lateral_limit": 0.2, "offset_weight": 3.0}
+    planner = build_experiment(
+        parse_scenario({**base, "planner": aside}), CompilationCache(None)
+    ).planner()
+    assert planner.speeds.lateral_rates == (0.0, -0.01, 0.01)  # ties: nearest none first
+    assert (planner.speeds.lateral_limit, planner.offset_weight) == (0.2, 3.0)
+    assert planner.speeds.lateral_axes == (0, 1)  # the head's x and y
 
 
 def _raw(name: str) -> dict:
@@ -109,7 +122,7 @@ def _raw(name: str) -> dict:
 def test_the_path_clock_of_a_planned_run_is_its_speeds_integrated(experiment):
     """``progress.png``'s planned clock: at each decision the path seconds gained so far
     (2 s per interval times its speed), and ``t`` itself for the optimal strategy."""
-    from hybridkit_snake.summary import path_clock
+    from hybridkit_snake.summary import desired_path, path_clock
 
     run = run_experiment(experiment, "planned")
     clock, times = path_clock(experiment, run.result), run.result.times
@@ -120,10 +133,13 @@ def test_the_path_clock_of_a_planned_run_is_its_speeds_integrated(experiment):
         gained += 2.0 * record.path_speed
     fixed = run_experiment(experiment, "fixed")
     np.testing.assert_allclose(path_clock(experiment, fixed.result), fixed.result.times, atol=1e-9)
-    # the summary's tracking error is to that reference: the head is on it at the end
-    # (0.4 m ahead of where the nominal w_d(t) is at t = 40 s)
+    # the summary's tracking error is to that reference, stepped aside where the planner
+    # did: the head is on it at the end (0.4 m ahead of where the nominal w_d(t) is at
+    # t = 40 s), and back within a few mm of the path's end
     final = summarize(run)["final_tracking_error"]
     w = run.result.w[-1]
-    assert final == pytest.approx(np.linalg.norm(w - experiment.system.reference.value(clock[-1])))
+    assert final == pytest.approx(np.linalg.norm(w - desired_path(experiment, run.result)[-1]))
     assert final < 0.01
     assert np.linalg.norm(w - experiment.system.reference.value(times[-1])) > 0.3
+    assert np.linalg.norm(w - experiment.system.reference.value(120.0)) < 0.01
+    assert any(d.lateral_rate != 0.0 for d in run.result.decisions)  # it did step aside
