@@ -78,9 +78,8 @@ class RetimedReference:
     $\dot p(s_0)$ turned by +90 deg) at ``lateral_rate`` $v$ [units of $w$ per s]:
     $o(t) = o_0 + n\,(d(t) - d_0)$, $d_0 = n \cdot o_0$, and the lateral distance
     $d(t) = d_0 + v\,(t - t_0)$ stops where it reaches $\pm$``lateral_limit`` (or
-    $d_0$, where that is already beyond it), or the path itself ($d = 0$) when it moves
-    towards it; $\dot d = v$ until then, 0 after. On a straight path $n \cdot o$ is the
-    head's distance from the path.
+    $d_0$, where that is already beyond it); $\dot d = v$ until then, 0 after. On a
+    straight path $n \cdot o$ is the head's distance from the path.
 
     Args:
         path: The nominal reference $p$; its time is the path's clock.
@@ -173,30 +172,13 @@ class RetimedReference:
         ``[path_start, path_end]``."""
         return min(max(self._unheld(t), self.path_start), self.path_end)
 
-    def _bounds(self) -> tuple[float, float, float]:
-        """$d_0$ and where $d$ stops below and above: the limit (or $d_0$ beyond it), and
-        the path itself ($d = 0$) for a motion towards it."""
+    def _lateral(self, t: float) -> tuple[float, float, bool]:
+        """$d_0$, $d(t)$ and whether $d$ is still moving at ``t``."""
         nx, ny = self.normal
         d0 = nx * self.offset[0] + ny * self.offset[1]
         low, high = min(-self.lateral_limit, d0), max(self.lateral_limit, d0)
-        if d0 > 0.0 and self.lateral_rate < 0.0:
-            low = 0.0
-        elif d0 < 0.0 and self.lateral_rate > 0.0:
-            high = 0.0
-        return d0, low, high
-
-    def _lateral(self, t: float) -> tuple[float, float, bool]:
-        """$d_0$, $d(t)$ and whether $d$ is still moving at ``t``."""
-        d0, low, high = self._bounds()
         unheld = d0 + self.lateral_rate * (t - self.start_time)
         return d0, min(max(unheld, low), high), low < unheld < high
-
-    def lateral_distance(self, t: float) -> float:
-        r"""$d(t) = n \cdot o(t)$, the signed distance off the path along this interval's
-        normal (positive to its left)."""
-        if self.normal == (0.0, 0.0):
-            return 0.0
-        return self._lateral(t)[1]
 
     def offset_at(self, t: float) -> tuple[float, float]:
         """$o(t)$, the offset at ``t`` (what the next interval starts from)."""
@@ -215,8 +197,8 @@ class RetimedReference:
             return 0.0
         if self.normal == (0.0, 0.0):  # no offset, or a path at rest: its own length
             return math.hypot(*self.offset) * (t_end - t_start)
-        d0, low, high = self._bounds()
-        d_start = self._lateral(t_start)[1]
+        d0, d_start, _ = self._lateral(t_start)
+        low, high = min(-self.lateral_limit, d0), max(self.lateral_limit, d0)
         rate = self.lateral_rate
         stop = math.inf
         if rate > 0.0:
@@ -287,14 +269,3 @@ def path_offset(reference: Reference, t: float) -> tuple[float, float]:
     if isinstance(reference, RetimedReference):
         return reference.offset_at(t)
     return (0.0, 0.0)
-
-
-def off_path(reference: Reference, t: float) -> float:
-    """How far ``reference`` is off its path at ``t``: a
-    [`RetimedReference`][hybridkit.control.reference.RetimedReference]'s ``|d(t)|``
-    (its offset's length where its path has no normal), else 0."""
-    if not isinstance(reference, RetimedReference):
-        return 0.0
-    if reference.normal == (0.0, 0.0):
-        return math.hypot(*reference.offset)
-    return abs(reference.lateral_distance(t))

@@ -27,9 +27,7 @@ least $J$ wins (ties to the speed nearest nominal, then the lateral rate nearest
 then the lower mode number); the decision
 carries the chosen reference, which the hybrid loop follows over the interval
 ([`run_hybrid_loop`][hybridkit.running.hybrid_loop.run_hybrid_loop]). Once the path's
-clock reaches its end, and the reference is back on the path where it stepped aside (the
-lateral motions alone are chosen there, waiting), the decision says ``complete`` and the
-run ends there.
+clock reaches its end the decision says ``complete`` and the run ends there.
 
 The planner's own ``guards`` (a predicted obstacle clearance, say) cost more per sample
 than the system's. Every pair is first predicted with the system's guards alone; then,
@@ -73,7 +71,6 @@ from hybridkit.backend import predict_batch
 from hybridkit.control.reference import (
     Reference,
     RetimedReference,
-    off_path,
     path_and_progress,
     path_offset,
 )
@@ -98,9 +95,6 @@ and faster."""
 
 END_TOLERANCE = 1e-9
 """How close [s of the path's clock] to its end the path counts as complete."""
-
-OFFSET_TOLERANCE = 1e-9
-"""How close [units of ``w``] to the path a reference stepped aside counts as back on it."""
 
 
 @dataclass(frozen=True)
@@ -158,12 +152,6 @@ class PathSpeeds:
         """Whether the path's clock ``progress`` [s] has reached the end."""
         return progress >= self.path_end - END_TOLERANCE
 
-    def finished(self, progress: float, off_path: float) -> bool:
-        """Whether a run is complete: the path's clock at its end and the reference back
-        on the path (``off_path`` within
-        [`OFFSET_TOLERANCE`][hybridkit.scheduling.planned.OFFSET_TOLERANCE])."""
-        return self.at_end(progress) and off_path <= OFFSET_TOLERANCE
-
     def retimed(
         self,
         path: Reference,
@@ -181,17 +169,13 @@ class PathSpeeds:
         )  # fmt: skip
 
     def replayed(
-        self,
-        path: Reference,
-        decisions: Sequence[PlannedMotion],
-        offset: tuple[float, float] = (0.0, 0.0),
+        self, path: Reference, decisions: Sequence[PlannedMotion]
     ) -> tuple[RetimedReference, ...]:
         """The reference each decision's interval followed, from what the run recorded
         (its instant, ``path_speed`` and ``lateral_rate``): the path's clock and offset
-        where the interval before left them, as the planner had them; the first from the
-        path's start, ``offset`` off it."""
+        where the interval before left them, as the planner had them."""
         references: list[RetimedReference] = []
-        progress = 0.0
+        progress, offset = 0.0, (0.0, 0.0)
         for decision in decisions:
             t = float(decision.time)
             if references:
@@ -202,16 +186,12 @@ class PathSpeeds:
         return tuple(references)
 
     def desired(
-        self,
-        path: Reference,
-        decisions: Sequence[PlannedMotion],
-        times: FloatArray,
-        offset: tuple[float, float] = (0.0, 0.0),
+        self, path: Reference, decisions: Sequence[PlannedMotion], times: FloatArray
     ) -> FloatArray:
         """``w_d`` the run followed at each of ``times`` (from the first decision on):
         each sample on the [`replayed`][hybridkit.scheduling.planned.PathSpeeds.replayed]
         reference of the interval it is in."""
-        references = self.replayed(path, decisions, offset)
+        references = self.replayed(path, decisions)
         instants = np.array([float(d.time) for d in decisions])
         which = np.clip(np.searchsorted(instants, np.asarray(times) + 1e-12, "right") - 1, 0, None)
         rows = [references[k].value(float(t)) for k, t in zip(which, times, strict=True)]
@@ -313,7 +293,7 @@ class PlannedScheduler:
         current, t = context.current, context.t
         path, progress = path_and_progress(system.reference, t)
         offset = path_offset(system.reference, t)
-        if self.speeds.finished(progress, off_path(system.reference, t)):
+        if self.speeds.at_end(progress):
             at_end = self.speeds.retimed(path, t, progress, 0.0, offset)
             return Decision(
                 t, current, current, (), elapsed_s=time.perf_counter() - started,
@@ -376,14 +356,10 @@ class PlannedScheduler:
     def _plans(
         self, path: Reference, t: float, progress: float, offset: tuple[float, float]
     ) -> list[Plan]:
-        """Every head motion of an interval from ``t``, in the order ties are broken; at
-        the path's end (off it: the run is not complete) the lateral ones, waiting."""
-        motions = self.speeds.motions
-        if self.speeds.at_end(progress):
-            motions = tuple((0.0, rate) for rate in self.speeds.lateral_rates)
+        """Every head motion of an interval from ``t``, in the order ties are broken."""
         return [
             Plan(speed, self.speeds.retimed(path, t, progress, speed, offset, rate), rate)
-            for speed, rate in motions
+            for speed, rate in self.speeds.motions
         ]
 
     def _predict(
@@ -470,7 +446,7 @@ class PlannedScheduler:
         the path's clock where ``before`` left it (0 once at the path's end; infinite
         where no chain holds)."""
         progress = before.reference.progress(t)
-        if self.speeds.finished(progress, off_path(before.reference, t)):
+        if self.speeds.at_end(progress):
             return 0.0
         plans = self._plans(later.path, t, progress, before.reference.offset_at(t))
         context = DecisionContext(q, t, current, previous)
