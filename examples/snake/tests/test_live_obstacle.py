@@ -238,7 +238,11 @@ def test_a_non_finite_obstacle_stops_the_robot():
     assert "the obstacle was measured as [nan, nan] (not finite)" in error.reason
     assert run.stopped_by == error.reason
     assert torque == {0}
-    assert run.result.times.size >= 49
+    # pose read 1 served the first decision; read 50 (cycle 49) lets the stream send NaN,
+    # which that same cycle's obstacle read may already see (the stream's thread runs
+    # between the cycle's pose and obstacle reads on a loaded machine: a clean-clone CI
+    # run recorded 48) or the next cycle's does
+    assert run.result.times.size >= 48
 
 
 def test_an_obstacle_moved_onto_the_robot_is_a_collision_stop():
