@@ -134,6 +134,16 @@ def test_the_progress_term_prices_the_path_not_gained(train_model):
     assert decision.path_speed == 1.0  # the tie of 1x and 2x goes to the nominal speed
 
 
+def reloaded(result, folder):
+    """``result`` written as CSV and as NPZ into ``folder``, and read back from each."""
+    result.save_csv(folder / "run.csv")
+    result.save_npz(folder / "run.npz")
+    return (
+        SimulationResult.load_csv(folder / "run.csv"),
+        SimulationResult.load_npz(folder / "run.npz"),
+    )
+
+
 def test_a_planned_run_follows_its_speed_and_ends_at_the_path_end(train_model, tmp_path):
     system = train_system(train_model, cost=ZeroCost())
     planner = PlannedScheduler(
@@ -155,12 +165,7 @@ def test_a_planned_run_follows_its_speed_and_ends_at_the_path_end(train_model, t
             q0[:3] - system.reference.value(0.0)
         )
         np.testing.assert_allclose(result.w[index], expected, atol=1e-5)
-    result.save_csv(tmp_path / "run.csv")
-    result.save_npz(tmp_path / "run.npz")
-    for loaded in (
-        SimulationResult.load_csv(tmp_path / "run.csv"),
-        SimulationResult.load_npz(tmp_path / "run.npz"),
-    ):
+    for loaded in reloaded(result, tmp_path):
         assert loaded.equals(result)
         assert [d.path_speed for d in loaded.decisions] == [2.0, 2.0, 0.0]
 
@@ -392,6 +397,10 @@ def test_a_reference_or_planner_stepping_aside_refuses_what_it_cannot_follow():
         PathSpeeds((1.0,), lateral_rates=(0.0, 0.0))
     with pytest.raises(ParameterError, match=r"lateral_limit = -1.0, expected a number > 0"):
         PathSpeeds((1.0,), lateral_limit=-1.0)
+    with pytest.raises(ParameterError, match=r"lateral_axes = \(0, -1\), expected two distinct"):
+        PathSpeeds((1.0,), lateral_axes=(0, -1))
+    with pytest.raises(ParameterError, match=r"names entry 5 of w, which has 3 entries"):
+        RetimedReference(PATH, 0.0, 0.0, 1.0, lateral_rate=0.01, lateral_axes=(0, 5))
     with pytest.raises(ParameterError, match=r"offset_weight = nan, expected a finite number"):
         PlannedScheduler(PredictionSettings(1.0, 0.1), offset_weight=float("nan"))
     # the motions of a planner, in the order ties are broken: nearest nominal, then none
@@ -471,11 +480,6 @@ def test_a_planned_run_carries_its_offset_across_decisions_and_tracks_it(train_m
         np.testing.assert_allclose(replayed[index], desired, atol=1e-15)  # from the records
         expected = desired + np.exp(-t) * (q0[:3] - system.reference.value(0.0))
         np.testing.assert_allclose(result.w[index], expected, atol=1e-5)
-    result.save_csv(tmp_path / "run.csv")
-    result.save_npz(tmp_path / "run.npz")
-    for loaded in (
-        SimulationResult.load_csv(tmp_path / "run.csv"),
-        SimulationResult.load_npz(tmp_path / "run.npz"),
-    ):
+    for loaded in reloaded(result, tmp_path):
         assert loaded.equals(result)
         assert [d.lateral_rate for d in loaded.decisions] == [0.02, 0.02, 0.02]

@@ -141,19 +141,17 @@ class RetimedReference:
         if not limit > 0.0:
             raise ParameterError(f"lateral_limit = {limit!r}, expected a number > 0")
         object.__setattr__(self, "lateral_limit", limit)
-        axes = tuple(self.lateral_axes)
-        if (
-            len(axes) != 2
-            or axes[0] == axes[1]
-            or not all(isinstance(a, int) and not isinstance(a, bool) and a >= 0 for a in axes)
-        ):
-            raise ParameterError(
-                f"lateral_axes = {self.lateral_axes!r}, expected two distinct entries of w"
-            )
+        axes = lateral_axes_checked(self.lateral_axes)
         object.__setattr__(self, "lateral_axes", axes)
         if self.lateral_rate == 0.0 and self.offset == (0.0, 0.0):
             return  # the path as retimed: no normal needed
-        tangent = np.asarray(self.path.rate(self.start_progress), dtype=float)[list(axes)]
+        rate = np.asarray(self.path.rate(self.start_progress), dtype=float)
+        if max(axes) >= rate.size:
+            raise ParameterError(
+                f"lateral_axes = {axes!r} names entry {max(axes)} of w, which has "
+                f"{rate.size} entries"
+            )
+        tangent = rate[list(axes)]
         length = float(np.hypot(*tangent))
         if length > 0.0 and math.isfinite(length):
             normal = (-float(tangent[1]) / length, float(tangent[0]) / length)
@@ -172,11 +170,15 @@ class RetimedReference:
         ``[path_start, path_end]``."""
         return min(max(self._unheld(t), self.path_start), self.path_end)
 
-    def _lateral(self, t: float) -> tuple[float, float, bool]:
-        """$d_0$, $d(t)$ and whether $d$ is still moving at ``t``."""
+    def _bounds(self) -> tuple[float, float, float]:
+        """$d_0$ and where $d$ stops below and above: the limit, or $d_0$ beyond it."""
         nx, ny = self.normal
         d0 = nx * self.offset[0] + ny * self.offset[1]
-        low, high = min(-self.lateral_limit, d0), max(self.lateral_limit, d0)
+        return d0, min(-self.lateral_limit, d0), max(self.lateral_limit, d0)
+
+    def _lateral(self, t: float) -> tuple[float, float, bool]:
+        """$d_0$, $d(t)$ and whether $d$ is still moving at ``t``."""
+        d0, low, high = self._bounds()
         unheld = d0 + self.lateral_rate * (t - self.start_time)
         return d0, min(max(unheld, low), high), low < unheld < high
 
@@ -197,8 +199,8 @@ class RetimedReference:
             return 0.0
         if self.normal == (0.0, 0.0):  # no offset, or a path at rest: its own length
             return math.hypot(*self.offset) * (t_end - t_start)
-        d0, d_start, _ = self._lateral(t_start)
-        low, high = min(-self.lateral_limit, d0), max(self.lateral_limit, d0)
+        d0, low, high = self._bounds()
+        d_start = self._lateral(t_start)[1]
         rate = self.lateral_rate
         stop = math.inf
         if rate > 0.0:
@@ -231,6 +233,22 @@ class RetimedReference:
             axes = list(self.lateral_axes)
             result[axes] += (self.lateral_rate * self.normal[0], self.lateral_rate * self.normal[1])
         return result
+
+
+def lateral_axes_checked(axes: object) -> tuple[int, int]:
+    """``axes`` as two distinct entries of ``w`` (indices >= 0).
+
+    Raises:
+        ParameterError: naming ``axes`` otherwise.
+    """
+    entries = tuple(axes) if isinstance(axes, (tuple, list)) else ()
+    if (
+        len(entries) != 2
+        or entries[0] == entries[1]
+        or not all(isinstance(a, int) and not isinstance(a, bool) and a >= 0 for a in entries)
+    ):
+        raise ParameterError(f"lateral_axes = {axes!r}, expected two distinct entries of w")
+    return entries[0], entries[1]
 
 
 def _number(name: str, value: object, finite: bool) -> float:

@@ -71,6 +71,7 @@ from hybridkit.backend import predict_batch
 from hybridkit.control.reference import (
     Reference,
     RetimedReference,
+    lateral_axes_checked,
     path_and_progress,
     path_offset,
 )
@@ -116,7 +117,8 @@ class PathSpeeds:
 
     Raises:
         ParameterError: for no speed or lateral rate, a repeated or non-finite one, an
-            end before the start, or a ``lateral_limit`` that is not > 0.
+            end before the start, a ``lateral_limit`` that is not > 0, or
+            ``lateral_axes`` that are not two distinct entries.
     """
 
     speeds: tuple[float, ...] = DEFAULT_SPEEDS
@@ -141,7 +143,7 @@ class PathSpeeds:
         limit = self.lateral_limit
         if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0.0:
             raise ParameterError(f"lateral_limit = {limit!r}, expected a number > 0")
-        object.__setattr__(self, "lateral_axes", tuple(self.lateral_axes))
+        object.__setattr__(self, "lateral_axes", lateral_axes_checked(self.lateral_axes))
 
     @property
     def motions(self) -> tuple[tuple[float, float], ...]:
@@ -185,16 +187,24 @@ class PathSpeeds:
             )
         return tuple(references)
 
-    def desired(
+    def in_force(
         self, path: Reference, decisions: Sequence[PlannedMotion], times: FloatArray
-    ) -> FloatArray:
-        """``w_d`` the run followed at each of ``times`` (from the first decision on):
-        each sample on the [`replayed`][hybridkit.scheduling.planned.PathSpeeds.replayed]
-        reference of the interval it is in."""
+    ) -> list[RetimedReference]:
+        """The [`replayed`][hybridkit.scheduling.planned.PathSpeeds.replayed] reference
+        in force at each of ``times`` (from the first decision on): that of the interval
+        the time is in."""
         references = self.replayed(path, decisions)
         instants = np.array([float(d.time) for d in decisions])
         which = np.clip(np.searchsorted(instants, np.asarray(times) + 1e-12, "right") - 1, 0, None)
-        rows = [references[k].value(float(t)) for k, t in zip(which, times, strict=True)]
+        return [references[k] for k in which]
+
+    def desired(
+        self, path: Reference, decisions: Sequence[PlannedMotion], times: FloatArray
+    ) -> FloatArray:
+        """``w_d`` the run followed at each of ``times``: the reference
+        [`in_force`][hybridkit.scheduling.planned.PathSpeeds.in_force] there."""
+        forces = self.in_force(path, decisions, times)
+        rows = [reference.value(float(t)) for reference, t in zip(forces, times, strict=True)]
         return np.array(rows, dtype=float).reshape(len(rows), -1)
 
 

@@ -163,10 +163,10 @@ def path_clock(experiment: Experiment, result: SimulationResult) -> FloatArray:
     times, decisions = result.times, result.decisions
     if not decisions:
         return np.array(times, dtype=float)
-    references = experiment.path_speeds().replayed(experiment.system.reference, decisions)
-    instants = np.array([d.time for d in decisions])
-    which = np.clip(np.searchsorted(instants, times + 1e-12, "right") - 1, 0, None)
-    return np.array([references[k].progress(float(t)) for k, t in zip(which, times, strict=True)])
+    forces = experiment.path_speeds().in_force(experiment.system.reference, decisions, times)
+    return np.array(
+        [reference.progress(float(t)) for reference, t in zip(forces, times, strict=True)]
+    )
 
 
 def desired_path(experiment: Experiment, result: SimulationResult) -> FloatArray:

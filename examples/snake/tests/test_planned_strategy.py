@@ -144,5 +144,6 @@ def test_the_path_clock_of_a_planned_run_is_its_speeds_integrated(experiment):
     assert final < 0.01
     assert np.linalg.norm(w - experiment.system.reference.value(times[-1])) > 0.3
     assert any(d.lateral_rate != 0.0 for d in run.result.decisions)  # it did step aside
-    offset = desired[:2] - experiment.system.reference.value(clock[-1])[:2]
-    assert np.hypot(*(w[:2] - experiment.system.reference.value(clock[-1])[:2] - offset)) < 0.01
+    # and that reference is off the path where the planner left it (7.8 cm here)
+    off = desired[:2] - experiment.system.reference.value(clock[-1])[:2]
+    assert 0.01 < np.hypot(*off) <= experiment.scenario.planner.lateral_limit + 1e-12
