@@ -7,6 +7,7 @@
     runs = 500                          # draws per strategy (a pure grid ignores it)
     seed = 1                            # the master seed
     strategies = ["fixed", "random", "optimal"]
+    scenes = { from = 300 }             # optional: only some of the scenes (held out)
 
     [vary]                              # scenario keys; a list is a grid, a table a draw
     "obstacle.radius" = { uniform = [0.01, 0.06] }
@@ -33,7 +34,7 @@ import json
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +59,8 @@ class SweepSpec:
     strategies: tuple[Strategy, ...]
     grid: Mapping[str, list[Any]]
     draws: Mapping[str, tuple[str, Any]]
+    scenes: tuple[int, ...] | None = None
+    """The scene indices run (every scene when None)."""
 
     @property
     def identity(self) -> str:
@@ -74,6 +77,8 @@ class SweepSpec:
             "grid": self.grid,
             "draws": {key: [kind, list(argument)] for key, (kind, argument) in self.draws.items()},
         }
+        if self.scenes is not None:
+            content["scenes"] = list(self.scenes)
         text = json.dumps(content, sort_keys=True, default=str)
         return "sweep-" + hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -82,13 +87,18 @@ class SweepSpec:
         """The varied keys, as named in the spec."""
         return (*self.grid, *self.draws)
 
+    @property
+    def scene_count(self) -> int:
+        """How many scenes the sweep draws: every grid point times ``runs`` draws."""
+        return len(sweep_grid(self.grid)) * (self.runs if self.draws else 1)
+
     def sweep_runs(self) -> list[SweepRun]:
         """Every run, in order (strategy by strategy, scene by scene), with its
         parameters and seed: scene ``i``'s draws and seed are the same for every
-        strategy."""
+        strategy, and the same whether or not ``scenes`` selects it."""
         points = sweep_grid(self.grid)
         per_point = self.runs if self.draws else 1
-        scenes = len(points) * per_point
+        scenes = self.scene_count
         seeds = spawn_seeds(self.seed, scenes)
         drawn = []
         for scene in range(scenes):
@@ -103,7 +113,7 @@ class SweepSpec:
                 seeds[scene],
             )
             for strategy in self.strategies
-            for scene in range(scenes)
+            for scene in (range(scenes) if self.scenes is None else self.scenes)
         ]
 
     def scenario_of(self, parameters: Mapping[str, Any], seed: int) -> Scenario:
@@ -167,10 +177,10 @@ def parse_sweep_spec(data: Mapping[str, Any], folder: Path = Path(".")) -> Sweep
     sweep = data.get("sweep")
     if not isinstance(sweep, Mapping):
         raise ConfigurationError("sweep", "table is missing")
-    extra = sorted(set(sweep) - {"scenario", "runs", "seed", "strategies"})
+    extra = sorted(set(sweep) - {"scenario", "runs", "seed", "strategies", "scenes"})
     if extra:
         raise ConfigurationError(
-            f"sweep.{extra[0]}", "unknown key; expected scenario, runs, seed, strategies"
+            f"sweep.{extra[0]}", "unknown key; expected scenario, runs, seed, strategies, scenes"
         )
     name = sweep.get("scenario")
     if not isinstance(name, str) or not name:
@@ -223,7 +233,39 @@ def parse_sweep_spec(data: Mapping[str, Any], folder: Path = Path(".")) -> Sweep
             raise ConfigurationError(
                 where, f"expected a list (a grid) or a table (a draw), got {value!r}"
             )
-    return SweepSpec(base, Path(name).stem, runs, seed, tuple(strategies), grid_values, draws)
+    spec = SweepSpec(base, Path(name).stem, runs, seed, tuple(strategies), grid_values, draws)
+    if "scenes" not in sweep:
+        return spec
+    return replace(spec, scenes=_scenes(sweep["scenes"], spec.scene_count))
+
+
+def _scenes(value: Any, count: int) -> tuple[int, ...]:
+    """``[sweep] scenes``: a list of distinct scene indices, or ``{ from, to }``, each
+    index below ``count`` (the scenes the sweep draws)."""
+    where = "sweep.scenes"
+    expected = f"a list of distinct scene indices from 0 to {count - 1}, or {{ from = I, to = J }}"
+
+    def index(name: str, entry: Any, top: int) -> int:
+        if isinstance(entry, bool) or not isinstance(entry, int) or not 0 <= entry <= top:
+            raise ConfigurationError(
+                f"{where}{name}", f"must be an integer from 0 to {top}, got {entry!r}"
+            )
+        return entry
+
+    if isinstance(value, list):
+        chosen = tuple(index("", entry, count - 1) for entry in value)
+        if not chosen or len(set(chosen)) != len(chosen):
+            raise ConfigurationError(where, f"expected {expected}, got {value!r}")
+        return chosen
+    if isinstance(value, Mapping) and value and set(value) <= {"from", "to"}:
+        start = index(".from", value.get("from", 0), count - 1)
+        stop = index(".to", value.get("to", count), count)
+        if stop <= start:
+            raise ConfigurationError(
+                where, f"must end after it starts (from {start} to {stop}), got {dict(value)!r}"
+            )
+        return tuple(range(start, stop))
+    raise ConfigurationError(where, f"expected {expected}, got {value!r}")
 
 
 def _check_vector_key(where: str, key: str, base: Mapping[str, Any]) -> None:

@@ -16,6 +16,7 @@ from hybridkit_snake.sweep_report import paired_difference, scene_of
 from hybridkit_snake.sweep_spec import parse_sweep_spec
 
 from hybridkit import CompilationCache
+from hybridkit.errors import ConfigurationError
 
 
 @pytest.mark.parametrize(
@@ -107,6 +108,47 @@ def test_every_strategy_runs_the_same_drawn_scenes():
         assert len({r.seed for r in played}) == 1
     radii = [played[0].parameters["obstacle.radius"] for played in by_scene.values()]
     assert len(set(radii)) == 8  # scenes differ from one another
+
+
+@pytest.mark.parametrize(
+    ("scenes", "chosen"),
+    [
+        ([5, 1, 6], [5, 1, 6]),
+        ({"from": 5}, [5, 6, 7]),
+        ({"from": 2, "to": 4}, [2, 3]),
+        ({"to": 1}, [0]),
+    ],
+)
+def test_a_selection_of_scenes_runs_each_exactly_as_the_whole_sweep_draws_it(scenes, chosen):
+    whole = {r.run_id: r for r in parse_sweep_spec(SPEC).sweep_runs()}
+    spec = parse_sweep_spec({**SPEC, "sweep": {**SPEC["sweep"], "scenes": scenes}})
+    runs = spec.sweep_runs()
+    assert [r.run_id for r in runs] == [
+        f"{strategy}-{scene:06d}" for strategy in ("fixed", "random", "optimal") for scene in chosen
+    ]
+    for run in runs:  # the same parameters (grid point and draws) and seed, scene by scene
+        assert run.parameters == whole[run.run_id].parameters
+        assert run.seed == whole[run.run_id].seed
+    assert spec.identity != parse_sweep_spec(SPEC).identity  # its own results folder
+
+
+@pytest.mark.parametrize(
+    ("scenes", "message"),
+    [
+        ([], r"sweep\.scenes: expected a list of distinct scene indices from 0 to 7"),
+        ([1, 1], r"sweep\.scenes: expected a list of distinct"),
+        ([8], r"sweep\.scenes: must be an integer from 0 to 7, got 8"),
+        ([True], r"sweep\.scenes: must be an integer from 0 to 7, got True"),
+        ({"from": 9}, r"sweep\.scenes\.from: must be an integer from 0 to 7, got 9"),
+        ({"to": 9}, r"sweep\.scenes\.to: must be an integer from 0 to 8, got 9"),
+        ({"from": 3, "to": 3}, r"sweep\.scenes: must end after it starts \(from 3 to 3\)"),
+        ({"start": 3}, r"sweep\.scenes: expected a list .* or \{ from = I, to = J \}"),
+        ("0-3", r"sweep\.scenes: expected a list"),
+    ],
+)
+def test_a_selection_of_scenes_outside_the_sweep_is_refused_by_name(scenes, message):
+    with pytest.raises(ConfigurationError, match=message):
+        parse_sweep_spec({**SPEC, "sweep": {**SPEC["sweep"], "scenes": scenes}})
 
 
 def rows(strategy: str, wins: set[int], scenes: int = 10) -> list[dict]:
