@@ -224,11 +224,10 @@ def warm_up(
         timer.start()
     try:
         compiled_prediction.warm_up(system)
-        q = np.zeros(system.model.n_q)
         for guard in system.stop_guards:  # the stop guards' kernels, each on its own
             compiled = _compiled_alone(system, guard)
             if compiled is not None:
-                compiled(q, 0.0, ())
+                compiled.warm_up()
     finally:
         if timer is not None:
             timer.cancel()
@@ -279,7 +278,7 @@ def guard_margin(
         return guard.margin
 
     def margin(kinematics: ModeKinematics, t: float) -> float:
-        return compiled(kinematics.q, kinematics.det, kinematics.mode.rows)
+        return compiled(kinematics.q, kinematics.det, kinematics.mode.rows, t)
 
     return margin
 

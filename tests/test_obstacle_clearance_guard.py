@@ -8,6 +8,7 @@ import pytest
 from models import TRAIN_START, train_space, train_system
 
 from hybridkit import (
+    CompiledGuardMargin,
     LinearMotion,
     ObstacleClearanceGuard,
     PredictionSettings,
@@ -16,7 +17,7 @@ from hybridkit import (
     predict_batch,
     runs_compiled,
 )
-from hybridkit.backend import flow_margins
+from hybridkit.backend import flow_margins, guard_margin
 from hybridkit.errors import DimensionError, ModelDefinitionError, ParameterError
 
 OBSTACLE = LinearMotion([-0.3, 0.05], [0.02, -0.01])
@@ -103,3 +104,66 @@ def test_a_guard_that_cannot_measure_is_refused(capsule_model, train_model):
         ObstacleClearanceGuard(capsule_model, OBSTACLE, -0.1)
     with pytest.raises(ParameterError, match=r"safety = nan m"):
         ObstacleClearanceGuard(capsule_model, OBSTACLE, 0.02, safety=float("nan"))
+
+
+class _Unmeasured:
+    """A live source that has lost its measurement once ``lost`` is set: reads fail."""
+
+    lost = False
+
+    def at(self, t):
+        if self.lost:
+            raise RuntimeError(f"read at t = {t}")
+        return OBSTACLE.at(t)
+
+
+class _Lost:
+    """A live source whose measurement is lost (NaN) after t = 1 s."""
+
+    def at(self, t):
+        return OBSTACLE.at(t) if t <= 1.0 else np.array([np.nan, 0.0])
+
+
+def test_its_kernel_alone_reads_the_obstacle_at_the_instant_asked(capsule_model):
+    # what a run's stop guard and clearance channel evaluate at every sample and step
+    guard = ObstacleClearanceGuard(capsule_model, OBSTACLE, 0.02, safety=0.004)
+    system = train_system(capsule_model, stop_guards=(guard,), cost=ZeroCost())
+    compiled = guard_margin(system, guard)
+    assert compiled != guard.margin  # the kernel, not the numpy form
+    rng = np.random.default_rng(8)
+    negative = 0
+    for _ in range(200):
+        q = np.array(TRAIN_START) + rng.normal(0.0, 0.3, 7)
+        t = float(rng.uniform(0.0, 20.0))
+        kinematics = evaluate_mode(capsule_model, q, train_space().mode(1))
+        expected = guard.margin(kinematics, t)
+        assert compiled(kinematics, t) == pytest.approx(expected, abs=1e-12)
+        negative += int(expected < 0.0)
+    assert negative > 10  # contacts were among the margins compared
+
+
+def test_its_kernel_alone_compiles_without_reading_a_live_source(capsule_model):
+    lost = ObstacleClearanceGuard(capsule_model, _Lost(), 0.02)
+    margin = CompiledGuardMargin(capsule_model, lost)
+    source = _Unmeasured()
+    unmeasured = CompiledGuardMargin(
+        capsule_model, ObstacleClearanceGuard(capsule_model, source, 0.02)
+    )
+    source.lost = True
+    unmeasured.warm_up()  # compiles, reads nothing
+    with pytest.raises(RuntimeError, match=r"read at t = 0\.5"):
+        unmeasured(np.array(TRAIN_START), t=0.5)
+    q = np.array(TRAIN_START)
+    assert np.isfinite(margin(q, t=1.0))
+    assert np.isnan(margin(q, t=1.5))  # a lost measurement is a violated guard, not inf
+
+
+def test_a_source_giving_the_wrong_number_of_values_is_refused_by_name(capsule_model):
+    class Short:
+        def at(self, t):
+            return np.zeros(3) if t > 1.0 else np.zeros(2)
+
+    short = ObstacleClearanceGuard(capsule_model, Short(), 0.02)
+    margin = CompiledGuardMargin(capsule_model, short)
+    with pytest.raises(DimensionError, match=r"parameters of guard .* at t = 2 s has shape \(3,\)"):
+        margin(np.array(TRAIN_START), t=2.0)

@@ -8,8 +8,9 @@ is one guard, often one whose numpy form costs milliseconds (the polygon clearan
 boxes). [`CompiledGuardMargin`][hybridkit.kernels.guard_margin.CompiledGuardMargin]
 runs such a guard's kernel alone, compiled once by numba (and cached on disk like every
 kernel), with the inputs the kernel reads: ``q``, ``det``, the active rows, and the
-collision bodies' ends. A guard whose kernel reads the support polygon or parameters,
-or a guard with no compiled form, has none
+collision bodies' ends, and a guard that reads parameters (a moving obstacle's centre)
+its parameter source's values at the instant asked. A guard whose kernel reads the
+support polygon, or a guard with no compiled form, has none
 ([`compiled_guard_margin`][hybridkit.kernels.guard_margin.compiled_guard_margin]
 returns None) and keeps its numpy form.
 """
@@ -21,7 +22,7 @@ from typing import Any, TypeGuard
 import numpy as np
 
 from hybridkit.compiled.forms import CompiledTerm
-from hybridkit.errors import ParameterError
+from hybridkit.errors import DimensionError, ParameterError
 from hybridkit.guards.base import FlowGuard
 from hybridkit.kernels.compile import compiled
 from hybridkit.symbolic.compiled_model import CompiledModel
@@ -54,14 +55,54 @@ class CompiledGuardMargin:
         self._work = np.zeros(max(model.n_q + model.n_w, 2 * dimension + 16))
         self._indices = np.zeros(4, dtype=np.int64)
         self._flags = np.zeros(1, dtype=np.bool_)
+        self._parameters, self._parameter_count = form.parameters, form.parameter_count
 
     def dispatcher(self) -> Any:
         """The guard kernel's numba dispatcher (built, not compiled, on first use)."""
         return compiled(self._function)
 
-    def __call__(self, q: FloatArray, det: float = 0.0, rows: tuple[int, ...] = ()) -> float:
+    def warm_up(self) -> None:
+        """Compile (or load) the kernel now, at ``q = 0`` with zero parameters: a live
+        parameter source is not read (it may have no measurement yet)."""
+        if self._kernel is None:
+            self._kernel = self.dispatcher()
+        extra = (np.zeros(self._parameter_count),) if self._parameters is not None else ()
+        self._mask[:] = 0.0
+        self._kernel(*self._arguments(np.zeros(self.model.n_q), 0.0), *extra)
+
+    def _arguments(self, q: FloatArray, det: float) -> tuple[Any, ...]:
+        """The kernel's arguments at ``q`` (contiguous, of the model's length), but for
+        the parameters."""
+        ends = self._ends
+        if self.needs_bodies:
+            ends = np.ascontiguousarray(self.model.unchecked.collision_ends(q), dtype=float)
+        return (
+            q,
+            float(det),
+            self._mask,
+            self.constants,
+            self._support,
+            self._centre,
+            ends,
+            self._work,
+            self._indices,
+            self._flags,
+        )
+
+    def __call__(
+        self, q: FloatArray, det: float = 0.0, rows: tuple[int, ...] = (), t: float = 0.0
+    ) -> float:
         """The margin at ``q``, with ``det`` = $\\det(\\tilde A^T \\tilde A)$ and the active
-        ``rows`` of the mode (what a guard that depends on them reads)."""
+        ``rows`` of the mode (what a guard that depends on them reads), at time ``t``
+        (what a guard reading parameters reads them at).
+
+        A parameter that is not finite (a live obstacle's lost measurement) gives a NaN
+        margin, as the numpy form's does, which every guard check reads as violated.
+
+        Raises:
+            DimensionError: for a ``q`` of the wrong length, or a parameter source
+                giving the wrong number of values at ``t``.
+        """
         if self._kernel is None:
             self._kernel = self.dispatcher()
         q = np.ascontiguousarray(q, dtype=float)
@@ -69,23 +110,20 @@ class CompiledGuardMargin:
             q = self.model.check_q(q)  # names the value and the length expected
         self._mask[:] = 0.0
         self._mask[list(rows)] = 1.0
-        ends = self._ends
-        if self.needs_bodies:
-            ends = np.ascontiguousarray(self.model.unchecked.collision_ends(q), dtype=float)
-        return float(
-            self._kernel(
-                q,
-                float(det),
-                self._mask,
-                self.constants,
-                self._support,
-                self._centre,
-                ends,
-                self._work,
-                self._indices,
-                self._flags,
+        arguments = self._arguments(q, det)
+        source = self._parameters  # a source exactly when it reads some (CompiledTerm)
+        if source is None:
+            return float(self._kernel(*arguments))
+        p = np.ascontiguousarray(source.at(t), dtype=float)
+        if p.shape != (self._parameter_count,):
+            raise DimensionError(
+                f"parameters of guard {self.guard.name!r} at t = {t:g} s",
+                f"({self._parameter_count},)",
+                p.shape,
             )
-        )
+        if not np.all(np.isfinite(p)):
+            return float("nan")
+        return float(self._kernel(*arguments, p))
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
@@ -102,10 +140,5 @@ def compiled_guard_margin(model: CompiledModel, guard: FlowGuard) -> CompiledGua
 
 def runs_alone(form: CompiledTerm | None) -> TypeGuard[CompiledTerm]:
     """Whether a guard's compiled ``form`` can run on its own: a kernel (not a generated
-    expression) that reads no support polygon and no parameters."""
-    return (
-        form is not None
-        and form.kernel is not None
-        and not form.needs_support
-        and not form.parameter_count
-    )
+    expression) that reads no support polygon."""
+    return form is not None and form.kernel is not None and not form.needs_support

@@ -9,6 +9,7 @@ seed), so runs can be farmed out.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -60,7 +61,7 @@ from hybridkit import (
 )
 from hybridkit.errors import ConfigurationError
 from hybridkit_snake.cost import paper_cost, surface_cost
-from hybridkit_snake.obstacle import Clearance, CollisionGuard, MovingObstacle
+from hybridkit_snake.obstacle import Clearance, MovingObstacle, collision_guard
 from hybridkit_snake.robot import SnakeRobot, default_joint_limit
 from hybridkit_snake.scenario import Scenario, Strategy
 from hybridkit_snake.transitions import PitchServoTransition
@@ -94,18 +95,18 @@ class ObstacleCoordinate:
         return float(self.centre(t)[self.axis])
 
 
-class PairClearance:
-    """Channel: the least clearance [m] of some of the robot's body pairs, the margin of
-    a [`hybridkit.SelfCollisionGuard`][hybridkit.guards.self_collision.SelfCollisionGuard]
-    over them; through its kernel
+class GuardChannel:
+    """Channel: a guard's margin [m] at ``(q, t)``, through the guard's kernel
     ([`hybridkit.CompiledGuardMargin`][hybridkit.kernels.guard_margin.CompiledGuardMargin])
-    while ``system`` runs compiled (0.9 ms a sample in numpy for the wheels' boxes;
-    asked at each sample, as a background compile switches a run to compiled), in
-    numpy without a system.
+    while ``system`` runs compiled (asked at each sample, as a background compile
+    switches a run to compiled), else ``numpy(q, t)``: a snake's self-clearance channels
+    (0.9 ms a sample in numpy for the wheels' boxes) and its obstacle clearance.
     """
 
-    def __init__(self, guard: SelfCollisionGuard, system: HybridSystem | None = None) -> None:
-        self.guard, self.system = guard, system
+    def __init__(
+        self, guard: FlowGuard, numpy: Channel, system: HybridSystem | None = None
+    ) -> None:
+        self.guard, self.numpy, self.system = guard, numpy, system
         self._compiled: CompiledGuardMargin | None = None
 
     def compiled_margin(self) -> CompiledGuardMargin | None:
@@ -119,13 +120,17 @@ class PairClearance:
     def __call__(self, q: FloatArray, t: float) -> float:
         compiled = self.compiled_margin()
         if compiled is not None:
-            return compiled(q)
-        return float(self.guard.clearances(q).min())
+            return compiled(q, t=t)
+        return self.numpy(q, t)
 
 
-def pair_clearance(system: HybridSystem, guard: SelfCollisionGuard) -> PairClearance:
+def _least_pair_clearance(guard: SelfCollisionGuard, q: FloatArray, t: float) -> float:
+    return float(guard.clearances(q).min())
+
+
+def pair_clearance(system: HybridSystem | None, guard: SelfCollisionGuard) -> GuardChannel:
     """The channel of ``guard``'s pairs, compiled while ``system`` runs compiled."""
-    return PairClearance(guard, system)
+    return GuardChannel(guard, functools.partial(_least_pair_clearance, guard), system)
 
 
 @dataclass(frozen=True)
@@ -168,7 +173,9 @@ class Experiment:
         centre = ObstacleCentre(self.obstacle)
         return {
             "d_min": clearance.center_distance,
-            "clearance": clearance.clearance,
+            "clearance": GuardChannel(
+                collision_guard(self.robot, self.obstacle), clearance.clearance, self.system
+            ),
             "self_clearance": pair_clearance(self.system, self.robot.link_pair_guard()),
             "wheel_clearance": pair_clearance(self.system, self.robot.wheel_pair_guard()),
             "x_ob": ObstacleCoordinate(centre, 0),
@@ -401,7 +408,7 @@ def build_experiment(
             *motion_guards(robot, scenario, stop=False),
         ),
         stop_guards=(
-            CollisionGuard(Clearance(robot, obstacle)),
+            collision_guard(robot, obstacle),
             DeterminantGuard(scenario.simulation.singular_det, name="near-singular det(A~^T A~)"),
             *motion_guards(robot, scenario, stop=True),
         ),

@@ -3,8 +3,12 @@
 The obstacle is a disc moving at constant velocity. It collides with the robot when it
 touches a link's body (the segment between the link's joints, widened by ``l_w`` on each
 side) or a wheel (its box seen from above, whose outer face is ``l_w + wheel_width / 2``
-from the link's centre line). ``clearance`` is the least such gap (negative in contact);
-the paper's $d_{min} = \\min_i d_i$ is measured from the link centres instead.
+from the link's centre line). ``clearance`` is the least such gap (negative in
+contact), computed here from the joints: an independent reference for the model's
+collision bodies, which the run's stop guard
+([`collision_guard`][hybridkit_snake.obstacle.collision_guard]) and its ``clearance``
+channel evaluate (compiled where the system runs compiled). The paper's
+$d_{min} = \\min_i d_i$ is measured from the link centres instead.
 """
 
 from __future__ import annotations
@@ -16,9 +20,8 @@ from numpy.typing import ArrayLike
 
 from hybridkit import (
     FloatArray,
-    FlowGuard,
     LinearMotion,
-    ModeKinematics,
+    ObstacleClearanceGuard,
     ParameterSource,
     as_vector,
     positive_float,
@@ -113,16 +116,15 @@ class Clearance:
         )
 
 
-@dataclass(frozen=True)
-class CollisionGuard(FlowGuard):
-    """A flow guard whose margin is the clearance [m]: negative once the obstacle touches a link.
+COLLISION = "collision (obstacle touches a link)"
+"""The name of the stop guard that ends a run at the first collision."""
 
-    Used as a stop guard, it ends a run at the instant of the first collision.
-    """
 
-    clearance: Clearance
-    name: str = "collision (obstacle touches a link)"
-
-    def margin(self, kinematics: ModeKinematics, t: float) -> float:
-        """The clearance at ``kinematics.q`` and ``t``."""
-        return self.clearance.clearance(kinematics.q, t)
+def collision_guard(robot: SnakeRobot, obstacle: MovingObstacle) -> ObstacleClearanceGuard:
+    """The stop guard that ends a run at the instant of the first collision: a
+    [`hybridkit.ObstacleClearanceGuard`][hybridkit.guards.obstacle_clearance.ObstacleClearanceGuard]
+    on the obstacle itself (no safety distance), whose margin over the model's collision
+    bodies (each link's widened body, each wheel's box) is
+    [`Clearance.clearance`][hybridkit_snake.obstacle.Clearance.clearance] (tested equal to
+    rounding), and which runs compiled where the system does."""
+    return ObstacleClearanceGuard(robot.model, obstacle.motion, obstacle.radius, name=COLLISION)

@@ -1,6 +1,7 @@
 """Issue 25, in part: a run records its flow guards' margins with the compiled glue
-(``guard_margins``), checks its stop guards and records the snake's clearance channels
-with their kernels where the system runs compiled; all equal the numpy forms."""
+(``guard_margins``), checks its stop guards (the obstacle's collision guard too) and
+records the snake's clearance channels with their kernels where the system runs
+compiled; all equal the numpy forms."""
 
 from __future__ import annotations
 
@@ -68,7 +69,8 @@ def test_the_compiled_stop_guards_equal_their_numpy_margins_at_random_states(pap
     system = paper.system
     compiled = [guard_margin(system, guard) for guard in system.stop_guards]
     alone = [g.name for g, f in zip(system.stop_guards, compiled, strict=True) if f != g.margin]
-    assert alone == ["self-collision (two links touch)"]  # the one that reads the bodies
+    # the ones that read the bodies (the first also reads the obstacle's centre at t)
+    assert alone == ["collision (obstacle touches a link)", "self-collision (two links touch)"]
     violated = 0
     for q, mode in random_states(paper, 300, 26):
         kinematics = evaluate_mode(system.model, q, mode)
@@ -81,12 +83,16 @@ def test_the_compiled_stop_guards_equal_their_numpy_margins_at_random_states(pap
 
 def test_the_clearance_channels_compiled_equal_the_robots_numpy_clearances(paper):
     channels = paper.channels()
-    assert isinstance(channels["wheel_clearance"].compiled_margin(), CompiledGuardMargin)
+    for name in ("wheel_clearance", "self_clearance", "clearance"):
+        assert isinstance(channels[name].compiled_margin(), CompiledGuardMargin), name
     touching = 0
-    for q, _ in random_states(paper, 300, 27, joints=2.6):  # into the wheels and links
+    for number, (q, _) in enumerate(random_states(paper, 300, 27, joints=2.6)):
+        t = 0.4 * number  # the obstacle crosses the body over the states
         wheels = paper.robot.wheel_clearances(q).min()
         links = paper.robot.link_clearances(q).min()
-        assert channels["wheel_clearance"](q, 0.0) == pytest.approx(wheels, abs=1e-14)
-        assert channels["self_clearance"](q, 0.0) == pytest.approx(links, abs=1e-14)
-        touching += int(wheels < 0) + int(links < 0)
+        obstacle = paper.clearance.clearance(q, t)
+        assert channels["wheel_clearance"](q, t) == pytest.approx(wheels, abs=1e-14)
+        assert channels["self_clearance"](q, t) == pytest.approx(links, abs=1e-14)
+        assert channels["clearance"](q, t) == pytest.approx(obstacle, abs=1e-14)
+        touching += int(wheels < 0) + int(links < 0) + int(obstacle < 0)
     assert touching > 20  # overlaps were among the states compared

@@ -202,3 +202,32 @@ def test_the_wheel_clearance_in_closed_form_is_the_polygon_one():
         expected = convex_clearances(boxes, np.broadcast_to(point, (len(boxes), 1, 2))).min()
         got = clearance.wheel_clearance(point, robot.joint_positions(q))
         assert got == pytest.approx(float(expected), abs=1e-12)
+
+
+def test_the_collision_stop_guard_compiled_and_in_numpy_is_the_independent_clearance():
+    # the run's stop guard and its clearance channel evaluate the model's collision
+    # bodies; Clearance computes the same gap from the joints, in closed form
+    from hybridkit_snake.experiment import GuardChannel
+    from hybridkit_snake.obstacle import COLLISION, Clearance, MovingObstacle, collision_guard
+
+    from hybridkit import CompiledGuardMargin
+
+    robot = SnakeRobot(6, cache=CompilationCache(None))
+    obstacle = MovingObstacle([-0.3, -0.2], [0.01, 0.008], 0.03)
+    reference = Clearance(robot, obstacle)
+    guard = collision_guard(robot, obstacle)
+    assert guard.name == COLLISION
+    compiled = CompiledGuardMargin(robot.model, guard)
+    numpy_channel = GuardChannel(guard, reference.clearance)  # no system: numpy
+    rng = np.random.default_rng(12)
+    contacts = 0
+    for _ in range(300):
+        q = robot.configuration(rng.normal(0.0, 0.15, 3), rng.uniform(-1.5, 1.5, 5))
+        t = float(rng.uniform(0.0, 40.0))
+        expected = reference.clearance(q, t)
+        kinematics = evaluate_mode(robot.model, q, robot.modes.mode(1))
+        assert compiled(q, t=t) == pytest.approx(expected, abs=1e-12)
+        assert guard.margin(kinematics, t) == pytest.approx(expected, abs=1e-12)
+        assert numpy_channel(q, t) == expected
+        contacts += int(expected < 0.0)
+    assert contacts > 20  # contacts (the obstacle inside a link or a wheel) were compared
