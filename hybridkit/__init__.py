@@ -146,7 +146,7 @@ from hybridkit.symbolic import (
     export_model,
     source_hash,
 )
-from hybridkit.system import BackendReport, HybridSystem, LoopEvaluation
+from hybridkit.system import BackendReport, HybridSystem, LoopEvaluation, LoopSample
 from hybridkit.validation import (
     FloatArray,
     as_vector,
@@ -203,6 +203,7 @@ __all__ = [
     "LiveParameters",
     "LocalSearchScheduler",
     "LoopEvaluation",
+    "LoopSample",
     "McapRunWriter",
     "Mode",
     "ModeGraph",

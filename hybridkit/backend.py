@@ -45,6 +45,7 @@ __all__ = [
     "CompiledClosedLoop",
     "closed_loop",
     "compile_in_background",
+    "compiled_flow_margins",
     "flow_margins",
     "guard_margin",
     "predict",
@@ -247,11 +248,11 @@ def flow_margins(system: HybridSystem) -> Callable[[ModeKinematics, float], Floa
     numba (the glue's ``guard_margins``, equal to the numpy margins to rounding), each
     guard's numpy ``margin`` otherwise. What a run records per sample."""
     guards = system.flow_guards
-    if guards and runs_compiled(system):
-        compiled = compiled_prediction.compiled_guard_margins(system)
+    by_state = compiled_flow_margins(system)
+    if by_state is not None:
 
         def margins(kinematics: ModeKinematics, t: float) -> FloatArray:
-            return compiled(kinematics.q, t, kinematics.mode).copy()
+            return by_state(kinematics.q, t, kinematics.mode)
 
         return margins
 
@@ -259,6 +260,22 @@ def flow_margins(system: HybridSystem) -> Callable[[ModeKinematics, float], Floa
         return np.array([guard.margin(kinematics, t) for guard in guards], dtype=float)
 
     return numpy_margins
+
+
+def compiled_flow_margins(
+    system: HybridSystem,
+) -> Callable[[FloatArray, float, Mode], FloatArray] | None:
+    """Every flow guard's margin as a function of ``(q, t, mode)``, compiled (the glue's
+    ``guard_margins``: what it reads is ``q`` and the mode's rows, no evaluation of eq.
+    (2) in numpy), where ``system`` has flow guards and runs compiled; else None."""
+    if not system.flow_guards or not runs_compiled(system):
+        return None
+    compiled = compiled_prediction.compiled_guard_margins(system)
+
+    def margins(q: FloatArray, t: float, mode: Mode) -> FloatArray:
+        return compiled(q, t, mode).copy()
+
+    return margins
 
 
 def guard_margin(

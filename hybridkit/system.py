@@ -92,6 +92,47 @@ class LoopEvaluation:
         """``q' = (w', u)``."""
         return np.concatenate([self.w_rate, self.control.u])
 
+    @property
+    def recorded(self) -> LoopSample:
+        """What a run records of this evaluation."""
+        return LoopSample(
+            self.kinematics.q,
+            self.kinematics.mode,
+            self.kinematics.det,
+            self.kinematics.sigma_min,
+            self.control.u,
+            self.control.residual,
+            self.cost,
+        )
+
+
+@dataclass(frozen=True)
+class LoopSample:
+    """What a run records of one evaluation of the closed loop, without its matrices
+    ([`LoopEvaluation.recorded`][hybridkit.system.LoopEvaluation.recorded], or the
+    compiled loop's
+    [`sample`][hybridkit.kernels.closed_loop.CompiledClosedLoop.sample] in one kernel
+    call).
+
+    Attributes:
+        q: The configuration.
+        mode: The mode evaluated.
+        det: ``det(A~^T A~)``.
+        sigma_min: The smallest singular value of ``A~``.
+        u: Eq. (5)'s input.
+        residual: ``|B~ u - A~ v|``
+            ([`ControlStep.residual`][hybridkit.control.pseudo_inverse.ControlStep]).
+        cost: ``V``.
+    """
+
+    q: FloatArray
+    mode: Mode
+    det: float
+    sigma_min: float
+    u: FloatArray
+    residual: float
+    cost: float
+
 
 def plant_rate(kinematics: ModeKinematics, u: FloatArray) -> FloatArray:
     """``w'`` from ``A~ w' = B~ u`` (eq. (3)), in the least-squares sense."""

@@ -224,6 +224,41 @@ def test_the_compiled_closed_loop_gives_u_and_w_rate_to_1e_9(constrained):
     assert checked >= 20
 
 
+def test_a_compiled_sample_records_what_the_numpy_evaluation_does(constrained):
+    # what a simulation records at each sample, in one kernel call: det, sigma_min, u,
+    # eq. (5)'s residual, V, and the plant's slip max |A~ w' - B~ u| over the rows
+    system = dataclasses.replace(constrained.system, backend="numpy")  # the reference
+    loop = closed_loop(constrained.system)
+    rng = np.random.default_rng(6)
+    checked = 0
+    for _ in range(60):
+        joints = rng.uniform(-1.2, 1.2, 5)
+        q = constrained.robot.configuration([0.1, -0.05, 0.3], list(joints))
+        mode = constrained.robot.modes.mode(int(rng.integers(1, 17)))
+        t = float(rng.uniform(0, 100))
+        sampled = loop.sample(q, t, mode)
+        try:
+            reference = system.evaluate(q, t, mode)
+        except SingularConfigurationError:
+            assert sampled is None
+            continue
+        recorded, slip = sampled
+        expected = reference.recorded
+        assert recorded.mode == expected.mode
+        np.testing.assert_array_equal(recorded.q, q)
+        np.testing.assert_allclose(recorded.u, expected.u, rtol=1e-7, atol=1e-9)  # u to 1e10
+        assert recorded.det == pytest.approx(expected.det, rel=1e-10)
+        assert recorded.sigma_min == pytest.approx(expected.sigma_min, rel=1e-9)
+        rounding = 1e-12 * max(1.0, float(np.abs(expected.u).max()))  # of B~ u, A~ w'
+        assert recorded.residual == pytest.approx(expected.residual, rel=1e-7, abs=rounding)
+        assert recorded.cost == pytest.approx(expected.cost, rel=1e-7)  # V ~ 1 / det near singular
+        kinematics = reference.kinematics
+        rows = kinematics.A_tilde @ reference.w_rate - kinematics.B_tilde @ reference.control.u
+        assert slip == pytest.approx(np.abs(rows).max(), rel=1e-7, abs=rounding)
+        checked += 1
+    assert checked >= 30  # (test_tracking_residual.py compares non-zero residuals and slips)
+
+
 # --- a second model: fallbacks and errors ---------------------------------------------
 
 

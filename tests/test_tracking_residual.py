@@ -4,6 +4,7 @@ axle) makes exact tracking impossible where the reference turns; the run records
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 
@@ -13,6 +14,7 @@ import sympy as sp
 from models import memory_cache
 
 import hybridkit as hk
+from hybridkit.backend import closed_loop
 from hybridkit.errors import TrackingResidualWarning
 
 AXLE = 0.1  # the tractor's rear axle behind its reference point [m]
@@ -110,3 +112,28 @@ def test_turning_while_reversing_misses_by_the_least_squares_residual(tractor_mo
     assert "at t = 0 s" in message
     errors = system.tracking_errors(result.times, result.w)
     assert errors[-1] > 10 * math.exp(-2.0) * errors[0]  # eq. (7) no longer holds
+
+
+def test_a_compiled_sample_records_the_residual_and_slip_numpy_does(tractor_model):
+    # with a row no joint moves, |B~ u - A~ v| and the plant's slip max |A~ w' - B~ u|
+    # are not zero: the compiled sample against the numpy evaluation
+    system, _ = tractor_system(tractor_model, 0.05)
+    assert hk.runs_compiled(system), system.backend_report().reason
+    loop = closed_loop(system)
+    reference = dataclasses.replace(system, backend="numpy")
+    mode = system.modes.mode(1)
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        q = np.concatenate([rng.normal(0.0, 0.05, 3), rng.uniform(-0.8, 0.8, 3)])
+        t = float(rng.uniform(0.0, 10.0))
+        expected = reference.evaluate(q, t, mode)
+        recorded, slip = loop.sample(q, t, mode)
+        A, B = expected.kinematics.A_tilde, expected.kinematics.B_tilde
+        rows = A @ expected.w_rate - B @ expected.control.u
+        assert expected.control.residual > 1e-5
+        assert np.abs(rows).max() > 1e-7
+        assert recorded.residual == pytest.approx(expected.control.residual, rel=1e-9)
+        assert slip == pytest.approx(np.abs(rows).max(), rel=1e-7)
+        np.testing.assert_allclose(recorded.u, expected.control.u, rtol=1e-9, atol=1e-12)
+        assert recorded.sigma_min == pytest.approx(expected.kinematics.sigma_min, rel=1e-9)
+        assert recorded.det == pytest.approx(expected.kinematics.det, rel=1e-9)

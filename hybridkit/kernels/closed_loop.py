@@ -5,8 +5,10 @@ plant calls at every right-hand-side
 evaluation: eq. (5) with the cost's exact gradient, then the plant's ``w'`` from $\tilde
     A \dot w = \tilde B u$ (least squares, as
     [`hybridkit.system.plant_rate`][hybridkit.system.plant_rate]), in one call of the
-    generated module. Where ``A~`` is singular or not positive definite it answers None
-    and the caller takes the numpy path, which raises the library's error for it.
+    generated module; and what a run records of a sample
+    ([`sample`][hybridkit.kernels.closed_loop.CompiledClosedLoop.sample]) in the same
+    call. Where ``A~`` is singular or not positive definite it answers None and the
+    caller takes the numpy path, which raises the library's error for it.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from hybridkit.kernels.plan import KernelPlan, kernel_plan
 from hybridkit.kernels.prediction import kernel_module
 from hybridkit.kinematics.batch import row_masks
 from hybridkit.modes.space import Mode
-from hybridkit.system import HybridSystem
+from hybridkit.system import HybridSystem, LoopSample
 from hybridkit.validation import FloatArray
 
 
@@ -33,6 +35,7 @@ class CompiledClosedLoop:
         self._parameters = np.zeros(plan.parameter_count)
         self._gradient = np.zeros(system.model.n_q)
         self._info = np.zeros(3)
+        self._record = np.zeros(6)  # and sigma_min, eq. (5)'s residual, the slip
 
     @classmethod
     def of(cls, system: HybridSystem) -> CompiledClosedLoop:
@@ -46,6 +49,27 @@ class CompiledClosedLoop:
 
     def evaluate(self, q: FloatArray, t: float, mode: Mode) -> tuple[FloatArray | None, float]:
         """``((w', u), V)``; ``(None, V)`` where ``A~`` is singular."""
+        return self._run(q, t, mode, self._info)
+
+    def sample(self, q: FloatArray, t: float, mode: Mode) -> tuple[LoopSample, float] | None:
+        """What a run records of the closed loop at ``(q, t)`` in ``mode`` (``det``,
+        ``sigma_min``, ``u``, eq. (5)'s residual, ``V``) and the plant's slip, the
+        largest ``|A~ w' - B~ u|`` of a row (NaN without rows), in one kernel call; None
+        where ``A~`` is singular (the caller takes the numpy path)."""
+        q_rate, value = self._run(q, t, mode, self._record)
+        if q_rate is None:
+            return None
+        info, n_w = self._record, self.system.model.n_w
+        recorded = LoopSample(
+            q, mode, float(info[0]), float(info[3]), q_rate[n_w:], float(info[4]), value
+        )
+        return recorded, float(info[5])
+
+    def _run(
+        self, q: FloatArray, t: float, mode: Mode, info: FloatArray
+    ) -> tuple[FloatArray | None, float]:
+        """The kernel at ``(q, t)`` in ``mode``, writing ``info`` (3 entries, or 6 with a
+        sample's record)."""
         mask = self._masks.get(mode)
         if mask is None:
             mask = self._masks[mode] = row_masks([mode], self.system.model.n_constraints)[0]
@@ -63,8 +87,8 @@ class CompiledClosedLoop:
             self.plan.rcond,
             q_rate,
             self._gradient,
-            self._info,
+            info,
         )
-        if self._info[1] or not self._info[2]:
+        if info[1] or not info[2]:
             return None, float(value)
         return q_rate, float(value)

@@ -15,7 +15,9 @@ loop:
   [`hybridkit.kernels.prediction`][hybridkit.kernels.prediction]), with the early exits
   of the numpy path ([`hybridkit.prediction.batch`][hybridkit.prediction.batch]) in the
   same order; ``predict_serial`` and ``predict_parallel`` (``prange`` over candidates);
-- ``closed_loop_rate``: eqs. (5) and (3) in one mode at one configuration;
+- ``closed_loop_rate``: eqs. (5) and (3) in one mode at one configuration (with an
+  ``info`` of six entries, also what a run records of a sample: ``sigma_min``, eq.
+  (5)'s residual and the plant's slip);
 - ``guard_margins``: every flow guard's margin at one configuration in one mode (what a
   run records per sample; compiled on its first call).
 
@@ -36,7 +38,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from hybridkit.compiled.integration import RK4_STABILITY_LIMIT, rk4_step
-from hybridkit.compiled.linear_algebra import gram_cholesky, pack_rows
+from hybridkit.compiled.linear_algebra import gram_cholesky, pack_rows, smallest_largest_eigenvalues
 from hybridkit.kernels.plan import KernelPlan, PlannedTerm
 from hybridkit.kernels.workspace import evaluation_workspace, guard_workspace
 from hybridkit.symbolic.compiled_model import CompiledModel
@@ -114,6 +116,7 @@ class CandidateInputs(NamedTuple):
 LOOP_KERNELS: dict[str, Callable[..., Any]] = {
     "pack_rows": pack_rows,
     "gram_cholesky": gram_cholesky,
+    "smallest_largest_eigenvalues": smallest_largest_eigenvalues,
     "rk4_step": rk4_step,
     "plant_rate": plant_rate_kernel,
     "evaluation_workspace": evaluation_workspace,
@@ -293,7 +296,33 @@ def closed_loop_rate(q, mask, v, p, constants, k_n, rcond, q_rate, gradient, inf
     )
     control(At, Bt, count, v, gradient, k_n, rcond, right, Gm, unit, packed, u)
     plant_rate(At, Bt, count, u, L, factored, column, q_rate)
+    if info.shape[0] >= 6:  # a sample's record too
+        _recorded(At, Bt, G, count, v, u, q_rate, work, info)
     return value
+
+
+@njit(cache=True)
+def _recorded(At, Bt, G, count, v, u, q_rate, work, info):
+    # sigma_min(A~) from the eigenvalues of G = A~^T A~ (0 with fewer rows than N_W), as
+    # evaluate_mode; |B~ u - A~ v| (eq. (5)'s residual); the largest |A~ w' - B~ u| of a
+    # row (the plant's slip; NaN without rows)
+    info[3] = 0.0
+    if count >= N_W:
+        least, greatest = smallest_largest_eigenvalues(G, work)
+        info[3] = math.sqrt(max(least, 0.0))
+    residual = 0.0
+    slip = 0.0 if count > 0 else math.nan
+    for r in range(count):
+        task, moved, driven = 0.0, 0.0, 0.0
+        for i in range(N_W):
+            task += At[r, i] * v[i]
+            moved += At[r, i] * q_rate[i]
+        for i in range(N_PHI):
+            driven += Bt[r, i] * u[i]
+        residual += (driven - task) * (driven - task)
+        slip = max(slip, abs(moved - driven))
+    info[4] = math.sqrt(residual)
+    info[5] = slip
 """
 
 _COST_KERNEL = (

@@ -32,19 +32,19 @@ from typing import Literal, Protocol
 import numpy as np
 
 from hybridkit import stop_signals
-from hybridkit.backend import flow_margins, runs_compiled
+from hybridkit.backend import compiled_flow_margins, flow_margins, runs_compiled
 from hybridkit.errors import (
     HybridkitError,
     ParameterError,
     RunInterrupted,
     TrackingResidualWarning,
 )
-from hybridkit.kinematics.mode import ModeKinematics
+from hybridkit.kinematics.mode import ModeKinematics, evaluate_mode
 from hybridkit.modes.space import Mode
 from hybridkit.records.decision_record import DecisionRecord
 from hybridkit.records.result import SimulationResult
 from hybridkit.scheduling.decision import DecisionContext, ModeScheduler
-from hybridkit.system import HybridSystem, LoopEvaluation
+from hybridkit.system import HybridSystem, LoopEvaluation, LoopSample
 from hybridkit.validation import FloatArray, user_stacklevel
 
 OnError = Literal["raise", "stop"]
@@ -142,8 +142,14 @@ class Recorder:
         self.extra: dict[str, list[float]] = {name: [] for name in self.channels}
         self.decisions: list[DecisionRecord] = []
         self._residual_reported = False
-        self._flow_margins: tuple[bool, Callable[[ModeKinematics, float], FloatArray]] | None
-        self._flow_margins = None
+        self._flow_margins: (
+            tuple[
+                bool,
+                Callable[[ModeKinematics, float], FloatArray],
+                Callable[[FloatArray, float, Mode], FloatArray] | None,
+            ]
+            | None
+        ) = None
 
     def __len__(self) -> int:
         return len(self.times)
@@ -151,33 +157,32 @@ class Recorder:
     def sample(
         self,
         t: float,
-        evaluation: LoopEvaluation,
+        evaluation: LoopEvaluation | LoopSample,
         u: FloatArray | None = None,
         extra: Mapping[str, float] | None = None,
     ) -> None:
-        """Record one sample: ``evaluation`` at ``t`` (``u`` as applied, if it differs).
+        """Record one sample: ``evaluation`` at ``t`` (``u`` as applied, if it differs),
+        whole or as what a run records of it (a
+        [`LoopSample`][hybridkit.system.LoopSample], the compiled loop's).
 
         ``extra`` are plant quantities (a cycle time, an actuator's load); a name missing
         from a sample is recorded as NaN there.
         """
-        kinematics = evaluation.kinematics
-        q = kinematics.q
-        applied = evaluation.control.u if u is None else u
-        compiled = runs_compiled(self.system)  # a background compile may switch it
-        if self._flow_margins is None or self._flow_margins[0] != compiled:
-            self._flow_margins = (compiled, flow_margins(self.system))  # a hot path
-        values_of_guards = self._flow_margins[1](kinematics, t)
+        recorded = evaluation if isinstance(evaluation, LoopSample) else evaluation.recorded
+        q, mode = recorded.q, recorded.mode
+        applied = recorded.u if u is None else u
+        values_of_guards = self._margins(evaluation, t)
         margins = {
             g.name: float(m) for g, m in zip(self.system.flow_guards, values_of_guards, strict=True)
         }
         values = {name: channel(q, t) for name, channel in self.channels.items()}
         values.update({name: float(value) for name, value in (extra or {}).items()})
-        residual = evaluation.control.residual
+        residual = recorded.residual
         values[TRACKING_RESIDUAL] = residual
         if residual > TRACKING_TOLERANCE and not self._residual_reported:
             self._residual_reported = True
             warnings.warn(
-                f"eq. (5) cannot track w_d exactly in {kinematics.mode} at t = {t:.6g} s: "
+                f"eq. (5) cannot track w_d exactly in {mode} at t = {t:.6g} s: "
                 f"|B~ u - A~ v| = {residual:.3g} > {TRACKING_TOLERANCE:g} (A~ v is not in the "
                 f"range of B~); the run goes on, recording it as channel "
                 f"{TRACKING_RESIDUAL!r} (said once per run)",
@@ -194,10 +199,10 @@ class Recorder:
                 self.margins[name].append(margin)
             self.q.append(q)
             self.u.append(applied)
-            self.modes.append(kinematics.mode.number)
-            self.det.append(kinematics.det)
-            self.sigma_min.append(kinematics.sigma_min)
-            self.cost.append(evaluation.cost)
+            self.modes.append(mode.number)
+            self.det.append(recorded.det)
+            self.sigma_min.append(recorded.sigma_min)
+            self.cost.append(recorded.cost)
             self.times.append(t)  # last: a sample counts once its time is in
             if self.sink is not None:
                 channels = {name: column[-1] for name, column in self.extra.items()}
@@ -205,13 +210,33 @@ class Recorder:
                     t,
                     q,
                     applied,
-                    kinematics.mode.number,
-                    kinematics.det,
-                    kinematics.sigma_min,
-                    evaluation.cost,
+                    mode.number,
+                    recorded.det,
+                    recorded.sigma_min,
+                    recorded.cost,
                     margins,
                     channels,
                 )
+
+    def _margins(self, evaluation: LoopEvaluation | LoopSample, t: float) -> FloatArray:
+        """Every flow guard's margin at the sample: compiled where the system runs
+        compiled (a background compile may switch it: asked at each sample), else each
+        guard's numpy ``margin`` (eq. (2) evaluated for a sample given without it)."""
+        compiled = runs_compiled(self.system)
+        if self._flow_margins is None or self._flow_margins[0] != compiled:
+            self._flow_margins = (  # a hot path
+                compiled,
+                flow_margins(self.system),
+                compiled_flow_margins(self.system),
+            )
+        _, by_kinematics, by_state = self._flow_margins
+        if isinstance(evaluation, LoopEvaluation):
+            return by_kinematics(evaluation.kinematics, t)
+        if by_state is not None:
+            return by_state(evaluation.q, t, evaluation.mode)
+        if not self.system.flow_guards:
+            return np.zeros(0)
+        return by_kinematics(evaluate_mode(self.system.model, evaluation.q, evaluation.mode), t)
 
     def decision(self, record: DecisionRecord) -> None:
         """Record one decision."""

@@ -43,7 +43,7 @@ from hybridkit.running.hybrid_loop import (
     switching_times,
 )
 from hybridkit.scheduling.decision import ModeScheduler
-from hybridkit.system import HybridSystem, LoopEvaluation, plant_rate
+from hybridkit.system import HybridSystem, LoopEvaluation, LoopSample, plant_rate
 from hybridkit.validation import FloatArray, as_vector, positive_float
 
 IntegrationMethod = Literal["RK45", "DOP853", "Radau", "BDF", "LSODA"]
@@ -373,8 +373,19 @@ class _ClosedLoop:
             raise NonFiniteStateError("input u / rate w'", self.step, t, q_rate)
         return q_rate
 
-    def sample(self, q: FloatArray, t: float) -> tuple[LoopEvaluation, dict[str, float]]:
-        """The controller's evaluation at ``(q, t)`` and the plant's slip and rows."""
+    def sample(
+        self, q: FloatArray, t: float
+    ) -> tuple[LoopEvaluation | LoopSample, dict[str, float]]:
+        """The controller's evaluation at ``(q, t)`` and the plant's slip and rows: in one
+        kernel call where the loop runs compiled and the plant's rows are the
+        controller's
+        ([`CompiledClosedLoop.sample`][hybridkit.kernels.closed_loop.CompiledClosedLoop.sample])."""
+        if self.simple and self.compiled is not None:
+            mode = self.controller.mode_at(t)
+            sampled = self.compiled.sample(q, t, mode)
+            if sampled is not None:
+                recorded, slip = sampled
+                return recorded, {"lateral_slip": slip, "physical_mode": float(mode.number)}
         evaluation = self.controller.evaluate(q, t)
         physical = self._physical(q, t, evaluation)
         u = evaluation.control.u

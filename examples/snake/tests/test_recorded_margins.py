@@ -48,6 +48,12 @@ def test_a_compiled_run_records_the_margins_a_numpy_run_does(paper):
         dataclasses.replace(paper, system=dataclasses.replace(paper.system, backend="numpy"))
     ).result
     np.testing.assert_array_equal(compiled.times, reference.times)
+    # each sample recorded in one kernel call (CompiledClosedLoop.sample) against numpy
+    np.testing.assert_array_equal(compiled.modes, reference.modes)
+    for name in ("q", "u", "det", "sigma_min", "cost"):
+        np.testing.assert_allclose(
+            getattr(compiled, name), getattr(reference, name), rtol=1e-9, atol=1e-12, err_msg=name
+        )
     assert compiled.guard_margins.keys() == reference.guard_margins.keys()
     for name, values in reference.guard_margins.items():
         np.testing.assert_allclose(compiled.guard_margins[name], values, rtol=1e-9, atol=1e-12)
