@@ -242,7 +242,8 @@ def test_a_stale_pose_names_the_robots_own_fault_first_when_its_joints_are_silen
             clock=clock,
             sleep=clock.sleep,
         )
-    stale = "PoseStaleFrom's pose is 10.000 s old at t = 100.188 s (at most 0.100 s allowed)"
+    # at the run's time (48 cycles at 256 Hz), not the fake monotonic clock's (100.188 s)
+    stale = "PoseStaleFrom's pose is 10.000 s old at t = 0.188 s (at most 0.100 s allowed)"
     expected = f"{fault.reason}; and {stale}" if driver_stopped else stale
     assert raised.value.reason == expected
     assert actuators.stops == 1

@@ -55,9 +55,17 @@ class PoseSource(Protocol):
 
 
 def checked_pose(
-    source: PoseSource, t: float, phi: FloatArray, mode: Mode, max_age: float
+    source: PoseSource,
+    t: float,
+    phi: FloatArray,
+    mode: Mode,
+    max_age: float,
+    run_time: float | None = None,
 ) -> FloatArray:
     """``source.read(...)``'s pose, refused if not finite or older than ``max_age`` [s].
+
+    ``t`` is on the source's clock (a robot's monotonic clock); ``run_time``, where
+    given, is the same instant on the run's clock, which a refusal names instead.
 
     Raises:
         PoseError: naming the source, the value or the age.
@@ -65,14 +73,14 @@ def checked_pose(
     sample = source.read(t, phi, mode)
     w = np.asarray(sample.w, dtype=float)
     name = type(source).__name__
+    when = f"t = {t if run_time is None else run_time:.3f} s"
     if not np.all(np.isfinite(w)):
-        raise PoseError(f"{name} gave a non-finite pose {w.tolist()} at t = {t:.3f} s")
+        raise PoseError(f"{name} gave a non-finite pose {w.tolist()} at {when}")
     age = t - sample.time
     if age > max_age:
         since = f"; since then: {sample.note}" if sample.note else ""
         raise PoseError(
-            f"{name}'s pose is {age:.3f} s old at t = {t:.3f} s (at most {max_age:.3f} s "
-            f"allowed){since}"
+            f"{name}'s pose is {age:.3f} s old at {when} (at most {max_age:.3f} s allowed){since}"
         )
     return w
 

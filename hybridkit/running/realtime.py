@@ -207,7 +207,8 @@ class RealTimePlant:
     def _measure(self, mode: Mode) -> tuple[float, FloatArray]:
         now = self.clock()
         phi = np.asarray(self.actuators.read(), dtype=float)
-        w = checked_pose(self.pose_source, now, phi, mode, self.settings.max_pose_age)
+        run_time = now - self.started if self._cycling else 0.0  # held at 0 before
+        w = checked_pose(self.pose_source, now, phi, mode, self.settings.max_pose_age, run_time)
         if self.settings.angles:
             w = unwrap_angles(w, self._previous_w, self.settings.angles)
             self._previous_w = w
