@@ -22,6 +22,7 @@ from hybridkit import (
     FlowGuard,
     PredictionSettings,
     PrunedExactScheduler,
+    Recorder,
     predict_batch,
 )
 from hybridkit.backend import closed_loop
@@ -257,6 +258,20 @@ def test_a_compiled_sample_records_what_the_numpy_evaluation_does(constrained):
         assert slip == pytest.approx(np.abs(rows).max(), rel=1e-7, abs=rounding)
         checked += 1
     assert checked >= 30  # (test_tracking_residual.py compares non-zero residuals and slips)
+
+
+def test_a_sample_without_its_matrices_records_what_the_whole_evaluation_does(constrained):
+    # on the numpy path a LoopSample's flow margins come from eq. (2) evaluated again
+    system = dataclasses.replace(constrained.system, backend="numpy")
+    assert system.flow_guards
+    q = constrained.robot.configuration([0.1, -0.05, 0.3], [0.4, -0.3, 0.5, -0.2, 0.1])
+    mode = constrained.robot.modes.mode(1)
+    evaluation = system.evaluate(q, 2.0, mode)
+    whole, sampled = Recorder(system), Recorder(system)
+    whole.sample(2.0, evaluation)
+    sampled.sample(2.0, evaluation.recorded)
+    assert whole.result(0, "").equals(sampled.result(0, ""))
+    assert len(whole.margins) == len(system.flow_guards)  # margins were compared
 
 
 # --- a second model: fallbacks and errors ---------------------------------------------
