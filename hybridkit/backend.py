@@ -115,7 +115,7 @@ def _cached(system: HybridSystem) -> bool:
     """Whether loading ``system``'s kernels would compile nothing."""
     if not compiled_prediction.kernels_cached(system):
         return False
-    alone = (_compiled_alone(system, guard) for guard in system.stop_guards)
+    alone = (compiled_guard_margin(system.model, guard) for guard in system.stop_guards)
     return all(numba_cache.is_cached(kernel.dispatcher()) for kernel in alone if kernel)
 
 
@@ -226,7 +226,7 @@ def warm_up(
     try:
         compiled_prediction.warm_up(system)
         for guard in system.stop_guards:  # the stop guards' kernels, each on its own
-            compiled = _compiled_alone(system, guard)
+            compiled = compiled_guard_margin(system.model, guard)  # (a simulation's events)
             if compiled is not None:
                 compiled.warm_up()
     finally:

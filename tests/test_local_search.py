@@ -181,3 +181,51 @@ def test_descents_search_again_around_the_best_mode_found(train_model):
 def test_descents_below_one_are_refused():
     with pytest.raises(ParameterError, match="descents must be an integer >= 1, got 0"):
         LocalSearchScheduler(PredictionSettings(1.0, 0.1), descents=0)
+
+
+def test_a_later_descent_predicts_only_the_candidates_the_earlier_ones_did_not(
+    train_model, monkeypatch
+):
+    """Each mode is predicted once per decision, and the decision is the one a search
+    over every candidate from scratch takes (same choice, same costs)."""
+    space = train_space()
+    guards = (SupportPolygonGuard(train_model), DeterminantGuard(0.02))
+    system = train_system(train_model, obstacle_velocity=(0.02, -0.01), flow_guards=guards)
+    prediction = PredictionSettings(1.0, 0.1)
+    again = LocalSearchScheduler(
+        prediction, changes=1, random_candidates=0, descents=3, cost_is_nonnegative=True
+    )
+    predicted: list[int] = []
+    original = type(again._search)._predict
+
+    def counting(self, system, context, modes, bound):
+        predicted.extend(mode.number for mode in modes)
+        return original(self, system, context, modes, bound)
+
+    rng = np.random.default_rng(5)
+    moved = 0
+    for _ in range(24):
+        current = space.mode(int(rng.integers(2, space.count + 1)))
+        context = DecisionContext(
+            np.array(TRAIN_START) + rng.uniform(-0.2, 0.2, 7), 0.7, current, current
+        )
+        predicted.clear()
+        with monkeypatch.context() as patched:
+            patched.setattr(type(again._search), "_predict", counting)
+            try:
+                found = again.decide(system, context, np.random.default_rng(0))
+            except NoFeasibleModeError:
+                continue
+        assert len(predicted) == len(set(predicted))  # none predicted twice
+        if len(found.candidates) <= 2:
+            continue  # one search: nothing to reuse
+        moved += 1
+        scratch = again._search.decide_among(system, context, found.candidates)
+        assert found.chosen == scratch.chosen
+        assert found.chosen_cost == pytest.approx(scratch.chosen_cost, rel=1e-12)
+        for mode, cost in found.costs.items():  # a bounded one is worse than the chosen
+            assert cost == pytest.approx(scratch.costs[mode], rel=1e-12)
+        assert set(found.costs) | set(found.bounded) | set(found.rejections) == set(
+            found.candidates
+        )
+    assert moved >= 2

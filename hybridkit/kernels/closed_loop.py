@@ -36,6 +36,7 @@ class CompiledClosedLoop:
         self._gradient = np.zeros(system.model.n_q)
         self._info = np.zeros(3)
         self._record = np.zeros(6)  # and sigma_min, eq. (5)'s residual, the slip
+        self._last: tuple[float, Mode, bytes, float] | None = None  # (t, mode, q, det)
 
     @classmethod
     def of(cls, system: HybridSystem) -> CompiledClosedLoop:
@@ -65,11 +66,22 @@ class CompiledClosedLoop:
         )
         return recorded, float(info[5])
 
+    def det(self, q: FloatArray, t: float, mode: Mode) -> float:
+        """$\\det(\\tilde A^T \\tilde A)$ at ``q`` in ``mode``: the last evaluation's
+        where it was at this state (an ODE solver's events are evaluated at the state
+        its step just evaluated the right-hand side at), else one evaluation's."""
+        last, key = self._last, np.ascontiguousarray(q, dtype=float).tobytes()
+        if last is not None and (last[0], last[1], last[2]) == (t, mode, key):
+            return last[3]
+        self._run(q, t, mode, self._info)
+        return float(self._info[0])
+
     def _run(
         self, q: FloatArray, t: float, mode: Mode, info: FloatArray
     ) -> tuple[FloatArray | None, float]:
         """The kernel at ``(q, t)`` in ``mode``, writing ``info`` (3 entries, or 6 with a
         sample's record)."""
+        q = np.ascontiguousarray(q, dtype=float)  # one layout: the one warm_up compiled
         mask = self._masks.get(mode)
         if mask is None:
             mask = self._masks[mode] = row_masks([mode], self.system.model.n_constraints)[0]
@@ -78,7 +90,7 @@ class CompiledClosedLoop:
         self.plan.parameters_at(t, self._parameters)
         q_rate = np.empty(self.system.model.n_q)
         value = self._module.closed_loop_rate(
-            np.ascontiguousarray(q, dtype=float),  # one layout: the one warm_up compiled
+            q,
             mask,
             v,
             self._parameters,
@@ -89,6 +101,7 @@ class CompiledClosedLoop:
             self._gradient,
             info,
         )
+        self._last = (t, mode, q.tobytes(), float(info[0]))
         if info[1] or not info[2]:
             return None, float(value)
         return q_rate, float(value)

@@ -48,7 +48,8 @@ class CompiledGuardMargin:
         self._kernel: Any = None
         dimension = model.dimension
         bodies = len(model.collision_body_names)
-        self._mask = np.zeros(model.n_constraints)
+        self._mask: FloatArray = np.zeros(model.n_constraints)
+        self._masks: dict[tuple[int, ...], FloatArray] = {}  # the rows' masks, by rows
         self._support = np.zeros((1, dimension))
         self._centre = np.zeros(dimension)
         self._ends = np.zeros((max(2 * bodies, 1), dimension))
@@ -67,14 +68,17 @@ class CompiledGuardMargin:
         if self._kernel is None:
             self._kernel = self.dispatcher()
         extra = (np.zeros(self._parameter_count),) if self._parameters is not None else ()
-        self._mask[:] = 0.0
+        self._mask = np.zeros(self.model.n_constraints)
         self._kernel(*self._arguments(np.zeros(self.model.n_q), 0.0), *extra)
 
-    def _arguments(self, q: FloatArray, det: float) -> tuple[Any, ...]:
+    def _arguments(
+        self, q: FloatArray, det: float, ends: FloatArray | None = None
+    ) -> tuple[Any, ...]:
         """The kernel's arguments at ``q`` (contiguous, of the model's length), but for
-        the parameters."""
-        ends = self._ends
-        if self.needs_bodies:
+        the parameters; ``ends`` are the bodies' ends at ``q`` where already known."""
+        if not self.needs_bodies:
+            ends = self._ends
+        elif ends is None:
             ends = np.ascontiguousarray(self.model.unchecked.collision_ends(q), dtype=float)
         return (
             q,
@@ -90,11 +94,18 @@ class CompiledGuardMargin:
         )
 
     def __call__(
-        self, q: FloatArray, det: float = 0.0, rows: tuple[int, ...] = (), t: float = 0.0
+        self,
+        q: FloatArray,
+        det: float = 0.0,
+        rows: tuple[int, ...] = (),
+        t: float = 0.0,
+        ends: FloatArray | None = None,
     ) -> float:
         """The margin at ``q``, with ``det`` = $\\det(\\tilde A^T \\tilde A)$ and the active
         ``rows`` of the mode (what a guard that depends on them reads), at time ``t``
-        (what a guard reading parameters reads them at).
+        (what a guard reading parameters reads them at). ``ends``, the model's
+        ``collision_ends(q)`` (C-contiguous floats), may be given where several guards
+        read them at one state.
 
         A parameter that is not finite (a live obstacle's lost measurement) gives a NaN
         margin, as the numpy form's does, which every guard check reads as violated.
@@ -108,9 +119,14 @@ class CompiledGuardMargin:
         q = np.ascontiguousarray(q, dtype=float)
         if q.shape != (self.model.n_q,):  # the kernel would read past a short q
             q = self.model.check_q(q)  # names the value and the length expected
-        self._mask[:] = 0.0
-        self._mask[list(rows)] = 1.0
-        arguments = self._arguments(q, det)
+        rows = tuple(rows)
+        mask = self._masks.get(rows)
+        if mask is None:
+            mask = np.zeros(self.model.n_constraints)
+            mask[list(rows)] = 1.0
+            self._masks[rows] = mask
+        self._mask = mask
+        arguments = self._arguments(q, det, ends)
         source = self._parameters  # a source exactly when it reads some (CompiledTerm)
         if source is None:
             return float(self._kernel(*arguments))

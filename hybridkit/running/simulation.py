@@ -31,6 +31,7 @@ from hybridkit.control.switching import SwitchingController, mode_of_rows, row_r
 from hybridkit.control.transitions import RowTransitions, TransitionModel
 from hybridkit.errors import IntegrationError, NonFiniteStateError, ParameterError, RunInterrupted
 from hybridkit.guards.base import FlowGuard
+from hybridkit.kernels.guard_margin import CompiledGuardMargin, compiled_guard_margin
 from hybridkit.kinematics.mode import ModeKinematics, evaluate_mode
 from hybridkit.modes.space import Mode
 from hybridkit.records.result import SimulationResult
@@ -242,7 +243,7 @@ class OdePlant:
         """The system's stop guards, built once per system and backend."""
         key = (id(system), runs_compiled(system))
         if key not in self._checks:
-            self._checks[key] = _StopChecks(system)
+            self._checks[key] = _StopChecks(system, self._compiled_loop(system))
         return self._checks[key]
 
     def state(self, t: float) -> tuple[float, FloatArray]:
@@ -398,13 +399,26 @@ class _ClosedLoop:
 class _StopChecks:
     """A system's stop guards, each margin compiled where the system runs compiled
     ([`guard_margin`][hybridkit.backend.guard_margin]), the guards of one state sharing
-    one evaluation of eq. (2) (``solve_ivp`` calls each event at the same state)."""
+    one evaluation of eq. (2) (``solve_ivp`` calls each event at the same state).
 
-    def __init__(self, system: HybridSystem) -> None:
+    Where every stop guard has a kernel that runs alone and the closed loop runs
+    compiled, no eq. (2) is evaluated in numpy at all: each kernel reads ``q``, the
+    mode's rows and the closed loop's $\\det(\\tilde A^T \\tilde A)$ at the state
+    ([`CompiledClosedLoop.det`][hybridkit.kernels.closed_loop.CompiledClosedLoop.det]:
+    the right-hand side's at the state an event is asked at, mostly).
+    """
+
+    def __init__(self, system: HybridSystem, loop: CompiledClosedLoop | None = None) -> None:
         self.system = system
         self.guards = system.stop_guards
         self.margins = tuple(guard_margin(system, guard) for guard in self.guards)
         self._last: tuple[float, Mode, bytes, ModeKinematics] | None = None
+        alone = [compiled_guard_margin(system.model, guard) for guard in self.guards]
+        self._alone: list[CompiledGuardMargin] | None = None
+        self._loop = loop
+        self._shared: tuple[float, Mode, bytes, float, FloatArray] | None = None  # det, ends
+        if loop is not None and all(kernel is not None for kernel in alone):
+            self._alone = [kernel for kernel in alone if kernel is not None]
 
     def kinematics(self, state: FloatArray, t: float, mode: Mode) -> ModeKinematics:
         """Eq. (2) at ``state`` in ``mode`` (guards read no dA/dq: not computed)."""
@@ -416,10 +430,22 @@ class _StopChecks:
         self._last = (t, mode, key, kinematics)
         return kinematics
 
+    def margin(self, index: int, state: FloatArray, t: float, mode: Mode) -> float:
+        """Stop guard ``index``'s margin at ``(state, t)`` in ``mode``."""
+        if self._alone is None or self._loop is None:
+            return self.margins[index](self.kinematics(state, t, mode), t)
+        q = np.ascontiguousarray(state, dtype=float)
+        key = q.tobytes()
+        shared = self._shared
+        if shared is None or (shared[0], shared[1], shared[2]) != (t, mode, key):
+            ends = np.ascontiguousarray(self.system.model.unchecked.collision_ends(q))
+            shared = self._shared = (t, mode, key, self._loop.det(q, t, mode), ends)
+        return self._alone[index](q, shared[3], mode.rows, t, shared[4])
+
     def violated(self, q: FloatArray, t: float, mode: Mode) -> tuple[FlowGuard, float] | None:
         """The first stop guard already violated at ``(q, t)`` in ``mode``, as an event."""
-        for guard, margin in zip(self.guards, self.margins, strict=True):
-            if not margin(self.kinematics(q, t, mode), t) >= 0.0:
+        for index, guard in enumerate(self.guards):
+            if not self.margin(index, q, t, mode) >= 0.0:
                 return guard, t
         return None
 
@@ -438,8 +464,7 @@ class _StopEvent:
         self.checks, self.mode, self.index = checks, mode, index
 
     def __call__(self, t: float, state: FloatArray) -> float:
-        kinematics = self.checks.kinematics(state, t, self.mode)
-        return self.checks.margins[self.index](kinematics, t)
+        return self.checks.margin(self.index, state, t, self.mode)
 
 
 def _integrate(

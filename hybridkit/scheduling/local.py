@@ -19,7 +19,9 @@ With ``descents`` > 1 the search then moves: the modes within ``changes`` rows o
 best candidate found (still switches from the current mode the graph allows) join the
 candidates, and the search runs again over all of them, until the best stays where it
 was or ``descents`` searches have run. Each search is over every candidate so far, so
-the choice is never worse than the first search's.
+the choice is never worse than the first search's; the candidates an earlier search
+predicted are not predicted again, and the new ones are bounded by the least cost found
+(with ``cost_is_nonnegative``).
 """
 
 from __future__ import annotations
@@ -111,7 +113,7 @@ class LocalSearchScheduler:
                 break
             seen.update((mode.number, mode) for mode in near)
             every = tuple(seen[number] for number in sorted(seen))
-            decision = self._search.decide_among(system, context, every)
+            decision = self._search.decide_among(system, context, every, known=decision)
             if decision.chosen == best:
                 break
         return decision

@@ -95,16 +95,32 @@ class PrunedExactScheduler:
         return self.decide_among(system, context, system.graph.successors(context.current))
 
     def decide_among(
-        self, system: HybridSystem, context: DecisionContext, candidates: tuple[Mode, ...]
+        self,
+        system: HybridSystem,
+        context: DecisionContext,
+        candidates: tuple[Mode, ...],
+        known: Decision | None = None,
     ) -> Decision:
         """The feasible mode of least predicted cost among ``candidates``.
 
         Each candidate must be an allowed switch from ``context.current`` in the graph.
+        ``known`` is an earlier decision of this same instant and state over some of
+        them (a local search's earlier descent): its costs, rejections and bounded
+        candidates are kept, only the others are screened and predicted (bounded, with
+        ``cost_is_nonnegative``, by the least cost known: a candidate whose partial
+        integral passes a complete one cannot be the least), and the decision's
+        ``elapsed_s`` counts both.
         """
-        started = time.perf_counter()
-        rejections: dict[Mode, GuardViolation] = {}
-        survivors = self._screen(system, context, candidates, rejections)
-        if self.cost_is_nonnegative and len(survivors) > self.bound_after:
+        started = time.perf_counter() - (known.elapsed_s if known is not None else 0.0)
+        seen = set(known.candidates) if known is not None else set()
+        rejections: dict[Mode, GuardViolation] = dict(known.rejections) if known is not None else {}
+        costs: dict[Mode, float] = dict(known.costs) if known is not None else {}
+        bounded = known.bounded if known is not None else ()
+        fresh = tuple(m for m in candidates if m not in seen)
+        survivors = self._screen(system, context, fresh, rejections)
+        if costs and self.cost_is_nonnegative:
+            predictions = self._predict(system, context, survivors, min(costs.values()))
+        elif self.cost_is_nonnegative and len(survivors) > self.bound_after:
             incumbent = context.current if context.current in survivors else survivors[0]
             first = self._predict(system, context, [incumbent], math.inf)
             bound = first[0].integral if first[0].feasible else math.inf
@@ -112,9 +128,9 @@ class PrunedExactScheduler:
             predictions = first + self._predict(system, context, others, bound)
         else:
             predictions = self._predict(system, context, survivors, math.inf)
-        costs = {p.mode: p.integral for p in predictions if p.feasible}
+        costs.update({p.mode: p.integral for p in predictions if p.feasible})
         rejections.update({p.mode: p.violation for p in predictions if p.violation is not None})
-        bounded = tuple(p.mode for p in predictions if p.bounded)
+        bounded += tuple(p.mode for p in predictions if p.bounded)
         return least_cost_decision(
             system, context, candidates, costs, rejections, started, bounded, self.keep_current
         )

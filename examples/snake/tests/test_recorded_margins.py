@@ -102,3 +102,25 @@ def test_the_clearance_channels_compiled_equal_the_robots_numpy_clearances(paper
         assert channels["clearance"](q, t) == pytest.approx(obstacle, abs=1e-14)
         touching += int(wheels < 0) + int(links < 0) + int(obstacle < 0)
     assert touching > 20  # overlaps were among the states compared
+
+
+def test_a_simulations_stop_events_read_only_kernels_and_equal_the_numpy_margins(paper):
+    # solve_ivp's events: every stop guard's kernel alone, det from the compiled loop
+    # (the right-hand side's at the state, else evaluated), no eq. (2) in numpy
+    from hybridkit.backend import closed_loop
+    from hybridkit.running.simulation import _StopChecks
+
+    system = paper.system
+    checks = _StopChecks(system, closed_loop(system))
+    assert checks._alone is not None
+    violated = 0
+    for number, (q, mode) in enumerate(random_states(paper, 300, 28)):
+        t = 0.3 * number
+        if number % 2:  # the state the right-hand side was just evaluated at
+            checks._loop.q_rate(q, t, mode)
+        kinematics = evaluate_mode(system.model, q, mode)
+        for index, guard in enumerate(system.stop_guards):
+            expected = guard.margin(kinematics, t)
+            assert checks.margin(index, q, t, mode) == pytest.approx(expected, rel=1e-12, abs=1e-14)
+            violated += int(expected < 0)
+    assert violated > 20
