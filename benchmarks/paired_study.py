@@ -5,8 +5,8 @@
 per obstacle speed (1x-4x the paper's 0.0071 m/s) each strategy's robot-criterion
 success with its 95 % Wilson interval, the paired difference of planned and optimal
 with McNemar's exact p-value, why the planned runs that failed failed, and how many of
-them met an obstacle faster than the head's fastest speed along its path. It only
-prints what the rows say.
+them met an obstacle faster than the head's fastest speed (along its path and stepping
+aside, as the run's ``[planner]`` allowed). It only prints what the rows say.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from hybridkit_snake.scenario import PlannerSection
 from hybridkit_snake.sweep_report import paired_difference, succeeded, wilson_interval
 
 from hybridkit import read_sweep
@@ -24,8 +25,24 @@ from hybridkit import read_sweep
 PAPER_SPEED = 0.0071
 """The paper's obstacle speed [m/s]."""
 
-FASTEST_HEAD = 3 * 0.005
-"""The planner's fastest head speed along the path [m/s]: 3 times the paper's 5 mm/s."""
+NOMINAL_HEAD = 0.005
+"""The head's nominal speed along the path [m/s]: the paper's 5 mm/s."""
+
+
+def _planner_vector(row: dict[str, Any], key: str, default: tuple[float, ...]) -> list[float]:
+    """A ``[planner]`` vector as the row varied it (its values, space-separated), or the
+    scenario's default."""
+    value = row.get(f"planner.{key}")
+    return [float(v) for v in str(value).split()] if value is not None else list(default)
+
+
+def fastest_head(row: dict[str, Any]) -> float:
+    """The planned head's fastest speed [m/s] in any direction the run allowed: its
+    fastest speed along the path combined with its fastest step aside."""
+    defaults = PlannerSection()
+    speeds = _planner_vector(row, "speeds", defaults.speeds)
+    lateral = _planner_vector(row, "lateral_rates", defaults.lateral_rates)
+    return math.hypot(max(abs(s) for s in speeds) * NOMINAL_HEAD, max(abs(v) for v in lateral))
 
 
 def velocity_of(row: dict[str, Any]) -> tuple[float, float]:
@@ -91,9 +108,12 @@ def main() -> None:
         for r in rows
         if r["strategy"] == "planned"
         and not succeeded(r)
-        and math.hypot(*velocity_of(r)) > FASTEST_HEAD
+        and math.hypot(*velocity_of(r)) > fastest_head(r)
     ]
-    print(f"planned failures against an obstacle faster than the head's fastest: {len(faster)}")
+    print(
+        "planned failures against an obstacle faster than the head's fastest (along the "
+        f"path and aside): {len(faster)}"
+    )
     durations = sorted(r["duration"] for r in rows if r["strategy"] == "planned" and succeeded(r))
     if durations:
         print(f"planned successes: median duration {durations[len(durations) // 2]:.1f} s")

@@ -265,7 +265,7 @@ class PlannerSection:
         minimum=1,
     )
     lateral_rates: tuple[float, ...] = setting(
-        (-0.02, 0.0, 0.02),
+        (-0.04, -0.02, 0.0, 0.02, 0.04),
         help="how fast the head may step off the path along its normal, each paired with "
         "every speed (positive to the path's left); `[0]` keeps to the path",
         kind="vector",

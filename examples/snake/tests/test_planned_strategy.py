@@ -71,7 +71,7 @@ def test_a_planned_run_gets_past_the_obstacle_the_optimal_one_meets(experiment):
     assert path_seconds == pytest.approx(120.0, abs=1e-9)
     assert result.decisions[-1].time < 1.5 * 120.0
     # where the path ends, the head is along it, within the tracking error eq. (7)
-    # leaves; across it, where the planner stepped aside to (7.8 cm here)
+    # leaves; across it, where the planner stepped aside to (4.4 cm here)
     end = np.array([0.005 * 120.0, 0.0])
     assert abs(result.w[-1, 0] - end[0]) < 0.02
     assert abs(result.w[-1, 1] - end[1]) < experiment.scenario.planner.lateral_limit + 0.02
@@ -104,7 +104,8 @@ def test_the_planner_table_is_checked_by_name():
     assert parsed.planner.horizon == 4.0
     planner = build_experiment(parsed, CompilationCache(None)).planner()
     assert (planner.lookahead, planner.beam) == (3, 2)
-    assert planner.speeds.lateral_rates == (0.0, -0.02, 0.02)  # steps aside at 2 cm/s
+    # steps aside at 2 or 4 cm/s (docs/results.md, "Stepping aside, held out")
+    assert planner.speeds.lateral_rates == (0.0, -0.02, 0.02, -0.04, 0.04)
     assert (planner.speeds.lateral_limit, planner.offset_weight) == (0.25, 5.0)
     aside = {"lateral_rates": [0.01, 0.0, -0.01], "lateral_limit": 0.2, "offset_weight": 3.0}
     planner = build_experiment(
@@ -144,6 +145,6 @@ def test_the_path_clock_of_a_planned_run_is_its_speeds_integrated(experiment):
     assert final < 0.01
     assert np.linalg.norm(w - experiment.system.reference.value(times[-1])) > 0.3
     assert any(d.lateral_rate != 0.0 for d in run.result.decisions)  # it did step aside
-    # and that reference is off the path where the planner left it (7.8 cm here)
+    # and that reference is off the path where the planner left it (4.4 cm here)
     off = desired[:2] - experiment.system.reference.value(clock[-1])[:2]
     assert 0.01 < np.hypot(*off) <= experiment.scenario.planner.lateral_limit + 1e-12
