@@ -48,7 +48,6 @@ class CompiledGuardMargin:
         self._kernel: Any = None
         dimension = model.dimension
         bodies = len(model.collision_body_names)
-        self._mask: FloatArray = np.zeros(model.n_constraints)
         self._masks: dict[tuple[int, ...], FloatArray] = {}  # the rows' masks, by rows
         self._support = np.zeros((1, dimension))
         self._centre = np.zeros(dimension)
@@ -68,14 +67,23 @@ class CompiledGuardMargin:
         if self._kernel is None:
             self._kernel = self.dispatcher()
         extra = (np.zeros(self._parameter_count),) if self._parameters is not None else ()
-        self._mask = np.zeros(self.model.n_constraints)
-        self._kernel(*self._arguments(np.zeros(self.model.n_q), 0.0), *extra)
+        self._kernel(*self._arguments(np.zeros(self.model.n_q), 0.0, self._mask_of(())), *extra)
+
+    def _mask_of(self, rows: tuple[int, ...]) -> FloatArray:
+        """The row mask of ``rows`` (1 where active), made once per rows."""
+        mask = self._masks.get(rows)
+        if mask is None:
+            mask = np.zeros(self.model.n_constraints)
+            mask[list(rows)] = 1.0
+            self._masks[rows] = mask
+        return mask
 
     def _arguments(
-        self, q: FloatArray, det: float, ends: FloatArray | None = None
+        self, q: FloatArray, det: float, mask: FloatArray, ends: FloatArray | None = None
     ) -> tuple[Any, ...]:
-        """The kernel's arguments at ``q`` (contiguous, of the model's length), but for
-        the parameters; ``ends`` are the bodies' ends at ``q`` where already known."""
+        """The kernel's arguments at ``q`` (contiguous, of the model's length) with the
+        row ``mask``, but for the parameters; ``ends`` are the bodies' ends at ``q``
+        where already known."""
         if not self.needs_bodies:
             ends = self._ends
         elif ends is None:
@@ -83,7 +91,7 @@ class CompiledGuardMargin:
         return (
             q,
             float(det),
-            self._mask,
+            mask,
             self.constants,
             self._support,
             self._centre,
@@ -119,14 +127,7 @@ class CompiledGuardMargin:
         q = np.ascontiguousarray(q, dtype=float)
         if q.shape != (self.model.n_q,):  # the kernel would read past a short q
             q = self.model.check_q(q)  # names the value and the length expected
-        rows = tuple(rows)
-        mask = self._masks.get(rows)
-        if mask is None:
-            mask = np.zeros(self.model.n_constraints)
-            mask[list(rows)] = 1.0
-            self._masks[rows] = mask
-        self._mask = mask
-        arguments = self._arguments(q, det, ends)
+        arguments = self._arguments(q, det, self._mask_of(tuple(rows)), ends)
         source = self._parameters  # a source exactly when it reads some (CompiledTerm)
         if source is None:
             return float(self._kernel(*arguments))

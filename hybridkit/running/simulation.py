@@ -416,9 +416,10 @@ class _StopChecks:
         alone = [compiled_guard_margin(system.model, guard) for guard in self.guards]
         self._alone: list[CompiledGuardMargin] | None = None
         self._loop = loop
-        self._shared: tuple[float, Mode, bytes, float, FloatArray] | None = None  # det, ends
+        self._shared: tuple[float, Mode, bytes, float, FloatArray | None] | None = None
         if loop is not None and all(kernel is not None for kernel in alone):
             self._alone = [kernel for kernel in alone if kernel is not None]
+        self._needs_bodies = any(kernel.needs_bodies for kernel in self._alone or ())
 
     def kinematics(self, state: FloatArray, t: float, mode: Mode) -> ModeKinematics:
         """Eq. (2) at ``state`` in ``mode`` (guards read no dA/dq: not computed)."""
@@ -438,7 +439,9 @@ class _StopChecks:
         key = q.tobytes()
         shared = self._shared
         if shared is None or (shared[0], shared[1], shared[2]) != (t, mode, key):
-            ends = np.ascontiguousarray(self.system.model.unchecked.collision_ends(q))
+            ends = None  # the bodies' ends, once per state for the guards that read them
+            if self._needs_bodies:
+                ends = np.ascontiguousarray(self.system.model.unchecked.collision_ends(q))
             shared = self._shared = (t, mode, key, self._loop.det(q, t, mode), ends)
         return self._alone[index](q, shared[3], mode.rows, t, shared[4])
 
