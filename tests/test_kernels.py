@@ -71,13 +71,37 @@ def same_predictions(system, q0, t0, modes, settings_, source=None):
             assert found.violation.guard == expected.violation.guard
             assert found.violation.where == expected.violation.where
             assert found.violation.time == expected.violation.time
-        if expected.feasible:
-            assert found.integral == pytest.approx(expected.integral, rel=1e-9, abs=1e-12)
-        if expected.completed:  # where a chained prediction starts
-            np.testing.assert_allclose(found.end_q, expected.end_q, rtol=1e-9, atol=1e-12)
-        else:
+        integral_off = abs(found.integral - expected.integral) if expected.feasible else 0.0
+        end_off = np.abs(found.end_q - expected.end_q).max() if expected.completed else 0.0
+        if integral_off > 1e-9 * abs(expected.integral) + 1e-12 or end_off > 1e-9:
+            # more than rounding, unless the prediction amplifies rounding that much:
+            # numpy's own, from q0 moved by 1e-15 (at a state Hypothesis found, 8 links,
+            # numpy moved by 9e-7 in end_q and the compiled one differed by 9e-8)
+            spread_integral, spread_end = numpy_spread(
+                system, q0, t0, expected.mode, settings_, source
+            )
+            assert integral_off <= 10.0 * spread_integral + 1e-12, expected.mode
+            assert end_off <= 10.0 * spread_end + 1e-12, expected.mode
+        if not expected.completed:
             assert found.end_q.size == expected.end_q.size == 0
     return reference
+
+
+def numpy_spread(system, q0, t0, mode, settings_, source):
+    """How far numpy's own integral and end state move when ``q0`` moves by a relative
+    1e-15 (three draws): the rounding a prediction amplifies from this state."""
+    reference = dataclasses.replace(system, backend="numpy")
+    base = predict_batch(reference, q0, t0, [mode], settings_, source=source)[0]
+    rng = np.random.default_rng(0)
+    integral, end = 0.0, 0.0
+    for _ in range(3):
+        moved = q0 * (1.0 + 1e-15 * rng.standard_normal(q0.size))
+        other = predict_batch(reference, moved, t0, [mode], settings_, source=source)[0]
+        if base.feasible and other.feasible:
+            integral = max(integral, abs(other.integral - base.integral))
+        if base.completed and other.completed:
+            end = max(end, float(np.abs(other.end_q - base.end_q).max()))
+    return integral, end
 
 
 # --- the snake, where every compiled guard and cost term is used ----------------------
@@ -199,18 +223,24 @@ def test_predictions_through_a_lagging_transition_are_the_same_compiled():
     assert sum(p.feasible for p in predictions) >= 2
 
 
+def random_snake_states(snake_experiment, count, seed):
+    """``(q, mode, t)``: the 6-link snake's head near the start, random joints (past the
+    joint limit too), a random mode and time."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        joints = rng.uniform(-1.2, 1.2, 5)
+        q = snake_experiment.robot.configuration([0.1, -0.05, 0.3], list(joints))
+        mode = snake_experiment.robot.modes.mode(int(rng.integers(1, 17)))
+        yield q, mode, float(rng.uniform(0, 100))
+
+
 def test_the_compiled_closed_loop_gives_u_and_w_rate_to_1e_9(constrained):
     system = dataclasses.replace(constrained.system, backend="numpy")  # the reference
     loop = closed_loop(constrained.system)
     assert closed_loop(system) is None
     assert isinstance(loop, CompiledClosedLoop)
-    rng = np.random.default_rng(5)
     checked = 0
-    for _ in range(40):
-        joints = rng.uniform(-1.2, 1.2, 5)
-        q = constrained.robot.configuration([0.1, -0.05, 0.3], list(joints))
-        mode = constrained.robot.modes.mode(int(rng.integers(1, 17)))
-        t = float(rng.uniform(0, 100))
+    for q, mode, t in random_snake_states(constrained, 40, seed=5):
         fast, value = loop.evaluate(q, t, mode)
         try:
             reference = system.evaluate(q, t, mode)
@@ -230,13 +260,8 @@ def test_a_compiled_sample_records_what_the_numpy_evaluation_does(constrained):
     # eq. (5)'s residual, V, and the plant's slip max |A~ w' - B~ u| over the rows
     system = dataclasses.replace(constrained.system, backend="numpy")  # the reference
     loop = closed_loop(constrained.system)
-    rng = np.random.default_rng(6)
     checked = 0
-    for _ in range(60):
-        joints = rng.uniform(-1.2, 1.2, 5)
-        q = constrained.robot.configuration([0.1, -0.05, 0.3], list(joints))
-        mode = constrained.robot.modes.mode(int(rng.integers(1, 17)))
-        t = float(rng.uniform(0, 100))
+    for q, mode, t in random_snake_states(constrained, 60, seed=6):
         sampled = loop.sample(q, t, mode)
         try:
             reference = system.evaluate(q, t, mode)
