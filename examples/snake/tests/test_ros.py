@@ -29,7 +29,7 @@ from hybridkit_snake.cli import bundled_scenario  # noqa: E402
 from hybridkit_snake.experiment import run_experiment  # noqa: E402
 from hybridkit_snake.ros.topics import GroundedRows, LiftGoals, snake_topics  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
-from polling import wait_for  # noqa: E402
+from polling import wait_while_working  # noqa: E402
 from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 
 from hybridkit import CompilationCache, SimulationResult, warm_up  # noqa: E402
@@ -156,9 +156,8 @@ def run_pair(node, scenario, out, emulator_options=(), duration="20", act=None):
         controller = child("ros", str(scenario), "--duration", duration, "--out", str(out))
         try:
             if act is not None:
-                assert wait_for(lambda: len(listener.commands) > 50, STARTUP_S), (
-                    "no commands from the node"
-                )
+                flowing = wait_while_working(lambda: len(listener.commands) > 50, controller.pid)
+                assert flowing == "held", f"no commands from the node: it {flowing}"
                 act(controller, emulator, listener)
             _, error = controller.communicate(timeout=STARTUP_S + 120)
         finally:

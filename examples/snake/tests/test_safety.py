@@ -23,19 +23,13 @@ from hybridkit_snake.hardware import FaultPlan, ServoBus, ServoBusEmulator
 from hybridkit_snake.hardware.cli import _initial_positions
 from hybridkit_snake.hardware.mx64 import MX64_PROTOCOL_1
 from mcap.reader import make_reader
-from polling import wait_for
+from polling import wait_while_working
 
 from hybridkit import CompilationCache, SimulationResult
 from hybridkit.errors import ConfigurationError, ParameterError
 from hybridkit.records.mcap_log import SAMPLE_TOPICS, TRUNCATED
 
 PAPER = bundled_scenario("paper")
-
-
-STARTUP_S = 180
-"""How long a hardware child may take to reach its loop: a hang detector, not a speed
-claim (on a loaded 2-core machine a child that finds the numba cache rewritten by
-another process compiles for a minute or more)."""
 
 
 def start_emulator(scenario=PAPER, faults=None):
@@ -119,14 +113,15 @@ def hardware_child(
 def wait_for_the_loop(child: subprocess.Popen[str], emulator, instructions: int = 300) -> None:
     """Wait until ``child`` runs its loop (every servo's torque on and ``instructions``
     read); else kill it and fail with what it printed, so a hang says where it was."""
-    if wait_for(
-        lambda: torque(emulator) == {1} and emulator.instructions > instructions, STARTUP_S
-    ):
+    waited = wait_while_working(
+        lambda: torque(emulator) == {1} and emulator.instructions > instructions, child.pid
+    )
+    if waited == "held":
         return
     child.kill()
     _, error = child.communicate(timeout=30)
     pytest.fail(
-        f"the hardware child did not reach its loop within {STARTUP_S} s "
+        f"the hardware child {waited} before it reached its loop "
         f"(torque {torque(emulator)}, {emulator.instructions} instructions); "
         f"it printed:\n{error}"
     )
@@ -232,7 +227,8 @@ def test_the_worker_holds_no_servo_port_and_dies_with_a_killed_parent(tmp_path):
     emulator = start_emulator()
     try:
         child = hardware_child(emulator.port, tmp_path / "out", subprocess.DEVNULL)
-        assert wait_for(lambda: torque(emulator) == {1} and emulator.instructions > 300, STARTUP_S)
+        ready = lambda: torque(emulator) == {1} and emulator.instructions > 300  # noqa: E731
+        assert wait_while_working(ready, child.pid) == "held"
         worker = worker_of(child)
         assert worker is not None
         assert emulator.port not in open_paths(worker.pid)  # forked before the port opened
@@ -258,7 +254,7 @@ def test_a_stop_while_the_worker_compiles_does_not_wait_for_the_compiler(tmp_pat
             subprocess.PIPE,
             {**os.environ, "HYBRIDKIT_CACHE_DIR": str(cache)},
         )
-        assert wait_for(lambda: worker_of(child) is not None, 120)
+        assert wait_while_working(lambda: worker_of(child) is not None, child.pid) == "held"
         worker = worker_of(child)
         child.send_signal(signal.SIGINT)
         _, error = child.communicate(timeout=120)
@@ -283,10 +279,15 @@ def test_a_hardware_process_killed_outright_keeps_its_log_to_the_last_cycle(tmp_
     out = tmp_path / "out"
     try:
         scenario = str(patient_paper(tmp_path))
-        child = hardware_child(emulator.port, out, subprocess.DEVNULL, scenario=scenario)
+        with (tmp_path / "stderr.txt").open("w") as stderr:
+            child = hardware_child(emulator.port, out, stderr.fileno(), scenario=scenario)
         # killed once its log holds cycles (the first decision comes before the first,
         # and on a loaded machine it may come after hundreds of homing packets)
-        assert wait_for(lambda: logged_cycles(out / "run.mcap") > 20, STARTUP_S)
+        waited = wait_while_working(lambda: logged_cycles(out / "run.mcap") > 20, child.pid)
+        assert waited == "held", (
+            f"the hardware child {waited} with {logged_cycles(out / 'run.mcap')} cycles "
+            f"logged; it printed:\n{(tmp_path / 'stderr.txt').read_text()}"
+        )
         child.kill()  # SIGKILL: no handler runs, nothing is closed
         child.wait(timeout=20)
     finally:
