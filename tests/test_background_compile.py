@@ -131,6 +131,19 @@ def test_a_failed_background_compile_is_named_and_the_process_stays_on_numpy(
     assert not runs_compiled(system)  # for the rest of the process, warned once
 
 
+def test_a_compile_that_cannot_start_is_named_and_the_process_goes_on(train_model):
+    """The process starts from a thread (spawn blocks until the new interpreter has
+    imported the program): what keeps it from starting, such as a warm-up function spawn
+    cannot pickle, is its error, and the caller does not wait on it."""
+    system, _ = train_run(train_model, None)
+    compilation = BackgroundCompilation([system], lambda system: None)
+    assert compilation.wait(60.0)
+    assert compilation.error.startswith("the compiling process did not start: ")
+    assert "lambda" in compilation.error
+    compilation.cancel()  # nothing to stop
+    assert compilation.finished_after_s == 0.0
+
+
 def test_a_cancelled_compile_stops_its_process(train_model, empty_kernel_cache):
     system, _ = train_run(train_model, None)
     compilation = compile_in_background([system])

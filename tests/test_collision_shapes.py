@@ -144,3 +144,22 @@ def test_the_compiled_box_clearance_is_numpy_s():
 
         expected = pair_clearances(Model, ends)[0]  # type: ignore[arg-type]
         assert compiled == pytest.approx(expected, abs=1e-12)
+
+
+def test_a_batch_of_polygons_gives_each_pair_s_clearance_alone():
+    """Broadcast batches, boxes against segments and points, and an empty batch: the
+    batched clearance (vertices moved to the leading axes) is each pair's own."""
+    rng = np.random.default_rng(11)
+    boxes = np.stack([random_box(rng) for _ in range(40)]).reshape(8, 5, 4, 2)
+    segments = rng.uniform(-1.0, 1.0, (8, 5, 2, 2))
+    points = rng.uniform(-1.0, 1.0, (5, 1, 2))  # broadcast over the first axis
+    for other in (boxes[:, ::-1], segments, points):
+        batched = convex_clearances(boxes, other)
+        assert batched.shape == (8, 5)
+        alone = np.broadcast_to(other, (8, 5, *other.shape[-2:]))
+        for i, j in np.ndindex(8, 5):
+            assert batched[i, j] == float(convex_clearances(boxes[i, j], alone[i, j]))
+    assert convex_clearances(np.zeros((0, 4, 2)), np.zeros((0, 4, 2))).shape == (0,)
+    # a point at a known distance from a box's side
+    box = box_corners(np.array([0.0, 0.0]), np.array([1.0, 0.0]), 0.5)
+    assert float(convex_clearances(box, np.array([[0.5, 0.8]]))) == pytest.approx(0.3)

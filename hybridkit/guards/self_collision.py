@@ -47,42 +47,106 @@ def pair_clearances(
     ``ends`` is ``collision_ends`` of one configuration ``(2 S, dimension)`` or of ``M``
     configurations ``(M, 2 S, dimension)``; the result is ``(P,)`` or ``(M, P)``.
     """
-    count = len(model.collision_body_names)
+    layout = _layout(model, pairs)
+    count = layout.bodies
     starts, finishes = ends[..., :count, :], ends[..., count:, :]
+    result: FloatArray = np.empty((*ends.shape[:-2], layout.size))
+    if layout.round_first.size:
+        first, second = layout.round_first, layout.round_second
+        result[..., layout.rounded] = (
+            segment_pair_distances(
+                starts[..., first, :],
+                finishes[..., first, :],
+                starts[..., second, :],
+                finishes[..., second, :],
+            )
+            - layout.round_radii
+        )
+    if layout.boxed.size:
+        cores = _cores(starts, finishes, layout)  # (..., B, 4, 2): the bodies boxed pairs use
+        gaps = convex_clearances(
+            cores[..., layout.box_first, :, :], cores[..., layout.box_second, :, :]
+        )
+        result[..., layout.boxed] = gaps - layout.box_radii
+    return result
+
+
+@dataclass(frozen=True)
+class _PairLayout:
+    """What [`pair_clearances`][hybridkit.guards.self_collision.pair_clearances] indexes
+    by, for one model and one choice of pairs: made once."""
+
+    bodies: int
+    size: int
+    rounded: IntArray  # positions in the result of the pairs of two capsules
+    round_first: IntArray
+    round_second: IntArray
+    round_radii: FloatArray  # r_i + r_j
+    boxed: IntArray  # positions of the pairs with a box: planar polygons
+    core_bodies: IntArray  # the bodies those pairs use
+    core_boxes: BoolArray  # which of them are boxes
+    core_radii: FloatArray  # their radii (a box's half width)
+    box_first: IntArray  # into core_bodies
+    box_second: IntArray
+    box_radii: FloatArray  # the capsules' radii of those pairs (a box's core is itself)
+
+
+_LAYOUTS: dict[tuple[object, ...], _PairLayout] = {}
+
+
+def _layout(model: CompiledModel, pairs: np.ndarray | None) -> _PairLayout:
+    """The layout of ``model``'s bodies and chosen pairs, by what it is made of."""
+    memo = (
+        tuple(model.collision_shapes),
+        np.asarray(model.collision_radii, dtype=float).tobytes(),
+        np.asarray(model.collision_pairs).tobytes(),
+        None if pairs is None else np.asarray(pairs, dtype=bool).tobytes(),
+    )
+    layout = _LAYOUTS.get(memo)
+    if layout is None:
+        if len(_LAYOUTS) >= 256:  # a bound for processes that build many models
+            _LAYOUTS.clear()
+        layout = _LAYOUTS[memo] = _new_layout(model, pairs)
+    return layout
+
+
+def _new_layout(model: CompiledModel, pairs: np.ndarray | None) -> _PairLayout:
     chosen = model.collision_pairs if pairs is None else model.collision_pairs[pairs]
     first, second = chosen[:, 0], chosen[:, 1]
     radii = model.collision_radii
     boxes = np.array([shape == "box" for shape in model.collision_shapes], dtype=bool)
-    boxed = boxes[first] | boxes[second]  # pairs with a box: polygons, planar
-    round_first, round_second = first[~boxed], second[~boxed]
-    result: FloatArray = np.empty((*ends.shape[:-2], first.size))
-    result[..., ~boxed] = (
-        segment_pair_distances(
-            starts[..., round_first, :],
-            finishes[..., round_first, :],
-            starts[..., round_second, :],
-            finishes[..., round_second, :],
-        )
-        - radii[round_first]
-        - radii[round_second]
+    boxed = boxes[first] | boxes[second]
+    used = np.unique(chosen[boxed])
+    position = np.full(len(boxes), -1)
+    position[used] = np.arange(used.size)
+    core_radii = np.where(boxes, 0.0, radii)
+    box_first, box_second = first[boxed], second[boxed]
+    return _PairLayout(
+        bodies=len(model.collision_body_names),
+        size=first.size,
+        rounded=np.flatnonzero(~boxed),
+        round_first=first[~boxed],
+        round_second=second[~boxed],
+        round_radii=radii[first[~boxed]] + radii[second[~boxed]],
+        boxed=np.flatnonzero(boxed),
+        core_bodies=used,
+        core_boxes=boxes[used],
+        core_radii=radii[used],
+        box_first=position[box_first],
+        box_second=position[box_second],
+        box_radii=core_radii[box_first] + core_radii[box_second],
     )
-    if boxed.any():
-        cores = _cores(starts, finishes, radii, boxes)  # (..., S, 4, 2)
-        core_radii = np.where(boxes, 0.0, radii)
-        flat_first, flat_second = first[boxed], second[boxed]
-        gaps = convex_clearances(cores[..., flat_first, :, :], cores[..., flat_second, :, :])
-        result[..., boxed] = gaps - core_radii[flat_first] - core_radii[flat_second]
-    return result
 
 
-def _cores(
-    starts: FloatArray, ends: FloatArray, radii: FloatArray, boxes: np.ndarray
-) -> FloatArray:
-    """Each body's core as four planar vertices: a box's corners, a capsule's segment
-    (its two ends, each twice)."""
-    corners = box_corners(starts, ends, radii)
+def _cores(starts: FloatArray, ends: FloatArray, layout: _PairLayout) -> FloatArray:
+    """The used bodies' cores as four planar vertices: a box's corners, a capsule's
+    segment (its two ends, each twice)."""
+    starts, ends = starts[..., layout.core_bodies, :], ends[..., layout.core_bodies, :]
+    corners = box_corners(starts, ends, layout.core_radii)
+    if layout.core_boxes.all():
+        return corners
     segments = np.stack([starts, ends, ends, starts], axis=-2)
-    result: FloatArray = np.where(boxes[:, None, None], corners, segments)
+    result: FloatArray = np.where(layout.core_boxes[:, None, None], corners, segments)
     return result
 
 

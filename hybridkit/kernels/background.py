@@ -64,15 +64,35 @@ class BackgroundCompilation:
             name="hybridkit-kernel-compile",
             daemon=True,
         )
-        self._process.start()
-        results.close()  # the child's end: this process keeps only its own
         self._lock = threading.Lock()
+        self._start_error: str | None = None
+        # started from a thread: spawn writes the pickled systems to the new interpreter,
+        # which reads the last of them only after it has imported this program (about
+        # a second), and this process goes on meanwhile
+        self._starting = threading.Thread(
+            target=self._start, args=(results,), name="hybridkit-compile-start", daemon=True
+        )
+        self._starting.start()
+
+    def _start(self, results: Connection) -> None:
+        try:
+            self._process.start()
+        except BaseException as error:  # the run goes on with numpy, and says why
+            self._start_error = f"the compiling process did not start: {error!r}"
+        finally:
+            results.close()  # the child's end: this process keeps only its own
 
     def done(self) -> bool:
         """Whether the compile has ended (succeeded, failed or was cancelled); never
         blocks."""
         with self._lock:
             if self.finished_after_s is not None:
+                return True
+            if self._starting.is_alive():
+                return False
+            if self._start_error is not None:
+                self.error, self.finished_after_s = self._start_error, 0.0
+                self._results.close()
                 return True
             if self._process.is_alive() and not self._results.poll():
                 return False
@@ -81,13 +101,20 @@ class BackgroundCompilation:
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until the compile ends or ``timeout`` seconds pass; whether it ended."""
-        self._process.join(timeout)
+        deadline = None if timeout is None else time.monotonic() + timeout
+        self._starting.join(timeout)
+        if not self._starting.is_alive() and self._start_error is None:
+            self._process.join(None if deadline is None else max(deadline - time.monotonic(), 0))
         return self.done()
 
     def cancel(self) -> None:
         """Stop the compile (nothing if it has ended); what it finished stays cached."""
         with self._lock:
             if self.finished_after_s is not None:
+                return
+            self._starting.join()  # a process being started is stopped once it runs
+            if self._start_error is not None:
+                self.error, self.finished_after_s = self._start_error, 0.0
                 return
             if self._results.poll():  # it answered: collect that answer
                 self._collect()
