@@ -1,9 +1,9 @@
 """The emulated robot's control cycle, with decisions in the loop and ahead of time.
 
 ``python benchmarks/hardware_loop.py [--links 6 10] [--duration 10.5] [--strategy
-optimal|planned] [--lookahead H] [--backends numpy auto] [--bus process|thread]
-[--json]`` runs the snake's hardware loop on
-the servo-bus emulator (100 Hz, optimal switching or the planner, the paper
+optimal|planned] [--lookahead H] [--changes K] [--backends numpy auto] [--bus
+process|thread] [--decide loop ahead] [--json]`` runs the snake's hardware loop on the
+servo-bus emulator (100 Hz, optimal switching or the planner, the paper
 scene for 6 links and ``long-10``'s start for 10). With ``--bus process`` (the default)
 the emulator is ``hybridkit-snake emulate`` in a process of its own, as a real bus is,
 and the head's pose is the loop's odometry; with ``--bus thread`` it runs on threads of
@@ -59,12 +59,16 @@ def emulator_process(links: int) -> Iterator[str]:
         process.wait(30)
 
 
-def experiment(links: int, strategy: str = "optimal", lookahead: int | None = None):
+def experiment(
+    links: int, strategy: str = "optimal", lookahead: int | None = None, changes: int | None = None
+):
     """The paper scene (6 links) or ``long-<links>``'s, with ``strategy`` and, given,
-    ``[planner] lookahead``."""
+    ``[planner] lookahead`` and ``[planner] changes`` (a local planner)."""
     data = tomllib.loads(bundled_scenario(scenario_name(links)).read_text())
     if lookahead is not None:
         data.setdefault("planner", {})["lookahead"] = lookahead
+    if changes is not None:
+        data.setdefault("planner", {})["changes"] = changes
     return build_experiment(parse_scenario(data).with_overrides(strategy=strategy))
 
 
@@ -76,8 +80,9 @@ def measure(
     strategy: str = "optimal",
     lookahead: int | None = None,
     bus_in: str = "process",
+    changes: int | None = None,
 ) -> dict[str, object]:
-    chosen = experiment(links, strategy, lookahead)
+    chosen = experiment(links, strategy, lookahead, changes)
     chosen = dataclasses.replace(chosen, system=dataclasses.replace(chosen.system, backend=backend))
     hardware = chosen.scenario.hardware_or_default
     if bus_in == "process":
@@ -98,6 +103,7 @@ def measure(
         "links": links,
         "strategy": strategy,
         "lookahead": chosen.planner().lookahead if strategy == "planned" else None,
+        "changes": chosen.planner().changes if strategy == "planned" else None,
         "ahead": ahead,
         "backend": backend,
         "bus": bus_in,
@@ -124,7 +130,17 @@ def main() -> None:
     parser.add_argument(
         "--lookahead", type=int, default=None, help="[planner] lookahead (the scenario's)"
     )
+    parser.add_argument(
+        "--changes", type=int, default=None, help="[planner] changes (the scenario's)"
+    )
     parser.add_argument("--bus", choices=("process", "thread"), default="process")
+    parser.add_argument(
+        "--decide",
+        nargs="+",
+        choices=("loop", "ahead"),
+        default=["loop", "ahead"],
+        help="decisions in the loop, one period ahead in a worker, or both",
+    )
     parser.add_argument("--json", action="store_true")
     arguments = parser.parse_args()
     CompilationCache.default()  # models come from the cache, as on a robot
@@ -137,10 +153,11 @@ def main() -> None:
             arguments.strategy,
             arguments.lookahead,
             arguments.bus,
+            arguments.changes,
         )
         for n in arguments.links
         for backend in arguments.backends
-        for ahead in (False, True)
+        for ahead in [where == "ahead" for where in arguments.decide]
     ]
     print_rows(rows, arguments.json)
 

@@ -483,3 +483,71 @@ def test_a_planned_run_carries_its_offset_across_decisions_and_tracks_it(train_m
     for loaded in reloaded(result, tmp_path):
         assert loaded.equals(result)
         assert [d.lateral_rate for d in loaded.decisions] == [0.02, 0.02, 0.02]
+
+
+# -- a local planner ----------------------------------------------------------------------
+
+
+def test_a_local_planner_is_the_least_j_over_the_pairs_of_the_modes_near_the_mode_in_force(
+    train_model,
+):
+    """``changes = 1``: the least J over (mode, speed) pairs whose mode toggles at most
+    one row of the mode in force, each pair predicted with every guard (brute force);
+    with ``changes`` as large as the free rows, the full planner's decision."""
+    from dataclasses import replace
+
+    from hybridkit import predict_batch
+    from hybridkit.control.reference import path_and_progress
+    from hybridkit.modes.space import modes_within_changes
+    from hybridkit.scheduling.decision import first_switch_violation
+
+    guards = (SupportPolygonGuard(train_model), DeterminantGuard(0.03))
+    system = train_system(train_model, obstacle_velocity=(0.02, -0.01), flow_guards=guards)
+    settings = PredictionSettings(1.0, 0.1, "constant_velocity")
+    speeds = PathSpeeds((0.0, 1.0, 2.0), path_end=50.0)
+    full = PlannedScheduler(settings, speeds, progress_weight=0.5)
+    local = replace(full, changes=1)
+    space = train_space()
+    discriminating = 0
+    for context in _contexts(space):
+        near = {m.number for m in modes_within_changes(space, context.current, 1)}
+        allowed = [
+            m
+            for m in space
+            if m.number in near and first_switch_violation(system, context, m) is None
+        ]
+        path, progress = path_and_progress(system.reference, context.t)
+        totals = {}
+        for speed in speeds.speeds:
+            reference = speeds.retimed(path, context.t, progress, speed)
+            shortfall = 1.0 - (reference.progress(context.t + 1.0) - reference.progress(context.t))
+            for p in predict_batch(
+                system.with_reference(reference), context.q, context.t, allowed, settings,
+                source=context.current,
+            ):  # fmt: skip
+                if p.feasible:
+                    totals[(p.mode, speed)] = p.integral + 0.5 * shortfall
+        best = min(totals, key=lambda pair: (totals[pair], pair[0].number, abs(pair[1] - 1.0)))
+        decision = local.decide(system, context, np.random.default_rng(0))
+        assert {m.number for m in decision.candidates} <= near
+        assert (decision.chosen, decision.path_speed) == best
+        assert decision.chosen_cost == pytest.approx(totals[best], rel=1e-12)
+        exact = full.decide(system, context, np.random.default_rng(0))
+        assert decision.chosen_cost >= exact.chosen_cost - 1e-12
+        discriminating += len(exact.candidates) > len(decision.candidates)
+        wide = replace(full, changes=len(space.free_rows)).decide(
+            system, context, np.random.default_rng(0)
+        )
+        assert (wide.chosen, wide.path_speed, wide.costs) == (
+            exact.chosen,
+            exact.path_speed,
+            exact.costs,
+        )
+    # from every axle down each mode is one change away; from mode 2 three are two away
+    assert discriminating == 1
+
+
+@pytest.mark.parametrize("value", [0, True, 1.5])
+def test_a_local_planner_s_changes_must_be_a_positive_integer(value):
+    with pytest.raises(ParameterError, match=f"changes = {value!r}, expected an integer >= 1"):
+        PlannedScheduler(PredictionSettings(1.0, 0.1), changes=value)

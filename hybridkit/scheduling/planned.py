@@ -77,7 +77,7 @@ from hybridkit.control.reference import (
 )
 from hybridkit.errors import ParameterError
 from hybridkit.guards.base import FlowGuard, GuardViolation
-from hybridkit.modes.space import Mode
+from hybridkit.modes.space import Mode, modes_within_changes
 from hybridkit.prediction.outcome import Prediction
 from hybridkit.prediction.settings import PredictionSettings
 from hybridkit.scheduling.decision import (
@@ -262,6 +262,12 @@ class PlannedScheduler:
         offset_weight: $\\mu$, what being off the path costs over the horizon, per unit
             of lateral distance and second ($\\mu \\int |d|\\,dt$, the integral in closed
             form); >= 0. Only a planner with ``speeds.lateral_rates`` leaves the path.
+        changes: A local planner: only the modes within this many lifted or grounded
+            rows of the mode in force are paired with the motions (the mode itself
+            included; at every interval of a lookahead, of that interval's mode), as
+            [`LocalSearchScheduler`][hybridkit.scheduling.local.LocalSearchScheduler]
+            searches for long robots; None pairs every allowed successor (the exact
+            search over pairs).
 
     Raises:
         ParameterError: for a negative or non-finite ``progress_weight`` or
@@ -276,6 +282,7 @@ class PlannedScheduler:
     lookahead: int = 1
     beam: int = 3
     offset_weight: float = 0.0
+    changes: int | None = None
 
     def __post_init__(self) -> None:
         for name in ("progress_weight", "offset_weight"):
@@ -284,8 +291,10 @@ class PlannedScheduler:
                 raise ParameterError(f"{name} = {weight!r}, expected a number >= 0")
             if not (math.isfinite(weight) and weight >= 0.0):
                 raise ParameterError(f"{name} = {weight!r}, expected a finite number >= 0")
-        for name in ("lookahead", "beam"):
+        for name in ("lookahead", "beam", "changes"):
             value = getattr(self, name)
+            if name == "changes" and value is None:
+                continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ParameterError(f"{name} = {value!r}, expected an integer >= 1")
         object.__setattr__(self, "guards", tuple(self.guards))
@@ -310,7 +319,7 @@ class PlannedScheduler:
                 reference=at_end, path_speed=0.0, complete=True,
             )  # fmt: skip
         plans = self._plans(path, t, progress, offset)
-        candidates = system.graph.successors(current)
+        candidates = self._candidates(system, current)
         rejections: dict[Mode, GuardViolation] = switch_violations(system, context, candidates)
         allowed = [candidate for candidate in candidates if candidate not in rejections]
         failures = _Failures(t)
@@ -362,6 +371,16 @@ class PlannedScheduler:
             path_speed=plan.speed,
             lateral_rate=plan.lateral_rate,
         )
+
+    def _candidates(self, system: HybridSystem, current: Mode) -> tuple[Mode, ...]:
+        """The modes paired with the motions: every allowed successor of ``current``, or
+        with ``changes`` those within that many rows of it (in order of number)."""
+        graph = system.graph
+        if self.changes is None:
+            return graph.successors(current)
+        near = modes_within_changes(system.modes, current, self.changes)
+        chosen = {m.number: m for m in near if m == current or graph.allows(current, m)}
+        return tuple(chosen[number] for number in sorted(chosen))
 
     def _plans(
         self, path: Reference, t: float, progress: float, offset: tuple[float, float]
@@ -460,7 +479,7 @@ class PlannedScheduler:
             return 0.0
         plans = self._plans(later.path, t, progress, before.reference.offset_at(t))
         context = DecisionContext(q, t, current, previous)
-        candidates = later.system.graph.successors(current)
+        candidates = self._candidates(later.system, current)
         rejections = switch_violations(later.system, context, candidates)
         allowed = [candidate for candidate in candidates if candidate not in rejections]
         if not allowed:

@@ -258,6 +258,7 @@ class Experiment:
             planner.lookahead,
             planner.beam,
             planner.offset_weight,
+            changes=planner.changes,
         )
 
     def path_speeds(self) -> PathSpeeds:

@@ -283,6 +283,14 @@ class PlannerSection:
         "predicted integral of eq. (9)",
         minimum=0.0,
     )
+    changes: int | None = setting(
+        None,
+        help="a local planner (long snakes): only the modes within this many toggled "
+        "wheels of the mode in force are paired with the motions",
+        kind="integer",
+        minimum=1,
+        default_text="every allowed mode",
+    )
     safety: float = setting(
         0.005,
         help="clearance from the predicted obstacle every pair keeps along its prediction",
@@ -522,7 +530,7 @@ class Scenario:
         simulation = _simulation(table)
         _check_modes(self.robot.links, self.initial.mode, simulation)
         _check_timing(self.controller, simulation)
-        _check_search(self.robot.links, self.controller, simulation)
+        _check_search(self.robot.links, self.controller, simulation, self.planner)
         return replace(self, simulation=simulation)
 
 
@@ -578,11 +586,11 @@ def parse_scenario(data: Mapping[str, Any], name: str = "scenario") -> Scenario:
     simulation = _simulation(data["simulation"])
     _check_modes(robot.links, initial.mode, simulation)
     _check_timing(controller, simulation)
-    _check_search(robot.links, controller, simulation)
     hardware = hardware_section(data["hardware"], robot.links) if "hardware" in data else None
     plant = _plant(data["plant"], controller) if "plant" in data else PlantSection()
     ros = ros_section(data["ros"], robot.links) if "ros" in data else None
     planner = _planner(data["planner"], controller) if "planner" in data else PlannerSection()
+    _check_search(robot.links, controller, simulation, planner)
     return Scenario(
         robot,
         initial,
@@ -713,11 +721,23 @@ MAX_LISTED_MODES = 100_000
 consider every mode, so beyond this a scenario needs ``search = "local"``."""
 
 
-def _check_search(links: int, controller: ControllerSection, simulation: SimulationSection) -> None:
+def _check_search(
+    links: int,
+    controller: ControllerSection,
+    simulation: SimulationSection,
+    planner: PlannerSection,
+) -> None:
     """Refuse a strategy that would list more modes per decision than can be listed."""
     count = n_modes(links)
     if count <= MAX_LISTED_MODES:
         return
+    if simulation.strategy == "planned" and planner.changes is None:
+        raise ConfigurationError(
+            "planner.changes",
+            f"unset, the planner pairs all {count} modes of a {links}-link snake with its "
+            f"motions at every decision; at most {MAX_LISTED_MODES} can be listed: set "
+            "[planner] changes (a local planner)",
+        )
     if simulation.strategy == "optimal" and controller.search != "local":
         raise ConfigurationError(
             "controller.search",

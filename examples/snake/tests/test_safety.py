@@ -516,3 +516,9 @@ def test_searches_that_would_list_too_many_modes_are_refused_by_key():
     data["controller"]["search"] = "local"
     with pytest.raises(ConfigurationError, match=r"simulation\.strategy: random switching draws"):
         parse_scenario(data).with_overrides(strategy="random")
+    # the planner pairs every mode with its motions unless it is local
+    with pytest.raises(ConfigurationError, match=r"planner\.changes: unset, the planner pairs "
+                       r"all 524097 modes .* set \[planner\] changes"):  # fmt: skip
+        parse_scenario(data).with_overrides(strategy="planned")
+    data["planner"] = {"changes": 1}
+    assert parse_scenario(data).with_overrides(strategy="planned").planner.changes == 1
