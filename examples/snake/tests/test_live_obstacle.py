@@ -8,7 +8,9 @@ import re
 import socket
 import time
 import tomllib
+from unittest import mock
 
+import dynamixel_sdk
 import numpy as np
 import pytest
 from hybridkit_snake import build_experiment, parse_scenario
@@ -144,13 +146,16 @@ def run_with_stream(scenario, obstacle, duration, measured_pose=False, **faults)
                     emulator.servos[servo_id].position = float(steps)
                     emulator.servos[servo_id].set("present_position", steps)
                     emulator.servos[servo_id].set("goal_position", steps)
-                # 30 attempts per read (about 1 s): these runs end by the obstacle's
-                # faults, and a loaded machine's emulator may answer late (a lost reply
-                # to the SDK); a clean-clone CI run lost servo 1 after 10 attempts here
+                # 30 attempts per read, each waiting 0.5 s, not 34 ms, for its reply: these
+                # runs end by the obstacle's faults, and the emulator is a thread of this
+                # process, which a loaded machine holds back (the SDK counts a late reply
+                # as lost); clean-clone CI runs lost servo 1 after 10, then 30, attempts of
+                # 34 ms
                 bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=30)
                 try:
                     source = measured.pose if measured_pose else SimulatedPoseSource(pose)
-                    run = run_hardware(experiment, bus, source, duration, homing=None)
+                    with mock.patch.object(dynamixel_sdk.port_handler, "LATENCY_TIMER", 250):
+                        run = run_hardware(experiment, bus, source, duration, homing=None)
                     error = None
                 except HardwareError as raised:
                     run, error = raised.run, raised
