@@ -234,7 +234,19 @@ def random_snake_states(snake_experiment, count, seed):
         yield q, mode, float(rng.uniform(0, 100))
 
 
-def test_the_compiled_closed_loop_gives_u_and_w_rate_to_1e_9(constrained):
+def assert_close_conditioned(actual, expected, sigma_min):
+    """Two stable solves of one system agree to rounding times its condition:
+    ``max |actual - expected| <= 1e-12 max(1, max |expected|) max(1, sigma_min^-2)``
+    (``M = A~^T A~`` has condition ~ sigma_min^-2; near a singular configuration an
+    entry of -8.6 beside entries of 1e10 carries 1e10's rounding)."""
+    scale = max(1.0, float(np.max(np.abs(expected)))) * max(1.0, sigma_min**-2)
+    error = float(np.max(np.abs(np.asarray(actual) - np.asarray(expected))))
+    assert error <= 1e-12 * scale, f"{error:.3g} > 1e-12 * {scale:.3g}"
+
+
+def test_the_compiled_closed_loop_gives_u_and_w_rate_to_rounding_times_the_condition(
+    constrained,
+):
     system = dataclasses.replace(constrained.system, backend="numpy")  # the reference
     loop = closed_loop(constrained.system)
     assert closed_loop(system) is None
@@ -248,8 +260,9 @@ def test_the_compiled_closed_loop_gives_u_and_w_rate_to_1e_9(constrained):
             assert fast is None
             continue
         assert fast is not None
-        np.testing.assert_allclose(fast[3:], reference.control.u, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(fast[:3], reference.w_rate, rtol=0, atol=1e-9)
+        sigma = reference.recorded.sigma_min
+        assert_close_conditioned(fast[3:], reference.control.u, sigma)
+        assert_close_conditioned(fast[:3], reference.w_rate, sigma)
         assert value == pytest.approx(reference.cost, rel=1e-12)
         checked += 1
     assert checked >= 20
@@ -272,7 +285,7 @@ def test_a_compiled_sample_records_what_the_numpy_evaluation_does(constrained):
         expected = reference.recorded
         assert recorded.mode == expected.mode
         np.testing.assert_array_equal(recorded.q, q)
-        np.testing.assert_allclose(recorded.u, expected.u, rtol=1e-7, atol=1e-9)  # u to 1e10
+        assert_close_conditioned(recorded.u, expected.u, expected.sigma_min)  # u up to 1e10
         assert recorded.det == pytest.approx(expected.det, rel=1e-10)
         assert recorded.sigma_min == pytest.approx(expected.sigma_min, rel=1e-9)
         rounding = 1e-12 * max(1.0, float(np.abs(expected.u).max()))  # of B~ u, A~ w'

@@ -22,7 +22,7 @@ the mode at ``q`` (eq. (2)): ``count`` active rows, their indices ``active_rows`
 (int64), ``A_tilde`` with the active rows packed first ``(m, n_w)``, ``det`` =
 $\det(\tilde A^T\tilde A)$, ``factored`` whether ``L`` ``(n_w, n_w)`` holds its Cholesky
 factor, ``dA`` ``(m, n_w, n_q)`` the derivative of ``A`` (filled only when the cost's
-``needs_derivative``). ``work`` is scratch of at least ``n_q + n_w`` entries.
+``needs_derivative``). ``work`` is scratch of at least ``n_q + n_w (n_w + 2)`` entries.
 
 **Flow guard** ``kernel(q, det, mask, constants, support, centre, ends, work, indices,
 flags) -> float``: the guard's margin (>= 0 allowed). ``mask`` ``(m,)`` is 1.0 on the

@@ -17,7 +17,9 @@ library:
   B \tilde B^T$, with the conditioning check and the SVD fallback of
   ``PseudoInverseController._apply_inverse_batch``;
 - [`cholesky_solve`][hybridkit.compiled.linear_algebra.cholesky_solve]: forward and back
-  substitution.
+  substitution;
+- [`lower_triangular_inverse`][hybridkit.compiled.linear_algebra.lower_triangular_inverse]:
+  a Cholesky factor's inverse, for many right-hand sides without a division each.
 """
 
 from __future__ import annotations
@@ -67,6 +69,22 @@ def cholesky_solve(L: FloatArray, n: int, x: FloatArray) -> None:
         for k in range(i + 1, n):
             value -= L[k, i] * x[k]
         x[i] = value / L[i, i]
+
+
+@kernel
+def lower_triangular_inverse(L: FloatArray, n: int, inverse: FloatArray) -> None:
+    """``L[:n, :n]``'s inverse (lower triangular, by forward substitution) into
+    ``inverse`` ``(n * n,)``, row-major; the entries above the diagonal are zero."""
+    for i in range(n):
+        reciprocal = 1.0 / L[i, i]
+        for j in range(n):
+            inverse[i * n + j] = 0.0
+        inverse[i * n + i] = reciprocal
+        for j in range(i):
+            total = 0.0
+            for k in range(j, i):
+                total += L[i, k] * inverse[k * n + j]
+            inverse[i * n + j] = -total * reciprocal
 
 
 @kernel

@@ -5,8 +5,9 @@ Its gradient comes from Jacobi's formula, $\partial \det M/\partial q_k = \det M
 $\partial M/\partial q_k = 2\,\mathrm{sym}(\tilde A^T \partial\tilde A/\partial q_k)$.
 
 [`inverse_determinant_kernel`][inverse_determinant_kernel] is its compiled form: the
-same formula, with $M^{-1}\tilde A^T$ from the Cholesky factor of $M$ the candidate loop
-already holds.
+same formula, with $M^{-1}\tilde A^T = L^{-T} L^{-1} \tilde A^T$ from the Cholesky factor
+$L$ of $M$ the candidate loop already holds ($L^{-1}$ formed once per evaluation, so the
+rows need no division).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybridkit.compiled.forms import CompiledTerm
-from hybridkit.compiled.linear_algebra import cholesky_solve
+from hybridkit.compiled.linear_algebra import lower_triangular_inverse
 from hybridkit.compiled.marker import kernel
 from hybridkit.costs.base import Cost
 from hybridkit.errors import ParameterError, SingularConfigurationError
@@ -114,17 +115,28 @@ def inverse_determinant_kernel(
     n_q, n_w = q.shape[0], At.shape[1]
     term: float = constants[0] / det
     trace = work[:n_q]  # tr(M^-1 A^T dA_k) / 1, accumulated row by row
-    column = work[n_q : n_q + n_w]
+    half = work[n_q : n_q + n_w]  # L^-1 a_r
+    column = work[n_q + n_w : n_q + 2 * n_w]  # M^-1 a_r = L^-T L^-1 a_r
+    inverse = work[n_q + 2 * n_w : n_q + n_w * (n_w + 2)]  # L^-1, row-major, once
+    lower_triangular_inverse(L, n_w, inverse)
     for k in range(n_q):
         trace[k] = 0.0
     for r in range(count):
-        for w in range(n_w):
-            column[w] = At[r, w]
-        cholesky_solve(L, n_w, column)
+        for i in range(n_w):
+            total = 0.0
+            for j in range(i + 1):
+                total += inverse[i * n_w + j] * At[r, j]
+            half[i] = total
+        for i in range(n_w):
+            total = 0.0
+            for j in range(i, n_w):
+                total += inverse[j * n_w + i] * half[j]
+            column[i] = total
         row = active_rows[r]
         for w in range(n_w):
+            weight = column[w]
             for k in range(n_q):
-                trace[k] += column[w] * dA[row, w, k]
+                trace[k] += weight * dA[row, w, k]
     for k in range(n_q):
         gradient[k] -= term * 2.0 * trace[k]
     return term

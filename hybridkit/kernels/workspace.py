@@ -28,7 +28,7 @@ def evaluation_workspace(rows: int, n_w: int, n_phi: int, n_q: int) -> tuple[Any
         np.zeros(rows, dtype=np.bool_),
         np.zeros(rows),
         np.zeros(rows),
-        np.zeros(n_q + n_w),
+        np.zeros(n_q + n_w * (n_w + 2)),  # a cost term's scratch (hybridkit.compiled.forms)
         np.zeros(n_w),
     )
 
