@@ -163,3 +163,21 @@ def test_a_batch_of_polygons_gives_each_pair_s_clearance_alone():
     # a point at a known distance from a box's side
     box = box_corners(np.array([0.0, 0.0]), np.array([1.0, 0.0]), 0.5)
     assert float(convex_clearances(box, np.array([[0.5, 0.8]]))) == pytest.approx(0.3)
+
+
+def test_one_configuration_s_clearances_are_kept_for_the_next_ask_at_the_same_q():
+    """A sample asks the guard (every pair) and the channels (some pairs) at one q: the
+    kept clearances answer them, each a copy, and a new q computes afresh (the batch
+    path, which keeps nothing, is the reference)."""
+    model = planar_model()
+    model.check_pair("stick", "left")
+    compiled = model.compile(memory_cache())
+    first_only = np.array([True, False])
+    for q in ([0.0, 0.0, 0.3, 0.4], [0.1, -0.05, 1.2, -0.7], [0.0, 0.0, 0.3, 0.4]):
+        ends = compiled.unchecked.collision_ends(np.array(q))
+        reference = pair_clearances(compiled, ends[None])[0]
+        every = pair_clearances(compiled, ends)
+        np.testing.assert_array_equal(every, reference)
+        np.testing.assert_array_equal(pair_clearances(compiled, ends, first_only), reference[:1])
+        every[:] = np.nan  # the caller's copy, not the kept one
+        np.testing.assert_array_equal(pair_clearances(compiled, ends), reference)

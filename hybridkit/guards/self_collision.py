@@ -46,8 +46,30 @@ def pair_clearances(
 
     ``ends`` is ``collision_ends`` of one configuration ``(2 S, dimension)`` or of ``M``
     configurations ``(M, 2 S, dimension)``; the result is ``(P,)`` or ``(M, P)``.
+
+    For one configuration every pair is computed and the last configuration's
+    clearances are kept: a simulation's sample asks the self-collision guard and the
+    channels of some of the pairs at the same ``q``, each then a lookup.
     """
-    layout = _layout(model, pairs)
+    if ends.ndim == 2:
+        layout, key = _layout(model, None), ends.tobytes()
+        last = _LAST_CONFIGURATION[0]  # one tuple: a thread replacing it meanwhile is harmless
+        if last is not None and last[0] is layout and last[1] == key:
+            every = last[2]
+        else:
+            every = _clearances(layout, ends)
+            _LAST_CONFIGURATION[0] = (layout, key, every)
+        chosen: FloatArray = every.copy() if pairs is None else every[pairs]
+        return chosen
+    return _clearances(_layout(model, pairs), ends)
+
+
+_LAST_CONFIGURATION: list[tuple[_PairLayout, bytes, FloatArray] | None] = [None]
+"""The layout, the ``ends`` bytes and the clearances of the last single configuration."""
+
+
+def _clearances(layout: _PairLayout, ends: FloatArray) -> FloatArray:
+    """The clearances of ``layout``'s pairs from ``ends``."""
     count = layout.bodies
     starts, finishes = ends[..., :count, :], ends[..., count:, :]
     result: FloatArray = np.empty((*ends.shape[:-2], layout.size))

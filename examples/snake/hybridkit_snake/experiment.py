@@ -100,8 +100,7 @@ class GuardChannel:
     ([`hybridkit.CompiledGuardMargin`][hybridkit.kernels.guard_margin.CompiledGuardMargin])
     while ``system`` runs compiled (asked at each sample, as a background compile
     switches a run to compiled), else ``numpy(q, t)``: a snake's self-clearance channels
-    (0.9 ms a sample in numpy for the wheels' boxes) and its obstacle clearance.
-    """
+    and its obstacle clearance."""
 
     def __init__(
         self, guard: FlowGuard, numpy: Channel, system: HybridSystem | None = None
