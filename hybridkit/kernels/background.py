@@ -115,6 +115,7 @@ class BackgroundCompilation:
             self._starting.join()  # a process being started is stopped once it runs
             if self._start_error is not None:
                 self.error, self.finished_after_s = self._start_error, 0.0
+                self._results.close()
                 return
             if self._results.poll():  # it answered: collect that answer
                 self._collect()

@@ -161,7 +161,7 @@ def _vertex_edge_distances(points: FloatArray, polygon: FloatArray) -> FloatArra
     safe = np.where(lengths > 0, lengths, 1.0)
     offset_x = points[:, None, 0] - polygon[None, :, 0]  # (p, k, ...)
     offset_y = points[:, None, 1] - polygon[None, :, 1]
-    along = np.clip((offset_x * edge_x + offset_y * edge_y) / safe, 0.0, 1.0)
+    along = _unit_clip((offset_x * edge_x + offset_y * edge_y) / safe)
     gap_x = offset_x - along * edge_x
     gap_y = offset_y - along * edge_y
     squared = gap_x * gap_x + gap_y * gap_y
