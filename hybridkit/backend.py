@@ -26,12 +26,13 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from hybridkit.errors import KernelCompileWarning, ParameterError
-from hybridkit.guards.base import FlowGuard
+from hybridkit.guards.base import FlowGuard, SwitchGuard
 from hybridkit.kernels import numba_cache
 from hybridkit.kernels import prediction as compiled_prediction
 from hybridkit.kernels.background import CANCELLED, BackgroundCompilation
 from hybridkit.kernels.closed_loop import CompiledClosedLoop
 from hybridkit.kernels.guard_margin import CompiledGuardMargin, compiled_guard_margin
+from hybridkit.kernels.switch_margin import compiled_switch_margins
 from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.modes.space import Mode
 from hybridkit.prediction.batch import predict_batch_numpy
@@ -52,6 +53,7 @@ __all__ = [
     "predict_batch",
     "predict_serially",
     "runs_compiled",
+    "switch_margin_batch",
     "warm_up",
 ]
 
@@ -298,6 +300,25 @@ def guard_margin(
         return compiled(kinematics.q, kinematics.det, kinematics.mode.rows, t)
 
     return margin
+
+
+def switch_margin_batch(
+    system: HybridSystem,
+    guard: SwitchGuard,
+    q: FloatArray,
+    t: float,
+    source: Mode,
+    targets: tuple[Mode, ...],
+) -> FloatArray:
+    """``guard``'s margins of ``source -> target`` for every target at ``(q, t)``,
+    ``(M,)``: its compiled form in one call
+    ([`CompiledSwitchMargins`][hybridkit.kernels.switch_margin.CompiledSwitchMargins])
+    where ``system`` runs compiled and the guard has one, its numpy ``margin_batch``
+    otherwise. What every decision checks of its candidates first."""
+    runner = compiled_switch_margins(system.model, guard) if runs_compiled(system) else None
+    if runner is None:
+        return guard.margin_batch(q, t, source, targets)
+    return runner(q, source, targets)
 
 
 def _compiled_alone(system: HybridSystem, guard: FlowGuard) -> CompiledGuardMargin | None:

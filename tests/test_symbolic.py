@@ -263,6 +263,30 @@ def test_scalar_function_gradient_matches_finite_differences():
     assert pickle.loads(pickle.dumps(function)).value(q, p) == value
 
 
+def test_kernel_prints_half_integer_powers_through_square_roots():
+    # numba compiles x**(-3/2) to libm's pow; the kernel flavour prints 1/(x*sqrt(x)),
+    # which must still be the expression's value and gradient
+    x, y = sp.symbols("x y")
+    ox = sp.Symbol("o_x")
+    squared = (x - ox) ** 2 + y**2
+    expression = (
+        1 / sp.sqrt(squared) + squared ** sp.Rational(5, 2) + x * (1 + y**2) ** sp.Rational(-5, 2)
+    )
+    function = compile_scalar_function("f", expression, (x, y), (ox,), memory_cache())
+    source = function.kernel_source
+    assert "**(" not in source.replace("**(-1)", "")  # no fractional power is left to pow
+    scope: dict[str, object] = {}
+    exec(compile("import math\nimport numpy\n" + source, "<kernel>", "exec"), scope)
+    kernel = scope["value_and_gradient_kernel"]
+    q, p = np.array([0.3, -0.4]), np.array([1.5])
+    gradient = np.zeros(2)
+    value = kernel(q, p, gradient)
+    reference = sp.lambdify([(x, y), (ox,)], expression)
+    derivative = sp.lambdify([(x, y), (ox,)], [sp.diff(expression, s) for s in (x, y)])
+    assert value == pytest.approx(reference(q, p), rel=1e-14)
+    np.testing.assert_allclose(gradient, derivative(q, p), rtol=1e-13)
+
+
 def test_scalar_function_with_stray_symbol_is_refused():
     x, stray = sp.symbols("x stray")
     with pytest.raises(

@@ -1,10 +1,10 @@
 r"""What a term hands the compiler: its kernel and its constants
 ([`CompiledTerm`][hybridkit.compiled.forms.CompiledTerm]).
 
-A cost, a flow guard or a controller offers its compiled form through one method, beside
-its numpy form (``Cost.compiled_terms``, ``FlowGuard.compiled_form``,
-``PseudoInverseController.compiled_form``); None means it has none, and the numpy path
-runs
+A cost, a guard or a controller offers its compiled form through one method, beside its
+numpy form (``Cost.compiled_terms``, ``FlowGuard.compiled_form``,
+``SwitchGuard.compiled_form``, ``PseudoInverseController.compiled_form``); None means it
+has none, and the numpy path runs
 ([`hybridkit.HybridSystem.backend_report`][hybridkit.system.HybridSystem.backend_report]
 names it). The kernels compose the forms of one system into one candidate loop
 ([`hybridkit.kernels.module_source`][hybridkit.kernels.module_source]); the constants
@@ -33,6 +33,14 @@ d)`` the collision bodies' start then end points (when it ``needs_bodies``); ``w
 (bool, at least ``P``) are scratch. A guard that reads time-varying parameters (a moving
 obstacle's predicted centre: ``parameter_count`` values from ``parameters``) gets its
 slice of them as one more, last argument ``p``.
+
+**Switch guard** ``kernel(q, support, centre, source_mask, target_masks, constants, out,
+work, indices, flags) -> None``: the margins of the switches from the mode of
+``source_mask`` ``(m,)`` to each mode of ``target_masks`` ``(M, m)`` (1.0 on the active
+rows) into ``out`` ``(M,)``, at one configuration ``q``: one call per decision for all
+its candidates. ``support``, ``centre``, ``work``, ``indices`` and ``flags`` as for a flow
+guard (the support points filled when the form ``needs_support``; a switch form reads no
+collision bodies and no parameters).
 
 A cost term may instead be a generated expression (``expression``, with its parameter
 source): the glue calls its generated ``value_and_gradient`` and weights it by
@@ -75,7 +83,7 @@ class ParameterValues(Protocol):
 
 @dataclass(frozen=True)
 class CompiledTerm:
-    """One cost term or flow guard in compiled form (see the module doc).
+    """One cost term, flow guard or switch guard in compiled form (see the module doc).
 
     Attributes:
         kernel: The marked function of the term's signature; None for an expression.

@@ -13,8 +13,9 @@ likewise, over the targets of one source), and ``explain`` (nothing) and may say
 part of the robot holds the least margin: a run a stop guard ends reports it (``"links 3
 and 5"``, ``"phi_2 at its lower limit"``). A flow guard with a compiled form returns it
 from ``compiled_form`` ([`hybridkit.compiled.forms`][hybridkit.compiled.forms]); the
-predictions of eq. (13) then run compiled. Switch guards are checked once per decision,
-in numpy, and have none.
+predictions of eq. (13) then run compiled. A switch guard is checked once per decision,
+for every candidate at once; one with a compiled form (eq. (10)'s) is checked by its
+kernel where the system runs compiled, else by ``margin_batch``.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from hybridkit.compiled.forms import CompiledTerm, own_form
+from hybridkit.compiled.forms import CompiledTerm, NoCompiledForm, own_form
 from hybridkit.kinematics.batch import BatchKinematics
 from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.modes.space import Mode
@@ -74,6 +75,13 @@ class SwitchGuard(ABC):
         it with a vectorised form."""
         return np.array([self.margin(q, t, source, target) for target in targets])
 
+    def compiled_form(self) -> CompiledTerm | None:
+        """This guard in compiled form (its kernel returns
+        [`margin_batch`][hybridkit.guards.base.SwitchGuard.margin_batch] for all the
+        targets of one decision, [`hybridkit.compiled.forms`][hybridkit.compiled.forms]),
+        or None where it has none (it is then checked in numpy)."""
+        return None
+
 
 class FlowGuard(ABC):
     """A condition on the flow in one mode, checked at each sample.
@@ -115,6 +123,21 @@ class FlowGuard(ABC):
 
 FLOW_GUARD_METHODS = ("margin", "margin_batch")
 """The methods whose maths a flow guard's compiled form reproduces."""
+
+
+SWITCH_GUARD_METHODS = ("margin", "margin_batch")
+"""The methods whose maths a switch guard's compiled form reproduces."""
+
+
+def switch_form_of(guard: SwitchGuard) -> CompiledTerm | None:
+    """``guard.compiled_form()``, or None where it has none or where a subclass changed
+    its numpy maths below the class that wrote the form (see
+    [`own_form`][hybridkit.compiled.forms.own_form]): such a guard is checked in numpy."""
+    try:
+        form: CompiledTerm = own_form(guard, "compiled_form", SWITCH_GUARD_METHODS, "switch guard")
+    except NoCompiledForm:
+        return None
+    return form
 
 
 def compiled_form_of(guard: FlowGuard) -> CompiledTerm:

@@ -7,7 +7,9 @@ boundary
 
 - [`CommonSupportGuard`][hybridkit.guards.static_stability.CommonSupportGuard], eq.
   (10): at $t_k$, in the polygon of the rows grounded before *and* after the switch,
-  $c(t_k) \cap c(t_{k-1})$;
+  $c(t_k) \cap c(t_{k-1})$ (compiled,
+  [`common_support_kernel`][hybridkit.guards.static_stability.common_support_kernel]:
+  every candidate of a decision in one call);
 - [`SupportPolygonGuard`][hybridkit.guards.static_stability.SupportPolygonGuard], eq.
   (11): along the flow, in the polygon of the mode's rows.
 """
@@ -22,7 +24,7 @@ from hybridkit.compiled.forms import CompiledTerm
 from hybridkit.compiled.geometry import support_margin as support_margin_kernel
 from hybridkit.compiled.marker import kernel
 from hybridkit.guards.base import FlowGuard, SwitchGuard
-from hybridkit.kinematics.batch import BatchKinematics
+from hybridkit.kinematics.batch import BatchKinematics, row_masks
 from hybridkit.kinematics.mode import ModeKinematics
 from hybridkit.kinematics.support_polygon import support_margin, support_margins_batch
 from hybridkit.modes.space import Mode
@@ -103,19 +105,55 @@ class CommonSupportGuard(SwitchGuard):
     def margin_batch(
         self, q: FloatArray, t: float, source: Mode, targets: tuple[Mode, ...]
     ) -> FloatArray:
-        """Margins of every ``source -> target`` at once (vectorised, no hulls)."""
+        """Margins of every ``source -> target`` at once (vectorised, no hulls): one
+        polygon per distinct set of common rows."""
         if not targets:
             return np.zeros(0)
         points = self.model.unchecked.support_points(q)
         centre = self.model.unchecked.center_of_gravity(q)
-        rows = self.model.support_point_rows
-        active = np.array(
-            [[r in source.active and r in target.active for r in rows] for target in targets]
-        )
-        count = len(targets)
-        return support_margins_batch(
+        n_rows = self.model.n_constraints
+        common = (row_masks(targets, n_rows) > 0.5) & (row_masks((source,), n_rows) > 0.5)
+        distinct, which = np.unique(common, axis=0, return_inverse=True)
+        active = distinct[:, self.model.support_point_rows]
+        count = distinct.shape[0]
+        margins = support_margins_batch(
             np.broadcast_to(points, (count, *points.shape)), active, np.tile(centre, (count, 1))
         )
+        result: FloatArray = margins[which.ravel()]
+        return result
+
+    def compiled_form(self) -> CompiledTerm:
+        """[`common_support_kernel`][hybridkit.guards.static_stability.common_support_kernel]
+        with ``constants`` = the row of each support point (``support_point_rows``)."""
+        rows = np.asarray(self.model.support_point_rows, dtype=float)
+        return CompiledTerm(common_support_kernel, rows, needs_support=True)
+
+
+@kernel
+def common_support_kernel(
+    q: FloatArray,
+    support: FloatArray,
+    centre: FloatArray,
+    source_mask: FloatArray,
+    target_masks: FloatArray,
+    constants: FloatArray,
+    out: FloatArray,
+    work: FloatArray,
+    indices: IntArray,
+    flags: BoolArray,
+) -> None:
+    """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], switch
+    guard) of eq. (10): ``constants`` are the support points' rows; a point supports a
+    switch where its row is on before and after."""
+    points = constants.shape[0]
+    active = flags[:points]
+    order = indices[: 2 * points + 2]
+    hull = indices[2 * points + 2 : 4 * points + 4]
+    for m in range(target_masks.shape[0]):
+        for i in range(points):
+            row = int(constants[i])
+            active[i] = source_mask[row] > 0.5 and target_masks[m, row] > 0.5
+        out[m] = support_margin_kernel(support[:points], active, centre[0], centre[1], order, hull)
 
 
 def grounded_support_margin(model: CompiledModel, q: FloatArray, rows: frozenset[int]) -> float:

@@ -37,6 +37,7 @@ from hybridkit.kernels import numba_cache
 from hybridkit.kernels.loading import load_kernel_module
 from hybridkit.kernels.module_source import CandidateInputs
 from hybridkit.kernels.plan import KernelPlan, kernel_plan
+from hybridkit.kernels.switch_margin import CompiledSwitchMargins, compiled_switch_margins
 from hybridkit.kinematics.batch import row_masks
 from hybridkit.modes.space import Mode
 from hybridkit.prediction.outcome import (
@@ -254,7 +255,14 @@ def kernels_cached(system: HybridSystem) -> bool:
         entries.append(module.predict_parallel)
     if plan.guards:
         entries.append(module.guard_margins)
-    return all(numba_cache.is_cached(entry) for entry in entries)
+    switches = [runner.dispatcher() for runner in _switch_runners(system)]
+    return all(numba_cache.is_cached(entry) for entry in [*entries, *switches])
+
+
+def _switch_runners(system: HybridSystem) -> list[CompiledSwitchMargins]:
+    """The compiled forms of ``system``'s switch guards that run on their own."""
+    runners = (compiled_switch_margins(system.model, g) for g in system.graph.switch_guards())
+    return [runner for runner in runners if runner is not None]
 
 
 def warm_up(system: HybridSystem) -> None:
@@ -291,6 +299,8 @@ def warm_up(system: HybridSystem) -> None:
                 plan.constants,
                 np.zeros(len(plan.guards)),
             )
+        for runner in _switch_runners(system):  # what every decision checks first
+            runner.warm_up()
         # the closed loop runs the plan of the cost itself (not the prediction's frozen
         # one): the same module where the structures agree, else its own
         loop_plan = kernel_plan(system, system.cost)

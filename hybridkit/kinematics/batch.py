@@ -9,6 +9,7 @@ columns in their place).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -23,8 +24,9 @@ from hybridkit.validation import FloatArray
 def row_masks(modes: tuple[Mode, ...] | list[Mode], n_rows: int) -> FloatArray:
     """A ``(M, n_rows)`` array: 1 where a mode's row is active, 0 where lifted."""
     masks = np.zeros((len(modes), n_rows))
-    for i, mode in enumerate(modes):
-        masks[i, list(mode.rows)] = 1.0
+    counts = [len(mode.active) for mode in modes]
+    rows = np.fromiter(itertools.chain.from_iterable(m.active for m in modes), np.int64)
+    masks[np.repeat(np.arange(len(modes)), counts), rows] = 1.0
     return masks
 
 

@@ -53,6 +53,13 @@ class SwitchGraph(Protocol):
         """The switch guards of an allowed switch."""
         ...
 
+    def guards_from(
+        self, source: Mode, targets: Sequence[Mode]
+    ) -> tuple[tuple[SwitchGuard, ...], ...]:
+        """The switch guards of ``source -> target`` for every target, in order (what a
+        decision asks of all its candidates at once)."""
+        ...
+
     def switch_guards(self) -> tuple[SwitchGuard, ...]:
         """Every distinct switch guard on some switch, in first-seen order."""
         ...
@@ -196,6 +203,22 @@ class ModeGraph:
             )
         guards: tuple[SwitchGuard, ...] = data["guards"]
         return guards
+
+    def guards_from(
+        self, source: Mode, targets: Sequence[Mode]
+    ) -> tuple[tuple[SwitchGuard, ...], ...]:
+        """The switch guards of ``source -> target`` for every target, in order.
+
+        Raises:
+            UnknownModeError: if one of the switches is not in the graph.
+        """
+        self._check(source)
+        edges = self._graph.succ[source]
+        try:
+            return tuple(edges[target]["guards"] for target in targets)
+        except KeyError:
+            missing = next(t for t in targets if t not in edges)
+            return (self.guard(Transition(source, missing)),)  # raises, naming the switch
 
     def switch_guards(self) -> tuple[SwitchGuard, ...]:
         """Every distinct switch guard on some switch, in first-seen order."""

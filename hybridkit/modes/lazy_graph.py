@@ -109,6 +109,20 @@ class LazyModeGraph:
             )
         return self._guards
 
+    def guards_from(
+        self, source: Mode, targets: Sequence[Mode]
+    ) -> tuple[tuple[SwitchGuard, ...], ...]:
+        """The switch guards of ``source -> target`` for every target (the same for
+        each).
+
+        Raises:
+            UnknownModeError: if one of the switches is not allowed.
+        """
+        for target in targets:
+            if not self.allows(source, target):
+                self.guard(Transition(source, target))  # raises, naming the switch
+        return (self._guards,) * len(targets)
+
     def switch_guards(self) -> tuple[SwitchGuard, ...]:
         """The guards every switch carries."""
         return self._guards

@@ -18,6 +18,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from hybridkit.backend import switch_margin_batch
 from hybridkit.control.reference import Reference
 from hybridkit.errors import NoFeasibleModeError
 from hybridkit.guards.base import GuardViolation, SwitchGuard
@@ -140,26 +141,38 @@ def switch_violations(
 ) -> dict[Mode, GuardViolation]:
     """[`first_switch_violation`][hybridkit.scheduling.decision.first_switch_violation]
     of every target, each guard evaluated once for all the targets it guards
-    ([`margin_batch`][hybridkit.guards.base.SwitchGuard.margin_batch])."""
+    ([`switch_margin_batch`][hybridkit.backend.switch_margin_batch]: compiled where the system
+    runs compiled and the guard has a compiled form, else its
+    [`margin_batch`][hybridkit.guards.base.SwitchGuard.margin_batch])."""
     current = context.current
-    guards_of = {target: system.graph.guard(Transition(current, target)) for target in targets}
-    margins: dict[tuple[int, Mode], float] = {}
-    seen: list[SwitchGuard] = []
-    for guards in guards_of.values():
-        seen.extend(g for g in guards if all(g is not other for other in seen))
-    for guard in seen:
-        guarded = tuple(t for t in targets if any(g is guard for g in guards_of[t]))
-        values = guard.margin_batch(context.q, context.t, current, guarded)
-        margins.update({(id(guard), t): float(m) for t, m in zip(guarded, values, strict=True)})
-    violations: dict[Mode, GuardViolation] = {}
-    for target, guards in guards_of.items():
-        for guard in guards:
-            margin = margins[(id(guard), target)]
-            if not margin >= 0.0:
-                where = f"switch {current.number} -> {target.number}"
-                violations[target] = GuardViolation(guard.name, margin, context.t, where)
-                break
-    return violations
+    guards_of = system.graph.guards_from(current, targets)
+    groups: dict[tuple[int, ...], list[int]] = {}  # the targets of each tuple of guards
+    for index, guards in enumerate(guards_of):  # most graphs put one tuple on every switch
+        groups.setdefault(tuple(id(g) for g in guards), []).append(index)
+    seen: dict[int, SwitchGuard] = {}
+    for guards in guards_of:
+        seen.update((id(g), g) for g in guards if id(g) not in seen)
+    margins: dict[int, FloatArray] = {}  # by guard: a margin for each target it guards
+    for key, guard in seen.items():
+        guarded = [i for i, guards in enumerate(guards_of) if any(g is guard for g in guards)]
+        margins[key] = np.full(len(targets), np.nan)
+        margins[key][guarded] = switch_margin_batch(
+            system, guard, context.q, context.t, current, tuple(targets[i] for i in guarded)
+        )
+    found: list[tuple[int, GuardViolation]] = []
+    for indices in groups.values():
+        guards = guards_of[indices[0]]
+        if not guards:
+            continue
+        values = np.stack([margins[id(g)][indices] for g in guards])  # (guards, targets)
+        failed = ~(values >= 0.0)
+        for column in np.flatnonzero(failed.any(axis=0)):
+            first = int(np.argmax(failed[:, column]))
+            where = f"switch {current.number} -> {targets[indices[column]].number}"
+            margin = float(values[first, column])
+            violation = GuardViolation(guards[first].name, margin, context.t, where)
+            found.append((indices[column], violation))
+    return {targets[index]: violation for index, violation in sorted(found, key=lambda f: f[0])}
 
 
 def first_flow_violation(

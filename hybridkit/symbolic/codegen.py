@@ -11,7 +11,8 @@ targets print the same eliminated expressions:
   axis ``N``;
 - Python ``kernel``: ``q`` is one configuration; the arrays are written into output
   arguments (zeroed first) and only scalar outputs are returned, so the function
-  allocates nothing. It is plain Python that numba compiles
+  allocates nothing; a half-integer power is printed through ``math.sqrt``. It is
+  plain Python that numba compiles
   ([`hybridkit.kernels`][hybridkit.kernels]);
 - C99 ([`generate_c_function`][hybridkit.symbolic.codegen.generate_c_function]): a
   ``void`` function of ``const double`` input arrays writing row-major output arrays,
@@ -38,6 +39,23 @@ Flavour = Literal["scalar", "batch", "kernel"]
 class _ScalarPrinter(PythonCodePrinter):  # type: ignore[misc]
     def _print_Float(self, expr: sp.Float) -> str:
         return repr(float(expr))
+
+
+class _KernelPrinter(_ScalarPrinter):
+    """The scalar printer, with half-integer powers through one ``math.sqrt``:
+    ``x**(-3/2)`` is ``1/(x*math.sqrt(x))``, not a ``pow`` call (numba compiles ``pow``
+    of a non-integer exponent to the C library's, several times slower than a square
+    root and a multiplication)."""
+
+    def _print_Pow(self, expr: sp.Pow, rational: bool = False) -> str:
+        base, exponent = expr.as_base_exp()
+        if not (exponent.is_Rational and exponent.q == 2 and abs(exponent.p) > 1):
+            return str(super()._print_Pow(expr, rational))
+        whole = (abs(int(exponent.p)) - 1) // 2
+        root = f"math.sqrt({self._print(base)})"
+        power = self.parenthesize(base, sp.printing.precedence.PRECEDENCE["Pow"])
+        magnitude = f"{power}**{whole}*{root}" if whole > 1 else f"{power}*{root}"
+        return f"(1/({magnitude}))" if exponent.p < 0 else f"({magnitude})"
 
 
 class _BatchPrinter(NumPyPrinter):  # type: ignore[misc]
@@ -288,7 +306,7 @@ def _print_kernel(
 
     Only the argument entries the expressions use are read, so numba sees no dead loads.
     """
-    printer = _ScalarPrinter({"fully_qualified_modules": True})
+    printer = _KernelPrinter({"fully_qualified_modules": True})
     arrays = [k for k, out in enumerate(outputs) if out.shape != ()]
     parameters = [name for name, _ in arguments] + [f"_out{k}" for k in arrays]
     lines = [f"def {function_name}({', '.join(parameters)}):"]
