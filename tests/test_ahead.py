@@ -20,7 +20,7 @@ from hybridkit import (
     simulate,
 )
 from hybridkit.errors import ParameterError
-from hybridkit.scheduling.ahead import predicted_context
+from hybridkit.scheduling.ahead import predicted_context, what_the_worker_reads
 
 SETTINGS = PredictionSettings(2.0, 0.1)
 
@@ -51,6 +51,16 @@ def test_the_next_decision_is_the_inner_one_from_the_predicted_state(train_model
     assert second.time == 2.0
     assert not second.late
     assert ahead.late == 0
+    # the worker was sent the first decision without its candidates (what it reads:
+    # the chosen mode and reference), and decided as from the whole decision above
+    sent = what_the_worker_reads(first)
+    assert (sent.chosen, sent.reference, sent.path_speed) == (
+        first.chosen,
+        first.reference,
+        first.path_speed,
+    )
+    assert (sent.candidates, sent.costs, sent.rejections) == ((first.chosen,), {}, {})
+    assert len(first.costs) > 1
 
 
 @dataclass

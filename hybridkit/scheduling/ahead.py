@@ -85,6 +85,22 @@ def following(system: HybridSystem, chosen: Decision) -> HybridSystem:
     return system if chosen.reference is None else system.with_reference(chosen.reference)
 
 
+def what_the_worker_reads(decision: Decision) -> Decision:
+    """``decision`` without its candidates' costs, rejections and margins: what the
+    worker reads of it is the mode and reference it chose
+    ([`predicted_context`][hybridkit.scheduling.ahead.predicted_context],
+    [`following`][hybridkit.scheduling.ahead.following]), and pickling a ten-link
+    snake's 466 costs at the switching instant takes the loop's cycle 0.7 ms."""
+    return replace(
+        decision,
+        candidates=(decision.chosen,),
+        costs={},
+        rejections={},
+        switch_margins={},
+        bounded=(),
+    )
+
+
 def predicted_context(
     system: HybridSystem, context: DecisionContext, chosen: Decision, settings: PredictionSettings
 ) -> DecisionContext:
@@ -211,7 +227,7 @@ class AheadOfTimeScheduler:
                     lateral_rate=self._lateral_rate,
                 )
         self._pending = executor.submit(
-            _decide_ahead, context, decision, self.seed + context.step + 1
+            _decide_ahead, context, what_the_worker_reads(decision), self.seed + context.step + 1
         )
         self._path_speed = decision.path_speed
         self._lateral_rate = decision.lateral_rate
