@@ -6,6 +6,9 @@ is named by the backend report."""
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -232,3 +235,47 @@ def test_warm_up_announces_a_compile_that_outlasts_its_delay(centring_system, mo
     numpy_system = dataclasses.replace(centring_system, backend="numpy")
     warm_up(numpy_system, quiet.set, after=0.0)  # nothing to load: no timer at all
     assert not quiet.is_set()
+
+
+CALLEE = """from hybridkit import kernel
+
+
+@kernel
+def step(x):
+    return x + {increment}
+"""
+
+CALLER = """from hybridkit import kernel
+from callee import step
+
+
+@kernel
+def twice(x):
+    return 2.0 * step(x)
+"""
+
+
+def test_a_kernel_is_compiled_afresh_when_a_callee_in_another_file_changes(tmp_path):
+    # numba's cache checks only the caller's own file; the callee's code is compiled into
+    # the caller's, so without the callees' hash in its name the second run would read
+    # the first callee's machine code from the cache (2 * (1 + 1) = 4, not 6)
+    (tmp_path / "caller.py").write_text(CALLER)
+    run = (
+        "import sys; sys.path.insert(0, sys.argv[1]); "
+        "from hybridkit.kernels.compile import compiled; from caller import twice; "
+        "print(compiled(twice)(1.0))"
+    )
+    printed = []
+    for increment in (1, 2):
+        (tmp_path / "callee.py").write_text(CALLEE.format(increment=increment))
+        done = subprocess.run(
+            [sys.executable, "-c", run, str(tmp_path)],
+            capture_output=True,
+            text=True,
+            check=True,
+            env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")},
+        )
+        printed.append(done.stdout.strip())
+    assert printed == ["4.0", "6.0"]
+    cached = sorted(p.name for p in (tmp_path / "numba").rglob("*.nbi"))
+    assert sum(name.startswith("caller.twice__") for name in cached) == 2

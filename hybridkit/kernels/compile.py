@@ -7,9 +7,13 @@ compiled first and put in its place, so a kernel written as plain Python calls c
 code once compiled, and plain Python before. numba caches each one beside its own source
 file (or in numba's user-wide cache where that folder cannot be written).
 
-numba's cache does not see a change in a callee's file, so a generated module's key
-includes [`sources_fingerprint`][hybridkit.kernels.compile.sources_fingerprint] of every
-function it calls, its callees included.
+numba's cache does not see a change in a callee's file (it checks the function's own
+file), yet the callee's code is compiled into the caller's. So a marked function with
+callees is cached under its name and
+[`sources_fingerprint`][hybridkit.kernels.compile.sources_fingerprint] of itself and
+everything it calls (``support_polygon_kernel__<hash>``): a changed callee gives a new
+entry, compiled afresh. A generated module's key includes the same fingerprint of every
+function it calls.
 """
 
 from __future__ import annotations
@@ -78,12 +82,20 @@ def compiled(function: Callable[..., Any]) -> Any:
     import numba
 
     scope = dict(function.__globals__)
-    for name, callee in _callees(function):
+    callees = list(_callees(function))
+    for name, callee in callees:
         scope[name] = compiled(callee)
     copy = types.FunctionType(
         function.__code__, scope, function.__name__, function.__defaults__, function.__closure__
     )
-    copy.__qualname__ = function.__qualname__
+    # numba names a cache entry by the function's qualified name and trusts it while
+    # the function's own file is unchanged; the callees' code is compiled into it, so a
+    # function with callees is cached under a name that carries their sources' hash
+    copy.__qualname__ = (
+        f"{function.__qualname__}__{sources_fingerprint([function])[:12]}"
+        if callees
+        else function.__qualname__
+    )
     copy.__module__ = function.__module__
     copy.__doc__ = function.__doc__
     dispatcher = numba.njit(cache=True)(copy)
