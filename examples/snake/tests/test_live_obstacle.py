@@ -188,11 +188,12 @@ def test_the_loop_avoids_the_obstacle_as_measured():
     lag = stream_time - run.result.times
     assert lag[~held].min() > 0.0
     # the stream's clock runs at the run's (slope 1), a constant offset apart, give or
-    # take a frame (8 ms), a cycle (10 ms) and scheduling on a loaded machine (0.21 s
-    # seen in a two-worker run)
+    # take a frame (8 ms) and a cycle (10 ms) for most samples: on a loaded machine the
+    # stream's threads can be held back for a while (0.21 s, then 0.78 s, seen in
+    # clean-clone two-worker runs), so the bound is on the median, not the largest
     slope, offset = np.polyfit(run.result.times, stream_time, 1)
     assert slope == pytest.approx(1.0, abs=0.05)
-    assert np.abs(stream_time - (slope * run.result.times + offset)).max() < 0.5
+    assert np.median(np.abs(stream_time - (slope * run.result.times + offset))) < 0.05
     assert np.ptp(stream_time) > 3.0  # it moved, as the script moves it, over the run
     assert len(run.result.decisions) >= 2  # optimal switching, with the measured obstacle
 
