@@ -21,9 +21,9 @@ from typing import Any, TypeGuard
 
 import numpy as np
 
-from hybridkit.compiled.forms import CompiledTerm
+from hybridkit.compiled.forms import CompiledTerm, NoCompiledForm
 from hybridkit.errors import DimensionError, ParameterError
-from hybridkit.guards.base import FlowGuard
+from hybridkit.guards.base import FlowGuard, compiled_form_of
 from hybridkit.kernels.compile import compiled
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray
@@ -151,8 +151,13 @@ class CompiledGuardMargin:
 def compiled_guard_margin(model: CompiledModel, guard: FlowGuard) -> CompiledGuardMargin | None:
     """``guard``'s [`CompiledGuardMargin`][hybridkit.kernels.guard_margin.CompiledGuardMargin],
     or None where its compiled form cannot run on its own (none, or one reading the
-    support polygon)."""
-    return CompiledGuardMargin(model, guard) if runs_alone(guard.compiled_form()) else None
+    support polygon, or a subclass that changed its numpy maths below its form: see
+    [`own_form`][hybridkit.compiled.forms.own_form])."""
+    try:
+        form = compiled_form_of(guard)
+    except NoCompiledForm:
+        return None
+    return CompiledGuardMargin(model, guard) if runs_alone(form) else None
 
 
 def runs_alone(form: CompiledTerm | None) -> TypeGuard[CompiledTerm]:

@@ -401,11 +401,13 @@ class _StopChecks:
     ([`guard_margin`][hybridkit.backend.guard_margin]), the guards of one state sharing
     one evaluation of eq. (2) (``solve_ivp`` calls each event at the same state).
 
-    Where every stop guard has a kernel that runs alone and the closed loop runs
-    compiled, no eq. (2) is evaluated in numpy at all: each kernel reads ``q``, the
-    mode's rows and the closed loop's $\\det(\\tilde A^T \\tilde A)$ at the state
+    Where the closed loop runs compiled, each stop guard with a kernel that runs alone
+    is evaluated by it, reading ``q``, the mode's rows and the closed loop's
+    $\\det(\\tilde A^T \\tilde A)$ at the state
     ([`CompiledClosedLoop.det`][hybridkit.kernels.closed_loop.CompiledClosedLoop.det]:
-    the right-hand side's at the state an event is asked at, mostly).
+    the right-hand side's at the state an event is asked at, mostly); the others (a
+    guard of a user's without a compiled form) by their numpy ``margin``, on one eq. (2)
+    in numpy per state. Where every one has a kernel, no eq. (2) is evaluated in numpy.
     """
 
     def __init__(self, system: HybridSystem, loop: CompiledClosedLoop | None = None) -> None:
@@ -413,13 +415,13 @@ class _StopChecks:
         self.guards = system.stop_guards
         self.margins = tuple(guard_margin(system, guard) for guard in self.guards)
         self._last: tuple[float, Mode, bytes, ModeKinematics] | None = None
-        alone = [compiled_guard_margin(system.model, guard) for guard in self.guards]
-        self._alone: list[CompiledGuardMargin] | None = None
         self._loop = loop
         self._shared: tuple[float, Mode, bytes, float, FloatArray | None] | None = None
-        if loop is not None and all(kernel is not None for kernel in alone):
-            self._alone = [kernel for kernel in alone if kernel is not None]
-        self._needs_bodies = any(kernel.needs_bodies for kernel in self._alone or ())
+        self._alone: list[CompiledGuardMargin | None] = [
+            compiled_guard_margin(system.model, guard) if loop is not None else None
+            for guard in self.guards
+        ]
+        self._needs_bodies = any(k is not None and k.needs_bodies for k in self._alone)
 
     def kinematics(self, state: FloatArray, t: float, mode: Mode) -> ModeKinematics:
         """Eq. (2) at ``state`` in ``mode`` (guards read no dA/dq: not computed)."""
@@ -433,7 +435,8 @@ class _StopChecks:
 
     def margin(self, index: int, state: FloatArray, t: float, mode: Mode) -> float:
         """Stop guard ``index``'s margin at ``(state, t)`` in ``mode``."""
-        if self._alone is None or self._loop is None:
+        kernel = self._alone[index]
+        if kernel is None or self._loop is None:
             return self.margins[index](self.kinematics(state, t, mode), t)
         q = np.ascontiguousarray(state, dtype=float)
         key = q.tobytes()
@@ -443,7 +446,7 @@ class _StopChecks:
             if self._needs_bodies:
                 ends = np.ascontiguousarray(self.system.model.unchecked.collision_ends(q))
             shared = self._shared = (t, mode, key, self._loop.det(q, t, mode), ends)
-        return self._alone[index](q, shared[3], mode.rows, t, shared[4])
+        return kernel(q, shared[3], mode.rows, t, shared[4])
 
     def violated(self, q: FloatArray, t: float, mode: Mode) -> tuple[FlowGuard, float] | None:
         """The first stop guard already violated at ``(q, t)`` in ``mode``, as an event."""

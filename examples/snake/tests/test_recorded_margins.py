@@ -13,7 +13,7 @@ from hybridkit_snake import build_experiment, load_scenario
 from hybridkit_snake.cli import bundled_scenario
 from hybridkit_snake.experiment import run_experiment
 
-from hybridkit import CompiledGuardMargin, evaluate_mode
+from hybridkit import CompiledGuardMargin, FlowGuard, SelfCollisionGuard, evaluate_mode
 from hybridkit.backend import flow_margins, guard_margin
 
 
@@ -118,6 +118,40 @@ def test_a_simulations_stop_events_read_only_kernels_and_equal_the_numpy_margins
         t = 0.3 * number
         if number % 2:  # the state the right-hand side was just evaluated at
             checks._loop.q_rate(q, t, mode)
+        kinematics = evaluate_mode(system.model, q, mode)
+        for index, guard in enumerate(system.stop_guards):
+            expected = guard.margin(kinematics, t)
+            assert checks.margin(index, q, t, mode) == pytest.approx(expected, rel=1e-12, abs=1e-14)
+            violated += int(expected < 0)
+    assert violated > 20
+
+
+def test_stop_guards_with_and_without_a_kernel_each_give_their_numpy_margin(paper):
+    # a user's stop guard without a compiled form beside the robot's: it is evaluated in
+    # numpy, the others still by their kernels (not all of them in numpy)
+    from hybridkit.backend import closed_loop
+    from hybridkit.running.simulation import _StopChecks
+
+    @dataclasses.dataclass(frozen=True)
+    class HeadInBox(FlowGuard):
+        name: str = "head within 2 m of the start"
+
+        def margin(self, kinematics, t):
+            return 2.0 - float(np.hypot(*kinematics.q[:2]))
+
+    class StricterLinks(SelfCollisionGuard):  # numpy maths changed below the kernel
+        def margin(self, kinematics, t):
+            return super().margin(kinematics, t) - 0.01
+
+    robot_guards = paper.system.stop_guards
+    extra = (HeadInBox(), StricterLinks(paper.system.model))
+    system = dataclasses.replace(paper.system, stop_guards=(*robot_guards, *extra))
+    checks = _StopChecks(system, closed_loop(system))
+    kernels = [kernel is not None for kernel in checks._alone]
+    assert kernels == [True] * len(robot_guards) + [False, False]
+    violated = 0
+    for number, (q, mode) in enumerate(random_states(paper, 200, 29)):
+        t = 0.3 * number
         kinematics = evaluate_mode(system.model, q, mode)
         for index, guard in enumerate(system.stop_guards):
             expected = guard.margin(kinematics, t)
