@@ -113,8 +113,15 @@ def test_a_simulations_stop_events_read_only_kernels_and_equal_the_numpy_margins
     system = paper.system
     checks = _StopChecks(system, closed_loop(system))
     assert checks._alone is not None
+    assert violations_where_checks_equal_numpy(checks, system, random_states(paper, 300, 28)) > 20
+
+
+def violations_where_checks_equal_numpy(checks, system, states):
+    """Asserts each stop guard's margin in ``checks`` equals its numpy ``margin`` at
+    ``states`` (every other one just evaluated by the right-hand side); the count of
+    violated margins among them."""
     violated = 0
-    for number, (q, mode) in enumerate(random_states(paper, 300, 28)):
+    for number, (q, mode) in enumerate(states):
         t = 0.3 * number
         if number % 2:  # the state the right-hand side was just evaluated at
             checks._loop.q_rate(q, t, mode)
@@ -123,7 +130,7 @@ def test_a_simulations_stop_events_read_only_kernels_and_equal_the_numpy_margins
             expected = guard.margin(kinematics, t)
             assert checks.margin(index, q, t, mode) == pytest.approx(expected, rel=1e-12, abs=1e-14)
             violated += int(expected < 0)
-    assert violated > 20
+    return violated
 
 
 def test_stop_guards_with_and_without_a_kernel_each_give_their_numpy_margin(paper):
@@ -149,12 +156,4 @@ def test_stop_guards_with_and_without_a_kernel_each_give_their_numpy_margin(pape
     checks = _StopChecks(system, closed_loop(system))
     kernels = [kernel is not None for kernel in checks._alone]
     assert kernels == [True] * len(robot_guards) + [False, False]
-    violated = 0
-    for number, (q, mode) in enumerate(random_states(paper, 200, 29)):
-        t = 0.3 * number
-        kinematics = evaluate_mode(system.model, q, mode)
-        for index, guard in enumerate(system.stop_guards):
-            expected = guard.margin(kinematics, t)
-            assert checks.margin(index, q, t, mode) == pytest.approx(expected, rel=1e-12, abs=1e-14)
-            violated += int(expected < 0)
-    assert violated > 20
+    assert violations_where_checks_equal_numpy(checks, system, random_states(paper, 200, 29)) > 20
