@@ -82,6 +82,17 @@ def test_a_guard_reading_the_support_polygon_has_no_kernel_alone(capsule_model):
         CompiledGuardMargin(capsule_model, guard)
 
 
+def test_a_guard_that_changed_its_numpy_maths_is_refused_its_parents_kernel(capsule_model):
+    class Stricter(SelfCollisionGuard):
+        def margin(self, kinematics, t):
+            return super().margin(kinematics, t) - 0.01
+
+    guard = Stricter(capsule_model)
+    assert compiled_guard_margin(capsule_model, guard) is None
+    with pytest.raises(ParameterError, match=r"overrides margin but inherits"):
+        CompiledGuardMargin(capsule_model, guard)
+
+
 def test_a_q_of_the_wrong_length_is_refused_by_name(capsule_model):
     margin = CompiledGuardMargin(capsule_model, SelfCollisionGuard(capsule_model))
     with pytest.raises(DimensionError, match="q"):

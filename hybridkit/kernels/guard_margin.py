@@ -38,7 +38,10 @@ class CompiledGuardMargin:
     """
 
     def __init__(self, model: CompiledModel, guard: FlowGuard) -> None:
-        form = guard.compiled_form()
+        try:
+            form: CompiledTerm | None = compiled_form_of(guard)
+        except NoCompiledForm as missing:  # none, or one computing other maths
+            raise ParameterError(f"{guard.name!r}: {missing.reason}") from None
         if not runs_alone(form):
             raise ParameterError(f"{guard.name!r} has no compiled form that runs on its own")
         self.model, self.guard = model, guard
