@@ -38,9 +38,9 @@ slice of them as one more, last argument ``p``.
 work, indices, flags) -> None``: the margins of the switches from the mode of
 ``source_mask`` ``(m,)`` to each mode of ``target_masks`` ``(M, m)`` (1.0 on the active
 rows) into ``out`` ``(M,)``, at one configuration ``q``: one call per decision for all
-its candidates. ``support``, ``centre``, ``work``, ``indices`` and ``flags`` as for a flow
-guard (the support points filled when the form ``needs_support``; a switch form reads no
-collision bodies and no parameters).
+its candidates. ``support``, ``centre``, ``indices`` and ``flags`` as for a flow guard
+(the support points filled when the form ``needs_support``), ``work`` at least ``m + 2 d
++ 16`` entries; a switch form reads no collision bodies and no parameters.
 
 A cost term may instead be a generated expression (``expression``, with its parameter
 source): the glue calls its generated ``value_and_gradient`` and weights it by

@@ -143,17 +143,17 @@ def common_support_kernel(
     flags: BoolArray,
 ) -> None:
     """The compiled form ([`hybridkit.compiled.forms`][hybridkit.compiled.forms], switch
-    guard) of eq. (10): ``constants`` are the support points' rows; a point supports a
-    switch where its row is on before and after."""
-    points = constants.shape[0]
-    active = flags[:points]
-    order = indices[: 2 * points + 2]
-    hull = indices[2 * points + 2 : 4 * points + 4]
+    guard) of eq. (10): eq. (11)'s kernel on the rows on before and after each switch
+    (``constants`` are the support points' rows; ``work`` holds the common rows' mask
+    first)."""
+    rows = source_mask.shape[0]
+    common = work[:rows]
     for m in range(target_masks.shape[0]):
-        for i in range(points):
-            row = int(constants[i])
-            active[i] = source_mask[row] > 0.5 and target_masks[m, row] > 0.5
-        out[m] = support_margin_kernel(support[:points], active, centre[0], centre[1], order, hull)
+        for r in range(rows):
+            common[r] = 1.0 if source_mask[r] > 0.5 and target_masks[m, r] > 0.5 else 0.0
+        out[m] = support_polygon_kernel(
+            q, 0.0, common, constants, support, centre, support, work[rows:], indices, flags
+        )
 
 
 def grounded_support_margin(model: CompiledModel, q: FloatArray, rows: frozenset[int]) -> float:

@@ -255,8 +255,8 @@ def kernels_cached(system: HybridSystem) -> bool:
         entries.append(module.predict_parallel)
     if plan.guards:
         entries.append(module.guard_margins)
-    switches = [runner.dispatcher() for runner in _switch_runners(system)]
-    return all(numba_cache.is_cached(entry) for entry in [*entries, *switches])
+    switches = all(runner.is_cached() for runner in _switch_runners(system))
+    return switches and all(numba_cache.is_cached(entry) for entry in entries)
 
 
 def _switch_runners(system: HybridSystem) -> list[CompiledSwitchMargins]:

@@ -14,10 +14,11 @@ returns None) and keeps its numpy ``margin_batch``.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
+from hybridkit.compiled.forms import CompiledTerm
 from hybridkit.errors import ParameterError
 from hybridkit.guards.base import SwitchGuard, switch_form_of
 from hybridkit.kernels.compile import compiled, dispatchers
@@ -40,7 +41,7 @@ class CompiledSwitchMargins:
 
     def __init__(self, model: CompiledModel, guard: SwitchGuard) -> None:
         form = switch_form_of(guard)
-        if form is None or form.needs_bodies or form.parameters is not None:
+        if not runs_alone(form):
             raise ParameterError(f"{guard.name!r} has no compiled switch form that runs alone")
         self.model, self.guard = model, guard
         self.constants = np.ascontiguousarray(form.constants, dtype=float)
@@ -50,7 +51,7 @@ class CompiledSwitchMargins:
         points, dimension = len(model.support_point_rows), model.dimension
         self._support = np.zeros((max(points, 1), dimension))
         self._centre = np.zeros(dimension)
-        self._work = np.zeros(max(model.n_q + model.n_w, 2 * dimension + 16))
+        self._work = np.zeros(model.n_constraints + 2 * dimension + 16)
         self._indices = np.zeros(4 * points + 4, dtype=np.int64)
         self._flags = np.zeros(max(points, 1), dtype=np.bool_)
 
@@ -115,11 +116,12 @@ def compiled_switch_margins(
     found = _RUNNERS.get(memo)
     if found is not None and found[0] is guard:
         return found[1]
-    form = switch_form_of(guard)
-    runner = (
-        CompiledSwitchMargins(model, guard)
-        if form is not None and not form.needs_bodies and form.parameters is None
-        else None
-    )
+    runner = CompiledSwitchMargins(model, guard) if runs_alone(switch_form_of(guard)) else None
     _RUNNERS[memo] = (guard, runner)  # the guard kept alive: its id stays its own
     return runner
+
+
+def runs_alone(form: CompiledTerm | None) -> TypeGuard[CompiledTerm]:
+    """Whether a switch guard's compiled ``form`` can run here: one that reads neither
+    collision bodies nor parameters."""
+    return form is not None and not form.needs_bodies and form.parameters is None

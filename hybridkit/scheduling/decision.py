@@ -149,15 +149,15 @@ def switch_violations(
     groups: dict[tuple[int, ...], list[int]] = {}  # the targets of each tuple of guards
     for index, guards in enumerate(guards_of):  # most graphs put one tuple on every switch
         groups.setdefault(tuple(id(g) for g in guards), []).append(index)
-    seen: dict[int, SwitchGuard] = {}
-    for guards in guards_of:
-        seen.update((id(g), g) for g in guards if id(g) not in seen)
+    guarded: dict[int, tuple[SwitchGuard, list[int]]] = {}  # each guard and its targets
+    for indices in groups.values():
+        for guard in {id(g): g for g in guards_of[indices[0]]}.values():
+            guarded.setdefault(id(guard), (guard, []))[1].extend(indices)
     margins: dict[int, FloatArray] = {}  # by guard: a margin for each target it guards
-    for key, guard in seen.items():
-        guarded = [i for i, guards in enumerate(guards_of) if any(g is guard for g in guards)]
+    for key, (guard, indices) in guarded.items():
         margins[key] = np.full(len(targets), np.nan)
-        margins[key][guarded] = switch_margin_batch(
-            system, guard, context.q, context.t, current, tuple(targets[i] for i in guarded)
+        margins[key][indices] = switch_margin_batch(
+            system, guard, context.q, context.t, current, tuple(targets[i] for i in indices)
         )
     found: list[tuple[int, GuardViolation]] = []
     for indices in groups.values():
