@@ -19,6 +19,10 @@ from hybridkit_snake.hardware.run import run_hardware
 from hybridkit import CompilationCache, SimulatedPoseSource
 from hybridkit.errors import HardwareError
 
+# the emulator is a thread of this process: what is under test is homing, not the bus's
+# timing (a clean-clone CI run lost servo 1 after 30 attempts of 34 ms)
+pytestmark = pytest.mark.usefixtures("patient_bus")
+
 
 def experiment(joints=None):
     data = tomllib.loads(bundled_scenario("paper").read_text())

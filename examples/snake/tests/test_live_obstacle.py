@@ -8,9 +8,7 @@ import re
 import socket
 import time
 import tomllib
-from unittest import mock
 
-import dynamixel_sdk
 import numpy as np
 import pytest
 from hybridkit_snake import build_experiment, parse_scenario
@@ -30,6 +28,9 @@ from polling import wait_for
 
 from hybridkit import CompilationCache, LiveParameters, SimulatedPoseSource
 from hybridkit.errors import DimensionError, HardwareError, MeasurementError
+
+# the servo emulator is a thread of this process: the bus waits for a late reply
+pytestmark = pytest.mark.usefixtures("patient_bus")
 
 
 class ManualClock:
@@ -146,16 +147,13 @@ def run_with_stream(scenario, obstacle, duration, measured_pose=False, **faults)
                     emulator.servos[servo_id].position = float(steps)
                     emulator.servos[servo_id].set("present_position", steps)
                     emulator.servos[servo_id].set("goal_position", steps)
-                # 30 attempts per read, each waiting 0.5 s, not 34 ms, for its reply: these
-                # runs end by the obstacle's faults, and the emulator is a thread of this
-                # process, which a loaded machine holds back (the SDK counts a late reply
-                # as lost); clean-clone CI runs lost servo 1 after 10, then 30, attempts of
-                # 34 ms
+                # 30 attempts per read, each waiting 0.5 s for its reply (the module's
+                # patient_bus): these runs end by the obstacle's faults; clean-clone CI runs
+                # lost servo 1 after 10, then 30, attempts of 34 ms
                 bus = ServoBus(emulator.port, MX64_PROTOCOL_1, retries=30)
                 try:
                     source = measured.pose if measured_pose else SimulatedPoseSource(pose)
-                    with mock.patch.object(dynamixel_sdk.port_handler, "LATENCY_TIMER", 250):
-                        run = run_hardware(experiment, bus, source, duration, homing=None)
+                    run = run_hardware(experiment, bus, source, duration, homing=None)
                     error = None
                 except HardwareError as raised:
                     run, error = raised.run, raised

@@ -367,13 +367,8 @@ def test_bad_fault_plans_are_refused_by_name(faults, message):
         ServoBusEmulator(MX64_PROTOCOL_1, range(1, 11), FaultPlan.parse(faults))
 
 
-def test_a_lost_reply_is_retried_per_servo(monkeypatch):
-    # the emulator is a thread of this process, which a loaded machine may hold back
-    # past the SDK's 34 ms status timeout (a reply late, not lost): this test counts
-    # the emulator's drops, so it gives the SDK time (as test_servo_bus does)
-    import dynamixel_sdk
-
-    monkeypatch.setattr(dynamixel_sdk.port_handler, "LATENCY_TIMER", 250)
+@pytest.mark.usefixtures("patient_bus")  # it counts the emulator's drops, not late replies
+def test_a_lost_reply_is_retried_per_servo():
     emulator = start_emulator(faults=FaultPlan.parse("drop=0.05", seed=3))
     try:
         bus = ServoBus(emulator.port, MX64_PROTOCOL_1)

@@ -181,12 +181,9 @@ def test_emulated_servo_moves_at_its_speed_limit():
 
 
 @pytest.fixture(params=[1, 2], ids=["protocol-1.0", "protocol-2.0"])
-def emulated(request, monkeypatch):
-    """An emulated bus, and dynamixel-sdk waiting up to 0.5 s for its status packets: the
-    emulator is a thread of this process, which a loaded machine may hold back for longer
-    than the SDK's 34 ms (twice its 16 ms USB latency timer, plus 2 ms); these tests check
-    the bytes, not the timing."""
-    monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", 250)
+def emulated(request, patient_bus):
+    """An emulated bus, with the SDK waiting for a late reply (``patient_bus``): these
+    tests check the bytes, not the timing."""
     model = MODELS[request.param]
     with ServoBusEmulator(model, [1, 2, 7]) as emulator:
         yield model, emulator
