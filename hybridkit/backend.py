@@ -31,6 +31,7 @@ from hybridkit.kernels import numba_cache
 from hybridkit.kernels import prediction as compiled_prediction
 from hybridkit.kernels.background import CANCELLED, BackgroundCompilation
 from hybridkit.kernels.closed_loop import CompiledClosedLoop
+from hybridkit.kernels.flow import compiled_flow
 from hybridkit.kernels.guard_margin import CompiledGuardMargin, compiled_guard_margin
 from hybridkit.kernels.switch_margin import compiled_switch_margins
 from hybridkit.kinematics.mode import ModeKinematics
@@ -118,7 +119,10 @@ def _cached(system: HybridSystem) -> bool:
     if not compiled_prediction.kernels_cached(system):
         return False
     alone = (compiled_guard_margin(system.model, guard) for guard in system.stop_guards)
-    return all(numba_cache.is_cached(kernel.dispatcher()) for kernel in alone if kernel)
+    if not all(numba_cache.is_cached(kernel.dispatcher()) for kernel in alone if kernel):
+        return False
+    flow = compiled_flow(system)  # the flow between switches, where it runs compiled
+    return flow is None or flow.is_cached()
 
 
 def _compiling_elsewhere() -> bool:
@@ -231,6 +235,9 @@ def warm_up(
             compiled = compiled_guard_margin(system.model, guard)  # (a simulation's events)
             if compiled is not None:
                 compiled.warm_up()
+        flow = compiled_flow(system)  # and the flow between switches, where it is compiled
+        if flow is not None:
+            flow.warm_up()
     finally:
         if timer is not None:
             timer.cancel()

@@ -37,7 +37,7 @@ def as_vector(name: str, value: ArrayLike, size: int | None = None) -> FloatArra
     if array.ndim != 1 or (size is not None and array.shape[0] != size):
         expected = f"({size},)" if size is not None else "a 1-D array"
         raise DimensionError(name, expected, array.shape)
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise NonFiniteValueError(name, value)
     return array
 
@@ -50,7 +50,7 @@ def as_matrix(name: str, value: ArrayLike, shape: tuple[int, int]) -> FloatArray
         raise NonFiniteValueError(name, value) from error
     if array.shape != shape:
         raise DimensionError(name, str(shape), array.shape)
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise NonFiniteValueError(name, value)
     return array
 

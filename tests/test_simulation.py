@@ -164,7 +164,8 @@ def test_non_finite_state_names_the_step_and_quantity(train_model, monkeypatch):
 
 
 def test_integrator_failure_is_reported(train_model, monkeypatch):
-    system = train_system(train_model)
+    # solve_ivp's failure (a compiled flow declines such a piece, handing it to solve_ivp)
+    system = dataclasses.replace(train_system(train_model), backend="numpy")
     space = train_space()
 
     class Failed:

@@ -25,6 +25,7 @@ from hybridkit.compiled.forms import CompiledTerm, NoCompiledForm
 from hybridkit.errors import DimensionError, ParameterError
 from hybridkit.guards.base import FlowGuard, compiled_form_of
 from hybridkit.kernels.compile import compiled
+from hybridkit.kernels.model_kernels import model_kernel_module
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray
 
@@ -49,6 +50,7 @@ class CompiledGuardMargin:
         self.needs_bodies = form.needs_bodies
         self._function: Any = form.kernel
         self._kernel: Any = None
+        self._ends_kernel: Any = None  # the model's compiled collision_ends, on first use
         dimension = model.dimension
         bodies = len(model.collision_body_names)
         self._masks: dict[tuple[int, ...], FloatArray] = {}  # the rows' masks, by rows
@@ -90,7 +92,10 @@ class CompiledGuardMargin:
         if not self.needs_bodies:
             ends = self._ends
         elif ends is None:
-            ends = np.ascontiguousarray(self.model.unchecked.collision_ends(q), dtype=float)
+            if self._ends_kernel is None:
+                self._ends_kernel = model_kernel_module(self.model).collision_ends_kernel
+            self._ends_kernel(q, self._ends)
+            ends = self._ends
         return (
             q,
             float(det),
@@ -141,13 +146,14 @@ class CompiledGuardMargin:
                 f"({self._parameter_count},)",
                 p.shape,
             )
-        if not np.all(np.isfinite(p)):
+        if not np.isfinite(p).all():
             return float("nan")
         return float(self._kernel(*arguments, p))
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
-        state["_kernel"] = None  # a numba dispatcher: rebuilt where it is unpickled
+        state["_kernel"] = None  # numba dispatchers: rebuilt where it is unpickled
+        state["_ends_kernel"] = None
         return state
 
 

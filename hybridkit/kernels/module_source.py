@@ -39,6 +39,7 @@ import numpy as np
 
 from hybridkit.compiled.integration import RK4_STABILITY_LIMIT, rk4_step
 from hybridkit.compiled.linear_algebra import gram_cholesky, pack_rows, smallest_largest_eigenvalues
+from hybridkit.kernels.flow_source import flow_source
 from hybridkit.kernels.plan import KernelPlan, PlannedTerm
 from hybridkit.kernels.workspace import evaluation_workspace, guard_workspace
 from hybridkit.symbolic.compiled_model import CompiledModel
@@ -337,14 +338,14 @@ _COST_EXPRESSION = (
     "    for i in range(N_Q):\n"
     "        gradient[i] += constants[{c0}] * work[i]\n"
 )
-_MARGIN = (
-    "    out[{index}] = guard_{index}(\n"
+MARGIN_CALL = (
+    "    out[{index}] = {name}(\n"
     "        q, det, mask, constants[{c0}:{c1}], support, centre, ends, work, indices, flags"
     "{parameters}\n"
     "    )\n"
 )
 _GUARD = (
-    "    margin = guard_{index}(\n"
+    "    margin = {name}(\n"
     "        q, det, mask, constants[{c0}:{c1}], support, centre, ends, work, indices, flags"
     "{parameters}\n"
     "    )\n"
@@ -368,6 +369,9 @@ def injected(plan: KernelPlan) -> dict[str, Callable[..., Any]]:
     for index, term in enumerate(plan.guards):
         if term.form.kernel is not None:
             names[f"guard_{index}"] = term.form.kernel
+    for index, term in enumerate(plan.stops or ()):
+        if term.form.kernel is not None:
+            names[f"stop_{index}"] = term.form.kernel
     return names
 
 
@@ -384,9 +388,14 @@ def _cost_term(index: int, term: PlannedTerm) -> str:
     return _COST_KERNEL.format(**slices)
 
 
-def _guards(plan: KernelPlan, template: str = _GUARD) -> str:
+def guard_calls(
+    terms: tuple[PlannedTerm, ...], template: str = _GUARD, prefix: str = "guard"
+) -> str:
+    """The glue's calls of the guard kernels ``terms`` (named ``<prefix>_<index>``), each
+    through ``template``, with the support points and the bodies' ends computed before
+    the first that reads them."""
     parts, support, bodies = [], False, False
-    for index, term in enumerate(plan.guards):
+    for index, term in enumerate(terms):
         if term.form.needs_support and not support:
             parts.append("    support_points_kernel(q, support)\n")
             parts.append("    center_of_gravity_kernel(q, centre)\n")
@@ -400,7 +409,11 @@ def _guards(plan: KernelPlan, template: str = _GUARD) -> str:
             parameters = f", p[{p0}:{p1}]"
         parts.append(
             template.format(
-                index=index, c0=term.offset, c1=term.offset + term.size, parameters=parameters
+                name=f"{prefix}_{index}",
+                index=index,
+                c0=term.offset,
+                c1=term.offset + term.size,
+                parameters=parameters,
             )
         )
     return "".join(parts)
@@ -423,7 +436,7 @@ def module_source(plan: KernelPlan, model: CompiledModel) -> str:
             needs=plan.needs_derivative,
             limit=RK4_STABILITY_LIMIT,
         ),
-        _jitted(model.kernel_source),
+        jitted(model.kernel_source),
     ]
     for index, term in enumerate(plan.costs):
         expression = term.form.expression
@@ -431,13 +444,13 @@ def module_source(plan: KernelPlan, model: CompiledModel) -> str:
             source = expression.kernel_source.replace(
                 "def value_and_gradient_kernel(", f"def {_expression_name(index)}("
             )
-            parts.append(_jitted(source))
+            parts.append(jitted(source))
     cost_terms = "".join(_cost_term(i, term) for i, term in enumerate(plan.costs))
     parts.append(
         _BODY.format(
             cost_terms=cost_terms,
-            guards=_guards(plan),
-            margins=_guards(plan, _MARGIN),
+            guards=guard_calls(plan.guards),
+            margins=guard_calls(plan.guards, MARGIN_CALL),
             completed_status=STATUS_COMPLETED,
             bounded_status=STATUS_BOUNDED,
             guard_status=STATUS_GUARD,
@@ -447,9 +460,11 @@ def module_source(plan: KernelPlan, model: CompiledModel) -> str:
             inputs=", ".join(CandidateInputs._fields),
         )
     )
+    if plan.stops is not None:
+        parts.append(flow_source(len(plan.stops), guard_calls(plan.stops, MARGIN_CALL, "stop")))
     return "".join(parts)
 
 
-def _jitted(source: str) -> str:
+def jitted(source: str) -> str:
     """Generated plain functions, each decorated for numba's on-disk cache."""
     return re.sub(r"^def ", "\n@njit(cache=True)\ndef ", source, flags=re.MULTILINE) + "\n"

@@ -13,7 +13,7 @@ user's own term with a compiled form is planned exactly like the library's.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -82,6 +82,11 @@ class KernelPlan:
             the parameter vector.
         parameter_count: The length of the parameter vector.
         needs_derivative: Whether a cost term reads ``dA~/dq``.
+        stops: The system's stop guards, in order, laid out like ``guards`` over their
+            own ``stop_constants`` and stop parameter vector (from ``stop_sources``,
+            ``stop_parameter_count`` long); None where one of them has no compiled form
+            (then no flow is integrated in compiled code:
+            [`hybridkit.kernels.flow`][hybridkit.kernels.flow]).
     """
 
     costs: tuple[PlannedTerm, ...]
@@ -91,6 +96,10 @@ class KernelPlan:
     parameter_sources: tuple[ParameterValues | None, ...]
     parameter_count: int
     needs_derivative: bool
+    stops: tuple[PlannedTerm, ...] | None = None
+    stop_constants: FloatArray = field(default_factory=lambda: np.zeros(0))
+    stop_sources: tuple[ParameterValues | None, ...] = ()
+    stop_parameter_count: int = 0
 
     @property
     def k_n(self) -> float:
@@ -115,7 +124,8 @@ class KernelPlan:
 
     def kernels(self) -> list[Callable[..., Any]]:
         """Every kernel function the plan calls (terms' and the controller's)."""
-        terms = [t.form.kernel for t in (*self.costs, *self.guards) if t.form.kernel is not None]
+        planned = (*self.costs, *self.guards, *(self.stops or ()))
+        terms = [t.form.kernel for t in planned if t.form.kernel is not None]
         return [*terms, self.controller.control, self.controller.singular]
 
     @property
@@ -123,10 +133,11 @@ class KernelPlan:
         """A text naming everything the generated glue depends on."""
         costs = ",".join(term.signature for term in self.costs)
         guards = ",".join(term.signature for term in self.guards)
+        stops = "-" if self.stops is None else ",".join(term.signature for term in self.stops)
         controller = f"{_name(self.controller.control)},{_name(self.controller.singular)}"
         return (
-            f"costs[{costs}] guards[{guards}] controller[{controller}] "
-            f"p{self.parameter_count} d{self.needs_derivative:d}"
+            f"costs[{costs}] guards[{guards}] stops[{stops}] controller[{controller}] "
+            f"p{self.parameter_count} s{self.stop_parameter_count} d{self.needs_derivative:d}"
         )
 
 
@@ -153,28 +164,49 @@ def kernel_plan(
         guard_forms = [compiled_form_of(guard) for guard in flow_guards]
     except NoCompiledForm as missing:
         raise ParameterError(f"the system has no compiled form: {missing.reason}") from None
-    constants: list[FloatArray] = []
-    offset = parameter_offset = 0
-    sources: list[ParameterValues | None] = []
-
-    def planned(form: CompiledTerm) -> PlannedTerm:
-        nonlocal offset, parameter_offset
-        term = PlannedTerm(form, offset, parameter_offset)
-        constants.append(form.constants)
-        offset += term.size
-        if form.expression is not None or form.parameter_count:
-            sources.append(form.parameters)
-            parameter_offset += term.parameter_count
-        return term
-
-    costs = tuple(planned(form) for form in cost_forms)
-    planned_guards = tuple(planned(form) for form in guard_forms)
+    terms = _Layout()
+    costs = tuple(terms.planned(form) for form in cost_forms)
+    planned_guards = tuple(terms.planned(form) for form in guard_forms)
+    stops = _Layout()
+    try:
+        stop_forms = [compiled_form_of(guard) for guard in system.stop_guards]
+        planned_stops: tuple[PlannedTerm, ...] | None = tuple(
+            stops.planned(form) for form in stop_forms
+        )
+    except NoCompiledForm:  # the flow is then integrated in Python, every guard in numpy
+        planned_stops = None
     return KernelPlan(
         costs,
         planned_guards,
         controller,
-        np.concatenate([np.zeros(0), *constants]),
-        tuple(sources),
-        parameter_offset,
+        terms.constants(),
+        tuple(terms.sources),
+        terms.parameter_offset,
         cost.needs_derivative,
+        planned_stops,
+        stops.constants() if planned_stops is not None else np.zeros(0),
+        tuple(stops.sources) if planned_stops is not None else (),
+        stops.parameter_offset if planned_stops is not None else 0,
     )
+
+
+class _Layout:
+    """Terms laid out one after another over one constants vector and one parameter
+    vector."""
+
+    def __init__(self) -> None:
+        self.parts: list[FloatArray] = []
+        self.sources: list[ParameterValues | None] = []
+        self.offset = self.parameter_offset = 0
+
+    def planned(self, form: CompiledTerm) -> PlannedTerm:
+        term = PlannedTerm(form, self.offset, self.parameter_offset)
+        self.parts.append(form.constants)
+        self.offset += term.size
+        if form.expression is not None or form.parameter_count:
+            self.sources.append(form.parameters)
+            self.parameter_offset += term.parameter_count
+        return term
+
+    def constants(self) -> FloatArray:
+        return np.concatenate([np.zeros(0), *self.parts])

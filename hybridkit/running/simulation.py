@@ -6,7 +6,11 @@ Over $[t_k, t_{k+1})$ the [`OdePlant`][hybridkit.running.simulation.OdePlant] in
 $\dot q = (\dot w, u)$ with ``u`` of eq. (5) and $\tilde A_\sigma \dot w = \tilde
 B_\sigma u$ by ``scipy.integrate.solve_ivp`` (adaptive, error-controlled), sampled every
 ``dt``; the system's stop guards are ``solve_ivp`` events that end the run where a
-margin crosses zero.
+margin crosses zero. Where the system runs compiled and its parts allow it (a reference
+and parameters linear in time, every stop guard with a compiled form, ``RK45``), each
+piece is integrated by the same method in compiled code instead
+([`hybridkit.kernels.flow`][hybridkit.kernels.flow]: the same states within 1e-8 over
+the paper run, the same stops); ``solve_ivp`` integrates every other piece.
 
 [`simulate`][hybridkit.running.simulation.simulate] is a pure function of its arguments
 and ``seed``: the only random numbers come from ``numpy.random.default_rng(seed)``,
@@ -31,7 +35,9 @@ from hybridkit.control.switching import SwitchingController, mode_of_rows, row_r
 from hybridkit.control.transitions import RowTransitions, TransitionModel
 from hybridkit.errors import IntegrationError, NonFiniteStateError, ParameterError, RunInterrupted
 from hybridkit.guards.base import FlowGuard
+from hybridkit.kernels.flow import CompiledFlow, compiled_flow
 from hybridkit.kernels.guard_margin import CompiledGuardMargin, compiled_guard_margin
+from hybridkit.kernels.model_kernels import model_kernel_module
 from hybridkit.kinematics.mode import ModeKinematics, evaluate_mode
 from hybridkit.modes.space import Mode
 from hybridkit.records.result import SimulationResult
@@ -230,6 +236,7 @@ class OdePlant:
         self.physical: RowTransitions | None = None
         self._compiled: dict[tuple[int, bool], CompiledClosedLoop | None] = {}
         self._checks: dict[tuple[int, bool], _StopChecks] = {}
+        self._flows: dict[tuple[int, bool], CompiledFlow | None] = {}
 
     def _compiled_loop(self, system: HybridSystem) -> CompiledClosedLoop | None:
         """The system's compiled closed loop where its backend allows one (built once
@@ -238,6 +245,17 @@ class OdePlant:
         if key not in self._compiled:
             self._compiled[key] = closed_loop(system)
         return self._compiled[key]
+
+    def _compiled_flow(self, system: HybridSystem) -> CompiledFlow | None:
+        """The system's flow in compiled code where its backend and its parts allow one
+        ([`compiled_flow`][hybridkit.kernels.flow.compiled_flow]; built once per system
+        and backend), else None (``solve_ivp`` integrates it)."""
+        key = (id(system), runs_compiled(system))
+        if key not in self._flows:
+            self._flows[key] = (
+                compiled_flow(system) if key[1] and self.settings.method == "RK45" else None
+            )
+        return self._flows[key]
 
     def _stop_checks(self, system: HybridSystem) -> _StopChecks:
         """The system's stop guards, built once per system and backend."""
@@ -294,6 +312,7 @@ class OdePlant:
                 states, q, event = _integrate(
                     checks,
                     closed_loop,
+                    self._compiled_flow(system) if closed_loop.simple else None,
                     controller.mode_at(a),
                     q,
                     a,
@@ -355,7 +374,7 @@ class _ClosedLoop:
 
     def rate(self, t: float, state: FloatArray) -> FloatArray:
         """``q' = (w', u)`` with ``w'`` of the rows physically on."""
-        if not np.all(np.isfinite(state)):
+        if not np.isfinite(state).all():
             raise NonFiniteStateError("state q", self.step, t, state)
         if self.simple:
             mode = self.controller.mode_at(t)
@@ -370,7 +389,7 @@ class _ClosedLoop:
                 else plant_rate(physical, evaluation.control.u)
             )
             q_rate = np.concatenate([w_rate, evaluation.control.u])
-        if not np.all(np.isfinite(q_rate)):
+        if not np.isfinite(q_rate).all():
             raise NonFiniteStateError("input u / rate w'", self.step, t, q_rate)
         return q_rate
 
@@ -422,6 +441,8 @@ class _StopChecks:
             for guard in self.guards
         ]
         self._needs_bodies = any(k is not None and k.needs_bodies for k in self._alone)
+        bodies = len(system.model.collision_body_names)
+        self._ends_shape = (max(2 * bodies, 1), system.model.dimension)
 
     def kinematics(self, state: FloatArray, t: float, mode: Mode) -> ModeKinematics:
         """Eq. (2) at ``state`` in ``mode`` (guards read no dA/dq: not computed)."""
@@ -444,7 +465,8 @@ class _StopChecks:
         if shared is None or (shared[0], shared[1], shared[2]) != (t, mode, key):
             ends = None  # the bodies' ends, once per state for the guards that read them
             if self._needs_bodies:
-                ends = np.ascontiguousarray(self.system.model.unchecked.collision_ends(q))
+                ends = np.zeros(self._ends_shape)
+                model_kernel_module(self.system.model).collision_ends_kernel(q, ends)
             shared = self._shared = (t, mode, key, self._loop.det(q, t, mode), ends)
         return kernel(q, shared[3], mode.rows, t, shared[4])
 
@@ -476,6 +498,7 @@ class _StopEvent:
 def _integrate(
     checks: _StopChecks,
     closed_loop: _ClosedLoop,
+    flow: CompiledFlow | None,
     mode: Mode,
     q: FloatArray,
     t_start: float,
@@ -488,13 +511,24 @@ def _integrate(
     evaluated in ``mode``, the controller's rows over the piece).
 
     Returns the states at the sample times reached, the final state, and the stop
-    event (guard, time) if one ended the piece.
+    event (guard, time) if one ended the piece. ``flow``, where given, integrates it in
+    compiled code by the same method
+    ([`hybridkit.kernels.flow`][hybridkit.kernels.flow]); ``solve_ivp`` integrates a
+    piece it cannot.
     """
     ends_on_sample = sample_times.size > 0 and abs(sample_times[-1] - t_end) <= 1e-12
     evaluate_at = np.clip(
         sample_times if ends_on_sample else np.append(sample_times, t_end), t_start, t_end
     )
     stop_guards = checks.guards
+    piece = None
+    if flow is not None:
+        piece = flow.integrate(q, t_start, t_end, evaluate_at, mode, settings.rtol, settings.atol)
+    if piece is not None:
+        if piece.stop is not None:
+            return piece.states, piece.final, (stop_guards[piece.stop], piece.t_stop)
+        states = piece.states
+        return (states if ends_on_sample else states[:-1]), piece.final, None
     events = checks.events(mode)
     solution = solve_ivp(
         closed_loop.rate,
@@ -512,7 +546,7 @@ def _integrate(
             f"{t_end:.6g} s: {solution.message}"
         )
     states = solution.y.T
-    if not np.all(np.isfinite(states)):
+    if not np.isfinite(states).all():
         raise NonFiniteStateError("state q", step, t_end, states[-1] if states.size else q)
     if solution.status == 1:
         fired = next(i for i, times in enumerate(solution.t_events) if times.size)

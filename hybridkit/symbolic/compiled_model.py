@@ -322,7 +322,7 @@ class CompiledModel:
         array = np.asarray(q, dtype=float)
         if array.ndim != 2 or array.shape[0] != self.n_q:
             raise DimensionError("q", f"({self.n_q}, N)", array.shape)
-        if not np.all(np.isfinite(array)):
+        if not np.isfinite(array).all():
             raise NonFiniteValueError("q", "an array with NaN or infinity")
         return self.unchecked.matrices_batch(array)
 

@@ -111,9 +111,8 @@ class Clearance:
 
     def center_distance(self, q: FloatArray, t: float) -> float:
         """The paper's ``d_min``: least distance from a link centre to the obstacle centre."""
-        return float(
-            np.linalg.norm(self.robot.link_centers(q) - self.obstacle.center(t), axis=1).min()
-        )
+        offsets = self.robot.link_centers(q) - self.obstacle.center(t)
+        return float(np.sqrt((offsets * offsets).sum(axis=1).min()))  # sqrt is monotone
 
 
 COLLISION = "collision (obstacle touches a link)"
