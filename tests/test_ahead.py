@@ -73,6 +73,9 @@ class Stuck:
     def decide(self, system, context, rng) -> Decision:
         if threading.current_thread() is not threading.main_thread():
             self.release.wait(30)
+            # released at the test's end: decide nothing (a thread cannot be stopped, and
+            # a decision it took then would run, and compile, during the next test)
+            raise RuntimeError("released")
         return self.inner.decide(system, context, rng)
 
 
