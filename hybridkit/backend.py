@@ -212,7 +212,10 @@ def closed_loop(system: HybridSystem) -> CompiledClosedLoop | None:
 
 
 def warm_up(
-    system: HybridSystem, announce: Callable[[], None] | None = None, after: float = 1.0
+    system: HybridSystem,
+    announce: Callable[[], None] | None = None,
+    after: float = 1.0,
+    flow: bool = True,
 ) -> None:
     """Load (and, on a cold cache, compile) ``system``'s kernels now, so that no later
     call waits for the compiler; nothing where the numpy path runs. A robot run calls it
@@ -221,7 +224,11 @@ def warm_up(
     ``announce`` is called (from a timer thread) if loading has not finished after
     ``after`` seconds, which on this machine means numba is compiling: a command line
     says so ("compiling kernels for this robot, once") instead of letting a simulation's
-    progress bar count the wait."""
+    progress bar count the wait.
+
+    ``flow`` False leaves out the flow a simulation integrates between switches
+    ([`hybridkit.kernels.flow`][hybridkit.kernels.flow]): a robot's loop and a worker
+    deciding ahead of it only predict."""
     if not runs_compiled(system):
         return
     timer = None
@@ -235,9 +242,9 @@ def warm_up(
             compiled = compiled_guard_margin(system.model, guard)  # (a simulation's events)
             if compiled is not None:
                 compiled.warm_up()
-        flow = compiled_flow(system)  # and the flow between switches, where it is compiled
-        if flow is not None:
-            flow.warm_up()
+        simulated = compiled_flow(system) if flow else None  # the flow between switches
+        if simulated is not None:
+            simulated.warm_up()
     finally:
         if timer is not None:
             timer.cancel()

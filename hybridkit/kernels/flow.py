@@ -193,7 +193,9 @@ def compiled_flow(system: HybridSystem) -> CompiledFlow | None:
         return None
     if not isinstance(reference, LinearReference):
         return None
-    plan = kernel_plan(system, system.cost)
+    # its own module, without the flow guards: a planner's system (the same cost and stop
+    # guards, more flow guards) shares it
+    plan = kernel_plan(system, system.cost, guards=())
     if plan.stops is None:
         return None
     parameters = _linear(plan.parameter_sources, plan.parameter_count)

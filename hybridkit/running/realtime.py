@@ -367,7 +367,7 @@ def _run_until_stopped(
                 outcome = (_with_robot_fault(plant.actuators, outcome[0]), False)
             elif outcome is None:
                 for predicting in predicting_systems(system, scheduler):
-                    warm_up(predicting)  # compile or load the kernels before anything moves
+                    warm_up(predicting, flow=False)  # the kernels, before anything moves
                 plant.start(initial_mode, system.reference.value(0.0))
                 ended = run_hybrid_loop(
                     system,

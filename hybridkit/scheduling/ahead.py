@@ -71,7 +71,7 @@ def _install(
         predict_serially()  # and leaves the loop's core to the loop
     _WORKER.update(system=system, inner=inner, settings=settings)
     for predicting in predicting_systems(system, inner):  # a planner's own guards too
-        warm_up(predicting)
+        warm_up(predicting, flow=False)
 
 
 def _ready() -> None:
