@@ -4,6 +4,7 @@ and ``solve_ivp`` wherever the kernel cannot evaluate the right-hand side."""
 
 from __future__ import annotations
 
+import gc
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,3 +135,24 @@ def test_solve_ivp_integrates_what_the_kernel_cannot_evaluate(capsule_model, int
     assert integrated_pieces["kernel"] == 0
     run(linear, SimulationSettings(duration=2.0, dt=0.1, switch_period=1.0, method="DOP853"))
     assert integrated_pieces["kernel"] == 0  # another method: solve_ivp's own
+
+
+def test_the_stop_guards_are_laid_out_once_per_system_and_forgotten_with_it(capsule_model):
+    from hybridkit.kernels import plan as planning
+
+    system = train_system(capsule_model, stop_guards=stop_guards(capsule_model))
+    first = planning.kernel_plan(system, system.cost)
+    assert [term.form.kernel.__name__ for term in first.stops] == [
+        "determinant_kernel",
+        "obstacle_clearance_kernel",
+    ]
+    assert first.stop_parameter_count == 2  # the obstacle's centre
+    assert first.stop_sources == (system.stop_guards[1].obstacle,)
+    assert planning.kernel_plan(system, system.cost).stops is first.stops  # laid out once
+    other = train_system(capsule_model, stop_guards=[Timer()])
+    assert planning.kernel_plan(other, other.cost).stops is None  # no compiled form
+    planned = {id(system), id(other)}
+    assert planned <= set(planning._STOP_LAYOUTS)
+    del system, other, first
+    gc.collect()
+    assert not planned & set(planning._STOP_LAYOUTS)  # a sweep's systems do not pile up

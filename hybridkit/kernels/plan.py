@@ -12,6 +12,7 @@ user's own term with a compiled form is planned exactly like the library's.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -167,14 +168,6 @@ def kernel_plan(
     terms = _Layout()
     costs = tuple(terms.planned(form) for form in cost_forms)
     planned_guards = tuple(terms.planned(form) for form in guard_forms)
-    stops = _Layout()
-    try:
-        stop_forms = [compiled_form_of(guard) for guard in system.stop_guards]
-        planned_stops: tuple[PlannedTerm, ...] | None = tuple(
-            stops.planned(form) for form in stop_forms
-        )
-    except NoCompiledForm:  # the flow is then integrated in Python, every guard in numpy
-        planned_stops = None
     return KernelPlan(
         costs,
         planned_guards,
@@ -183,11 +176,39 @@ def kernel_plan(
         tuple(terms.sources),
         terms.parameter_offset,
         cost.needs_derivative,
-        planned_stops,
-        stops.constants() if planned_stops is not None else np.zeros(0),
-        tuple(stops.sources) if planned_stops is not None else (),
-        stops.parameter_offset if planned_stops is not None else 0,
+        *_stop_layout(system),
     )
+
+
+_StopLayout = tuple[
+    tuple[PlannedTerm, ...] | None, FloatArray, tuple[ParameterValues | None, ...], int
+]
+_STOP_LAYOUTS: dict[int, tuple[Callable[[], object], _StopLayout]] = {}
+
+
+def _stop_layout(system: HybridSystem) -> _StopLayout:
+    """``system``'s stop guards laid out (``KernelPlan.stops`` and the fields after it),
+    once per system: every decision plans its prediction again, the stop guards never
+    change (about 45 us a plan for the snake's four)."""
+    key = id(system)
+    known = _STOP_LAYOUTS.get(key)
+    if known is not None and known[0]() is system:
+        return known[1]
+    stops = _Layout()
+    try:
+        forms = [compiled_form_of(guard) for guard in system.stop_guards]
+        planned = tuple(stops.planned(form) for form in forms)
+        layout: _StopLayout = (
+            planned,
+            stops.constants(),
+            tuple(stops.sources),
+            stops.parameter_offset,
+        )
+    except NoCompiledForm:  # the flow is then integrated in Python, every guard in numpy
+        layout = (None, np.zeros(0), (), 0)
+    _STOP_LAYOUTS[key] = (weakref.ref(system), layout)
+    weakref.finalize(system, _STOP_LAYOUTS.pop, key, None)  # forgotten with the system
+    return layout
 
 
 class _Layout:
