@@ -27,6 +27,14 @@ from numba import njit
 '''
 
 
+_MODULES: dict[str, ModuleType] = {}
+
+
 def model_kernel_module(model: CompiledModel) -> ModuleType:
-    """The module of ``model``'s generated kernels (``<name>_kernel(q, out...)``)."""
-    return load_kernel_module(_HEADER.format(name=model.name) + jitted(model.kernel_source), {})
+    """The module of ``model``'s generated kernels (``<name>_kernel(q, out...)``), once
+    per model and process (its key hashes the whole text: 76 us a call unmemoised)."""
+    module = _MODULES.get(model.key)
+    if module is None:
+        source = _HEADER.format(name=model.name) + jitted(model.kernel_source)
+        module = _MODULES[model.key] = load_kernel_module(source, {})
+    return module

@@ -464,7 +464,7 @@ class _StopChecks:
         shared = self._shared
         if shared is None or (shared[0], shared[1], shared[2]) != (t, mode, key):
             ends = None  # the bodies' ends, once per state for the guards that read them
-            if self._needs_bodies:
+            if self._needs_bodies:  # a new array: a state's ends stay with its key
                 ends = np.zeros(self._ends_shape)
                 model_kernel_module(self.system.model).collision_ends_kernel(q, ends)
             shared = self._shared = (t, mode, key, self._loop.det(q, t, mode), ends)
