@@ -211,6 +211,33 @@ def test_random_states_give_the_same_predictions_at_8_links(constrained_8, joint
     same_predictions(system, q0, t0, system.graph.successors(source), settings_, source)
 
 
+def test_candidates_shared_among_threads_come_back_in_order_and_as_on_one(constrained_8):
+    """Each thread runs every other candidate (numba gives a thread one contiguous block
+    of the loop, and neighbouring modes often end alike); the predictions come back in
+    the caller's order, bit for bit those of one thread."""
+    from hybridkit.kernels import prediction
+
+    assert prediction.balanced_order(7, 2).tolist() == [0, 2, 4, 6, 1, 3, 5]
+    assert sorted(prediction.balanced_order(466, 3).tolist()) == list(range(466))
+    system = constrained_8.system
+    modes = system.graph.successors(constrained_8.robot.modes.mode(1))[::-1]
+    assert len(modes) >= prediction.PARALLEL_FROM  # so that they run on threads
+    settings_ = constrained_8.scheduler("optimal").settings
+    threaded = predict_batch(system, constrained_8.q0, 0.0, modes, settings_)
+    prediction.predict_serially(True)
+    try:
+        serial = predict_batch(system, constrained_8.q0, 0.0, modes, settings_)
+    finally:
+        prediction.predict_serially(False)
+    assert [p.mode for p in threaded] == list(modes)
+    assert sum(p.feasible for p in threaded) > 10
+    for found, expected in zip(threaded, serial, strict=True):
+        assert found.mode == expected.mode
+        assert found.integral == expected.integral
+        assert found.violation == expected.violation
+        assert np.array_equal(found.end_q, expected.end_q)
+
+
 def test_predictions_through_a_lagging_transition_are_the_same_compiled():
     """The pitch-servo plant: rows change inside the horizon (mask timelines)."""
     experiment = snake("paper-lagging")

@@ -52,6 +52,29 @@ def test_guards_hang_on_transitions():
     assert graph.out_transitions(a)[0] == Transition(a, a)
 
 
+def test_switches_with_the_same_guards_share_one_tuple_and_others_keep_theirs():
+    """A decision groups its targets by their guard tuple (one object for a run of
+    switches added with the same guards), so a graph must never hand one switch
+    another's guards, also after a pickle round trip."""
+    import pickle
+
+    space = ModeSpace(4, min_active=3)
+    first, second = Margin(), Margin()
+    graph = ModeGraph.complete(space, [first])
+    a, b, c = space.mode(1), space.mode(2), space.mode(3)
+    shared = graph.guards_from(a, (a, b, c))
+    assert all(guards is shared[0] for guards in shared)
+    graph.add_transition(b, c, [second])
+    graph.add_transition(c, b, [first, second])
+    assert graph.guard(Transition(b, c)) == (second,)
+    assert graph.guard(Transition(c, b)) == (first, second)
+    assert graph.guard(Transition(a, b)) == (first,)
+    copy = pickle.loads(pickle.dumps(graph))
+    copy.add_transition(a, c, [Margin()])
+    assert copy.guard(Transition(b, c))[0] is not copy.guard(Transition(a, c))[0]
+    assert len(copy.guard(Transition(c, b))) == 2
+
+
 def test_unknown_modes_and_switches():
     space = ModeSpace(5, min_active=3)
     graph = ModeGraph.within_changes(space, 1)

@@ -115,8 +115,16 @@ def compiled_predict_batch(
     modes = tuple(modes)
     model = system.model
     n_w = model.n_w
-    masks = row_masks(modes, model.n_constraints)
-    timeline = RowTimeline(system, modes, masks, t0, source)
+    count = len(modes)
+    parallel = (
+        count >= PARALLEL_FROM
+        and not _SERIAL[0]
+        and threading.current_thread() is threading.main_thread()
+    )
+    order = balanced_order(count, _thread_count()) if parallel else np.arange(count)
+    ordered = tuple(modes[i] for i in order)
+    masks = row_masks(ordered, model.n_constraints)
+    timeline = RowTimeline(system, ordered, masks, t0, source)
     steps = settings.steps
     grid = sample_times(t0, settings.horizon / steps, steps, timeline.times)
     steps = grid.size - 1
@@ -134,53 +142,78 @@ def compiled_predict_batch(
             if j < steps:
                 mask_index[j, 1] = timeline.index(float(times[2 * j + 1]), starting=False)
                 mask_index[j, 2] = timeline.index(float(grid[j + 1]), starting=False)
-    count = len(modes)
     inputs = CandidateInputs.allocated(
         plan, q0[n_w:], (stage_w, stage_v, stage_p), mask_index, stacks, steps_h, bound
     )
-    parallel = (
-        count >= PARALLEL_FROM
-        and not _SERIAL[0]
-        and threading.current_thread() is threading.main_thread()
-    )
     run = module.predict_parallel if parallel else module.predict_serial
     run(*inputs)
-    status, step, guard = inputs.status_out, inputs.step_out, inputs.guard_out
-    margin = inputs.margin_out
+    position = np.empty(count, dtype=np.int64)  # where each of ``modes`` ran
+    position[order] = np.arange(count)
+    status, step = inputs.status_out.tolist(), inputs.step_out.tolist()
+    guard, margin = inputs.guard_out.tolist(), inputs.margin_out.tolist()
+    integral = inputs.integral_out.tolist()
+    ends = np.hstack([np.broadcast_to(stage_w[-1], (count, n_w)), inputs.phi_out])
     predictions = []
     empty, no_states = np.zeros(0), np.zeros((0, model.n_q))
-    w_end = stage_w[-1]
-    for index, mode in enumerate(modes):
-        code, j = int(status[index]), int(step[index])
+    for mode, k in zip(modes, position.tolist(), strict=True):
+        code = status[k]
         completed = code == codes.STATUS_COMPLETED
         violation = None
-        t = float(grid[j])
-        where = f"prediction of {mode}, sample {j}"
-        if code == codes.STATUS_GUARD:
-            name = system.flow_guards[int(guard[index])].name
-            violation = GuardViolation(name, float(margin[index]), t, where)
-        elif code == codes.STATUS_SINGULAR:
-            violation = GuardViolation(SINGULAR, float(margin[index]), t, where)
-        elif code == codes.STATUS_NON_FINITE:
-            violation = GuardViolation(NON_FINITE_COST, float(margin[index]), t, where)
-        elif code == codes.STATUS_DIVERGED:
-            stiffness = float(margin[index])
-            if warn:
-                warn_diverged(mode, t0, j, t, stiffness, float(steps_h[j]))
-            violation = GuardViolation(DIVERGED, stiffness, t, f"prediction of {mode}, step {j}")
+        if code > codes.STATUS_BOUNDED:
+            violation = _violation(system, mode, code, step[k], guard[k], margin[k], grid)
+            if code == codes.STATUS_DIVERGED and warn:
+                j = step[k]
+                warn_diverged(mode, t0, j, float(grid[j]), margin[k], float(steps_h[j]))
         predictions.append(
             Prediction(
                 mode,
-                float(inputs.integral_out[index]),
+                integral[k],
                 violation,
                 completed,
                 empty,
                 no_states,
                 empty,
-                np.concatenate([w_end, inputs.phi_out[index]]) if completed else empty,
+                ends[k] if completed else empty,
             )
         )
     return tuple(predictions)
+
+
+def balanced_order(count: int, threads: int) -> np.ndarray:
+    """The order in which ``count`` candidates run on ``threads`` threads: numba gives
+    each thread one contiguous block of a parallel loop, and neighbouring candidates
+    (modes numbered close together) often end alike, all feasible or all rejected at
+    sample 0; every ``threads``-th candidate in one block gives each thread the same
+    mix."""
+    return np.concatenate([np.arange(start, count, threads) for start in range(threads)])
+
+
+def _thread_count() -> int:
+    import numba
+
+    threads: int = numba.get_num_threads()
+    return threads
+
+
+def _violation(
+    system: HybridSystem,
+    mode: Mode,
+    code: int,
+    j: int,
+    guard: int,
+    margin: float,
+    grid: FloatArray,
+) -> GuardViolation:
+    """What the kernel's status ``code`` (a rejection) at sample or step ``j`` means."""
+    t = float(grid[j])
+    where = f"prediction of {mode}, sample {j}"
+    if code == codes.STATUS_GUARD:
+        return GuardViolation(system.flow_guards[guard].name, margin, t, where)
+    if code == codes.STATUS_SINGULAR:
+        return GuardViolation(SINGULAR, margin, t, where)
+    if code == codes.STATUS_NON_FINITE:
+        return GuardViolation(NON_FINITE_COST, margin, t, where)
+    return GuardViolation(DIVERGED, margin, t, f"prediction of {mode}, step {j}")
 
 
 def compiled_guard_margins(

@@ -78,6 +78,7 @@ class ModeGraph:
         self.name = name
         self._graph = nx.DiGraph()
         self._by_number: dict[int, Mode] = {}
+        self._last_guards: tuple[SwitchGuard, ...] = ()
 
     def add_mode(self, mode: Mode) -> None:
         """Add a mode (with its self-loop, staying being always allowed)."""
@@ -93,7 +94,12 @@ class ModeGraph:
         """Allow ``source -> target`` under ``guards``."""
         self.add_mode(source)
         self.add_mode(target)
-        self._graph.add_edge(source, target, guards=tuple(guards))
+        guards = tuple(guards)
+        last = self._last_guards
+        if len(guards) == len(last) and all(g is h for g, h in zip(guards, last, strict=True)):
+            guards = last  # one tuple for a run of switches with the same guards
+        self._last_guards = guards
+        self._graph.add_edge(source, target, guards=guards)
 
     @classmethod
     def from_transitions(

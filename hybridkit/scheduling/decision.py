@@ -146,17 +146,21 @@ def switch_violations(
     [`margin_batch`][hybridkit.guards.base.SwitchGuard.margin_batch])."""
     current = context.current
     guards_of = system.graph.guards_from(current, targets)
+    keys: dict[int, tuple[int, ...]] = {}  # by tuple object: graphs share one per guards
     groups: dict[tuple[int, ...], list[int]] = {}  # the targets of each tuple of guards
     for index, guards in enumerate(guards_of):  # most graphs put one tuple on every switch
-        groups.setdefault(tuple(id(g) for g in guards), []).append(index)
+        key = keys.get(id(guards))
+        if key is None:
+            key = keys[id(guards)] = tuple(id(g) for g in guards)
+        groups.setdefault(key, []).append(index)
     guarded: dict[int, tuple[SwitchGuard, list[int]]] = {}  # each guard and its targets
     for indices in groups.values():
         for guard in {id(g): g for g in guards_of[indices[0]]}.values():
             guarded.setdefault(id(guard), (guard, []))[1].extend(indices)
     margins: dict[int, FloatArray] = {}  # by guard: a margin for each target it guards
-    for key, (guard, indices) in guarded.items():
-        margins[key] = np.full(len(targets), np.nan)
-        margins[key][indices] = switch_margin_batch(
+    for guard_key, (guard, indices) in guarded.items():
+        margins[guard_key] = np.full(len(targets), np.nan)
+        margins[guard_key][indices] = switch_margin_batch(
             system, guard, context.q, context.t, current, tuple(targets[i] for i in indices)
         )
     found: list[tuple[int, GuardViolation]] = []
@@ -166,13 +170,15 @@ def switch_violations(
             continue
         values = np.stack([margins[id(g)][indices] for g in guards])  # (guards, targets)
         failed = ~(values >= 0.0)
-        for column in np.flatnonzero(failed.any(axis=0)):
-            first = int(np.argmax(failed[:, column]))
-            where = f"switch {current.number} -> {targets[indices[column]].number}"
-            margin = float(values[first, column])
-            violation = GuardViolation(guards[first].name, margin, context.t, where)
-            found.append((indices[column], violation))
-    return {targets[index]: violation for index, violation in sorted(found, key=lambda f: f[0])}
+        columns = np.flatnonzero(failed.any(axis=0))
+        firsts = failed[:, columns].argmax(axis=0)  # the first failing guard of each
+        failing = values[firsts, columns].tolist()
+        for column, first, margin in zip(columns.tolist(), firsts.tolist(), failing, strict=True):
+            index = indices[column]
+            where = f"switch {current.number} -> {targets[index].number}"
+            found.append((index, GuardViolation(guards[first].name, margin, context.t, where)))
+    found.sort(key=lambda pair: pair[0])
+    return {targets[index]: violation for index, violation in found}
 
 
 def first_flow_violation(
