@@ -18,7 +18,7 @@ from hybridkit import (
     simulate,
 )
 from hybridkit.errors import ResultFormatError
-from hybridkit.records.mcap_log import TRUNCATED, McapRunWriter, write_mcap
+from hybridkit.records.mcap_log import TRUNCATED, McapRunWriter, write_indexed, write_mcap
 
 
 @pytest.fixture(scope="module")
@@ -132,6 +132,13 @@ def test_a_finished_log_is_chunked_indexed_and_seeks_by_time(result, tmp_path):
             for _, c, m in make_reader(stream).iter_messages(log_time_order=False)
         ]
     assert before == after
+    # written chunked at once, it is byte for byte the streamed file rewritten indexed,
+    # which copies each channel once (not again from the streamed file's summary)
+    rewritten = streamed(result, tmp_path / "rewritten.mcap")
+    write_indexed(rewritten)
+    assert path.read_bytes() == rewritten.read_bytes()
+    topics = [channel.topic for channel in summary.channels.values()]
+    assert len(topics) == len(set(topics)) == 8
 
 
 def test_a_log_cut_at_any_byte_reads_up_to_its_last_whole_sample_or_is_refused(result, tmp_path):

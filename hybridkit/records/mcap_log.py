@@ -42,7 +42,9 @@ written before; [`read_mcap`][hybridkit.records.mcap_log.read_mcap] reads such a
 too (then ``stopped_by`` says the log ended early). When the run ends,
 [`McapRunWriter.finish`][hybridkit.records.mcap_log.McapRunWriter.finish] rewrites the
 file chunked (zstd) and indexed, so that readers seek by time and topic, and replaces
-the streamed file with it atomically.
+the streamed file with it atomically. A finished run
+([`write_mcap`][hybridkit.records.mcap_log.write_mcap]) is written chunked and indexed
+at once (``chunked=True``): the same bytes, without streaming and rewriting them.
 """
 
 from __future__ import annotations
@@ -151,6 +153,10 @@ class McapRunWriter:
         scene: What Foxglove draws of the robot (``/tf``, the head, the bodies), or None.
         clock: ``"simulation"`` (log times from 0) or ``"wall"`` (wall-clock
             nanoseconds, the origin read at the first sample).
+        chunked: Write chunked and indexed at once, flushing nothing until
+            [`finish`][hybridkit.records.mcap_log.McapRunWriter.finish] (a finished
+            run's file: the same bytes as the streamed file rewritten indexed), instead
+            of streaming each sample to disk as a robot's run does.
     """
 
     def __init__(
@@ -164,6 +170,7 @@ class McapRunWriter:
         *,
         scene: RobotScene | None = None,
         clock: str = "simulation",
+        chunked: bool = False,
     ) -> None:
         from mcap.writer import Writer
 
@@ -175,7 +182,11 @@ class McapRunWriter:
         self.drawn_mode: int | None = None
         self.path = Path(path)
         self.stream: IO[bytes] = self.path.open("wb")
-        self.writer = Writer(self.stream, use_chunking=False, enable_data_crcs=True)
+        self.chunked = chunked
+        if chunked:  # as write_indexed writes
+            self.writer = Writer(self.stream, chunk_size=CHUNK_BYTES, enable_data_crcs=True)
+        else:
+            self.writer = Writer(self.stream, use_chunking=False, enable_data_crcs=True)
         self.writer.start(profile="", library=FORMAT)
         self.channels: dict[str, int] = {}
         schemas = {
@@ -215,8 +226,12 @@ class McapRunWriter:
         )
         if clock == "simulation":
             self.writer.add_metadata("hybridkit.clock", {"clock": clock, "origin_ns": "0"})
-        self.stream.flush()
+        self._flush()
         self.finished = False
+
+    def _flush(self) -> None:
+        if not self.chunked:  # a chunked file is whole only once finished
+            self.stream.flush()
 
     def _register(self, topic: str, name: str, schema: dict[str, Any] | None = None) -> None:
         schema_id = self.writer.register_schema(
@@ -295,7 +310,7 @@ class McapRunWriter:
         self._write("margins", t, {"t": t, **{fields[k]: float(v) for k, v in margins.items()}})
         self._write("channels", t, {"t": t, **{k: float(v) for k, v in channels.items()}})
         self._write_scene(t, np.asarray(q, dtype=float), int(mode), channels)
-        self.stream.flush()
+        self._flush()
 
     def sample_of(self, result: SimulationResult, j: int) -> None:
         """Sample ``j`` of a recorded ``result``, as
@@ -315,11 +330,11 @@ class McapRunWriter:
     def decision(self, record: DecisionRecord) -> None:
         """One decision record, then flush."""
         self._write(DECISIONS, record.time, record.to_json())
-        self.stream.flush()
+        self._flush()
 
     def finish(self, stopped_by: str, indexed: bool = True) -> None:
-        """Write ``stopped_by`` and the summary, close the file and (with ``indexed``)
-        rewrite it chunked and indexed
+        """Write ``stopped_by`` and the summary, close the file and (with ``indexed``,
+        when it was streamed) rewrite it chunked and indexed
         ([`write_indexed`][hybridkit.records.mcap_log.write_indexed])."""
         if self.finished:
             return
@@ -327,7 +342,7 @@ class McapRunWriter:
         self.writer.finish()  # type: ignore[no-untyped-call]
         self.stream.close()
         self.finished = True
-        if indexed:
+        if indexed and not self.chunked:
             write_indexed(self.path)
 
 
@@ -346,6 +361,10 @@ def write_indexed(path: Path) -> None:
             schemas: dict[int, int] = {}
             channels: dict[int, int] = {}
             for record in StreamReader(source, record_size_limit=MAX_RECORD_BYTES).records:
+                if isinstance(record, Schema | Channel) and record.id in (
+                    schemas if isinstance(record, Schema) else channels
+                ):
+                    continue  # the summary section's repeat of one already copied
                 if isinstance(record, Schema):
                     schemas[record.id] = writer.register_schema(
                         record.name, record.encoding, record.data
@@ -392,6 +411,7 @@ def write_mcap(
         list(result.channels),
         result.seed,
         scene=scene,
+        chunked=indexed,
     )
     decisions = sorted(result.decisions, key=lambda d: d.time)
     next_decision = 0
