@@ -138,3 +138,21 @@ def test_row_masks_mark_each_modes_active_rows():
     expected = np.array([[1.0 if r in m.active else 0.0 for r in range(4)] for m in modes])
     np.testing.assert_array_equal(masks, expected)
     assert row_masks((), 4).shape == (0, 4)
+
+
+def test_a_guards_runner_is_built_once_and_forgotten_with_the_guard(train_model):
+    """A sweep builds a system, so guards, per scenario: their runners must not pile up."""
+    import gc
+
+    from hybridkit.kernels import switch_margin
+
+    guard = CommonSupportGuard(train_model)
+    runner = compiled_switch_margins(train_model, guard)
+    assert runner is not None
+    assert runner.name == guard.name
+    assert compiled_switch_margins(train_model, guard) is runner  # built once
+    key = (train_model.key, id(guard))
+    assert key in switch_margin._RUNNERS
+    del guard, runner
+    gc.collect()
+    assert key not in switch_margin._RUNNERS

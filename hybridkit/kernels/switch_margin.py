@@ -14,6 +14,9 @@ returns None) and keeps its numpy ``margin_batch``.
 
 from __future__ import annotations
 
+import functools
+import weakref
+from collections.abc import Callable
 from typing import Any, TypeGuard
 
 import numpy as np
@@ -43,7 +46,7 @@ class CompiledSwitchMargins:
         form = switch_form_of(guard)
         if not runs_alone(form):
             raise ParameterError(f"{guard.name!r} has no compiled switch form that runs alone")
-        self.model, self.guard = model, guard
+        self.model, self.name = model, guard.name  # not the guard: it may be forgotten
         self.constants = np.ascontiguousarray(form.constants, dtype=float)
         self.needs_support = form.needs_support
         self._function: Any = form.kernel
@@ -103,22 +106,31 @@ class CompiledSwitchMargins:
         return out
 
 
-_RUNNERS: dict[tuple[str, int], tuple[SwitchGuard, CompiledSwitchMargins | None]] = {}
+_RUNNERS: dict[tuple[str, int], tuple[Callable[[], object], CompiledSwitchMargins | None]] = {}
 
 
 def compiled_switch_margins(
     model: CompiledModel, guard: SwitchGuard
 ) -> CompiledSwitchMargins | None:
     """The [`CompiledSwitchMargins`][hybridkit.kernels.switch_margin.CompiledSwitchMargins]
-    of ``guard`` (built once per guard object), or None where its compiled form is
-    missing or reads collision bodies or parameters."""
+    of ``guard`` (built once per guard object, and forgotten with it), or None where its
+    compiled form is missing or reads collision bodies or parameters."""
     memo = (model.key, id(guard))
     found = _RUNNERS.get(memo)
-    if found is not None and found[0] is guard:
+    if found is not None and found[0]() is guard:
         return found[1]
     runner = CompiledSwitchMargins(model, guard) if runs_alone(switch_form_of(guard)) else None
-    _RUNNERS[memo] = (guard, runner)  # the guard kept alive: its id stays its own
+    try:
+        reference: Callable[[], object] = weakref.ref(guard)
+        weakref.finalize(guard, _RUNNERS.pop, memo, None)  # a sweep's guards do not pile up
+    except TypeError:  # a guard with __slots__ and no __weakref__: kept, so its id stays
+        reference = functools.partial(_same, guard)
+    _RUNNERS[memo] = (reference, runner)
     return runner
+
+
+def _same(guard: SwitchGuard) -> SwitchGuard:
+    return guard
 
 
 def runs_alone(form: CompiledTerm | None) -> TypeGuard[CompiledTerm]:
