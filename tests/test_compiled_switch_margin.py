@@ -156,3 +156,27 @@ def test_a_guards_runner_is_built_once_and_forgotten_with_the_guard(train_model)
     del guard, runner
     gc.collect()
     assert key not in switch_margin._RUNNERS
+
+
+def test_a_decisions_recorded_switch_margins_are_those_it_screened(train_model):
+    """The chosen switch's margins a decision records come from the same compiled call
+    as its screen, and agree with each guard's own numpy margin."""
+    from hybridkit.scheduling.decision import switch_margins
+
+    system = train_system(train_model)
+    modes = tuple(train_space())
+    checked = 0
+    for q in shapes(10, 7):
+        for source in modes[:4]:
+            context = DecisionContext(q, 0.0, source, source)
+            for target in modes:
+                recorded = switch_margins(system, context, target)
+                guards = system.graph.guard(Transition(source, target))
+                assert list(recorded) == [guard.name for guard in guards]
+                for guard in guards:
+                    screened = switch_margin_batch(system, guard, q, 0.0, source, (target,))
+                    assert recorded[guard.name] == float(screened[0])
+                    own = guard.margin(q, 0.0, source, target)
+                    assert recorded[guard.name] == pytest.approx(own, abs=1e-12)
+                    checked += 1
+    assert checked > 100

@@ -255,6 +255,14 @@ def modes_within_changes(space: ModeSpace, mode: Mode, changes: int) -> list[Mod
 
     ``mode`` itself is included. Toggled rows are drawn from the space's free rows.
     """
+    return list(_within_changes(space, mode, changes))
+
+
+@lru_cache(maxsize=1 << 12)
+def _within_changes(space: ModeSpace, mode: Mode, changes: int) -> tuple[Mode, ...]:
+    """[`modes_within_changes`][hybridkit.modes.space.modes_within_changes], cached: a
+    local search asks it of the mode in force at every decision (ranking each neighbour
+    costs about a millisecond at n = 20)."""
     free = space.free_rows
     found: list[Mode] = []
     for k in range(changes + 1):
@@ -262,4 +270,4 @@ def modes_within_changes(space: ModeSpace, mode: Mode, changes: int) -> list[Mod
             active = mode.active.symmetric_difference(toggled)
             if space.contains(active):
                 found.append(space.from_active(active))
-    return found
+    return tuple(found)

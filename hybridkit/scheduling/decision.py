@@ -198,10 +198,13 @@ def first_flow_violation(
 def switch_margins(
     system: HybridSystem, context: DecisionContext, target: Mode
 ) -> dict[str, float]:
-    """Every switch guard's margin on ``current -> target``."""
+    """Every switch guard's margin on ``current -> target``, as a decision screens it
+    ([`switch_margin_batch`][hybridkit.backend.switch_margin_batch]: compiled where the
+    system runs compiled, 0.4 ms -> 20 us for eq. (10) at n = 20)."""
+    q, t, current = context.q, context.t, context.current
     return {
-        guard.name: guard.margin(context.q, context.t, context.current, target)
-        for guard in system.graph.guard(Transition(context.current, target))
+        guard.name: float(switch_margin_batch(system, guard, q, t, current, (target,))[0])
+        for guard in system.graph.guard(Transition(current, target))
     }
 
 
