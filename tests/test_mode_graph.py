@@ -70,9 +70,32 @@ def test_switches_with_the_same_guards_share_one_tuple_and_others_keep_theirs():
     assert graph.guard(Transition(c, b)) == (first, second)
     assert graph.guard(Transition(a, b)) == (first,)
     copy = pickle.loads(pickle.dumps(graph))
-    copy.add_transition(a, c, [Margin()])
-    assert copy.guard(Transition(b, c))[0] is not copy.guard(Transition(a, c))[0]
+    added = Margin()
+    copy.add_transition(a, c, [added])
+    assert copy.guard(Transition(a, c)) == (added,)
     assert len(copy.guard(Transition(c, b))) == 2
+    assert copy.guard(Transition(a, b))[0] is copy.guard(Transition(b, a))[0]
+
+
+def test_a_neighbourhood_is_cached_and_its_list_is_the_callers():
+    from itertools import combinations
+
+    from hybridkit import modes_within_changes
+
+    space = ModeSpace(6, min_active=3)
+    mode = space.mode(9)
+    expected = [  # every admitted set within two toggled rows, ranked afresh
+        space.from_active(mode.active.symmetric_difference(toggled))
+        for k in range(3)
+        for toggled in combinations(range(6), k)
+        if space.contains(mode.active.symmetric_difference(toggled))
+    ]
+    first = modes_within_changes(space, mode, 2)
+    assert first == expected
+    first.clear()  # the caller's own list: the cached neighbourhood is untouched
+    again = modes_within_changes(space, mode, 2)
+    assert again == expected
+    assert again[1] is modes_within_changes(space, mode, 2)[1]  # ranked once
 
 
 def test_unknown_modes_and_switches():

@@ -361,15 +361,12 @@ def write_indexed(path: Path) -> None:
             schemas: dict[int, int] = {}
             channels: dict[int, int] = {}
             for record in StreamReader(source, record_size_limit=MAX_RECORD_BYTES).records:
-                if isinstance(record, Schema | Channel) and record.id in (
-                    schemas if isinstance(record, Schema) else channels
-                ):
-                    continue  # the summary section's repeat of one already copied
-                if isinstance(record, Schema):
+                # a schema or channel seen before is the summary section's repeat of it
+                if isinstance(record, Schema) and record.id not in schemas:
                     schemas[record.id] = writer.register_schema(
                         record.name, record.encoding, record.data
                     )
-                elif isinstance(record, Channel):
+                elif isinstance(record, Channel) and record.id not in channels:
                     channels[record.id] = writer.register_channel(
                         record.topic,
                         record.message_encoding,
