@@ -118,8 +118,10 @@ class Wavy:
 def test_solve_ivp_integrates_what_the_kernel_cannot_evaluate(capsule_model, integrated_pieces):
     linear = train_system(capsule_model, stop_guards=[DeterminantGuard(0.1)])
     assert compiled_flow(linear) is not None
-    measured = LiveParameters("obstacle", 2, max_age=1.0)
-    measured.push([0.6, 0.02])
+    # a clock that stands still: the measurement stays fresh however long the kernels
+    # above take to compile on a busy machine
+    measured = LiveParameters("obstacle", 2, max_age=1.0, clock=lambda: 0.0)
+    measured.push([0.6, 0.02], stamp=0.0)
     cases = {
         "a stop guard without a compiled form": train_system(capsule_model, stop_guards=[Timer()]),
         "a reference not linear in time": linear.with_reference(Wavy()),
