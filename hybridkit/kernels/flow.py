@@ -35,6 +35,7 @@ from hybridkit.compiled.forms import ParameterValues
 from hybridkit.control.pseudo_inverse import PseudoInverseController
 from hybridkit.control.reference import LinearReference
 from hybridkit.kernels import numba_cache
+from hybridkit.kernels.flow_source import FLOW_NOT_INTEGRATED, FLOW_STOPPED
 from hybridkit.kernels.plan import KernelPlan, kernel_plan
 from hybridkit.kernels.prediction import kernel_module
 from hybridkit.kinematics.batch import row_masks
@@ -42,8 +43,6 @@ from hybridkit.modes.space import Mode
 from hybridkit.parameters import LinearMotion
 from hybridkit.system import HybridSystem
 from hybridkit.validation import FloatArray
-
-FLOW_REACHED_END, FLOW_STOPPED, FLOW_NOT_INTEGRATED = 0, 1, -1
 
 _TABLEAU = tuple(
     np.ascontiguousarray(np.asarray(table, dtype=float))

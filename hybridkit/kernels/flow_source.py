@@ -15,14 +15,20 @@ time, ``start + velocity (t - t0)``, evaluated in the kernel at every stage; a r
 reference or parameters are not is integrated by ``solve_ivp``
 ([`hybridkit.kernels.flow`][hybridkit.kernels.flow] decides).
 
-``flow_rk45`` returns 0 when it reached the end of the piece, 1 when a stop guard fired
-(``report`` = ``[samples reached, guard index, instant]``), and -1 where it cannot
-integrate the piece as ``solve_ivp`` would: a singular or non-finite right-hand side, or
-a step below scipy's least. The caller then integrates the piece with ``solve_ivp``,
-which raises the library's error for it.
+``flow_rk45`` returns ``FLOW_REACHED_END`` when it reached the end of the piece,
+``FLOW_STOPPED`` when a stop guard fired (``report`` = ``[samples reached, guard index,
+instant]``), and ``FLOW_NOT_INTEGRATED`` where it cannot integrate the piece as
+``solve_ivp`` would: a singular or non-finite right-hand side, a step below scipy's
+least, or an event that Brent's method does not bracket or does not locate in 100
+iterations (where scipy's ``brentq`` raises). The caller then integrates the piece with
+``solve_ivp``, which raises the library's error for it.
 """
 
 from __future__ import annotations
+
+FLOW_REACHED_END, FLOW_STOPPED, FLOW_NOT_INTEGRATED = 0, 1, -1
+"""What ``flow_rk45`` returns: it reached the piece's end, a stop guard fired, or it
+cannot integrate the piece as ``solve_ivp`` would (the caller then does)."""
 
 _FLOW = """
 N_STOPS = {stops}
@@ -156,7 +162,7 @@ def _event_root(
         _dense(x_current, t_old, h, y_old, Q, y)
         _stop_values(x_current, y, mask, stop_parameters, stop_constants, sp, margins, space)
         f_current = margins[index]
-    return x_current
+    return np.nan  # not converged in 100 iterations: scipy's brentq raises
 
 
 @njit(cache=True)
@@ -185,13 +191,13 @@ def flow_rk45(
     exponent = -1.0 / 5.0  # RK45's error estimator is of order 4
     interval = abs(t_bound - t0)
     if interval == 0.0:
-        return -1
+        return {not_integrated}
     _stop_values(t0, y, mask, stop_parameters, stop_constants, sp, margins, space)
     if not _flow_rate(
         t0, y, mask, reference, gain, parameters, constants, k_n, rcond, f, gradient, info,
         desired, v, p,
     ):
-        return -1
+        return {not_integrated}
     # the first step, as scipy's select_initial_step
     for i in range(N_Q):
         scaled[i] = y[i] / (atol + abs(y[i]) * rtol)
@@ -207,7 +213,7 @@ def flow_rk45(
         t0 + h0, trial, mask, reference, gain, parameters, constants, k_n, rcond, K[0],
         gradient, info, desired, v, p,
     ):
-        return -1
+        return {not_integrated}
     for i in range(N_Q):
         scaled[i] = (K[0, i] - f[i]) / (atol + abs(y[i]) * rtol)
     d2 = _rms(scaled) / h0
@@ -225,7 +231,7 @@ def flow_rk45(
         rejected = False
         while True:
             if h_abs < min_step:
-                return -1
+                return {not_integrated}
             t_new = t + h_abs
             if t_new > t_bound:
                 t_new = t_bound
@@ -243,7 +249,7 @@ def flow_rk45(
                     t + tableau_c[s] * h, trial, mask, reference, gain, parameters, constants,
                     k_n, rcond, K[s], gradient, info, desired, v, p,
                 ):
-                    return -1
+                    return {not_integrated}
             for i in range(N_Q):
                 total = 0.0
                 for j in range(n_stages):
@@ -253,7 +259,7 @@ def flow_rk45(
                 t + h, trial, mask, reference, gain, parameters, constants, k_n, rcond,
                 K[n_stages], gradient, info, desired, v, p,
             ):
-                return -1
+                return {not_integrated}
             for i in range(N_Q):
                 total = 0.0
                 for j in range(n_stages + 1):
@@ -293,7 +299,7 @@ def flow_rk45(
                     scratch_margins, trial, space,
                 )
                 if not math.isfinite(root):
-                    return -1
+                    return {not_integrated}
                 if root < t_fired:
                     fired, t_fired = e, root
         if fired >= 0:
@@ -308,13 +314,13 @@ def flow_rk45(
                 final[i] = y[i]
             report[1] = fired
             report[2] = t
-            return 1
+            return {stopped}
         for e in range(N_STOPS):
             margins[e] = margins_new[e]
         if t >= t_bound:
             for i in range(N_Q):
                 final[i] = y[i]
-            return 0
+            return {reached_end}
 """
 
 
@@ -322,4 +328,10 @@ def flow_source(stop_count: int, stop_calls: str) -> str:
     """The flow's glue: ``flow_rk45`` over ``stop_count`` stop guards whose margins
     ``stop_calls`` writes into ``out`` (the calls of their kernels, as the glue's
     ``guard_margins`` has them)."""
-    return _FLOW.format(stops=stop_count, stop_calls=stop_calls or "    pass\n")
+    return _FLOW.format(
+        stops=stop_count,
+        stop_calls=stop_calls or "    pass\n",
+        reached_end=FLOW_REACHED_END,
+        stopped=FLOW_STOPPED,
+        not_integrated=FLOW_NOT_INTEGRATED,
+    )
