@@ -234,11 +234,14 @@ class AheadOfTimeScheduler:
         return decision
 
     def close(self) -> None:
-        """Stop the worker at once (pending decisions are dropped).
+        """Stop the worker and drop its pending decision; returns at once.
 
         A worker process is terminated, not waited for: one stopped while it is still
         compiling its kernels would otherwise hold this process's exit until it is done
         (``concurrent.futures`` joins its workers at exit), minutes on a busy machine.
+        A worker thread cannot be stopped: a decision it is taking runs to its end, its
+        result unread, and this process's exit waits for it (one decision: the thread's
+        kernels were loaded before its first).
         """
         if self._executor is not None:
             self._executor.shutdown(wait=False, cancel_futures=True)
