@@ -24,7 +24,7 @@ from hybridkit import (
     simulate,
 )
 from hybridkit.errors import KernelCompileWarning
-from hybridkit.kernels import loading
+from hybridkit.kernels import loading, model_kernels
 from hybridkit.kernels import prediction as compiled_prediction
 
 
@@ -35,6 +35,7 @@ def empty_kernel_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("HYBRIDKIT_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setattr(loading, "_LOADED", {})
     monkeypatch.setattr(compiled_prediction, "_MODULES", {})
+    monkeypatch.setattr(model_kernels, "_MODULES", {})
     monkeypatch.setattr(backend, "_BACKGROUND", [])
     monkeypatch.setattr(backend, "_FAILED", [])
     yield

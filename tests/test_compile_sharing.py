@@ -1,0 +1,90 @@
+"""What two kernel modules have in common is compiled once (issue 25: compile less): a
+model's generated kernels for every structure of it, and the closed loop's kernels for
+the prediction and the flow between switches."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from models import train_system
+from numba.core import event
+
+from hybridkit import (
+    DeterminantGuard,
+    LinearMotion,
+    ObstacleClearanceGuard,
+    SupportPolygonGuard,
+    warm_up,
+)
+from hybridkit.kernels import loading, model_kernels
+from hybridkit.kernels import prediction as compiled_prediction
+from hybridkit.kernels.flow import compiled_flow
+from hybridkit.symbolic.compiled_model import KERNEL_FUNCTIONS
+
+MODEL_KERNELS = {f"{name}_kernel" for name in KERNEL_FUNCTIONS}
+
+
+@pytest.fixture
+def empty_kernel_cache(tmp_path, monkeypatch):
+    """Every generated module written and compiled afresh, in a folder of this test's."""
+    monkeypatch.setenv("HYBRIDKIT_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(loading, "_LOADED", {})
+    monkeypatch.setattr(compiled_prediction, "_MODULES", {})
+    monkeypatch.setattr(model_kernels, "_MODULES", {})
+
+
+class Compiled(event.Listener):
+    """The functions numba compiles while it listens (a load from its cache is none)."""
+
+    def __init__(self):
+        self.names = []
+
+    def on_start(self, happening):
+        self.names.append(happening.data["dispatcher"].py_func.__qualname__)
+
+    def on_end(self, happening):
+        pass
+
+    def __enter__(self):
+        event.register("numba:compile", self)
+        return self
+
+    def __exit__(self, *exc):
+        event.unregister("numba:compile", self)
+
+
+def test_a_second_structure_of_a_model_compiles_none_of_its_kernels_again(
+    capsule_model, empty_kernel_cache
+):
+    support = SupportPolygonGuard(capsule_model)
+    one_guard = train_system(capsule_model, flow_guards=(support,))
+    two_guards = train_system(capsule_model, flow_guards=(support, DeterminantGuard(0.03)))
+    with Compiled() as first:
+        warm_up(one_guard, flow=False)
+    with Compiled() as second:
+        warm_up(two_guards, flow=False)
+    assert MODEL_KERNELS & set(first.names) >= {
+        "matrices_with_derivative_kernel",
+        "support_points_kernel",
+        "center_of_gravity_kernel",
+    }
+    assert "predict_serial" in second.names  # a module of its own: its glue compiled
+    assert MODEL_KERNELS & set(second.names) == set()
+
+
+def test_the_flow_compiles_none_of_the_closed_loops_kernels_again(
+    capsule_model, empty_kernel_cache
+):
+    centre = LinearMotion(np.array([0.6, 0.02]), np.array([-0.05, 0.0]))
+    obstacle = ObstacleClearanceGuard(capsule_model, centre, 0.05, name="obstacle reached")
+    system = train_system(capsule_model, stop_guards=[obstacle])
+    flow = compiled_flow(system)
+    assert flow is not None
+    with Compiled() as predicting:
+        warm_up(system, flow=False)
+    with Compiled() as flowing:
+        flow.warm_up()
+    assert {"closed_loop_rate", "_evaluate", "_cost"} <= set(predicting.names)
+    assert "flow_rk45" in flowing.names
+    assert {"closed_loop_rate", "_evaluate", "_cost"} & set(flowing.names) == set()
+    assert MODEL_KERNELS & set(flowing.names) == set()
