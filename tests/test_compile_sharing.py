@@ -53,38 +53,34 @@ class Compiled(event.Listener):
         event.unregister("numba:compile", self)
 
 
-def test_a_second_structure_of_a_model_compiles_none_of_its_kernels_again(
+def test_the_flow_and_a_second_structure_compile_none_of_what_is_compiled_already(
     capsule_model, empty_kernel_cache
 ):
+    """One empty cache for both (each glue compiles for tens of seconds): the flow after
+    the closed loop's prediction, then another structure of the same model."""
     support = SupportPolygonGuard(capsule_model)
-    one_guard = train_system(capsule_model, flow_guards=(support,))
-    two_guards = train_system(capsule_model, flow_guards=(support, DeterminantGuard(0.03)))
-    with Compiled() as first:
+    centre = LinearMotion(np.array([0.6, 0.02]), np.array([-0.05, 0.0]))
+    obstacle = ObstacleClearanceGuard(capsule_model, centre, 0.05, name="obstacle reached")
+    one_guard = train_system(capsule_model, flow_guards=(support,), stop_guards=[obstacle])
+    two_guards = train_system(
+        capsule_model, flow_guards=(support, DeterminantGuard(0.03)), stop_guards=[obstacle]
+    )
+    flow = compiled_flow(one_guard)
+    assert flow is not None
+    with Compiled() as predicting:
         warm_up(one_guard, flow=False)
+    with Compiled() as flowing:
+        flow.warm_up()
     with Compiled() as second:
         warm_up(two_guards, flow=False)
-    assert MODEL_KERNELS & set(first.names) >= {
+    closed_loop = {"closed_loop_rate", "_evaluate", "_cost"}
+    assert closed_loop <= set(predicting.names)
+    assert MODEL_KERNELS & set(predicting.names) >= {
         "matrices_with_derivative_kernel",
         "support_points_kernel",
         "center_of_gravity_kernel",
     }
+    assert "flow_rk45" in flowing.names
+    assert (closed_loop | MODEL_KERNELS) & set(flowing.names) == set()
     assert "predict_serial" in second.names  # a module of its own: its glue compiled
     assert MODEL_KERNELS & set(second.names) == set()
-
-
-def test_the_flow_compiles_none_of_the_closed_loops_kernels_again(
-    capsule_model, empty_kernel_cache
-):
-    centre = LinearMotion(np.array([0.6, 0.02]), np.array([-0.05, 0.0]))
-    obstacle = ObstacleClearanceGuard(capsule_model, centre, 0.05, name="obstacle reached")
-    system = train_system(capsule_model, stop_guards=[obstacle])
-    flow = compiled_flow(system)
-    assert flow is not None
-    with Compiled() as predicting:
-        warm_up(system, flow=False)
-    with Compiled() as flowing:
-        flow.warm_up()
-    assert {"closed_loop_rate", "_evaluate", "_cost"} <= set(predicting.names)
-    assert "flow_rk45" in flowing.names
-    assert {"closed_loop_rate", "_evaluate", "_cost"} & set(flowing.names) == set()
-    assert MODEL_KERNELS & set(flowing.names) == set()
