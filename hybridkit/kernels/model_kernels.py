@@ -32,17 +32,18 @@ from numba import njit
 '''
 
 
-_MODULES: dict[str, ModuleType] = {}
+_MODULES: dict[tuple[str, str], ModuleType] = {}
 
 
 def generated_kernel_module(name: str, key: str, kernel_source: str) -> ModuleType:
     """The module of the generated kernels ``kernel_source`` (of the model or expression
-    ``name`` whose text has ``key``), once per key and process (the module's own key
+    ``name`` whose text has ``key``), once per name, key and process (the module's own key
     hashes the whole text: 76 us a call unmemoised for the snake's model)."""
-    module = _MODULES.get(key)
+    memo = (name, key)  # a model's key and an expression's hash different texts
+    module = _MODULES.get(memo)
     if module is None:
         source = _HEADER.format(name=name) + jitted(kernel_source)
-        module = _MODULES[key] = load_kernel_module(source, {})
+        module = _MODULES[memo] = load_kernel_module(source, {})
     return module
 
 
