@@ -8,8 +8,8 @@ import warnings
 
 import numpy as np
 import pytest
+from compile_events import CompileEvents
 from models import TRAIN_START, train_space, train_system
-from numba.core import event
 
 import hybridkit.backend as backend
 from hybridkit import (
@@ -41,19 +41,6 @@ def empty_kernel_cache(tmp_path, monkeypatch):
     yield
     for compilation in backend._BACKGROUND:
         compilation.cancel()
-
-
-class CompileEvents(event.Listener):
-    """The functions numba compiles (a load from its cache is no compile)."""
-
-    def __init__(self):
-        self.names = []
-
-    def on_start(self, happening):
-        self.names.append(happening.data["dispatcher"].py_func.__qualname__)
-
-    def on_end(self, happening):
-        pass
 
 
 class SwitchAfter:
@@ -89,12 +76,8 @@ def test_a_run_goes_on_numpy_while_its_kernels_compile_then_switches(
     assert not runs_compiled(system)  # numpy while the other process compiles
     scheduler = SwitchAfter(ExhaustiveScheduler(settings), compilation, at=3)
     system, run = train_run(train_model, scheduler)
-    compiles = CompileEvents()
-    event.register("numba:compile", compiles)
-    try:
+    with CompileEvents() as compiles:
         result = run()
-    finally:
-        event.unregister("numba:compile", compiles)
     assert compilation.error is None
     assert compiles.names == []  # this process loaded what the other one compiled
     # numpy first (the other process had not started compiling at t = 0), compiled from

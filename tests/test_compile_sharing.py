@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from compile_events import CompileEvents
 from models import train_system
-from numba.core import event
 
 from hybridkit import (
     DeterminantGuard,
@@ -33,26 +33,6 @@ def empty_kernel_cache(tmp_path, monkeypatch):
     monkeypatch.setattr(model_kernels, "_MODULES", {})
 
 
-class Compiled(event.Listener):
-    """The functions numba compiles while it listens (a load from its cache is none)."""
-
-    def __init__(self):
-        self.names = []
-
-    def on_start(self, happening):
-        self.names.append(happening.data["dispatcher"].py_func.__qualname__)
-
-    def on_end(self, happening):
-        pass
-
-    def __enter__(self):
-        event.register("numba:compile", self)
-        return self
-
-    def __exit__(self, *exc):
-        event.unregister("numba:compile", self)
-
-
 def test_the_flow_and_a_second_structure_compile_none_of_what_is_compiled_already(
     capsule_model, empty_kernel_cache
 ):
@@ -67,11 +47,11 @@ def test_the_flow_and_a_second_structure_compile_none_of_what_is_compiled_alread
     )
     flow = compiled_flow(one_guard)
     assert flow is not None
-    with Compiled() as predicting:
+    with CompileEvents() as predicting:
         warm_up(one_guard, flow=False)
-    with Compiled() as flowing:
+    with CompileEvents() as flowing:
         flow.warm_up()
-    with Compiled() as second:
+    with CompileEvents() as second:
         warm_up(two_guards, flow=False)
     closed_loop = {"closed_loop_rate", "_evaluate", "_cost"}
     assert closed_loop <= set(predicting.names)
