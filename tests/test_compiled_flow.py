@@ -14,6 +14,7 @@ from models import TRAIN_START, train_space, train_system
 import hybridkit.running.simulation as simulation
 from hybridkit import (
     DeterminantGuard,
+    ExpressionCost,
     FixedScheduler,
     FlowGuard,
     LinearMotion,
@@ -22,6 +23,7 @@ from hybridkit import (
     simulate,
 )
 from hybridkit.kernels.flow import CompiledFlow, compiled_flow
+from hybridkit.kernels.plan import kernel_plan
 from hybridkit.running.live_parameters import LiveParameters
 
 SETTINGS = SimulationSettings(duration=12.0, dt=0.1, switch_period=1.0)
@@ -158,3 +160,19 @@ def test_the_stop_guards_are_laid_out_once_per_system_and_forgotten_with_it(caps
     del system, other, first
     gc.collect()
     assert not planned & set(planning._STOP_LAYOUTS)  # a sweep's systems do not pile up
+
+
+def test_the_flow_reads_the_costs_parameters_and_no_flow_guards(capsule_model):
+    """The flow shares the closed loop's plan, whose parameter vector holds the cost's
+    parameters first and a flow guard's after them: a measured obstacle the flow guard
+    reads leaves the flow compiled, which reads only the cost's scripted one."""
+    measured = LiveParameters("obstacle", 2, max_age=1.0, clock=lambda: 0.0)
+    measured.push([0.6, 0.02], stamp=0.0)
+    guard = ObstacleClearanceGuard(capsule_model, measured, 0.05, name="measured obstacle")
+    system = train_system(capsule_model, flow_guards=(guard,), stop_guards=[DeterminantGuard(0.1)])
+    plan = kernel_plan(system, system.cost)
+    (cost_obstacle,) = [t.parameters for t in system.cost.terms if isinstance(t, ExpressionCost)]
+    assert plan.parameter_sources == (cost_obstacle, measured)
+    assert plan.parameter_count == 4
+    assert plan.cost_parameters() == ((cost_obstacle,), 2)
+    assert compiled_flow(system) is not None

@@ -87,16 +87,6 @@ def _linear(sources: Sequence[ParameterValues | None], count: int) -> FloatArray
     return table if offset == count else None
 
 
-def _cost_parameters(plan: KernelPlan) -> tuple[tuple[ParameterValues | None, ...], int]:
-    """The sources and count of the cost terms' parameters: the first of the plan's
-    parameter vector (the flow guards' come after them, and the flow reads none)."""
-    reading = [
-        term for term in plan.costs if term.form.expression is not None or term.parameter_count
-    ]
-    count = sum(term.parameter_count for term in reading)
-    return plan.parameter_sources[: len(reading)], count
-
-
 class CompiledFlow:
     """``system``'s flow in one mode, integrated by the glue's ``flow_rk45``; build it
     with [`compiled_flow`][hybridkit.kernels.flow.compiled_flow]."""
@@ -207,7 +197,7 @@ def compiled_flow(system: HybridSystem) -> CompiledFlow | None:
     plan = kernel_plan(system, system.cost)
     if plan.stops is None:
         return None
-    parameters = _linear(*_cost_parameters(plan))
+    parameters = _linear(*plan.cost_parameters())
     stop_parameters = _linear(plan.stop_sources, plan.stop_parameter_count)
     if parameters is None or stop_parameters is None:
         return None

@@ -123,6 +123,14 @@ class KernelPlan:
                 offset += values.size
         return result
 
+    def cost_parameters(self) -> tuple[tuple[ParameterValues | None, ...], int]:
+        """The cost terms' parameter sources and how many parameters they read: the
+        first of ``parameter_sources`` and of the parameter vector (laid out before the
+        flow guards')."""
+        reading = [term for term in self.costs if reads_parameters(term.form)]
+        count = sum(term.parameter_count for term in reading)
+        return self.parameter_sources[: len(reading)], count
+
     def kernels(self) -> list[Callable[..., Any]]:
         """Every kernel function the plan calls (terms' and the controller's)."""
         planned = (*self.costs, *self.guards, *(self.stops or ()))
@@ -211,6 +219,12 @@ def _stop_layout(system: HybridSystem) -> _StopLayout:
     return layout
 
 
+def reads_parameters(form: CompiledTerm) -> bool:
+    """Whether a term takes a slice of the plan's parameter vector and a place in its
+    ``parameter_sources`` (an expression always, a kernel when it declares parameters)."""
+    return form.expression is not None or bool(form.parameter_count)
+
+
 class _Layout:
     """Terms laid out one after another over one constants vector and one parameter
     vector."""
@@ -224,7 +238,7 @@ class _Layout:
         term = PlannedTerm(form, self.offset, self.parameter_offset)
         self.parts.append(form.constants)
         self.offset += term.size
-        if form.expression is not None or form.parameter_count:
+        if reads_parameters(form):
             self.sources.append(form.parameters)
             self.parameter_offset += term.parameter_count
         return term
