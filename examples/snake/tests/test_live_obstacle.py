@@ -178,20 +178,26 @@ def test_the_loop_avoids_the_obstacle_as_measured():
     stream_time = relative @ velocity / (velocity @ velocity)
     off_line = relative - np.outer(stream_time, velocity)
     assert np.abs(off_line).max() < 1e-6  # NatNet sends float32: 0.6 m to 6e-8 m
-    # until the loop's first cycle the stream holds the script's start (stream time 0):
-    # at most the first sample can have read it; every later one reads ahead of the run
-    # (held: within float32's resolution of the start, 3e-8 m at 7 mm/s, about 4 us)
+    # until the loop's first cycle the stream holds the script's start (stream time 0);
+    # the samples that read it are the run's first ones, however many cycles the
+    # stream's thread took to send its next frame (a loaded machine holds it back: a
+    # clean-clone two-worker run saw more than one such sample); once the stream has
+    # moved, every sample reads ahead of the run (held: within float32's resolution of
+    # the start, 3e-8 m at 7 mm/s, about 4 us)
     held = np.abs(stream_time) < 1e-4
-    assert not held[1:].any()
+    moved = int(np.argmin(held))  # the first sample past the start
+    assert not held[moved:].any()
     lag = stream_time - run.result.times
-    assert lag[~held].min() > 0.0
+    assert lag[moved:].min() > 0.0
     # the stream's clock runs at the run's (slope 1), a constant offset apart, give or
     # take a frame (8 ms) and a cycle (10 ms) for most samples: on a loaded machine the
     # stream's threads can be held back for a while (0.21 s, then 0.78 s, seen in
     # clean-clone two-worker runs), so the bound is on the median, not the largest
-    slope, offset = np.polyfit(run.result.times, stream_time, 1)
+    times = run.result.times[moved:]
+    stream_time = stream_time[moved:]
+    slope, offset = np.polyfit(times, stream_time, 1)
     assert slope == pytest.approx(1.0, abs=0.05)
-    assert np.median(np.abs(stream_time - (slope * run.result.times + offset))) < 0.05
+    assert np.median(np.abs(stream_time - (slope * times + offset))) < 0.05
     assert np.ptp(stream_time) > 3.0  # it moved, as the script moves it, over the run
     assert len(run.result.decisions) >= 2  # optimal switching, with the measured obstacle
 
