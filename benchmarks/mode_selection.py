@@ -12,6 +12,8 @@ Sections:
 - ``planned``: the planned strategy's decision (``planned_ms``, issue 23) on the states
   of a run, with and without its guards and with a two-interval lookahead, against the
   exhaustive search;
+- ``bound_reach``: how much of an exact decision branch and bound can save (counted:
+  evaluations a bound would skip, for the pruned search's incumbent and for an oracle);
 - ``control_step_us``: one evaluation of eq. (5) with the eq. (9) gradient (``us``,
   numpy) and the compiled closed loop (``compiled_us``);
 - ``scenario_realtime_factor``: simulated seconds per wall second of the default paper
@@ -51,7 +53,7 @@ from hybridkit_snake.robot import SnakeRobot
 from report import row_text
 
 from hybridkit import CompilationCache, DecisionContext, PrunedExactScheduler
-from hybridkit.backend import closed_loop
+from hybridkit.backend import closed_loop, predict_batch
 
 SCENARIO = "paper-original"
 """The bundled scenario measured: the paper's controller (``--scenario paper`` measures
@@ -132,6 +134,60 @@ def decision(links: int, decisions: int) -> dict[str, object]:
         "numpy_ms": numpy_ms,
         "speedup": numpy_ms / compiled_ms,
         "agreement": same / len(indices),
+    }
+
+
+def bound_reach(links: int, decisions: int) -> dict[str, object]:
+    """How much of a decision's work branch and bound can save, counted, not timed: on
+    the decision states of a run, every feasible candidate's trapezoidal integral of
+    ``V`` sample by sample (the numpy path with trajectories), and the first sample at
+    which it passes a bound, for two bounds: the incumbent the pruned search predicts
+    first (the current mode's integral, where feasible) and an oracle (the decision's
+    own least cost, the tightest bound any incumbent can give). ``saved_*``: the share
+    of the feasible candidates' evaluations of eqs. (2) and (5) that stopping there
+    saves (a candidate cut at sample ``j`` of ``J`` ran ``4 j + 1`` of ``4 J + 1``);
+    ``cut_at_*``: the median over the cut candidates of ``j / J``."""
+    experiment = build_experiment(scenario(links, 2.0 * decisions, "pruned"))
+    exact = PrunedExactScheduler(experiment.scheduler("optimal").settings)
+    run = run_experiment(experiment, "optimal")
+    numpy_system = dataclasses.replace(experiment.system, backend="numpy")
+    indices = np.searchsorted(run.result.times, [d.time for d in run.result.decisions])
+    counts = {"incumbent": [0, 0], "oracle": [0, 0]}  # evaluations run, of all
+    cuts: dict[str, list[float]] = {"incumbent": [], "oracle": []}
+    largest_error = 0.0
+    for record, index in zip(run.result.decisions, indices, strict=True):
+        mode = experiment.robot.modes.mode(record.from_mode)
+        context = DecisionContext(run.result.q[index], record.time, mode, mode)
+        found = exact.decide(experiment.system, context, np.random.default_rng(0))
+        feasible = sorted(found.costs, key=lambda m: m.number)
+        predictions = predict_batch(
+            numpy_system, context.q, context.t, feasible, exact.settings,
+            keep_trajectories=True, source=mode,
+        )  # fmt: skip
+        bounds = {"incumbent": found.costs.get(mode, np.inf), "oracle": min(found.costs.values())}
+        for prediction in predictions:
+            steps = np.diff(prediction.times)
+            partial = np.concatenate(
+                [[0.0], np.cumsum(0.5 * steps * (prediction.costs[1:] + prediction.costs[:-1]))]
+            )
+            largest_error = max(largest_error, abs(partial[-1] - found.costs[prediction.mode]))
+            samples = steps.size
+            for name, bound in bounds.items():
+                passed = np.flatnonzero(partial > bound)
+                cut = int(passed[0]) if passed.size else samples
+                counts[name][0] += 4 * cut + 1
+                counts[name][1] += 4 * samples + 1
+                if passed.size:
+                    cuts[name].append(cut / samples)
+    return {
+        "links": links,
+        **{f"saved_{name}": 1.0 - ran / every for name, (ran, every) in counts.items()},
+        **{
+            f"cut_at_{name}": statistics.median(found) if found else None
+            for name, found in cuts.items()
+        },
+        "cut_candidates_oracle": len(cuts["oracle"]),
+        "integral_error": largest_error,  # against the decision's own costs
     }
 
 
@@ -342,6 +398,7 @@ SECTIONS = {
         n, arguments.decisions, arguments.changes, arguments.descents
     ),
     "control_step_us": lambda n, arguments: control_step(n),
+    "bound_reach": lambda n, arguments: bound_reach(n, arguments.decisions),
 }
 """Each row of the report by section: what one size measures."""
 
@@ -394,6 +451,7 @@ def main() -> None:
         "planned": arguments.planned_links,
         "local_search": arguments.local_links,
         "control_step_us": (6, 10, 20, 30),
+        "bound_reach": (6, 10),
     }
     report: dict[str, object] = {
         section: [in_own_process(section, n, arguments) for n in sizes[section]]
