@@ -35,6 +35,12 @@ from sympy.printing.pycode import PythonCodePrinter
 
 Flavour = Literal["scalar", "batch", "kernel"]
 
+_ORDER = {"order": "none"}
+"""Every printer writes a sum's terms and a product's factors in sympy's own canonical
+order (``expr.args``: deterministic, from ``Basic.compare``) instead of sorting them for
+reading (``as_ordered_terms``), which took a third of a cold derivation's printing
+(the six-link snake's cold derivation 1.47 -> 1.01 s, paired)."""
+
 
 class _ScalarPrinter(PythonCodePrinter):  # type: ignore[misc]
     def _print_Float(self, expr: sp.Float) -> str:
@@ -162,9 +168,13 @@ def eliminate_common_subexpressions(
             zip(symbols, [sp.Symbol(f"{name}_{i}") for i in range(len(symbols))], strict=True)
         )
     keys = [(k, index) for k, out in enumerate(outputs) for index in out.entries]
-    expressions = [outputs[k].entries[index].xreplace(renaming) for k, index in keys]
+    expressions = [outputs[k].entries[index] for k, index in keys]
     replacements, reduced = sp.cse(expressions, symbols=sp.numbered_symbols("_c"))
-    return keys, replacements, reduced
+    # renamed after the elimination, whose results are shallow: ``xreplace`` rebuilds a
+    # tree without sharing its repeated subtrees, which on the outputs themselves (a
+    # kinematic chain's) was a quarter of a cold derivation at n = 20
+    renamed = [(symbol, expr.xreplace(renaming)) for symbol, expr in replacements]
+    return keys, renamed, [expr.xreplace(renaming) for expr in reduced]
 
 
 def generate_c_function(
@@ -185,7 +195,7 @@ def generate_c_function(
     keys, replacements, reduced = eliminate_common_subexpressions(
         arguments, [out for _, out in outputs]
     )
-    printer = _CPrinter()
+    printer = _CPrinter(_ORDER)
     used = _used_symbols(replacements, reduced)
     parameters = [f"const double {name}[{max(len(symbols), 1)}]" for name, symbols in arguments]
     returned = outputs[0][0] if returns_first_scalar else None
@@ -256,9 +266,9 @@ def _print_function(
     if flavour == "kernel":
         return _print_kernel(function_name, arguments, outputs, keys, replacements, reduced)
     printer = (
-        _ScalarPrinter({"fully_qualified_modules": True})
+        _ScalarPrinter({"fully_qualified_modules": True, **_ORDER})
         if flavour == "scalar"
-        else _BatchPrinter()
+        else _BatchPrinter(_ORDER)
     )
     lines = [f"def {function_name}({', '.join(name for name, _ in arguments)}):"]
     for name, symbols in arguments:
@@ -306,7 +316,7 @@ def _print_kernel(
 
     Only the argument entries the expressions use are read, so numba sees no dead loads.
     """
-    printer = _KernelPrinter({"fully_qualified_modules": True})
+    printer = _KernelPrinter({"fully_qualified_modules": True, **_ORDER})
     arrays = [k for k, out in enumerate(outputs) if out.shape != ()]
     parameters = [name for name, _ in arguments] + [f"_out{k}" for k in arrays]
     lines = [f"def {function_name}({', '.join(parameters)}):"]

@@ -48,10 +48,16 @@ def jacobian(expressions: Sequence[sp.Expr], symbols: Sequence[sp.Symbol]) -> li
             derivative = sp.sympify(converted.diff(variable))
             if derivative.has(sp.Derivative, sp.Subs):
                 derivative = sp.diff(expression, symbol)
-            else:
-                derivative = derivative.xreplace(
-                    {s: originals[str(s)] for s in derivative.free_symbols if str(s) in originals}
-                )
+            else:  # only the symbols that came back different (with assumptions lost):
+                # ``xreplace`` rebuilds the whole tree, a seventh of a cold derivation
+                # at n = 20 when every symbol came back equal
+                lost = {
+                    s: originals[str(s)]
+                    for s in derivative.free_symbols
+                    if str(s) in originals and originals[str(s)] != s
+                }
+                if lost:
+                    derivative = derivative.xreplace(lost)
             row.append(derivative)
         result.append(row)
     return result

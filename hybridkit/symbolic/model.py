@@ -169,10 +169,14 @@ class KinematicModel:
             )
             coefficients: list[sp.Expr] = [sp.Integer(0)] * len(self.q)
         else:
-            p = sp.Matrix([sp.sympify(x) for x in point])
-            n = sp.Matrix([sp.sympify(x) for x in direction])
-            row = n.T * p.jacobian(sp.Matrix(self.q))
-            coefficients = list(row)
+            n = [sp.sympify(x) for x in direction]
+            # dp/dq by the code generator's differentiation (symengine where installed:
+            # sympy's Matrix.jacobian was an eighth of a cold derivation at n = 20)
+            dp = jacobian([sp.sympify(x) for x in point], self.q)
+            coefficients = [
+                sp.Add(*(n_k * dp_k[j] for n_k, dp_k in zip(n, dp, strict=True)))
+                for j in range(len(self.q))
+            ]
         self.add_pfaffian_constraint(name, coefficients, support_points)
 
     def add_body(self, name: str, center_of_gravity: Sequence[sp.Expr], mass: float = 1.0) -> None:
@@ -442,24 +446,31 @@ class KinematicModel:
         )
 
     def declaration_text(self) -> str:
-        """A canonical text of the whole declaration: the compilation cache key's input."""
+        """A canonical text of the whole declaration: the compilation cache key's input.
+
+        Sums and products are written in sympy's canonical order of their arguments
+        (``order="none"``: deterministic, from ``Basic.compare``), not sorted again for
+        reading, which took most of the text's time (at n = 20, 9 s of a cold
+        derivation's 54 s under the profiler)."""
+
+        def srepr(expression: object) -> str:
+            return str(sp.srepr(expression, order="none"))
+
         parts = [
             f"name={self.name}",
-            f"w={sp.srepr(self.w)}",
-            f"phi={sp.srepr(self.phi)}",
+            f"w={srepr(self.w)}",
+            f"phi={srepr(self.phi)}",
         ]
         for c in self.constraints:
-            parts.append(
-                f"constraint {c.name}: {sp.srepr(c.coefficients)} {sp.srepr(c.support_points)}"
-            )
+            parts.append(f"constraint {c.name}: {srepr(c.coefficients)} {srepr(c.support_points)}")
         for b in self.bodies:
-            parts.append(f"body {b.name}: {sp.srepr(b.center_of_gravity)} {b.mass!r}")
+            parts.append(f"body {b.name}: {srepr(b.center_of_gravity)} {b.mass!r}")
         for name, p in self.points.items():
-            parts.append(f"point {name}: {sp.srepr(p)}")
+            parts.append(f"point {name}: {srepr(p)}")
         for capsule in self.collision_bodies:
             parts.append(
-                f"collision body {capsule.name}: {sp.srepr(capsule.start)} "
-                f"{sp.srepr(capsule.end)} {capsule.radius!r}"
+                f"collision body {capsule.name}: {srepr(capsule.start)} "
+                f"{srepr(capsule.end)} {capsule.radius!r}"
                 + (
                     ""
                     if capsule.shape == "capsule" and capsule.paired
