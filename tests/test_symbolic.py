@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import hashlib
+import os
 import pickle
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -382,3 +387,31 @@ def test_symengine_derivatives_are_sympys():
     finally:
         builtins.__import__ = real_import
     assert plain == [[sp.diff(expressions[0], s) for s in (x, y, z)]]
+
+
+HASH_SEED_PROBE = """
+import hashlib, sys
+sys.path.insert(0, sys.argv[1])
+from models import trailer_train
+from hybridkit import CompilationCache
+model = trailer_train(collision_radius=0.04).compile(CompilationCache(None))
+print(model.key, hashlib.sha256(model.source.encode()).hexdigest())
+"""
+
+
+def test_the_cache_key_and_the_generated_source_do_not_depend_on_the_hash_seed():
+    """Sums are printed in sympy's own order of their arguments (``order="none"``), in
+    the code and in the declaration text the cache key hashes: that order must be
+    sympy's canonical one, not a set's. Two processes with other hash seeds derive the
+    same module under the same key, and this process's is the same too."""
+    tests = str(Path(__file__).parent)
+    found = set()
+    for seed in ("1", "2"):
+        environment = {**os.environ, "PYTHONHASHSEED": seed}
+        command = [sys.executable, "-c", HASH_SEED_PROBE, tests]
+        result = subprocess.run(command, env=environment, capture_output=True, text=True)
+        assert result.returncode == 0, result.stderr
+        found.add(tuple(result.stdout.split()))
+    model = trailer_train(collision_radius=0.04).compile(memory_cache())
+    digest = hashlib.sha256(model.source.encode()).hexdigest()
+    assert found == {(model.key, digest)}
