@@ -38,8 +38,8 @@ Flavour = Literal["scalar", "batch", "kernel"]
 _ORDER = {"order": "none"}
 """Every printer writes a sum's terms and a product's factors in sympy's own canonical
 order (``expr.args``: deterministic, from ``Basic.compare``) instead of sorting them for
-reading (``as_ordered_terms``), which took a third of a cold derivation's printing
-(the six-link snake's cold derivation 1.47 -> 1.01 s, paired)."""
+reading (``as_ordered_terms``): the six-link snake's cold derivation 1.47 -> 1.01 s
+with this alone (paired, one process)."""
 
 
 class _ScalarPrinter(PythonCodePrinter):  # type: ignore[misc]

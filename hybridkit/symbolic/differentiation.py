@@ -3,7 +3,8 @@
 sympy stays the declaration language; only the differentiation is handed over. On the
 snake's declarations symengine's ``diff`` is 20-50x faster than sympy's, including the
 conversion both ways (``benchmarks/symbolic_derivation.py``), and differentiation is
-about half of a cold 20-link derivation. Its results are converted back to sympy, and
+about a third of a cold 20-link derivation (profiled). The declaration's no-slip rows
+are differentiated here too. symengine's results are converted back to sympy, and
 any entry symengine cannot differentiate (one holding an unevaluated derivative) is
 differentiated by sympy instead, so the answer is sympy's whatever is installed (a test
 holds the two to equal values). Common-subexpression elimination stays with
