@@ -146,8 +146,8 @@ def bound_reach(links: int, decisions: int) -> dict[str, object]:
     search would take its first survivor's, so this undercounts those decisions) and an
     oracle (the decision's own least cost, the tightest bound any incumbent can give).
     ``saved_*``: the share of the feasible candidates' evaluations of eqs. (2) and (5)
-    that stopping there saves (a candidate cut at sample ``j`` of ``J`` ran ``4 j + 1`` of ``4 J + 1``);
-    ``cut_at_*``: the median over the cut candidates of ``j / J``."""
+    that stopping there saves (a candidate cut at sample ``j`` of ``J`` ran ``4 j + 1``
+    of ``4 J + 1``); ``cut_at_*``: the median over the cut candidates of ``j / J``."""
     experiment = build_experiment(scenario(links, 2.0 * decisions, "pruned"))
     exact = PrunedExactScheduler(experiment.scheduler("optimal").settings)
     run = run_experiment(experiment, "optimal")
