@@ -113,6 +113,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("records", ("records",)),
     ("running", ("running",)),
     ("ROS 2 (extra ros)", ("ros",)),
+    ("the hybridkit command", ("command", "__main__")),
 )  # fmt: skip
 """hybridkit's layers, bottom first; a name is a module or a package (all it holds)."""
 

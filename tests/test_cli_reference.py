@@ -9,18 +9,37 @@ import pytest
 from hybridkit_rover.cli import parser as rover_parser
 from hybridkit_snake.cli import parser as snake_parser
 
+from hybridkit.command import parser as hybridkit_parser
+
 PAGE = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text()
 
 
+def leaf_commands(parser, path=()):
+    """``(path, parser)`` of every command that has no subcommands (``cache prune``)."""
+    nested = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not nested:
+        yield path, parser
+    for action in nested:
+        for name, command in action.choices.items():
+            yield from leaf_commands(command, (*path, name))
+
+
 @pytest.mark.parametrize(
-    ("program", "parser"), [("hybridkit-snake", snake_parser), ("hybridkit-rover", rover_parser)]
+    ("program", "parser"),
+    [
+        ("hybridkit-snake", snake_parser),
+        ("hybridkit-rover", rover_parser),
+        ("hybridkit", hybridkit_parser),
+    ],
 )
 def test_every_command_and_option_is_documented(program, parser):
     assert f"## `{program}`" in PAGE
     section = PAGE.split(f"## `{program}`")[1].split("\n## ")[0]
-    commands = next(a for a in parser()._actions if isinstance(a, argparse._SubParsersAction))
     missing = []
-    for name, command in commands.choices.items():
+    commands = list(leaf_commands(parser()))
+    assert len(commands) >= 2
+    for path, command in commands:
+        name = " ".join(path)
         if f"| `{name}" not in section:
             missing.append(name)
         for action in command._actions:
@@ -39,7 +58,9 @@ def every_action(parser, path=()):
             yield path, action
 
 
-@pytest.mark.parametrize("parser", [snake_parser, rover_parser], ids=["snake", "rover"])
+@pytest.mark.parametrize(
+    "parser", [snake_parser, rover_parser, hybridkit_parser], ids=["snake", "rover", "hybridkit"]
+)
 def test_every_option_and_positional_has_help_and_shows_its_default(parser):
     built = parser()
     silent = [
@@ -61,6 +82,7 @@ def test_every_option_and_positional_has_help_and_shows_its_default(parser):
     [
         ("hybridkit_snake.cli", "hybridkit-snake", True),
         ("hybridkit_rover.cli", "hybridkit-rover", True),
+        ("hybridkit.command", "hybridkit", False),
     ],
 )
 def test_version_names_the_program_and_hybridkit(main, program, core, capsys):
@@ -71,6 +93,5 @@ def test_version_names_the_program_and_hybridkit(main, program, core, capsys):
         importlib.import_module(main).main(["--version"])
     assert done.value.code == 0
     out = capsys.readouterr().out.strip()
-    assert (
-        out == f"{program} {metadata.version(program)} (hybridkit {metadata.version('hybridkit')})"
-    )
+    core_version = f" (hybridkit {metadata.version('hybridkit')})" if core else ""
+    assert out == f"{program} {metadata.version(program)}{core_version}"

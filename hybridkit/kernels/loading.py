@@ -30,7 +30,7 @@ from typing import Any
 
 from hybridkit.errors import CacheIntegrityWarning
 from hybridkit.kernels.compile import compiled, sources_fingerprint
-from hybridkit.symbolic.cache import default_cache_directory
+from hybridkit.symbolic.cache import default_cache_directory, mark_used
 from hybridkit.validation import user_stacklevel
 
 _LOADED: dict[str, ModuleType] = {}
@@ -67,6 +67,7 @@ def _written(directory: Path, key: str, source: str) -> Path:
     except (OSError, UnicodeDecodeError):
         existing = ""
     if existing == source:
+        mark_used(path)
         return path
     if existing is not None:
         warnings.warn(

@@ -74,6 +74,31 @@ def default_cache_directory() -> Path:
     return Path.home() / ".cache" / "hybridkit"
 
 
+USED_FOLDER = "used"
+"""The folder, beside a cache file, of its usage mark: an empty file of the same name
+whose modification time is the file's last load."""
+
+
+def mark_used(path: Path) -> None:
+    """Record that the cache file ``path`` was just loaded from disk: the modification
+    time of its usage mark (``used/<name>`` beside it) is set to now. The file itself is
+    not touched (numba and Python check their compiled code against its modification
+    time), and a mark is not a file's access time, which reading it for any other reason
+    (a search, a backup) sets too. Best effort: a read-only cache is not an error.
+    [`hybridkit.kernels.cache_files`][hybridkit.kernels.cache_files] prunes by it."""
+    mark = path.parent / USED_FOLDER / path.name
+    try:
+        os.utime(mark)
+    except FileNotFoundError:
+        try:
+            mark.parent.mkdir(exist_ok=True)
+            mark.touch()
+        except OSError:
+            return
+    except OSError:
+        return
+
+
 @dataclass(frozen=True)
 class KnownRecipe:
     """A recipe found in the cache: its record, the module key and the module source."""
@@ -127,6 +152,7 @@ class CompilationCache:
         if first != CHECKSUM_PREFIX + module_checksum(key, source):
             self._damaged(path, "its content does not match its checksum")
             return None
+        mark_used(path)
         self._memory[key] = source
         return source
 
@@ -173,6 +199,8 @@ class CompilationCache:
             return None
         if self.get(str(record.get("key"))) is None:
             return None
+        if path is not None and name not in self._recipes:
+            mark_used(path)
         self._recipes[name] = text
         return record
 
