@@ -64,3 +64,28 @@ def test_the_flow_and_a_second_structure_compile_none_of_what_is_compiled_alread
     assert (closed_loop | MODEL_KERNELS) & set(flowing.names) == set()
     assert "predict_serial" in second.names  # a module of its own: its glue compiled
     assert MODEL_KERNELS & set(second.names) == set()
+
+
+def test_a_model_kernel_writes_only_the_entries_that_can_be_non_zero(capsule_model):
+    """The model's kernels leave the structural zeros of their outputs as they are (the
+    glue's arrays are zeroed once and written only by them): marked with NaN, those
+    entries stay NaN, are zero in the numpy functions at every state, and the others
+    equal the numpy functions'."""
+    module = model_kernels.model_kernel_module(capsule_model)
+    rng = np.random.default_rng(3)
+    states = [rng.uniform(-0.6, 0.6, capsule_model.n_q) for _ in range(5)]
+    untouched_somewhere = 0
+    for name in KERNEL_FUNCTIONS:
+        reference = [getattr(capsule_model.unchecked, name)(q) for q in states]
+        reference = [(r,) if isinstance(r, np.ndarray) else tuple(r) for r in reference]
+        outputs = [np.full(r.shape, np.nan) for r in reference[0]]
+        for q, expected in zip(states, reference, strict=True):
+            getattr(module, f"{name}_kernel")(q, *outputs)
+            for out, value in zip(outputs, expected, strict=True):
+                untouched = np.isnan(out)
+                np.testing.assert_allclose(
+                    out[~untouched], value[~untouched], rtol=1e-13, atol=1e-15
+                )
+                assert np.all(value[untouched] == 0.0)
+        untouched_somewhere += sum(int(np.isnan(out).sum()) for out in outputs)
+    assert untouched_somewhere > 0  # dA/dq has structural zeros: the test can tell

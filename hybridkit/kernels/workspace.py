@@ -13,7 +13,10 @@ from hybridkit.compiled.marker import kernel
 @kernel
 def evaluation_workspace(rows: int, n_w: int, n_phi: int, n_q: int) -> tuple[Any, ...]:
     """Eqs. (2) and (5) at one configuration: ``A, B, dA, At, Bt, active_rows, G, L, work,
-    Gm, unit, packed, right, scratch, column``."""
+    Gm, unit, packed, right, scratch, column``, zeroed: the model's kernels write only
+    the entries of ``A``, ``B``, ``dA`` that can be non-zero
+    ([`KERNEL_FUNCTIONS`][hybridkit.symbolic.compiled_model.KERNEL_FUNCTIONS]), and
+    nothing else writes them."""
     return (
         np.zeros((rows, n_w)),
         np.zeros((rows, n_phi)),
@@ -39,7 +42,8 @@ def guard_workspace(
 ) -> tuple[Any, ...]:
     """The flow guards' inputs and scratch
     ([`hybridkit.compiled.forms`][hybridkit.compiled.forms]): ``support, centre, ends,
-    work, indices, flags``."""
+    work, indices, flags``, zeroed (the model's kernels write only the entries of
+    ``support``, ``centre`` and ``ends`` that can be non-zero)."""
     return (
         np.zeros((max(points, 1), dimension)),
         np.zeros(dimension),

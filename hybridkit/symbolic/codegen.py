@@ -120,6 +120,7 @@ def generate_function(
     arguments: Sequence[tuple[str, Sequence[sp.Symbol]]],
     outputs: Sequence[Output],
     flavours: Sequence[Flavour] = ("scalar", "batch"),
+    kernel_zeroes_outputs: bool = True,
 ) -> dict[Flavour, str]:
     """Return the source of ``def function_name(arg, ...)`` computing ``outputs``.
 
@@ -132,6 +133,11 @@ def generate_function(
             (one entry of the argument vector each).
         outputs: What the function returns: one array, or a tuple when several.
         flavours: Which of ``"scalar"``, ``"batch"`` and ``"kernel"`` to generate.
+        kernel_zeroes_outputs: Whether the kernel zeroes its array outputs before it
+            writes their entries that can be non-zero. False writes only those: the
+            caller's arrays must hold zeros in the others (arrays zeroed once that only
+            the kernel writes). A 10-link snake's ``A``, ``B``, ``dA/dq`` are 432
+            entries, 234 of them ever non-zero; zeroing them was a third of the kernel.
     """
     keys, replacements, reduced = eliminate_common_subexpressions(arguments, outputs)
     return {
@@ -143,6 +149,7 @@ def generate_function(
             replacements,
             reduced,
             flavour,
+            kernel_zeroes_outputs,
         )
         for flavour in flavours
     }
@@ -262,9 +269,12 @@ def _print_function(
     replacements: list[tuple[sp.Symbol, sp.Expr]],
     reduced: list[sp.Expr],
     flavour: Flavour,
+    kernel_zeroes_outputs: bool = True,
 ) -> str:
     if flavour == "kernel":
-        return _print_kernel(function_name, arguments, outputs, keys, replacements, reduced)
+        return _print_kernel(
+            function_name, arguments, outputs, keys, replacements, reduced, kernel_zeroes_outputs
+        )
     printer = (
         _ScalarPrinter({"fully_qualified_modules": True, **_ORDER})
         if flavour == "scalar"
@@ -311,10 +321,13 @@ def _print_kernel(
     keys: list[tuple[int, tuple[int, ...]]],
     replacements: list[tuple[sp.Symbol, sp.Expr]],
     reduced: list[sp.Expr],
+    zeroes_outputs: bool = True,
 ) -> str:
     """``def name(args..., _out0, ...)``: array outputs written in place, scalars returned.
 
     Only the argument entries the expressions use are read, so numba sees no dead loads.
+    Unless ``zeroes_outputs`` is False, an array output is zeroed before its non-zero
+    entries are written.
     """
     printer = _KernelPrinter({"fully_qualified_modules": True, **_ORDER})
     arrays = [k for k, out in enumerate(outputs) if out.shape != ()]
@@ -333,7 +346,8 @@ def _print_kernel(
         if out.shape == ():
             returned.append(f"float({printer.doprint(by_key.get((k, ()), sp.Integer(0)))})")
             continue
-        lines.append(f"    _out{k}.fill(0.0)")
+        if zeroes_outputs:
+            lines.append(f"    _out{k}.fill(0.0)")
         for (kk, index), value in by_key.items():
             if kk == k:
                 subscript = ", ".join(str(i) for i in index)

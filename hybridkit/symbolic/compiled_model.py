@@ -100,7 +100,7 @@ def generate_model_source(model: KinematicModel) -> str:
         flavours: tuple[Flavour, ...] = ("scalar", "batch")
         if name in KERNEL_FUNCTIONS:
             flavours = ("scalar", "batch", "kernel")
-        generated = generate_function(name, q, outputs, flavours)
+        generated = generate_function(name, q, outputs, flavours, kernel_zeroes_outputs=False)
         kernels.append(generated.pop("kernel", ""))
         parts.extend(source + "\n" for source in generated.values())
     parts.append(f"KERNEL_SOURCE = {''.join(kernels)!r}\n")
@@ -116,7 +116,10 @@ KERNEL_FUNCTIONS = (
 )
 """The functions also generated as allocation-free kernels (``<name>_kernel(q,
 out...)``) for numba ([`hybridkit.kernels`][hybridkit.kernels]), kept as text in the
-module's ``KERNEL_SOURCE``."""
+module's ``KERNEL_SOURCE``. A kernel writes only its outputs' entries that can be
+non-zero: pass arrays that hold zeros in the others (zeroed once, written only by the
+kernel), as [`evaluation_workspace`][hybridkit.kernels.workspace.evaluation_workspace]'s
+are."""
 
 
 def _dimension(model: KinematicModel) -> int:
