@@ -30,6 +30,10 @@ NOW = 1_700_000_000.0  # a fixed "now" (2023): every age below is set on the fil
 def folder(tmp_path, monkeypatch):
     """A cache folder of its own, with one model, its recipe and one compiled kernel module
     (numba's code beside it), each loaded from disk once, as a later process would."""
+    import numba
+
+    if numba.config.CACHE_DIR:
+        pytest.skip("NUMBA_CACHE_DIR is set: numba keeps its code outside the cache folder")
     monkeypatch.setenv("HYBRIDKIT_CACHE_DIR", str(tmp_path))
     cache = CompilationCache(tmp_path)
     cache.put(MODEL_KEY, "value = 1\n")
@@ -163,7 +167,8 @@ def test_the_command_reports_prunes_and_clears_the_cache_folder(folder, capsys):
     assert main(["cache", "info"]) == 0
     out = capsys.readouterr().out
     assert f"cache folder: {folder}" in out
-    assert out.splitlines()[-2].split()[:2] == ["total", "3"]
+    (total,) = [line.split() for line in out.splitlines() if line.startswith("total")]
+    assert total[:2] == ["total", "3"]
     set_age([p for e in cache_entries(folder) for p in e.files], 40 * DAY)
     assert main(["cache", "prune", "--dry-run"]) == 0
     assert "would remove 3 entries" in capsys.readouterr().out
