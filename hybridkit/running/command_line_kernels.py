@@ -26,6 +26,7 @@ from typing import TextIO
 from hybridkit.backend import compile_in_background, warm_up
 from hybridkit.kernels.background import BackgroundCompilation
 from hybridkit.scheduling.decision import predicting_systems
+from hybridkit.symbolic.cache import default_cache_directory
 from hybridkit.system import HybridSystem
 
 __all__ = ["CommandLineKernels"]
@@ -87,7 +88,10 @@ class CommandLineKernels:
             self._say(f"the kernels' background compile failed: {failed[0]}")
             return
         seconds = max(c.finished_after_s or 0.0 for c in compilations)
-        self._say(f"kernels compiled in {seconds:.0f} s, in the background")
+        self._say(
+            f"kernels compiled in {seconds:.0f} s, in the background, into "
+            f"{default_cache_directory()} (hybridkit cache info: what it holds)"
+        )
 
     def finish(self) -> None:
         """After the command's last run: wait for a compile still going (later runs

@@ -4,6 +4,7 @@ a command whose extra is missing names the extra."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -76,6 +77,8 @@ def test_a_first_run_simulates_while_its_kernels_compile_and_says_so(tmp_path, c
     waiting = "finishing the kernels' compile for later runs (Ctrl-C skips it"
     error = captured.err
     assert error.index(started) < error.index(waiting) < error.index("kernels compiled in 12 s")
+    folder = os.environ["HYBRIDKIT_CACHE_DIR"]  # where they went, and how to look at it
+    assert f"in the background, into {folder} (hybridkit cache info: what it holds)" in error
     assert captured.out.startswith("fixed: no collision")  # the summary, before the wait
     assert (tmp_path / "out" / "summary.json").is_file()
     assert compiling.waited
