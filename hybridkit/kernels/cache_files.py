@@ -1,7 +1,8 @@
 """What the cache folder holds, when each entry was last used, and removing the unused.
 
-The cache folder ([`default_cache_directory`][hybridkit.symbolic.cache.default_cache_directory])
-only grows: a changed model, scenario size or code generator writes new entries and
+Left alone, the cache folder
+([`default_cache_directory`][hybridkit.symbolic.cache.default_cache_directory]) only
+grows: a changed model, scenario size or code generator writes new entries and
 never reads the old ones again. Its entries, by kind:
 
 - **model**: ``<key>.py``, a derived model's generated module
