@@ -23,6 +23,7 @@ from hybridkit.command_line import (
     output_folder,
     positive_seconds,
     prepare_output,
+    run_command,
     udp_port,
     verbosity,
 )
@@ -283,6 +284,7 @@ __all__ = [
     "read_csv",
     "read_sweep",
     "read_table",
+    "run_command",
     "run_hybrid_loop",
     "run_realtime",
     "run_sweep",

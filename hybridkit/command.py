@@ -13,12 +13,10 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 import time
 from collections.abc import Sequence
 
-from hybridkit.command_line import add_command, command_parser, verbosity
-from hybridkit.errors import HybridkitError
+from hybridkit.command_line import add_command, command_parser, run_command, verbosity
 from hybridkit.kernels.cache_files import CacheEntry, cache_entries, clear, remove, unused
 from hybridkit.symbolic.cache import default_cache_directory
 
@@ -154,10 +152,4 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status."""
-    arguments = parser().parse_args(argv)
-    try:
-        status: int = arguments.handler(arguments)
-    except HybridkitError as error:
-        print(f"hybridkit: error: {error}", file=sys.stderr)
-        return 2
-    return status
+    return run_command(parser(), argv)

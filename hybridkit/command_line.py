@@ -10,7 +10,10 @@
   ([`prepare_output`][hybridkit.command_line.prepare_output]) before any work, or any
   motor, starts;
 - [`named_file`][hybridkit.command_line.named_file]: a file, or the name of one a
-  package bundles, refused with the names it bundles.
+  package bundles, refused with the names it bundles;
+- [`run_command`][hybridkit.command_line.run_command]: the parsed command's handler run,
+  a [`HybridkitError`][hybridkit.errors.HybridkitError] one line and exit status 2, a
+  reader that left the pipe (``| head``) no traceback.
 
 A robot package's command line (``hybridkit-snake``, ``hybridkit-rover``) uses them so
 that every command behaves, and refuses the same inputs, with the same words.
@@ -20,13 +23,15 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import sys
 import tempfile
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from hybridkit.errors import ConfigurationError
+from hybridkit.errors import ConfigurationError, HybridkitError
 
 
 def positive_seconds(text: str) -> float:
@@ -150,3 +155,24 @@ def named_file(text: str, bundled: Callable[[str], Path], names: Iterable[str]) 
     raise ConfigurationError(
         text, f"no such file, nor a bundled one; bundled: {', '.join(sorted(names))}"
     )
+
+
+def run_command(parser: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` with ``parser`` and run the command's ``handler`` (set with
+    ``set_defaults(handler=...)``); return the exit status.
+
+    A [`HybridkitError`][hybridkit.errors.HybridkitError] is printed as one line,
+    ``<prog>: error: <message>``, with status 2 (argparse's for a bad argument); a
+    reader that left the pipe (``... | head``) ends the command quietly with status 0.
+    """
+    arguments = parser.parse_args(argv)
+    try:
+        status: int = arguments.handler(arguments)
+    except HybridkitError as error:
+        print(f"{parser.prog}: error: {error}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # the reader left: say nothing more to it
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+    return status

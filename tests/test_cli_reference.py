@@ -95,3 +95,41 @@ def test_version_names_the_program_and_hybridkit(main, program, core, capsys):
     out = capsys.readouterr().out.strip()
     core_version = f" (hybridkit {metadata.version('hybridkit')})" if core else ""
     assert out == f"{program} {metadata.version(program)}{core_version}"
+
+
+def _command(handler):
+    """A one-command parser whose command runs ``handler``."""
+    from hybridkit import command_parser
+
+    built = command_parser("demo", None, "hybridkit")
+    built.set_defaults(handler=handler)
+    return built
+
+
+def test_run_command_returns_the_handlers_status():
+    from hybridkit import run_command
+
+    assert run_command(_command(lambda arguments: 7), []) == 7
+
+
+def test_run_command_prints_a_hybridkit_error_as_one_line_with_status_2(capsys):
+    from hybridkit import run_command
+    from hybridkit.errors import ConfigurationError
+
+    def refuse(arguments):
+        raise ConfigurationError("--out", "is a file, expected a folder")
+
+    assert run_command(_command(refuse), []) == 2
+    captured = capsys.readouterr()
+    assert captured.err == "demo: error: --out: is a file, expected a folder\n"
+    assert captured.out == ""
+
+
+def test_run_command_lets_any_other_error_through():
+    from hybridkit import run_command
+
+    def broken(arguments):
+        raise ZeroDivisionError("a bug, not an input")
+
+    with pytest.raises(ZeroDivisionError, match="a bug"):
+        run_command(_command(broken), [])

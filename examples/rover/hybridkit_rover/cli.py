@@ -16,9 +16,10 @@ from hybridkit import (
     named_file,
     output_folder,
     prepare_output,
+    run_command,
     verbosity,
 )
-from hybridkit.errors import HybridkitError, RunInterrupted
+from hybridkit.errors import RunInterrupted
 from hybridkit_rover.experiment import (
     RoverExperiment,
     RoverRun,
@@ -143,13 +144,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; a bad scenario exits with status 2 and one line."""
-    arguments = parser().parse_args(argv)
-    try:
-        status: int = arguments.handler(arguments)
-    except HybridkitError as error:
-        print(f"hybridkit-rover: error: {error}", file=sys.stderr)
-        return 2
-    return status
+    return run_command(parser(), argv)
 
 
 if __name__ == "__main__":

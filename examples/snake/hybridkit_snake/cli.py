@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -22,10 +21,11 @@ from hybridkit import (
     output_folder,
     positive_seconds,
     prepare_output,
+    run_command,
     verbosity,
     write_csv,
 )
-from hybridkit.errors import ConfigurationError, HybridkitError, RunInterrupted
+from hybridkit.errors import ConfigurationError, RunInterrupted
 from hybridkit_snake.arguments import bundled_scenario, scenario_path
 from hybridkit_snake.controllers import controller_variants
 from hybridkit_snake.cost import inverse_distance
@@ -312,17 +312,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status."""
-    arguments = parser().parse_args(argv)
-    try:
-        status: int = arguments.handler(arguments)
-    except HybridkitError as error:
-        print(f"hybridkit-snake: error: {error}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:  # `hybridkit-snake modes --links 30 | head`: the reader left
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return 0
-    return status
+    return run_command(parser(), argv)
 
 
 if __name__ == "__main__":
