@@ -94,6 +94,19 @@ def info_command(arguments: argparse.Namespace) -> int:
     return 0
 
 
+def _report(
+    arguments: argparse.Namespace, removed: Sequence[CacheEntry], of: str, now: float
+) -> int:
+    """What prune or clear removed (or, with ``--dry-run``, would remove): each entry with
+    ``-v``, one line unless ``-q``."""
+    if verbosity(arguments) > 0 and removed:
+        print("\n".join(_listing(removed, now)))
+    if verbosity(arguments) >= 0:
+        verb = "would remove" if arguments.dry_run else "removed"
+        print(f"{verb} {_total(removed)}{of}")
+    return 0
+
+
 def prune_command(arguments: argparse.Namespace) -> int:
     """``hybridkit cache prune``."""
     folder = default_cache_directory()
@@ -102,25 +115,14 @@ def prune_command(arguments: argparse.Namespace) -> int:
     chosen = unused(entries, arguments.unused_for * DAY_S, now)
     if not arguments.dry_run:
         remove(chosen)
-    if verbosity(arguments) > 0 and chosen:
-        print("\n".join(_listing(chosen, now)))
-    if verbosity(arguments) >= 0:
-        verb = "would remove" if arguments.dry_run else "removed"
-        print(f"{verb} {_total(chosen)} of {_total(entries)} from {folder}")
-    return 0
+    return _report(arguments, chosen, f" of {_total(entries)} from {folder}", now)
 
 
 def clear_command(arguments: argparse.Namespace) -> int:
     """``hybridkit cache clear``."""
     folder = default_cache_directory()
-    now = time.time()
     entries = cache_entries(folder) if arguments.dry_run else clear(folder)
-    if verbosity(arguments) > 0 and entries:
-        print("\n".join(_listing(entries, now)))
-    if verbosity(arguments) >= 0:
-        verb = "would remove" if arguments.dry_run else "removed"
-        print(f"{verb} {_total(entries)} from {folder}")
-    return 0
+    return _report(arguments, entries, f" from {folder}", time.time())
 
 
 def parser() -> argparse.ArgumentParser:
