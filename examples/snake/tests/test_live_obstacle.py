@@ -265,8 +265,21 @@ def test_an_obstacle_moved_onto_the_robot_is_a_collision_stop():
         fraction = min(t / 2.0, 1.0)
         return start + fraction * (head - start)
 
-    _, run, error, torque, _ = run_with_stream(scenario, pushed_by_hand, 6.0)
-    assert error is not None
+    _, run, error, torque, origin = run_with_stream(scenario, pushed_by_hand, 6.0)
+    channels, times = run.result.channels, run.result.times
+    # what a run that ends without the collision saw (one clean-clone CI run did, on a
+    # machine twice as slow as usual; not reproduced since, under three CPU burners too)
+    seen = (
+        "no sample"
+        if times.size == 0
+        else (
+            f"{times.size} samples to t = {times[-1]:.3f} s, clearance from "
+            f"{channels['clearance'][0]:.3f} to {channels['clearance'].min():.3f} m, the "
+            f"obstacle measured last at ({channels['x_ob'][-1]:.3f}, {channels['y_ob'][-1]:.3f}), "
+            f"the stream's clock started: {bool(origin)}"
+        )
+    )
+    assert error is not None, seen
     assert "collision" in error.reason, error.reason
     assert torque == {0}
     assert run.result.channels["clearance"][-1] <= 0.0
