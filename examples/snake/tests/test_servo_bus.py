@@ -189,6 +189,14 @@ def emulated(request, patient_bus):
         yield model, emulator
 
 
+@pytest.fixture(autouse=True)
+def patient_sdk(monkeypatch):
+    """dynamixel-sdk waits ``2 LATENCY_TIMER + 2`` ms (34 ms) for a reply; the emulator
+    answers from a thread of this process, which a loaded machine can hold back longer (a
+    clean-clone CI run's bulk read timed out): these tests wait up to half a second."""
+    monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", 250)
+
+
 def sdk_port(emulator, model):
     port = sdk.PortHandler(emulator.port)
     assert port.openPort()
