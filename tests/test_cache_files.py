@@ -200,3 +200,14 @@ def test_python_dash_m_hybridkit_is_the_command(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "it does not exist yet: nothing is cached" in done.stdout
     assert Path(done.stdout.split("cache folder: ")[1].split(" (")[0]) == tmp_path / "nowhere"
+
+
+@pytest.mark.parametrize(
+    ("size", "text"),
+    [(0, "0 B"), (999, "999 B"), (8_100, "8.1 kB"), (154_700_000, "154.7 MB"),
+     (1_200_000_000_000, "1200.0 GB")],
+)  # fmt: skip
+def test_sizes_read_in_decimal_units(size, text):
+    from hybridkit.command import size_text
+
+    assert size_text(size) == text
