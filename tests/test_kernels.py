@@ -544,6 +544,7 @@ def test_a_process_with_warm_caches_compiles_nothing_and_damaged_ones_are_repair
     numba cache file of the kernels is damaged: the third process removes them with one
     warning, compiles again and decides the same; the fourth loads warm again."""
     environment = {**os.environ, "HYBRIDKIT_CACHE_DIR": str(tmp_path)}
+    environment.pop("NUMBA_CACHE_DIR", None)  # numba's files beside the modules, as checked
     import json
 
     def run() -> dict:

@@ -82,13 +82,14 @@ def as_from_a_shell() -> None:
 
 
 def patient_paper(folder: Path) -> Path:
-    """The paper's scene with 10 attempts per servo read, not 3: a test's emulator shares
-    the machine, and a loaded one answers late (the SDK counts a late reply as lost);
-    for tests whose ending is not a bus fault."""
+    """The paper's scene with 30 attempts per servo read, not 3: a test's emulator shares
+    the machine, and a loaded one answers late (the SDK counts a late reply as lost; 10
+    attempts once ran out on a loaded machine, ending a run the test meant to kill); for
+    tests whose ending is not a bus fault."""
     folder = folder / "scenario"
     folder.mkdir()
     path = folder / "patient-paper.toml"
-    path.write_text(PAPER.read_text() + "\n[hardware]\nretries = 10\n")
+    path.write_text(PAPER.read_text() + "\n[hardware]\nretries = 30\n")
     return path
 
 
