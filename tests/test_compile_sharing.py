@@ -80,7 +80,9 @@ def test_a_model_kernel_writes_only_the_entries_that_can_be_non_zero(capsule_mod
         reference = [(r,) if isinstance(r, np.ndarray) else tuple(r) for r in reference]
         outputs = [np.full(r.shape, np.nan) for r in reference[0]]
         for q, expected in zip(states, reference, strict=True):
-            getattr(module, f"{name}_kernel")(q, *outputs)
+            trig = np.zeros(2 * len(capsule_model.trig_arguments))
+            module.trig_table_kernel(q, trig)
+            getattr(module, f"{name}_kernel")(q, trig, *outputs)
             for out, value in zip(outputs, expected, strict=True):
                 untouched = np.isnan(out)
                 np.testing.assert_allclose(

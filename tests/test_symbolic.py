@@ -284,8 +284,9 @@ def test_kernel_prints_half_integer_powers_through_square_roots():
     exec(compile("import math\nimport numpy\n" + source, "<kernel>", "exec"), scope)
     kernel = scope["value_and_gradient_kernel"]
     q, p = np.array([0.3, -0.4]), np.array([1.5])
-    gradient = np.zeros(2)
-    value = kernel(q, p, gradient)
+    gradient, trig = np.zeros(2), np.zeros(2 * len(function.trig_arguments))
+    scope["trig_table_kernel"](q, p, trig)
+    value = kernel(q, p, trig, gradient)
     reference = sp.lambdify([(x, y), (ox,)], expression)
     derivative = sp.lambdify([(x, y), (ox,)], [sp.diff(expression, s) for s in (x, y)])
     assert value == pytest.approx(reference(q, p), rel=1e-14)

@@ -43,7 +43,8 @@ its candidates. ``support``, ``centre``, ``indices`` and ``flags`` as for a flow
 + 16`` entries; a switch form reads no collision bodies and no parameters.
 
 A cost term may instead be a generated expression (``expression``, with its parameter
-source): the glue calls its generated ``value_and_gradient`` and weights it by
+source): the glue calls its generated ``value_and_gradient`` kernel, with the table of
+sines and cosines it reads (the model's where that holds them), and weights it by
 ``constants[0]``.
 """
 
@@ -72,6 +73,8 @@ class GeneratedExpression(Protocol):
     def kernel_source(self) -> str: ...
     @property
     def n_parameters(self) -> int: ...
+    @property
+    def trig_arguments(self) -> tuple[str, ...]: ...
 
 
 class ParameterValues(Protocol):

@@ -35,7 +35,9 @@ N_STOPS = {stops}
 
 
 @njit(cache=True)
-def _stop_margins(q, det, mask, constants, p, support, centre, ends, work, indices, flags, out):
+def _stop_margins(
+    q, trig, det, mask, constants, p, support, centre, ends, work, indices, flags, out
+):
 {stop_calls}    return
 
 
@@ -74,14 +76,14 @@ def _flow_rate(
 
 @njit(cache=True)
 def _stop_values(t, y, mask, stop_parameters, stop_constants, sp, out, space):
-    A, B, dA, At, Bt, active_rows, G, L, support, centre, ends, guard_work, indices, flags = (
+    A, B, dA, At, Bt, active_rows, G, L, support, centre, ends, guard_work, indices, flags, trig = (
         space
     )
-    count, det, factored = _evaluate(y, mask, active_rows, A, B, dA, At, Bt, G, L)
+    count, det, factored = _evaluate(y, trig, mask, active_rows, A, B, dA, At, Bt, G, L)
     _linear_at(t, stop_parameters, sp)
     _stop_margins(
-        y, det, mask, stop_constants, sp, support, centre, ends, guard_work, indices, flags,
-        out,
+        y, trig, det, mask, stop_constants, sp, support, centre, ends, guard_work, indices,
+        flags, out,
     )
 
 
@@ -177,7 +179,11 @@ def flow_rk45(
     support, centre, ends, guard_work, indices, flags = guard_workspace(
         N_POINTS, N_BODIES, DIMENSION, N_Q, N_W
     )
-    space = (A, B, dA, At, Bt, active_rows, G, L, support, centre, ends, guard_work, indices, flags)
+    trig = np.zeros(TRIG)
+    space = (
+        A, B, dA, At, Bt, active_rows, G, L, support, centre, ends, guard_work, indices, flags,
+        trig,
+    )
     n_stages = tableau_b.shape[0]
     K = np.zeros((n_stages + 1, N_Q))
     gradient, info = np.zeros(N_Q), np.zeros(3)

@@ -25,7 +25,7 @@ from hybridkit.compiled.forms import CompiledTerm, NoCompiledForm
 from hybridkit.errors import DimensionError, ParameterError
 from hybridkit.guards.base import FlowGuard, compiled_form_of
 from hybridkit.kernels.compile import compiled
-from hybridkit.kernels.model_kernels import model_kernel_module
+from hybridkit.kernels.model_kernels import collision_ends_writer
 from hybridkit.symbolic.compiled_model import CompiledModel
 from hybridkit.validation import FloatArray
 
@@ -93,7 +93,7 @@ class CompiledGuardMargin:
             ends = self._ends
         elif ends is None:
             if self._ends_kernel is None:
-                self._ends_kernel = model_kernel_module(self.model).collision_ends_kernel
+                self._ends_kernel = collision_ends_writer(self.model)
             self._ends_kernel(q, self._ends)
             ends = self._ends
         return (

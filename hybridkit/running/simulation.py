@@ -37,7 +37,7 @@ from hybridkit.errors import IntegrationError, NonFiniteStateError, ParameterErr
 from hybridkit.guards.base import FlowGuard
 from hybridkit.kernels.flow import CompiledFlow, compiled_flow
 from hybridkit.kernels.guard_margin import CompiledGuardMargin, compiled_guard_margin
-from hybridkit.kernels.model_kernels import model_kernel_module
+from hybridkit.kernels.model_kernels import collision_ends_writer
 from hybridkit.kinematics.mode import ModeKinematics, evaluate_mode
 from hybridkit.modes.space import Mode
 from hybridkit.records.result import SimulationResult
@@ -443,6 +443,7 @@ class _StopChecks:
         self._needs_bodies = any(k is not None and k.needs_bodies for k in self._alone)
         bodies = len(system.model.collision_body_names)
         self._ends_shape = (max(2 * bodies, 1), system.model.dimension)
+        self._ends_writer: Callable[[FloatArray, FloatArray], None] | None = None
 
     def kinematics(self, state: FloatArray, t: float, mode: Mode) -> ModeKinematics:
         """Eq. (2) at ``state`` in ``mode`` (guards read no dA/dq: not computed)."""
@@ -466,7 +467,9 @@ class _StopChecks:
             ends = None  # the bodies' ends, once per state for the guards that read them
             if self._needs_bodies:  # a new array: a state's ends stay with its key
                 ends = np.zeros(self._ends_shape)
-                model_kernel_module(self.system.model).collision_ends_kernel(q, ends)
+                if self._ends_writer is None:
+                    self._ends_writer = collision_ends_writer(self.system.model)
+                self._ends_writer(q, ends)
             shared = self._shared = (t, mode, key, self._loop.det(q, t, mode), ends)
         return kernel(q, shared[3], mode.rows, t, shared[4])
 

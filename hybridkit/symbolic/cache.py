@@ -31,7 +31,7 @@ from hybridkit.errors import CacheIntegrityWarning
 from hybridkit.symbolic.differentiation import differentiator
 from hybridkit.validation import user_stacklevel
 
-CODEGEN_VERSION = "7"
+CODEGEN_VERSION = "8"
 CHECKSUM_PREFIX = "# hybridkit-module sha256="
 
 

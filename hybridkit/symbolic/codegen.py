@@ -18,6 +18,10 @@ targets print the same eliminated expressions:
   ``void`` function of ``const double`` input arrays writing row-major output arrays,
   with no allocation.
 
+A kernel may read its sines and cosines from a table several kernels share
+([`TrigonometricTable`][hybridkit.symbolic.codegen.TrigonometricTable]), computed once
+per state instead of once per kernel.
+
 Floats are printed with ``repr`` (17 significant digits) so the generated code
 reproduces every double exactly.
 """
@@ -121,6 +125,7 @@ def generate_function(
     outputs: Sequence[Output],
     flavours: Sequence[Flavour] = ("scalar", "batch"),
     kernel_zeroes_outputs: bool = True,
+    table: TrigonometricTable | None = None,
 ) -> dict[Flavour, str]:
     """Return the source of ``def function_name(arg, ...)`` computing ``outputs``.
 
@@ -138,18 +143,21 @@ def generate_function(
             caller's arrays must hold zeros in the others (arrays zeroed once that only
             the kernel writes). A 10-link snake's ``A``, ``B``, ``dA/dq`` are 432
             entries, 234 of them ever non-zero; zeroing them was a third of the kernel.
+        table: The kernel reads its sines and cosines from this table (its argument
+            ``trig``, after ``arguments``) instead of computing them (see
+            [`TrigonometricTable`][hybridkit.symbolic.codegen.TrigonometricTable]); it
+            must hold every one the outputs have.
     """
-    keys, replacements, reduced = eliminate_common_subexpressions(arguments, outputs)
+    eliminated = eliminate_common_subexpressions(arguments, outputs)
     return {
-        flavour: _print_function(
+        flavour: print_function(
             function_name if flavour == "scalar" else f"{function_name}_{flavour}",
             arguments,
             outputs,
-            keys,
-            replacements,
-            reduced,
+            eliminated,
             flavour,
             kernel_zeroes_outputs,
+            table if flavour == "kernel" else None,
         )
         for flavour in flavours
     }
@@ -261,19 +269,29 @@ def _flat(index: tuple[int, ...], shape: tuple[int, ...]) -> int:
     return flat
 
 
-def _print_function(
+def print_function(
     function_name: str,
     arguments: Sequence[tuple[str, Sequence[sp.Symbol]]],
     outputs: Sequence[Output],
-    keys: list[tuple[int, tuple[int, ...]]],
-    replacements: list[tuple[sp.Symbol, sp.Expr]],
-    reduced: list[sp.Expr],
+    eliminated: Eliminated,
     flavour: Flavour,
     kernel_zeroes_outputs: bool = True,
+    table: TrigonometricTable | None = None,
 ) -> str:
+    """One flavour of [`generate_function`][hybridkit.symbolic.codegen.generate_function]
+    from its elimination (so that several functions can share one table between their
+    elimination and their printing)."""
+    keys, replacements, reduced = eliminated
     if flavour == "kernel":
         return _print_kernel(
-            function_name, arguments, outputs, keys, replacements, reduced, kernel_zeroes_outputs
+            function_name,
+            arguments,
+            outputs,
+            keys,
+            replacements,
+            reduced,
+            kernel_zeroes_outputs,
+            table,
         )
     printer = (
         _ScalarPrinter({"fully_qualified_modules": True, **_ORDER})
@@ -322,13 +340,18 @@ def _print_kernel(
     replacements: list[tuple[sp.Symbol, sp.Expr]],
     reduced: list[sp.Expr],
     zeroes_outputs: bool = True,
+    table: TrigonometricTable | None = None,
 ) -> str:
     """``def name(args..., _out0, ...)``: array outputs written in place, scalars returned.
 
     Only the argument entries the expressions use are read, so numba sees no dead loads.
     Unless ``zeroes_outputs`` is False, an array output is zeroed before its non-zero
-    entries are written.
+    entries are written. With a ``table``, the argument ``trig`` follows ``args`` and
+    the sines and cosines are read from it.
     """
+    if table is not None:
+        replacements, reduced = table.reading(replacements, reduced)
+        arguments = [*arguments, (TRIG_ARGUMENT, table.symbols)]
     printer = _KernelPrinter({"fully_qualified_modules": True, **_ORDER})
     arrays = [k for k, out in enumerate(outputs) if out.shape != ()]
     parameters = [name for name, _ in arguments] + [f"_out{k}" for k in arrays]
@@ -354,6 +377,103 @@ def _print_kernel(
                 lines.append(f"    _out{k}[{subscript}] = {printer.doprint(value)}")
     lines.append(f"    return {', '.join(returned) if returned else 'None'}")
     return "\n".join(lines) + "\n"
+
+
+TRIG_ARGUMENT = "trig"
+"""The name of a kernel's table argument
+([`TrigonometricTable`][hybridkit.symbolic.codegen.TrigonometricTable])."""
+
+
+class TrigonometricTable:
+    """The sines and cosines several generated kernels share, computed once per state.
+
+    Every kernel of a kinematic chain computes the same sines and cosines of its links'
+    headings from ``q`` (ten pairs each at ten links, a third to a half of a kernel's
+    time). A table holds each argument's sine at ``2 i`` and cosine at ``2 i + 1``, in
+    ``arguments``' order
+    (sympy's sort of the arguments written out in the renamed symbols ``q_0, q_1 ...``,
+    so two functions' tables name the same argument alike); ``table_kernel`` computes
+    it, and the kernels printed with it read their sines and cosines from their argument
+    ``trig`` instead.
+
+    Build it from the eliminations of the functions that share it
+    ([`of`][hybridkit.symbolic.codegen.TrigonometricTable.of]).
+    """
+
+    def __init__(self, arguments: Sequence[sp.Expr]) -> None:
+        self.arguments: tuple[sp.Expr, ...] = tuple(arguments)
+        self.symbols = [sp.Symbol(f"{TRIG_ARGUMENT}_{i}") for i in range(2 * len(self.arguments))]
+        self._slots = {argument: i for i, argument in enumerate(self.arguments)}
+
+    @classmethod
+    def of(cls, eliminations: Sequence[Eliminated]) -> TrigonometricTable:
+        """The table of every sine and cosine in ``eliminations``."""
+        found: set[sp.Expr] = set()
+        for _, replacements, reduced in eliminations:
+            found.update(_trigonometric_arguments(replacements, reduced).values())
+        return cls(sorted(found, key=sp.default_sort_key))
+
+    @property
+    def size(self) -> int:
+        """Its length: two entries per argument."""
+        return 2 * len(self.arguments)
+
+    def names(self) -> list[str]:
+        """Its arguments as text (``sympy.srepr``), to match another function's table."""
+        return [sp.srepr(argument) for argument in self.arguments]
+
+    def reading(
+        self, replacements: list[tuple[sp.Symbol, sp.Expr]], reduced: list[sp.Expr]
+    ) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
+        """The elimination with every sine and cosine read from the table (entries
+        ``trig_<k>``), and without the temporaries nothing reads any more."""
+        atoms = _trigonometric_arguments(replacements, reduced)
+        lookup = {
+            atom: self.symbols[2 * self._slots[argument] + (atom.func is sp.cos)]
+            for atom, argument in atoms.items()
+        }
+        rewritten = [(symbol, expr.xreplace(lookup)) for symbol, expr in replacements]
+        reduced = [expr.xreplace(lookup) for expr in reduced]
+        live = set().union(*(expr.free_symbols for expr in reduced))
+        kept = []
+        for symbol, expr in reversed(rewritten):
+            if symbol in live:
+                kept.append((symbol, expr))
+                live |= expr.free_symbols
+        return kept[::-1], reduced
+
+    def table_kernel(
+        self, arguments: Sequence[tuple[str, Sequence[sp.Symbol]]], name: str = "trig_table"
+    ) -> str:
+        """``def <name>_kernel(args..., _out0)``: the table of ``arguments`` (named as
+        the functions it serves name theirs) into ``_out0`` ``(size,)``."""
+        renamed = [(n, [sp.Symbol(f"{n}_{i}") for i in range(len(s))]) for n, s in arguments]
+        entries = [f(argument) for argument in self.arguments for f in (sp.sin, sp.cos)]
+        output = Output((self.size,), {(i,): e for i, e in enumerate(entries) if e != 0})
+        return generate_function(name, renamed, [output], ("kernel",), False)["kernel"]
+
+
+def _trigonometric_arguments(
+    replacements: list[tuple[sp.Symbol, sp.Expr]], reduced: list[sp.Expr]
+) -> dict[sp.Expr, sp.Expr]:
+    """Each sine and cosine of an elimination, with its argument written out in the
+    arguments' symbols (the temporaries it reads substituted)."""
+    definitions = dict(replacements)
+    atoms: set[sp.Expr] = set()
+    for expr in [*(e for _, e in replacements), *reduced]:
+        atoms |= expr.atoms(sp.sin, sp.cos)
+    needed: set[sp.Symbol] = set()  # the temporaries the arguments read, directly or not
+    pending = [s for atom in atoms for s in atom.args[0].free_symbols if s in definitions]
+    while pending:
+        symbol = pending.pop()
+        if symbol not in needed:
+            needed.add(symbol)
+            pending.extend(s for s in definitions[symbol].free_symbols if s in definitions)
+    written: dict[sp.Symbol, sp.Expr] = {}
+    for symbol, expr in replacements:  # in order: each reads only earlier ones
+        if symbol in needed:
+            written[symbol] = expr.xreplace(written)
+    return {atom: atom.args[0].xreplace(written) for atom in atoms}
 
 
 MODULE_HEADER = "import math\nimport numpy\n\n"

@@ -18,7 +18,14 @@ import sympy as sp
 
 from hybridkit.errors import ModelDefinitionError
 from hybridkit.symbolic.cache import CompilationCache, cache_key, load_namespace
-from hybridkit.symbolic.codegen import MODULE_HEADER, Output, generate_function
+from hybridkit.symbolic.codegen import (
+    MODULE_HEADER,
+    Output,
+    TrigonometricTable,
+    eliminate_common_subexpressions,
+    generate_function,
+    print_function,
+)
 from hybridkit.symbolic.differentiation import jacobian
 from hybridkit.validation import FloatArray
 
@@ -62,16 +69,20 @@ def compile_scalar_function(
         gradient = jacobian([expression], q)[0]
         arguments = [("q", q), ("p", parameters)]
         outputs = [Output.scalar(expression), Output.from_array(gradient)]
+        eliminated = eliminate_common_subexpressions(arguments, outputs)
+        table = TrigonometricTable.of([eliminated])
         functions = [
-            generate_function(
-                "value_and_gradient", arguments, outputs, ("scalar", "batch", "kernel")
-            ),
-            generate_function("value", arguments, outputs[:1]),
+            print_function("value_and_gradient", arguments, outputs, eliminated, "scalar"),
+            print_function("value_and_gradient_batch", arguments, outputs, eliminated, "batch"),
+            *generate_function("value", arguments, outputs[:1]).values(),
         ]
-        kernel = functions[0].pop("kernel")
+        kernel = table.table_kernel(arguments) + print_function(
+            "value_and_gradient_kernel", arguments, outputs, eliminated, "kernel", True, table
+        )
         source = (
             MODULE_HEADER
-            + "".join(text + "\n" for generated in functions for text in generated.values())
+            + "".join(text + "\n" for text in functions)
+            + f"TRIG_ARGUMENTS = {table.names()!r}\n"
             + f"KERNEL_SOURCE = {kernel!r}\n"
         )
         store.put(key, source)
@@ -125,7 +136,16 @@ class CompiledScalarFunction:
         self._value_batch: Any = namespace["value_batch"]
         self._value_and_gradient_batch: Any = namespace["value_and_gradient_batch"]
         self.kernel_source: str = str(namespace.get("KERNEL_SOURCE", ""))
-        """``value_and_gradient_kernel(q, p, gradient) -> value``, plain Python for numba."""
+        """``value_and_gradient_kernel(q, p, trig, gradient) -> value`` and
+        ``trig_table_kernel(q, p, trig)``, plain Python for numba: the kernel reads its
+        sines and cosines from ``trig``, the table of ``trig_arguments``
+        ([`TrigonometricTable`][hybridkit.symbolic.codegen.TrigonometricTable]), which a
+        model's kernels share where their table holds them."""
+        self.trig_arguments: tuple[str, ...] = tuple(
+            str(name)
+            for name in namespace.get("TRIG_ARGUMENTS", ())  # type: ignore[attr-defined]
+        )
+        """The arguments of the kernel's table of sines and cosines, as text."""
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (

@@ -27,7 +27,14 @@ from hybridkit.errors import (
     ParameterError,
 )
 from hybridkit.symbolic.cache import CompilationCache, cache_key, load_namespace
-from hybridkit.symbolic.codegen import MODULE_HEADER, Flavour, Output, generate_function
+from hybridkit.symbolic.codegen import (
+    MODULE_HEADER,
+    Flavour,
+    Output,
+    TrigonometricTable,
+    eliminate_common_subexpressions,
+    print_function,
+)
 from hybridkit.symbolic.differentiation import jacobian
 from hybridkit.validation import FloatArray, as_vector
 
@@ -95,14 +102,24 @@ def generate_model_source(model: KinematicModel) -> str:
         "collision_ends": [segments_out],
         "collision_ends_with_jacobian": [segments_out, segment_jacobian_out],
     }
-    kernels = []
+    eliminated = {
+        name: eliminate_common_subexpressions(q, outputs) for name, outputs in functions.items()
+    }
+    table = TrigonometricTable.of([eliminated[name] for name in KERNEL_FUNCTIONS])
+    kernels = [table.table_kernel(q)]
     for name, outputs in functions.items():
         flavours: tuple[Flavour, ...] = ("scalar", "batch")
+        for flavour in flavours:
+            function_name = name if flavour == "scalar" else f"{name}_{flavour}"
+            text = print_function(function_name, q, outputs, eliminated[name], flavour)
+            parts.append(text + "\n")
         if name in KERNEL_FUNCTIONS:
-            flavours = ("scalar", "batch", "kernel")
-        generated = generate_function(name, q, outputs, flavours, kernel_zeroes_outputs=False)
-        kernels.append(generated.pop("kernel", ""))
-        parts.extend(source + "\n" for source in generated.values())
+            kernels.append(
+                print_function(
+                    f"{name}_kernel", q, outputs, eliminated[name], "kernel", False, table
+                )
+            )
+    parts.append(f"TRIG_ARGUMENTS = {table.names()!r}\n")
     parts.append(f"KERNEL_SOURCE = {''.join(kernels)!r}\n")
     return "".join(parts)
 
@@ -114,12 +131,15 @@ KERNEL_FUNCTIONS = (
     "center_of_gravity",
     "collision_ends",
 )
-"""The functions also generated as allocation-free kernels (``<name>_kernel(q,
+"""The functions also generated as allocation-free kernels (``<name>_kernel(q, trig,
 out...)``) for numba ([`hybridkit.kernels`][hybridkit.kernels]), kept as text in the
-module's ``KERNEL_SOURCE``. A kernel writes only its outputs' entries that can be
-non-zero: pass arrays that hold zeros in the others (zeroed once, written only by the
-kernel), as [`evaluation_workspace`][hybridkit.kernels.workspace.evaluation_workspace]'s
-are."""
+module's ``KERNEL_SOURCE``. They read their sines and cosines from ``trig``, the table
+``trig_table_kernel(q, trig)`` computes once per state for all of them
+([`TrigonometricTable`][hybridkit.symbolic.codegen.TrigonometricTable], ``trig`` of
+``2 len(trig_arguments)`` entries, zeroed once). A kernel writes only its outputs'
+entries that can be non-zero: pass arrays that hold zeros in the others (zeroed once,
+written only by the kernel), as
+[`evaluation_workspace`][hybridkit.kernels.workspace.evaluation_workspace]'s are."""
 
 
 def _dimension(model: KinematicModel) -> int:
@@ -261,8 +281,15 @@ class CompiledModel:
         [`GeneratedFunctions`][hybridkit.symbolic.compiled_model.GeneratedFunctions])."""
         self.kernel_source: str = str(namespace.get("KERNEL_SOURCE", ""))
         """The plain-Python kernels of
-        [`KERNEL_FUNCTIONS`][hybridkit.symbolic.compiled_model.KERNEL_FUNCTIONS], for numba to
-        compile."""
+        [`KERNEL_FUNCTIONS`][hybridkit.symbolic.compiled_model.KERNEL_FUNCTIONS] and
+        ``trig_table_kernel``, for numba to compile."""
+        self.trig_arguments: tuple[str, ...] = tuple(
+            str(name)
+            for name in namespace.get("TRIG_ARGUMENTS", ())  # type: ignore[attr-defined]
+        )
+        """The arguments of the kernels' table of sines and cosines, as text
+        ([`TrigonometricTable.names`][hybridkit.symbolic.codegen.TrigonometricTable.names]):
+        entry ``2 i`` is the sine of argument ``i``, ``2 i + 1`` its cosine."""
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (CompiledModel, (self.source, self.key))
