@@ -211,3 +211,28 @@ def test_sizes_read_in_decimal_units(size, text):
     from hybridkit.command import size_text
 
     assert size_text(size) == text
+
+
+@pytest.mark.parametrize(
+    ("hybridkit_dir", "xdg", "expected"),
+    [
+        (None, None, "home/.cache/hybridkit"),
+        (None, "/var/cache/lab", "/var/cache/lab/hybridkit"),
+        (None, "relative/cache", "home/.cache/hybridkit"),  # XDG: a relative path is ignored
+        (None, "", "home/.cache/hybridkit"),
+        ("/srv/kernels", "/var/cache/lab", "/srv/kernels"),
+    ],
+)
+def test_the_default_folder_follows_hybridkit_cache_dir_then_xdg_cache_home(
+    hybridkit_dir, xdg, expected, tmp_path, monkeypatch
+):
+    from hybridkit.symbolic.cache import default_cache_directory
+
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    for name, value in (("HYBRIDKIT_CACHE_DIR", hybridkit_dir), ("XDG_CACHE_HOME", xdg)):
+        if value is None:
+            monkeypatch.delenv(name, raising=False)
+        else:
+            monkeypatch.setenv(name, value)
+    found = default_cache_directory()
+    assert found == (tmp_path / expected if expected.startswith("home") else Path(expected))

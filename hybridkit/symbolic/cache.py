@@ -67,10 +67,15 @@ def source_hash(*objects: object) -> str:
 
 
 def default_cache_directory() -> Path:
-    """``$HYBRIDKIT_CACHE_DIR`` if set, else ``~/.cache/hybridkit``."""
+    """``$HYBRIDKIT_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/hybridkit`` where
+    ``XDG_CACHE_HOME`` is an absolute path (the XDG Base Directory rule: a relative one
+    is ignored), else ``~/.cache/hybridkit``."""
     configured = os.environ.get("HYBRIDKIT_CACHE_DIR")
     if configured:
         return Path(configured)
+    base = os.environ.get("XDG_CACHE_HOME", "")
+    if base and Path(base).is_absolute():
+        return Path(base) / "hybridkit"
     return Path.home() / ".cache" / "hybridkit"
 
 

@@ -490,7 +490,9 @@ class KinematicModel:
 
         Args:
             cache: Where compiled code is kept; the default cache (memory plus the
-                directory of ``HYBRIDKIT_CACHE_DIR`` or ``~/.cache/hybridkit``) if omitted.
+                folder of
+                [`default_cache_directory`][hybridkit.symbolic.cache.default_cache_directory])
+                if omitted.
         """
         from hybridkit.symbolic.compiled_model import compile_model
 
