@@ -119,6 +119,18 @@ def test_prune_removes_the_entries_unused_for_longer_than_asked_and_keeps_the_re
     assert CompilationCache(folder).get(MODEL_KEY) is None  # derived again when asked for
 
 
+def test_a_recipe_goes_with_its_model_in_the_same_pass(folder):
+    """A recipe used more recently than its model still goes with it: it names the
+    model, and without it can never load again."""
+    entries = by_kind(cache_entries(folder))
+    set_age(entries["model"][0].files, 40 * DAY)
+    set_age(entries["recipe"][0].files, 1 * DAY)
+    set_age(entries["kernel module"][0].files, 1 * DAY)
+    removed = prune(30 * DAY, folder, now=NOW)
+    assert sorted(entry.kind for entry in removed) == ["model", "recipe"]
+    assert sorted(by_kind(cache_entries(folder))) == ["kernel module"]
+
+
 def test_what_can_never_load_goes_at_any_age(folder):
     entries = by_kind(cache_entries(folder))
     (kernel,) = entries["kernel module"]

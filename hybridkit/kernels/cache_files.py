@@ -159,8 +159,8 @@ def _recipe_key(path: Path) -> str | None:
 
 def unused(entries: Iterable[CacheEntry], unused_for_s: float, now: float) -> list[CacheEntry]:
     """The ``entries`` [`prune`][hybridkit.kernels.cache_files.prune] removes: unused for
-    more than ``unused_for_s`` seconds before ``now``, never loadable again, or a
-    temporary file older than
+    more than ``unused_for_s`` seconds before ``now``, never loadable again (a recipe
+    whose model goes in the same pass too), or a temporary file older than
     [`TEMPORARY_AGE_S`][hybridkit.kernels.cache_files.TEMPORARY_AGE_S].
 
     Raises:
@@ -170,6 +170,7 @@ def unused(entries: Iterable[CacheEntry], unused_for_s: float, now: float) -> li
         raise ParameterError(
             f"unused_for_s = {unused_for_s!r}: expected a finite number of seconds >= 0"
         )
+    entries = list(entries)
     chosen = []
     for entry in entries:
         age = now - entry.last_used
@@ -178,6 +179,11 @@ def unused(entries: Iterable[CacheEntry], unused_for_s: float, now: float) -> li
         else:
             stale = not entry.loadable or age > unused_for_s
         if stale:
+            chosen.append(entry)
+    # a recipe names its model: once the model goes, the recipe can never load again
+    gone = {entry.name.removesuffix(".py") for entry in chosen if entry.kind == "model"}
+    for entry in entries:
+        if entry.kind == "recipe" and entry not in chosen and _recipe_key(entry.files[0]) in gone:
             chosen.append(entry)
     return chosen
 
