@@ -140,3 +140,35 @@ def train_space():
     from hybridkit import ModeSpace
 
     return ModeSpace(TRAILERS, min_active=3, label_prefix="axles on ground ")
+
+
+def closed_loop_states_agreeing(system, spread: float, seed: int, states: int = 30) -> int:
+    """The compiled closed loop of the trailer train ``system`` against its numpy path
+    at ``states`` random states within ``spread`` of the start, in random modes and
+    times: ``u`` and ``w'`` to 1e-9, ``V`` to 1e-12 relative (asserted); returns how many
+    states were compared (those where ``A~`` is regular)."""
+    import dataclasses
+
+    import numpy as np
+    import pytest
+
+    from hybridkit.backend import closed_loop
+
+    loop = closed_loop(system)
+    assert loop is not None
+    reference = dataclasses.replace(system, backend="numpy")
+    rng = np.random.default_rng(seed)
+    checked = 0
+    for _ in range(states):
+        q = np.array(TRAIN_START) + rng.uniform(-spread, spread, len(TRAIN_START))
+        mode = tuple(train_space())[int(rng.integers(0, 4))]
+        t = float(rng.uniform(0.0, 5.0))
+        fast, value = loop.evaluate(q, t, mode)
+        if fast is None:
+            continue
+        expected = reference.evaluate(q, t, mode)
+        np.testing.assert_allclose(fast[3:], expected.control.u, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(fast[:3], expected.w_rate, rtol=0, atol=1e-9)
+        assert value == pytest.approx(expected.cost, rel=1e-12)
+        checked += 1
+    return checked

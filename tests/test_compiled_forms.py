@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from models import TRAIN_START, train_space, train_system
+from models import TRAIN_START, closed_loop_states_agreeing, train_space, train_system
 
 from hybridkit import (
     CompiledTerm,
@@ -28,7 +28,6 @@ from hybridkit import (
     kernel,
     predict_batch,
 )
-from hybridkit.backend import closed_loop
 from hybridkit.errors import ParameterError
 
 
@@ -118,24 +117,7 @@ def test_a_users_compiled_cost_predicts_what_its_numpy_form_does(centring_system
 
 
 def test_a_users_compiled_cost_steers_the_closed_loop_as_its_numpy_form(centring_system):
-    loop = closed_loop(centring_system)
-    assert loop is not None
-    reference = dataclasses.replace(centring_system, backend="numpy")
-    rng = np.random.default_rng(7)
-    checked = 0
-    for _ in range(30):
-        q = np.array(TRAIN_START) + rng.uniform(-0.2, 0.2, 7)
-        mode = tuple(train_space())[int(rng.integers(0, 4))]
-        t = float(rng.uniform(0.0, 5.0))
-        fast, value = loop.evaluate(q, t, mode)
-        if fast is None:
-            continue
-        expected = reference.evaluate(q, t, mode)
-        np.testing.assert_allclose(fast[3:], expected.control.u, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(fast[:3], expected.w_rate, rtol=0, atol=1e-9)
-        assert value == pytest.approx(expected.cost, rel=1e-12)
-        checked += 1
-    assert checked >= 20
+    assert closed_loop_states_agreeing(centring_system, spread=0.2, seed=7) >= 20
 
 
 def test_the_kernel_runs_as_plain_python_and_equals_the_numpy_form(centring_system):

@@ -10,9 +10,15 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import pytest
 import sympy as sp
-from models import TRAIN_START, memory_cache, trailer_train, train_space, train_system
+from models import (
+    TRAIN_START,
+    closed_loop_states_agreeing,
+    memory_cache,
+    trailer_train,
+    train_space,
+    train_system,
+)
 
 from hybridkit import (
     ExpressionCost,
@@ -20,7 +26,6 @@ from hybridkit import (
     SumCost,
     compile_scalar_function,
 )
-from hybridkit.backend import closed_loop
 from hybridkit.kernels import model_kernels
 from hybridkit.kernels.module_source import module_source, shares_table
 from hybridkit.kernels.plan import kernel_plan
@@ -121,24 +126,9 @@ def test_an_expression_reads_the_models_table_as_it_is_copied_or_its_own(capsule
     assert "    etrig[0] = trig[0]\n    etrig[1] = trig[1]\n" in text  # cos(theta): slot 0
     assert "expression_2_trig_table_kernel(q, p[2:3], etrig)" in text
 
-    loop = closed_loop(system)
-    assert loop is not None
-    reference = dataclasses.replace(system, backend="numpy")
-    rng = np.random.default_rng(5)
-    checked = 0
-    for _ in range(30):
-        q = np.array(TRAIN_START) + rng.uniform(-0.3, 0.3, 7)
-        mode = tuple(train_space())[int(rng.integers(0, 4))]
-        t = float(rng.uniform(0.0, 4.0))
-        fast, value = loop.evaluate(q, t, mode)
-        if fast is None:
-            continue
-        expected = reference.evaluate(q, t, mode)
-        assert value == pytest.approx(expected.cost, rel=1e-12)
-        np.testing.assert_allclose(fast[3:], expected.control.u, rtol=0, atol=1e-9)
-        checked += 1
-    assert checked >= 20
+    assert closed_loop_states_agreeing(system, spread=0.3, seed=5) >= 20
     # each term matters: without the copied or the own-table term, V differs
+    reference = dataclasses.replace(system, backend="numpy")
     for index in (1, 2):
         terms = [term for k, term in enumerate(system.cost.terms) if k != index]
         smaller = dataclasses.replace(reference, cost=SumCost(terms))
