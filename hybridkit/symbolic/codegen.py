@@ -388,13 +388,12 @@ class TrigonometricTable:
     """The sines and cosines several generated kernels share, computed once per state.
 
     Every kernel of a kinematic chain computes the same sines and cosines of its links'
-    headings from ``q`` (ten pairs each at ten links, a third to a half of a kernel's
-    time). A table holds each argument's sine at ``2 i`` and cosine at ``2 i + 1``, in
-    ``arguments``' order
-    (sympy's sort of the arguments written out in the renamed symbols ``q_0, q_1 ...``,
-    so two functions' tables name the same argument alike); ``table_kernel`` computes
-    it, and the kernels printed with it read their sines and cosines from their argument
-    ``trig`` instead.
+    headings from ``q`` (ten pairs each at ten links; sharing them made the snake's
+    decisions 1.11x faster, docs/performance.md). A table holds each argument's sine at
+    ``2 i`` and cosine at ``2 i + 1``, in ``arguments``' order (sympy's sort of the
+    arguments written out in the renamed symbols ``q_0, q_1 ...``, so two functions'
+    tables name the same argument alike); ``table_kernel`` computes it, and the kernels
+    printed with it read their sines and cosines from their argument ``trig`` instead.
 
     Build it from the eliminations of the functions that share it
     ([`of`][hybridkit.symbolic.codegen.TrigonometricTable.of]).
