@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 import sympy as sp
 from models import (
     TRAIN_START,
@@ -26,10 +27,16 @@ from hybridkit import (
     SumCost,
     compile_scalar_function,
 )
+from hybridkit.errors import ParameterError
 from hybridkit.kernels import model_kernels
 from hybridkit.kernels.module_source import module_source, shares_table
 from hybridkit.kernels.plan import kernel_plan
-from hybridkit.symbolic.codegen import TrigonometricTable
+from hybridkit.symbolic.codegen import (
+    Output,
+    TrigonometricTable,
+    eliminate_common_subexpressions,
+    print_function,
+)
 
 
 def _table_reference(names: tuple[str, ...], q: np.ndarray) -> np.ndarray:
@@ -70,8 +77,6 @@ def test_a_table_names_an_argument_alike_in_every_function_and_drops_dead_tempor
     x, y, t = sp.symbols("x y t")
     arguments = [("q", (x, y, t))]
     expression = sp.sin(t) * x + sp.cos(t + y) * y + sp.cos(t) ** 2
-    from hybridkit.symbolic.codegen import Output, eliminate_common_subexpressions
-
     eliminated = eliminate_common_subexpressions(arguments, [Output.scalar(expression)])
     table = TrigonometricTable.of([eliminated])
     assert table.names() == [
@@ -136,3 +141,13 @@ def test_an_expression_reads_the_models_table_as_it_is_copied_or_its_own(capsule
         mode = next(iter(train_space()))
         change = smaller.evaluate(q, 1.0, mode).cost - reference.evaluate(q, 1.0, mode).cost
         assert abs(change) > 1e-3
+
+
+def test_a_table_without_a_kernels_sine_is_refused_by_name():
+    x, t = sp.symbols("x t")
+    arguments = [("q", (x, t))]
+    outputs = [Output.scalar(x * sp.sin(t) + sp.cos(x + t))]
+    eliminated = eliminate_common_subexpressions(arguments, outputs)
+    only_t = TrigonometricTable([sp.Symbol("q_1")])
+    with pytest.raises(ParameterError, match=r"no entry for the arguments \['q_0 \+ q_1'\]"):
+        print_function("f_kernel", arguments, outputs, eliminated, "kernel", True, only_t)

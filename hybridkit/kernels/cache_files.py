@@ -183,7 +183,8 @@ def unused(entries: Iterable[CacheEntry], unused_for_s: float, now: float) -> li
     # a recipe names its model: once the model goes, the recipe can never load again
     gone = {entry.name.removesuffix(".py") for entry in chosen if entry.kind == "model"}
     for entry in entries:
-        if entry.kind == "recipe" and entry not in chosen and _recipe_key(entry.files[0]) in gone:
+        recipe = bool(gone) and entry.kind == "recipe" and entry not in chosen
+        if recipe and _recipe_key(entry.files[0]) in gone:  # the file read only then
             chosen.append(entry)
     return chosen
 

@@ -37,6 +37,8 @@ from sympy.printing.c import C99CodePrinter
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.pycode import PythonCodePrinter
 
+from hybridkit.errors import ParameterError
+
 Flavour = Literal["scalar", "batch", "kernel"]
 
 _ORDER = {"order": "none"}
@@ -125,7 +127,6 @@ def generate_function(
     outputs: Sequence[Output],
     flavours: Sequence[Flavour] = ("scalar", "batch"),
     kernel_zeroes_outputs: bool = True,
-    table: TrigonometricTable | None = None,
 ) -> dict[Flavour, str]:
     """Return the source of ``def function_name(arg, ...)`` computing ``outputs``.
 
@@ -143,10 +144,10 @@ def generate_function(
             caller's arrays must hold zeros in the others (arrays zeroed once that only
             the kernel writes). A 10-link snake's ``A``, ``B``, ``dA/dq`` are 432
             entries, 234 of them ever non-zero; zeroing them was a third of the kernel.
-        table: The kernel reads its sines and cosines from this table (its argument
-            ``trig``, after ``arguments``) instead of computing them (see
-            [`TrigonometricTable`][hybridkit.symbolic.codegen.TrigonometricTable]); it
-            must hold every one the outputs have.
+
+    A kernel that reads a table of sines and cosines shared with other functions is
+    printed from their eliminations with
+    [`print_function`][hybridkit.symbolic.codegen.print_function] instead.
     """
     eliminated = eliminate_common_subexpressions(arguments, outputs)
     return {
@@ -157,7 +158,6 @@ def generate_function(
             eliminated,
             flavour,
             kernel_zeroes_outputs,
-            table if flavour == "kernel" else None,
         )
         for flavour in flavours
     }
@@ -280,7 +280,12 @@ def print_function(
 ) -> str:
     """One flavour of [`generate_function`][hybridkit.symbolic.codegen.generate_function]
     from its elimination (so that several functions can share one table between their
-    elimination and their printing)."""
+    elimination and their printing); a kernel with a ``table`` reads its sines and
+    cosines from it (its argument ``trig``, after ``arguments``).
+
+    Raises:
+        ParameterError: if the table lacks a sine or cosine the kernel has.
+    """
     keys, replacements, reduced = eliminated
     if flavour == "kernel":
         return _print_kernel(
@@ -427,6 +432,12 @@ class TrigonometricTable:
         """The elimination with every sine and cosine read from the table (entries
         ``trig_<k>``), and without the temporaries nothing reads any more."""
         atoms = _trigonometric_arguments(replacements, reduced)
+        missing = sorted({str(a) for a in atoms.values() if a not in self._slots})
+        if missing:
+            raise ParameterError(
+                f"the table of sines and cosines holds no entry for the arguments {missing}: "
+                "build it from every function that reads it (TrigonometricTable.of)"
+            )
         lookup = {
             atom: self.symbols[2 * self._slots[argument] + (atom.func is sp.cos)]
             for atom, argument in atoms.items()
