@@ -156,6 +156,40 @@ def test_the_first_decision_is_taken_before_the_clock_starts(train_model):
     assert robot.achieved_rate_hz == pytest.approx(256.0)
 
 
+def test_eq_5s_first_call_is_made_before_the_clock_starts(train_model, monkeypatch):
+    """Eq. (5)'s first call pays one-off costs (BLAS starting its threads: 2-3 ms on the
+    snake, most of a cycle). Here it takes 0.3 s of the fake clock: made once at the
+    first decision's state before the clock starts, it neither lengthens the first cycle
+    nor costs a cycle."""
+    system, q0, actuators, run = realtime_run(train_model)
+    clock = Clock()
+    calls = []
+    evaluate = type(system).evaluate
+
+    def slow_first_evaluate(self, q, t, mode, cost=None):
+        if not calls:
+            clock.now += 0.3
+        calls.append(clock.now)
+        return evaluate(self, q, t, mode, cost)
+
+    monkeypatch.setattr(type(system), "evaluate", slow_first_evaluate)
+    mode = train_space().mode(2)
+    robot = run_realtime(
+        system,
+        FixedScheduler(mode),
+        actuators,
+        OdometryPoseSource(system.model, q0[:3]),
+        mode,
+        RealTimeSettings(2.0, 1.0, rate=256.0, velocity_limit=10.0),
+        clock=clock,
+        sleep=clock.sleep,
+    )
+    assert robot.cycles == 512
+    assert robot.overruns == 0
+    assert robot.result.channels["cycle_s"].max() == 0.0
+    assert len(calls) == 513  # the call off the clock, then one a cycle
+
+
 @pytest.mark.parametrize(
     ("failure", "error", "reason"),
     [

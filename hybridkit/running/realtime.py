@@ -241,6 +241,7 @@ class RealTimePlant:
         self._mode = mode
         period, limit = self.settings.period, self.settings.velocity_limit
         if not self._cycling:  # the first decision was taken with the clock held at 0:
+            self._first_call_off_the_clock(system)
             self._cycling = True  # it starts now, from a new measurement, so neither the
             self.started = self.clock()  # first cycle nor the next decision waits for it
             self._measured = None
@@ -268,6 +269,17 @@ class RealTimePlant:
                 self.overruns += 1
             else:
                 self.sleep(remaining)
+
+    def _first_call_off_the_clock(self, system: HybridSystem) -> None:
+        """Eq. (5) and the stop guards once at the state the first decision was taken
+        at, results unused, before the clock starts: their first call's one-off costs
+        (BLAS starting its threads, numpy's first dispatch: 2-3 ms of a 2.5 ms cycle,
+        measured on the snake) are then not the first cycle's."""
+        if self._measured is None or self._controller is None:
+            return
+        evaluation = self._controller.evaluate(self._measured[1], 0.0)
+        for _, margin in self._stop_margins:
+            margin(evaluation.kinematics, 0.0)
 
     def achieved_rate(self, cycles: int) -> float:
         """Cycles per second of wall time since
