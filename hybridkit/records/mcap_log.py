@@ -88,6 +88,10 @@ MAX_RECORD_BYTES = 1 << 28
 
 _NON_FINITE = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
 
+_STRICT_JSON = json.JSONEncoder(allow_nan=False)
+"""``json.dumps(..., allow_nan=False)``'s encoder, made once: ``dumps`` with an argument
+builds a new encoder at every call, a third of a sample's encoding time."""
+
 
 def _encode(value: Any) -> Any:
     """``value`` with every non-finite float replaced by ``{"$float": ...}``."""
@@ -253,13 +257,20 @@ class McapRunWriter:
         return max(0, self.origin_ns + round(t * 1e9))
 
     def _write(self, topic: str, t: float, message: Mapping[str, Any]) -> None:
-        stamp = self._stamp(t)
-        data = json.dumps(_encode(message), allow_nan=False).encode()
+        self._add(PREFIX + topic, self._stamp(t), _encode(message))
+
+    def _write_numbers(self, topic: str, t: float, numbers: dict[str, float]) -> None:
+        """A sample topic's flat message of Python numbers: encoded as ``_write``
+        encodes it, without walking it where every number is finite."""
+        finite = all(map(math.isfinite, numbers.values()))
+        self._add(PREFIX + topic, self._stamp(t), numbers if finite else _encode(numbers))
+
+    def _add(self, channel: str, stamp: int, message: Mapping[str, Any]) -> None:
         self.writer.add_message(
-            channel_id=self.channels[PREFIX + topic],
+            channel_id=self.channels[channel],
             log_time=stamp,
             publish_time=stamp,
-            data=data,
+            data=_STRICT_JSON.encode(message).encode(),
         )
 
     def _write_scene(
@@ -277,12 +288,7 @@ class McapRunWriter:
         if scene.discs:
             messages.append((DISCS, scene.discs_at(stamp, channels)))
         for topic, message in messages:
-            self.writer.add_message(
-                channel_id=self.channels[topic],
-                log_time=stamp,
-                publish_time=stamp,
-                data=json.dumps(message, allow_nan=False).encode(),
-            )
+            self._add(topic, stamp, message)
 
     def sample(
         self,
@@ -299,16 +305,25 @@ class McapRunWriter:
         """One sample on every sample topic, then flush."""
         n_w = len(self.w_names)
         values = [float(x) for x in q]
-        self._write("pose", t, {"t": t, **dict(zip(self.w_names, values[:n_w], strict=True))})
-        self._write("joints", t, {"t": t, **dict(zip(self.phi_names, values[n_w:], strict=True))})
-        self._write("inputs", t, {"t": t, **{f"u_{i + 1}": float(x) for i, x in enumerate(u)}})
-        self._write("mode", t, {"t": t, "mode": int(mode)})
-        self._write(
+        t = float(t)
+        self._write_numbers(
+            "pose", t, {"t": t, **dict(zip(self.w_names, values[:n_w], strict=True))}
+        )
+        self._write_numbers(
+            "joints", t, {"t": t, **dict(zip(self.phi_names, values[n_w:], strict=True))}
+        )
+        self._write_numbers(
+            "inputs", t, {"t": t, **{f"u_{i + 1}": float(x) for i, x in enumerate(u)}}
+        )
+        self._write_numbers("mode", t, {"t": t, "mode": int(mode)})
+        self._write_numbers(
             "det", t, {"t": t, "det": float(det), "sigma_min": float(sigma_min), "V": float(cost)}
         )
         fields = self.guard_fields
-        self._write("margins", t, {"t": t, **{fields[k]: float(v) for k, v in margins.items()}})
-        self._write("channels", t, {"t": t, **{k: float(v) for k, v in channels.items()}})
+        self._write_numbers(
+            "margins", t, {"t": t, **{fields[k]: float(v) for k, v in margins.items()}}
+        )
+        self._write_numbers("channels", t, {"t": t, **{k: float(v) for k, v in channels.items()}})
         self._write_scene(t, np.asarray(q, dtype=float), int(mode), channels)
         self._flush()
 

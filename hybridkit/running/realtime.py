@@ -11,7 +11,8 @@ Each control cycle (``RealTimeSettings.rate``) of
    stops the robot);
 3. at each switching instant the scheduler picks the mode (eq. (13)); the first is
    taken before the clock starts (the robot holds still meanwhile), so the first cycle
-   does not wait for it;
+   does not wait for it, and eq. (5) and the stop guards are called once there, so the
+   first cycle does not pay their first call's one-off costs either;
 4. $u$ of eq. (5) in that mode, limited to ``velocity_limit``, integrated into the joint
    goals, which [`Actuators.command`][hybridkit.running.realtime.Actuators.command]
    sends (the robot package also realises the mode there, for instance by lifting a
