@@ -161,7 +161,7 @@ def test_eq_5s_first_call_is_made_before_the_clock_starts(train_model, monkeypat
     snake, most of a cycle). Here it takes 0.3 s of the fake clock: made once at the
     first decision's state before the clock starts, it neither lengthens the first cycle
     nor costs a cycle."""
-    system, q0, actuators, run = realtime_run(train_model)
+    system, q0, actuators, _ = realtime_run(train_model)
     clock = Clock()
     calls = []
     evaluate = type(system).evaluate
