@@ -147,7 +147,14 @@ from hybridkit.symbolic import (
     export_model,
     source_hash,
 )
-from hybridkit.system import BackendReport, HybridSystem, LoopEvaluation, LoopSample
+from hybridkit.system import (
+    BACKENDS,
+    Backend,
+    BackendReport,
+    HybridSystem,
+    LoopEvaluation,
+    LoopSample,
+)
 from hybridkit.validation import (
     FloatArray,
     as_vector,
@@ -159,11 +166,13 @@ from hybridkit.validation import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "BACKENDS",
     "EXPORT_FORMATS",
     "MAX_PREDICTION_STEPS",
     "MAX_SAMPLES",
     "Actuators",
     "AheadOfTimeScheduler",
+    "Backend",
     "BackendReport",
     "BackgroundCompilation",
     "BatchKinematics",

@@ -12,6 +12,7 @@ from typing import Any
 from tqdm import tqdm
 
 from hybridkit import (
+    BACKENDS,
     EXPORT_FORMATS,
     CommandLineKernels,
     ExportedFunction,
@@ -124,7 +125,11 @@ def simulate_command(arguments: argparse.Namespace) -> int:
     scenario = load_scenario(scenario_path(arguments.scenario))
     _check_overrides(scenario, arguments)
     scenario = scenario.with_overrides(
-        arguments.strategy, arguments.fixed_mode, arguments.seed, arguments.duration
+        arguments.strategy,
+        arguments.fixed_mode,
+        arguments.seed,
+        arguments.duration,
+        arguments.backend,
     )
     with CommandLineKernels("hybridkit-snake", verbosity(arguments)) as kernels:
         run, interrupted = _run(scenario, None, scenario.simulation.strategy, kernels)
@@ -139,8 +144,8 @@ def simulate_command(arguments: argparse.Namespace) -> int:
 def compare_command(arguments: argparse.Namespace) -> int:
     out = prepare_output(arguments.out)
     scenario = load_scenario(scenario_path(arguments.scenario))
-    if arguments.duration is not None:
-        scenario = scenario.with_overrides(duration=arguments.duration)
+    if arguments.duration is not None or arguments.backend is not None:
+        scenario = scenario.with_overrides(duration=arguments.duration, backend=arguments.backend)
     runs: list[SnakeRun] = []
     rows: list[dict[str, Any]] = []
     variants: list[tuple[str, str, Scenario, Strategy | None]]
@@ -239,6 +244,16 @@ def _one_line(summary: dict[str, object], run: SnakeRun) -> str:
     )
 
 
+def add_backend_option(command: argparse.ArgumentParser) -> None:
+    """``--backend``: override ``[simulation] backend``."""
+    command.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        help="override [simulation] backend: numpy never compiles, numba refuses a run "
+        "that cannot, auto compiles where it can (the scenario's default)",
+    )
+
+
 SCENARIO_HELP = "a scenario TOML file, or the name of a bundled one (paper, paper-original ...)"
 
 
@@ -261,6 +276,7 @@ def parser() -> argparse.ArgumentParser:
     simulate.add_argument(
         "--duration", type=positive_seconds, help="override [simulation] duration [s]"
     )
+    add_backend_option(simulate)
     simulate.add_argument("--animate", action="store_true", help="also write motion.gif")
     simulate.add_argument("--out", type=output_folder, required=True, help="output directory")
     simulate.set_defaults(handler=simulate_command)
@@ -272,6 +288,7 @@ def parser() -> argparse.ArgumentParser:
     compare.add_argument(
         "--duration", type=positive_seconds, help="override [simulation] duration [s]"
     )
+    add_backend_option(compare)
     compare.add_argument(
         "--controllers",
         action="store_true",

@@ -414,6 +414,7 @@ def build_experiment(
         ),
         transitions=plant if c.transition_aware else InstantTransition(),
         smoothing=c.smoothing,
+        backend=scenario.simulation.backend,
     )
     q0 = robot.configuration(scenario.initial.head, scenario.initial.joints)
     return Experiment(

@@ -32,8 +32,10 @@ from pathlib import Path
 from typing import Any, Literal, get_args
 
 from hybridkit import (
+    BACKENDS,
     MAX_PREDICTION_STEPS,
     MAX_SAMPLES,
+    Backend,
     PredictionPolicy,
     Setting,
     check_setting,
@@ -211,8 +213,10 @@ class ControllerSection:
 
 @dataclass(frozen=True)
 class SimulationSection:
-    """``[simulation]``: duration and sampling [s], strategy, fixed mode, seed, and the
-    near-singular threshold that ends a run (the eq. (9) gradient grows as ``1/det^2``)."""
+    """``[simulation]``: duration and sampling [s], strategy, fixed mode, seed, the
+    near-singular threshold that ends a run (the eq. (9) gradient grows as ``1/det^2``),
+    and the backend the run's predictions and flow run on (the same decisions on each:
+    ``tests/test_kernels.py``)."""
 
     duration: float = setting(help="simulated time", above=0.0, unit="s")
     dt: float = setting(help="sampling period", above=0.0, unit="s")
@@ -223,6 +227,14 @@ class SimulationSection:
     seed: int = setting(0, help="seed of the random strategy", kind="integer", minimum=0)
     singular_det: float = setting(
         1e-3, help="`det(A~^T A~)` at which a run ends as near-singular", above=0.0
+    )
+    backend: Backend = setting(
+        "auto",
+        help="what runs the predictions and the flow: `auto` (numba where every part "
+        "compiles, numpy while it compiles), `numba` (an error where it cannot) or `numpy` "
+        "(the reference: never compiles)",
+        kind="choice",
+        choices=BACKENDS,
     )
 
 
@@ -517,6 +529,7 @@ class Scenario:
         fixed_mode: int | None = None,
         seed: int | None = None,
         duration: float | None = None,
+        backend: str | None = None,
     ) -> Scenario:
         """A copy with command-line overrides applied (and validated)."""
         values = {
@@ -524,6 +537,7 @@ class Scenario:
             "fixed_mode": fixed_mode,
             "seed": seed,
             "duration": duration,
+            "backend": backend,
         }
         table = dict(vars(self.simulation).items())
         table.update({k: v for k, v in values.items() if v is not None})

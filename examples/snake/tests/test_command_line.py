@@ -8,10 +8,12 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from hybridkit_snake.arguments import bundled_names
 from hybridkit_snake.cli import main
 
+from hybridkit import SimulationResult
 from hybridkit.errors import MissingDependencyError
 from hybridkit.validation import require_module
 
@@ -35,6 +37,31 @@ def test_quiet_prints_nothing_and_verbose_names_the_backend(tmp_path, capsys):
     loud = capsys.readouterr()
     assert "fixed: backend numba (compiled; backend = 'auto')" in loud.err
     assert loud.out.startswith("fixed: no collision")
+
+
+def test_backend_numpy_compiles_nothing_and_takes_the_compiled_runs_decisions(
+    tmp_path, capsys, monkeypatch
+):
+    """``--backend numpy`` on an empty cache: no kernel module is written, nothing says
+    it compiles, and the run takes the decisions the compiled one takes (the same modes
+    at every sample, the same states to 1e-8)."""
+    arguments = ["simulate", "paper", "--duration", "26.5"]  # switches at 24 and 26 s
+    assert main(["-v", *arguments, "--out", str(tmp_path / "auto")]) == 0
+    assert "optimal: backend numba (compiled; backend = 'auto')" in capsys.readouterr().err
+    monkeypatch.setenv("HYBRIDKIT_CACHE_DIR", str(tmp_path / "empty"))
+    assert main(["-v", *arguments, "--backend", "numpy", "--out", str(tmp_path / "numpy")]) == 0
+    error = capsys.readouterr().err
+    assert "optimal: backend numpy (backend = 'numpy'): the system's backend is numpy" in error
+    assert "compiling" not in error
+    assert not (tmp_path / "empty" / "kernels").exists()
+    assert any((tmp_path / "empty").glob("*.py"))  # the model was derived there
+    compiled, reference = (
+        SimulationResult.load_csv(tmp_path / name / "trajectory.csv") for name in ("auto", "numpy")
+    )
+    assert len(reference.decisions or ()) == len(compiled.decisions or ())
+    np.testing.assert_array_equal(reference.modes, compiled.modes)
+    assert np.unique(reference.modes).size > 1  # a switch was decided
+    np.testing.assert_allclose(reference.q, compiled.q, atol=1e-8)
 
 
 class StillCompiling:

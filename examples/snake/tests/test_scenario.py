@@ -89,6 +89,11 @@ def edit(path, value):
             "greedy",
             r"simulation\.strategy: must be one of \['fixed', 'random', 'optimal', 'planned'\]",
         ),
+        (
+            "simulation.backend",
+            "gpu",
+            r"simulation\.backend: must be one of \['auto', 'numba', 'numpy'\], got 'gpu'",
+        ),
         ("simulation.fixed_mode", 0, r"simulation\.fixed_mode: mode 0 is out of range"),
         ("simulation.seed", -1, r"simulation\.seed: must be >= 0, got -1"),
         ("robot.joint_limit", 0.0, r"robot\.joint_limit: must be in \(0, pi\] rad"),
