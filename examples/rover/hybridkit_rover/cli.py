@@ -6,9 +6,11 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from hybridkit import (
+    BACKENDS,
     CommandLineKernels,
     SimulationResult,
     add_command,
@@ -27,7 +29,13 @@ from hybridkit_rover.experiment import (
     run_scenario,
     summarize,
 )
-from hybridkit_rover.scenario import STRATEGIES, Strategy, bundled_scenario, load_scenario
+from hybridkit_rover.scenario import (
+    STRATEGIES,
+    RoverScenario,
+    Strategy,
+    bundled_scenario,
+    load_scenario,
+)
 
 
 def _scenario_path(text: str) -> Path:
@@ -80,8 +88,16 @@ def _run(experiment: RoverExperiment, strategy: Strategy | None) -> tuple[RoverR
         return RoverRun(experiment, chosen, interrupted.result, float("nan")), True
 
 
-def simulate_command(arguments: argparse.Namespace) -> int:
+def _scenario(arguments: argparse.Namespace) -> RoverScenario:
+    """The scenario named, with ``--backend`` applied."""
     scenario = load_scenario(_scenario_path(arguments.scenario))
+    if arguments.backend is None:
+        return scenario
+    return replace(scenario, simulation=replace(scenario.simulation, backend=arguments.backend))
+
+
+def simulate_command(arguments: argparse.Namespace) -> int:
+    scenario = _scenario(arguments)
     out = prepare_output(arguments.out)  # before the run: a bad --out costs nothing
     experiment = build_experiment(scenario)
     if verbosity(arguments) > 0:
@@ -99,7 +115,7 @@ def simulate_command(arguments: argparse.Namespace) -> int:
 
 
 def compare_command(arguments: argparse.Namespace) -> int:
-    scenario = load_scenario(_scenario_path(arguments.scenario))
+    scenario = _scenario(arguments)
     out = prepare_output(arguments.out)
     experiment = build_experiment(scenario)
     rows = []
@@ -120,6 +136,15 @@ def compare_command(arguments: argparse.Namespace) -> int:
     return INTERRUPTED if interrupted else 0
 
 
+def _add_backend_option(command: argparse.ArgumentParser) -> None:
+    command.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        help="override [simulation] backend: numpy never compiles, numba refuses a run "
+        "that cannot, auto compiles where it can (the scenario's default)",
+    )
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``hybridkit-rover``."""
     main = command_parser("hybridkit-rover", __doc__, "hybridkit-rover")
@@ -131,12 +156,14 @@ def parser() -> argparse.ArgumentParser:
     simulate.add_argument(
         "--strategy", choices=STRATEGIES, help="override the scenario's [simulation] strategy"
     )
+    _add_backend_option(simulate)
     simulate.add_argument("--out", type=output_folder, required=True, help="output folder")
     simulate.set_defaults(handler=simulate_command)
     compare = add_command(commands, "compare", "fixed, random and optimal switching")
     compare.add_argument(
         "scenario", nargs="?", default="walk", help="a scenario TOML file, or a bundled name"
     )
+    _add_backend_option(compare)
     compare.add_argument("--out", type=output_folder, required=True, help="output folder")
     compare.set_defaults(handler=compare_command)
     return main

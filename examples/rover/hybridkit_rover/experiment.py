@@ -117,6 +117,7 @@ def build_experiment(
             JointLimitGuard(model, limit, name="joint limit reached"),
             DeterminantGuard(scenario.simulation.singular_det, name="near-singular"),
         ),
+        backend=scenario.simulation.backend,
     )
     q0 = model.check_q(np.concatenate([pose, scenario.initial.joints]))
     return RoverExperiment(scenario, rover, system, q0, rover.modes.mode(scenario.initial.mode))

@@ -6,7 +6,7 @@
     [initial]     # pose (3: x, y, theta), joints (one per leg, rad), mode (default 1)
     [desired]     # rate (3): w_d(t) = pose(0) + rate t
     [controller]  # K, k_n, b, barrier, c_s, switch_period, prediction_step
-    [simulation]  # duration, dt, strategy, fixed_mode, seed, singular_det
+    [simulation]  # duration, dt, strategy, fixed_mode, seed, singular_det, backend
 
 Every key has a default (the bundled ``walk`` scenario's values); an unknown table or
 key, a value of the wrong type or out of range is refused with a
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from hybridkit import read_table, setting, settings_table
+from hybridkit import BACKENDS, Backend, read_table, setting, settings_table
 from hybridkit.errors import ConfigurationError
 
 Strategy = Literal["fixed", "random", "optimal", "planned"]
@@ -94,6 +94,12 @@ class SimulationSection:
     seed: int = setting(0, help="seed of the random strategy", kind="integer", minimum=0)
     singular_det: float = setting(
         1e-6, help="`det(A~^T A~)` at which a run ends as near-singular", above=0.0
+    )
+    backend: Backend = setting(
+        "auto",
+        help="what runs the predictions and the flow: `auto`, `numba` or `numpy` (never compiles)",
+        kind="choice",
+        choices=BACKENDS,
     )
 
 

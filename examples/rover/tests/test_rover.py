@@ -104,6 +104,7 @@ def test_the_planned_strategy_slows_down_out_of_the_trap_the_path_sets():
         ("controller", {"k_n": 0.5}, r"controller\.k_n: must be < 0"),
         ("controller", {"prediction_step": 1.0}, r"controller\.prediction_step: must not exceed"),
         ("simulation", {"strategy": "greedy"}, r"simulation\.strategy: must be one of"),
+        ("simulation", {"backend": "gpu"}, r"simulation\.backend: must be one of"),
         (
             "simulation",
             {"fixed_mode": 50},
@@ -136,6 +137,18 @@ def test_the_command_writes_every_output(tmp_path):
     assert summary["duration"] == pytest.approx(3.0)
     assert SimulationResult.from_mcap(out / "run.mcap").times.size == 31
     assert main(["simulate", str(tmp_path / "missing.toml"), "--out", str(out)]) == 2
+
+
+def test_backend_numpy_runs_the_reference_and_compiles_nothing(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("HYBRIDKIT_CACHE_DIR", str(tmp_path / "empty"))
+    path = short_walk_file(tmp_path, duration=2.0)
+    arguments = ["-v", "simulate", str(path), "--backend", "numpy", "--out", str(tmp_path / "o")]
+    assert main(arguments) == 0
+    captured = capsys.readouterr()
+    assert "backend: numpy (backend = 'numpy'): the system's backend is numpy" in captured.out
+    assert "compiling" not in captured.err
+    assert not (tmp_path / "empty" / "kernels").exists()
+    assert SimulationResult.load_csv(tmp_path / "o" / "trajectory.csv").times.size == 21
 
 
 def short_walk_file(tmp_path, duration=6.0):
