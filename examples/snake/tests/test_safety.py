@@ -434,7 +434,10 @@ def test_a_run_that_stops_before_its_first_sample_says_why(tmp_path, capsys):
     assert summary["duration"] == 0.0
     assert summary["min_det"] is None
     assert "optimal: no sample; stopped: NoFeasibleModeError" in capsys.readouterr().out
-    assert main(["compare", str(path), "--out", str(tmp_path / "all")]) == 0
+    # numpy: no strategy takes a sample, so the planner's kernels would be compiled (and
+    # waited for) for nothing
+    compare = ["compare", str(path), "--backend", "numpy", "--out", str(tmp_path / "all")]
+    assert main(compare) == 0
     assert (tmp_path / "all" / "comparison.png").exists()
 
 
