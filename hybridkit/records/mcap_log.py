@@ -89,8 +89,8 @@ MAX_RECORD_BYTES = 1 << 28
 _NON_FINITE = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
 
 _STRICT_JSON = json.JSONEncoder(allow_nan=False)
-"""``json.dumps(..., allow_nan=False)``'s encoder, made once: ``dumps`` with an argument
-builds a new encoder at every call, a third of a sample's encoding time."""
+"""``json.dumps(..., allow_nan=False)``'s encoder, made once (``dumps`` with an argument
+builds a new one at every call): the same bytes."""
 
 
 def _encode(value: Any) -> Any:
