@@ -13,8 +13,9 @@ in a worker process (the default), each with decisions on the numpy path and com
 (``backend`` "numpy" and "auto", the default). It prints, per case, the cycle time's
 median, 99th percentile and maximum [ms], the first cycle (the first decision is taken
 before the clock starts), the longest cycle at a switching instant (the first cycle of
-each interval after the first), the cycles over 10 ms, and the late decisions. No test
-asserts a time.
+each interval after the first), the cycles over 10 ms, the late decisions, and the loop
+process's CPU time per cycle (``loop_cpu_ms_per_cycle``: user and system, its threads
+included, set-up and first decision too). No test asserts a time.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import resource
 import subprocess
 import sys
 import tomllib
@@ -83,6 +85,7 @@ def measure(
     changes: int | None = None,
 ) -> dict[str, object]:
     chosen = experiment(links, strategy, lookahead, changes)
+    cpu_before = resource.getrusage(resource.RUSAGE_SELF)
     chosen = dataclasses.replace(chosen, system=dataclasses.replace(chosen.system, backend=backend))
     hardware = chosen.scenario.hardware_or_default
     if bus_in == "process":
@@ -95,6 +98,8 @@ def measure(
         with ServoBusEmulator(MX64_PROTOCOL_1, hardware.servo_ids, observer=body) as emulator:
             bus = ServoBus(emulator.port, MX64_PROTOCOL_1)
             run = run_hardware(chosen, bus, SimulatedPoseSource(body.pose), duration, ahead=ahead)
+    cpu_after = resource.getrusage(resource.RUSAGE_SELF)
+    cpu_s = sum(getattr(cpu_after, f) - getattr(cpu_before, f) for f in ("ru_utime", "ru_stime"))
     result = run.result
     cycles = result.channels["cycle_s"] * 1e3
     starts = [int(np.searchsorted(result.times, d.time)) for d in result.decisions[1:]]
@@ -116,6 +121,7 @@ def measure(
         "cycles_over_10_ms": int((cycles > 10.0).sum()),
         "late_decisions": sum(d.late for d in result.decisions),
         "achieved_rate_hz": run.achieved_rate_hz,
+        "loop_cpu_ms_per_cycle": 1e3 * cpu_s / max(int(cycles.size), 1),
     }
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import os
 
 import dynamixel_sdk as sdk
 import pytest
@@ -28,7 +29,10 @@ from hybridkit_snake.hardware.packets import (
     crc16,
     encode,
 )
-from hybridkit_snake.hardware.servo_bus import protocol1_bulk_read_class
+from hybridkit_snake.hardware.servo_bus import (
+    protocol1_bulk_read_class,
+    waiting_port_handler_class,
+)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -421,3 +425,50 @@ def test_dry_run_packets_are_the_bytes_dynamixel_sdk_sends(protocol):
     assert dry.sent == bus.port.written
     assert lines[0].startswith("SYNC_WRITE id=254")
     assert {i: s.position for i, s in dry.read_state([1, 5, 6]).items()} == goals
+
+
+class PipePort:
+    """A serial port's ``read`` on a pipe, non-blocking as dynamixel-sdk opens one;
+    counts its reads."""
+
+    def __init__(self) -> None:
+        self.reader, self.writer = os.pipe()
+        os.set_blocking(self.reader, False)
+        self.reads = 0
+
+    def fileno(self) -> int:
+        return self.reader
+
+    def read(self, length: int) -> bytes:
+        self.reads += 1
+        try:
+            return os.read(self.reader, length)
+        except BlockingIOError:
+            return b""
+
+    def close(self) -> None:
+        os.close(self.reader)
+        os.close(self.writer)
+
+
+def test_the_default_port_handler_waits_for_a_reply_instead_of_spinning():
+    """dynamixel-sdk's handler reads its non-blocking port in a loop until a packet's
+    timeout; the default one waits in ``select``: a reply that never comes costs a
+    handful of reads over the 30 ms timeout, not a spin. Bytes that are there are read
+    as the SDK reads them."""
+    handler = waiting_port_handler_class()("pipe")
+    assert isinstance(handler, sdk.PortHandler)
+    port = handler.ser = PipePort()
+    try:
+        handler.setPacketTimeoutMillis(30)
+        result = sdk.PacketHandler(1.0).rxPacket(handler)[1]
+        assert result == sdk.COMM_RX_TIMEOUT
+        assert port.reads <= 3  # the SDK's own handler read 11 322 times here
+        reply = bytes(encode(1, StatusPacket(1, 0, b"\x2a")))
+        os.write(port.writer, reply)
+        handler.setPacketTimeoutMillis(30)
+        packet, result = sdk.PacketHandler(1.0).rxPacket(handler)
+        assert result == sdk.COMM_SUCCESS
+        assert bytes(packet) == reply
+    finally:
+        port.close()

@@ -29,7 +29,9 @@ group classes also drop each servo's error byte; both read groups here keep it.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import select
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from functools import lru_cache
@@ -164,6 +166,30 @@ def _read_group_class(protocol: int) -> type:
     return Protocol1BulkRead if protocol == 1 else Protocol2SyncRead
 
 
+@lru_cache(maxsize=1)
+def waiting_port_handler_class() -> type:
+    """dynamixel-sdk's ``PortHandler`` whose reads wait for a reply in ``select``.
+
+    The SDK opens the port non-blocking and its packet handlers call ``readPort`` in a
+    loop until a packet's timeout: a core spins through every reply the loop waits
+    for, the core a servo bus's other side or a decision worker needs. This handler
+    first waits (up to the packet's remaining timeout) until the port has a byte, then
+    reads as the SDK does: the same bytes and the same timeouts, without spinning. A
+    port without a file descriptor reads as the SDK's does."""
+    sdk = _sdk()
+
+    class WaitingPortHandler(sdk.PortHandler):  # type: ignore[misc, name-defined]
+        def readPort(self, length: int) -> Any:
+            remaining_s = (self.packet_timeout - self.getTimeSinceStart()) / 1000.0
+            if length > 0 and remaining_s > 0.0:
+                # a port without a descriptor to wait on reads as the SDK's does
+                with contextlib.suppress(AttributeError, OSError, ValueError):
+                    select.select([self.ser.fileno()], [], [], remaining_s)
+            return super().readPort(length)
+
+    return WaitingPortHandler
+
+
 def protocol1_bulk_read_class() -> type:
     """The Protocol 1.0 bulk-read group with the 4.1.0 work-around (for tests)."""
     return _read_group_class(1)
@@ -177,8 +203,10 @@ class ServoBus:
         model: The servo model (control table and units) of every servo.
         baudrate: Bits per second.
         retries: Attempts per read before a servo counts as lost.
-        port_handler: Builds the port handler (dynamixel-sdk's ``PortHandler`` unless
-            given); tests and dry runs pass their own.
+        port_handler: Builds the port handler (dynamixel-sdk's ``PortHandler`` waiting
+            for replies in ``select``,
+            [`waiting_port_handler_class`][hybridkit_snake.hardware.servo_bus.waiting_port_handler_class],
+            unless given); tests and dry runs pass their own.
 
     Raises:
         PortError: if the port cannot be opened at ``baudrate``.
@@ -198,7 +226,7 @@ class ServoBus:
         self.model = model
         self.retries = retries
         self._sdk = sdk
-        self.port = (port_handler or sdk.PortHandler)(port)
+        self.port = (port_handler or waiting_port_handler_class())(port)
         self.packets = sdk.PacketHandler(float(model.protocol))
         try:
             opened = self.port.openPort() and self.port.setBaudRate(baudrate)
