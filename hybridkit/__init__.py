@@ -100,7 +100,7 @@ from hybridkit.records.sweep import (
     spawn_seeds,
 )
 from hybridkit.records.sweep import grid as sweep_grid
-from hybridkit.running.command_line_kernels import CommandLineKernels
+from hybridkit.running.command_line_kernels import CommandLineKernels, add_backend_option
 from hybridkit.running.hybrid_loop import Channel, Plant, Recorder, RecordSinks, run_hybrid_loop
 from hybridkit.running.live_parameters import LiveParameters
 from hybridkit.running.pose_sources import (
@@ -262,6 +262,7 @@ __all__ = [
     "TransitionModel",
     "ZeroCost",
     "__version__",
+    "add_backend_option",
     "add_command",
     "as_vector",
     "box_corners",

@@ -117,6 +117,20 @@ def test_ideal_actuators_reproduce_the_simulation(train_model):
     assert [d.to_mode for d in robot.result.decisions] == [2, 2]
 
 
+def two_seconds_on(clock, system, scheduler, actuators, q0, mode):
+    """A 2 s run at 256 Hz on ``clock``, the pose by odometry from ``q0``."""
+    return run_realtime(
+        system,
+        scheduler,
+        actuators,
+        OdometryPoseSource(system.model, q0[:3]),
+        mode,
+        RealTimeSettings(2.0, 1.0, rate=256.0, velocity_limit=10.0),
+        clock=clock,
+        sleep=clock.sleep,
+    )
+
+
 class SlowFirstDecision:
     """A fixed mode, whose first decision takes ``seconds`` of the (fake) clock."""
 
@@ -138,16 +152,7 @@ def test_the_first_decision_is_taken_before_the_clock_starts(train_model):
     clock = Clock()
     mode = train_space().mode(2)
     scheduler = SlowFirstDecision(mode, clock, 0.7)
-    robot = run_realtime(
-        system,
-        scheduler,
-        actuators,
-        OdometryPoseSource(system.model, q0[:3]),
-        mode,
-        RealTimeSettings(2.0, 1.0, rate=256.0, velocity_limit=10.0),
-        clock=clock,
-        sleep=clock.sleep,
-    )
+    robot = two_seconds_on(clock, system, scheduler, actuators, q0, mode)
     assert scheduler.times == [0.0, 1.0]
     assert robot.cycles == 512  # 256 in each interval, as with an instant decision
     assert robot.overruns == 0
@@ -174,16 +179,7 @@ def test_eq_5s_first_call_is_made_before_the_clock_starts(train_model, monkeypat
 
     monkeypatch.setattr(type(system), "evaluate", slow_first_evaluate)
     mode = train_space().mode(2)
-    robot = run_realtime(
-        system,
-        FixedScheduler(mode),
-        actuators,
-        OdometryPoseSource(system.model, q0[:3]),
-        mode,
-        RealTimeSettings(2.0, 1.0, rate=256.0, velocity_limit=10.0),
-        clock=clock,
-        sleep=clock.sleep,
-    )
+    robot = two_seconds_on(clock, system, FixedScheduler(mode), actuators, q0, mode)
     assert robot.cycles == 512
     assert robot.overruns == 0
     assert robot.result.channels["cycle_s"].max() == 0.0

@@ -18,6 +18,7 @@ so; Ctrl-C skips that wait.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Sequence
 from types import TracebackType
@@ -27,9 +28,21 @@ from hybridkit.backend import compile_in_background, warm_up
 from hybridkit.kernels.background import BackgroundCompilation
 from hybridkit.scheduling.decision import predicting_systems
 from hybridkit.symbolic.cache import default_cache_directory
-from hybridkit.system import HybridSystem
+from hybridkit.system import BACKENDS, HybridSystem
 
-__all__ = ["CommandLineKernels"]
+__all__ = ["CommandLineKernels", "add_backend_option"]
+
+
+def add_backend_option(command: argparse.ArgumentParser) -> None:
+    """``--backend auto|numba|numpy`` on ``command``: override a scenario's
+    ``[simulation] backend`` (``HybridSystem.backend``); unset (None) keeps it. With
+    ``numpy`` nothing compiles, so a first run on empty caches ends with its summary."""
+    command.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        help="override [simulation] backend: numpy never compiles, numba refuses a run "
+        "that cannot, auto compiles where it can (the scenario's default)",
+    )
 
 
 class CommandLineKernels:

@@ -10,9 +10,9 @@ from dataclasses import replace
 from pathlib import Path
 
 from hybridkit import (
-    BACKENDS,
     CommandLineKernels,
     SimulationResult,
+    add_backend_option,
     add_command,
     command_parser,
     named_file,
@@ -136,15 +136,6 @@ def compare_command(arguments: argparse.Namespace) -> int:
     return INTERRUPTED if interrupted else 0
 
 
-def _add_backend_option(command: argparse.ArgumentParser) -> None:
-    command.add_argument(
-        "--backend",
-        choices=BACKENDS,
-        help="override [simulation] backend: numpy never compiles, numba refuses a run "
-        "that cannot, auto compiles where it can (the scenario's default)",
-    )
-
-
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``hybridkit-rover``."""
     main = command_parser("hybridkit-rover", __doc__, "hybridkit-rover")
@@ -156,14 +147,14 @@ def parser() -> argparse.ArgumentParser:
     simulate.add_argument(
         "--strategy", choices=STRATEGIES, help="override the scenario's [simulation] strategy"
     )
-    _add_backend_option(simulate)
+    add_backend_option(simulate)
     simulate.add_argument("--out", type=output_folder, required=True, help="output folder")
     simulate.set_defaults(handler=simulate_command)
     compare = add_command(commands, "compare", "fixed, random and optimal switching")
     compare.add_argument(
         "scenario", nargs="?", default="walk", help="a scenario TOML file, or a bundled name"
     )
-    _add_backend_option(compare)
+    add_backend_option(compare)
     compare.add_argument("--out", type=output_folder, required=True, help="output folder")
     compare.set_defaults(handler=compare_command)
     return main

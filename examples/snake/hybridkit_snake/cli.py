@@ -12,11 +12,11 @@ from typing import Any
 from tqdm import tqdm
 
 from hybridkit import (
-    BACKENDS,
     EXPORT_FORMATS,
     CommandLineKernels,
     ExportedFunction,
     SimulationResult,
+    add_backend_option,
     add_command,
     command_parser,
     output_folder,
@@ -241,16 +241,6 @@ def _one_line(summary: dict[str, object], run: SnakeRun) -> str:
         f"{summary['switches']} switches, {summary['duration']:.1f} s simulated"
         + (f" in {summary['wall_time_s']:.1f} s" if summary["wall_time_s"] is not None else "")
         + ending
-    )
-
-
-def add_backend_option(command: argparse.ArgumentParser) -> None:
-    """``--backend``: override ``[simulation] backend``."""
-    command.add_argument(
-        "--backend",
-        choices=BACKENDS,
-        help="override [simulation] backend: numpy never compiles, numba refuses a run "
-        "that cannot, auto compiles where it can (the scenario's default)",
     )
 
 
