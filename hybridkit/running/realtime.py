@@ -242,7 +242,7 @@ class RealTimePlant:
         self._mode = mode
         period, limit = self.settings.period, self.settings.velocity_limit
         if not self._cycling:  # the first decision was taken with the clock held at 0:
-            self._first_call_off_the_clock(system)
+            self._first_call_off_the_clock()
             self._cycling = True  # it starts now, from a new measurement, so neither the
             self.started = self.clock()  # first cycle nor the next decision waits for it
             self._measured = None
@@ -271,11 +271,11 @@ class RealTimePlant:
             else:
                 self.sleep(remaining)
 
-    def _first_call_off_the_clock(self, system: HybridSystem) -> None:
+    def _first_call_off_the_clock(self) -> None:
         """Eq. (5) and the stop guards once at the state the first decision was taken
         at, results unused, before the clock starts: their first call's one-off costs
-        (BLAS starting its threads, numpy's first dispatch: 2-3 ms of a 2.5 ms cycle,
-        measured on the snake) are then not the first cycle's."""
+        (BLAS starting its threads, numpy's first dispatch: the snake's first eq. (5)
+        took 2.4 ms, later ones 0.46 ms) are then not the first cycle's."""
         if self._measured is None or self._controller is None:
             return
         evaluation = self._controller.evaluate(self._measured[1], 0.0)
