@@ -162,10 +162,10 @@ def test_the_first_decision_is_taken_before_the_clock_starts(train_model):
 
 
 def test_eq_5s_first_call_is_made_before_the_clock_starts(train_model, monkeypatch):
-    """Eq. (5)'s first call pays one-off costs (BLAS starting its threads: 2-3 ms on the
-    snake, most of a cycle). Here it takes 0.3 s of the fake clock: made once at the
-    first decision's state before the clock starts, it neither lengthens the first cycle
-    nor costs a cycle."""
+    """Eq. (5)'s first call pays one-off costs (BLAS starting its threads: 2.4 ms on the
+    snake against 0.46 ms later, most of a cycle). Here it takes 0.3 s of the fake
+    clock: made once at the first decision's state before the clock starts, it neither
+    lengthens the first cycle nor costs a cycle."""
     system, q0, actuators, _ = realtime_run(train_model)
     clock = Clock()
     calls = []

@@ -4,6 +4,7 @@ a command whose extra is missing names the extra."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -58,7 +59,9 @@ def test_backend_numpy_compiles_nothing_and_takes_the_compiled_runs_decisions(
     compiled, reference = (
         SimulationResult.load_csv(tmp_path / name / "trajectory.csv") for name in ("auto", "numpy")
     )
-    assert len(reference.decisions or ()) == len(compiled.decisions or ())
+    summaries = [json.loads((tmp_path / n / "summary.json").read_text()) for n in ("auto", "numpy")]
+    assert summaries[0]["switches"] == summaries[1]["switches"] == 2
+    assert summaries[0]["modes_used"] == summaries[1]["modes_used"]
     np.testing.assert_array_equal(reference.modes, compiled.modes)
     assert np.unique(reference.modes).size > 1  # a switch was decided
     np.testing.assert_allclose(reference.q, compiled.q, atol=1e-8)
