@@ -145,7 +145,7 @@ def plant_rate(kinematics: ModeKinematics, u: FloatArray) -> FloatArray:
     return solution
 
 
-@kernel
+@kernel(allocates=False)
 def plant_rate_kernel(
     At: FloatArray,
     Bt: FloatArray,

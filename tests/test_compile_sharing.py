@@ -4,6 +4,8 @@ the prediction and the flow between switches."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from compile_events import CompileEvents
@@ -91,3 +93,43 @@ def test_a_model_kernel_writes_only_the_entries_that_can_be_non_zero(capsule_mod
                 assert np.all(value[untouched] == 0.0)
         untouched_somewhere += sum(int(np.isnan(out).sum()) for out in outputs)
     assert untouched_somewhere > 0  # dA/dq has structural zeros: the test can tell
+
+
+def _body(llvm: str, name: str) -> str:
+    """The text of the function ``name`` of a generated module in numba's LLVM IR (its
+    mangled name holds ``<length><name>B`` after the module's)."""
+    found = re.search(
+        rf"^define [^\n]*@\"?_ZN\d+hybridkit_kernel_\w+?{len(name)}{name}B.*?^}}", llvm, re.M | re.S
+    )
+    assert found is not None, f"{name} is not defined in the IR"
+    return found.group(0)
+
+
+def test_the_candidate_loop_and_the_flow_count_no_references(capsule_model, empty_kernel_cache):
+    """numba counts references to every array argument at each call of a function that
+    calls another (two atomic operations per array, 40 % of a ten-link decision); the
+    functions of the candidate loop and of the flow allocate nothing and are compiled
+    without it. Their IR, compiled afresh here, has no reference count, while the
+    function that allocates a candidate's scratch has (so the count can tell)."""
+    system = train_system(capsule_model, flow_guards=(SupportPolygonGuard(capsule_model),))
+    flow = compiled_flow(system)
+    assert flow is not None
+    warm_up(system, flow=False)
+    flow.warm_up()
+    (module,) = compiled_prediction._MODULES.values()
+    counted = {}
+    for name in (
+        "_predict",
+        "_evaluate",
+        "_cost",
+        "_guards",
+        "_closed_loop_rate",
+        "_flow_rate",
+        "_candidate",
+    ):
+        dispatcher = getattr(module, name)
+        (llvm,) = dispatcher.inspect_llvm().values()
+        body = _body(llvm, name)
+        counted[name] = body.count("@NRT_incref(") + body.count("@NRT_decref(")
+    assert counted.pop("_candidate") > 0
+    assert counted == dict.fromkeys(counted, 0)

@@ -28,7 +28,9 @@ from hybridkit import (
     kernel,
     predict_batch,
 )
+from hybridkit.compiled.marker import allocates
 from hybridkit.errors import ParameterError
+from hybridkit.kernels.compile import REFERENCE_COUNTING, compiled
 
 
 @kernel
@@ -261,3 +263,35 @@ def test_a_kernel_is_compiled_afresh_when_a_callee_in_another_file_changes(tmp_p
     assert printed == ["4.0", "6.0"]
     cached = sorted(p.name for p in (tmp_path / "numba").rglob("*.nbi"))
     assert sum(name.startswith("caller.twice__") for name in cached) == 2
+
+
+@kernel
+def _scratch_total(n):
+    return np.ones(n).sum()  # allocates: a kernel marked as it is by default
+
+
+@kernel(allocates=False)
+def _first_plus_scratch(x):
+    return x[1:][0] + _scratch_total(3)
+
+
+@kernel(allocates=False)
+def _allocating_though_marked_free(n):
+    return np.zeros(n).sum()
+
+
+def test_an_allocation_free_kernel_borrows_its_arrays_and_may_call_one_that_allocates():
+    """``kernel(allocates=False)`` is compiled without numba's reference counting (what
+    a kernel of the default is compiled with, explicitly, so that it never inherits its
+    caller's); it may call an allocating kernel, and numba refuses an allocation in it
+    with a typing error naming the numpy function."""
+    import numba
+
+    assert allocates(_scratch_total)
+    assert not allocates(_first_plus_scratch)
+    free, allocating = compiled(_first_plus_scratch), compiled(_scratch_total)
+    assert free.targetoptions[REFERENCE_COUNTING] is False
+    assert allocating.targetoptions[REFERENCE_COUNTING] is True
+    assert free(np.array([5.0, 7.0, 9.0])) == 10.0
+    with pytest.raises(numba.core.errors.TypingError, match="zeros"):
+        compiled(_allocating_though_marked_free)(3)

@@ -576,3 +576,21 @@ def test_a_process_with_warm_caches_compiles_nothing_and_damaged_ones_are_repair
     assert warm["cache_warnings"] == []
     assert warm["misses"] == 0
     assert warm["chosen"] == runs[0]["chosen"]
+
+
+def test_the_compiled_gram_determinant_is_numpys_also_where_it_cannot_factor():
+    """det(A~^T A~) from the Cholesky pivots where the Gram matrix is positive definite,
+    else np.linalg.det (the fallback, an allocating kernel of its own)."""
+    rng = np.random.default_rng(6)
+    gram = compiled(linear_algebra.gram_cholesky)
+    At = np.zeros((5, 3))
+    At[:4] = rng.normal(size=(4, 3))
+    det, factored = gram(At, 4, np.zeros((3, 3)), np.zeros((3, 3)))
+    assert factored
+    assert det == pytest.approx(np.linalg.det(At[:4].T @ At[:4]), rel=1e-12)
+    At[:2] = [[1.0, 2.0, 0.0], [2.0, 4.0, 0.0]]  # rank one: a zero pivot, exactly
+    G = np.zeros((3, 3))
+    det, factored = gram(At, 2, G, np.zeros((3, 3)))
+    assert not factored
+    np.testing.assert_array_equal(G, At[:2].T @ At[:2])
+    assert det == np.linalg.det(G)

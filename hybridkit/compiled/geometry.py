@@ -22,7 +22,7 @@ from hybridkit.compiled.marker import kernel
 from hybridkit.validation import BoolArray, FloatArray, IntArray
 
 
-@kernel
+@kernel(allocates=False)
 def _point_segment(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
     ex, ey = bx - ax, by - ay
     length = ex * ex + ey * ey
@@ -33,7 +33,7 @@ def _point_segment(px: float, py: float, ax: float, ay: float, bx: float, by: fl
     return math.sqrt(dx * dx + dy * dy)
 
 
-@kernel
+@kernel(allocates=False)
 def support_margin(
     points: FloatArray, active: BoolArray, cx: float, cy: float, order: IntArray, hull: IntArray
 ) -> float:
@@ -108,7 +108,7 @@ def support_margin(
     return -outer
 
 
-@kernel
+@kernel(allocates=False)
 def _point_to_segment(
     point: FloatArray, start: FloatArray, edge: FloatArray, length_squared: float
 ) -> float:
@@ -124,7 +124,7 @@ def _point_to_segment(
     return math.sqrt(total)
 
 
-@kernel
+@kernel(allocates=False)
 def segment_distance(
     a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: FloatArray, d1: FloatArray, d2: FloatArray
 ) -> float:
@@ -174,7 +174,7 @@ def segment_distance(
     return min(closest, _point_to_segment(b1, a0, d1, safe_a))
 
 
-@kernel
+@kernel(allocates=False)
 def _body_core(
     ends: FloatArray, n_bodies: int, body: int, radius: float, box: bool, out: FloatArray
 ) -> None:
@@ -195,7 +195,7 @@ def _body_core(
     out[2, 0], out[2, 1], out[3, 0], out[3, 1] = ex + px, ey + py, sx + px, sy + py
 
 
-@kernel
+@kernel(allocates=False)
 def _vertex_edge_distance(points: FloatArray, polygon: FloatArray) -> float:
     least = np.inf
     k = polygon.shape[0]
@@ -216,7 +216,7 @@ def _vertex_edge_distance(points: FloatArray, polygon: FloatArray) -> float:
     return least
 
 
-@kernel
+@kernel(allocates=False)
 def _axis_separation(polygon: FloatArray, other: FloatArray) -> float:
     best = -np.inf
     k = polygon.shape[0]
@@ -238,7 +238,7 @@ def _axis_separation(polygon: FloatArray, other: FloatArray) -> float:
     return best
 
 
-@kernel
+@kernel(allocates=False)
 def convex_clearance(first: FloatArray, second: FloatArray) -> float:
     """[`convex_clearances`][hybridkit.kinematics.geometry.convex_clearances] of two
     polygons ``(k, 2)``."""
@@ -247,7 +247,7 @@ def convex_clearance(first: FloatArray, second: FloatArray) -> float:
     return distance if separation > 0.0 else min(separation, 0.0)
 
 
-@kernel
+@kernel(allocates=False)
 def body_pair_clearance(
     ends: FloatArray,
     n_bodies: int,

@@ -21,7 +21,7 @@ RK4_STABILITY_LIMIT = 2.785
 ``|h lambda|`` (Hairer & Wanner, *Solving ODEs II*, section IV.2)."""
 
 
-@kernel
+@kernel(allocates=False)
 def rk4_step(
     phi: FloatArray,
     h: float,

@@ -20,6 +20,11 @@ library:
   substitution;
 - [`lower_triangular_inverse`][hybridkit.compiled.linear_algebra.lower_triangular_inverse]:
   a Cholesky factor's inverse, for many right-hand sides without a division each.
+
+Each allocates nothing (``kernel(allocates=False)``); the two fallbacks that call LAPACK,
+[`determinant_fallback`][hybridkit.compiled.linear_algebra.determinant_fallback] and
+[`pseudo_inverse_fallback`][hybridkit.compiled.linear_algebra.pseudo_inverse_fallback],
+are kernels of their own that may.
 """
 
 from __future__ import annotations
@@ -36,7 +41,7 @@ WELL_CONDITIONED = 1e-8
 [`hybridkit.control.pseudo_inverse.WELL_CONDITIONED`][hybridkit.control.pseudo_inverse.WELL_CONDITIONED]."""
 
 
-@kernel
+@kernel(allocates=False)
 def cholesky_in_place(G: FloatArray, n: int) -> bool:
     """Factor ``G[:n, :n] = L L^T`` into its lower triangle; return False if not positive
     definite. The squared pivots are ``L[i, i] ** 2``."""
@@ -56,7 +61,7 @@ def cholesky_in_place(G: FloatArray, n: int) -> bool:
     return True
 
 
-@kernel
+@kernel(allocates=False)
 def cholesky_solve(L: FloatArray, n: int, x: FloatArray) -> None:
     """Solve ``L L^T y = x`` in place (``x`` of length ``n``)."""
     for i in range(n):
@@ -71,7 +76,7 @@ def cholesky_solve(L: FloatArray, n: int, x: FloatArray) -> None:
         x[i] = value / L[i, i]
 
 
-@kernel
+@kernel(allocates=False)
 def lower_triangular_inverse(L: FloatArray, n: int, inverse: FloatArray) -> None:
     """``L[:n, :n]``'s inverse (lower triangular, by forward substitution) into
     ``inverse`` ``(n * n,)``, row-major; the entries above the diagonal are zero."""
@@ -87,7 +92,7 @@ def lower_triangular_inverse(L: FloatArray, n: int, inverse: FloatArray) -> None
             inverse[i * n + j] = -total * reciprocal
 
 
-@kernel
+@kernel(allocates=False)
 def gram_cholesky(At: FloatArray, count: int, G: FloatArray, L: FloatArray) -> tuple[float, bool]:
     """``G = At^T At`` over the first ``count`` rows of ``At`` (the active rows), ``L`` its
     Cholesky factor.
@@ -110,10 +115,20 @@ def gram_cholesky(At: FloatArray, count: int, G: FloatArray, L: FloatArray) -> t
         for i in range(n):
             det *= L[i, i] * L[i, i]
         return det, True
-    return np.linalg.det(G), False
+    return determinant_fallback(G), False
 
 
 @kernel
+def determinant_fallback(G: FloatArray) -> float:
+    """``np.linalg.det(G)``, where
+    [`gram_cholesky`][hybridkit.compiled.linear_algebra.gram_cholesky] finds ``G`` not
+    positive definite: LAPACK's factorisation allocates, so it is a kernel of its own and
+    its allocation-free caller borrows its arrays."""
+    determinant: float = np.linalg.det(G)
+    return determinant
+
+
+@kernel(allocates=False)
 def smallest_largest_eigenvalues(G: FloatArray, work: FloatArray) -> tuple[float, float]:
     """Least and greatest eigenvalue of the symmetric ``G`` by cyclic Jacobi rotations
     (``work`` is an ``n x n`` scratch array)."""
@@ -157,7 +172,7 @@ def smallest_largest_eigenvalues(G: FloatArray, work: FloatArray) -> tuple[float
     return least, greatest
 
 
-@kernel
+@kernel(allocates=False)
 def pseudo_inverse_apply(
     Bt: FloatArray,
     count: int,
@@ -206,15 +221,27 @@ def pseudo_inverse_apply(
                 total += Bt[i, j] * column[i]
             result[j] = total
         return
+    pseudo_inverse_fallback(Bt, count, right, rcond, result)
+
+
+@kernel
+def pseudo_inverse_fallback(
+    Bt: FloatArray, count: int, right: FloatArray, rcond: float, result: FloatArray
+) -> None:
+    """The SVD pseudo-inverse (``np.linalg.pinv``) of the first ``count`` rows of ``Bt``
+    applied to ``right`` into ``result``, where
+    [`pseudo_inverse_apply`][hybridkit.compiled.linear_algebra.pseudo_inverse_apply]
+    finds the Gram matrix ill-conditioned: the SVD allocates, so it is a kernel of its
+    own."""
     inverse = np.linalg.pinv(np.ascontiguousarray(Bt[:count]), rcond)
-    for j in range(n_phi):
+    for j in range(Bt.shape[1]):
         total = 0.0
         for i in range(count):
             total += inverse[j, i] * right[i]
         result[j] = total
 
 
-@kernel
+@kernel(allocates=False)
 def pack_rows(
     mask: FloatArray,
     A: FloatArray,

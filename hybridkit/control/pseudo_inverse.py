@@ -280,7 +280,7 @@ CONTROLLER_METHODS = (
 """The methods whose maths a controller's compiled form reproduces."""
 
 
-@kernel
+@kernel(allocates=False)
 def singular_kernel(count: int, det: float, G: FloatArray, rcond: float, work: FloatArray) -> bool:
     """The compiled criterion of
     [`PseudoInverseController.singular`][hybridkit.control.pseudo_inverse.PseudoInverseController.singular]:
@@ -301,7 +301,7 @@ def singular_kernel(count: int, det: float, G: FloatArray, rcond: float, work: F
     return singular
 
 
-@kernel
+@kernel(allocates=False)
 def control_kernel(
     At: FloatArray,
     Bt: FloatArray,

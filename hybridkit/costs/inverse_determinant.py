@@ -92,7 +92,7 @@ class InverseDeterminantCost(Cost):
         return values, gradients
 
 
-@kernel
+@kernel(allocates=False)
 def inverse_determinant_kernel(
     q: FloatArray,
     p: FloatArray,

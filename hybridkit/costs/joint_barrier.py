@@ -88,7 +88,7 @@ class JointLimitBarrierCost(Cost):
         return values, gradients
 
 
-@kernel
+@kernel(allocates=False)
 def joint_barrier_kernel(
     q: FloatArray,
     p: FloatArray,

@@ -51,7 +51,7 @@ class DeterminantGuard(FlowGuard):
         return CompiledTerm(determinant_kernel, np.array([self.c_s]))
 
 
-@kernel
+@kernel(allocates=False)
 def determinant_kernel(
     q: FloatArray,
     det: float,

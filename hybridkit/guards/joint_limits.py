@@ -119,7 +119,7 @@ class JointLimitGuard(FlowGuard):
         )
 
 
-@kernel
+@kernel(allocates=False)
 def joint_limits_kernel(
     q: FloatArray,
     det: float,

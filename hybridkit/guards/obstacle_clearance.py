@@ -151,7 +151,7 @@ class ObstacleClearanceGuard(FlowGuard):
         )
 
 
-@kernel
+@kernel(allocates=False)
 def obstacle_clearance_kernel(
     q: FloatArray,
     det: float,

@@ -271,7 +271,7 @@ class SelfCollisionGuard(FlowGuard):
         return f"{names[i]} and {names[j]}, clearance {clearances[k]:.4g} m"
 
 
-@kernel
+@kernel(allocates=False)
 def self_collision_kernel(
     q: FloatArray,
     det: float,

@@ -60,7 +60,7 @@ class SupportPolygonGuard(FlowGuard):
         return CompiledTerm(support_polygon_kernel, rows, needs_support=True)
 
 
-@kernel
+@kernel(allocates=False)
 def support_polygon_kernel(
     q: FloatArray,
     det: float,
@@ -129,7 +129,7 @@ class CommonSupportGuard(SwitchGuard):
         return CompiledTerm(common_support_kernel, rows, needs_support=True)
 
 
-@kernel
+@kernel(allocates=False)
 def common_support_kernel(
     q: FloatArray,
     support: FloatArray,

@@ -2,18 +2,20 @@
 
 [`compiled`][hybridkit.kernels.compile.compiled] turns a function marked by
 [`hybridkit.compiled.kernel`][hybridkit.compiled.marker.kernel] into a numba dispatcher
-(``nopython``, ``cache=True``). The marked functions it calls by a module-level name are
-compiled first and put in its place, so a kernel written as plain Python calls compiled
-code once compiled, and plain Python before. numba caches each one beside its own source
-file (or in numba's user-wide cache where that folder cannot be written).
+(``nopython``, with [`numba_options`][hybridkit.kernels.compile.numba_options]). The
+marked functions it calls by a module-level name are compiled first and put in its
+place, so a kernel written as plain Python calls compiled code once compiled, and plain
+Python before. numba caches each one beside its own source file (or in numba's user-wide
+cache where that folder cannot be written).
 
-numba's cache does not see a change in a callee's file (it checks the function's own
-file), yet the callee's code is compiled into the caller's. So a marked function with
-callees is cached under its name and
+numba's cache trusts an entry while the function's own file is unchanged: it sees
+neither a change in a callee's file, whose code is compiled into the caller's, nor the
+options that compiled it. So a marked function is cached under its name and a hash of
+its options and, with callees,
 [`sources_fingerprint`][hybridkit.kernels.compile.sources_fingerprint] of itself and
-everything it calls (``support_polygon_kernel__<hash>``): a changed callee gives a new
-entry, compiled afresh. A generated module's key includes the same fingerprint of every
-function it calls.
+everything it calls (``support_polygon_kernel__<hash>``): a changed callee or option
+gives a new entry, compiled afresh. A generated module's key includes the same
+fingerprint of every function it calls.
 """
 
 from __future__ import annotations
@@ -24,10 +26,37 @@ import types
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
+from hybridkit.compiled import marker
 from hybridkit.compiled.marker import is_kernel
 from hybridkit.errors import ParameterError
 
 _COMPILED: dict[Callable[..., Any], Any] = {}
+
+REFERENCE_COUNTING = "_nrt"
+"""numba's option that compiles a function with (True) or without (False) its runtime's
+reference counting: underscored, yet numba's own answer to reference counts it cannot
+prune (numba issue 2350), and an option of every numba release since 2015."""
+
+
+def numba_options(allocates: bool) -> dict[str, Any]:
+    """numba's options for a kernel, generated or marked: cached on disk, and compiled
+    without reference counting where it ``allocates`` no array.
+
+    numba counts references to every array a function receives, at its entry and at each
+    exit, and cannot prune them where the function calls another that may raise (every
+    call of a compiled function, to numba): two atomic operations per array argument per
+    call, which were 40 % of the time of a ten-link snake's predictions (``perf``, the
+    exhaustive decision). A function that allocates nothing borrows its arguments as C
+    does. The option is always given, so that no kernel inherits its caller's (numba
+    compiles a callee with its caller's options where its own do not say)."""
+    return {"cache": True, REFERENCE_COUNTING: allocates}
+
+
+def decorator(allocates: bool, parallel: bool = False) -> str:
+    """The decorator line of a generated function, with
+    [`numba_options`][hybridkit.kernels.compile.numba_options]."""
+    options = {**numba_options(allocates), **({"parallel": True} if parallel else {})}
+    return "@njit(" + ", ".join(f"{name}={value!r}" for name, value in options.items()) + ")"
 
 
 def _callees(function: Callable[..., Any]) -> Iterator[tuple[str, Callable[..., Any]]]:
@@ -89,16 +118,16 @@ def compiled(function: Callable[..., Any]) -> Any:
         function.__code__, scope, function.__name__, function.__defaults__, function.__closure__
     )
     # numba names a cache entry by the function's qualified name and trusts it while
-    # the function's own file is unchanged; the callees' code is compiled into it, so a
-    # function with callees is cached under a name that carries their sources' hash
-    copy.__qualname__ = (
-        f"{function.__qualname__}__{sources_fingerprint([function])[:12]}"
-        if callees
-        else function.__qualname__
-    )
+    # the function's own file is unchanged, whatever options compiled it; the callees'
+    # code is compiled into it, so a function is cached under a name that carries the
+    # hash of its options and of its callees' sources
+    options = numba_options(marker.allocates(function))
+    identity = repr(sorted(options.items())) + (sources_fingerprint([function]) if callees else "")
+    digest = hashlib.sha256(identity.encode()).hexdigest()[:12]
+    copy.__qualname__ = f"{function.__qualname__}__{digest}"
     copy.__module__ = function.__module__
     copy.__doc__ = function.__doc__
-    dispatcher = numba.njit(cache=True)(copy)
+    dispatcher = numba.njit(**options)(copy)
     _COMPILED[function] = dispatcher
     return dispatcher
 

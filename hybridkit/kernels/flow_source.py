@@ -21,10 +21,14 @@ instant]``), and ``FLOW_NOT_INTEGRATED`` where it cannot integrate the piece as
 ``solve_ivp`` would: a singular or non-finite right-hand side, a step below scipy's
 least, or an event that Brent's method does not bracket or does not locate in 100
 iterations (where scipy's ``brentq`` raises). The caller then integrates the piece with
-``solve_ivp``, which raises the library's error for it.
+``solve_ivp``, which raises the library's error for it. It allocates its scratch once a
+piece; the functions it calls allocate nothing and count no references
+([`numba_options`][hybridkit.kernels.compile.numba_options]).
 """
 
 from __future__ import annotations
+
+from hybridkit.kernels.compile import decorator
 
 FLOW_REACHED_END, FLOW_STOPPED, FLOW_NOT_INTEGRATED = 0, 1, -1
 """What ``flow_rk45`` returns: it reached the piece's end, a stop guard fired, or it
@@ -34,24 +38,24 @@ _FLOW = """
 N_STOPS = {stops}
 
 
-@njit(cache=True)
+{no_allocation}
 def _stop_margins(
     q, trig, det, mask, constants, p, support, centre, ends, work, indices, flags, out
 ):
 {stop_calls}    return
 
 
-@njit(cache=True)
+{no_allocation}
 def _linear_at(t, linear, out):
     # each entry start + velocity (t - t0), from the rows of linear
     for k in range(out.shape[0]):
         out[k] = linear[0, k] + linear[1, k] * (t - linear[2, k])
 
 
-@njit(cache=True)
+{no_allocation}
 def _flow_rate(
     t, y, mask, reference, gain, parameters, constants, k_n, rcond, out, gradient, info,
-    desired, v, p,
+    desired, v, p, rate_space,
 ):
     # (w', u) at (t, y), as the Python closed loop computes it; False where the numpy
     # path would raise (a non-finite state or rate, a singular A~)
@@ -65,7 +69,10 @@ def _flow_rate(
             feedback += gain[i, j] * (y[j] - desired[j])
         v[i] = reference[1, i] - feedback
     _linear_at(t, parameters, p)
-    closed_loop_rate(y, mask, v, p, constants, k_n, rcond, out, gradient, info)
+    evaluation, states = rate_space
+    _closed_loop_rate(
+        y, mask, v, p, constants, k_n, rcond, out, gradient, info, evaluation, states
+    )
     if info[1] != 0.0 or info[2] == 0.0:
         return False
     for i in range(N_Q):
@@ -74,7 +81,7 @@ def _flow_rate(
     return True
 
 
-@njit(cache=True)
+{no_allocation}
 def _stop_values(t, y, mask, stop_parameters, stop_constants, sp, out, space):
     A, B, dA, At, Bt, active_rows, G, L, support, centre, ends, guard_work, indices, flags, trig = (
         space
@@ -87,7 +94,7 @@ def _stop_values(t, y, mask, stop_parameters, stop_constants, sp, out, space):
     )
 
 
-@njit(cache=True)
+{no_allocation}
 def _dense(t, t_old, h, y_old, Q, out):
     # scipy's RkDenseOutput: y_old + h Q [x, x^2, x^3, x^4], x = (t - t_old) / h
     x = (t - t_old) / h
@@ -100,7 +107,7 @@ def _dense(t, t_old, h, y_old, Q, out):
         out[i] = h * total + y_old[i]
 
 
-@njit(cache=True)
+{no_allocation}
 def _rms(values):
     total = 0.0
     for i in range(values.shape[0]):
@@ -108,7 +115,7 @@ def _rms(values):
     return math.sqrt(total) / math.sqrt(values.shape[0])
 
 
-@njit(cache=True)
+{no_allocation}
 def _event_root(
     index, t_old, t_new, h, y_old, Q, mask, stop_parameters, stop_constants, sp, margins,
     y, space,
@@ -184,6 +191,10 @@ def flow_rk45(
         A, B, dA, At, Bt, active_rows, G, L, support, centre, ends, guard_work, indices, flags,
         trig,
     )
+    rate_space = (
+        evaluation_workspace(ROWS, N_W, N_PHI, N_Q),
+        (np.zeros(N_PHI), np.zeros(TRIG), np.zeros(EXPRESSION_TRIG)),
+    )
     n_stages = tableau_b.shape[0]
     K = np.zeros((n_stages + 1, N_Q))
     gradient, info = np.zeros(N_Q), np.zeros(3)
@@ -201,7 +212,7 @@ def flow_rk45(
     _stop_values(t0, y, mask, stop_parameters, stop_constants, sp, margins, space)
     if not _flow_rate(
         t0, y, mask, reference, gain, parameters, constants, k_n, rcond, f, gradient, info,
-        desired, v, p,
+        desired, v, p, rate_space,
     ):
         return {not_integrated}
     # the first step, as scipy's select_initial_step
@@ -217,7 +228,7 @@ def flow_rk45(
         trial[i] = y[i] + h0 * f[i]
     if not _flow_rate(
         t0 + h0, trial, mask, reference, gain, parameters, constants, k_n, rcond, K[0],
-        gradient, info, desired, v, p,
+        gradient, info, desired, v, p, rate_space,
     ):
         return {not_integrated}
     for i in range(N_Q):
@@ -253,7 +264,7 @@ def flow_rk45(
                     trial[i] = y[i] + total * h
                 if not _flow_rate(
                     t + tableau_c[s] * h, trial, mask, reference, gain, parameters, constants,
-                    k_n, rcond, K[s], gradient, info, desired, v, p,
+                    k_n, rcond, K[s], gradient, info, desired, v, p, rate_space,
                 ):
                     return {not_integrated}
             for i in range(N_Q):
@@ -263,7 +274,7 @@ def flow_rk45(
                 trial[i] = y[i] + h * total
             if not _flow_rate(
                 t + h, trial, mask, reference, gain, parameters, constants, k_n, rcond,
-                K[n_stages], gradient, info, desired, v, p,
+                K[n_stages], gradient, info, desired, v, p, rate_space,
             ):
                 return {not_integrated}
             for i in range(N_Q):
@@ -335,6 +346,7 @@ def flow_source(stop_count: int, stop_calls: str) -> str:
     ``stop_calls`` writes into ``out`` (the calls of their kernels, as the glue's
     ``guard_margins`` has them)."""
     return _FLOW.format(
+        no_allocation=decorator(allocates=False),
         stops=stop_count,
         stop_calls=stop_calls or "    pass\n",
         reached_end=FLOW_REACHED_END,

@@ -24,6 +24,7 @@ from types import ModuleType
 import numpy as np
 
 from hybridkit.compiled.forms import GeneratedExpression
+from hybridkit.kernels.compile import decorator
 from hybridkit.kernels.loading import load_kernel_module
 from hybridkit.symbolic.compiled_model import KERNEL_FUNCTIONS, CompiledModel
 from hybridkit.validation import FloatArray
@@ -94,5 +95,8 @@ def expression_import_line(expression: GeneratedExpression, alias: str, table_al
 
 
 def jitted(source: str) -> str:
-    """Generated plain functions, each decorated for numba's on-disk cache."""
-    return re.sub(r"^def ", "\n@njit(cache=True)\ndef ", source, flags=re.MULTILINE) + "\n"
+    """Generated plain functions, each decorated for numba's on-disk cache and compiled
+    without reference counting (they allocate nothing:
+    [`numba_options`][hybridkit.kernels.compile.numba_options])."""
+    line = decorator(allocates=False)
+    return re.sub(r"^def ", f"\n{line}\ndef ", source, flags=re.MULTILINE) + "\n"

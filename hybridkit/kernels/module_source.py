@@ -24,7 +24,8 @@ loop:
   same order; ``predict_serial`` and ``predict_parallel`` (``prange`` over candidates);
 - ``closed_loop_rate``: eqs. (5) and (3) in one mode at one configuration (with an
   ``info`` of six entries, also what a run records of a sample: ``sigma_min``, eq.
-  (5)'s residual and the plant's slip);
+  (5)'s residual and the plant's slip), computed by ``_closed_loop_rate`` in the scratch
+  its caller allocated;
 - ``guard_margins``: every flow guard's margin at one configuration in one mode (what a
   run records per sample; compiled on its first call).
 
@@ -46,6 +47,7 @@ import numpy as np
 from hybridkit.compiled.forms import GeneratedExpression
 from hybridkit.compiled.integration import RK4_STABILITY_LIMIT, rk4_step
 from hybridkit.compiled.linear_algebra import gram_cholesky, pack_rows, smallest_largest_eigenvalues
+from hybridkit.kernels.compile import decorator
 from hybridkit.kernels.flow_source import flow_source
 from hybridkit.kernels.model_kernels import expression_import_line, import_line
 from hybridkit.kernels.plan import KernelPlan, PlannedTerm
@@ -149,7 +151,7 @@ TRIG, EXPRESSION_TRIG = {trig}, {expression_trig}
 '''
 
 _BODY = """
-@njit(cache=True)
+{no_allocation}
 def _cost(
     q, trig, etrig, p, constants, count, active_rows, At, det, factored, L, dA, gradient, work
 ):
@@ -159,12 +161,12 @@ def _cost(
 {cost_terms}    return value
 
 
-@njit(cache=True)
+{no_allocation}
 def _guards(q, trig, det, mask, constants, p, support, centre, ends, work, indices, flags):
 {guards}    return -1, 0.0
 
 
-@njit(cache=True)
+{no_allocation}
 def _evaluate(q, trig, mask, active_rows, A, B, dA, At, Bt, G, L):
     trig_table_kernel(q, trig)  # the sines and cosines every kernel at q reads
     if NEEDS_DERIVATIVE:
@@ -178,18 +180,24 @@ def _evaluate(q, trig, mask, active_rows, A, B, dA, At, Bt, G, L):
 
 @njit(cache=True)
 def _candidate(c, {inputs}):
+    # the scratch of one candidate, allocated here so that _predict allocates nothing
+    states = (
+        np.zeros(N_Q), np.zeros(N_Q), np.zeros(TRIG), np.zeros(EXPRESSION_TRIG), phi0.copy(),
+        np.zeros(N_PHI), np.zeros(N_PHI), np.zeros(N_PHI), np.zeros(N_PHI), np.zeros(N_PHI),
+    )
+    _predict(
+        c, {inputs}, evaluation_workspace(ROWS, N_W, N_PHI, N_Q),
+        guard_workspace(N_POINTS, N_BODIES, DIMENSION, N_Q, N_W), states,
+    )
+
+
+{no_allocation}
+def _predict(c, {inputs}, evaluation, guarding, states):
     A, B, dA, At, Bt, active_rows, G, L, work, Gm, unit, packed, right, scratch, column = (
-        evaluation_workspace(ROWS, N_W, N_PHI, N_Q)
+        evaluation
     )
-    support, centre, ends, guard_work, indices, flags = guard_workspace(
-        N_POINTS, N_BODIES, DIMENSION, N_Q, N_W
-    )
-    gradient = np.zeros(N_Q)
-    q = np.zeros(N_Q)
-    trig, etrig = np.zeros(TRIG), np.zeros(EXPRESSION_TRIG)
-    phi = phi0.copy()
-    trial = np.zeros(N_PHI)
-    k1, k2, k3, k4 = np.zeros(N_PHI), np.zeros(N_PHI), np.zeros(N_PHI), np.zeros(N_PHI)
+    support, centre, ends, guard_work, indices, flags = guarding
+    gradient, q, trig, etrig, phi, trial, k1, k2, k3, k4 = states
     steps = steps_h.shape[0]
     integral = 0.0
     previous = 0.0
@@ -276,7 +284,7 @@ def predict_parallel({inputs}):
         _candidate(c, {inputs})
 
 
-@njit(cache=True)
+{no_allocation}
 def _margins(q, trig, det, mask, constants, p, support, centre, ends, work, indices, flags, out):
 {margins}    return
 
@@ -299,11 +307,22 @@ def guard_margins(q, mask, p, constants, out):
 
 @njit(cache=True)
 def closed_loop_rate(q, mask, v, p, constants, k_n, rcond, q_rate, gradient, info):
-    A, B, dA, At, Bt, active_rows, G, L, work, Gm, unit, packed, right, scratch, column = (
-        evaluation_workspace(ROWS, N_W, N_PHI, N_Q)
+    return _closed_loop_rate(
+        q, mask, v, p, constants, k_n, rcond, q_rate, gradient, info,
+        evaluation_workspace(ROWS, N_W, N_PHI, N_Q),
+        (np.zeros(N_PHI), np.zeros(TRIG), np.zeros(EXPRESSION_TRIG)),
     )
-    u = np.zeros(N_PHI)
-    trig, etrig = np.zeros(TRIG), np.zeros(EXPRESSION_TRIG)
+
+
+{no_allocation}
+def _closed_loop_rate(
+    q, mask, v, p, constants, k_n, rcond, q_rate, gradient, info, evaluation, states
+):
+    # closed_loop_rate in the scratch its caller allocated (the flow's, once a piece)
+    A, B, dA, At, Bt, active_rows, G, L, work, Gm, unit, packed, right, scratch, column = (
+        evaluation
+    )
+    u, trig, etrig = states
     count, det, factored = _evaluate(q, trig, mask, active_rows, A, B, dA, At, Bt, G, L)
     info[0] = det
     info[1] = 1.0 if singular(count, det, G, rcond, work) else 0.0
@@ -319,7 +338,7 @@ def closed_loop_rate(q, mask, v, p, constants, k_n, rcond, q_rate, gradient, inf
     return value
 
 
-@njit(cache=True)
+{no_allocation}
 def _recorded(At, Bt, G, count, v, u, q_rate, work, info):
     # sigma_min(A~) from the eigenvalues of G = A~^T A~ (0 with fewer rows than N_W), as
     # evaluate_mode; |B~ u - A~ v| (eq. (5)'s residual); the largest |A~ w' - B~ u| of a
@@ -517,6 +536,7 @@ def module_source(plan: KernelPlan, model: CompiledModel) -> str:
             non_finite_status=STATUS_NON_FINITE,
             diverged_status=STATUS_DIVERGED,
             inputs=", ".join(CandidateInputs._fields),
+            no_allocation=decorator(allocates=False),
         )
     )
     if plan.stops is not None:
