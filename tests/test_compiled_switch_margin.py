@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from models import TRAIN_START, train_space, train_system
 
-from hybridkit import CommonSupportGuard, DecisionContext, LazyModeGraph, ModeGraph
+from hybridkit import CommonSupportGuard, DecisionContext, LazyModeGraph, Mode, ModeGraph
 from hybridkit.backend import runs_compiled, switch_margin_batch
 from hybridkit.errors import UnknownModeError
 from hybridkit.guards.static_stability import common_support_kernel
@@ -180,3 +180,18 @@ def test_a_decisions_recorded_switch_margins_are_those_it_screened(train_model):
                     assert recorded[guard.name] == pytest.approx(own, abs=1e-12)
                     checked += 1
     assert checked > 100
+
+
+def test_a_complete_lazy_graph_lists_its_modes_once_and_still_names_a_stranger(train_model):
+    """Every mode may switch to every other: the listing is built once (an exhaustive
+    decision asks it each time) and its modes are known members; a mode whose number
+    the space gives other rows is still refused, by name."""
+    space = train_space()
+    lazy = LazyModeGraph(space, [CommonSupportGuard(train_model)])
+    first = lazy.successors(space.mode(1))
+    assert first == tuple(space)
+    assert lazy.successors(space.mode(2)) is first
+    assert lazy.guards_from(first[0], first) == (lazy.switch_guards(),) * len(first)
+    stranger = Mode(1, first[1].active)  # mode 1's number, mode 2's rows
+    with pytest.raises(UnknownModeError, match=r"'1 -> 1'.*two modes of modes \(1\.\.5\)"):
+        lazy.guards_from(first[0], (first[1], stranger))

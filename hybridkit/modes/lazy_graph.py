@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from math import comb
 
 from hybridkit.errors import ParameterError, UnknownModeError
@@ -85,7 +86,7 @@ class LazyModeGraph:
                 "LocalSearchScheduler)"
             )
         if self.changes is None or self.changes >= len(self.space.free_rows):
-            return tuple(self.space)
+            return _listing(self.space)[0]
         found = modes_within_changes(self.space, mode, self.changes)
         return tuple(sorted(found, key=lambda m: m.number))
 
@@ -103,9 +104,13 @@ class LazyModeGraph:
         """
         self._check(transition.source)
         if not self.allows(transition.source, transition.target):
+            allowed = (
+                f"a switch between two modes of {self.name} (1..{self.space.count})"
+                if self.changes is None
+                else f"a switch of {self.name} toggling at most {self.changes} rows"
+            )
             raise UnknownModeError(
-                f"{transition.source.number} -> {transition.target.number}",
-                f"a switch of {self.name} toggling at most {self.changes} rows",
+                f"{transition.source.number} -> {transition.target.number}", allowed
             )
         return self._guards
 
@@ -118,8 +123,10 @@ class LazyModeGraph:
         Raises:
             UnknownModeError: if one of the switches is not allowed.
         """
-        for target in targets:
-            if not self.allows(source, target):
+        self._check(source)
+        listed = _listing(self.space)[1] if self.changes is None else {}
+        for target in targets:  # a listed mode (the same object) is one of the space's
+            if listed.get(id(target)) is not target and not self.allows(source, target):
                 self.guard(Transition(source, target))  # raises, naming the switch
         return (self._guards,) * len(targets)
 
@@ -130,3 +137,12 @@ class LazyModeGraph:
     def _check(self, mode: Mode) -> None:
         if mode not in self:
             raise UnknownModeError(mode, f"a mode of {self.name} (1..{self.space.count})")
+
+
+@lru_cache(maxsize=4)
+def _listing(space: ModeSpace) -> tuple[tuple[Mode, ...], dict[int, Mode]]:
+    """Every mode of ``space`` in number order, and each by its ``id``: built once, as an
+    exhaustive decision lists them all (a 12-link snake's 1981, 20 ms a decision to
+    build and check afresh), and the same objects are known members at a glance."""
+    modes = tuple(space)
+    return modes, {id(mode): mode for mode in modes}
