@@ -18,6 +18,7 @@ from hybridkit.kernels.compile import compiled
 from hybridkit.kernels.switch_margin import CompiledSwitchMargins, compiled_switch_margins
 from hybridkit.kinematics.batch import row_masks
 from hybridkit.kinematics.support_polygon import support_margin
+from hybridkit.modes import lazy_graph
 from hybridkit.modes.graph import Transition
 from hybridkit.scheduling.decision import first_switch_violation, switch_violations
 
@@ -182,12 +183,19 @@ def test_a_decisions_recorded_switch_margins_are_those_it_screened(train_model):
     assert checked > 100
 
 
-def test_a_complete_lazy_graph_lists_its_modes_once_and_still_names_a_stranger(train_model):
+def test_a_complete_lazy_graph_lists_its_modes_once_and_still_names_a_stranger(
+    train_model, monkeypatch
+):
     """Every mode may switch to every other: the listing is built once (an exhaustive
     decision asks it each time) and its modes are known members; a mode whose number
-    the space gives other rows is still refused, by name."""
+    the space gives other rows is still refused, by name. Checking switches builds no
+    listing (a local search checks a few of a 20-link snake's 524 097 modes)."""
+    monkeypatch.setattr(lazy_graph, "_LISTINGS", {})
     space = train_space()
     lazy = LazyModeGraph(space, [CommonSupportGuard(train_model)])
+    modes = (space.mode(1), space.mode(3))
+    assert lazy.guards_from(modes[0], modes) == (lazy.switch_guards(),) * 2
+    assert lazy_graph._LISTINGS == {}
     first = lazy.successors(space.mode(1))
     assert first == tuple(space)
     assert lazy.successors(space.mode(2)) is first

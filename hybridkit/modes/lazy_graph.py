@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
 from math import comb
 
 from hybridkit.errors import ParameterError, UnknownModeError
@@ -124,8 +123,11 @@ class LazyModeGraph:
             UnknownModeError: if one of the switches is not allowed.
         """
         self._check(source)
-        listed = _listing(self.space)[1] if self.changes is None else {}
-        for target in targets:  # a listed mode (the same object) is one of the space's
+        # a listed mode (the same object) is one of the space's; the listing is never
+        # built here, where a local search asks of a few modes of 500 000
+        listing = _LISTINGS.get(self.space) if self.changes is None else None
+        listed = listing[1] if listing is not None else {}
+        for target in targets:
             if listed.get(id(target)) is not target and not self.allows(source, target):
                 self.guard(Transition(source, target))  # raises, naming the switch
         return (self._guards,) * len(targets)
@@ -139,10 +141,18 @@ class LazyModeGraph:
             raise UnknownModeError(mode, f"a mode of {self.name} (1..{self.space.count})")
 
 
-@lru_cache(maxsize=4)
+_LISTINGS: dict[ModeSpace, tuple[tuple[Mode, ...], dict[int, Mode]]] = {}
+
+
 def _listing(space: ModeSpace) -> tuple[tuple[Mode, ...], dict[int, Mode]]:
-    """Every mode of ``space`` in number order, and each by its ``id``: built once, as an
-    exhaustive decision lists them all (a 12-link snake's 1981, 20 ms a decision to
-    build and check afresh), and the same objects are known members at a glance."""
-    modes = tuple(space)
-    return modes, {id(mode): mode for mode in modes}
+    """Every mode of ``space`` in number order, and each by its ``id`` (a listed mode,
+    the same object, is one of the space's): built once, for the last four spaces
+    listed, as an exhaustive decision lists them all (a 12-link snake's 1981, 20 ms a
+    decision to build and check afresh)."""
+    found = _LISTINGS.get(space)
+    if found is None:
+        if len(_LISTINGS) >= 4:
+            del _LISTINGS[next(iter(_LISTINGS))]
+        modes = tuple(space)
+        found = _LISTINGS[space] = (modes, {id(mode): mode for mode in modes})
+    return found
