@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import platform
 import subprocess
 import sys
 import textwrap
@@ -594,3 +595,48 @@ def test_the_compiled_gram_determinant_is_numpys_also_where_it_cannot_factor():
     assert not factored
     np.testing.assert_array_equal(G, At[:2].T @ At[:2])
     assert det == np.linalg.det(G)
+
+
+FORK_AFTER_PARALLEL = textwrap.dedent(
+    """
+    import os, numpy as np, numba
+    from numba import njit, prange
+    from hybridkit.kernels.prediction import _choose_threading_layer
+    _choose_threading_layer()
+
+    @njit(parallel=True)
+    def fill(a):
+        for i in prange(a.size):
+            a[i] = i
+
+    fill(np.zeros(100))
+    pid = os.fork()  # as an AheadOfTimeScheduler's worker is, after a parallel region
+    if pid == 0:
+        b = np.zeros(100)
+        fill(b)
+        os._exit(0 if b.sum() == 4950.0 else 3)
+    _, status = os.waitpid(pid, 0)
+    print(numba.threading_layer(), os.waitstatus_to_exitcode(status))
+    """
+)
+
+
+@pytest.mark.parametrize("layer", [None, "workqueue"])
+def test_predictions_run_under_tbb_and_a_process_forked_after_one_predicts_too(layer):
+    """Where the tbb package is installed (x86-64), predictions run under TBB, else under
+    numba's work queue; never GNU OpenMP, under which the child below would abort.
+    ``NUMBA_THREADING_LAYER`` still decides when set."""
+    environment = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")}
+    if layer is not None:
+        environment["NUMBA_THREADING_LAYER"] = layer
+    done = subprocess.run(
+        [sys.executable, "-c", FORK_AFTER_PARALLEL],
+        env=environment,
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=300,
+    )
+    with_tbb = platform.machine() in ("x86_64", "AMD64")
+    expected = layer or ("tbb" if with_tbb else "workqueue")
+    assert done.stdout.split() == [expected, "0"]

@@ -13,12 +13,13 @@ each candidate alone, with the early exits of the numpy path in the same order, 
 report the same violations at the same samples.
 
 Candidates are shared among numba's threads (``prange``) from
-[`PARALLEL_FROM`][hybridkit.kernels.prediction.PARALLEL_FROM] candidates on, from the
-main thread
-only: numba's default threading layer does not run two parallel regions at once, and a
-    decision taken in a worker thread
-    ([`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]) would
-    start a second.
+[`PARALLEL_FROM`][hybridkit.kernels.prediction.PARALLEL_FROM] candidates on, under Intel
+TBB where it is installed, else numba's work queue
+([`THREADING_LAYERS`][hybridkit.kernels.prediction.THREADING_LAYERS]), and from the main
+thread only: the work queue does not run two parallel regions at once, and a decision
+taken in a worker thread
+([`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]) would start a
+second.
 """
 
 from __future__ import annotations
@@ -82,17 +83,29 @@ def kernel_module(system: HybridSystem, plan: KernelPlan) -> ModuleType:
 
 
 def _choose_threading_layer() -> None:
-    """numba's default picks GNU OpenMP where it finds it, which aborts a process forked
-    after a parallel region ran ("fork() called from a process already using GNU
-    OpenMP"), as an
+    """Intel TBB where the ``tbb`` package is installed (a dependency on x86-64), else
+    numba's built-in work queue; never GNU OpenMP, which numba's default tries before the
+    work queue and which aborts a process forked after a parallel region ran ("fork()
+    called from a process already using GNU OpenMP"), as an
     [`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]'s worker
-    is. The built-in work queue survives a fork; it runs one parallel region at a time,
-    which the main-thread rule ensures. ``NUMBA_THREADING_LAYER`` still decides when
+    is. TBB survives a fork, runs parallel regions from several threads at once, and
+    shares a prediction's candidates among its threads as they finish: on this 2-core
+    machine the second thread gained 1.77x there against 1.52x under the work queue,
+    whose sleeping threads start each region late (docs/performance.md). The work queue
+    runs one parallel region at a time, which the main-thread rule ensures.
+    ``NUMBA_THREADING_LAYER`` or ``NUMBA_THREADING_LAYER_PRIORITY`` still decides when
     set."""
     import numba
 
-    if "NUMBA_THREADING_LAYER" not in os.environ:
-        numba.config.THREADING_LAYER = "workqueue"  # type: ignore[attr-defined]
+    chosen = ("NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY")
+    if not any(name in os.environ for name in chosen):
+        numba.config.THREADING_LAYER = "default"  # type: ignore[attr-defined]
+        numba.config.THREADING_LAYER_PRIORITY = THREADING_LAYERS  # type: ignore[attr-defined]
+
+
+THREADING_LAYERS = ["tbb", "workqueue", "omp"]
+"""numba's threading layers in the order hybridkit tries them (numba asks for all three;
+the work queue always loads, so GNU OpenMP is never reached)."""
 
 
 def compiled_predict_batch(
