@@ -52,10 +52,10 @@ def numba_options(allocates: bool) -> dict[str, Any]:
     return {"cache": True, REFERENCE_COUNTING: allocates}
 
 
-def decorator(allocates: bool, parallel: bool = False) -> str:
+def decorator(allocates: bool) -> str:
     """The decorator line of a generated function, with
     [`numba_options`][hybridkit.kernels.compile.numba_options]."""
-    options = {**numba_options(allocates), **({"parallel": True} if parallel else {})}
+    options = numba_options(allocates)
     return "@njit(" + ", ".join(f"{name}={value!r}" for name, value in options.items()) + ")"
 
 

@@ -89,9 +89,9 @@ def _choose_threading_layer() -> None:
     called from a process already using GNU OpenMP"), as an
     [`AheadOfTimeScheduler`][hybridkit.scheduling.ahead.AheadOfTimeScheduler]'s worker
     is. TBB survives a fork, runs parallel regions from several threads at once, and
-    shares a prediction's candidates among its threads as they finish: on this 2-core
-    machine the second thread gained 1.77x there against 1.52x under the work queue,
-    whose sleeping threads start each region late (docs/performance.md). The work queue
+    starts a region without the work queue's delay (whose threads sleep between regions):
+    on this 2-core machine the second thread gained 1.77x on an n = 10 decision under
+    TBB against 1.52x under the work queue (docs/performance.md). The work queue
     runs one parallel region at a time, which the main-thread rule ensures.
     ``NUMBA_THREADING_LAYER`` or ``NUMBA_THREADING_LAYER_PRIORITY`` still decides when
     set."""
@@ -100,10 +100,10 @@ def _choose_threading_layer() -> None:
     chosen = ("NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY")
     if not any(name in os.environ for name in chosen):
         numba.config.THREADING_LAYER = "default"  # type: ignore[attr-defined]
-        numba.config.THREADING_LAYER_PRIORITY = THREADING_LAYERS  # type: ignore[attr-defined]
+        numba.config.THREADING_LAYER_PRIORITY = list(THREADING_LAYERS)  # type: ignore[attr-defined]
 
 
-THREADING_LAYERS = ["tbb", "workqueue", "omp"]
+THREADING_LAYERS = ("tbb", "workqueue", "omp")
 """numba's threading layers in the order hybridkit tries them (numba asks for all three;
 the work queue always loads, so GNU OpenMP is never reached)."""
 
