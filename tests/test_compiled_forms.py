@@ -295,3 +295,5 @@ def test_an_allocation_free_kernel_borrows_its_arrays_and_may_call_one_that_allo
     assert free(np.array([5.0, 7.0, 9.0])) == 10.0
     with pytest.raises(numba.core.errors.TypingError, match="zeros"):
         compiled(_allocating_though_marked_free)(3)
+    with pytest.raises(ParameterError, match=r"allocates=\.\.\.\) must be True or False, got 0"):
+        kernel(allocates=0)  # type: ignore[call-overload]

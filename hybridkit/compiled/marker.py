@@ -14,6 +14,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, TypeVar, overload
 
+from hybridkit.errors import ParameterError
+
 KernelFunction = TypeVar("KernelFunction", bound=Callable[..., Any])
 
 _MARK = "__hybridkit_kernel__"
@@ -49,6 +51,9 @@ def kernel(
     [`gram_cholesky`][hybridkit.compiled.linear_algebra.gram_cholesky] calls
     [`determinant_fallback`][hybridkit.compiled.linear_algebra.determinant_fallback]).
     """
+
+    if not isinstance(allocates, bool):
+        raise ParameterError(f"kernel(allocates=...) must be True or False, got {allocates!r}")
 
     def mark(marked: KernelFunction) -> KernelFunction:
         setattr(marked, _MARK, True)
