@@ -28,7 +28,15 @@ Sections:
   ``peak_rss_mb``), so that what numba and LLVM keep for one size is gone before the
   next; the end-to-end and start-up rows run in the first process.
 
-Usage: ``python benchmarks/mode_selection.py [--json] [--decisions 3]``.
+``--processes N`` runs each size in ``N`` processes of its own, one after another, and
+its row holds the median of each number over them (``processes`` N), with the least
+and greatest of each time (``<key>_range``). On the 2-core development machine a
+process runs the same kernels on the same inputs at a steady speed (within 4-14 %,
+10th to 90th percentile), yet processes started minutes apart ran them 1.54x apart
+(docs/performance.md): one process's time is a sample of the machine's drift.
+``--section NAME --size N`` runs that one row (``--processes`` applies).
+
+Usage: ``python benchmarks/mode_selection.py [--json] [--decisions 3] [--processes 1]``.
 """
 
 from __future__ import annotations
@@ -407,16 +415,39 @@ SECTIONS = {
 def in_own_process(section: str, links: int, arguments: argparse.Namespace) -> dict[str, object]:
     """One section at one size in a new process (``--section``), so that what numba and
     LLVM keep for one size is gone before the next; the row with that process's peak
-    RSS (``peak_rss_mb``)."""
+    RSS (``peak_rss_mb``). With ``--processes N``, ``N`` such processes in turn and
+    their ``median_row``."""
     command = [
         sys.executable, __file__, "--section", section, "--size", str(links),
         "--decisions", str(arguments.decisions), "--changes", str(arguments.changes),
         "--descents", str(arguments.descents),
         "--scenario", arguments.scenario,
     ]  # fmt: skip
-    output = subprocess.run(command, capture_output=True, text=True, check=True).stdout
-    row: dict[str, object] = json.loads(output.splitlines()[-1])
-    return row
+    rows = []
+    for _ in range(arguments.processes):
+        output = subprocess.run(command, capture_output=True, text=True, check=True).stdout
+        rows.append(json.loads(output.splitlines()[-1]))
+    return rows[0] if len(rows) == 1 else median_row(rows)
+
+
+def median_row(rows: list[dict[str, object]]) -> dict[str, object]:
+    """One row for the same measurement in several processes: each number's median (a
+    flag, a text, a list or a number all of them agree on as it is), ``processes``, and
+    for each time (``ms``, ``*_ms``, ``*_us``, ``*_s``) its least and greatest,
+    ``<key>_range``."""
+    merged: dict[str, object] = {}
+    for key, first in rows[0].items():
+        values = [row[key] for row in rows]
+        agreed = all(value == first for value in values)
+        if isinstance(first, bool) or not isinstance(first, int | float) or agreed:
+            merged[key] = first
+            continue
+        numbers = [float(v) for v in values if isinstance(v, int | float)]
+        merged[key] = statistics.median(numbers)
+        if key in ("ms", "us", "s") or key.endswith(("_ms", "_us", "_s")):
+            merged[f"{key}_range"] = [min(numbers), max(numbers)]
+    merged["processes"] = len(rows)
+    return merged
 
 
 def peak_rss_mb(who: int = resource.RUSAGE_SELF) -> float:
@@ -438,10 +469,23 @@ def main() -> None:
     )
     parser.add_argument("--decisions", type=int, default=3)
     parser.add_argument("--scenario", default=SCENARIO, help="a bundled scenario name")
-    parser.add_argument("--section", choices=sorted(SECTIONS), help=argparse.SUPPRESS)
-    parser.add_argument("--size", type=int, help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--processes",
+        type=int,
+        default=1,
+        help="run each size in this many processes and print the medians",
+    )
+    parser.add_argument("--section", choices=sorted(SECTIONS), help="only this section")
+    parser.add_argument("--size", type=int, help="with --section: only this size")
     arguments = parser.parse_args()
+    if arguments.processes < 1:
+        parser.error(f"--processes must be at least 1, not {arguments.processes}")
+    if (arguments.section is None) != (arguments.size is None):
+        parser.error("--section and --size go together")
     globals()["SCENARIO"] = arguments.scenario
+    if arguments.section is not None and arguments.processes > 1:
+        print(json.dumps(in_own_process(arguments.section, arguments.size, arguments)))
+        return
     if arguments.section is not None:  # one row, in this process (see in_own_process)
         row = SECTIONS[arguments.section](arguments.size, arguments)
         print(json.dumps({**row, "peak_rss_mb": peak_rss_mb()}))
