@@ -31,7 +31,7 @@ Sections:
 ``--processes N`` runs each size in ``N`` processes of its own, one after another, and
 its row holds the median of each number over them (``processes`` N), with the least
 and greatest of each time (``<key>_range``). On the 2-core development machine a
-process runs the same kernels on the same inputs at a steady speed (within 4-14 %,
+process runs the same kernels on the same inputs at a steady speed (within 4-15 %,
 10th to 90th percentile), yet processes started minutes apart ran them 1.54x apart
 (docs/performance.md): one process's time is a sample of the machine's drift.
 ``--section NAME --size N`` runs that one row (``--processes`` applies).
@@ -421,7 +421,7 @@ def in_own_process(section: str, links: int, arguments: argparse.Namespace) -> d
         sys.executable, __file__, "--section", section, "--size", str(links),
         "--decisions", str(arguments.decisions), "--changes", str(arguments.changes),
         "--descents", str(arguments.descents),
-        "--scenario", arguments.scenario,
+        "--scenario", arguments.scenario, "--json",
     ]  # fmt: skip
     rows = []
     for _ in range(arguments.processes):
@@ -433,8 +433,8 @@ def in_own_process(section: str, links: int, arguments: argparse.Namespace) -> d
 def median_row(rows: list[dict[str, object]]) -> dict[str, object]:
     """One row for the same measurement in several processes: each number's median (a
     flag, a text, a list or a number all of them agree on as it is), ``processes``, and
-    for each time (``ms``, ``*_ms``, ``*_us``, ``*_s``) its least and greatest,
-    ``<key>_range``."""
+    for each time (``ms``, ``*_ms``, ``*_us``, ``*_s``) its least and greatest to four
+    digits, ``<key>_range``."""
     merged: dict[str, object] = {}
     for key, first in rows[0].items():
         values = [row[key] for row in rows]
@@ -445,7 +445,7 @@ def median_row(rows: list[dict[str, object]]) -> dict[str, object]:
         numbers = [float(v) for v in values if isinstance(v, int | float)]
         merged[key] = statistics.median(numbers)
         if key in ("ms", "us", "s") or key.endswith(("_ms", "_us", "_s")):
-            merged[f"{key}_range"] = [min(numbers), max(numbers)]
+            merged[f"{key}_range"] = [float(f"{min(numbers):.4g}"), float(f"{max(numbers):.4g}")]
     merged["processes"] = len(rows)
     return merged
 
@@ -483,12 +483,13 @@ def main() -> None:
     if (arguments.section is None) != (arguments.size is None):
         parser.error("--section and --size go together")
     globals()["SCENARIO"] = arguments.scenario
-    if arguments.section is not None and arguments.processes > 1:
-        print(json.dumps(in_own_process(arguments.section, arguments.size, arguments)))
-        return
-    if arguments.section is not None:  # one row, in this process (see in_own_process)
-        row = SECTIONS[arguments.section](arguments.size, arguments)
-        print(json.dumps({**row, "peak_rss_mb": peak_rss_mb()}))
+    if arguments.section is not None:  # one row: in this process, or in --processes
+        if arguments.processes > 1:
+            row = in_own_process(arguments.section, arguments.size, arguments)
+        else:
+            row = {**SECTIONS[arguments.section](arguments.size, arguments)}
+            row["peak_rss_mb"] = peak_rss_mb()
+        print(json.dumps(row) if arguments.json else row_text(row))
         return
     sizes = {
         "derivation": (6, 10, 20),
