@@ -30,10 +30,10 @@ Sections:
 
 ``--processes N`` runs each size in ``N`` processes of its own, one after another, and
 its row holds the median of each number over them (``processes`` N), with the least
-and greatest of each time (``<key>_range``). On the 2-core development machine a
-process runs the same kernels on the same inputs at a steady speed (within 4-15 %,
-10th to 90th percentile), yet processes started minutes apart ran them 1.54x apart
-(docs/performance.md): one process's time is a sample of the machine's drift.
+and greatest of each time (``<key>_range``). On the 2-core development machine the
+same kernels on the same inputs run at one of two speeds 1.4-1.5x apart, and the
+machine moves between them over minutes, from one process to the next and at times
+within one (docs/performance.md): one process's time is a sample of that drift.
 ``--section NAME --size N`` runs that one row (``--processes`` applies).
 
 Usage: ``python benchmarks/mode_selection.py [--json] [--decisions 3] [--processes 1]``.
