@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 from models import TRAIN_START, train_space, train_system
 
-from hybridkit import CommonSupportGuard, DecisionContext, LazyModeGraph, Mode, ModeGraph
+from hybridkit import (
+    CommonSupportGuard,
+    DecisionContext,
+    LazyModeGraph,
+    Mode,
+    ModeGraph,
+    ModeSpace,
+)
 from hybridkit.backend import runs_compiled, switch_margin_batch
 from hybridkit.errors import UnknownModeError
 from hybridkit.guards.static_stability import common_support_kernel
@@ -189,7 +196,8 @@ def test_a_complete_lazy_graph_lists_its_modes_once_and_still_names_a_stranger(
     """Every mode may switch to every other: the listing is built once (an exhaustive
     decision asks it each time) and its modes are known members; a mode whose number
     the space gives other rows is still refused, by name. Checking switches builds no
-    listing (a local search checks a few of a 20-link snake's 524 097 modes)."""
+    listing (a local search checks a few of a 20-link snake's 524 097 modes). The
+    listings of the last four spaces are kept, the oldest dropped first."""
     monkeypatch.setattr(lazy_graph, "_LISTINGS", {})
     space = train_space()
     lazy = LazyModeGraph(space, [CommonSupportGuard(train_model)])
@@ -203,3 +211,10 @@ def test_a_complete_lazy_graph_lists_its_modes_once_and_still_names_a_stranger(
     stranger = Mode(1, first[1].active)  # mode 1's number, mode 2's rows
     with pytest.raises(UnknownModeError, match=r"'1 -> 1'.*two modes of modes \(1\.\.5\)"):
         lazy.guards_from(first[0], (first[1], stranger))
+    others = [ModeSpace(rows, min_active=1) for rows in (2, 3, 5, 6)]
+    for other in others:  # four more spaces listed: the oldest, the train's, goes
+        assert LazyModeGraph(other, []).successors(other.mode(1)) == tuple(other)
+    assert list(lazy_graph._LISTINGS) == others
+    relisted = lazy.successors(space.mode(1))  # listed afresh, the same modes
+    assert relisted == first
+    assert relisted is not first

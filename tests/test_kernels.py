@@ -549,15 +549,7 @@ def test_a_process_with_warm_caches_compiles_nothing_and_damaged_ones_are_repair
     import json
 
     def run() -> dict:
-        completed = subprocess.run(
-            [sys.executable, "-c", WARM_START],
-            env=environment,
-            capture_output=True,
-            text=True,
-            check=False,
-        )
-        assert completed.returncode == 0, completed.stderr[-3000:]
-        return json.loads(completed.stdout.strip().splitlines()[-1])
+        return json.loads(_run_python(WARM_START, environment).strip().splitlines()[-1])
 
     runs = [run(), run()]
     assert runs[0]["misses"] > 0
@@ -629,14 +621,21 @@ def test_predictions_run_under_tbb_and_a_process_forked_after_one_predicts_too(l
     environment = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")}
     if layer is not None:
         environment["NUMBA_THREADING_LAYER"] = layer
-    done = subprocess.run(
-        [sys.executable, "-c", FORK_AFTER_PARALLEL],
+    printed = _run_python(FORK_AFTER_PARALLEL, environment)
+    with_tbb = platform.machine() in ("x86_64", "AMD64")
+    expected = layer or ("tbb" if with_tbb else "workqueue")
+    assert printed.split() == [expected, "0"]
+
+
+def _run_python(source: str, environment: dict[str, str]) -> str:
+    """What ``source`` prints, run by a new interpreter in ``environment``; the end of
+    its stderr where it fails."""
+    completed = subprocess.run(
+        [sys.executable, "-c", source],
         env=environment,
         capture_output=True,
         text=True,
-        check=True,
-        timeout=300,
+        check=False,
     )
-    with_tbb = platform.machine() in ("x86_64", "AMD64")
-    expected = layer or ("tbb" if with_tbb else "workqueue")
-    assert done.stdout.split() == [expected, "0"]
+    assert completed.returncode == 0, completed.stderr[-3000:]
+    return completed.stdout

@@ -151,8 +151,9 @@ def _listing(space: ModeSpace) -> tuple[tuple[Mode, ...], dict[int, Mode]]:
     decision to build and check afresh)."""
     found = _LISTINGS.get(space)
     if found is None:
-        if len(_LISTINGS) >= 4:
-            del _LISTINGS[next(iter(_LISTINGS))]
+        oldest = next(iter(_LISTINGS), None) if len(_LISTINGS) >= 4 else None
+        if oldest is not None:  # popped: another thread may have removed it already
+            _LISTINGS.pop(oldest, None)
         modes = tuple(space)
         found = _LISTINGS[space] = (modes, {id(mode): mode for mode in modes})
     return found
